@@ -1,0 +1,23 @@
+//! urlab: a lab for comparing unsupervised RL algorithms through the one object they all
+//! approximate, the successor measure (see README.md and the paper in
+//! `shared/seeds/001_085de9e3f32675b3.txt`).
+//!
+//! The modules mirror the paper's two phases:
+//! `env -> exact -> data -> learn (reward-free) -> infer (reward-based) -> score -> lab`.
+
+pub mod data;
+pub mod env;
+pub mod error;
+pub mod exact;
+pub mod infer;
+pub mod io;
+pub mod lab;
+pub mod learn;
+pub mod policy;
+pub mod profile;
+pub mod registry;
+pub mod rng;
+pub mod score;
+pub mod tasks;
+
+pub use error::{Error, Result};

@@ -1,0 +1,31 @@
+//! `native`: each family's own reward-based phase ([`crate::learn::NativeInference`]), e.g.
+//! FB's `z = E[r B]`, PSM's LP, LSPI for PVF, double DQN for RL, value iteration for the
+//! oracle. Needs the `native` capability.
+
+use super::{Inference, Inferred, Prepared};
+use crate::error::{Error, Result};
+use crate::learn::{Context, NativeInference, Representation};
+use crate::tasks::Task;
+
+pub struct Native;
+
+struct Bound<'r>(&'r dyn NativeInference);
+
+impl Inference for Native {
+    fn prepare<'r>(
+        &self,
+        rep: &'r dyn Representation,
+        _ctx: &Context,
+    ) -> Result<Box<dyn Prepared + 'r>> {
+        let native = rep
+            .native()
+            .ok_or_else(|| Error::Unsupported("representation has no native inference".into()))?;
+        Ok(Box::new(Bound(native)))
+    }
+}
+
+impl Prepared for Bound<'_> {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
+        self.0.infer(task, ctx)
+    }
+}

@@ -1,0 +1,177 @@
+//! The reward-free phase (paper, Box 3.1): one module per family. Each learner trains on the
+//! offline dataset and returns a [`Representation`] that declares what it can do through small
+//! capability traits, never through its name.
+//!
+//! To add a family: write one module here with a params type (validated by a `validate`
+//! method, defaults in its doc), a [`Learner`] impl and a representation implementing the
+//! capability traits it has; then add one line to [`crate::registry::LEARNERS`]. The contract
+//! tests and every inference phase whose required capability the learner declares pick it up.
+
+pub mod oracle;
+
+use crate::data::Dataset;
+use crate::env::GridWorld;
+use crate::error::Result;
+use crate::infer::Inferred;
+use crate::policy::Policy;
+use crate::profile::Profile;
+use crate::tasks::Task;
+use faer::Mat;
+
+/// Everything a phase may read: the MDP's observable parts (the env is needed for its shape,
+/// its map and, only for `exact`/oracle code, its true dynamics), the dataset, the discount,
+/// the profile and a seed.
+pub struct Context<'a> {
+    pub env: &'a GridWorld,
+    pub data: &'a Dataset,
+    pub gamma: f64,
+    pub profile: &'a Profile,
+    pub seed: u64,
+}
+
+impl Context<'_> {
+    /// A context with another seed (for per-task or per-stage randomness).
+    pub fn with_seed(&self, seed: u64) -> Context<'_> {
+        Context {
+            env: self.env,
+            data: self.data,
+            gamma: self.gamma,
+            profile: self.profile,
+            seed,
+        }
+    }
+}
+
+/// A reward-free learner: one required method.
+pub trait Learner: Send + Sync {
+    fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>>;
+}
+
+/// Capabilities a representation may declare. Accessors return `None` unless overridden.
+pub trait Representation: Send + Sync {
+    /// The family's own reward-based phase.
+    fn native(&self) -> Option<&dyn NativeInference> {
+        None
+    }
+    /// State features `phi` (S x d).
+    fn features(&self) -> Option<&dyn StateFeatures> {
+        None
+    }
+    /// A latent-indexed policy family with a predicted successor measure.
+    fn latent(&self) -> Option<&dyn LatentPolicies> {
+        None
+    }
+    /// A learned dynamics model.
+    fn dynamics(&self) -> Option<&dyn DynamicsModel> {
+        None
+    }
+    /// Reward-free diagnostics reported with the results (name, value).
+    fn diagnostics(&self) -> Vec<(String, f64)> {
+        Vec::new()
+    }
+}
+
+/// The family's own inference: a task in, a policy and its cost out.
+pub trait NativeInference: Send + Sync {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred>;
+}
+
+/// State features over all cells: `phi` has one row per state (walls included).
+pub trait StateFeatures: Send + Sync {
+    fn phi(&self) -> &Mat<f64>;
+}
+
+/// A family of policies `pi_z` indexed by a latent `z` in `R^dim`, with a predicted successor
+/// measure in DESIGN.md's convention (`(S*A) x S`, rows summing to about `1/(1-gamma)`).
+pub trait LatentPolicies: Send + Sync {
+    fn dim(&self) -> usize;
+    /// The family's own latent for a task (e.g. FB's `z = E[r(s') B(s')]`, PSM's LP solution).
+    fn infer_z(&self, task: &Task, ctx: &Context) -> Result<Vec<f64>>;
+    /// The policy of latent `z` on `task` (most families ignore the task; PSM acts greedily on
+    /// `M_z r`).
+    fn policy(&self, z: &[f64], task: &Task) -> Policy;
+    /// Predicted `M^{pi_z}`.
+    fn predicted_measure(&self, z: &[f64]) -> Mat<f64>;
+}
+
+/// A learned dynamics model `p_hat(s' | s, a)`.
+pub trait DynamicsModel: Send + Sync {
+    /// The predicted distribution over all states.
+    fn next_distribution(&self, s: usize, a: usize) -> Vec<f64>;
+}
+
+/// Capability flags, declared statically by each registry entry so that valid
+/// (learner, inference) pairs are known before anything trains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Caps {
+    pub native: bool,
+    pub features: bool,
+    pub latent: bool,
+    pub dynamics: bool,
+}
+
+impl Caps {
+    pub const NONE: Caps = Caps {
+        native: false,
+        features: false,
+        latent: false,
+        dynamics: false,
+    };
+    pub const NATIVE: Caps = Caps {
+        native: true,
+        ..Caps::NONE
+    };
+    pub const FEATURES: Caps = Caps {
+        features: true,
+        ..Caps::NONE
+    };
+    pub const LATENT: Caps = Caps {
+        latent: true,
+        ..Caps::NONE
+    };
+    pub const DYNAMICS: Caps = Caps {
+        dynamics: true,
+        ..Caps::NONE
+    };
+
+    pub const fn with(self, other: Caps) -> Caps {
+        Caps {
+            native: self.native || other.native,
+            features: self.features || other.features,
+            latent: self.latent || other.latent,
+            dynamics: self.dynamics || other.dynamics,
+        }
+    }
+    /// Whether `self` has every capability in `needed`.
+    pub fn covers(self, needed: Caps) -> bool {
+        (!needed.native || self.native)
+            && (!needed.features || self.features)
+            && (!needed.latent || self.latent)
+            && (!needed.dynamics || self.dynamics)
+    }
+    /// The capabilities a trained representation actually exposes.
+    pub fn of(rep: &dyn Representation) -> Caps {
+        Caps {
+            native: rep.native().is_some(),
+            features: rep.features().is_some(),
+            latent: rep.latent().is_some(),
+            dynamics: rep.dynamics().is_some(),
+        }
+    }
+    pub fn names(self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        if self.native {
+            v.push("native");
+        }
+        if self.features {
+            v.push("features");
+        }
+        if self.latent {
+            v.push("latent");
+        }
+        if self.dynamics {
+            v.push("dynamics");
+        }
+        v
+    }
+}

@@ -1,0 +1,40 @@
+//! Oracle: the exact optimum by value iteration on the true MDP (`exact::value_iteration`),
+//! greedy with the lowest-index tie-break. 0 trainable parameters.
+//!
+//! Deviation from the paper: the paper's oracle is tabular Q-learning; value iteration is its
+//! exact limit, so the oracle row scores 1.0 by construction and checks the scorer end to end.
+
+use super::{Context, Learner, NativeInference, Representation};
+use crate::error::Result;
+use crate::exact;
+use crate::infer::Inferred;
+use crate::policy;
+use crate::tasks::Task;
+
+/// Oracle has no hyper-parameters.
+#[derive(Clone, Debug, Default)]
+pub struct OracleLearner;
+
+/// The exact model: native inference is value iteration on the true dynamics.
+pub struct ExactModel;
+
+impl Learner for OracleLearner {
+    fn train(&self, _ctx: &Context) -> Result<Box<dyn Representation>> {
+        Ok(Box::new(ExactModel))
+    }
+}
+
+impl Representation for ExactModel {
+    fn native(&self) -> Option<&dyn NativeInference> {
+        Some(self)
+    }
+}
+
+impl NativeInference for ExactModel {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
+        let q = exact::value_iteration(ctx.env, &task.reward, ctx.gamma)?;
+        let pi = policy::greedy(&q);
+        let m = exact::successor_measure(ctx.env, &pi, ctx.gamma)?;
+        Ok(Inferred::new(pi, 0).with_measure(m))
+    }
+}

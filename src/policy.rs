@@ -1,0 +1,132 @@
+//! Policies over a tabular MDP: an `S x A` matrix of action probabilities (rows are
+//! distributions). Helpers to build uniform and greedy policies and to read a policy CSV.
+
+use crate::env::{GridWorld, N_ACTIONS};
+use crate::error::{Error, Result};
+use faer::Mat;
+use std::path::Path;
+
+/// `S x A` action probabilities.
+pub type Policy = Mat<f64>;
+
+/// The uniform policy.
+pub fn uniform(env: &GridWorld) -> Policy {
+    Mat::from_fn(env.n_states(), N_ACTIONS, |_, _| 1.0 / N_ACTIONS as f64)
+}
+
+/// Index of the first maximum of a row (deterministic tie-break: the lowest action index).
+pub fn argmax(values: impl IntoIterator<Item = f64>) -> usize {
+    let mut best = (0, f64::NEG_INFINITY);
+    for (i, v) in values.into_iter().enumerate() {
+        if v > best.1 {
+            best = (i, v);
+        }
+    }
+    best.0
+}
+
+/// The deterministic greedy policy of an `S x A` table of action values.
+pub fn greedy(q: &Mat<f64>) -> Policy {
+    let mut pi = Mat::zeros(q.nrows(), q.ncols());
+    for s in 0..q.nrows() {
+        let a = argmax((0..q.ncols()).map(|a| q[(s, a)]));
+        pi[(s, a)] = 1.0;
+    }
+    pi
+}
+
+/// A deterministic policy from one action per state.
+pub fn from_actions(actions: &[usize]) -> Policy {
+    let mut pi = Mat::zeros(actions.len(), N_ACTIONS);
+    for (s, &a) in actions.iter().enumerate() {
+        pi[(s, a)] = 1.0;
+    }
+    pi
+}
+
+/// Checks shape and that every row is a distribution (entries in [0, 1], sum 1 within 1e-6).
+pub fn validate(env: &GridWorld, pi: &Policy, origin: &str) -> Result<()> {
+    if pi.nrows() != env.n_states() || pi.ncols() != N_ACTIONS {
+        return Err(Error::Input(format!(
+            "{origin}: policy has shape {}x{}, expected {}x{}",
+            pi.nrows(),
+            pi.ncols(),
+            env.n_states(),
+            N_ACTIONS
+        )));
+    }
+    for s in 0..pi.nrows() {
+        let mut sum = 0.0;
+        for a in 0..N_ACTIONS {
+            let p = pi[(s, a)];
+            if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
+                return Err(Error::Input(format!(
+                    "{origin}: state {s}, action {a}: probability {p} is not in [0, 1]"
+                )));
+            }
+            sum += p;
+        }
+        if (sum - 1.0).abs() > 1e-6 {
+            return Err(Error::Input(format!(
+                "{origin}: state {s}: probabilities sum to {sum}, not 1"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Reads a policy CSV: an optional header line (`s,0,1,2,3,4`), then one row per state with
+/// the state index and its 5 action probabilities, in state order.
+pub fn read_csv(env: &GridWorld, path: &Path) -> Result<Policy> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let origin = path.display().to_string();
+    let mut pi = Mat::zeros(env.n_states(), N_ACTIONS);
+    let mut next_state = 0;
+    for (i, line) in text.lines().enumerate() {
+        let line_no = i + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if i == 0 && fields[0].parse::<f64>().is_err() {
+            continue; // header
+        }
+        if fields.len() != N_ACTIONS + 1 {
+            return Err(Error::Input(format!(
+                "{origin}, line {line_no}: {} fields, expected {} (state, then {N_ACTIONS} probabilities)",
+                fields.len(),
+                N_ACTIONS + 1
+            )));
+        }
+        let s: usize = fields[0].parse().map_err(|_| {
+            Error::Input(format!(
+                "{origin}, line {line_no}, field 1: state {:?} is not an integer",
+                fields[0]
+            ))
+        })?;
+        if s != next_state {
+            return Err(Error::Input(format!(
+                "{origin}, line {line_no}, field 1: state {s}, expected {next_state} (rows in state order)"
+            )));
+        }
+        for a in 0..N_ACTIONS {
+            let v: f64 = fields[a + 1].parse().map_err(|_| {
+                Error::Input(format!(
+                    "{origin}, line {line_no}, field {}: {:?} is not a number",
+                    a + 2,
+                    fields[a + 1]
+                ))
+            })?;
+            pi[(s, a)] = v;
+        }
+        next_state += 1;
+    }
+    if next_state != env.n_states() {
+        return Err(Error::Input(format!(
+            "{origin}: {next_state} state rows, expected {}",
+            env.n_states()
+        )));
+    }
+    validate(env, &pi, &origin)?;
+    Ok(pi)
+}

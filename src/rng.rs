@@ -1,0 +1,27 @@
+//! Seeding. Every random stream is derived from a base seed and a stable tag (learner name,
+//! row, task), so results do not depend on scheduling or thread count.
+
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+/// A seed derived from `base` and `tag` (FNV-1a over the tag, mixed with splitmix64).
+pub fn derive_seed(base: u64, tag: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in tag.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    splitmix64(h ^ splitmix64(base))
+}
+
+fn splitmix64(mut x: u64) -> u64 {
+    x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    x ^ (x >> 31)
+}
+
+/// A `StdRng` from a derived seed.
+pub fn rng(base: u64, tag: &str) -> StdRng {
+    StdRng::seed_from_u64(derive_seed(base, tag))
+}

@@ -1,0 +1,288 @@
+//! Downstream reward functions (the reward-based phase's tasks), as state rewards `r(s+)`.
+//!
+//! * Goal suite: one task per free cell, `r = 1` at the goal, 0 elsewhere. The episode does
+//!   not end at the goal (paper, Appendix G).
+//! * RNI suite (random network indicator, Farebrother et al. 2023; paper eq. 43): for each task
+//!   a frozen random MLP `f` over the cell's normalised `(row, col)` in `[-1, 1]^2`
+//!   (2-32-32-1, tanh, weights uniform in `[-w, w]` with `w = 2.5` for the first layer and
+//!   `sqrt(3 / fan_in)` after); `r = +1` on the 20% of free cells where `f` is highest, `-1` on
+//!   the 20% where it is lowest, 0 elsewhere (the empirical-quantile thresholds that the paper's
+//!   expectile/quantile regression estimates). With 68 free cells that is 14 cells each way.
+//!
+//! Suites are CSV files: a header `task,0,1,...,S-1`, then one row per task, its name and
+//! `r(s)` for every cell. `urlab tasks` regenerates `tasks/goal.csv` and `tasks/rni.csv` byte
+//! for byte from [`RNI_SEED`].
+
+use crate::env::GridWorld;
+use crate::error::{Error, Result};
+use crate::io::write_atomic;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use std::path::Path;
+
+/// Seed of the committed RNI suite.
+pub const RNI_SEED: u64 = 20_250_403;
+/// Number of tasks in the committed RNI suite.
+pub const RNI_TASKS: usize = 50;
+/// Fraction of free cells rewarded +1 (and, separately, -1) in an RNI task.
+pub const RNI_FRACTION: f64 = 0.2;
+
+/// One downstream task.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Task {
+    pub name: String,
+    /// `r(s)` for every state (walls included; they are never visited).
+    pub reward: Vec<f64>,
+    /// The goal cell, for goal tasks.
+    pub goal: Option<usize>,
+}
+
+/// A named list of tasks.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Suite {
+    pub name: String,
+    pub tasks: Vec<Task>,
+}
+
+impl Suite {
+    /// A deterministic, evenly spaced subset of at most `n` tasks (all when `n >= len`).
+    pub fn subset(&self, n: usize) -> Suite {
+        let len = self.tasks.len();
+        if n >= len || n == 0 {
+            return self.clone();
+        }
+        let tasks = (0..n).map(|i| self.tasks[i * len / n].clone()).collect();
+        Suite {
+            name: self.name.clone(),
+            tasks,
+        }
+    }
+}
+
+/// The goal suite: one task per free cell.
+pub fn goal_suite(env: &GridWorld) -> Suite {
+    let tasks = env
+        .free_states()
+        .iter()
+        .map(|&g| {
+            let (r, c) = env.coords(g);
+            let mut reward = vec![0.0; env.n_states()];
+            reward[g] = 1.0;
+            Task {
+                name: format!("goal_r{r}_c{c}"),
+                reward,
+                goal: Some(g),
+            }
+        })
+        .collect();
+    Suite {
+        name: "goal".into(),
+        tasks,
+    }
+}
+
+/// A frozen random MLP over normalised coordinates (see the module doc).
+fn random_network_values(env: &GridWorld, rng: &mut StdRng) -> Vec<f64> {
+    const H: usize = 32;
+    let mut uniform =
+        |n: usize, w: f64| -> Vec<f64> { (0..n).map(|_| rng.random_range(-w..w)).collect() };
+    let w1 = uniform(2 * H, 2.5);
+    let b1 = uniform(H, 1.0);
+    let w2 = uniform(H * H, (3.0 / H as f64).sqrt());
+    let b2 = uniform(H, 0.1);
+    let w3 = uniform(H, (3.0 / H as f64).sqrt());
+    let norm = |x: usize, n: usize| 2.0 * x as f64 / (n - 1) as f64 - 1.0;
+    (0..env.n_states())
+        .map(|s| {
+            let (r, c) = env.coords(s);
+            let x = [norm(r, env.rows()), norm(c, env.cols())];
+            let h1: Vec<f64> = (0..H)
+                .map(|j| (w1[j] * x[0] + w1[H + j] * x[1] + b1[j]).tanh())
+                .collect();
+            let h2: Vec<f64> = (0..H)
+                .map(|k| ((0..H).map(|j| h1[j] * w2[j * H + k]).sum::<f64>() + b2[k]).tanh())
+                .collect();
+            (0..H).map(|k| h2[k] * w3[k]).sum()
+        })
+        .collect()
+}
+
+/// The RNI suite of `n` tasks from `seed`.
+pub fn rni_suite(env: &GridWorld, n: usize, seed: u64) -> Suite {
+    let free = env.free_states();
+    let k = (RNI_FRACTION * free.len() as f64).round() as usize;
+    let tasks = (0..n)
+        .map(|i| {
+            let mut rng = StdRng::seed_from_u64(seed.wrapping_add(i as u64));
+            let f = random_network_values(env, &mut rng);
+            let mut order: Vec<usize> = free.to_vec();
+            order.sort_by(|&a, &b| f[a].total_cmp(&f[b]).then(a.cmp(&b)));
+            let mut reward = vec![0.0; env.n_states()];
+            for &s in &order[..k] {
+                reward[s] = -1.0;
+            }
+            for &s in &order[order.len() - k..] {
+                reward[s] = 1.0;
+            }
+            Task {
+                name: format!("rni_{i:03}"),
+                reward,
+                goal: None,
+            }
+        })
+        .collect();
+    Suite {
+        name: "rni".into(),
+        tasks,
+    }
+}
+
+/// CSV text of a suite.
+pub fn to_csv(suite: &Suite, n_states: usize) -> String {
+    let mut out = String::from("task");
+    for s in 0..n_states {
+        out.push_str(&format!(",{s}"));
+    }
+    out.push('\n');
+    for t in &suite.tasks {
+        out.push_str(&t.name);
+        for v in &t.reward {
+            out.push_str(&format!(",{v}"));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// Writes a suite atomically.
+pub fn write_csv(suite: &Suite, n_states: usize, path: &Path) -> Result<()> {
+    write_atomic(path, to_csv(suite, n_states).as_bytes())
+}
+
+/// Parses a suite CSV (see the module doc). `origin` names the source in errors. A task whose
+/// reward is 1 on exactly one cell and 0 elsewhere is recognised as a goal task.
+pub fn parse_csv(text: &str, n_states: usize, suite_name: &str, origin: &str) -> Result<Suite> {
+    let mut tasks = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let line_no = i + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if i == 0 && fields[0] == "task" {
+            if fields.len() != n_states + 1 {
+                return Err(Error::Input(format!(
+                    "{origin}, line 1: header has {} columns, expected {} (task name, then one per state)",
+                    fields.len(),
+                    n_states + 1
+                )));
+            }
+            continue;
+        }
+        if fields.len() != n_states + 1 {
+            return Err(Error::Input(format!(
+                "{origin}, line {line_no}: {} columns, expected {} (task name, then r(s) for {} states)",
+                fields.len(),
+                n_states + 1,
+                n_states
+            )));
+        }
+        let mut reward = Vec::with_capacity(n_states);
+        for (j, field) in fields[1..].iter().enumerate() {
+            let v: f64 = field.parse().map_err(|_| {
+                Error::Input(format!(
+                    "{origin}, line {line_no}, column {} (state {j}): {field:?} is not a number",
+                    j + 2
+                ))
+            })?;
+            if !v.is_finite() {
+                return Err(Error::Input(format!(
+                    "{origin}, line {line_no}, column {} (state {j}): reward {v} is not finite",
+                    j + 2
+                )));
+            }
+            reward.push(v);
+        }
+        let ones: Vec<usize> = (0..n_states).filter(|&s| reward[s] == 1.0).collect();
+        let goal =
+            (ones.len() == 1 && reward.iter().filter(|&&v| v != 0.0).count() == 1).then(|| ones[0]);
+        tasks.push(Task {
+            name: fields[0].to_string(),
+            reward,
+            goal,
+        });
+    }
+    if tasks.is_empty() {
+        return Err(Error::Input(format!(
+            "{origin}: no tasks (the file is empty or holds only a header)"
+        )));
+    }
+    Ok(Suite {
+        name: suite_name.to_string(),
+        tasks,
+    })
+}
+
+/// Reads a suite CSV file; the suite is named after the file stem.
+pub fn read_csv(path: &Path, n_states: usize) -> Result<Suite> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "tasks".into());
+    parse_csv(&text, n_states, &name, &path.display().to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rni_tasks_have_the_paper_proportions_and_vary() {
+        let env = GridWorld::four_room();
+        let suite = rni_suite(&env, 10, RNI_SEED);
+        for t in &suite.tasks {
+            let plus = t.reward.iter().filter(|&&v| v == 1.0).count();
+            let minus = t.reward.iter().filter(|&&v| v == -1.0).count();
+            assert_eq!((plus, minus), (14, 14), "{}", t.name);
+            for s in 0..env.n_states() {
+                if !env.is_free(s) {
+                    assert_eq!(t.reward[s], 0.0);
+                }
+            }
+        }
+        assert_ne!(suite.tasks[0].reward, suite.tasks[1].reward);
+    }
+
+    #[test]
+    fn csv_round_trips() {
+        let env = GridWorld::four_room();
+        let suite = rni_suite(&env, 3, 1);
+        let text = to_csv(&suite, env.n_states());
+        let back = parse_csv(&text, env.n_states(), "rni", "mem").unwrap();
+        assert_eq!(back, suite);
+        let goals = goal_suite(&env);
+        let back = parse_csv(&to_csv(&goals, 121), 121, "goal", "mem").unwrap();
+        assert_eq!(back, goals);
+    }
+
+    #[test]
+    fn bad_csv_names_the_line() {
+        let ok_row = |name: &str| format!("{name}{}", ",0".repeat(121));
+        let e = parse_csv("", 121, "x", "f.csv").unwrap_err().to_string();
+        assert!(e.contains("no tasks"), "{e}");
+        let e = parse_csv(&format!("{}\nshort,1,2\n", ok_row("a")), 121, "x", "f.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2") && e.contains("3 columns"), "{e}");
+        let bad = ok_row("b").replacen(",0", ",NaN", 1);
+        let e = parse_csv(&bad, 121, "x", "f.csv").unwrap_err().to_string();
+        assert!(e.contains("line 1") && e.contains("not finite"), "{e}");
+        let bad = ok_row("b").replacen(",0", ",inf", 1);
+        let e = parse_csv(&bad, 121, "x", "f.csv").unwrap_err().to_string();
+        assert!(e.contains("not finite"), "{e}");
+        let bad = ok_row("b").replacen(",0", ",abc", 1);
+        let e = parse_csv(&bad, 121, "x", "f.csv").unwrap_err().to_string();
+        assert!(e.contains("column 2") && e.contains("not a number"), "{e}");
+    }
+}
