@@ -1,0 +1,353 @@
+//! Layer types. Layers are stateless shape descriptions: parameters come in as
+//! a slice of the owning network's slab, and the backward pass receives the
+//! layer's input `x` and output `y` saved by the forward pass.
+//!
+//! Forward formulas and gradients are listed in the [module docs](super).
+
+use super::{Scalar, c};
+use faer::linalg::matmul::matmul;
+use faer::reborrow::ReborrowMut;
+use faer::{Accum, MatMut, MatRef, Par, unzip, zip};
+use rand::RngExt;
+use rand::rngs::StdRng;
+
+/// Weight initialisation scheme for [`Linear`] (biases start at zero).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Init {
+    /// `U(-a, a)`, `a = sqrt(6 / fan_in)` (He/Kaiming uniform, for ReLU).
+    HeUniform,
+    /// `U(-a, a)`, `a = sqrt(6 / (fan_in + fan_out))` (Glorot/Xavier uniform).
+    GlorotUniform,
+    /// `U(-a, a)`, `a = 1 / sqrt(fan_in)` (PyTorch's `nn.Linear` default).
+    LecunUniform,
+}
+
+/// Fully connected layer `Y = X W + 1 bᵀ`.
+///
+/// Slab layout: `W` (`fan_in x fan_out`, column-major) then `b` (`fan_out`)
+/// if `bias`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Linear {
+    pub fan_in: usize,
+    pub fan_out: usize,
+    pub bias: bool,
+    pub init: Init,
+}
+
+impl Linear {
+    pub fn new(fan_in: usize, fan_out: usize, bias: bool, init: Init) -> Self {
+        Self {
+            fan_in,
+            fan_out,
+            bias,
+            init,
+        }
+    }
+
+    pub fn num_weights(&self) -> usize {
+        self.fan_in * self.fan_out
+    }
+
+    pub fn num_params(&self) -> usize {
+        self.num_weights() + if self.bias { self.fan_out } else { 0 }
+    }
+
+    /// The weight matrix view into this layer's parameter slice.
+    pub fn weight<'a, T: Scalar>(&self, p: &'a [T]) -> MatRef<'a, T> {
+        MatRef::from_column_major_slice(&p[..self.num_weights()], self.fan_in, self.fan_out)
+    }
+
+    pub fn init<T: Scalar>(&self, p: &mut [T], rng: &mut StdRng) {
+        let (fi, fo) = (self.fan_in as f64, self.fan_out as f64);
+        let a = match self.init {
+            Init::HeUniform => (6.0 / fi).sqrt(),
+            Init::GlorotUniform => (6.0 / (fi + fo)).sqrt(),
+            Init::LecunUniform => 1.0 / fi.sqrt(),
+        };
+        let nw = self.num_weights();
+        for w in &mut p[..nw] {
+            *w = c(rng.random_range(-a..a));
+        }
+        for b in &mut p[nw..] {
+            *b = c(0.0);
+        }
+    }
+
+    pub fn forward<T: Scalar>(&self, p: &[T], x: MatRef<'_, T>, mut y: MatMut<'_, T>) {
+        assert_eq!(x.ncols(), self.fan_in, "Linear: input width");
+        matmul(
+            y.rb_mut(),
+            Accum::Replace,
+            x,
+            self.weight(p),
+            c(1.0),
+            Par::Seq,
+        );
+        if self.bias {
+            let b = &p[self.num_weights()..];
+            for (j, &bj) in b.iter().enumerate() {
+                zip!(y.rb_mut().col_mut(j)).for_each(|unzip!(v)| *v += bj);
+            }
+        }
+    }
+
+    pub fn backward<T: Scalar>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        x: MatRef<'_, T>,
+        dy: MatRef<'_, T>,
+        dx: Option<MatMut<'_, T>>,
+    ) {
+        let nw = self.num_weights();
+        let (gw, gb) = g.split_at_mut(nw);
+        let gw = MatMut::from_column_major_slice_mut(gw, self.fan_in, self.fan_out);
+        matmul(gw, Accum::Add, x.transpose(), dy, c(1.0), Par::Seq);
+        if self.bias {
+            for (j, gbj) in gb.iter_mut().enumerate() {
+                let mut s: T = c(0.0);
+                zip!(dy.col(j)).for_each(|unzip!(v)| s += *v);
+                *gbj += s;
+            }
+        }
+        if let Some(dx) = dx {
+            matmul(
+                dx,
+                Accum::Replace,
+                dy,
+                self.weight(p).transpose(),
+                c(1.0),
+                Par::Seq,
+            );
+        }
+    }
+}
+
+/// Rectified linear unit `Y = max(X, 0)`.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Relu;
+
+impl Relu {
+    pub fn forward<T: Scalar>(&self, x: MatRef<'_, T>, y: MatMut<'_, T>) {
+        let zero: T = c(0.0);
+        zip!(y, x).for_each(|unzip!(y, x)| *y = if *x > zero { *x } else { zero });
+    }
+
+    /// Uses the saved output: `Y > 0 ⇔ X > 0`.
+    pub fn backward<T: Scalar>(&self, y: MatRef<'_, T>, dy: MatRef<'_, T>, dx: MatMut<'_, T>) {
+        let zero: T = c(0.0);
+        zip!(dx, y, dy).for_each(|unzip!(dx, y, dy)| *dx = if *y > zero { *dy } else { zero });
+    }
+}
+
+/// Hyperbolic tangent `Y = tanh(X)`.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Tanh;
+
+impl Tanh {
+    pub fn forward<T: Scalar>(&self, x: MatRef<'_, T>, y: MatMut<'_, T>) {
+        zip!(y, x).for_each(|unzip!(y, x)| *y = x.tanh());
+    }
+
+    pub fn backward<T: Scalar>(&self, y: MatRef<'_, T>, dy: MatRef<'_, T>, dx: MatMut<'_, T>) {
+        let one: T = c(1.0);
+        zip!(dx, y, dy).for_each(|unzip!(dx, y, dy)| *dx = *dy * (one - *y * *y));
+    }
+}
+
+/// Layer normalisation over the feature axis with learnable gain `γ` and
+/// bias `β` (initialised to 1 and 0). Slab layout: `γ` (`dim`) then `β` (`dim`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LayerNorm {
+    pub dim: usize,
+    pub eps: f64,
+}
+
+impl LayerNorm {
+    pub fn new(dim: usize) -> Self {
+        Self { dim, eps: 1e-5 }
+    }
+
+    pub fn num_params(&self) -> usize {
+        2 * self.dim
+    }
+
+    pub fn init<T: Scalar>(&self, p: &mut [T]) {
+        let (g, b) = p.split_at_mut(self.dim);
+        g.fill(c(1.0));
+        b.fill(c(0.0));
+    }
+
+    /// Per-row mean and reciprocal standard deviation.
+    fn stats<T: Scalar>(&self, x: MatRef<'_, T>) -> (Vec<T>, Vec<T>) {
+        let n = x.nrows();
+        let inv_d: T = c(1.0 / self.dim as f64);
+        let mut mean = vec![c::<T>(0.0); n];
+        let mut var = vec![c::<T>(0.0); n];
+        for j in 0..x.ncols() {
+            let col = x.col(j);
+            for (i, m) in mean.iter_mut().enumerate() {
+                *m += col[i];
+            }
+        }
+        mean.iter_mut().for_each(|m| *m *= inv_d);
+        for j in 0..x.ncols() {
+            let col = x.col(j);
+            for (i, v) in var.iter_mut().enumerate() {
+                let d = col[i] - mean[i];
+                *v += d * d;
+            }
+        }
+        let eps: T = c(self.eps);
+        let one: T = c(1.0);
+        let rstd = var
+            .iter()
+            .map(|&v| one / (v * inv_d + eps).sqrt())
+            .collect();
+        (mean, rstd)
+    }
+
+    pub fn forward<T: Scalar>(&self, p: &[T], x: MatRef<'_, T>, mut y: MatMut<'_, T>) {
+        assert_eq!(x.ncols(), self.dim, "LayerNorm: input width");
+        let (mean, rstd) = self.stats(x);
+        let (gamma, beta) = p.split_at(self.dim);
+        for j in 0..self.dim {
+            let (gj, bj) = (gamma[j], beta[j]);
+            let xc = x.col(j);
+            let mut yc = y.rb_mut().col_mut(j);
+            for i in 0..x.nrows() {
+                yc[i] = gj * (xc[i] - mean[i]) * rstd[i] + bj;
+            }
+        }
+    }
+
+    pub fn backward<T: Scalar>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        x: MatRef<'_, T>,
+        dy: MatRef<'_, T>,
+        dx: Option<MatMut<'_, T>>,
+    ) {
+        let n = x.nrows();
+        let (mean, rstd) = self.stats(x);
+        let gamma = &p[..self.dim];
+        let (ggamma, gbeta) = g.split_at_mut(self.dim);
+        let inv_d: T = c(1.0 / self.dim as f64);
+        // Row means of ĝ and ĝ ⊙ x̂.
+        let mut m1 = vec![c::<T>(0.0); n];
+        let mut m2 = vec![c::<T>(0.0); n];
+        for j in 0..self.dim {
+            let (xc, dc) = (x.col(j), dy.col(j));
+            let (mut sg, mut sb): (T, T) = (c(0.0), c(0.0));
+            for i in 0..n {
+                let xh = (xc[i] - mean[i]) * rstd[i];
+                sg += dc[i] * xh;
+                sb += dc[i];
+                let gh = dc[i] * gamma[j];
+                m1[i] += gh;
+                m2[i] += gh * xh;
+            }
+            ggamma[j] += sg;
+            gbeta[j] += sb;
+        }
+        if let Some(mut dx) = dx {
+            for j in 0..self.dim {
+                let (xc, dc) = (x.col(j), dy.col(j));
+                let mut out = dx.rb_mut().col_mut(j);
+                for i in 0..n {
+                    let xh = (xc[i] - mean[i]) * rstd[i];
+                    let gh = dc[i] * gamma[j];
+                    out[i] = rstd[i] * (gh - m1[i] * inv_d - xh * m2[i] * inv_d);
+                }
+            }
+        }
+    }
+}
+
+/// One layer of an [`Mlp`](super::Mlp).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Layer {
+    Linear(Linear),
+    Relu(Relu),
+    Tanh(Tanh),
+    LayerNorm(LayerNorm),
+}
+
+impl Layer {
+    /// Trainable scalars (weights, biases, LayerNorm gain and bias).
+    pub fn num_params(&self) -> usize {
+        match self {
+            Layer::Linear(l) => l.num_params(),
+            Layer::LayerNorm(l) => l.num_params(),
+            Layer::Relu(_) | Layer::Tanh(_) => 0,
+        }
+    }
+
+    /// Linear weights only (no biases, no LayerNorm parameters).
+    pub fn num_weights(&self) -> usize {
+        match self {
+            Layer::Linear(l) => l.num_weights(),
+            _ => 0,
+        }
+    }
+
+    /// Output width given the input width (asserts it is compatible).
+    pub fn out_dim(&self, in_dim: usize) -> usize {
+        match self {
+            Layer::Linear(l) => {
+                assert_eq!(l.fan_in, in_dim, "Linear: input width");
+                l.fan_out
+            }
+            Layer::LayerNorm(l) => {
+                assert_eq!(l.dim, in_dim, "LayerNorm: input width");
+                l.dim
+            }
+            Layer::Relu(_) | Layer::Tanh(_) => in_dim,
+        }
+    }
+
+    pub fn init<T: Scalar>(&self, p: &mut [T], rng: &mut StdRng) {
+        match self {
+            Layer::Linear(l) => l.init(p, rng),
+            Layer::LayerNorm(l) => l.init(p),
+            Layer::Relu(_) | Layer::Tanh(_) => {}
+        }
+    }
+
+    pub fn forward<T: Scalar>(&self, p: &[T], x: MatRef<'_, T>, y: MatMut<'_, T>) {
+        match self {
+            Layer::Linear(l) => l.forward(p, x, y),
+            Layer::Relu(l) => l.forward(x, y),
+            Layer::Tanh(l) => l.forward(x, y),
+            Layer::LayerNorm(l) => l.forward(p, x, y),
+        }
+    }
+
+    /// Accumulates parameter gradients into `g` and, if `dx` is given, writes
+    /// `dL/dX` into it. `x`/`y` are the input/output of the forward pass.
+    pub fn backward<T: Scalar>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        x: MatRef<'_, T>,
+        y: MatRef<'_, T>,
+        dy: MatRef<'_, T>,
+        dx: Option<MatMut<'_, T>>,
+    ) {
+        match self {
+            Layer::Linear(l) => l.backward(p, g, x, dy, dx),
+            Layer::LayerNorm(l) => l.backward(p, g, x, dy, dx),
+            Layer::Relu(l) => {
+                if let Some(dx) = dx {
+                    l.backward(y, dy, dx)
+                }
+            }
+            Layer::Tanh(l) => {
+                if let Some(dx) = dx {
+                    l.backward(y, dy, dx)
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,324 @@
+//! Multi-layer perceptron: a stack of [`Layer`]s over one parameter slab.
+
+use super::layers::{Init, Layer, LayerNorm, Linear, Relu, Tanh};
+use super::{Scalar, c};
+use faer::{Mat, MatRef};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+/// Hidden-layer activation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Activation {
+    Relu,
+    Tanh,
+}
+
+/// Builder for the usual `Linear → act → … → Linear [→ LayerNorm → Tanh]` stack.
+///
+/// ```
+/// use urlab::nn::{Activation, MlpBuilder, Mlp};
+/// let q: Mlp<f32> = MlpBuilder::new(&[121, 256, 256, 5]).build(0);
+/// let enc: Mlp<f32> = MlpBuilder::new(&[121, 64, 16])
+///     .activation(Activation::Relu)
+///     .layer_norm_tanh_output(true)
+///     .build(1);
+/// assert_eq!(q.num_params(), 121 * 256 + 256 + 256 * 256 + 256 + 256 * 5 + 5);
+/// assert_eq!(enc.output_dim(), 16);
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct MlpBuilder {
+    sizes: Vec<usize>,
+    activation: Activation,
+    bias: bool,
+    ln_tanh_output: bool,
+    init: Option<Init>,
+}
+
+impl MlpBuilder {
+    /// `sizes = [in, h1, …, out]`; defaults: ReLU, bias, no output LayerNorm,
+    /// He-uniform init for ReLU and Glorot-uniform for Tanh.
+    pub fn new(sizes: &[usize]) -> Self {
+        assert!(sizes.len() >= 2, "MlpBuilder: need at least [in, out]");
+        Self {
+            sizes: sizes.to_vec(),
+            activation: Activation::Relu,
+            bias: true,
+            ln_tanh_output: false,
+            init: None,
+        }
+    }
+
+    pub fn activation(mut self, a: Activation) -> Self {
+        self.activation = a;
+        self
+    }
+
+    /// Whether the Linear layers have biases.
+    pub fn bias(mut self, bias: bool) -> Self {
+        self.bias = bias;
+        self
+    }
+
+    /// Append `LayerNorm(out) → Tanh` after the last Linear (encoder head).
+    pub fn layer_norm_tanh_output(mut self, on: bool) -> Self {
+        self.ln_tanh_output = on;
+        self
+    }
+
+    /// Override the weight initialisation of every Linear layer.
+    pub fn init(mut self, init: Init) -> Self {
+        self.init = Some(init);
+        self
+    }
+
+    pub fn layers(&self) -> Vec<Layer> {
+        let init = self.init.unwrap_or(match self.activation {
+            Activation::Relu => Init::HeUniform,
+            Activation::Tanh => Init::GlorotUniform,
+        });
+        let n = self.sizes.len() - 1;
+        let mut layers = Vec::new();
+        for (k, w) in self.sizes.windows(2).enumerate() {
+            layers.push(Layer::Linear(Linear::new(w[0], w[1], self.bias, init)));
+            if k + 1 < n {
+                layers.push(match self.activation {
+                    Activation::Relu => Layer::Relu(Relu),
+                    Activation::Tanh => Layer::Tanh(Tanh),
+                });
+            }
+        }
+        if self.ln_tanh_output {
+            layers.push(Layer::LayerNorm(LayerNorm::new(self.sizes[n])));
+            layers.push(Layer::Tanh(Tanh));
+        }
+        layers
+    }
+
+    pub fn build<T: Scalar>(&self, seed: u64) -> Mlp<T> {
+        Mlp::from_layers(self.sizes[0], self.layers(), seed)
+    }
+}
+
+/// A feed-forward network with its parameter/gradient slabs and the
+/// activation buffers of the last training forward pass.
+///
+/// Training step: [`zero_grad`](Mlp::zero_grad), [`forward`](Mlp::forward),
+/// loss, [`backward`](Mlp::backward) (or [`backward_params`](Mlp::backward_params)),
+/// optimiser step. `Clone` gives an independent copy (e.g. a target network).
+#[derive(Clone, Debug)]
+pub struct Mlp<T: Scalar> {
+    layers: Vec<Layer>,
+    /// `dims[i]` = width entering layer `i`; `dims[L]` = output width.
+    dims: Vec<usize>,
+    /// Layer `i` owns `params[offsets[i]..offsets[i + 1]]`.
+    offsets: Vec<usize>,
+    params: Vec<T>,
+    grads: Vec<T>,
+    /// `acts[0]` = input, `acts[i + 1]` = output of layer `i`.
+    acts: Vec<Mat<T>>,
+    /// `dacts[i]` = dL/d`acts[i]` for `i < L`.
+    dacts: Vec<Mat<T>>,
+    /// Batch size of the cached forward pass, if any.
+    cached_rows: Option<usize>,
+}
+
+impl<T: Scalar> Mlp<T> {
+    /// Network from an explicit layer list; parameters are drawn from
+    /// `StdRng::seed_from_u64(seed)` (in f64, so f32 and f64 nets agree).
+    pub fn from_layers(input_dim: usize, layers: Vec<Layer>, seed: u64) -> Self {
+        assert!(!layers.is_empty(), "Mlp: needs at least one layer");
+        let mut dims = vec![input_dim];
+        let mut offsets = vec![0];
+        for l in &layers {
+            let d = l.out_dim(*dims.last().unwrap_or(&input_dim));
+            dims.push(d);
+            offsets.push(offsets.last().copied().unwrap_or(0) + l.num_params());
+        }
+        let n = offsets.last().copied().unwrap_or(0);
+        let mut params = vec![c::<T>(0.0); n];
+        let mut rng = StdRng::seed_from_u64(seed);
+        for (i, l) in layers.iter().enumerate() {
+            l.init(&mut params[offsets[i]..offsets[i + 1]], &mut rng);
+        }
+        Self {
+            layers,
+            dims,
+            offsets,
+            params,
+            grads: vec![c::<T>(0.0); n],
+            acts: Vec::new(),
+            dacts: Vec::new(),
+            cached_rows: None,
+        }
+    }
+
+    pub fn layers(&self) -> &[Layer] {
+        &self.layers
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.dims[0]
+    }
+
+    pub fn output_dim(&self) -> usize {
+        self.dims[self.layers.len()]
+    }
+
+    /// All trainable scalars (weights, biases, LayerNorm gain/bias).
+    pub fn num_params(&self) -> usize {
+        self.params.len()
+    }
+
+    /// Linear weights only.
+    pub fn num_weights(&self) -> usize {
+        self.layers.iter().map(Layer::num_weights).sum()
+    }
+
+    pub fn params(&self) -> &[T] {
+        &self.params
+    }
+
+    pub fn params_mut(&mut self) -> &mut [T] {
+        &mut self.params
+    }
+
+    pub fn grads(&self) -> &[T] {
+        &self.grads
+    }
+
+    pub fn grads_mut(&mut self) -> &mut [T] {
+        &mut self.grads
+    }
+
+    /// Parameters and gradients together (for optimisers).
+    pub fn params_and_grads_mut(&mut self) -> (&mut [T], &[T]) {
+        (&mut self.params, &self.grads)
+    }
+
+    /// Layer `i`'s (parameters, gradients); empty for activations.
+    pub fn layer_slices(&self, i: usize) -> (&[T], &[T]) {
+        let r = self.offsets[i]..self.offsets[i + 1];
+        (&self.params[r.clone()], &self.grads[r])
+    }
+
+    pub fn params_flat(&self) -> Vec<T> {
+        self.params.clone()
+    }
+
+    pub fn set_params_flat(&mut self, p: &[T]) {
+        assert_eq!(p.len(), self.params.len(), "set_params_flat: length");
+        self.params.copy_from_slice(p);
+    }
+
+    pub fn zero_grad(&mut self) {
+        self.grads.fill(c(0.0));
+    }
+
+    /// Same architecture and parameters in another precision (caches dropped).
+    pub fn cast<U: Scalar>(&self) -> Mlp<U> {
+        Mlp {
+            layers: self.layers.clone(),
+            dims: self.dims.clone(),
+            offsets: self.offsets.clone(),
+            params: self
+                .params
+                .iter()
+                .map(|v| U::from_f64(v.to_f64()))
+                .collect(),
+            grads: self.grads.iter().map(|v| U::from_f64(v.to_f64())).collect(),
+            acts: Vec::new(),
+            dacts: Vec::new(),
+            cached_rows: None,
+        }
+    }
+
+    fn ensure_buffers(&mut self, n: usize) {
+        let l = self.layers.len();
+        let ok = self.acts.len() == l + 1 && self.acts[0].nrows() == n;
+        if !ok {
+            self.acts = self.dims.iter().map(|&d| Mat::zeros(n, d)).collect();
+            self.dacts = self.dims[..l].iter().map(|&d| Mat::zeros(n, d)).collect();
+        }
+    }
+
+    /// Training forward pass; keeps activations for [`backward`](Mlp::backward)
+    /// and returns a view of the output (no allocation once warm).
+    pub fn forward_view(&mut self, x: MatRef<'_, T>) -> MatRef<'_, T> {
+        assert_eq!(x.ncols(), self.input_dim(), "Mlp::forward: input width");
+        let n = x.nrows();
+        self.ensure_buffers(n);
+        self.acts[0].as_mut().copy_from(x);
+        for (i, layer) in self.layers.iter().enumerate() {
+            let (lo, hi) = self.acts.split_at_mut(i + 1);
+            let p = &self.params[self.offsets[i]..self.offsets[i + 1]];
+            layer.forward(p, lo[i].as_ref(), hi[0].as_mut());
+        }
+        self.cached_rows = Some(n);
+        self.acts[self.layers.len()].as_ref()
+    }
+
+    /// Training forward pass (caches activations); returns an owned output.
+    pub fn forward(&mut self, x: MatRef<'_, T>) -> Mat<T> {
+        self.forward_view(x).to_owned()
+    }
+
+    /// Inference forward pass: no caches, `&self`.
+    pub fn predict(&self, x: MatRef<'_, T>) -> Mat<T> {
+        assert_eq!(x.ncols(), self.input_dim(), "Mlp::predict: input width");
+        let n = x.nrows();
+        let mut cur = x.to_owned();
+        for (i, layer) in self.layers.iter().enumerate() {
+            let mut next = Mat::zeros(n, self.dims[i + 1]);
+            let p = &self.params[self.offsets[i]..self.offsets[i + 1]];
+            layer.forward(p, cur.as_ref(), next.as_mut());
+            cur = next;
+        }
+        cur
+    }
+
+    fn backward_impl(&mut self, dy: MatRef<'_, T>, want_input_grad: bool) {
+        let l = self.layers.len();
+        assert_eq!(
+            self.cached_rows,
+            Some(dy.nrows()),
+            "Mlp::backward: needs a forward pass with the same batch size"
+        );
+        assert_eq!(dy.ncols(), self.output_dim(), "Mlp::backward: grad width");
+        for i in (0..l).rev() {
+            let (lo, hi) = self.dacts.split_at_mut(i + 1);
+            let dyi = if i + 1 == l { dy } else { hi[0].as_ref() };
+            let dx = if i > 0 || want_input_grad {
+                Some(lo[i].as_mut())
+            } else {
+                None
+            };
+            let r = self.offsets[i]..self.offsets[i + 1];
+            self.layers[i].backward(
+                &self.params[r.clone()],
+                &mut self.grads[r],
+                self.acts[i].as_ref(),
+                self.acts[i + 1].as_ref(),
+                dyi,
+                dx,
+            );
+        }
+    }
+
+    /// Backward pass from `dL/d(output)` of the last [`forward`](Mlp::forward):
+    /// accumulates parameter gradients and returns `dL/d(input)` as a view.
+    pub fn backward_view(&mut self, grad_out: MatRef<'_, T>) -> MatRef<'_, T> {
+        self.backward_impl(grad_out, true);
+        self.dacts[0].as_ref()
+    }
+
+    /// Like [`backward_view`](Mlp::backward_view) but returns an owned matrix.
+    pub fn backward(&mut self, grad_out: MatRef<'_, T>) -> Mat<T> {
+        self.backward_view(grad_out).to_owned()
+    }
+
+    /// Backward pass that only accumulates parameter gradients (skips the
+    /// input-gradient product of the first layer).
+    pub fn backward_params(&mut self, grad_out: MatRef<'_, T>) {
+        self.backward_impl(grad_out, false);
+    }
+}

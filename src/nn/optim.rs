@@ -1,0 +1,124 @@
+//! Optimiser and target-network updates.
+
+use super::mlp::Mlp;
+use super::{Scalar, c};
+
+/// Adam (Kingma & Ba) with bias correction and optional clipping of the
+/// gradient's global L2 norm:
+///
+/// `g ← g · min(1, clip / ‖g‖)`, `m ← β₁m + (1-β₁)g`, `v ← β₂v + (1-β₂)g²`,
+/// `θ ← θ - lr · m̂ / (sqrt(v̂) + ε)` with `m̂ = m/(1-β₁ᵗ)`, `v̂ = v/(1-β₂ᵗ)`.
+///
+/// [`step`](Adam::step) does not zero the gradients.
+#[derive(Clone, Debug)]
+pub struct Adam<T: Scalar> {
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    /// Maximum global gradient norm, if clipping.
+    pub clip_norm: Option<f64>,
+    m: Vec<T>,
+    v: Vec<T>,
+    t: u64,
+}
+
+impl<T: Scalar> Adam<T> {
+    /// Adam for `n` parameters with β₁ = 0.9, β₂ = 0.999, ε = 1e-8, no clipping.
+    pub fn new(n: usize, lr: f64) -> Self {
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            clip_norm: None,
+            m: vec![c(0.0); n],
+            v: vec![c(0.0); n],
+            t: 0,
+        }
+    }
+
+    pub fn for_mlp(net: &Mlp<T>, lr: f64) -> Self {
+        Self::new(net.num_params(), lr)
+    }
+
+    pub fn with_clip_norm(mut self, max_norm: f64) -> Self {
+        self.clip_norm = Some(max_norm);
+        self
+    }
+
+    pub fn with_betas(mut self, beta1: f64, beta2: f64) -> Self {
+        self.beta1 = beta1;
+        self.beta2 = beta2;
+        self
+    }
+
+    /// Number of steps taken.
+    pub fn steps(&self) -> u64 {
+        self.t
+    }
+
+    /// One update of `net`'s parameters from its accumulated gradients.
+    /// Returns the global gradient norm before clipping.
+    pub fn step(&mut self, net: &mut Mlp<T>) -> f64 {
+        let (p, g) = net.params_and_grads_mut();
+        self.step_slices(p, g)
+    }
+
+    /// One update of `params` from `grads`; returns the pre-clip gradient norm.
+    pub fn step_slices(&mut self, params: &mut [T], grads: &[T]) -> f64 {
+        assert_eq!(params.len(), self.m.len(), "Adam: parameter count");
+        assert_eq!(grads.len(), self.m.len(), "Adam: gradient count");
+        let norm = grads
+            .iter()
+            .map(|g| {
+                let g = g.to_f64();
+                g * g
+            })
+            .sum::<f64>()
+            .sqrt();
+        let scale = match self.clip_norm {
+            Some(max) if norm > max && norm > 0.0 => max / norm,
+            _ => 1.0,
+        };
+        self.t += 1;
+        let t = self.t as i32;
+        let bc1 = 1.0 - self.beta1.powi(t);
+        let bc2 = 1.0 - self.beta2.powi(t);
+        // θ -= lr/bc1 · m / (sqrt(v/bc2) + ε)
+        let step: T = c(self.lr / bc1);
+        let inv_bc2: T = c(1.0 / bc2);
+        let (b1, b2): (T, T) = (c(self.beta1), c(self.beta2));
+        let (one_b1, one_b2): (T, T) = (c(1.0 - self.beta1), c(1.0 - self.beta2));
+        let eps: T = c(self.eps);
+        let scale: T = c(scale);
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(self.m.iter_mut())
+            .zip(self.v.iter_mut())
+        {
+            let g = g * scale;
+            *m = b1 * *m + one_b1 * g;
+            *v = b2 * *v + one_b2 * g * g;
+            *p -= step * *m / ((*v * inv_bc2).sqrt() + eps);
+        }
+        norm
+    }
+}
+
+/// Polyak averaging `θ_target ← (1-τ) θ_target + τ θ_online`.
+pub fn polyak<T: Scalar>(target: &mut Mlp<T>, online: &Mlp<T>, tau: f64) {
+    let (tau_t, keep): (T, T) = (c(tau), c(1.0 - tau));
+    let src = online.params();
+    let dst = target.params_mut();
+    assert_eq!(src.len(), dst.len(), "polyak: parameter count");
+    for (d, &s) in dst.iter_mut().zip(src) {
+        *d = keep * *d + tau_t * s;
+    }
+}
+
+/// `θ_target ← θ_online`.
+pub fn hard_copy<T: Scalar>(target: &mut Mlp<T>, online: &Mlp<T>) {
+    target.set_params_flat(online.params());
+}

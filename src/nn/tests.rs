@@ -1,0 +1,361 @@
+use super::gradcheck::{EPS, TOL, check_gradient, check_loss, check_mlp, to_flat};
+use super::loss::*;
+use super::*;
+use faer::{Mat, MatRef};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+
+fn rand_mat(rng: &mut StdRng, n: usize, m: usize, scale: f64) -> Mat<f64> {
+    Mat::from_fn(n, m, |_, _| rng.random_range(-scale..scale))
+}
+
+/// `L = Σ R ⊙ Y + ½ Σ Y²`: an arbitrary upstream gradient `R + Y`.
+fn probe_loss(r: Mat<f64>) -> impl Fn(MatRef<'_, f64>) -> (f64, Mat<f64>) {
+    move |y| {
+        let mut l = 0.0;
+        let g = Mat::from_fn(y.nrows(), y.ncols(), |i, j| {
+            l += r[(i, j)] * y[(i, j)] + 0.5 * y[(i, j)] * y[(i, j)];
+            r[(i, j)] + y[(i, j)]
+        });
+        (l, g)
+    }
+}
+
+/// Build a single-purpose f64 net, randomise *all* its parameters (so
+/// biases / LayerNorm gains are not at their trivial init), and check it.
+fn check_layers(input_dim: usize, layers: Vec<Layer>, seed: u64) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut net: Mlp<f64> = Mlp::from_layers(input_dim, layers, seed);
+    let p: Vec<f64> = (0..net.num_params())
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    net.set_params_flat(&p);
+    let x = rand_mat(&mut rng, 5, input_dim, 1.5);
+    let r = rand_mat(&mut rng, 5, net.output_dim(), 1.0);
+    let (gp, gx) = check_mlp(&net, x.as_ref(), probe_loss(r), EPS, TOL);
+    assert!(gp.passed(), "params {gp}");
+    assert!(gx.passed(), "input {gx}");
+    assert_eq!(gx.checked, 5 * input_dim);
+}
+
+#[test]
+fn nn_linear_bias_gradcheck() {
+    check_layers(
+        4,
+        vec![Layer::Linear(Linear::new(4, 3, true, Init::HeUniform))],
+        1,
+    );
+}
+
+#[test]
+fn nn_linear_no_bias_gradcheck() {
+    let l = Linear::new(4, 3, false, Init::GlorotUniform);
+    assert_eq!(l.num_params(), 12);
+    check_layers(4, vec![Layer::Linear(l)], 2);
+}
+
+#[test]
+fn nn_relu_gradcheck() {
+    check_layers(6, vec![Layer::Relu(Relu)], 3);
+}
+
+#[test]
+fn nn_tanh_gradcheck() {
+    check_layers(6, vec![Layer::Tanh(Tanh)], 4);
+}
+
+#[test]
+fn nn_layernorm_gradcheck() {
+    check_layers(7, vec![Layer::LayerNorm(LayerNorm::new(7))], 5);
+}
+
+#[test]
+fn nn_mlp_end_to_end_gradcheck() {
+    let mut rng = StdRng::seed_from_u64(6);
+    for (act, bias, ln) in [
+        (Activation::Relu, true, false),
+        (Activation::Relu, true, true),
+        (Activation::Tanh, false, true),
+        (Activation::Tanh, true, false),
+    ] {
+        let net: Mlp<f64> = MlpBuilder::new(&[5, 8, 7, 3])
+            .activation(act)
+            .bias(bias)
+            .layer_norm_tanh_output(ln)
+            .build(7);
+        let x = rand_mat(&mut rng, 6, 5, 1.0);
+        let t = rand_mat(&mut rng, 6, 3, 1.0);
+        let loss = move |y: MatRef<'_, f64>| mse(y, t.as_ref());
+        let (gp, gx) = check_mlp(&net, x.as_ref(), loss, EPS, TOL);
+        assert!(gp.passed(), "{act:?} bias={bias} ln={ln} params {gp}");
+        assert!(gx.passed(), "{act:?} bias={bias} ln={ln} input {gx}");
+    }
+}
+
+#[test]
+fn nn_param_counts() {
+    let b = MlpBuilder::new(&[121, 256, 256, 5]);
+    let net: Mlp<f32> = b.clone().build(0);
+    let w = 121 * 256 + 256 * 256 + 256 * 5;
+    assert_eq!(net.num_weights(), w);
+    assert_eq!(net.num_params(), w + 256 + 256 + 5);
+    let net: Mlp<f32> = b.bias(false).layer_norm_tanh_output(true).build(0);
+    assert_eq!(net.num_weights(), w);
+    assert_eq!(net.num_params(), w + 2 * 5);
+}
+
+#[test]
+fn nn_f32_backward_matches_f64() {
+    let mut rng = StdRng::seed_from_u64(8);
+    let net32: Mlp<f32> = MlpBuilder::new(&[6, 16, 4])
+        .layer_norm_tanh_output(true)
+        .build(9);
+    let net64: Mlp<f64> = MlpBuilder::new(&[6, 16, 4])
+        .layer_norm_tanh_output(true)
+        .build(9);
+    for (a, b) in net32.params().iter().zip(net64.params()) {
+        assert!((*a as f64 - b).abs() < 1e-6);
+    }
+    let x = rand_mat(&mut rng, 10, 6, 1.0);
+    let t = rand_mat(&mut rng, 10, 4, 1.0);
+    let mut n64 = net32.cast::<f64>();
+    let mut n32 = net32.clone();
+    let (_, g64) = mse(n64.forward(x.as_ref()).as_ref(), t.as_ref());
+    n64.backward_params(g64.as_ref());
+    let x32 = Mat::<f32>::from_fn(10, 6, |i, j| x[(i, j)] as f32);
+    let t32 = Mat::<f32>::from_fn(10, 4, |i, j| t[(i, j)] as f32);
+    let (_, g32) = mse(n32.forward(x32.as_ref()).as_ref(), t32.as_ref());
+    n32.backward_params(g32.as_ref());
+    for (a, b) in n32.grads().iter().zip(n64.grads()) {
+        assert!(
+            (*a as f64 - b).abs() <= 1e-4 * b.abs().max(1.0),
+            "{a} vs {b}"
+        );
+    }
+}
+
+#[test]
+fn nn_losses_gradcheck() {
+    let mut rng = StdRng::seed_from_u64(10);
+    let p = rand_mat(&mut rng, 6, 4, 3.0);
+    let t = rand_mat(&mut rng, 6, 4, 3.0);
+    let r = check_loss(|y| mse(y, t.as_ref()), p.as_ref(), EPS, TOL);
+    assert!(r.passed(), "mse {r}");
+    // Residuals in [-6, 6] exercise both Huber branches.
+    for delta in [1.0, 0.5, 2.0] {
+        let r = check_loss(|y| huber(y, t.as_ref(), delta), p.as_ref(), EPS, TOL);
+        assert!(r.passed(), "huber {delta} {r}");
+    }
+    let labels = [0, 3, 1, 2, 3, 0];
+    let r = check_loss(|y| softmax_cross_entropy(y, &labels), p.as_ref(), EPS, TOL);
+    assert!(r.passed(), "ce {r}");
+    let probs = softmax_rows(t.as_ref());
+    let r = check_loss(
+        |y| soft_cross_entropy(y, probs.as_ref()),
+        p.as_ref(),
+        EPS,
+        TOL,
+    );
+    assert!(r.passed(), "soft ce {r}");
+    let targets: Vec<f64> = (0..6).map(|_| rng.random_range(-4.0..4.0)).collect();
+    for kind in [TdLoss::Mse, TdLoss::SMOOTH_L1, TdLoss::Huber { delta: 0.3 }] {
+        let r = check_loss(
+            |y| q_gather_loss(y, &labels, &targets, kind),
+            p.as_ref(),
+            EPS,
+            TOL,
+        );
+        assert!(r.passed(), "q-gather {kind:?} {r}");
+        let (_, g) = q_gather_loss(p.as_ref(), &labels, &targets, kind);
+        for i in 0..6 {
+            for j in 0..4 {
+                if j != labels[i] {
+                    assert_eq!(g[(i, j)], 0.0);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn nn_loss_values() {
+    let p = Mat::from_fn(2, 2, |i, j| (i + 2 * j) as f64); // [[0,2],[1,3]]
+    let t = Mat::<f64>::zeros(2, 2);
+    assert!((mse(p.as_ref(), t.as_ref()).0 - (0.0 + 4.0 + 1.0 + 9.0) / 4.0).abs() < 1e-12);
+    // smooth L1: 0, 1.5, 0.5, 2.5
+    assert!((huber(p.as_ref(), t.as_ref(), 1.0).0 - 4.5 / 4.0).abs() < 1e-12);
+    let s = softmax_rows(p.as_ref());
+    for i in 0..2 {
+        assert!((s[(i, 0)] + s[(i, 1)] - 1.0).abs() < 1e-12);
+    }
+    let ls = log_softmax_rows(p.as_ref());
+    assert!((ls[(0, 0)] - s[(0, 0)].ln()).abs() < 1e-12);
+    let (ce, _) = softmax_cross_entropy(p.as_ref(), &[1, 0]);
+    assert!((ce - 0.5 * (-ls[(0, 1)] - ls[(1, 0)])).abs() < 1e-12);
+    let (m, a) = max_rows(p.as_ref());
+    assert_eq!((m, a), (vec![2.0, 3.0], vec![1, 1]));
+    assert_eq!(gather(p.as_ref(), &[0, 1]), vec![0.0, 3.0]);
+    // Stable for large logits.
+    let big = Mat::from_fn(1, 2, |_, j| 1000.0 * j as f64);
+    assert!(log_softmax_rows(big.as_ref())[(0, 0)].is_finite());
+}
+
+#[test]
+fn nn_gradcheck_rejects_wrong_gradients() {
+    // A slightly wrong analytic gradient of a correct network.
+    let mut rng = StdRng::seed_from_u64(11);
+    let net: Mlp<f64> = MlpBuilder::new(&[3, 5, 2]).build(12);
+    let x = rand_mat(&mut rng, 4, 3, 1.0);
+    let t = rand_mat(&mut rng, 4, 2, 1.0);
+    let mut work = net.clone();
+    let (_, g) = mse(work.forward(x.as_ref()).as_ref(), t.as_ref());
+    work.backward_params(g.as_ref());
+    let mut grads = work.grads().to_vec();
+    let f = |p: &[f64]| {
+        let mut n = net.clone();
+        n.set_params_flat(p);
+        mse(n.predict(x.as_ref()).as_ref(), t.as_ref()).0
+    };
+    let ok = check_gradient(f, net.params(), &grads, EPS, TOL);
+    assert!(ok.passed(), "{ok}");
+    grads[7] += 1e-3;
+    let bad = check_gradient(f, net.params(), &grads, EPS, TOL);
+    assert!(!bad.passed(), "{bad}");
+    assert_eq!(bad.worst_index, 7);
+
+    // A plausible-looking but wrong derivative: d tanh = 1 - y instead of 1 - y².
+    let x: Vec<f64> = (0..8).map(|_| rng.random_range(-2.0..2.0)).collect();
+    let wrong: Vec<f64> = x.iter().map(|v| 1.0 - v.tanh()).collect();
+    let right: Vec<f64> = x.iter().map(|v| 1.0 - v.tanh().powi(2)).collect();
+    let f = |v: &[f64]| v.iter().map(|v| v.tanh()).sum::<f64>();
+    assert!(check_gradient(f, &x, &right, EPS, TOL).passed());
+    assert!(!check_gradient(f, &x, &wrong, EPS, TOL).passed());
+    // NaN gradients fail too.
+    let nan = vec![f64::NAN; 8];
+    assert!(!check_gradient(f, &x, &nan, EPS, TOL).passed());
+}
+
+#[test]
+fn nn_same_seed_same_params() {
+    let b = MlpBuilder::new(&[121, 32, 5]).layer_norm_tanh_output(true);
+    let a: Mlp<f32> = b.build(42);
+    let c: Mlp<f32> = b.build(42);
+    let d: Mlp<f32> = b.build(43);
+    assert_eq!(a.params(), c.params());
+    assert_ne!(a.params(), d.params());
+}
+
+fn one_hot_table(seed: u64) -> (Mat<f32>, Mat<f32>) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let x = Mat::from_fn(121, 121, |i, j| if i == j { 1.0 } else { 0.0 });
+    let t = Mat::from_fn(121, 5, |_, _| rng.random_range(-1.0..1.0));
+    (x, t)
+}
+
+#[test]
+fn nn_adam_fits_one_hot_table() {
+    let (x, t) = one_hot_table(13);
+    let mut net: Mlp<f32> = MlpBuilder::new(&[121, 64, 5]).build(14);
+    let mut opt = Adam::for_mlp(&net, 1e-2).with_clip_norm(10.0);
+    let first = mse(net.predict(x.as_ref()).as_ref(), t.as_ref()).0;
+    let mut last = first;
+    for _ in 0..500 {
+        net.zero_grad();
+        let (l, g) = mse(net.forward_view(x.as_ref()), t.as_ref());
+        net.backward_params(g.as_ref());
+        opt.step(&mut net);
+        last = l;
+    }
+    let fin = mse(net.predict(x.as_ref()).as_ref(), t.as_ref()).0;
+    assert!(first > 0.1, "{first}");
+    assert!(fin < 1e-4, "loss {first} -> {last} -> {fin}");
+    assert_eq!(opt.steps(), 500);
+}
+
+#[test]
+fn nn_adam_clipping_and_first_step() {
+    // First Adam step moves every parameter by ≈ lr·sign(g).
+    let mut p = vec![0.0f64; 3];
+    let g = vec![3.0, -0.5, 1e-3];
+    let mut opt = Adam::<f64>::new(3, 0.1);
+    let norm = opt.step_slices(&mut p, &g);
+    assert!((norm - (9.0f64 + 0.25 + 1e-6).sqrt()).abs() < 1e-12);
+    for (p, g) in p.iter().zip(&g) {
+        assert!((p + 0.1 * g.signum()).abs() < 1e-4, "{p}");
+    }
+    // Clipping scales the gradient but Adam is scale-invariant: same step.
+    let mut q = vec![0.0f64; 3];
+    let mut opt = Adam::<f64>::new(3, 0.1).with_clip_norm(0.01);
+    opt.step_slices(&mut q, &g);
+    for (p, q) in p.iter().zip(&q) {
+        assert!((p - q).abs() < 1e-3);
+    }
+}
+
+#[test]
+fn nn_polyak_and_hard_copy() {
+    let online: Mlp<f32> = MlpBuilder::new(&[4, 8, 2]).build(1);
+    let mut target: Mlp<f32> = MlpBuilder::new(&[4, 8, 2]).build(2);
+    let before = target.params_flat();
+    polyak(&mut target, &online, 0.25);
+    for ((t, b), o) in target.params().iter().zip(&before).zip(online.params()) {
+        assert!((t - (0.75 * b + 0.25 * o)).abs() < 1e-6);
+    }
+    hard_copy(&mut target, &online);
+    assert_eq!(target.params(), online.params());
+    let clone = online.clone();
+    assert_eq!(clone.params(), online.params());
+}
+
+#[test]
+fn nn_forward_predict_agree_and_batch_resize() {
+    let mut rng = StdRng::seed_from_u64(15);
+    let mut net: Mlp<f64> = MlpBuilder::new(&[3, 6, 2])
+        .layer_norm_tanh_output(true)
+        .build(3);
+    for n in [4, 9, 1] {
+        let x = rand_mat(&mut rng, n, 3, 1.0);
+        let a = net.forward(x.as_ref());
+        let b = net.predict(x.as_ref());
+        assert_eq!(to_flat(a.as_ref()), to_flat(b.as_ref()));
+        let gx = net.backward(Mat::<f64>::ones(n, 2).as_ref());
+        assert_eq!((gx.nrows(), gx.ncols()), (n, 3));
+    }
+}
+
+/// `cargo test --release nn_bench -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn nn_bench_steps_per_sec() {
+    use std::time::Instant;
+    let mut rng = StdRng::seed_from_u64(0);
+    let mut net: Mlp<f32> = MlpBuilder::new(&[121, 256, 256, 5]).build(0);
+    let mut opt = Adam::for_mlp(&net, 1e-3);
+    let x = Mat::<f32>::from_fn(256, 121, |i, j| if (i * 7) % 121 == j { 1.0 } else { 0.0 });
+    let actions: Vec<usize> = (0..256).map(|_| rng.random_range(0..5)).collect();
+    let targets: Vec<f32> = (0..256).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let mut step = |net: &mut Mlp<f32>| {
+        net.zero_grad();
+        let (_, g) = q_gather_loss(
+            net.forward_view(x.as_ref()),
+            &actions,
+            &targets,
+            TdLoss::SMOOTH_L1,
+        );
+        net.backward_params(g.as_ref());
+        opt.step(net);
+    };
+    for _ in 0..50 {
+        step(&mut net);
+    }
+    let n = 1000;
+    let t0 = Instant::now();
+    for _ in 0..n {
+        step(&mut net);
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    println!(
+        "121-256-256-5, batch 256, fwd+bwd+Adam: {:.1} steps/s",
+        n as f64 / dt
+    );
+}
