@@ -32,6 +32,29 @@
 //!
 //! Softmax is not a layer: the losses in [`loss`] take logits.
 //!
+//! # A DQN step
+//!
+//! ```
+//! use faer::Mat;
+//! use urlab::nn::{Adam, Mlp, MlpBuilder, TdLoss, loss, polyak};
+//! let mut q: Mlp<f32> = MlpBuilder::new(&[121, 256, 256, 5]).build(0);
+//! let mut q_target = q.clone();
+//! let mut opt = Adam::for_mlp(&q, 1e-3).with_clip_norm(10.0);
+//! // A replay batch (s, a, r, s', done) of 32 transitions.
+//! let (s, s2) = (Mat::<f32>::zeros(32, 121), Mat::<f32>::zeros(32, 121));
+//! let (a, r, done) = (vec![0usize; 32], vec![1.0f32; 32], vec![false; 32]);
+//! let (max_next, _) = loss::max_rows(q_target.predict(s2.as_ref()).as_ref());
+//! let y: Vec<f32> = (0..32)
+//!     .map(|i| r[i] + if done[i] { 0.0 } else { 0.99 * max_next[i] })
+//!     .collect();
+//! q.zero_grad();
+//! let (td, g) = loss::q_gather_loss(q.forward_view(s.as_ref()), &a, &y, TdLoss::SMOOTH_L1);
+//! q.backward_params(g.as_ref()); // or `q.backward(..)` to get dL/ds for an encoder
+//! opt.step(&mut q);
+//! polyak(&mut q_target, &q, 0.005);
+//! assert!(td.is_finite());
+//! ```
+//!
 //! # Modules
 //!
 //! * [`layers`]: the layer types and [`Layer`] enum.

@@ -33,6 +33,7 @@ fn check_layers(input_dim: usize, layers: Vec<Layer>, seed: u64) {
     let x = rand_mat(&mut rng, 5, input_dim, 1.5);
     let r = rand_mat(&mut rng, 5, net.output_dim(), 1.0);
     let (gp, gx) = check_mlp(&net, x.as_ref(), probe_loss(r), EPS, TOL);
+    eprintln!("{gp}\n{gx}");
     assert!(gp.passed(), "params {gp}");
     assert!(gx.passed(), "input {gx}");
     assert_eq!(gx.checked, 5 * input_dim);
