@@ -3,6 +3,8 @@
 //! the paper's network sizes. `urlab reproduce --profile P --dry-run` prints one.
 
 use crate::error::{Error, Result};
+use crate::infer::dqn_core::DdqnParams;
+use crate::learn::dqn::DqnParams;
 
 /// All knobs of one profile.
 #[derive(Clone, Debug)]
@@ -14,6 +16,8 @@ pub struct Profile {
     pub rni_tasks: usize,
     /// Seeds per row.
     pub seeds: usize,
+    /// RL (`dqn`): the per-task double DQN.
+    pub dqn: DqnParams,
 }
 
 impl Profile {
@@ -25,6 +29,13 @@ impl Profile {
             goal_tasks: 8,
             rni_tasks: 8,
             seeds: 2,
+            dqn: DqnParams {
+                q: DdqnParams {
+                    hidden: vec![64, 64],
+                    steps: 800,
+                    ..DdqnParams::default()
+                },
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -33,14 +44,29 @@ impl Profile {
             goal_tasks: 0,
             rni_tasks: 0,
             seeds: 4,
+            dqn: DqnParams {
+                q: DdqnParams {
+                    hidden: vec![128, 128],
+                    steps: 1000,
+                    ..DdqnParams::default()
+                },
+            },
         }
     }
     pub fn paper() -> Self {
         Profile {
             name: "paper",
+            // The paper's 121-512-512-512-5 network (588,800 weights).
+            dqn: DqnParams { q: paper_q() },
             ..Self::default_profile()
         }
     }
+    /// Checks every family's params.
+    pub fn validate(&self) -> Result<()> {
+        self.dqn.validate()?;
+        Ok(())
+    }
+
     pub fn by_name(name: &str) -> Result<Self> {
         match name {
             "quick" => Ok(Self::quick()),
@@ -55,5 +81,15 @@ impl Profile {
                 ),
             )),
         }
+    }
+}
+
+/// The paper's double-DQN network, 121-512-512-512-5, with more steps for the wider net.
+fn paper_q() -> DdqnParams {
+    DdqnParams {
+        hidden: vec![512, 512, 512],
+        steps: 3000,
+        lr: 5e-4,
+        ..DdqnParams::default()
     }
 }

@@ -30,13 +30,22 @@ pub struct InferenceEntry {
     pub build: fn(&Profile) -> Result<Box<dyn Inference>>,
 }
 
-pub static LEARNERS: &[LearnerEntry] = &[LearnerEntry {
-    name: "oracle",
-    family: "Oracle",
-    summary: "value iteration on the true MDP (exact optimum)",
-    caps: Caps::NATIVE,
-    build: |_| Ok(Box::new(learn::oracle::OracleLearner)),
-}];
+pub static LEARNERS: &[LearnerEntry] = &[
+    LearnerEntry {
+        name: "oracle",
+        family: "Oracle",
+        summary: "value iteration on the true MDP (exact optimum)",
+        caps: Caps::NATIVE,
+        build: |_| Ok(Box::new(learn::oracle::OracleLearner)),
+    },
+    LearnerEntry {
+        name: "dqn",
+        family: "RL",
+        summary: "offline double DQN on one-hot states, one network per task",
+        caps: Caps::NATIVE,
+        build: |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?)),
+    },
+];
 
 pub static INFERENCES: &[InferenceEntry] = &[InferenceEntry {
     name: "native",

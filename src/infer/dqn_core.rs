@@ -1,0 +1,333 @@
+//! The one offline double-DQN trainer (van Hasselt et al. 2016) shared by every value-based
+//! row: RL (`dqn`), WM (`wm`, on model transitions), GCRL (`gcrl`, goal-conditioned) and X+RL
+//! (`rl`, a head on frozen features). Callers differ only in the *input encoding* (one-hot
+//! states, one-hot state ++ one-hot goal, frozen features) and the *transition source* (the
+//! dataset, transitions sampled from a world model, goal-relabelled transitions).
+//!
+//! # Loss
+//!
+//! A batch is a [`Block`]: an input table `X` (`n x d`, one row per distinct input, e.g. one
+//! row per state) and transitions `(i, a, r, j)` whose `i` and `j` index rows of `X` (the
+//! encodings of `s` and `s'`). With `Q = Q_theta(X)` (online), `Q' = Q_target(X)`:
+//!
+//! ```text
+//! a*_t = argmax_b Q[j_t, b]                    (online network selects)
+//! y_t  = c r_t + gamma Q'[j_t, a*_t]           (target network evaluates; no gradient)
+//! L    = mean_t l(Q[i_t, a_t] - y_t)           l = Huber(delta) or squared error
+//! ```
+//!
+//! `c` = [`DdqnParams::reward_scale`] rescales rewards (policy-invariant: `Q` scales by `c`);
+//! with `c = 1 - gamma` action values lie in `[min r, max r]` instead of reaching
+//! `1/(1 - gamma)`, which keeps Adam's fixed step size meaningful. Q-values handed back to
+//! callers are divided by `c` (task units). After every Adam step the target moves by Polyak
+//! averaging `theta' <- (1 - tau) theta' + tau theta`. Episodes never end (the paper's goal
+//! tasks do not terminate), so there is no `done` mask.
+//!
+//! Because every `s'` of a transition is also a row of `X`, one training forward pass over `X`
+//! gives both `Q[i_t, .]` (with gradient) and `Q[j_t, .]` (for the argmax, detached), and the
+//! gradient `dL/dQ` is scattered into the `(i_t, a_t)` entries. With the dataset's 340
+//! transitions and 68 states a *full-batch* step costs one forward/backward over 68 rows.
+//!
+//! # Successor-measure convention
+//!
+//! Rewards are state rewards on arrival, `r_t = r(s'_t)`, so the fixed point is
+//! `Q*(s, a) = sum_s' P(s'|s,a)(r(s') + gamma V*(s'))`, i.e. `Q = M r` with DESIGN.md's `M`
+//! (counts `s_{t+1}`, rows sum to `1/(1-gamma)`). No measure is predicted.
+//!
+//! # Deviations from van Hasselt et al. (2016)
+//! * Offline, full-batch (or fixed blocks of) transitions instead of a replay buffer filled
+//!   online; no exploration.
+//! * Polyak target averaging every step instead of a periodic hard copy (both are "double
+//!   DQN"; `tau = 1` would be a hard copy each step).
+//! * Adam instead of RMSProp; rewards scaled by `reward_scale` (see above).
+
+use crate::env::N_ACTIONS;
+use crate::error::{Error, Result};
+use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, TdLoss, polyak};
+use faer::{Mat, MatRef};
+use rand::RngExt;
+use rand::rngs::StdRng;
+
+/// Hyper-parameters of one double-DQN fit.
+///
+/// Defaults ([`DdqnParams::default`]): hidden `[128, 128]`, 1500 steps, Adam lr `1e-3`,
+/// `tau = 0.05`, Huber `delta = 1`, `reward_scale = 0.01`, biases on, clip norm 10.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DdqnParams {
+    /// Hidden widths of the Q-network (input and output widths come from the task).
+    pub hidden: Vec<usize>,
+    /// Adam steps (one batch each).
+    pub steps: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Polyak rate of the target network, in `(0, 1]`.
+    pub tau: f64,
+    /// Element loss of the TD error.
+    pub loss: TdLoss,
+    /// Rewards are multiplied by this before training (policy-invariant), `> 0`.
+    pub reward_scale: f64,
+    /// Whether the Linear layers have biases (counted in the trainable parameters).
+    pub bias: bool,
+    /// Maximum global gradient norm (Adam clipping); `None` = no clipping.
+    pub clip_norm: Option<f64>,
+}
+
+impl Default for DdqnParams {
+    fn default() -> Self {
+        DdqnParams {
+            hidden: vec![128, 128],
+            steps: 1500,
+            lr: 1e-3,
+            tau: 0.05,
+            loss: TdLoss::SMOOTH_L1,
+            reward_scale: 0.01,
+            bias: true,
+            clip_norm: Some(10.0),
+        }
+    }
+}
+
+impl DdqnParams {
+    /// Checks every field; `owner` names the family in the error (e.g. `"dqn"`, `"wm.q"`).
+    pub fn validate(&self, owner: &str) -> Result<()> {
+        if self.hidden.iter().any(|&h| h == 0) {
+            return Err(Error::param(owner, "hidden", "widths must be positive"));
+        }
+        if self.steps == 0 {
+            return Err(Error::param(owner, "steps", "must be at least 1"));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(Error::param(
+                owner,
+                "lr",
+                format!("must be > 0, got {}", self.lr),
+            ));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(Error::param(
+                owner,
+                "tau",
+                format!("must lie in (0, 1], got {}", self.tau),
+            ));
+        }
+        if let TdLoss::Huber { delta } = self.loss
+            && !(delta.is_finite() && delta > 0.0)
+        {
+            return Err(Error::param(owner, "loss", "Huber delta must be > 0"));
+        }
+        if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
+            return Err(Error::param(owner, "reward_scale", "must be > 0"));
+        }
+        if let Some(c) = self.clip_norm
+            && !(c.is_finite() && c > 0.0)
+        {
+            return Err(Error::param(owner, "clip_norm", "must be > 0"));
+        }
+        Ok(())
+    }
+
+    /// Layer sizes `[d_in, hidden.., n_out]`.
+    pub fn sizes(&self, d_in: usize, n_out: usize) -> Vec<usize> {
+        let mut s = vec![d_in];
+        s.extend(&self.hidden);
+        s.push(n_out);
+        s
+    }
+
+    /// The Q-network this fit trains (same seed, same initial parameters).
+    pub fn network(&self, d_in: usize, seed: u64) -> Mlp<f32> {
+        MlpBuilder::new(&self.sizes(d_in, N_ACTIONS))
+            .bias(self.bias)
+            .build(seed)
+    }
+
+    /// Trainable parameters of the Q-network (weights and, if on, biases).
+    pub fn num_params(&self, d_in: usize) -> usize {
+        let s = self.sizes(d_in, N_ACTIONS);
+        s.windows(2)
+            .map(|w| w[0] * w[1] + if self.bias { w[1] } else { 0 })
+            .sum()
+    }
+}
+
+/// One transition between rows of a [`Block`]'s input table.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tr {
+    /// Row of `s`.
+    pub i: u32,
+    pub a: u8,
+    /// Reward `r(s')` in task units (scaled by `reward_scale` inside the trainer).
+    pub r: f32,
+    /// Row of `s'`.
+    pub j: u32,
+}
+
+/// A batch: an input table and transitions between its rows.
+#[derive(Clone, Debug)]
+pub struct Block {
+    pub x: Mat<f32>,
+    pub transitions: Vec<Tr>,
+}
+
+impl Block {
+    /// A block over states: `encoding` has one row per state (`S x d`); `transitions` are
+    /// `(s, a, s')` and `reward[s']` is the reward. The table holds only the states that occur.
+    pub fn over_states(
+        encoding: MatRef<'_, f64>,
+        transitions: &[(usize, usize, usize)],
+        reward: &[f64],
+    ) -> Block {
+        let n = encoding.nrows();
+        let mut row_of = vec![u32::MAX; n];
+        let mut states = Vec::new();
+        let mut row = |s: usize, states: &mut Vec<usize>| -> u32 {
+            if row_of[s] == u32::MAX {
+                row_of[s] = states.len() as u32;
+                states.push(s);
+            }
+            row_of[s]
+        };
+        let trs = transitions
+            .iter()
+            .map(|&(s, a, s2)| Tr {
+                i: row(s, &mut states),
+                a: a as u8,
+                r: reward[s2] as f32,
+                j: row(s2, &mut states),
+            })
+            .collect();
+        let x = Mat::from_fn(states.len(), encoding.ncols(), |r, c| {
+            encoding[(states[r], c)] as f32
+        });
+        Block {
+            x,
+            transitions: trs,
+        }
+    }
+}
+
+/// Where batches come from.
+pub enum Source<'a> {
+    /// The same block every step (full batch).
+    Full(&'a Block),
+    /// A uniformly random block each step.
+    Blocks(&'a [Block]),
+}
+
+/// The double-DQN loss of one block (see the module doc), given the online outputs `q = Q(X)`
+/// and target outputs `qt = Q_target(X)`, both `n x A`, rewards already scaled by `scale`.
+/// Returns `(L, dL/dq)`; the gradient is nonzero only at the `(i_t, a_t)` entries.
+pub fn td_loss<T: Scalar>(
+    q: MatRef<'_, T>,
+    qt: MatRef<'_, T>,
+    transitions: &[Tr],
+    gamma: f64,
+    scale: f64,
+    kind: TdLoss,
+) -> (T, Mat<T>) {
+    let n_act = q.ncols();
+    let inv = T::from_f64(1.0 / transitions.len().max(1) as f64);
+    let (g, c) = (T::from_f64(gamma), T::from_f64(scale));
+    let mut grad = Mat::<T>::zeros(q.nrows(), n_act);
+    let mut total = T::from_f64(0.0);
+    for t in transitions {
+        let (i, j, a) = (t.i as usize, t.j as usize, t.a as usize);
+        let mut best = 0;
+        for b in 1..n_act {
+            if q[(j, b)] > q[(j, best)] {
+                best = b;
+            }
+        }
+        let y = c * T::from_f64(t.r as f64) + g * qt[(j, best)];
+        let (l, d) = kind.eval(q[(i, a)] - y);
+        total += l;
+        grad[(i, a)] += d * inv;
+    }
+    (total * inv, grad)
+}
+
+/// Outcome of [`train`]: the online network and its last loss.
+pub struct Fit {
+    pub q: Mlp<f32>,
+    /// Loss of the last step (scaled units).
+    pub last_loss: f64,
+}
+
+/// Trains a double DQN; `seed` initialises the network and draws the blocks.
+pub fn train(
+    params: &DdqnParams,
+    gamma: f64,
+    source: Source<'_>,
+    seed: u64,
+    rng: &mut StdRng,
+) -> Result<Fit> {
+    let d_in = match &source {
+        Source::Full(b) => b.x.ncols(),
+        Source::Blocks(bs) => bs
+            .first()
+            .ok_or_else(|| Error::Failed("double DQN: no blocks".into()))?
+            .x
+            .ncols(),
+    };
+    let mut q = params.network(d_in, seed);
+    let mut target = q.clone();
+    let mut opt = Adam::for_mlp(&q, params.lr);
+    if let Some(c) = params.clip_norm {
+        opt = opt.with_clip_norm(c);
+    }
+    let mut last_loss = f64::NAN;
+    for _ in 0..params.steps {
+        let block = match &source {
+            Source::Full(b) => *b,
+            Source::Blocks(bs) => &bs[rng.random_range(0..bs.len())],
+        };
+        let qt = target.predict(block.x.as_ref());
+        q.zero_grad();
+        let out = q.forward_view(block.x.as_ref());
+        let (loss, grad) = td_loss(
+            out,
+            qt.as_ref(),
+            &block.transitions,
+            gamma,
+            params.reward_scale,
+            params.loss,
+        );
+        q.backward_params(grad.as_ref());
+        opt.step(&mut q);
+        polyak(&mut target, &q, params.tau);
+        last_loss = loss as f64;
+        if !last_loss.is_finite() {
+            return Err(Error::Failed(
+                "double DQN diverged (non-finite loss)".into(),
+            ));
+        }
+    }
+    Ok(Fit { q, last_loss })
+}
+
+/// `Q(X)` in task units (`S x A` when `x` has one row per state).
+pub fn q_values(params: &DdqnParams, q: &Mlp<f32>, x: MatRef<'_, f32>) -> Mat<f64> {
+    let out = q.predict(x);
+    let inv = 1.0 / params.reward_scale;
+    Mat::from_fn(out.nrows(), out.ncols(), |i, j| out[(i, j)] as f64 * inv)
+}
+
+/// The common case: a Q-function over states. Fits a double DQN on `(s, a, s')` transitions
+/// with reward `r(s')`, inputs `encoding` (`S x d`, one row per state), and returns `Q` for
+/// every state (`S x A`, task units) with the number of trainable parameters.
+pub fn fit_state_q(
+    params: &DdqnParams,
+    gamma: f64,
+    encoding: MatRef<'_, f64>,
+    transitions: &[(usize, usize, usize)],
+    reward: &[f64],
+    seed: u64,
+    rng: &mut StdRng,
+) -> Result<(Mat<f64>, usize)> {
+    let block = Block::over_states(encoding, transitions, reward);
+    let fit = train(params, gamma, Source::Full(&block), seed, rng)?;
+    let x = Mat::from_fn(encoding.nrows(), encoding.ncols(), |r, c| {
+        encoding[(r, c)] as f32
+    });
+    Ok((q_values(params, &fit.q, x.as_ref()), fit.q.num_params()))
+}

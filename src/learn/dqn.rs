@@ -1,0 +1,96 @@
+//! RL (`dqn`): plain offline double DQN, one network per task (paper, Table 3 row "RL").
+//!
+//! The reward-free phase learns nothing; the native inference fits a double DQN
+//! ([`crate::infer::dqn_core`]) on the dataset's transitions `(s, a, s')` with the task's
+//! reward `r(s')`, input `one-hot(s)` over all 121 cells, and acts greedily on its Q-values.
+//!
+//! Loss (see [`crate::infer::dqn_core`]): `mean_t l(Q(s_t, a_t) - c r(s'_t) - gamma
+//! Q_target(s'_t, argmax_b Q(s'_t, b)))`, full batch over all dataset transitions, Polyak target.
+//! `Q = M r` in DESIGN.md's successor-measure convention (rows sum to `1/(1-gamma)`).
+//!
+//! Trainable parameters = every weight *and bias* of the Q-network
+//! (`DdqnParams::num_params`). The paper's 588,800 counts the weights of 121-512-512-512-5
+//! only; the `paper` profile builds that network, which with biases has 590,341 scalars.
+//!
+//! Deviations from the paper: those of `dqn_core` (full-batch offline steps, Polyak target,
+//! Adam, reward scaling); network sizes of the `quick`/`default` profiles are smaller than the
+//! paper's to fit one network per task into the time budget.
+
+use super::{Context, Learner, NativeInference, Representation};
+use crate::error::Result;
+use crate::infer::Inferred;
+use crate::infer::dqn_core::{self, DdqnParams};
+use crate::policy;
+use crate::rng;
+use crate::tasks::Task;
+use faer::Mat;
+
+/// Params of RL: the per-task double DQN.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DqnParams {
+    pub q: DdqnParams,
+}
+
+impl DqnParams {
+    pub fn validate(&self) -> Result<()> {
+        self.q.validate("dqn.q")
+    }
+}
+
+/// The `dqn` learner.
+pub struct DqnLearner {
+    pub params: DqnParams,
+}
+
+impl DqnLearner {
+    pub fn new(params: DqnParams) -> Result<Self> {
+        params.validate()?;
+        Ok(DqnLearner { params })
+    }
+}
+
+/// RL's "representation": nothing learned reward-free, only the recipe for the per-task fit.
+pub struct DqnRecipe {
+    params: DqnParams,
+}
+
+impl Learner for DqnLearner {
+    fn train(&self, _ctx: &Context) -> Result<Box<dyn Representation>> {
+        Ok(Box::new(DqnRecipe {
+            params: self.params.clone(),
+        }))
+    }
+}
+
+impl Representation for DqnRecipe {
+    fn native(&self) -> Option<&dyn NativeInference> {
+        Some(self)
+    }
+}
+
+/// The dataset's transitions as `(s, a, s')`.
+pub fn dataset_triples(ctx: &Context) -> Vec<(usize, usize, usize)> {
+    ctx.data
+        .transitions
+        .iter()
+        .map(|t| (t.s, t.a, t.next))
+        .collect()
+}
+
+impl NativeInference for DqnRecipe {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
+        let n = ctx.data.n_states;
+        let eye = Mat::<f64>::identity(n, n);
+        let mut r = rng::rng(ctx.seed, "dqn/batches");
+        let (q, params) = dqn_core::fit_state_q(
+            &self.params.q,
+            ctx.gamma,
+            eye.as_ref(),
+            &dataset_triples(ctx),
+            &task.reward,
+            rng::derive_seed(ctx.seed, "dqn/init"),
+            &mut r,
+        )?;
+        Ok(Inferred::new(policy::greedy(&q), params))
+    }
+}
