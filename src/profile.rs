@@ -5,6 +5,7 @@
 use crate::error::{Error, Result};
 use crate::infer::dqn_core::DdqnParams;
 use crate::learn::dqn::DqnParams;
+use crate::learn::wm::WmParams;
 
 /// All knobs of one profile.
 #[derive(Clone, Debug)]
@@ -18,6 +19,8 @@ pub struct Profile {
     pub seeds: usize,
     /// RL (`dqn`): the per-task double DQN.
     pub dqn: DqnParams,
+    /// WM (`wm`): the world model and the double DQN run inside it.
+    pub wm: WmParams,
 }
 
 impl Profile {
@@ -30,6 +33,17 @@ impl Profile {
             rni_tasks: 8,
             seeds: 2,
             dqn: DqnParams {
+                q: DdqnParams {
+                    hidden: vec![64, 64],
+                    steps: 800,
+                    ..DdqnParams::default()
+                },
+            },
+            wm: WmParams {
+                hidden: vec![64, 32],
+                steps: 500,
+                lr: 3e-3,
+                samples_per_pair: 1,
                 q: DdqnParams {
                     hidden: vec![64, 64],
                     steps: 800,
@@ -51,6 +65,17 @@ impl Profile {
                     ..DdqnParams::default()
                 },
             },
+            wm: WmParams {
+                hidden: vec![128, 64],
+                steps: 500,
+                lr: 3e-3,
+                samples_per_pair: 1,
+                q: DdqnParams {
+                    hidden: vec![128, 128],
+                    steps: 1000,
+                    ..DdqnParams::default()
+                },
+            },
         }
     }
     pub fn paper() -> Self {
@@ -64,6 +89,7 @@ impl Profile {
     /// Checks every family's params.
     pub fn validate(&self) -> Result<()> {
         self.dqn.validate()?;
+        self.wm.validate()?;
         Ok(())
     }
 

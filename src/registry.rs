@@ -45,6 +45,13 @@ pub static LEARNERS: &[LearnerEntry] = &[
         caps: Caps::NATIVE,
         build: |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?)),
     },
+    LearnerEntry {
+        name: "wm",
+        family: "WM",
+        summary: "single-step world model p(s'|s,a), then double DQN on model transitions",
+        caps: Caps::NATIVE.with(Caps::FEATURES).with(Caps::DYNAMICS),
+        build: |p| Ok(Box::new(learn::wm::WmLearner::new(p.wm.clone())?)),
+    },
 ];
 
 pub static INFERENCES: &[InferenceEntry] = &[InferenceEntry {

@@ -9,6 +9,7 @@
 
 pub mod dqn;
 pub mod oracle;
+pub mod wm;
 
 use crate::data::Dataset;
 use crate::env::GridWorld;

@@ -1,0 +1,336 @@
+//! WM (`wm`): a reward-free single-step world model, then double DQN inside the model
+//! (paper, Table 3 row "WM"; Appendix G: "a single-step world model then double Q on it").
+//!
+//! # Reward-free phase: the model
+//!
+//! An encoder `h(s) = relu(E(one-hot(s)))` (an MLP `121 -> hidden..`, ReLU after every layer)
+//! and one linear head per action, `logits(s, a) = W_a h(s) + b_a` (121 logits each; all five
+//! heads are one `Linear(h, 5 * 121)`), give
+//!
+//! ```text
+//! p_hat(s' | s, a) = softmax(logits(s, a))[s']
+//! L_model = mean_{(s,a,s') in D} -log p_hat(s' | s, a)       (cross-entropy, full batch)
+//! ```
+//!
+//! The model never reads the true `P`: only the dataset's transitions.
+//!
+//! # Reward-based phase (native): double DQN on model transitions
+//!
+//! For a task `r`: for every dataset pair `(s, a)` draw `samples_per_pair` next states
+//! `s' ~ p_hat(. | s, a)` (seeded by the task's context), and fit the shared double DQN
+//! ([`crate::infer::dqn_core`]) on those `(s, a, s')` with reward `r(s')` and one-hot inputs.
+//! The dataset's own `s'` is never used here. Trainable parameters = the Q-network's weights
+//! and biases (the paper's 588,800 counts the weights of 121-512-512-512-5).
+//!
+//! # Capabilities
+//! * `native`: the above.
+//! * `dynamics` ([`DynamicsModel`]): `p_hat(. | s, a)` for every cell.
+//! * `features` ([`StateFeatures`]): `phi(s) = h(s)`, the model's last hidden layer (after its
+//!   ReLU) for input `one-hot(s)`, for all 121 cells (wall rows are whatever the untrained
+//!   inputs give; no dataset state is a wall). Used by WM+SF and WM+RL.
+//!
+//! Successor-measure convention: no measure is predicted; `Q = M r` with DESIGN.md's `M`.
+//!
+//! # Deviations from the paper
+//! * The model conditions on the action through five output heads on a state encoder (so
+//!   that `phi(s)` is a state feature), not through an `(s, a)` input.
+//! * Model rollouts are single-step from every dataset pair (Dyna-style branching of
+//!   length 1); with a deterministic, well-fit model these reproduce the dataset.
+//! * Double-DQN deviations as in `dqn_core`; network sizes of `quick`/`default` are smaller.
+
+use super::{Context, DynamicsModel, Learner, NativeInference, Representation, StateFeatures};
+use crate::env::N_ACTIONS;
+use crate::error::{Error, Result};
+use crate::infer::Inferred;
+use crate::infer::dqn_core::{self, DdqnParams};
+use crate::nn::{Adam, Init, Layer, Linear, Mlp, MlpBuilder, Relu, Scalar, loss};
+use crate::policy;
+use crate::rng;
+use crate::tasks::Task;
+use faer::{Mat, MatRef};
+use rand::RngExt;
+
+/// Params of WM. Defaults are set per profile in [`crate::profile`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct WmParams {
+    /// Encoder widths (the last one is the feature dimension).
+    pub hidden: Vec<usize>,
+    /// Full-batch Adam steps of the model.
+    pub steps: usize,
+    /// Adam learning rate of the model.
+    pub lr: f64,
+    /// Next states drawn from the model per dataset pair, per task.
+    pub samples_per_pair: usize,
+    /// The double DQN run inside the model.
+    pub q: DdqnParams,
+}
+
+impl WmParams {
+    pub fn validate(&self) -> Result<()> {
+        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h == 0) {
+            return Err(Error::param(
+                "wm",
+                "hidden",
+                "need at least one positive width",
+            ));
+        }
+        if self.steps == 0 {
+            return Err(Error::param("wm", "steps", "must be at least 1"));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(Error::param("wm", "lr", "must be > 0"));
+        }
+        if self.samples_per_pair == 0 {
+            return Err(Error::param("wm", "samples_per_pair", "must be at least 1"));
+        }
+        self.q.validate("wm.q")
+    }
+}
+
+/// The `wm` learner.
+pub struct WmLearner {
+    pub params: WmParams,
+}
+
+impl WmLearner {
+    pub fn new(params: WmParams) -> Result<Self> {
+        params.validate()?;
+        Ok(WmLearner { params })
+    }
+}
+
+/// The model's two halves: the encoder `121 -> hidden` (ends linear) and the head
+/// `relu -> Linear(h, A * S)`.
+#[derive(Clone, Debug)]
+pub struct WorldNet {
+    pub encoder: Mlp<f32>,
+    pub head: Mlp<f32>,
+    pub n_states: usize,
+}
+
+impl WorldNet {
+    pub fn new(n_states: usize, hidden: &[usize], seed: u64) -> Self {
+        let mut sizes = vec![n_states];
+        sizes.extend(hidden);
+        let encoder = MlpBuilder::new(&sizes).build(seed);
+        let h = *hidden.last().expect("validated: non-empty");
+        let head = Mlp::from_layers(
+            h,
+            vec![
+                Layer::Relu(Relu),
+                Layer::Linear(Linear::new(h, N_ACTIONS * n_states, true, Init::HeUniform)),
+            ],
+            rng::derive_seed(seed, "head"),
+        );
+        WorldNet {
+            encoder,
+            head,
+            n_states,
+        }
+    }
+
+    pub fn num_params(&self) -> usize {
+        self.encoder.num_params() + self.head.num_params()
+    }
+
+    /// Logits `n x (A * S)` for input rows `x`.
+    pub fn logits(&self, x: MatRef<'_, f32>) -> Mat<f32> {
+        self.head.predict(self.encoder.predict(x).as_ref())
+    }
+
+    /// `phi(s) = relu(encoder(x))`.
+    pub fn features(&self, x: MatRef<'_, f32>) -> Mat<f32> {
+        let e = self.encoder.predict(x);
+        Mat::from_fn(e.nrows(), e.ncols(), |i, j| e[(i, j)].max(0.0))
+    }
+}
+
+/// The model loss (module doc): `mean_t -log softmax(logits[i_t, a_t block])[s'_t]`, for
+/// transitions `(i, a, s')` where `i` is a row of `logits` (`n x (A * S)`). Returns the loss
+/// and `dL/dlogits`.
+pub fn model_loss<T: Scalar>(
+    logits: MatRef<'_, T>,
+    transitions: &[(usize, usize, usize)],
+    n_states: usize,
+) -> (T, Mat<T>) {
+    let inv = T::from_f64(1.0 / transitions.len().max(1) as f64);
+    let mut grad = Mat::<T>::zeros(logits.nrows(), logits.ncols());
+    let mut total = T::from_f64(0.0);
+    for &(i, a, s2) in transitions {
+        let block = logits.subcols(a * n_states, n_states).subrows(i, 1);
+        let (l, g) = loss::softmax_cross_entropy(block, &[s2]);
+        total += l;
+        for k in 0..n_states {
+            grad[(i, a * n_states + k)] += g[(0, k)] * inv;
+        }
+    }
+    (total * inv, grad)
+}
+
+/// The trained world model.
+pub struct WorldModel {
+    params: WmParams,
+    /// `p_hat(s' | s, a)` at row `s * A + a` (all cells).
+    probs: Mat<f64>,
+    phi: Mat<f64>,
+    /// Smallest `p_hat(s'|s,a)` over dataset transitions, and the final model loss.
+    min_p: f64,
+    final_loss: f64,
+}
+
+impl WorldModel {
+    /// The predicted distribution table, `(S * A) x S`, row `s * A + a`.
+    pub fn probs(&self) -> &Mat<f64> {
+        &self.probs
+    }
+}
+
+/// Trains the model on the dataset (full batch); returns the net and its last loss.
+pub fn fit_model(params: &WmParams, ctx: &Context) -> Result<(WorldNet, f64)> {
+    let n = ctx.data.n_states;
+    let states = &ctx.data.states;
+    let mut row_of = vec![usize::MAX; n];
+    for (r, &s) in states.iter().enumerate() {
+        row_of[s] = r;
+    }
+    let x = Mat::from_fn(
+        states.len(),
+        n,
+        |r, c| if states[r] == c { 1.0f32 } else { 0.0 },
+    );
+    let trs: Vec<(usize, usize, usize)> = ctx
+        .data
+        .transitions
+        .iter()
+        .map(|t| (row_of[t.s], t.a, t.next))
+        .collect();
+    let mut net = WorldNet::new(n, &params.hidden, rng::derive_seed(ctx.seed, "wm/model"));
+    let mut opt_e = Adam::for_mlp(&net.encoder, params.lr);
+    let mut opt_h = Adam::for_mlp(&net.head, params.lr);
+    let mut last = f64::NAN;
+    for _ in 0..params.steps {
+        net.encoder.zero_grad();
+        net.head.zero_grad();
+        let e = net.encoder.forward(x.as_ref());
+        let logits = net.head.forward_view(e.as_ref());
+        let (l, g) = model_loss(logits, &trs, n);
+        let de = net.head.backward(g.as_ref());
+        net.encoder.backward_params(de.as_ref());
+        opt_h.step(&mut net.head);
+        opt_e.step(&mut net.encoder);
+        last = l as f64;
+        if !last.is_finite() {
+            return Err(Error::Failed("wm: model loss diverged".into()));
+        }
+    }
+    Ok((net, last))
+}
+
+impl Learner for WmLearner {
+    fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
+        let (net, final_loss) = fit_model(&self.params, ctx)?;
+        let n = ctx.data.n_states;
+        let eye = Mat::<f32>::identity(n, n);
+        let logits = net.logits(eye.as_ref());
+        let mut probs = Mat::<f64>::zeros(n * N_ACTIONS, n);
+        for s in 0..n {
+            for a in 0..N_ACTIONS {
+                let block = logits.as_ref().subcols(a * n, n).subrows(s, 1);
+                let p = loss::softmax_rows(block);
+                for k in 0..n {
+                    probs[(s * N_ACTIONS + a, k)] = p[(0, k)] as f64;
+                }
+            }
+        }
+        let f = net.features(eye.as_ref());
+        let phi = Mat::from_fn(f.nrows(), f.ncols(), |i, j| f[(i, j)] as f64);
+        let min_p = ctx
+            .data
+            .transitions
+            .iter()
+            .map(|t| probs[(t.s * N_ACTIONS + t.a, t.next)])
+            .fold(1.0, f64::min);
+        Ok(Box::new(WorldModel {
+            params: self.params.clone(),
+            probs,
+            phi,
+            min_p,
+            final_loss,
+        }))
+    }
+}
+
+impl Representation for WorldModel {
+    fn native(&self) -> Option<&dyn NativeInference> {
+        Some(self)
+    }
+    fn features(&self) -> Option<&dyn StateFeatures> {
+        Some(self)
+    }
+    fn dynamics(&self) -> Option<&dyn DynamicsModel> {
+        Some(self)
+    }
+    fn diagnostics(&self) -> Vec<(String, f64)> {
+        vec![
+            ("model_loss".into(), self.final_loss),
+            ("model_min_p_data".into(), self.min_p),
+        ]
+    }
+}
+
+impl DynamicsModel for WorldModel {
+    fn next_distribution(&self, s: usize, a: usize) -> Vec<f64> {
+        let row = s * N_ACTIONS + a;
+        (0..self.probs.ncols())
+            .map(|k| self.probs[(row, k)])
+            .collect()
+    }
+}
+
+impl StateFeatures for WorldModel {
+    fn phi(&self) -> &Mat<f64> {
+        &self.phi
+    }
+}
+
+/// Draws `k` from the distribution in `row` of `probs` (inverse CDF).
+fn sample_row(probs: &Mat<f64>, row: usize, u: f64) -> usize {
+    let mut acc = 0.0;
+    let n = probs.ncols();
+    for k in 0..n {
+        acc += probs[(row, k)];
+        if u < acc {
+            return k;
+        }
+    }
+    // Round-off: the last cell with positive mass.
+    (0..n)
+        .rev()
+        .find(|&k| probs[(row, k)] > 0.0)
+        .unwrap_or(n - 1)
+}
+
+impl NativeInference for WorldModel {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
+        let mut r = rng::rng(ctx.seed, "wm/samples");
+        let mut trs = Vec::with_capacity(ctx.data.len() * self.params.samples_per_pair);
+        for t in &ctx.data.transitions {
+            for _ in 0..self.params.samples_per_pair {
+                let u: f64 = r.random();
+                trs.push((t.s, t.a, sample_row(&self.probs, t.s * N_ACTIONS + t.a, u)));
+            }
+        }
+        let n = ctx.data.n_states;
+        let eye = Mat::<f64>::identity(n, n);
+        let (q, params) = dqn_core::fit_state_q(
+            &self.params.q,
+            ctx.gamma,
+            eye.as_ref(),
+            &trs,
+            &task.reward,
+            rng::derive_seed(ctx.seed, "wm/q-init"),
+            &mut r,
+        )?;
+        Ok(Inferred::new(policy::greedy(&q), params))
+    }
+}

@@ -1,0 +1,177 @@
+//! Value-based rows: RL (`dqn`), WM (`wm`), GCRL (`gcrl`) and X+RL (`rl`), checked against the
+//! exact optimum. Budgets are fixed by the quick profile and seeds; nothing is timed.
+
+use faer::{Mat, MatRef};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use urlab::data::Dataset;
+use urlab::env::{GridWorld, N_ACTIONS};
+use urlab::infer::dqn_core::{self, Tr};
+use urlab::learn::{Context, Representation};
+use urlab::nn::TdLoss;
+use urlab::nn::gradcheck::{EPS, TOL, check_loss, check_mlp};
+use urlab::profile::Profile;
+use urlab::registry;
+use urlab::score::{self, TaskTruth};
+use urlab::tasks::{self, Suite, Task};
+
+struct Fixture {
+    env: GridWorld,
+    data: Dataset,
+    profile: Profile,
+}
+
+fn fixture() -> Fixture {
+    let env = GridWorld::four_room();
+    let data = Dataset::full_coverage(&env);
+    Fixture {
+        env,
+        data,
+        profile: Profile::quick(),
+    }
+}
+
+impl Fixture {
+    fn ctx(&self, seed: u64) -> Context<'_> {
+        Context {
+            env: &self.env,
+            data: &self.data,
+            gamma: 0.99,
+            profile: &self.profile,
+            seed,
+        }
+    }
+    /// A fixed, evenly spaced sample of goal tasks.
+    fn goals(&self, n: usize) -> Suite {
+        tasks::goal_suite(&self.env).subset(n)
+    }
+    fn train(&self, learner: &str, seed: u64) -> Box<dyn Representation> {
+        let e = registry::learner(learner).expect("registered");
+        let rep = (e.build)(&self.profile)
+            .and_then(|l| l.train(&self.ctx(seed)))
+            .expect("trains");
+        assert_eq!(
+            urlab::learn::Caps::of(rep.as_ref()),
+            e.caps,
+            "{learner} caps"
+        );
+        rep
+    }
+    /// Mean accuracy of `infer` over `tasks`, checked against the exact optimum.
+    fn mean_accuracy(
+        &self,
+        suite: &Suite,
+        mut infer: impl FnMut(&Task, &Context) -> urlab::infer::Inferred,
+    ) -> f64 {
+        let mut acc = 0.0;
+        for (k, t) in suite.tasks.iter().enumerate() {
+            let truth = TaskTruth::new(&self.env, t, 0.99).unwrap();
+            let inf = infer(t, &self.ctx(1000 + k as u64));
+            urlab::policy::validate(&self.env, &inf.policy, "test").unwrap();
+            assert!(inf.trainable_params > 0 || t.goal.is_some());
+            acc += score::score(&self.env, &inf.policy, t, &truth, 0.99)
+                .unwrap()
+                .accuracy;
+        }
+        acc / suite.tasks.len() as f64
+    }
+}
+
+fn rand_mat(rng: &mut StdRng, n: usize, m: usize) -> Mat<f64> {
+    Mat::from_fn(n, m, |_, _| rng.random_range(-1.0..1.0))
+}
+
+// ---------------------------------------------------------------- gradient checks
+
+#[test]
+fn td_loss_gradient_passes_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(7);
+    let (n, m) = (6, N_ACTIONS);
+    let qt = rand_mat(&mut rng, n, m);
+    let trs: Vec<Tr> = (0..15)
+        .map(|_| Tr {
+            i: rng.random_range(0..n as u32),
+            a: rng.random_range(0..m as u8),
+            r: rng.random_range(-1.0..1.0),
+            j: rng.random_range(0..n as u32),
+        })
+        .collect();
+    for kind in [TdLoss::Mse, TdLoss::Huber { delta: 0.3 }] {
+        let q = rand_mat(&mut rng, n, m);
+        let f = |x: MatRef<'_, f64>| dqn_core::td_loss(x, qt.as_ref(), &trs, 0.9, 0.5, kind);
+        let rep = check_loss(f, q.as_ref(), EPS, TOL);
+        assert!(rep.passed(), "{kind:?}: {rep}");
+        // Through a Q-network too (parameters and inputs).
+        let net = dqn_core::DdqnParams {
+            hidden: vec![7],
+            loss: kind,
+            ..Default::default()
+        }
+        .network(4, 3)
+        .cast::<f64>();
+        let x = rand_mat(&mut rng, n, 4);
+        let (gp, gx) = check_mlp(&net, x.as_ref(), f, EPS, TOL);
+        assert!(gp.passed() && gx.passed(), "{gp} / {gx}");
+    }
+}
+
+#[test]
+fn world_model_loss_gradient_passes_finite_differences() {
+    let mut rng = StdRng::seed_from_u64(8);
+    let s = 4;
+    let logits = rand_mat(&mut rng, 3, N_ACTIONS * s);
+    let trs: Vec<(usize, usize, usize)> = (0..10)
+        .map(|_| {
+            (
+                rng.random_range(0..3),
+                rng.random_range(0..N_ACTIONS),
+                rng.random_range(0..s),
+            )
+        })
+        .collect();
+    let rep = check_loss(
+        |x| urlab::learn::wm::model_loss(x, &trs, s),
+        logits.as_ref(),
+        EPS,
+        TOL,
+    );
+    assert!(rep.passed(), "{rep}");
+}
+
+// ---------------------------------------------------------------- RL (dqn)
+
+#[test]
+fn double_dqn_solves_goal_tasks() {
+    let fx = fixture();
+    let rep = fx.train("dqn", 0);
+    let native = rep.native().unwrap();
+    let acc = fx.mean_accuracy(&fx.goals(6), |t, c| native.infer(t, c).unwrap());
+    eprintln!("dqn goal accuracy {acc:.3}");
+    assert!(acc >= 0.95, "dqn goal accuracy {acc}");
+}
+
+// ---------------------------------------------------------------- WM
+
+#[test]
+fn world_model_fits_every_dataset_transition() {
+    let fx = fixture();
+    let rep = fx.train("wm", 0);
+    let model = rep.dynamics().unwrap();
+    let mut worst = 1.0f64;
+    for t in &fx.data.transitions {
+        let p = model.next_distribution(t.s, t.a);
+        assert_eq!(p.len(), fx.env.n_states());
+        assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-4);
+        worst = worst.min(p[t.next]);
+    }
+    eprintln!("world model: min p(true next) = {worst:.5}");
+    assert!(worst >= 0.99, "min p(true next) {worst}");
+    let phi = rep.features().unwrap().phi();
+    assert_eq!(phi.nrows(), fx.env.n_states());
+    assert_eq!(phi.ncols(), fx.profile.wm.hidden.last().copied().unwrap());
+    // WM's native inference plans inside the model and solves goal tasks.
+    let native = rep.native().unwrap();
+    let acc = fx.mean_accuracy(&fx.goals(4), |t, c| native.infer(t, c).unwrap());
+    eprintln!("wm goal accuracy {acc:.3}");
+    assert!(acc >= 0.95, "wm goal accuracy {acc}");
+}
