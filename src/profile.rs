@@ -4,7 +4,9 @@
 
 use crate::error::{Error, Result};
 use crate::infer::dqn_core::DdqnParams;
+use crate::infer::rl::RlParams;
 use crate::learn::dqn::DqnParams;
+use crate::learn::gcrl::GcrlParams;
 use crate::learn::wm::WmParams;
 
 /// All knobs of one profile.
@@ -21,6 +23,10 @@ pub struct Profile {
     pub dqn: DqnParams,
     /// WM (`wm`): the world model and the double DQN run inside it.
     pub wm: WmParams,
+    /// GCRL (`gcrl`): the goal-conditioned double DQN.
+    pub gcrl: GcrlParams,
+    /// X+RL (`rl` inference): the double-DQN head on frozen features.
+    pub rl: RlParams,
 }
 
 impl Profile {
@@ -46,6 +52,25 @@ impl Profile {
                 samples_per_pair: 1,
                 q: DdqnParams {
                     hidden: vec![64, 64],
+                    steps: 800,
+                    ..DdqnParams::default()
+                },
+            },
+            gcrl: GcrlParams {
+                q: DdqnParams {
+                    hidden: vec![64, 64],
+                    steps: 3000,
+                    lr: 2e-3,
+                    tau: 0.1,
+                    reward_scale: 0.1,
+                    ..DdqnParams::default()
+                },
+                goals_per_block: 8,
+                gamma: Some(0.9),
+            },
+            rl: RlParams {
+                q: DdqnParams {
+                    hidden: vec![64],
                     steps: 800,
                     ..DdqnParams::default()
                 },
@@ -76,6 +101,23 @@ impl Profile {
                     ..DdqnParams::default()
                 },
             },
+            gcrl: GcrlParams {
+                q: DdqnParams {
+                    hidden: vec![128, 128],
+                    steps: 4000,
+                    reward_scale: 0.1,
+                    ..DdqnParams::default()
+                },
+                goals_per_block: 8,
+                gamma: Some(0.9),
+            },
+            rl: RlParams {
+                q: DdqnParams {
+                    hidden: vec![128],
+                    steps: 1000,
+                    ..DdqnParams::default()
+                },
+            },
         }
     }
     pub fn paper() -> Self {
@@ -83,6 +125,32 @@ impl Profile {
             name: "paper",
             // The paper's 121-512-512-512-5 network (588,800 weights).
             dqn: DqnParams { q: paper_q() },
+            wm: WmParams {
+                hidden: vec![512, 512],
+                steps: 1000,
+                lr: 1e-3,
+                samples_per_pair: 1,
+                q: paper_q(),
+            },
+            gcrl: GcrlParams {
+                q: DdqnParams {
+                    hidden: vec![512, 512, 512],
+                    steps: 8000,
+                    lr: 5e-4,
+                    reward_scale: 0.1,
+                    ..DdqnParams::default()
+                },
+                goals_per_block: 8,
+                gamma: Some(0.9),
+            },
+            // A small head on the frozen features (the paper's CR head has 26,112 weights).
+            rl: RlParams {
+                q: DdqnParams {
+                    hidden: vec![256],
+                    steps: 2000,
+                    ..DdqnParams::default()
+                },
+            },
             ..Self::default_profile()
         }
     }
@@ -90,6 +158,8 @@ impl Profile {
     pub fn validate(&self) -> Result<()> {
         self.dqn.validate()?;
         self.wm.validate()?;
+        self.gcrl.validate()?;
+        self.rl.validate()?;
         Ok(())
     }
 

@@ -52,14 +52,29 @@ pub static LEARNERS: &[LearnerEntry] = &[
         caps: Caps::NATIVE.with(Caps::FEATURES).with(Caps::DYNAMICS),
         build: |p| Ok(Box::new(learn::wm::WmLearner::new(p.wm.clone())?)),
     },
+    LearnerEntry {
+        name: "gcrl",
+        family: "GCRL",
+        summary: "goal-conditioned double DQN Q(s,a,g), goals relabelled over dataset states",
+        caps: Caps::NATIVE.with(Caps::FEATURES),
+        build: |p| Ok(Box::new(learn::gcrl::GcrlLearner::new(p.gcrl.clone())?)),
+    },
 ];
 
-pub static INFERENCES: &[InferenceEntry] = &[InferenceEntry {
-    name: "native",
-    summary: "the family's own reward-based phase",
-    requires: Caps::NATIVE,
-    build: |_| Ok(Box::new(infer::native::Native)),
-}];
+pub static INFERENCES: &[InferenceEntry] = &[
+    InferenceEntry {
+        name: "native",
+        summary: "the family's own reward-based phase",
+        requires: Caps::NATIVE,
+        build: |_| Ok(Box::new(infer::native::Native)),
+    },
+    InferenceEntry {
+        name: "rl",
+        summary: "offline double DQN with a small MLP head on frozen state features",
+        requires: Caps::FEATURES,
+        build: |p| Ok(Box::new(infer::rl::RlHead::new(p.rl.clone())?)),
+    },
+];
 
 pub fn learner(name: &str) -> Option<&'static LearnerEntry> {
     LEARNERS.iter().find(|e| e.name == name)

@@ -94,11 +94,14 @@ fn td_loss_gradient_passes_finite_differences() {
             a: rng.random_range(0..m as u8),
             r: rng.random_range(-1.0..1.0),
             j: rng.random_range(0..n as u32),
+            done: rng.random_range(0..4) == 0,
         })
         .collect();
     for kind in [TdLoss::Mse, TdLoss::Huber { delta: 0.3 }] {
         let q = rand_mat(&mut rng, n, m);
-        let f = |x: MatRef<'_, f64>| dqn_core::td_loss(x, qt.as_ref(), &trs, 0.9, 0.5, kind);
+        let f = |x: MatRef<'_, f64>| {
+            dqn_core::td_loss(x, qt.as_ref(), &trs, 0.9, 0.5, kind, Some((-3.0, 3.0)))
+        };
         let rep = check_loss(f, q.as_ref(), EPS, TOL);
         assert!(rep.passed(), "{kind:?}: {rep}");
         // Through a Q-network too (parameters and inputs).
@@ -174,4 +177,110 @@ fn world_model_fits_every_dataset_transition() {
     let acc = fx.mean_accuracy(&fx.goals(4), |t, c| native.infer(t, c).unwrap());
     eprintln!("wm goal accuracy {acc:.3}");
     assert!(acc >= 0.95, "wm goal accuracy {acc}");
+}
+
+// ---------------------------------------------------------------- GCRL
+
+#[test]
+fn gcrl_solves_goal_tasks_and_refuses_rni() {
+    let fx = fixture();
+    let rep = fx.train("gcrl", 0);
+    let native = rep.native().unwrap();
+    // Every goal task: one network, 0 trainable parameters at inference.
+    let goals = tasks::goal_suite(&fx.env);
+    let acc = fx.mean_accuracy(&goals, |t, c| {
+        let inf = native.infer(t, c).unwrap();
+        assert_eq!(inf.trainable_params, 0);
+        inf
+    });
+    eprintln!(
+        "gcrl goal accuracy (all {} goals) {acc:.3}",
+        goals.tasks.len()
+    );
+    assert!(acc >= 0.95, "gcrl goal accuracy {acc}");
+    let rni = tasks::rni_suite(&fx.env, 2, tasks::RNI_SEED);
+    match native.infer(&rni.tasks[0], &fx.ctx(0)) {
+        Err(urlab::Error::Unsupported(m)) => assert!(m.contains("RNI")),
+        other => panic!("expected Unsupported, got ok={}", other.is_ok()),
+    }
+    let phi = rep.features().unwrap().phi();
+    assert_eq!(phi.nrows(), fx.env.n_states());
+    assert!((0..phi.nrows()).all(|i| (0..phi.ncols()).all(|j| phi[(i, j)].is_finite())));
+}
+
+// ---------------------------------------------------------------- X+RL
+
+/// A representation whose features are the identity (one-hot states).
+struct OneHot(Mat<f64>);
+impl Representation for OneHot {
+    fn features(&self) -> Option<&dyn urlab::learn::StateFeatures> {
+        Some(self)
+    }
+}
+impl urlab::learn::StateFeatures for OneHot {
+    fn phi(&self) -> &Mat<f64> {
+        &self.0
+    }
+}
+
+#[test]
+fn rl_head_on_one_hot_features_learns_goal_tasks() {
+    let fx = fixture();
+    let n = fx.env.n_states();
+    let rep = OneHot(Mat::identity(n, n));
+    let entry = registry::inference("rl").unwrap();
+    assert!(entry.requires.features);
+    let phase = (entry.build)(&fx.profile).unwrap();
+    let prepared = phase.prepare(&rep, &fx.ctx(0)).unwrap();
+    let acc = fx.mean_accuracy(&fx.goals(6), |t, c| {
+        let inf = prepared.infer(t, c).unwrap();
+        let h = fx.profile.rl.q.hidden[0];
+        assert_eq!(inf.trainable_params, n * h + h + h * N_ACTIONS + N_ACTIONS);
+        inf
+    });
+    eprintln!("one-hot + rl goal accuracy {acc:.3}");
+    assert!(acc >= 0.95, "one-hot + rl goal accuracy {acc}");
+    // A representation without features is refused at preparation.
+    let none = fx.train("dqn", 0);
+    assert!(matches!(
+        phase.prepare(none.as_ref(), &fx.ctx(0)),
+        Err(urlab::Error::Unsupported(_))
+    ));
+}
+
+#[test]
+fn value_based_rows_are_deterministic_for_a_seed() {
+    let fx = fixture();
+    let task = &fx.goals(3).tasks[1];
+    let run = |seed| {
+        let rep = fx.train("dqn", 0);
+        rep.native()
+            .unwrap()
+            .infer(task, &fx.ctx(seed))
+            .unwrap()
+            .policy
+    };
+    assert_eq!(run(5), run(5));
+}
+
+#[test]
+fn params_are_validated() {
+    let mut p = Profile::quick();
+    p.validate().unwrap();
+    p.dqn.q.tau = 0.0;
+    assert!(matches!(p.validate(), Err(urlab::Error::Param { .. })));
+    let mut p = Profile::quick();
+    p.gcrl.gamma = Some(1.0);
+    assert!(matches!(p.validate(), Err(urlab::Error::Param { .. })));
+    let mut p = Profile::quick();
+    p.wm.hidden.clear();
+    assert!(matches!(p.validate(), Err(urlab::Error::Param { .. })));
+    for prof in [Profile::default_profile(), Profile::paper()] {
+        prof.validate().unwrap();
+    }
+    // The paper's Q-network: 121-512-512-512-5 has 588,800 weights.
+    let q = &Profile::paper().dqn.q;
+    let net = q.network(121, 0);
+    assert_eq!(net.num_weights(), 588_800);
+    assert_eq!(q.num_params(121), net.num_params());
 }

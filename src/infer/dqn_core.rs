@@ -13,6 +13,7 @@
 //! ```text
 //! a*_t = argmax_b Q[j_t, b]                    (online network selects)
 //! y_t  = c r_t + gamma Q'[j_t, a*_t]           (target network evaluates; no gradient)
+//!        (y_t = c r_t when the transition is marked `done`: r_t is then the whole return)
 //! L    = mean_t l(Q[i_t, a_t] - y_t)           l = Huber(delta) or squared error
 //! ```
 //!
@@ -70,6 +71,9 @@ pub struct DdqnParams {
     pub bias: bool,
     /// Maximum global gradient norm (Adam clipping); `None` = no clipping.
     pub clip_norm: Option<f64>,
+    /// Clip targets to the range every return can take, `[min_t R_t, max_t R_t]` with
+    /// `R_t = r_t / (1 - gamma)` (or `r_t` for `done` transitions).
+    pub clip_targets: bool,
 }
 
 impl Default for DdqnParams {
@@ -83,6 +87,7 @@ impl Default for DdqnParams {
             reward_scale: 0.01,
             bias: true,
             clip_norm: Some(10.0),
+            clip_targets: true,
         }
     }
 }
@@ -160,6 +165,8 @@ pub struct Tr {
     pub r: f32,
     /// Row of `s'`.
     pub j: u32,
+    /// `r` is the whole return from `s'` on: the target is `c r`, no bootstrap.
+    pub done: bool,
 }
 
 /// A batch: an input table and transitions between its rows.
@@ -194,6 +201,7 @@ impl Block {
                 a: a as u8,
                 r: reward[s2] as f32,
                 j: row(s2, &mut states),
+                done: false,
             })
             .collect();
         let x = Mat::from_fn(states.len(), encoding.ncols(), |r, c| {
@@ -224,7 +232,12 @@ pub fn td_loss<T: Scalar>(
     gamma: f64,
     scale: f64,
     kind: TdLoss,
+    bounds: Option<(f64, f64)>,
 ) -> (T, Mat<T>) {
+    let (lo, hi) = match bounds {
+        Some((lo, hi)) => (T::from_f64(lo * scale), T::from_f64(hi * scale)),
+        None => (T::from_f64(f64::NEG_INFINITY), T::from_f64(f64::INFINITY)),
+    };
     let n_act = q.ncols();
     let inv = T::from_f64(1.0 / transitions.len().max(1) as f64);
     let (g, c) = (T::from_f64(gamma), T::from_f64(scale));
@@ -238,12 +251,33 @@ pub fn td_loss<T: Scalar>(
                 best = b;
             }
         }
-        let y = c * T::from_f64(t.r as f64) + g * qt[(j, best)];
+        let boot = if t.done {
+            T::from_f64(0.0)
+        } else {
+            g * qt[(j, best)]
+        };
+        let y = (c * T::from_f64(t.r as f64) + boot).max(lo).min(hi);
         let (l, d) = kind.eval(q[(i, a)] - y);
         total += l;
         grad[(i, a)] += d * inv;
     }
     (total * inv, grad)
+}
+
+/// The range of returns `[min_t R_t, max_t R_t]`, `R_t = r_t / (1 - gamma)` (`r_t` if done).
+pub fn return_bounds(transitions: &[Tr], gamma: f64) -> (f64, f64) {
+    let ret = |t: &Tr| {
+        if t.done {
+            t.r as f64
+        } else {
+            t.r as f64 / (1.0 - gamma)
+        }
+    };
+    transitions
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+            (lo.min(ret(t)), hi.max(ret(t)))
+        })
 }
 
 /// Outcome of [`train`]: the online network and its last loss.
@@ -275,6 +309,15 @@ pub fn train(
     if let Some(c) = params.clip_norm {
         opt = opt.with_clip_norm(c);
     }
+    let bounds = params.clip_targets.then(|| match &source {
+        Source::Full(b) => return_bounds(&b.transitions, gamma),
+        Source::Blocks(bs) => bs
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |acc, b| {
+                let (lo, hi) = return_bounds(&b.transitions, gamma);
+                (acc.0.min(lo), acc.1.max(hi))
+            }),
+    });
     let mut last_loss = f64::NAN;
     for _ in 0..params.steps {
         let block = match &source {
@@ -291,6 +334,7 @@ pub fn train(
             gamma,
             params.reward_scale,
             params.loss,
+            bounds,
         );
         q.backward_params(grad.as_ref());
         opt.step(&mut q);

@@ -5,6 +5,7 @@
 
 pub mod dqn_core;
 pub mod native;
+pub mod rl;
 
 use crate::error::Result;
 use crate::learn::{Context, Representation};
