@@ -287,7 +287,70 @@ pub struct Fit {
     pub last_loss: f64,
 }
 
-/// Trains a double DQN; `seed` initialises the network and draws the blocks.
+/// A double-DQN fit in progress: online and target networks, Adam, target bounds.
+pub struct Trainer {
+    pub params: DdqnParams,
+    pub gamma: f64,
+    pub q: Mlp<f32>,
+    pub target: Mlp<f32>,
+    opt: Adam<f32>,
+    bounds: Option<(f64, f64)>,
+}
+
+impl Trainer {
+    /// A fresh network for inputs of width `d_in`; `bounds` = the return range to clip
+    /// targets to (used only if `params.clip_targets`).
+    pub fn new(
+        params: &DdqnParams,
+        gamma: f64,
+        d_in: usize,
+        seed: u64,
+        bounds: (f64, f64),
+    ) -> Self {
+        let q = params.network(d_in, seed);
+        let mut opt = Adam::for_mlp(&q, params.lr);
+        if let Some(c) = params.clip_norm {
+            opt = opt.with_clip_norm(c);
+        }
+        Trainer {
+            params: params.clone(),
+            gamma,
+            target: q.clone(),
+            q,
+            opt,
+            bounds: params.clip_targets.then_some(bounds),
+        }
+    }
+
+    /// One Adam step on `block` followed by the Polyak target update; returns the loss.
+    pub fn step(&mut self, block: &Block) -> Result<f64> {
+        let qt = self.target.predict(block.x.as_ref());
+        self.q.zero_grad();
+        let out = self.q.forward_view(block.x.as_ref());
+        let (loss, grad) = td_loss(
+            out,
+            qt.as_ref(),
+            &block.transitions,
+            self.gamma,
+            self.params.reward_scale,
+            self.params.loss,
+            self.bounds,
+        );
+        self.q.backward_params(grad.as_ref());
+        self.opt.step(&mut self.q);
+        polyak(&mut self.target, &self.q, self.params.tau);
+        let loss = loss as f64;
+        if !loss.is_finite() {
+            return Err(Error::Failed(
+                "double DQN diverged (non-finite loss)".into(),
+            ));
+        }
+        Ok(loss)
+    }
+}
+
+/// Trains a double DQN for `params.steps` steps; `seed` initialises the network and `rng`
+/// draws the blocks.
 pub fn train(
     params: &DdqnParams,
     gamma: f64,
@@ -295,58 +358,30 @@ pub fn train(
     seed: u64,
     rng: &mut StdRng,
 ) -> Result<Fit> {
-    let d_in = match &source {
-        Source::Full(b) => b.x.ncols(),
-        Source::Blocks(bs) => bs
-            .first()
-            .ok_or_else(|| Error::Failed("double DQN: no blocks".into()))?
-            .x
-            .ncols(),
+    let blocks: &[Block] = match &source {
+        Source::Full(b) => std::slice::from_ref(*b),
+        Source::Blocks(bs) => bs,
     };
-    let mut q = params.network(d_in, seed);
-    let mut target = q.clone();
-    let mut opt = Adam::for_mlp(&q, params.lr);
-    if let Some(c) = params.clip_norm {
-        opt = opt.with_clip_norm(c);
-    }
-    let bounds = params.clip_targets.then(|| match &source {
-        Source::Full(b) => return_bounds(&b.transitions, gamma),
-        Source::Blocks(bs) => bs
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |acc, b| {
-                let (lo, hi) = return_bounds(&b.transitions, gamma);
-                (acc.0.min(lo), acc.1.max(hi))
-            }),
-    });
+    let first = blocks
+        .first()
+        .ok_or_else(|| Error::Failed("double DQN: no blocks".into()))?;
+    let bounds = blocks
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |acc, b| {
+            let (lo, hi) = return_bounds(&b.transitions, gamma);
+            (acc.0.min(lo), acc.1.max(hi))
+        });
+    let mut t = Trainer::new(params, gamma, first.x.ncols(), seed, bounds);
     let mut last_loss = f64::NAN;
     for _ in 0..params.steps {
-        let block = match &source {
-            Source::Full(b) => *b,
-            Source::Blocks(bs) => &bs[rng.random_range(0..bs.len())],
+        let block = if blocks.len() == 1 {
+            first
+        } else {
+            &blocks[rng.random_range(0..blocks.len())]
         };
-        let qt = target.predict(block.x.as_ref());
-        q.zero_grad();
-        let out = q.forward_view(block.x.as_ref());
-        let (loss, grad) = td_loss(
-            out,
-            qt.as_ref(),
-            &block.transitions,
-            gamma,
-            params.reward_scale,
-            params.loss,
-            bounds,
-        );
-        q.backward_params(grad.as_ref());
-        opt.step(&mut q);
-        polyak(&mut target, &q, params.tau);
-        last_loss = loss as f64;
-        if !last_loss.is_finite() {
-            return Err(Error::Failed(
-                "double DQN diverged (non-finite loss)".into(),
-            ));
-        }
+        last_loss = t.step(block)?;
     }
-    Ok(Fit { q, last_loss })
+    Ok(Fit { q: t.q, last_loss })
 }
 
 /// `Q(X)` in task units (`S x A` when `x` has one row per state).

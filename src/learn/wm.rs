@@ -156,13 +156,25 @@ pub fn model_loss<T: Scalar>(
     let inv = T::from_f64(1.0 / transitions.len().max(1) as f64);
     let mut grad = Mat::<T>::zeros(logits.nrows(), logits.ncols());
     let mut total = T::from_f64(0.0);
+    // One exp per logit (exp dominates the cost of this loss).
+    let mut e = vec![T::from_f64(0.0); n_states];
     for &(i, a, s2) in transitions {
-        let block = logits.subcols(a * n_states, n_states).subrows(i, 1);
-        let (l, g) = loss::softmax_cross_entropy(block, &[s2]);
-        total += l;
-        for k in 0..n_states {
-            grad[(i, a * n_states + k)] += g[(0, k)] * inv;
+        let off = a * n_states;
+        let mut mx = logits[(i, off)];
+        for k in 1..n_states {
+            mx = mx.max(logits[(i, off + k)]);
         }
+        let mut sum = T::from_f64(0.0);
+        for (k, ek) in e.iter_mut().enumerate() {
+            *ek = (logits[(i, off + k)] - mx).exp();
+            sum += *ek;
+        }
+        total += mx + sum.ln() - logits[(i, off + s2)];
+        let w = inv / sum;
+        for (k, &ek) in e.iter().enumerate() {
+            grad[(i, off + k)] += ek * w;
+        }
+        grad[(i, off + s2)] -= inv;
     }
     (total * inv, grad)
 }
@@ -185,45 +197,73 @@ impl WorldModel {
     }
 }
 
-/// Trains the model on the dataset (full batch); returns the net and its last loss.
-pub fn fit_model(params: &WmParams, ctx: &Context) -> Result<(WorldNet, f64)> {
-    let n = ctx.data.n_states;
-    let states = &ctx.data.states;
-    let mut row_of = vec![usize::MAX; n];
-    for (r, &s) in states.iter().enumerate() {
-        row_of[s] = r;
-    }
-    let x = Mat::from_fn(
-        states.len(),
-        n,
-        |r, c| if states[r] == c { 1.0f32 } else { 0.0 },
-    );
-    let trs: Vec<(usize, usize, usize)> = ctx
-        .data
-        .transitions
-        .iter()
-        .map(|t| (row_of[t.s], t.a, t.next))
-        .collect();
-    let mut net = WorldNet::new(n, &params.hidden, rng::derive_seed(ctx.seed, "wm/model"));
-    let mut opt_e = Adam::for_mlp(&net.encoder, params.lr);
-    let mut opt_h = Adam::for_mlp(&net.head, params.lr);
-    let mut last = f64::NAN;
-    for _ in 0..params.steps {
-        net.encoder.zero_grad();
-        net.head.zero_grad();
-        let e = net.encoder.forward(x.as_ref());
-        let logits = net.head.forward_view(e.as_ref());
-        let (l, g) = model_loss(logits, &trs, n);
-        let de = net.head.backward(g.as_ref());
-        net.encoder.backward_params(de.as_ref());
-        opt_h.step(&mut net.head);
-        opt_e.step(&mut net.encoder);
-        last = l as f64;
-        if !last.is_finite() {
-            return Err(Error::Failed("wm: model loss diverged".into()));
+/// A model fit in progress: the net, its optimisers and the full batch.
+pub struct ModelTrainer {
+    pub net: WorldNet,
+    opt_e: Adam<f32>,
+    opt_h: Adam<f32>,
+    x: Mat<f32>,
+    transitions: Vec<(usize, usize, usize)>,
+}
+
+impl ModelTrainer {
+    /// A fresh model over the dataset's states (inputs one-hot over all cells).
+    pub fn new(params: &WmParams, ctx: &Context) -> Self {
+        let n = ctx.data.n_states;
+        let states = &ctx.data.states;
+        let mut row_of = vec![usize::MAX; n];
+        for (r, &s) in states.iter().enumerate() {
+            row_of[s] = r;
+        }
+        let x = Mat::from_fn(
+            states.len(),
+            n,
+            |r, c| if states[r] == c { 1.0f32 } else { 0.0 },
+        );
+        let transitions = ctx
+            .data
+            .transitions
+            .iter()
+            .map(|t| (row_of[t.s], t.a, t.next))
+            .collect();
+        let net = WorldNet::new(n, &params.hidden, rng::derive_seed(ctx.seed, "wm/model"));
+        ModelTrainer {
+            opt_e: Adam::for_mlp(&net.encoder, params.lr),
+            opt_h: Adam::for_mlp(&net.head, params.lr),
+            net,
+            x,
+            transitions,
         }
     }
-    Ok((net, last))
+
+    /// One full-batch Adam step on the model loss; returns the loss.
+    pub fn step(&mut self) -> Result<f64> {
+        let net = &mut self.net;
+        net.encoder.zero_grad();
+        net.head.zero_grad();
+        let e = net.encoder.forward(self.x.as_ref());
+        let logits = net.head.forward_view(e.as_ref());
+        let (l, g) = model_loss(logits, &self.transitions, net.n_states);
+        let de = net.head.backward(g.as_ref());
+        net.encoder.backward_params(de.as_ref());
+        self.opt_h.step(&mut net.head);
+        self.opt_e.step(&mut net.encoder);
+        let l = l as f64;
+        if !l.is_finite() {
+            return Err(Error::Failed("wm: model loss diverged".into()));
+        }
+        Ok(l)
+    }
+}
+
+/// Trains the model on the dataset (full batch); returns the net and its last loss.
+pub fn fit_model(params: &WmParams, ctx: &Context) -> Result<(WorldNet, f64)> {
+    let mut t = ModelTrainer::new(params, ctx);
+    let mut last = f64::NAN;
+    for _ in 0..params.steps {
+        last = t.step()?;
+    }
+    Ok((t.net, last))
 }
 
 impl Learner for WmLearner {
