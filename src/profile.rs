@@ -85,7 +85,7 @@ impl Profile {
             seeds: 4,
             dqn: DqnParams {
                 q: DdqnParams {
-                    hidden: vec![128, 128],
+                    hidden: vec![64, 64],
                     steps: 1000,
                     ..DdqnParams::default()
                 },
@@ -96,7 +96,7 @@ impl Profile {
                 lr: 3e-3,
                 samples_per_pair: 1,
                 q: DdqnParams {
-                    hidden: vec![128, 128],
+                    hidden: vec![64, 64],
                     steps: 1000,
                     ..DdqnParams::default()
                 },

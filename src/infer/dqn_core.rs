@@ -17,6 +17,11 @@
 //! L    = mean_t l(Q[i_t, a_t] - y_t)           l = Huber(delta) or squared error
 //! ```
 //!
+//! With [`DdqnParams::clip_targets`], `y_t` is clipped to `c [min_t R_t, max_t R_t]`, the
+//! range any discounted return of the block's rewards can take (`R_t = r_t / (1 - gamma)`, or
+//! `r_t` for `done` transitions); the fixed point lies inside it, so clipping only removes
+//! transient over-estimation (it matters for GCRL's many goals sharing one network).
+//!
 //! `c` = [`DdqnParams::reward_scale`] rescales rewards (policy-invariant: `Q` scales by `c`);
 //! with `c = 1 - gamma` action values lie in `[min r, max r]` instead of reaching
 //! `1/(1 - gamma)`, which keeps Adam's fixed step size meaningful. Q-values handed back to
@@ -41,6 +46,12 @@
 //! * Polyak target averaging every step instead of a periodic hard copy (both are "double
 //!   DQN"; `tau = 1` would be a hard copy each step).
 //! * Adam instead of RMSProp; rewards scaled by `reward_scale` (see above).
+//! * Targets clipped to the return range (see above).
+//!
+//! # API
+//! [`Trainer`] holds one fit (online/target nets, Adam) and takes one [`Trainer::step`] per
+//! batch; [`train`] runs `steps` of them over a [`Source`]; [`fit_state_q`] is the common
+//! state-input case used by `dqn`, `wm` and `rl`; `gcrl` builds goal [`Block`]s itself.
 
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
@@ -52,7 +63,8 @@ use rand::rngs::StdRng;
 /// Hyper-parameters of one double-DQN fit.
 ///
 /// Defaults ([`DdqnParams::default`]): hidden `[128, 128]`, 1500 steps, Adam lr `1e-3`,
-/// `tau = 0.05`, Huber `delta = 1`, `reward_scale = 0.01`, biases on, clip norm 10.
+/// `tau = 0.05`, Huber `delta = 1`, `reward_scale = 0.01` (`= 1 - gamma` for gamma 0.99),
+/// biases on, gradient clip norm 10, target clipping on. The profiles override sizes/steps.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DdqnParams {
     /// Hidden widths of the Q-network (input and output widths come from the task).

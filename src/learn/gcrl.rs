@@ -31,8 +31,8 @@
 //!
 //! # Discount and termination (exact for goal reaching)
 //!
-//! Staying at `g` is a dataset transition, so once `s' = g` the best return is known in
-//! closed form, `1/(1-gamma)` (reward 1 forever); those transitions are marked `done` with
+//! When staying at `g` is a dataset transition (checked per goal; always true with full
+//! coverage, where action 0 stays), once `s' = g` the best return is known in closed form, `1/(1-gamma)` (reward 1 forever); those transitions are marked `done` with
 //! that return instead of bootstrapping from `Q(g, ., g)`. The fixed point is unchanged and
 //! values no longer have to build up geometrically at the goal. With deterministic dynamics
 //! the fixed point is `Q(s, a, g) = gamma^{d(s', g)} / (1 - gamma)`, so the optimal actions
@@ -43,8 +43,8 @@
 //!
 //! # Discount and termination (exact for goal reaching)
 //!
-//! Staying at `g` is a dataset transition, so once `s' = g` the best return is known in
-//! closed form, `1/(1-gamma)` (reward 1 forever); those transitions are marked `done` with
+//! When staying at `g` is a dataset transition (checked per goal; always true with full
+//! coverage, where action 0 stays), once `s' = g` the best return is known in closed form, `1/(1-gamma)` (reward 1 forever); those transitions are marked `done` with
 //! that return instead of bootstrapping from `Q(g, ., g)`. The fixed point is unchanged and
 //! values no longer have to build up geometrically at the goal. With deterministic dynamics
 //! the fixed point is `Q(s, a, g) = gamma^{d(s', g)} / (1 - gamma)`, so the optimal actions
@@ -64,6 +64,7 @@
 //!   trajectories), blocks of goals per step; double-DQN deviations as in `dqn_core`.
 
 use super::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::infer::Inferred;
 use crate::infer::dqn_core::{self, Block, DdqnParams, Source, Tr};
@@ -157,14 +158,20 @@ pub fn goal_block(ctx: &Context, goals: &[usize], gamma: f64) -> Block {
         .collect();
     let mut transitions = Vec::with_capacity(ctx.data.len() * goals.len());
     for (gk, &g) in goals.iter().enumerate() {
+        // The closed-form return needs a way to stay at g that the dataset shows.
+        let absorbing = (0..N_ACTIONS).any(|a| ctx.data.next_of(g, a) == Some(g));
         for t in &ctx.data.transitions {
             let reached = t.next == g;
             transitions.push(Tr {
                 i: (gk * ns + idx[t.s]) as u32,
                 a: t.a as u8,
-                r: if reached { goal_return } else { 0.0 },
+                r: match (reached, absorbing) {
+                    (true, true) => goal_return,
+                    (true, false) => 1.0,
+                    (false, _) => 0.0,
+                },
                 j: (gk * ns + idx[t.next]) as u32,
-                done: reached,
+                done: reached && absorbing,
             });
         }
     }
