@@ -227,7 +227,12 @@ fn evaluate_row(
 pub fn run(plan: &Plan) -> Result<Vec<Record>> {
     let raw_path = plan.raw_path();
     let mut existing = report::read_raw(&raw_path)?;
-    existing.retain(|r| r.profile == plan.spec.profile.name);
+    // Keep finished results of this profile; rows that were not implemented or failed rerun.
+    existing.retain(|r| {
+        r.profile == plan.spec.profile.name
+            && r.status != "not implemented"
+            && !r.status.starts_with("failed")
+    });
     let done = |label: &str, seed: usize| {
         plan.suites.iter().all(|(s, _)| {
             existing

@@ -1,0 +1,204 @@
+//! The command line: output formats and clear errors on bad input.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn urlab() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_urlab"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("urlab-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn measure_writes_the_documented_format() {
+    let out = tmp("m.csv");
+    let st = urlab()
+        .args(["measure", "--policy", "uniform", "--gamma", "0.9", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let text = std::fs::read_to_string(&out).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 1 + 121 * 5);
+    assert!(lines[0].starts_with("s,a,0,1,2,") && lines[0].ends_with(",120"));
+    // Row for state 12 = (1,1), action 4 (right): index 12*5+4 + header.
+    let row: Vec<f64> = lines[1 + 12 * 5 + 4]
+        .split(',')
+        .map(|f| f.parse().unwrap())
+        .collect();
+    assert_eq!((row[0], row[1]), (12.0, 4.0));
+    let sum: f64 = row[2..].iter().sum();
+    assert!(
+        (sum - 10.0).abs() < 1e-9,
+        "row sums to {sum}, expected 1/(1-0.9)"
+    );
+}
+
+#[test]
+fn oracle_writes_q_star_and_optimal_flags() {
+    let out = tmp("o.csv");
+    let st = urlab()
+        .args(["oracle", "--tasks", "tasks/goal.csv", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next().unwrap(), "task,s,a,q_star,optimal");
+    assert_eq!(text.lines().count(), 1 + 68 * 68 * 5);
+    // At the goal of the first task, staying is optimal.
+    let first = text.lines().nth(1).unwrap();
+    assert!(first.starts_with("goal_r1_c1,12,0,"), "{first}");
+    assert!(first.ends_with(",1"));
+}
+
+fn expect_error(args: &[&str], needle: &str) {
+    let out = urlab().args(args).output().unwrap();
+    assert!(!out.status.success(), "{args:?} should fail");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(needle),
+        "{args:?}: stderr {err:?} lacks {needle:?}"
+    );
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+}
+
+#[test]
+fn bad_inputs_get_clear_errors() {
+    let bad = tmp("bad.csv");
+    std::fs::write(
+        &bad,
+        format!(
+            "task{}\nt1,1,2\n",
+            (0..121).map(|s| format!(",{s}")).collect::<String>()
+        ),
+    )
+    .unwrap();
+    expect_error(
+        &[
+            "oracle",
+            "--tasks",
+            bad.to_str().unwrap(),
+            "--out",
+            "/dev/null",
+        ],
+        "line 2",
+    );
+    let empty = tmp("empty.csv");
+    std::fs::write(&empty, "").unwrap();
+    expect_error(
+        &[
+            "oracle",
+            "--tasks",
+            empty.to_str().unwrap(),
+            "--out",
+            "/dev/null",
+        ],
+        "no tasks",
+    );
+    expect_error(
+        &["measure", "--gamma", "1.0", "--out", "/dev/null"],
+        "gamma",
+    );
+    expect_error(
+        &[
+            "measure",
+            "--policy",
+            "/nonexistent/p.csv",
+            "--out",
+            "/dev/null",
+        ],
+        "/nonexistent/p.csv",
+    );
+    let pol = tmp("pol.csv");
+    let mut text = String::from("s,0,1,2,3,4\n");
+    for s in 0..121 {
+        text.push_str(&format!("{s},0.5,0.5,0.5,0,0\n"));
+    }
+    std::fs::write(&pol, text).unwrap();
+    expect_error(
+        &[
+            "measure",
+            "--policy",
+            pol.to_str().unwrap(),
+            "--out",
+            "/dev/null",
+        ],
+        "sum to",
+    );
+    expect_error(&["reproduce", "--table", "5", "--dry-run"], "table");
+    expect_error(&["reproduce", "--profile", "huge", "--dry-run"], "profile");
+}
+
+#[test]
+fn reproduce_quick_writes_the_table_with_not_implemented_rows_marked() {
+    let dir = tmp("results");
+    let st = urlab()
+        .args([
+            "reproduce",
+            "--table",
+            "3",
+            "--profile",
+            "quick",
+            "--seeds",
+            "1",
+            "--out",
+        ])
+        .arg(&dir)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let md = std::fs::read_to_string(dir.join("table3.md")).unwrap();
+    assert!(
+        md.contains("| Oracle |") && md.contains("1.000 ± 0.000"),
+        "{md}"
+    );
+    let raw = std::fs::read_to_string(dir.join("table3.csv")).unwrap();
+    for row in urlab::lab::tables::TABLE3 {
+        assert!(
+            raw.contains(&format!(",{},", row.label)),
+            "row {} missing from the raw CSV",
+            row.label
+        );
+        if urlab::registry::learner(row.learner).is_none() {
+            assert!(md.contains(&format!(
+                "| {} | `{}` + `{}` | not implemented",
+                row.label, row.learner, row.inference
+            )));
+        }
+    }
+    // A rerun resumes: nothing new to run, identical deterministic content.
+    let before = raw.clone();
+    let st = urlab()
+        .args([
+            "reproduce",
+            "--table",
+            "3",
+            "--profile",
+            "quick",
+            "--seeds",
+            "1",
+            "--out",
+        ])
+        .arg(&dir)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert_eq!(
+        std::fs::read_to_string(dir.join("table3.csv")).unwrap(),
+        before
+    );
+    assert!(
+        std::fs::read_dir(&dir).unwrap().all(|e| !e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .ends_with(".tmp"))
+    );
+}
