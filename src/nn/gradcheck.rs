@@ -84,8 +84,8 @@ pub fn check_gradient(
         let num = (fp - fm) / (2.0 * eps);
         let ga = analytic[k];
         let err = (ga - num).abs() / 1f64.max(ga.abs()).max(num.abs());
-        // `!(err <= max)` also catches NaN.
-        if !(err <= report.max_err) {
+        // A NaN error (NaN gradient or loss) sticks and fails the check.
+        if !report.max_err.is_nan() && (err.is_nan() || err > report.max_err) {
             report.max_err = err;
             report.worst_index = k;
             report.analytic = ga;

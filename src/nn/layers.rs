@@ -252,12 +252,12 @@ impl LayerNorm {
             gbeta[j] += sb;
         }
         if let Some(mut dx) = dx {
-            for j in 0..self.dim {
+            for (j, &gj) in gamma.iter().enumerate() {
                 let (xc, dc) = (x.col(j), dy.col(j));
                 let mut out = dx.rb_mut().col_mut(j);
                 for i in 0..n {
                     let xh = (xc[i] - mean[i]) * rstd[i];
-                    let gh = dc[i] * gamma[j];
+                    let gh = dc[i] * gj;
                     out[i] = rstd[i] * (gh - m1[i] * inv_d - xh * m2[i] * inv_d);
                 }
             }

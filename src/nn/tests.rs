@@ -234,6 +234,10 @@ fn nn_gradcheck_rejects_wrong_gradients() {
     // NaN gradients fail too.
     let nan = vec![f64::NAN; 8];
     assert!(!check_gradient(f, &x, &nan, EPS, TOL).passed());
+    let mut one_nan = right.clone();
+    one_nan[0] = f64::NAN;
+    let r = check_gradient(f, &x, &one_nan, EPS, TOL);
+    assert!(!r.passed() && r.worst_index == 0, "{r}");
 }
 
 #[test]
