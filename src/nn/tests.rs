@@ -364,3 +364,31 @@ fn nn_bench_steps_per_sec() {
         n as f64 / dt
     );
 }
+
+#[test]
+fn nn_chained_encoder_head_gradcheck() {
+    // head(enc(x)): the head's input gradient drives the encoder's backward.
+    let mut rng = StdRng::seed_from_u64(16);
+    let enc: Mlp<f64> = MlpBuilder::new(&[4, 6, 3])
+        .layer_norm_tanh_output(true)
+        .build(17);
+    let head: Mlp<f64> = MlpBuilder::new(&[3, 5, 2]).build(18);
+    let x = rand_mat(&mut rng, 5, 4, 1.0);
+    let t = rand_mat(&mut rng, 5, 2, 1.0);
+    let (mut e, mut h) = (enc.clone(), head.clone());
+    let z = e.forward(x.as_ref());
+    let (_, g) = mse(h.forward(z.as_ref()).as_ref(), t.as_ref());
+    let gz = h.backward(g.as_ref());
+    e.backward_params(gz.as_ref());
+    let f = |p: &[f64]| {
+        let mut e = enc.clone();
+        e.set_params_flat(p);
+        mse(
+            head.predict(e.predict(x.as_ref()).as_ref()).as_ref(),
+            t.as_ref(),
+        )
+        .0
+    };
+    let r = check_gradient(f, enc.params(), e.grads(), EPS, TOL);
+    assert!(r.passed(), "{r}");
+}
