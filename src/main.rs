@@ -51,9 +51,9 @@ enum Command {
     },
     /// Run the rows of Table 3 or 4 over seeds and write results/.
     Reproduce {
-        /// Which table: 3 or 4.
-        #[arg(long, default_value_t = 3)]
-        table: u8,
+        /// Which table: 3 or 4 (default: both).
+        #[arg(long)]
+        table: Option<u8>,
         /// Seeds per row (default: the profile's).
         #[arg(long)]
         seeds: Option<usize>,
@@ -164,51 +164,57 @@ fn run(cli: Cli) -> Result<()> {
             dry_run,
         } => {
             let profile = Profile::by_name(&profile)?;
-            let out_dir = out.unwrap_or_else(|| {
+            let out_dir = out.clone().unwrap_or_else(|| {
                 if profile.name == "default" {
                     PathBuf::from("results")
                 } else {
                     PathBuf::from("results").join(profile.name)
                 }
             });
-            let spec = RunSpec {
-                table,
-                seeds: seeds.unwrap_or(profile.seeds),
-                profile,
-                gamma,
-                out_dir,
-                goal_csv: goal_tasks,
-                rni_csv: rni_tasks,
-                show_progress: !dry_run,
+            let tables: Vec<u8> = match table {
+                Some(t) => vec![t],
+                None => vec![3, 4],
             };
-            let plan = Plan::build(spec)?;
-            if dry_run {
-                println!("{:#?}", plan.spec.profile);
-                println!(
-                    "suites: goal {} tasks, rni {} tasks",
-                    plan.suites[0].0.tasks.len(),
-                    plan.suites[1].0.tasks.len()
-                );
-                for pr in &plan.rows {
-                    let status = if pr.entries.is_some() {
-                        "runs"
-                    } else {
-                        "not implemented"
-                    };
+            for table in tables {
+                let spec = RunSpec {
+                    table,
+                    seeds: seeds.unwrap_or(profile.seeds),
+                    profile: profile.clone(),
+                    gamma,
+                    out_dir: out_dir.clone(),
+                    goal_csv: goal_tasks.clone(),
+                    rni_csv: rni_tasks.clone(),
+                    show_progress: !dry_run,
+                };
+                let plan = Plan::build(spec)?;
+                if dry_run {
+                    println!("table {}: {:#?}", plan.spec.table, plan.spec.profile);
                     println!(
-                        "  {:10} {} + {}: {status}",
-                        pr.row.label, pr.row.learner, pr.row.inference
+                        "suites: goal {} tasks, rni {} tasks",
+                        plan.suites[0].0.tasks.len(),
+                        plan.suites[1].0.tasks.len()
                     );
+                    for pr in &plan.rows {
+                        let status = if pr.entries.is_some() {
+                            "runs"
+                        } else {
+                            "not implemented"
+                        };
+                        println!(
+                            "  {:10} {} + {}: {status}",
+                            pr.row.label, pr.row.learner, pr.row.inference
+                        );
+                    }
+                    continue;
                 }
-                return Ok(());
+                let t0 = std::time::Instant::now();
+                lab::run(&plan)?;
+                println!(
+                    "wrote {} and its summary in {:.1}s",
+                    plan.raw_path().display(),
+                    t0.elapsed().as_secs_f64()
+                );
             }
-            let t0 = std::time::Instant::now();
-            lab::run(&plan)?;
-            println!(
-                "wrote {} and its summary in {:.1}s",
-                plan.raw_path().display(),
-                t0.elapsed().as_secs_f64()
-            );
         }
         Command::List => {
             println!("learners:");
