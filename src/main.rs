@@ -21,6 +21,90 @@ struct Cli {
     command: Command,
 }
 
+/// What to run: shared by `reproduce`, `merge` and `bench`.
+#[derive(clap::Args, Clone)]
+struct RunArgs {
+    /// Which table: 3 or 4 (default: both).
+    #[arg(long)]
+    table: Option<u8>,
+    /// Seeds per row (default: the profile's).
+    #[arg(long)]
+    seeds: Option<usize>,
+    /// quick | default | paper.
+    #[arg(long, default_value = "default")]
+    profile: String,
+    #[arg(long, default_value_t = 0.99)]
+    gamma: f64,
+    /// Output directory (default: results/ for the default profile, results/<profile>/ otherwise).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Use this goal suite CSV instead of the built-in one.
+    #[arg(long)]
+    goal_tasks: Option<PathBuf>,
+    /// Use this RNI suite CSV instead of the committed one.
+    #[arg(long)]
+    rni_tasks: Option<PathBuf>,
+}
+
+impl RunArgs {
+    /// One validated spec per requested table.
+    fn specs(&self, shard: Option<(usize, usize)>, show_progress: bool) -> Result<Vec<RunSpec>> {
+        let profile = Profile::by_name(&self.profile)?;
+        let out_dir = self
+            .out
+            .clone()
+            .unwrap_or_else(|| default_out_dir(&profile));
+        let tables = match self.table {
+            Some(t) => vec![t],
+            None => vec![3, 4],
+        };
+        let specs: Vec<RunSpec> = tables
+            .into_iter()
+            .map(|table| RunSpec {
+                table,
+                seeds: self.seeds.unwrap_or(profile.seeds),
+                profile: profile.clone(),
+                gamma: self.gamma,
+                out_dir: out_dir.clone(),
+                goal_csv: self.goal_tasks.clone(),
+                rni_csv: self.rni_tasks.clone(),
+                show_progress,
+                shard,
+            })
+            .collect();
+        for s in &specs {
+            s.validate()?;
+        }
+        Ok(specs)
+    }
+}
+
+fn default_out_dir(profile: &Profile) -> PathBuf {
+    if profile.name == "default" {
+        PathBuf::from("results")
+    } else {
+        PathBuf::from("results").join(profile.name)
+    }
+}
+
+fn parse_shard(text: &str) -> std::result::Result<(usize, usize), String> {
+    let (i, n) = text
+        .split_once('/')
+        .ok_or_else(|| format!("{text:?}: expected i/n, e.g. 0/4"))?;
+    let i: usize = i
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?}: shard index {i:?} is not a whole number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text:?}: shard count {n:?} is not a whole number"))?;
+    if n == 0 || i >= n {
+        return Err(format!("{text:?}: need 0 <= i < n"));
+    }
+    Ok((i, n))
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Regenerate the committed task suites (tasks/goal.csv, tasks/rni.csv) byte for byte.
@@ -49,31 +133,40 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Run the rows of Table 3 or 4 over seeds and write results/.
+    /// Run the rows of Table 3 and/or 4 over seeds and write results/.
     Reproduce {
-        /// Which table: 3 or 4 (default: both).
-        #[arg(long)]
-        table: Option<u8>,
-        /// Seeds per row (default: the profile's).
-        #[arg(long)]
-        seeds: Option<usize>,
-        /// quick | default | paper.
-        #[arg(long, default_value = "default")]
-        profile: String,
-        #[arg(long, default_value_t = 0.99)]
-        gamma: f64,
-        /// Output directory (default: results/ for the default profile, results/<profile>/ otherwise).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Use this goal suite CSV instead of the built-in one.
-        #[arg(long)]
-        goal_tasks: Option<PathBuf>,
-        /// Use this RNI suite CSV instead of the committed one.
-        #[arg(long)]
-        rni_tasks: Option<PathBuf>,
+        #[command(flatten)]
+        run: RunArgs,
         /// Print the plan and the profile's parameters, run nothing.
         #[arg(long)]
         dry_run: bool,
+        /// Rerun the quick profile into a scratch directory and compare it with the committed
+        /// results/quick/ byte for byte, measured times excepted (determinism check).
+        #[arg(long)]
+        check: bool,
+        /// Run only shard i of n (e.g. 0/4) of the (row, seed) pairs; combine with `urlab merge`.
+        #[arg(long, value_parser = parse_shard)]
+        shard: Option<(usize, usize)>,
+    },
+    /// Merge the outputs of `reproduce --shard` runs (directories) into one set of results.
+    Merge {
+        #[command(flatten)]
+        run: RunArgs,
+        /// Shard output directories.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+    },
+    /// Draw the figures (Pareto plots of Tables 3 and 4, successor-measure heatmaps) from the
+    /// results in the output directory into <out>/figures/.
+    Figures {
+        #[command(flatten)]
+        run: RunArgs,
+    },
+    /// Inference seconds per task for every implemented row (median over tasks, one seed),
+    /// written to results/inference_cost.csv beside the paper's wall-clock column.
+    Bench {
+        #[command(flatten)]
+        run: RunArgs,
     },
     /// List registered learners, inference phases and every valid (learner, inference) pair.
     List,
@@ -154,57 +247,18 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {}", out.display());
         }
         Command::Reproduce {
-            table,
-            seeds,
-            profile,
-            gamma,
-            out,
-            goal_tasks,
-            rni_tasks,
+            run,
             dry_run,
+            check,
+            shard,
         } => {
-            let profile = Profile::by_name(&profile)?;
-            let out_dir = out.clone().unwrap_or_else(|| {
-                if profile.name == "default" {
-                    PathBuf::from("results")
-                } else {
-                    PathBuf::from("results").join(profile.name)
-                }
-            });
-            let tables: Vec<u8> = match table {
-                Some(t) => vec![t],
-                None => vec![3, 4],
-            };
-            for table in tables {
-                let spec = RunSpec {
-                    table,
-                    seeds: seeds.unwrap_or(profile.seeds),
-                    profile: profile.clone(),
-                    gamma,
-                    out_dir: out_dir.clone(),
-                    goal_csv: goal_tasks.clone(),
-                    rni_csv: rni_tasks.clone(),
-                    show_progress: !dry_run,
-                };
+            if check {
+                return check_quick(&run);
+            }
+            for spec in run.specs(shard, !dry_run)? {
                 let plan = Plan::build(spec)?;
                 if dry_run {
-                    println!("table {}: {:#?}", plan.spec.table, plan.spec.profile);
-                    println!(
-                        "suites: goal {} tasks, rni {} tasks",
-                        plan.suites[0].0.tasks.len(),
-                        plan.suites[1].0.tasks.len()
-                    );
-                    for pr in &plan.rows {
-                        let status = if pr.entries.is_some() {
-                            "runs"
-                        } else {
-                            "not implemented"
-                        };
-                        println!(
-                            "  {:10} {} + {}: {status}",
-                            pr.row.label, pr.row.learner, pr.row.inference
-                        );
-                    }
+                    print_plan(&plan);
                     continue;
                 }
                 let t0 = std::time::Instant::now();
@@ -215,6 +269,51 @@ fn run(cli: Cli) -> Result<()> {
                     t0.elapsed().as_secs_f64()
                 );
             }
+            if !dry_run && shard.is_none() && run.table.is_none() {
+                draw_figures(&run)?;
+            }
+        }
+        Command::Figures { run } => {
+            draw_figures(&run)?;
+        }
+        Command::Merge { run, shards } => {
+            for spec in run.specs(None, false)? {
+                let plan = Plan::build(spec)?;
+                let records = lab::merge(&plan, &shards)?;
+                println!(
+                    "merged {} records into {}",
+                    records.len(),
+                    plan.raw_path().display()
+                );
+            }
+        }
+        Command::Bench { run } => {
+            let scratch = std::env::temp_dir().join(format!("urlab-bench-{}", std::process::id()));
+            let specs: Vec<RunSpec> = run
+                .specs(None, true)?
+                .into_iter()
+                .map(|mut s| {
+                    s.seeds = 1;
+                    s.out_dir = scratch.clone();
+                    s
+                })
+                .collect();
+            let rows = lab::bench::measure(specs)?;
+            let _ = std::fs::remove_dir_all(&scratch);
+            let profile = Profile::by_name(&run.profile)?;
+            let out = run
+                .out
+                .clone()
+                .unwrap_or_else(|| default_out_dir(&profile))
+                .join("inference_cost.csv");
+            lab::bench::write(&out, &rows)?;
+            for r in &rows {
+                println!(
+                    "table {} {:10} median {:.6} s/task over {} tasks (paper wall {:?} s)",
+                    r.table, r.row, r.median_seconds_per_task, r.n_tasks, r.paper_wall_seconds
+                );
+            }
+            println!("wrote {}", out.display());
         }
         Command::List => {
             println!("learners:");
@@ -242,6 +341,68 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
     }
+    Ok(())
+}
+
+fn draw_figures(run: &RunArgs) -> Result<()> {
+    let profile = Profile::by_name(&run.profile)?;
+    let dir = run.out.clone().unwrap_or_else(|| default_out_dir(&profile));
+    for path in lab::figures::write_all(&dir, &profile, run.gamma)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_plan(plan: &Plan) {
+    println!("table {}: {:#?}", plan.spec.table, plan.spec.profile);
+    println!(
+        "suites: goal {} tasks, rni {} tasks",
+        plan.suites[0].0.tasks.len(),
+        plan.suites[1].0.tasks.len()
+    );
+    for pr in &plan.rows {
+        let status = if pr.entries.is_some() {
+            "runs"
+        } else {
+            "not implemented"
+        };
+        println!(
+            "  {:10} {} + {}: {status}",
+            pr.row.label, pr.row.learner, pr.row.inference
+        );
+    }
+}
+
+/// `reproduce --check`: the quick profile, rerun from scratch, must reproduce the committed
+/// results/quick/ tables outside measured times.
+fn check_quick(run: &RunArgs) -> Result<()> {
+    let committed = run
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("results/quick"));
+    let scratch = std::env::temp_dir().join(format!("urlab-check-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&scratch);
+    let quick = RunArgs {
+        profile: "quick".into(),
+        out: Some(scratch.clone()),
+        seeds: None,
+        ..run.clone()
+    };
+    for spec in quick.specs(None, true)? {
+        let plan = Plan::build(spec)?;
+        let fresh = lab::run(&plan)?;
+        let path = committed.join(format!("table{}.csv", plan.spec.table));
+        let expected = lab::report::read_raw(&path)?;
+        if expected.is_empty() {
+            return Err(Error::Input(format!(
+                "{}: no committed quick results to check against",
+                path.display()
+            )));
+        }
+        lab::report::compare_deterministic(&expected, &fresh, &path.display().to_string())?;
+        println!("{}: reproduced ({} records)", path.display(), fresh.len());
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
     Ok(())
 }
 

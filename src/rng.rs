@@ -25,3 +25,19 @@ fn splitmix64(mut x: u64) -> u64 {
 pub fn rng(base: u64, tag: &str) -> StdRng {
     StdRng::seed_from_u64(derive_seed(base, tag))
 }
+
+/// A standard normal draw (Box-Muller).
+pub fn normal(rng: &mut StdRng) -> f64 {
+    use rand::RngExt;
+    let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
+    let u2: f64 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// A uniform draw on the sphere of the given radius in `R^dim`.
+pub fn sphere(rng: &mut StdRng, dim: usize, radius: f64) -> Vec<f64> {
+    let mut v: Vec<f64> = (0..dim).map(|_| normal(rng)).collect();
+    let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
+    v.iter_mut().for_each(|x| *x *= radius / norm);
+    v
+}

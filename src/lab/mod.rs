@@ -6,6 +6,8 @@
 //! on it. Groups run in parallel with rayon, each single-threaded inside. After each group the
 //! raw CSV is rewritten atomically, so an interrupted run resumes from what is on disk.
 
+pub mod bench;
+pub mod figures;
 pub mod report;
 pub mod tables;
 
@@ -40,6 +42,9 @@ pub struct RunSpec {
     pub goal_csv: Option<PathBuf>,
     pub rni_csv: Option<PathBuf>,
     pub show_progress: bool,
+    /// Run only shard `i` of `n` (0-based) of the (row, seed) pairs: pair `k` (seed-major,
+    /// table order) belongs to shard `k % n`.
+    pub shard: Option<(usize, usize)>,
 }
 
 impl RunSpec {
@@ -50,6 +55,15 @@ impl RunSpec {
                 "reproduce",
                 "table",
                 format!("{} is not a table; use 3 or 4", self.table),
+            ));
+        }
+        if let Some((i, n)) = self.shard
+            && (n == 0 || i >= n)
+        {
+            return Err(Error::param(
+                "reproduce",
+                "shard",
+                format!("{i}/{n} is not a shard: use i/n with 0 <= i < n"),
             ));
         }
         if self.seeds == 0 {
@@ -126,6 +140,14 @@ impl Plan {
         })
     }
 
+    /// Whether (row, seed) belongs to this run's shard.
+    pub fn in_shard(&self, row_index: usize, seed: usize) -> bool {
+        match self.spec.shard {
+            None => true,
+            Some((i, n)) => (seed * self.rows.len() + row_index) % n == i,
+        }
+    }
+
     pub fn raw_path(&self) -> PathBuf {
         self.spec
             .out_dir
@@ -170,13 +192,13 @@ fn evaluate_row(
         let mut ret = Vec::new();
         let mut sm_err = Vec::new();
         let mut params = 0usize;
-        let mut seconds = 0.0;
+        let mut task_seconds = Vec::new();
         let mut status = "ok".to_string();
         for (k, (task, truth)) in suite.tasks.iter().zip(truths).enumerate() {
             let ctx = base.with_seed(derive_seed(base.seed, &format!("{}/{k}", suite.name)));
             let t0 = Instant::now();
             let inferred: Result<Inferred> = prepared.infer(task, &ctx);
-            seconds += t0.elapsed().as_secs_f64();
+            task_seconds.push(t0.elapsed().as_secs_f64());
             let inferred = match inferred {
                 Ok(i) => i,
                 Err(Error::Unsupported(m)) => {
@@ -212,7 +234,8 @@ fn evaluate_row(
             r.accuracy = Some(acc.iter().sum::<f64>() / n);
             r.normalised_return = Some(ret.iter().sum::<f64>() / n);
             r.trainable_params = Some(params as u64);
-            r.inference_seconds_per_task = Some(seconds / n);
+            r.inference_seconds_per_task = Some(task_seconds.iter().sum::<f64>() / n);
+            r.task_seconds = task_seconds;
             r.sm_error =
                 (!sm_err.is_empty()).then(|| sm_err.iter().sum::<f64>() / sm_err.len() as f64);
             r.diagnostics = diagnostics.to_string();
@@ -242,10 +265,10 @@ pub fn run(plan: &Plan) -> Result<Vec<Record>> {
     };
     let mut records: Vec<Record> = existing.clone();
     // Rows that are not implemented are recorded without running anything.
-    for pr in &plan.rows {
+    for (ri, pr) in plan.rows.iter().enumerate() {
         if pr.entries.is_none() {
             for seed in 0..plan.spec.seeds {
-                if !done(pr.row.label, seed) {
+                if plan.in_shard(ri, seed) && !done(pr.row.label, seed) {
                     for (s, _) in &plan.suites {
                         records.push(Record::empty(
                             plan.spec.table,
@@ -268,9 +291,9 @@ pub fn run(plan: &Plan) -> Result<Vec<Record>> {
         Vec<(&TableRow, &'static InferenceEntry)>,
     )> = Vec::new();
     for seed in 0..plan.spec.seeds {
-        for pr in &plan.rows {
+        for (ri, pr) in plan.rows.iter().enumerate() {
             let Some((l, i)) = pr.entries else { continue };
-            if done(pr.row.label, seed) {
+            if !plan.in_shard(ri, seed) || done(pr.row.label, seed) {
                 continue;
             }
             match groups
@@ -359,6 +382,54 @@ pub fn run(plan: &Plan) -> Result<Vec<Record>> {
     let mut records = shared.into_inner().expect("records lock");
     report::sort_records(&mut records, plan);
     report::write_raw(&raw_path, &records)?;
+    report::write_summary(plan, &records)?;
+    Ok(records)
+}
+
+/// Merges shard outputs (raw CSVs of the same table and profile) into one raw CSV, summary and
+/// Markdown in `plan.spec.out_dir`. A (row, seed, suite) present in two shards must agree
+/// outside measured times.
+pub fn merge(plan: &Plan, shard_dirs: &[PathBuf]) -> Result<Vec<Record>> {
+    let mut records: Vec<Record> = Vec::new();
+    for dir in shard_dirs {
+        let path = dir.join(format!("table{}.csv", plan.spec.table));
+        if !path.exists() {
+            return Err(Error::Input(format!(
+                "{}: no such shard output",
+                path.display()
+            )));
+        }
+        for r in report::read_raw(&path)? {
+            if r.profile != plan.spec.profile.name {
+                return Err(Error::Input(format!(
+                    "{}: record for row {} seed {} has profile {}, expected {}",
+                    path.display(),
+                    r.row,
+                    r.seed,
+                    r.profile,
+                    plan.spec.profile.name
+                )));
+            }
+            match records
+                .iter()
+                .find(|e| e.row == r.row && e.seed == r.seed && e.suite == r.suite)
+            {
+                Some(e) if report::deterministic_part(e) != report::deterministic_part(&r) => {
+                    return Err(Error::Input(format!(
+                        "{}: row {} seed {} suite {} disagrees with another shard",
+                        path.display(),
+                        r.row,
+                        r.seed,
+                        r.suite
+                    )));
+                }
+                Some(_) => {}
+                None => records.push(r),
+            }
+        }
+    }
+    report::sort_records(&mut records, plan);
+    report::write_raw(&plan.raw_path(), &records)?;
     report::write_summary(plan, &records)?;
     Ok(records)
 }

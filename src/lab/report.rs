@@ -30,6 +30,9 @@ pub struct Record {
     /// against the exact one, over free states, where the family predicts one.
     pub sm_error: Option<f64>,
     pub diagnostics: String,
+    /// Inference seconds of each task (kept in memory for `urlab bench`, not written).
+    #[serde(skip)]
+    pub task_seconds: Vec<f64>,
 }
 
 impl Record {
@@ -58,6 +61,7 @@ impl Record {
             inference_seconds_per_task: None,
             sm_error: None,
             diagnostics: String::new(),
+            task_seconds: Vec::new(),
         }
     }
     pub fn is_ok(&self) -> bool {
@@ -349,4 +353,41 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
         &to_csv_bytes(&summary)?,
     )?;
     write_atomic(&dir.join(format!("table{table}.md")), md.as_bytes())
+}
+
+/// A record with its measured-time fields blanked: what must be reproduced byte for byte.
+pub fn deterministic_part(r: &Record) -> Record {
+    let mut r = r.clone();
+    r.inference_seconds_per_task = None;
+    r.task_seconds.clear();
+    r.diagnostics = r
+        .diagnostics
+        .split(';')
+        .filter(|d| !d.starts_with("train_s="))
+        .collect::<Vec<_>>()
+        .join(";");
+    r
+}
+
+/// Compares two runs byte for byte outside measured times; the error names the first difference.
+pub fn compare_deterministic(expected: &[Record], actual: &[Record], origin: &str) -> Result<()> {
+    let a = to_csv_bytes(&expected.iter().map(deterministic_part).collect::<Vec<_>>())?;
+    let b = to_csv_bytes(&actual.iter().map(deterministic_part).collect::<Vec<_>>())?;
+    if a == b {
+        return Ok(());
+    }
+    let (a, b) = (String::from_utf8_lossy(&a), String::from_utf8_lossy(&b));
+    for (i, (x, y)) in a.lines().zip(b.lines()).enumerate() {
+        if x != y {
+            return Err(Error::Failed(format!(
+                "{origin}, line {}: committed\n  {x}\nbut this run gives\n  {y}",
+                i + 1
+            )));
+        }
+    }
+    Err(Error::Failed(format!(
+        "{origin}: committed results have {} lines, this run {}",
+        a.lines().count(),
+        b.lines().count()
+    )))
 }

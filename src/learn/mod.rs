@@ -92,6 +92,11 @@ pub trait LatentPolicies: Send + Sync {
     fn policy(&self, z: &[f64], task: &Task) -> Policy;
     /// Predicted `M^{pi_z}`.
     fn predicted_measure(&self, z: &[f64]) -> Mat<f64>;
+    /// A latent drawn from the family's prior (default: uniform on the sphere of radius
+    /// `sqrt(dim)`, FB's and PSM's prior). Used for figures and fast finetuning.
+    fn sample_latent(&self, rng: &mut rand::rngs::StdRng) -> Vec<f64> {
+        crate::rng::sphere(rng, self.dim(), (self.dim() as f64).sqrt())
+    }
 }
 
 /// A learned dynamics model `p_hat(s' | s, a)`.

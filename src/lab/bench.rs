@@ -1,0 +1,92 @@
+//! `urlab bench`: the cost of every inference phase. Runs each implemented row of a table on one
+//! seed and reports, per row, the median and mean inference seconds per task over all tasks of
+//! both suites, the machine's core count and the paper's wall-clock column, in
+//! `results/inference_cost.csv`. Seconds are noisy: compare rows measured in the same run.
+
+use super::{Plan, RunSpec};
+use crate::error::Result;
+use crate::io::write_atomic;
+use serde::Serialize;
+use std::path::Path;
+
+#[derive(Serialize, Debug)]
+pub struct CostRow {
+    pub table: u8,
+    pub row: String,
+    pub learner: String,
+    pub inference: String,
+    pub profile: String,
+    pub n_tasks: usize,
+    pub median_seconds_per_task: f64,
+    pub mean_seconds_per_task: f64,
+    pub trainable_params: u64,
+    pub cores: usize,
+    pub paper_wall_seconds: Option<f64>,
+}
+
+fn median(xs: &mut [f64]) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    let n = xs.len();
+    if n % 2 == 1 {
+        xs[n / 2]
+    } else {
+        0.5 * (xs[n / 2 - 1] + xs[n / 2])
+    }
+}
+
+/// Runs the rows of each spec (one seed, into a scratch directory) and returns one cost row per
+/// implemented table row.
+pub fn measure(specs: Vec<RunSpec>) -> Result<Vec<CostRow>> {
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let mut rows = Vec::new();
+    for spec in specs {
+        let plan = Plan::build(spec)?;
+        let records = super::run(&plan)?;
+        for pr in &plan.rows {
+            let recs: Vec<_> = records
+                .iter()
+                .filter(|r| r.row == pr.row.label && r.is_ok())
+                .collect();
+            let mut secs: Vec<f64> = recs
+                .iter()
+                .flat_map(|r| r.task_seconds.iter().copied())
+                .collect();
+            if secs.is_empty() {
+                continue;
+            }
+            let mean = secs.iter().sum::<f64>() / secs.len() as f64;
+            rows.push(CostRow {
+                table: plan.spec.table,
+                row: pr.row.label.to_string(),
+                learner: pr.row.learner.to_string(),
+                inference: pr.row.inference.to_string(),
+                profile: plan.spec.profile.name.to_string(),
+                n_tasks: secs.len(),
+                median_seconds_per_task: median(&mut secs),
+                mean_seconds_per_task: mean,
+                trainable_params: recs
+                    .iter()
+                    .filter_map(|r| r.trainable_params)
+                    .max()
+                    .unwrap_or(0),
+                cores,
+                paper_wall_seconds: pr.row.paper.map(|p| p.wall_seconds),
+            });
+        }
+    }
+    Ok(rows)
+}
+
+pub fn write(path: &Path, rows: &[CostRow]) -> Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)
+            .map_err(|e| crate::error::Error::Failed(format!("csv: {e}")))?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| crate::error::Error::Failed(format!("csv: {e}")))?;
+    write_atomic(path, &bytes)
+}

@@ -1,0 +1,374 @@
+//! Figures as SVG (plotters, with the DejaVu Sans font shipped in `assets/` so that no system
+//! font library is needed):
+//!
+//! * Pareto plots (the paper's Figures 2 and 5): overall accuracy against trainable parameters
+//!   of the reward-based phase, log axis (plotted at params + 1 so that 0 fits), one point per
+//!   row, the Pareto frontier (no other row is at least as accurate with no more parameters)
+//!   drawn as a step line.
+//! * Successor-measure heatmaps (Figures 7 and 8): for a few latents z of a family with a
+//!   latent policy family, the predicted `M^{pi_z}(s0, a0, .)` over the grid beside the exact
+//!   `M^{pi_z}(s0, a0, .)` of the policy it acts with.
+
+use super::report::{Record, mean_se};
+use crate::env::{GridWorld, N_ACTIONS};
+use crate::error::{Error, Result};
+use crate::exact;
+use crate::learn::LatentPolicies;
+use crate::tasks::Task;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::Once;
+
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+fn register_font() {
+    REGISTER.call_once(|| {
+        // The font is compiled in; if it failed to parse, drawing text reports the error.
+        if plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_err() {
+            eprintln!("urlab: the bundled font assets/DejaVuSans.ttf did not parse");
+        }
+    });
+}
+
+fn plot_err(e: impl std::fmt::Display) -> Error {
+    Error::Failed(format!("plotting: {e}"))
+}
+
+/// One point of a Pareto plot.
+#[derive(Clone, Debug)]
+pub struct ParetoPoint {
+    pub label: String,
+    pub params: u64,
+    pub accuracy: f64,
+}
+
+/// Points from raw records: per row, overall accuracy (mean of the suites per seed, then over
+/// seeds); rows without results on every suite are left out.
+pub fn pareto_points(records: &[Record], order: &[&str]) -> Vec<ParetoPoint> {
+    let mut out = Vec::new();
+    for label in order {
+        let recs: Vec<&Record> = records.iter().filter(|r| r.row == *label).collect();
+        let seeds: std::collections::BTreeSet<usize> = recs.iter().map(|r| r.seed).collect();
+        let mut overall = Vec::new();
+        for seed in seeds {
+            let per_suite: Vec<Option<f64>> = recs
+                .iter()
+                .filter(|r| r.seed == seed)
+                .map(|r| {
+                    if r.status.starts_with("outside task class") {
+                        Some(0.0)
+                    } else {
+                        r.accuracy
+                    }
+                })
+                .collect();
+            if !per_suite.is_empty() && per_suite.iter().all(Option::is_some) {
+                overall.push(
+                    per_suite.iter().map(|x| x.unwrap()).sum::<f64>() / per_suite.len() as f64,
+                );
+            }
+        }
+        if overall.is_empty() {
+            continue;
+        }
+        let params = recs
+            .iter()
+            .filter_map(|r| r.trainable_params)
+            .max()
+            .unwrap_or(0);
+        out.push(ParetoPoint {
+            label: label.to_string(),
+            params,
+            accuracy: mean_se(&overall).0,
+        });
+    }
+    out
+}
+
+/// Indices of the Pareto-optimal points, by increasing params.
+pub fn pareto_front(points: &[ParetoPoint]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..points.len()).collect();
+    idx.sort_by(|&a, &b| {
+        points[a]
+            .params
+            .cmp(&points[b].params)
+            .then(points[b].accuracy.total_cmp(&points[a].accuracy))
+    });
+    let mut front = Vec::new();
+    let mut best = f64::NEG_INFINITY;
+    for i in idx {
+        if points[i].accuracy > best {
+            best = points[i].accuracy;
+            front.push(i);
+        }
+    }
+    front
+}
+
+/// Writes a Pareto plot.
+pub fn pareto_svg(path: &Path, title: &str, points: &[ParetoPoint]) -> Result<()> {
+    register_font();
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let tmp = path.with_extension("svg.tmp");
+    {
+        let root = SVGBackend::new(&tmp, (820, 560)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let max_params = points.iter().map(|p| p.params).max().unwrap_or(1).max(10) as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(20)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
+            .build_cartesian_2d((1.0f64..max_params * 10.0).log_scale(), 0.0f64..1.05)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("trainable parameters of the reward-based phase + 1 (log)")
+            .y_desc("overall accuracy")
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(plot_err)?;
+        let front = pareto_front(points);
+        let mut steps = Vec::new();
+        for (k, &i) in front.iter().enumerate() {
+            let x = points[i].params as f64 + 1.0;
+            if k > 0 {
+                steps.push((x, points[front[k - 1]].accuracy));
+            }
+            steps.push((x, points[i].accuracy));
+        }
+        if let Some(&last) = front.last() {
+            steps.push((max_params * 10.0, points[last].accuracy));
+        }
+        chart
+            .draw_series(LineSeries::new(steps, RED.stroke_width(2)))
+            .map_err(plot_err)?
+            .label("Pareto frontier");
+        for (i, p) in points.iter().enumerate() {
+            let on_front = front.contains(&i);
+            let colour = if on_front { RED } else { BLUE };
+            let xy = (p.params as f64 + 1.0, p.accuracy);
+            chart
+                .draw_series(std::iter::once(Circle::new(xy, 5, colour.filled())))
+                .map_err(plot_err)?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    p.label.clone(),
+                    (xy.0 * 1.15, xy.1 + 0.015),
+                    ("sans-serif", 13).into_font(),
+                )))
+                .map_err(plot_err)?;
+        }
+        root.present().map_err(plot_err)?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// Colour of a measure value on a white-to-dark-blue scale (log-compressed).
+fn heat(v: f64, max: f64) -> RGBColor {
+    let t = if max > 0.0 {
+        (1.0 + 9.0 * (v.max(0.0) / max)).log10()
+    } else {
+        0.0
+    };
+    let c = |a: f64, b: f64| (a + (b - a) * t.clamp(0.0, 1.0)) as u8;
+    RGBColor(c(255.0, 8.0), c(255.0, 48.0), c(255.0, 107.0))
+}
+
+/// Heatmaps of predicted vs exact `M^{pi_z}(s0, a0, .)` for each latent in `zs`: one row of two
+/// panels per latent.
+pub fn measure_svg(
+    path: &Path,
+    title: &str,
+    env: &GridWorld,
+    family: &dyn LatentPolicies,
+    zs: &[Vec<f64>],
+    task: &Task,
+    s0: usize,
+    a0: usize,
+    gamma: f64,
+) -> Result<()> {
+    register_font();
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let tmp = path.with_extension("svg.tmp");
+    {
+        let panel = 220u32;
+        let root = SVGBackend::new(&tmp, (2 * panel + 40, zs.len() as u32 * panel + 50))
+            .into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let (top, body) = root.split_vertically(40);
+        top.draw(&Text::new(
+            title.to_string(),
+            (10, 10),
+            ("sans-serif", 16).into_font(),
+        ))
+        .map_err(plot_err)?;
+        let cells = body.split_evenly((zs.len(), 2));
+        for (k, z) in zs.iter().enumerate() {
+            let pi = family.policy(z, task);
+            let predicted = family.predicted_measure(z);
+            let truth = exact::successor_measure(env, &pi, gamma)?;
+            let row = s0 * N_ACTIONS + a0;
+            for (j, (m, name)) in [(&predicted, "predicted"), (&truth, "exact")]
+                .into_iter()
+                .enumerate()
+            {
+                let area = &cells[2 * k + j];
+                let max = env
+                    .free_states()
+                    .iter()
+                    .map(|&s| m[(row, s)])
+                    .fold(0.0, f64::max);
+                let mut chart = ChartBuilder::on(area)
+                    .caption(format!("z{k} {name}"), ("sans-serif", 13))
+                    .margin(6)
+                    .build_cartesian_2d(0..env.cols() as i32, 0..env.rows() as i32)
+                    .map_err(plot_err)?;
+                chart
+                    .draw_series((0..env.n_states()).map(|s| {
+                        let (r, c) = env.coords(s);
+                        let colour = if env.is_free(s) {
+                            heat(m[(row, s)], max)
+                        } else {
+                            RGBColor(90, 90, 90)
+                        };
+                        let y = (env.rows() - 1 - r) as i32;
+                        Rectangle::new([(c as i32, y), (c as i32 + 1, y + 1)], colour.filled())
+                    }))
+                    .map_err(plot_err)?;
+                let (r0, c0) = env.coords(s0);
+                let y0 = (env.rows() - 1 - r0) as i32;
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(c0 as i32, y0), (c0 as i32 + 1, y0 + 1)],
+                        RED.stroke_width(2),
+                    )))
+                    .map_err(plot_err)?;
+            }
+        }
+        root.present().map_err(plot_err)?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pareto_front_keeps_only_undominated_points() {
+        let p = |l: &str, params, accuracy| ParetoPoint {
+            label: l.into(),
+            params,
+            accuracy,
+        };
+        let pts = vec![
+            p("a", 0, 0.5),
+            p("b", 50, 0.9),
+            p("c", 200, 0.7),
+            p("d", 0, 0.6),
+            p("e", 1000, 0.95),
+        ];
+        let front: Vec<&str> = pareto_front(&pts)
+            .iter()
+            .map(|&i| pts[i].label.as_str())
+            .collect();
+        assert_eq!(front, vec!["d", "b", "e"]);
+    }
+
+    #[test]
+    fn pareto_svg_writes_a_file() {
+        let dir = std::env::temp_dir().join(format!("urlab-fig-{}", std::process::id()));
+        let path = dir.join("p.svg");
+        let pts = vec![ParetoPoint {
+            label: "x".into(),
+            params: 0,
+            accuracy: 0.5,
+        }];
+        pareto_svg(&path, "t", &pts).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.contains("<svg") && text.contains("overall accuracy"),
+            "{text}"
+        );
+        assert!(!dir.join("p.svg.tmp").exists());
+    }
+}
+
+/// Writes every figure into `dir`: `fig2_pareto.svg` and `fig5_pareto.svg` from the raw
+/// results of Tables 3 and 4 found in `results_dir`, and `measure_<learner>.svg` for every
+/// registered learner with a latent policy family (trained on seed 0 of `profile`).
+pub fn write_all(
+    results_dir: &Path,
+    profile: &crate::profile::Profile,
+    gamma: f64,
+) -> Result<Vec<std::path::PathBuf>> {
+    use crate::learn::{Caps, Context};
+    let dir = results_dir.join("figures");
+    let mut written = Vec::new();
+    for (table, fig) in [(3u8, 2u8), (4, 5)] {
+        let records = super::report::read_raw(&results_dir.join(format!("table{table}.csv")))?;
+        let order: Vec<&str> = super::tables::table(table)
+            .expect("3 and 4 exist")
+            .iter()
+            .map(|r| r.label)
+            .collect();
+        let points = pareto_points(&records, &order);
+        if points.is_empty() {
+            continue;
+        }
+        let path = dir.join(format!("fig{fig}_pareto.svg"));
+        pareto_svg(
+            &path,
+            &format!(
+                "Figure {fig}: accuracy vs reward-based cost (Table {table}, profile {})",
+                profile.name
+            ),
+            &points,
+        )?;
+        written.push(path);
+    }
+    let env = GridWorld::four_room();
+    let data = crate::data::Dataset::full_coverage(&env);
+    let goal = crate::tasks::goal_suite(&env);
+    let task = &goal.tasks[goal.tasks.len() / 2];
+    let s0 = env.state(2, 2);
+    for entry in crate::registry::LEARNERS
+        .iter()
+        .filter(|e| e.caps.covers(Caps::LATENT))
+    {
+        let ctx = Context {
+            env: &env,
+            data: &data,
+            gamma,
+            profile,
+            seed: crate::rng::derive_seed(0, &format!("learn/{}", entry.name)),
+        };
+        let rep = (entry.build)(profile)?.train(&ctx)?;
+        let Some(family) = rep.latent() else { continue };
+        let mut rng = crate::rng::rng(0, &format!("figures/{}", entry.name));
+        let zs: Vec<Vec<f64>> = (0..3).map(|_| family.sample_latent(&mut rng)).collect();
+        let path = dir.join(format!("measure_{}.svg", entry.name));
+        measure_svg(
+            &path,
+            &format!(
+                "{}: M(s0=(2,2), a0=right, .) for sampled z, learned vs exact",
+                entry.name
+            ),
+            &env,
+            family,
+            &zs,
+            task,
+            s0,
+            4,
+            gamma,
+        )?;
+        written.push(path);
+    }
+    Ok(written)
+}
