@@ -14,6 +14,8 @@ pub struct Profile {
     pub rni_tasks: usize,
     /// Seeds per row.
     pub seeds: usize,
+    /// PVF (`learn::pvf`).
+    pub pvf: crate::learn::pvf::PvfParams,
 }
 
 impl Profile {
@@ -25,6 +27,7 @@ impl Profile {
             goal_tasks: 8,
             rni_tasks: 8,
             seeds: 2,
+            pvf: crate::learn::pvf::PvfParams::default(),
         }
     }
     pub fn default_profile() -> Self {
@@ -33,6 +36,7 @@ impl Profile {
             goal_tasks: 0,
             rni_tasks: 0,
             seeds: 4,
+            pvf: crate::learn::pvf::PvfParams::default(),
         }
     }
     pub fn paper() -> Self {

@@ -1,0 +1,396 @@
+//! PVF: proto-value functions (Mahadevan 2005; Mahadevan & Maggioni 2007) with LSPI
+//! (Lagoudakis & Parr 2003) as native inference. No neural network.
+//!
+//! # Features
+//!
+//! The state graph is built from the dataset only: nodes are the dataset's states, and an
+//! undirected edge `{s, s'}` joins `s != s'` whenever a transition `(s, a, s')` is in the data
+//! (adjacency `W(s, s') = 1`, symmetrised). **Self-loops (the stay action and bumps into walls)
+//! are dropped**: they carry no information about the graph's geometry. We use the
+//! **normalised Laplacian** `L = I - D^{-1/2} W D^{-1/2}` (`D` the degree matrix) and take its
+//! `k` eigenvectors with the smallest eigenvalues (faer's self-adjoint eigendecomposition,
+//! eigenvalues ascending), so `phi(s) = (u_1(s), ..., u_k(s))`. Rows of states not in the
+//! dataset (the walls) are zero. Each eigenvector has unit Euclidean norm over the dataset's
+//! states. `k = 40` by default (the paper's 200 = 40 x 5 trainable parameters).
+//!
+//! # Native inference: LSPI
+//!
+//! State-action features are one copy of `phi(s)` per action, `f(s, a) = e_a (x) phi(s)`
+//! (dimension `k A`). LSTDQ evaluates a policy `pi` from the dataset transitions `(s, a, s')`
+//! with arrival rewards `r(s')`:
+//!
+//! `A = sum f(s,a) (f(s,a) - gamma f(s', pi))^T`, `b = sum f(s,a) r(s')`, with
+//! `f(s', pi) = sum_a' pi(a'|s') f(s', a')`, and `w = A^+ b` (the minimum-norm solution via a
+//! thin SVD with relative cut-off `rcond`; faer's least-squares solver returns NaN on
+//! rank-deficient matrices, which one-hot features over all 121 cells produce). `ridge > 0`
+//! instead solves `(A + ridge I) w = b`. LSPI starts from the uniform policy, evaluates, takes
+//! the greedy policy of `Q = F w` (lowest-index tie-break), and repeats until the greedy policy
+//! stops changing (or `max_iters`). Trainable parameters: `k A` (= 200).
+//!
+//! # Successor-measure convention
+//!
+//! LSTD with the vector-valued cumulant `e_{s'}` gives the predicted successor measure of the
+//! final policy, `M_hat = F A^+ B` with `B = sum f(s,a) e_{s'}^T`: it counts `s_{t+1}` from
+//! `t = 0` (DESIGN.md's convention, rows sum to about `1/(1-gamma)`), and `Q = M_hat r` equals
+//! the LSTDQ estimate. It fills `Inferred::predicted_measure`.
+//!
+//! # Deviations from the paper
+//!
+//! * The paper says only "PVF with a linear Q over the features"; the Laplacian type, self-loop
+//!   treatment and the LSPI stopping rule are our choices (above).
+//! * LSPI is run exactly on the whole dataset (no sampling), which is possible with full coverage.
+//! * **Truncated LSPI by default (`max_iters = 1`)**: with 40 PVFs and `gamma = 0.99`, LSTDQ of
+//!   a deterministic greedy policy is badly off-policy and LSPI oscillates without converging
+//!   (measured on the goal suite: the first improvement of the uniform policy reaches about
+//!   0.85-0.93 accuracy, later iterates fall to about 0.3-0.6; ridge, Bellman-residual
+//!   minimisation ([`brm`]) and damped (mixture) improvement did not fix it). So the default
+//!   profile makes one greedy improvement of the LSTDQ evaluation of the uniform behaviour
+//!   policy; `max_iters > 1` runs full LSPI, stopping at a fixed point or the first repeated
+//!   policy.
+
+use super::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::data::Dataset;
+use crate::env::N_ACTIONS;
+use crate::error::{Error, Result};
+use crate::infer::Inferred;
+use crate::policy::{self, Policy};
+use crate::tasks::Task;
+use faer::Mat;
+
+/// PVF hyper-parameters. Defaults: `k = 40`, `ridge = 0` (pseudoinverse), `rcond = 1e-10`,
+/// `max_iters = 1` (see the module doc's deviations: full LSPI oscillates on these features).
+#[derive(Clone, Debug)]
+pub struct PvfParams {
+    /// Number of Laplacian eigenvectors.
+    pub k: usize,
+    /// Ridge on the LSTDQ matrix; 0 selects the pseudoinverse.
+    pub ridge: f64,
+    /// Relative singular-value cut-off of the pseudoinverse.
+    pub rcond: f64,
+    /// Maximum LSPI iterations.
+    pub max_iters: usize,
+}
+
+impl Default for PvfParams {
+    fn default() -> Self {
+        PvfParams {
+            k: 40,
+            ridge: 0.0,
+            rcond: 1e-10,
+            max_iters: 1,
+        }
+    }
+}
+
+impl PvfParams {
+    pub fn validate(&self) -> Result<()> {
+        if self.k == 0 {
+            return Err(Error::param("pvf", "k", "must be at least 1"));
+        }
+        if !(self.ridge.is_finite() && self.ridge >= 0.0) {
+            return Err(Error::param("pvf", "ridge", "must be finite and >= 0"));
+        }
+        if !(self.rcond.is_finite() && self.rcond > 0.0 && self.rcond < 1.0) {
+            return Err(Error::param("pvf", "rcond", "must lie in (0, 1)"));
+        }
+        if self.max_iters == 0 {
+            return Err(Error::param("pvf", "max_iters", "must be at least 1"));
+        }
+        Ok(())
+    }
+}
+
+/// The PVF learner.
+#[derive(Clone, Debug)]
+pub struct PvfLearner {
+    pub params: PvfParams,
+}
+
+impl PvfLearner {
+    pub fn new(params: PvfParams) -> Result<Self> {
+        params.validate()?;
+        Ok(PvfLearner { params })
+    }
+}
+
+/// Laplacian eigenvector features and the LSPI settings.
+pub struct PvfRep {
+    /// `S x k`, zero rows outside the dataset.
+    pub phi: Mat<f64>,
+    /// The `k` smallest eigenvalues of the normalised Laplacian.
+    pub eigenvalues: Vec<f64>,
+    pub params: PvfParams,
+}
+
+/// The `k` smoothest eigenvectors of the dataset's normalised graph Laplacian (module doc),
+/// as an `S x k` matrix, and their eigenvalues.
+pub fn laplacian_features(data: &Dataset, k: usize) -> Result<(Mat<f64>, Vec<f64>)> {
+    let states = &data.states;
+    let n = states.len();
+    if k > n {
+        return Err(Error::param(
+            "pvf",
+            "k",
+            format!("{k} features but the dataset has only {n} states"),
+        ));
+    }
+    let mut index = vec![usize::MAX; data.n_states];
+    for (i, &s) in states.iter().enumerate() {
+        index[s] = i;
+    }
+    let mut w = Mat::<f64>::zeros(n, n);
+    for t in &data.transitions {
+        if t.s != t.next && index[t.next] != usize::MAX {
+            let (i, j) = (index[t.s], index[t.next]);
+            w[(i, j)] = 1.0;
+            w[(j, i)] = 1.0;
+        }
+    }
+    let deg: Vec<f64> = (0..n).map(|i| (0..n).map(|j| w[(i, j)]).sum()).collect();
+    let lap = Mat::from_fn(n, n, |i, j| {
+        let norm = if deg[i] > 0.0 && deg[j] > 0.0 {
+            w[(i, j)] / (deg[i] * deg[j]).sqrt()
+        } else {
+            0.0
+        };
+        (if i == j { 1.0 } else { 0.0 }) - norm
+    });
+    let evd = lap
+        .self_adjoint_eigen(faer::Side::Lower)
+        .map_err(|e| Error::Failed(format!("pvf: eigendecomposition: {e:?}")))?;
+    let u = evd.U();
+    let vals = evd.S().column_vector();
+    let mut phi = Mat::zeros(data.n_states, k);
+    for (i, &s) in states.iter().enumerate() {
+        for c in 0..k {
+            phi[(s, c)] = u[(i, c)];
+        }
+    }
+    Ok((phi, (0..k).map(|c| vals[c]).collect()))
+}
+
+/// `x = A^+ b` by a thin SVD, dropping singular values below `rcond * sigma_max`.
+pub fn pinv_solve(a: &Mat<f64>, b: &Mat<f64>, rcond: f64) -> Result<Mat<f64>> {
+    let svd = a
+        .thin_svd()
+        .map_err(|e| Error::Failed(format!("svd: {e:?}")))?;
+    let (u, v) = (svd.U(), svd.V());
+    let s = svd.S().column_vector();
+    let smax = (0..s.nrows()).map(|i| s[i]).fold(0.0, f64::max);
+    let utb = u.transpose() * b;
+    let scaled = Mat::from_fn(utb.nrows(), utb.ncols(), |i, j| {
+        if s[i] > rcond * smax && s[i] > 0.0 {
+            utb[(i, j)] / s[i]
+        } else {
+            0.0
+        }
+    });
+    Ok(v * scaled)
+}
+
+/// The result of LSTDQ on one policy.
+pub struct Lstdq {
+    /// `(k A)` weights, action-major: `w[a * k + c]`.
+    pub w: Vec<f64>,
+    /// `Q = F w`, `S x A` (zero rows outside `phi`'s support).
+    pub q: Mat<f64>,
+    /// The LSTD predicted successor measure `F A^+ B`, `(S*A) x S`.
+    pub measure: Option<Mat<f64>>,
+}
+
+/// LSTDQ (module doc) of `pi` on the dataset with state features `phi` (`S x k`) and arrival
+/// rewards `r`. `with_measure` also solves for the vector cumulant `e_{s'}`.
+pub fn lstdq(
+    data: &Dataset,
+    phi: &Mat<f64>,
+    pi: &Policy,
+    r: &[f64],
+    gamma: f64,
+    ridge: f64,
+    rcond: f64,
+    with_measure: bool,
+) -> Result<Lstdq> {
+    lstdq_impl(data, phi, pi, r, gamma, ridge, rcond, with_measure, false)
+}
+
+/// Bellman-residual minimisation variant (Lagoudakis & Parr 2003, Section 5): the same as
+/// [`lstdq`] with `A = sum g g^T`, `b = sum g r`, `g = f(s,a) - gamma f(s', pi)`.
+pub fn brm(
+    data: &Dataset,
+    phi: &Mat<f64>,
+    pi: &Policy,
+    r: &[f64],
+    gamma: f64,
+    ridge: f64,
+    rcond: f64,
+    with_measure: bool,
+) -> Result<Lstdq> {
+    lstdq_impl(data, phi, pi, r, gamma, ridge, rcond, with_measure, true)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn lstdq_impl(
+    data: &Dataset,
+    phi: &Mat<f64>,
+    pi: &Policy,
+    r: &[f64],
+    gamma: f64,
+    ridge: f64,
+    rcond: f64,
+    with_measure: bool,
+    residual: bool,
+) -> Result<Lstdq> {
+    let k = phi.ncols();
+    let n_s = phi.nrows();
+    let dim = k * N_ACTIONS;
+    let mut a_mat = Mat::<f64>::zeros(dim, dim);
+    let mut b = Mat::<f64>::zeros(dim, if with_measure { 1 + n_s } else { 1 });
+    let mut g = vec![0.0; dim];
+    for t in &data.transitions {
+        if residual {
+            g.iter_mut().for_each(|x| *x = 0.0);
+            for c in 0..k {
+                g[t.a * k + c] += phi[(t.s, c)];
+                for a2 in 0..N_ACTIONS {
+                    g[a2 * k + c] -= gamma * pi[(t.next, a2)] * phi[(t.next, c)];
+                }
+            }
+            for i in 0..dim {
+                if g[i] == 0.0 {
+                    continue;
+                }
+                for j in 0..dim {
+                    a_mat[(i, j)] += g[i] * g[j];
+                }
+                b[(i, 0)] += g[i] * r[t.next];
+                if with_measure {
+                    b[(i, 1 + t.next)] += g[i];
+                }
+            }
+            continue;
+        }
+        let row0 = t.a * k;
+        for c in 0..k {
+            let fc = phi[(t.s, c)];
+            if fc == 0.0 {
+                continue;
+            }
+            for c2 in 0..k {
+                a_mat[(row0 + c, row0 + c2)] += fc * phi[(t.s, c2)];
+            }
+            for a2 in 0..N_ACTIONS {
+                let p = pi[(t.next, a2)];
+                if p == 0.0 {
+                    continue;
+                }
+                for c2 in 0..k {
+                    a_mat[(row0 + c, a2 * k + c2)] -= gamma * fc * p * phi[(t.next, c2)];
+                }
+            }
+            b[(row0 + c, 0)] += fc * r[t.next];
+            if with_measure {
+                b[(row0 + c, 1 + t.next)] += fc;
+            }
+        }
+    }
+    let sol = if ridge > 0.0 {
+        let reg = Mat::from_fn(dim, dim, |i, j| {
+            a_mat[(i, j)] + if i == j { ridge } else { 0.0 }
+        });
+        use faer::prelude::Solve;
+        reg.partial_piv_lu().solve(&b)
+    } else {
+        pinv_solve(&a_mat, &b, rcond)?
+    };
+    if (0..sol.nrows()).any(|i| !sol[(i, 0)].is_finite()) {
+        return Err(Error::Failed("lstdq: non-finite solution".into()));
+    }
+    let w: Vec<f64> = (0..dim).map(|i| sol[(i, 0)]).collect();
+    let q = Mat::from_fn(n_s, N_ACTIONS, |s, a| {
+        (0..k).map(|c| phi[(s, c)] * w[a * k + c]).sum()
+    });
+    let measure = with_measure.then(|| {
+        Mat::from_fn(n_s * N_ACTIONS, n_s, |row, j| {
+            let (s, a) = (row / N_ACTIONS, row % N_ACTIONS);
+            (0..k).map(|c| phi[(s, c)] * sol[(a * k + c, 1 + j)]).sum()
+        })
+    });
+    Ok(Lstdq { w, q, measure })
+}
+
+/// LSPI from the uniform policy: evaluate, improve greedily, until the greedy policy stops
+/// changing, revisits an earlier policy (a cycle), or `max_iters` improvements were made.
+/// Returns the final greedy policy, its LSTDQ result (with the measure) and the number of
+/// improvements.
+pub fn lspi(
+    data: &Dataset,
+    phi: &Mat<f64>,
+    r: &[f64],
+    gamma: f64,
+    params: &PvfParams,
+) -> Result<(Policy, Lstdq, usize)> {
+    let n_s = phi.nrows();
+    let mut pi = Mat::from_fn(n_s, N_ACTIONS, |_, _| 1.0 / N_ACTIONS as f64);
+    let mut iters = 0;
+    let mut seen: Vec<Vec<usize>> = Vec::new();
+    loop {
+        iters += 1;
+        let ev = lstdq(data, phi, &pi, r, gamma, params.ridge, params.rcond, false)?;
+        let next = policy::greedy(&ev.q);
+        let acts: Vec<usize> = (0..n_s)
+            .map(|s| policy::argmax((0..N_ACTIONS).map(|a| next[(s, a)])))
+            .collect();
+        let repeat = seen.contains(&acts);
+        seen.push(acts);
+        pi = next;
+        if repeat || iters >= params.max_iters {
+            break;
+        }
+    }
+    // The policy acted with, evaluated once more with the measure.
+    let ev = lstdq(data, phi, &pi, r, gamma, params.ridge, params.rcond, true)?;
+    Ok((pi, ev, iters))
+}
+
+impl Learner for PvfLearner {
+    fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
+        let (phi, eigenvalues) = laplacian_features(ctx.data, self.params.k)?;
+        Ok(Box::new(PvfRep {
+            phi,
+            eigenvalues,
+            params: self.params.clone(),
+        }))
+    }
+}
+
+impl Representation for PvfRep {
+    fn native(&self) -> Option<&dyn NativeInference> {
+        Some(self)
+    }
+    fn features(&self) -> Option<&dyn StateFeatures> {
+        Some(self)
+    }
+    fn diagnostics(&self) -> Vec<(String, f64)> {
+        vec![
+            ("lambda_1".into(), self.eigenvalues[0]),
+            ("lambda_k".into(), *self.eigenvalues.last().expect("k >= 1")),
+        ]
+    }
+}
+
+impl StateFeatures for PvfRep {
+    fn phi(&self) -> &Mat<f64> {
+        &self.phi
+    }
+}
+
+impl NativeInference for PvfRep {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
+        let (pi, ev, _) = lspi(ctx.data, &self.phi, &task.reward, ctx.gamma, &self.params)?;
+        let mut out = Inferred::new(pi, self.phi.ncols() * N_ACTIONS);
+        if let Some(m) = ev.measure {
+            out = out.with_measure(m);
+        }
+        Ok(out)
+    }
+}
