@@ -3,6 +3,8 @@
 //! the paper's network sizes. `urlab reproduce --profile P --dry-run` prints one.
 
 use crate::error::{Error, Result};
+use crate::infer::dqn_core::DdqnParams;
+use crate::learn::dqn::DqnParams;
 
 /// All knobs of one profile.
 #[derive(Clone, Debug)]
@@ -16,6 +18,8 @@ pub struct Profile {
     pub seeds: usize,
     /// PVF (`learn::pvf`).
     pub pvf: crate::learn::pvf::PvfParams,
+    /// RL (`dqn`): the per-task double DQN.
+    pub dqn: DqnParams,
 }
 
 impl Profile {
@@ -28,6 +32,13 @@ impl Profile {
             rni_tasks: 8,
             seeds: 2,
             pvf: crate::learn::pvf::PvfParams::default(),
+            dqn: DqnParams {
+                q: DdqnParams {
+                    hidden: vec![64, 64],
+                    steps: 800,
+                    ..DdqnParams::default()
+                },
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -37,14 +48,29 @@ impl Profile {
             rni_tasks: 0,
             seeds: 4,
             pvf: crate::learn::pvf::PvfParams::default(),
+            dqn: DqnParams {
+                q: DdqnParams {
+                    hidden: vec![128, 128],
+                    steps: 1000,
+                    ..DdqnParams::default()
+                },
+            },
         }
     }
     pub fn paper() -> Self {
         Profile {
             name: "paper",
+            // The paper's 121-512-512-512-5 network (588,800 weights).
+            dqn: DqnParams { q: paper_q() },
             ..Self::default_profile()
         }
     }
+    /// Checks every family's params.
+    pub fn validate(&self) -> Result<()> {
+        self.dqn.validate()?;
+        Ok(())
+    }
+
     pub fn by_name(name: &str) -> Result<Self> {
         match name {
             "quick" => Ok(Self::quick()),
@@ -59,5 +85,15 @@ impl Profile {
                 ),
             )),
         }
+    }
+}
+
+/// The paper's double-DQN network, 121-512-512-512-5, with more steps for the wider net.
+fn paper_q() -> DdqnParams {
+    DdqnParams {
+        hidden: vec![512, 512, 512],
+        steps: 3000,
+        lr: 5e-4,
+        ..DdqnParams::default()
     }
 }

@@ -30,29 +30,38 @@ pub struct InferenceEntry {
     pub build: fn(&Profile) -> Result<Box<dyn Inference>>,
 }
 
+const fn l(
+    name: &'static str,
+    family: &'static str,
+    caps: Caps,
+    summary: &'static str,
+    build: fn(&Profile) -> Result<Box<dyn Learner>>,
+) -> LearnerEntry {
+    LearnerEntry { name, family, summary, caps, build }
+}
+
+const fn i(
+    name: &'static str,
+    requires: Caps,
+    summary: &'static str,
+    build: fn(&Profile) -> Result<Box<dyn Inference>>,
+) -> InferenceEntry {
+    InferenceEntry { name, summary, requires, build }
+}
+
+/// Every learner: one line each (name, paper family, capabilities, summary, builder).
+#[rustfmt::skip]
 pub static LEARNERS: &[LearnerEntry] = &[
-    LearnerEntry {
-        name: "oracle",
-        family: "Oracle",
-        summary: "value iteration on the true MDP (exact optimum)",
-        caps: Caps::NATIVE,
-        build: |_| Ok(Box::new(learn::oracle::OracleLearner)),
-    },
-    LearnerEntry {
-        name: "pvf",
-        family: "PVF",
-        summary: "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference",
-        caps: Caps::NATIVE.with(Caps::FEATURES),
-        build: |p| Ok(Box::new(learn::pvf::PvfLearner::new(p.pvf.clone())?)),
-    },
+    l("oracle", "Oracle", Caps::NATIVE, "value iteration on the true MDP (exact optimum)", |_| Ok(Box::new(learn::oracle::OracleLearner))),
+    l("pvf", "PVF", Caps::NATIVE.with(Caps::FEATURES), "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference", |p| Ok(Box::new(learn::pvf::PvfLearner::new(p.pvf.clone())?))),
+    l("dqn", "RL", Caps::NATIVE, "offline double DQN on one-hot states, one network per task", |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?))),
 ];
 
-pub static INFERENCES: &[InferenceEntry] = &[InferenceEntry {
-    name: "native",
-    summary: "the family's own reward-based phase",
-    requires: Caps::NATIVE,
-    build: |_| Ok(Box::new(infer::native::Native)),
-}];
+/// Every inference phase: one line each (name, required capabilities, summary, builder).
+#[rustfmt::skip]
+pub static INFERENCES: &[InferenceEntry] = &[
+    i("native", Caps::NATIVE, "the family's own reward-based phase", |_| Ok(Box::new(infer::native::Native))),
+];
 
 pub fn learner(name: &str) -> Option<&'static LearnerEntry> {
     LEARNERS.iter().find(|e| e.name == name)
