@@ -3,6 +3,7 @@
 //! the paper's network sizes. `urlab reproduce --profile P --dry-run` prints one.
 
 use crate::error::{Error, Result};
+use crate::learn::diayn::DiaynParams;
 
 /// All knobs of one profile.
 #[derive(Clone, Debug)]
@@ -14,6 +15,8 @@ pub struct Profile {
     pub rni_tasks: usize,
     /// Seeds per row.
     pub seeds: usize,
+    /// DIAYN (`diayn`).
+    pub diayn: DiaynParams,
 }
 
 impl Profile {
@@ -25,6 +28,12 @@ impl Profile {
             goal_tasks: 8,
             rni_tasks: 8,
             seeds: 2,
+            diayn: DiaynParams {
+                rounds: 15,
+                sweeps: 100,
+                disc_steps: 30,
+                ..DiaynParams::default()
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -33,6 +42,7 @@ impl Profile {
             goal_tasks: 0,
             rni_tasks: 0,
             seeds: 4,
+            diayn: DiaynParams::default(),
         }
     }
     pub fn paper() -> Self {

@@ -30,13 +30,22 @@ pub struct InferenceEntry {
     pub build: fn(&Profile) -> Result<Box<dyn Inference>>,
 }
 
-pub static LEARNERS: &[LearnerEntry] = &[LearnerEntry {
-    name: "oracle",
-    family: "Oracle",
-    summary: "value iteration on the true MDP (exact optimum)",
-    caps: Caps::NATIVE,
-    build: |_| Ok(Box::new(learn::oracle::OracleLearner)),
-}];
+pub static LEARNERS: &[LearnerEntry] = &[
+    LearnerEntry {
+        name: "oracle",
+        family: "Oracle",
+        summary: "value iteration on the true MDP (exact optimum)",
+        caps: Caps::NATIVE,
+        build: |_| Ok(Box::new(learn::oracle::OracleLearner)),
+    },
+    LearnerEntry {
+        name: "diayn",
+        family: "MISL",
+        summary: "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search",
+        caps: Caps::NATIVE.with(Caps::FEATURES),
+        build: |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?)),
+    },
+];
 
 pub static INFERENCES: &[InferenceEntry] = &[InferenceEntry {
     name: "native",
