@@ -4,6 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::learn::diayn::DiaynParams;
+use crate::learn::hilp::HilpParams;
 
 /// All knobs of one profile.
 #[derive(Clone, Debug)]
@@ -17,6 +18,8 @@ pub struct Profile {
     pub seeds: usize,
     /// DIAYN (`diayn`).
     pub diayn: DiaynParams,
+    /// HILP (`hilp`).
+    pub hilp: HilpParams,
 }
 
 impl Profile {
@@ -34,6 +37,12 @@ impl Profile {
                 disc_steps: 30,
                 ..DiaynParams::default()
             },
+            hilp: HilpParams {
+                hidden: vec![128, 128],
+                steps: 1500,
+                batch: 512,
+                ..HilpParams::default()
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -43,6 +52,7 @@ impl Profile {
             rni_tasks: 0,
             seeds: 4,
             diayn: DiaynParams::default(),
+            hilp: HilpParams::default(),
         }
     }
     pub fn paper() -> Self {

@@ -45,6 +45,13 @@ pub static LEARNERS: &[LearnerEntry] = &[
         caps: Caps::NATIVE.with(Caps::FEATURES),
         build: |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?)),
     },
+    LearnerEntry {
+        name: "hilp",
+        family: "GCRL+SF",
+        summary: "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning",
+        caps: Caps::FEATURES,
+        build: |p| Ok(Box::new(learn::hilp::Hilp::new(p.hilp.clone())?)),
+    },
 ];
 
 pub static INFERENCES: &[InferenceEntry] = &[InferenceEntry {

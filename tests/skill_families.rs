@@ -56,3 +56,64 @@ fn diayn_discriminates_its_skills_and_search_beats_uniform() {
         "skill search {a_skill} <= uniform {a_unif}"
     );
 }
+
+/// Spearman rank correlation with average ranks for ties.
+fn spearman(x: &[f64], y: &[f64]) -> f64 {
+    fn ranks(v: &[f64]) -> Vec<f64> {
+        let mut idx: Vec<usize> = (0..v.len()).collect();
+        idx.sort_by(|&a, &b| v[a].partial_cmp(&v[b]).unwrap());
+        let mut r = vec![0.0; v.len()];
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i;
+            while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+                j += 1;
+            }
+            for k in i..=j {
+                r[idx[k]] = (i + j) as f64 / 2.0;
+            }
+            i = j + 1;
+        }
+        r
+    }
+    let (rx, ry) = (ranks(x), ranks(y));
+    let n = x.len() as f64;
+    let (mx, my) = (rx.iter().sum::<f64>() / n, ry.iter().sum::<f64>() / n);
+    let cov: f64 = rx.iter().zip(&ry).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let vx: f64 = rx.iter().map(|a| (a - mx).powi(2)).sum();
+    let vy: f64 = ry.iter().map(|b| (b - my).powi(2)).sum();
+    cov / (vx * vy).sqrt()
+}
+
+#[test]
+fn hilp_distances_rank_like_shortest_paths() {
+    let (env, data, profile) = setup();
+    assert_eq!(profile.hilp.expectile, 0.95);
+    let ctx = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        profile: &profile,
+        seed: 11,
+    };
+    let rep = urlab::learn::hilp::Hilp::new(profile.hilp.clone())
+        .unwrap()
+        .train(&ctx)
+        .unwrap();
+    let phi = rep.features().unwrap().phi();
+    let free = env.free_states();
+    let (mut learned, mut truth) = (Vec::new(), Vec::new());
+    for (i, &s) in free.iter().enumerate() {
+        let bfs = env.bfs_distances(s);
+        for &g in &free[i + 1..] {
+            let d: f64 = (0..phi.ncols())
+                .map(|j| (phi[(s, j)] - phi[(g, j)]).powi(2))
+                .sum();
+            learned.push(d.sqrt());
+            truth.push(bfs[g] as f64);
+        }
+    }
+    let rho = spearman(&learned, &truth);
+    eprintln!("hilp spearman {rho}");
+    assert!(rho >= 0.8, "spearman {rho} < 0.8");
+}
