@@ -3,6 +3,7 @@
 //! the paper's network sizes. `urlab reproduce --profile P --dry-run` prints one.
 
 use crate::error::{Error, Result};
+use crate::learn::acro::AcroParams;
 use crate::learn::diayn::DiaynParams;
 use crate::learn::hilp::HilpParams;
 
@@ -20,6 +21,8 @@ pub struct Profile {
     pub diayn: DiaynParams,
     /// HILP (`hilp`).
     pub hilp: HilpParams,
+    /// ACRO (`acro`).
+    pub acro: AcroParams,
 }
 
 impl Profile {
@@ -43,6 +46,14 @@ impl Profile {
                 batch: 512,
                 ..HilpParams::default()
             },
+            acro: AcroParams {
+                hidden: vec![128, 128],
+                head_hidden: 128,
+                walks: 100,
+                steps: 800,
+                batch: 256,
+                ..AcroParams::default()
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -53,6 +64,7 @@ impl Profile {
             seeds: 4,
             diayn: DiaynParams::default(),
             hilp: HilpParams::default(),
+            acro: AcroParams::default(),
         }
     }
     pub fn paper() -> Self {

@@ -52,6 +52,13 @@ pub static LEARNERS: &[LearnerEntry] = &[
         caps: Caps::FEATURES,
         build: |p| Ok(Box::new(learn::hilp::Hilp::new(p.hilp.clone())?)),
     },
+    LearnerEntry {
+        name: "acro",
+        family: "CR",
+        summary: "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output",
+        caps: Caps::FEATURES,
+        build: |p| Ok(Box::new(learn::acro::Acro::new(p.acro.clone())?)),
+    },
 ];
 
 pub static INFERENCES: &[InferenceEntry] = &[InferenceEntry {

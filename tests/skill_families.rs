@@ -117,3 +117,31 @@ fn hilp_distances_rank_like_shortest_paths() {
     eprintln!("hilp spearman {rho}");
     assert!(rho >= 0.8, "spearman {rho} < 0.8");
 }
+
+#[test]
+fn acro_inverse_model_beats_chance_at_k1() {
+    let (env, data, profile) = setup();
+    let ctx = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        profile: &profile,
+        seed: 5,
+    };
+    let rep = urlab::learn::acro::Acro::new(profile.acro.clone())
+        .unwrap()
+        .train(&ctx)
+        .unwrap();
+    let diag = rep.diagnostics();
+    eprintln!("acro diagnostics: {diag:?}");
+    let acc = diag[0].1;
+    let ceiling = diag[1].1;
+    assert!(
+        acc > 0.2 + 0.25,
+        "k=1 inverse accuracy {acc} not well above chance 0.2"
+    );
+    assert!(acc <= ceiling + 1e-12);
+    let phi = rep.features().unwrap().phi();
+    assert_eq!(phi.nrows(), env.n_states());
+    assert!((0..phi.nrows()).all(|i| (0..phi.ncols()).all(|j| phi[(i, j)].abs() < 1.0)));
+}
