@@ -4,7 +4,10 @@
 
 use crate::error::{Error, Result};
 use crate::infer::dqn_core::DdqnParams;
+use crate::learn::acro::AcroParams;
+use crate::learn::diayn::DiaynParams;
 use crate::learn::dqn::DqnParams;
+use crate::learn::hilp::HilpParams;
 
 /// All knobs of one profile.
 #[derive(Clone, Debug)]
@@ -20,6 +23,12 @@ pub struct Profile {
     pub pvf: crate::learn::pvf::PvfParams,
     /// RL (`dqn`): the per-task double DQN.
     pub dqn: DqnParams,
+    /// DIAYN (`diayn`).
+    pub diayn: DiaynParams,
+    /// HILP (`hilp`).
+    pub hilp: HilpParams,
+    /// ACRO (`acro`).
+    pub acro: AcroParams,
 }
 
 impl Profile {
@@ -39,6 +48,26 @@ impl Profile {
                     ..DdqnParams::default()
                 },
             },
+            diayn: DiaynParams {
+                rounds: 15,
+                sweeps: 100,
+                disc_steps: 30,
+                ..DiaynParams::default()
+            },
+            hilp: HilpParams {
+                hidden: vec![128, 128],
+                steps: 1500,
+                batch: 512,
+                ..HilpParams::default()
+            },
+            acro: AcroParams {
+                hidden: vec![128, 128],
+                head_hidden: 128,
+                walks: 100,
+                steps: 800,
+                batch: 256,
+                ..AcroParams::default()
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -55,6 +84,9 @@ impl Profile {
                     ..DdqnParams::default()
                 },
             },
+            diayn: DiaynParams::default(),
+            hilp: HilpParams::default(),
+            acro: AcroParams::default(),
         }
     }
     pub fn paper() -> Self {

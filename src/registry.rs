@@ -37,7 +37,13 @@ const fn l(
     summary: &'static str,
     build: fn(&Profile) -> Result<Box<dyn Learner>>,
 ) -> LearnerEntry {
-    LearnerEntry { name, family, summary, caps, build }
+    LearnerEntry {
+        name,
+        family,
+        summary,
+        caps,
+        build,
+    }
 }
 
 const fn i(
@@ -46,7 +52,12 @@ const fn i(
     summary: &'static str,
     build: fn(&Profile) -> Result<Box<dyn Inference>>,
 ) -> InferenceEntry {
-    InferenceEntry { name, summary, requires, build }
+    InferenceEntry {
+        name,
+        summary,
+        requires,
+        build,
+    }
 }
 
 /// Every learner: one line each (name, paper family, capabilities, summary, builder).
@@ -55,6 +66,9 @@ pub static LEARNERS: &[LearnerEntry] = &[
     l("oracle", "Oracle", Caps::NATIVE, "value iteration on the true MDP (exact optimum)", |_| Ok(Box::new(learn::oracle::OracleLearner))),
     l("pvf", "PVF", Caps::NATIVE.with(Caps::FEATURES), "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference", |p| Ok(Box::new(learn::pvf::PvfLearner::new(p.pvf.clone())?))),
     l("dqn", "RL", Caps::NATIVE, "offline double DQN on one-hot states, one network per task", |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?))),
+    l("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search", |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?))),
+    l("hilp", "GCRL+SF", Caps::FEATURES, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning", |p| Ok(Box::new(learn::hilp::Hilp::new(p.hilp.clone())?))),
+    l("acro", "CR", Caps::FEATURES, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output", |p| Ok(Box::new(learn::acro::Acro::new(p.acro.clone())?))),
 ];
 
 /// Every inference phase: one line each (name, required capabilities, summary, builder).

@@ -28,16 +28,23 @@ fn scratch(name: &str) -> PathBuf {
 #[test]
 fn two_shards_merged_equal_one_unsharded_run() {
     for table in [3u8, 4] {
-        let whole = lab::run(&Plan::build(spec(table, scratch(&format!("whole{table}")), None)).unwrap()).unwrap();
+        let whole =
+            lab::run(&Plan::build(spec(table, scratch(&format!("whole{table}")), None)).unwrap())
+                .unwrap();
         let dirs: Vec<PathBuf> = (0..2)
             .map(|i| {
                 let d = scratch(&format!("shard{table}-{i}"));
-                let part = lab::run(&Plan::build(spec(table, d.clone(), Some((i, 2)))).unwrap()).unwrap();
-                assert!(part.len() < whole.len() || whole.is_empty(), "a shard ran everything");
+                let part =
+                    lab::run(&Plan::build(spec(table, d.clone(), Some((i, 2)))).unwrap()).unwrap();
+                assert!(
+                    part.len() < whole.len() || whole.is_empty(),
+                    "a shard ran everything"
+                );
                 d
             })
             .collect();
-        let merged_plan = Plan::build(spec(table, scratch(&format!("merged{table}")), None)).unwrap();
+        let merged_plan =
+            Plan::build(spec(table, scratch(&format!("merged{table}")), None)).unwrap();
         let merged = lab::merge(&merged_plan, &dirs).unwrap();
         report::compare_deterministic(&whole, &merged, "merged shards").unwrap();
     }
