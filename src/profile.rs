@@ -4,6 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::learn::acro::AcroParams;
+use crate::learn::csf::CsfParams;
 use crate::learn::diayn::DiaynParams;
 use crate::learn::hilp::HilpParams;
 
@@ -23,6 +24,8 @@ pub struct Profile {
     pub hilp: HilpParams,
     /// ACRO (`acro`).
     pub acro: AcroParams,
+    /// CSF (`csf`).
+    pub csf: CsfParams,
 }
 
 impl Profile {
@@ -54,6 +57,13 @@ impl Profile {
                 batch: 256,
                 ..AcroParams::default()
             },
+            csf: CsfParams {
+                hidden: vec![128, 128],
+                walks: 100,
+                steps: 800,
+                batch: 256,
+                ..CsfParams::default()
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -65,6 +75,7 @@ impl Profile {
             diayn: DiaynParams::default(),
             hilp: HilpParams::default(),
             acro: AcroParams::default(),
+            csf: CsfParams::default(),
         }
     }
     pub fn paper() -> Self {

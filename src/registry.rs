@@ -59,6 +59,13 @@ pub static LEARNERS: &[LearnerEntry] = &[
         caps: Caps::FEATURES,
         build: |p| Ok(Box::new(learn::acro::Acro::new(p.acro.clone())?)),
     },
+    LearnerEntry {
+        name: "csf",
+        family: "MISL+SF",
+        summary: "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills",
+        caps: Caps::FEATURES,
+        build: |p| Ok(Box::new(learn::csf::Csf::new(p.csf.clone())?)),
+    },
 ];
 
 pub static INFERENCES: &[InferenceEntry] = &[InferenceEntry {

@@ -145,3 +145,63 @@ fn acro_inverse_model_beats_chance_at_k1() {
     assert_eq!(phi.nrows(), env.n_states());
     assert!((0..phi.nrows()).all(|i| (0..phi.ncols()).all(|j| phi[(i, j)].abs() < 1.0)));
 }
+
+/// Singular values of `phi` over free states, centred.
+fn centred_singular_values(env: &GridWorld, phi: &faer::Mat<f64>) -> Vec<f64> {
+    let free = env.free_states();
+    let d = phi.ncols();
+    let mean: Vec<f64> = (0..d)
+        .map(|j| free.iter().map(|&s| phi[(s, j)]).sum::<f64>() / free.len() as f64)
+        .collect();
+    let c = faer::Mat::from_fn(free.len(), d, |i, j| phi[(free[i], j)] - mean[j]);
+    let svd = c.thin_svd().unwrap();
+    let sv = svd.S().column_vector();
+    (0..sv.nrows()).map(|i| sv[i]).collect()
+}
+
+#[test]
+fn csf_features_are_not_collapsed() {
+    let (env, data, profile) = setup();
+    let ctx = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        profile: &profile,
+        seed: 3,
+    };
+    let rep = urlab::learn::csf::Csf::new(profile.csf.clone())
+        .unwrap()
+        .train(&ctx)
+        .unwrap();
+    let phi = rep.features().unwrap().phi();
+    let sv = centred_singular_values(&env, phi);
+    eprintln!("csf singular values {:?}", &sv[..sv.len().min(6)]);
+    assert!(sv[0] > 1e-3, "phi is constant over free states");
+    assert!(
+        sv[1] >= 0.2 * sv[0],
+        "phi nearly one-dimensional: {:?}",
+        &sv[..2]
+    );
+    // Neighbouring cells should be closer in phi than far-apart ones (a spread, not a hash).
+    let free = env.free_states();
+    let (mut near, mut far, mut nn, mut nf) = (0.0, 0.0, 0, 0);
+    for &s in free {
+        let bfs = env.bfs_distances(s);
+        for &g in free {
+            let dist: f64 = (0..phi.ncols())
+                .map(|j| (phi[(s, j)] - phi[(g, j)]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if bfs[g] == 1 {
+                near += dist;
+                nn += 1;
+            } else if bfs[g] >= 8 {
+                far += dist;
+                nf += 1;
+            }
+        }
+    }
+    let (near, far) = (near / nn as f64, far / nf as f64);
+    eprintln!("csf mean phi distance: neighbours {near}, >= 8 steps {far}");
+    assert!(far > 1.5 * near, "far {far} vs near {near}");
+}

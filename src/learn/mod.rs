@@ -8,6 +8,7 @@
 //! tests and every inference phase whose required capability the learner declares pick it up.
 
 pub mod acro;
+pub mod csf;
 pub mod diayn;
 pub mod hilp;
 pub mod oracle;
