@@ -4,6 +4,7 @@
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::learn::{Caps, Context, Learner};
+use urlab::nn::gradcheck;
 use urlab::profile::Profile;
 use urlab::registry;
 use urlab::score::{TaskTruth, accuracy};
@@ -204,4 +205,123 @@ fn csf_features_are_not_collapsed() {
     let (near, far) = (near / nn as f64, far / nf as f64);
     eprintln!("csf mean phi distance: neighbours {near}, >= 8 steps {far}");
     assert!(far > 1.5 * near, "far {far} vs near {near}");
+}
+
+/// A small random `phi` (f64) for gradient checks.
+fn random_phi(rows: usize, d: usize, seed: u64) -> faer::Mat<f64> {
+    use rand::{RngExt, SeedableRng};
+    let mut r = rand::rngs::StdRng::seed_from_u64(seed);
+    faer::Mat::from_fn(rows, d, |_, _| r.random_range(-1.0..1.0))
+}
+
+#[test]
+fn hand_written_loss_gradients_pass_gradcheck() {
+    let (eps, tol) = (gradcheck::EPS, gradcheck::TOL);
+    // HILP weighted value regression (including a pair with s = g).
+    let phi = random_phi(6, 3, 1);
+    let (s, g) = (vec![0, 1, 2, 3, 4], vec![5, 1, 0, 2, 2]);
+    let q = vec![-1.0, 0.0, -2.5, -0.3, -4.0];
+    let w = vec![0.95, 0.05, 0.95, 0.05, 0.95];
+    let rep = gradcheck::check_loss(
+        |p| urlab::learn::hilp::value_loss(p, &s, &g, &q, &w),
+        phi.as_ref(),
+        eps,
+        tol,
+    );
+    eprintln!("hilp value_loss {rep}");
+    assert!(rep.passed(), "hilp {rep}");
+
+    // CSF contrastive loss (a stay transition included).
+    let phi = random_phi(6, 4, 2);
+    let (s, t) = (vec![0, 1, 2, 3], vec![1, 1, 5, 4]);
+    let z = random_phi(4, 4, 3);
+    let zneg = random_phi(7, 4, 4);
+    let rep = gradcheck::check_loss(
+        |p| urlab::learn::csf::contrastive_loss(p, &s, &t, z.as_ref(), zneg.as_ref(), 5.0),
+        phi.as_ref(),
+        eps,
+        tol,
+    );
+    eprintln!("csf contrastive_loss {rep}");
+    assert!(rep.passed(), "csf {rep}");
+
+    // ACRO inverse loss as a function of the encoder output (gather/scatter through the head).
+    let head: urlab::nn::Mlp<f64> = urlab::nn::MlpBuilder::new(&[6, 8, 5]).build(9);
+    let phi = random_phi(5, 3, 5);
+    let (s, t, a) = (
+        vec![0, 1, 2, 3, 0],
+        vec![1, 1, 4, 2, 0],
+        vec![4, 0, 2, 1, 0],
+    );
+    let rep = gradcheck::check_loss(
+        |p| {
+            let mut h = head.clone();
+            urlab::learn::acro::inverse_loss(&mut h, p, &s, &t, &a)
+        },
+        phi.as_ref(),
+        eps,
+        tol,
+    );
+    eprintln!("acro inverse_loss {rep}");
+    assert!(rep.passed(), "acro {rep}");
+
+    // DIAYN occupancy-weighted discriminator cross-entropy.
+    let logits = random_phi(6, 4, 6);
+    let wts = faer::Mat::from_fn(6, 4, |i, j| ((i * 4 + j) % 5) as f64 / 60.0);
+    let rep = gradcheck::check_loss(
+        |l| urlab::learn::diayn::disc_loss(l, wts.as_ref()),
+        logits.as_ref(),
+        eps,
+        tol,
+    );
+    eprintln!("diayn disc_loss {rep}");
+    assert!(rep.passed(), "diayn {rep}");
+}
+
+#[test]
+fn declared_caps_equal_exposed_caps() {
+    let (env, data, profile) = setup();
+    let ctx = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        profile: &profile,
+        seed: 1,
+    };
+    for name in ["diayn", "csf", "hilp", "acro"] {
+        let entry = registry::learner(name).unwrap_or_else(|| panic!("{name} not registered"));
+        let rep = (entry.build)(&profile).unwrap().train(&ctx).unwrap();
+        assert_eq!(Caps::of(rep.as_ref()), entry.caps, "{name}");
+        let phi = rep.features().unwrap().phi();
+        assert_eq!(phi.nrows(), env.n_states(), "{name}");
+        assert!(phi.ncols() >= 1);
+        assert!((0..phi.nrows()).all(|i| (0..phi.ncols()).all(|j| phi[(i, j)].is_finite())));
+    }
+}
+
+#[test]
+fn params_are_validated() {
+    let p = Profile::quick();
+    let mut d = p.diayn.clone();
+    d.alpha = 0.0;
+    assert!(urlab::learn::diayn::Diayn::new(d).is_err());
+    let mut h = p.hilp.clone();
+    h.expectile = 1.0;
+    assert!(urlab::learn::hilp::Hilp::new(h).is_err());
+    let mut a = p.acro.clone();
+    a.walk_len = a.k_max - 1;
+    assert!(urlab::learn::acro::Acro::new(a).is_err());
+    let mut c = p.csf.clone();
+    c.lambda = -1.0;
+    assert!(urlab::learn::csf::Csf::new(c).is_err());
+    for prof in [
+        Profile::quick(),
+        Profile::default_profile(),
+        Profile::paper(),
+    ] {
+        prof.diayn.validate().unwrap();
+        prof.hilp.validate().unwrap();
+        prof.acro.validate().unwrap();
+        prof.csf.validate().unwrap();
+    }
 }
