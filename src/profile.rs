@@ -81,6 +81,11 @@ impl Profile {
     pub fn paper() -> Self {
         Profile {
             name: "paper",
+            // HILP's own value network width (the paper fixes no size for it).
+            hilp: HilpParams {
+                hidden: vec![512, 512, 512],
+                ..HilpParams::default()
+            },
             ..Self::default_profile()
         }
     }

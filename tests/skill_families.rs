@@ -117,6 +117,35 @@ fn hilp_distances_rank_like_shortest_paths() {
     let rho = spearman(&learned, &truth);
     eprintln!("hilp spearman {rho}");
     assert!(rho >= 0.8, "spearman {rho} < 0.8");
+
+    // The upper expectile approaches the optimal (shortest-path) value; 0.5 estimates the
+    // random walk's, whose distances are much longer. Compare with the discounted distance
+    // (1 - gamma^d) / (1 - gamma) that -V* equals for reward -1 per step.
+    let rel_err = |phi: &faer::Mat<f64>| {
+        let (mut e, mut n) = (0.0, 0.0);
+        for &s in free {
+            let bfs = env.bfs_distances(s);
+            for &g in free.iter().filter(|&&g| g != s) {
+                let d: f64 = (0..phi.ncols())
+                    .map(|j| (phi[(s, j)] - phi[(g, j)]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let t = (1.0 - 0.99f64.powi(bfs[g] as i32)) / 0.01;
+                e += (d - t).abs() / t;
+                n += 1.0;
+            }
+        }
+        e / n
+    };
+    let mut p05 = profile.hilp.clone();
+    p05.expectile = 0.5;
+    let rep05 = urlab::learn::hilp::Hilp::new(p05)
+        .unwrap()
+        .train(&ctx)
+        .unwrap();
+    let (e95, e05) = (rel_err(phi), rel_err(rep05.features().unwrap().phi()));
+    eprintln!("hilp relative error vs shortest path: expectile 0.95 {e95}, 0.5 {e05}");
+    assert!(e95 < 0.3 && e95 < e05, "0.95: {e95}, 0.5: {e05}");
 }
 
 #[test]

@@ -15,6 +15,12 @@
 //! an MLP `2d -> h -> 5`. Stay and a bump into a wall produce the same `s_{t+1}`, so the loss
 //! has a floor above 0 (and the inverse accuracy a ceiling below 1).
 //!
+//! # Successor-measure convention
+//!
+//! This family learns state features only; it predicts no successor measure itself. The
+//! generic `sf`/`rl` phases built on `phi` use DESIGN.md's convention (rows sum to
+//! `1/(1-gamma)`, counting `s_{t+1}`).
+//!
 //! # Features
 //!
 //! `phi(s)` over all 121 cells (`S x d`, entries in (-1, 1)).

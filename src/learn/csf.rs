@@ -31,6 +31,12 @@
 //! METRA's and CSF's shape. (Pairing `z` with the first transition of the segment only, which
 //! we tried first, rewards a hash-like `phi`: `(a - c)^T (b - c) > 0` for random `a, b, c`.)
 //!
+//! # Successor-measure convention
+//!
+//! This family learns state features only; it predicts no successor measure itself. The
+//! generic `sf`/`rl` phases built on `phi` use DESIGN.md's convention (rows sum to
+//! `1/(1-gamma)`, counting `s_{t+1}`).
+//!
 //! # Features and the SF cumulant
 //!
 //! `phi(s)` over all 121 cells (`S x d`). CSF's own successor features use the cumulant

@@ -27,6 +27,12 @@
 //! `V = -1`), otherwise a uniformly random dataset state (with full coverage every goal is
 //! valid). HILP's trajectory-future goals are replaced by this.
 //!
+//! # Successor-measure convention
+//!
+//! This family learns state features only; it predicts no successor measure itself. The
+//! generic `sf`/`rl` phases built on `phi` use DESIGN.md's convention (rows sum to
+//! `1/(1-gamma)`, counting `s_{t+1}`).
+//!
 //! # Features
 //!
 //! `phi = phi_1(s)` over all 121 cells (`S x d`), the first value network's embedding.
