@@ -5,6 +5,7 @@
 use crate::error::{Error, Result};
 use crate::infer::dqn_core::DdqnParams;
 use crate::learn::acro::AcroParams;
+use crate::learn::csf::CsfParams;
 use crate::learn::diayn::DiaynParams;
 use crate::learn::dqn::DqnParams;
 use crate::learn::hilp::HilpParams;
@@ -29,6 +30,8 @@ pub struct Profile {
     pub hilp: HilpParams,
     /// ACRO (`acro`).
     pub acro: AcroParams,
+    /// CSF (`csf`).
+    pub csf: CsfParams,
 }
 
 impl Profile {
@@ -68,6 +71,13 @@ impl Profile {
                 batch: 256,
                 ..AcroParams::default()
             },
+            csf: CsfParams {
+                hidden: vec![128, 128],
+                walks: 100,
+                steps: 800,
+                batch: 256,
+                ..CsfParams::default()
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -87,6 +97,7 @@ impl Profile {
             diayn: DiaynParams::default(),
             hilp: HilpParams::default(),
             acro: AcroParams::default(),
+            csf: CsfParams::default(),
         }
     }
     pub fn paper() -> Self {
@@ -94,6 +105,11 @@ impl Profile {
             name: "paper",
             // The paper's 121-512-512-512-5 network (588,800 weights).
             dqn: DqnParams { q: paper_q() },
+            // HILP's own value network width (the paper fixes no size for it).
+            hilp: HilpParams {
+                hidden: vec![512, 512, 512],
+                ..HilpParams::default()
+            },
             ..Self::default_profile()
         }
     }

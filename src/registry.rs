@@ -69,6 +69,7 @@ pub static LEARNERS: &[LearnerEntry] = &[
     l("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search", |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?))),
     l("hilp", "GCRL+SF", Caps::FEATURES, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning", |p| Ok(Box::new(learn::hilp::Hilp::new(p.hilp.clone())?))),
     l("acro", "CR", Caps::FEATURES, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output", |p| Ok(Box::new(learn::acro::Acro::new(p.acro.clone())?))),
+    l("csf", "MISL+SF", Caps::FEATURES, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills", |p| Ok(Box::new(learn::csf::Csf::new(p.csf.clone())?))),
 ];
 
 /// Every inference phase: one line each (name, required capabilities, summary, builder).
