@@ -8,6 +8,7 @@
 //! tests and every inference phase whose required capability the learner declares pick it up.
 
 pub mod oracle;
+pub mod psm_exact;
 pub mod pvf;
 
 use crate::data::Dataset;

@@ -1,0 +1,237 @@
+//! `psm-exact`: the exact counterpart of Proto Successor Measures (Agarwal et al. 2024,
+//! arXiv 2411.19418), built from the true dynamics (it is oracle-like, like `oracle`).
+//!
+//! # The affine set
+//!
+//! Let `D(s0; s, a) = sum_{t>=0} gamma^t Pr(s_t = s, a_t = a | s_0 = s0)` be the discounted
+//! state-action occupancy from a free start state `s0` (counting `t = 0`). For every policy it
+//! satisfies the Bellman flow equations, which do not involve the policy:
+//!
+//! `sum_a D(s0; s, a) - gamma sum_{s'', a''} P(s | s'', a'') D(s0; s'', a'') = 1[s = s0]`
+//! for every free `s`,
+//!
+//! and conversely every `D >= 0` satisfying them is the occupancy of some (per-`s0`) policy. So
+//! the set of all occupancies is `{Phi w + b : w} ∩ {>= 0}`, an affine set (paper, Theorem 1).
+//! We use a sparse basis of the null space of the flow operator: the free coordinates `w` are
+//! `D(s0; s, a)` for the non-stay actions (`68 * 4 = 272` per start), and the stay coordinate is
+//! eliminated (its coefficient in the flow row of `s` is `1 - gamma`, since staying returns to
+//! `s`):
+//!
+//! `D(s0; s, stay) = (1[s = s0] - sum_{a != stay} D(s0; s, a)
+//!                    + gamma sum_{(s'', a'') : a'' != stay, s''a'' -> s} D(s0; s'', a'')) / (1 - gamma)`.
+//!
+//! Hence `Phi` (340 x 272, at most 3 non-zeros per column) spans the null space and
+//! `b = e_{(s0, stay)} / (1 - gamma)` (the always-stay policy) is a particular solution. The
+//! tests check `L Phi = 0` and `L b = e_{s0}` on the true `P`.
+//!
+//! # Inference (an LP, [`crate::infer::lp`])
+//!
+//! For each free start `s0`: `max_w rbar^T (Phi w + b)` subject to `Phi w + b >= 0` on every
+//! free `(s, a)` and `|w_k| <= 1/(1-gamma)` (implied by the flow, it only keeps every round of
+//! row generation bounded), with `rbar(s, a) = r(s')` the arrival reward. The optimum is
+//! `V*(s0)`; the 68 programs are independent (the objective "return from the free start
+//! states" is their sum). The successor measure in DESIGN.md's convention is
+//! `M(s, a, s+) = sum_{a+} D(s'; s+, a+)` with `s'` the successor of `(s, a)` (it counts
+//! `s_{t+1}` from `t = 0`), then `Q = M r` and the policy is greedy. 0 trainable parameters
+//! (the LP variables are solved, not trained; reported as 0).
+//!
+//! # Deviations
+//!
+//! * The paper's affine set is over state-action visitation; DESIGN.md's state measure
+//!   `M(s, a, s+)` of all policies is not an affine set (it needs the policy to combine rows),
+//!   so the exact program is written over `D` and `M` is read off it.
+//! * Exact, not learned: `Phi`, `b` come from the true `P`.
+
+use super::{Context, Learner, NativeInference, Representation};
+use crate::env::{GridWorld, N_ACTIONS};
+use crate::error::Result;
+use crate::infer::Inferred;
+use crate::infer::lp::{self, Program, RowGen, WBound};
+use crate::policy;
+use crate::tasks::Task;
+use faer::Mat;
+
+/// Exact PSM has no hyper-parameters beyond the solver choice.
+#[derive(Clone, Debug, Default)]
+pub struct PsmExactLearner {
+    /// Use row generation instead of the full LP.
+    pub row_generation: bool,
+}
+
+/// The sparse null-space basis and the per-start particular solutions.
+pub struct ExactPsm {
+    /// Free states, ascending.
+    pub free: Vec<usize>,
+    /// `(68 * 5) x 272`: rows `(i, a)` = `i * A + a` over free-state index `i`.
+    pub phi: Mat<f64>,
+    /// Column of `w` for (free index, non-stay action).
+    pub gamma: f64,
+    pub row_generation: bool,
+    next: Vec<usize>,
+}
+
+/// Per-task solution: `V*(s0)` per start and the measure.
+pub struct ExactPsmSolution {
+    /// Sum over free starts of the optimal value (`sum_s0 V(s0)`).
+    pub value: f64,
+    /// `(S*A) x S`, DESIGN.md convention.
+    pub measure: Mat<f64>,
+    /// Solver rounds summed over starts.
+    pub rounds: usize,
+}
+
+impl ExactPsm {
+    pub fn new(env: &GridWorld, gamma: f64, row_generation: bool) -> Self {
+        let free = env.free_states().to_vec();
+        let nf = free.len();
+        let mut index = vec![usize::MAX; env.n_states()];
+        for (i, &s) in free.iter().enumerate() {
+            index[s] = i;
+        }
+        let next: Vec<usize> = (0..env.n_states() * N_ACTIONS)
+            .map(|r| env.next_state(r / N_ACTIONS, r % N_ACTIONS))
+            .collect();
+        let n_w = nf * (N_ACTIONS - 1);
+        let mut phi = Mat::zeros(nf * N_ACTIONS, n_w);
+        let inv = 1.0 / (1.0 - gamma);
+        for (i, &s) in free.iter().enumerate() {
+            for a in 1..N_ACTIONS {
+                let col = i * (N_ACTIONS - 1) + (a - 1);
+                phi[(i * N_ACTIONS + a, col)] = 1.0;
+                phi[(i * N_ACTIONS, col)] -= inv;
+                let j = index[next[s * N_ACTIONS + a]];
+                phi[(j * N_ACTIONS, col)] += gamma * inv;
+            }
+        }
+        ExactPsm {
+            free,
+            phi,
+            gamma,
+            row_generation,
+            next,
+        }
+    }
+
+    /// `b` for start `i0` (free index).
+    pub fn particular(&self, i0: usize) -> Vec<f64> {
+        let mut b = vec![0.0; self.phi.nrows()];
+        b[i0 * N_ACTIONS] = 1.0 / (1.0 - self.gamma);
+        b
+    }
+
+    /// The flow operator `L` (68 x 340) applied to an occupancy vector over free (s, a).
+    pub fn flow(&self, env: &GridWorld, d: &[f64]) -> Vec<f64> {
+        let nf = self.free.len();
+        let mut index = vec![usize::MAX; env.n_states()];
+        for (i, &s) in self.free.iter().enumerate() {
+            index[s] = i;
+        }
+        let mut out = vec![0.0; nf];
+        for (i, &s) in self.free.iter().enumerate() {
+            for a in 0..N_ACTIONS {
+                let v = d[i * N_ACTIONS + a];
+                out[i] += v;
+                out[index[env.next_state(s, a)]] -= self.gamma * v;
+            }
+        }
+        out
+    }
+
+    /// Solves the 68 start-state programs for reward `r` (module doc).
+    pub fn solve(&self, r: &[f64]) -> Result<ExactPsmSolution> {
+        let nf = self.free.len();
+        let n_rows = nf * N_ACTIONS;
+        let rbar: Vec<f64> = (0..n_rows)
+            .map(|row| {
+                let (i, a) = (row / N_ACTIONS, row % N_ACTIONS);
+                r[self.next[self.free[i] * N_ACTIONS + a]]
+            })
+            .collect();
+        let c: Vec<f64> = (0..self.phi.ncols())
+            .map(|k| (0..n_rows).map(|row| self.phi[(row, k)] * rbar[row]).sum())
+            .collect();
+        let bound = WBound::Box {
+            lo: -1.0 / (1.0 - self.gamma),
+            hi: 1.0 / (1.0 - self.gamma),
+        };
+        let mut value = 0.0;
+        let mut rounds = 0;
+        // N(s0, s+) = sum_a+ D(s0; s+, a+), per free start.
+        let mut n_mat = Mat::<f64>::zeros(nf, nf);
+        for i0 in 0..nf {
+            let h = self.particular(i0);
+            let prog = Program {
+                c: &c,
+                g: &self.phi,
+                h: &h,
+                bound,
+            };
+            let sol = if self.row_generation {
+                lp::solve_rowgen(
+                    &prog,
+                    &RowGen {
+                        initial: 68,
+                        batch: 68,
+                        ..RowGen::default()
+                    },
+                )?
+            } else {
+                lp::solve_full(&prog)?
+            };
+            rounds += sol.rounds;
+            let const_term: f64 = h.iter().zip(&rbar).map(|(a, b)| a * b).sum();
+            value += sol.value + const_term;
+            for row in 0..n_rows {
+                let d: f64 = h[row]
+                    + (0..self.phi.ncols())
+                        .map(|k| self.phi[(row, k)] * sol.w[k])
+                        .sum::<f64>();
+                n_mat[(i0, row / N_ACTIONS)] += d.max(0.0);
+            }
+        }
+        let n_s = r.len();
+        let mut index = vec![usize::MAX; n_s];
+        for (i, &s) in self.free.iter().enumerate() {
+            index[s] = i;
+        }
+        let mut measure = Mat::zeros(n_s * N_ACTIONS, n_s);
+        for &s in &self.free {
+            for a in 0..N_ACTIONS {
+                let j = index[self.next[s * N_ACTIONS + a]];
+                for (k, &t) in self.free.iter().enumerate() {
+                    measure[(s * N_ACTIONS + a, t)] = n_mat[(j, k)];
+                }
+            }
+        }
+        Ok(ExactPsmSolution {
+            value,
+            measure,
+            rounds,
+        })
+    }
+}
+
+impl Learner for PsmExactLearner {
+    fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
+        crate::error::check_gamma(ctx.gamma)?;
+        Ok(Box::new(ExactPsm::new(
+            ctx.env,
+            ctx.gamma,
+            self.row_generation,
+        )))
+    }
+}
+
+impl Representation for ExactPsm {
+    fn native(&self) -> Option<&dyn NativeInference> {
+        Some(self)
+    }
+}
+
+impl NativeInference for ExactPsm {
+    fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
+        let sol = self.solve(&task.reward)?;
+        let q = crate::exact::q_from_measure(&sol.measure, &task.reward);
+        Ok(Inferred::new(policy::greedy(&q), 0).with_measure(sol.measure))
+    }
+}
