@@ -16,6 +16,8 @@ pub struct Profile {
     pub seeds: usize,
     /// PVF (`learn::pvf`).
     pub pvf: crate::learn::pvf::PvfParams,
+    /// FB (`learn::fb`).
+    pub fb: crate::learn::fb::FbParams,
 }
 
 impl Profile {
@@ -28,6 +30,13 @@ impl Profile {
             rni_tasks: 8,
             seeds: 2,
             pvf: crate::learn::pvf::PvfParams::default(),
+            fb: crate::learn::fb::FbParams {
+                hidden: 128,
+                batch: 128,
+                steps: 300,
+                lr: 5e-4,
+                ..Default::default()
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -37,6 +46,7 @@ impl Profile {
             rni_tasks: 0,
             seeds: 4,
             pvf: crate::learn::pvf::PvfParams::default(),
+            fb: crate::learn::fb::FbParams::default(),
         }
     }
     pub fn paper() -> Self {

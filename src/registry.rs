@@ -39,6 +39,24 @@ pub static LEARNERS: &[LearnerEntry] = &[
         build: |_| Ok(Box::new(learn::oracle::OracleLearner)),
     },
     LearnerEntry {
+        name: "fb",
+        family: "SF",
+        summary: "discrete forward-backward representation (two F heads, normalised B), z = E[r B]",
+        caps: Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT),
+        build: |p| Ok(Box::new(learn::fb::FbLearner::new(p.fb.clone())?)),
+    },
+    LearnerEntry {
+        name: "psm-exact",
+        family: "PSM (exact)",
+        summary: "exact proto successor measures (null space of the true Bellman flow), LP inference",
+        caps: Caps::NATIVE,
+        build: |_| {
+            Ok(Box::new(learn::psm_exact::PsmExactLearner {
+                row_generation: false,
+            }))
+        },
+    },
+    LearnerEntry {
         name: "pvf",
         family: "PVF",
         summary: "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference",

@@ -7,6 +7,7 @@
 //! capability traits it has; then add one line to [`crate::registry::LEARNERS`]. The contract
 //! tests and every inference phase whose required capability the learner declares pick it up.
 
+pub mod fb;
 pub mod oracle;
 pub mod psm_exact;
 pub mod pvf;

@@ -1,0 +1,527 @@
+//! FB: discrete forward-backward representations (Touati & Ollivier 2021; Touati, Rapin &
+//! Ollivier 2023, `facebookresearch/controllable_agent`, `url_benchmark/agent/discrete_fb.py`).
+//!
+//! # Model
+//!
+//! * `F(s, z)`: an MLP over `[onehot(s), z]` (121 + d inputs) with two heads, each `d x A`
+//!   (`F_k(s, a, z) in R^d`).
+//! * `B(s')`: an MLP over `onehot(s')`, output rescaled to norm `sqrt(d)`:
+//!   `B = sqrt(d) y / ||y||`.
+//! * Policies `pi_z(s) = argmax_a min_k F_k(s, a, z)^T z`.
+//!
+//! # Loss (per batch of `n` transitions `(s_i, a_i, s'_i)` with latents `z_i`)
+//!
+//! `M_k[i, j] = F_k(s_i, a_i, z_i)^T B(s'_j)`,
+//! `T[i, j] = min_k Fbar_k(s'_i, a*_i, z_i)^T Bbar(s'_j)`,
+//! `a*_i = argmax_a min_k Fbar_k(s'_i, a, z_i)^T z_i` (target networks, greedy — the config
+//! trap of the reference code, a Boltzmann target that never takes effect, is not reproduced),
+//!
+//! `L_fb = 0.5 sum_k mean_{i != j} (M_k[i,j] - gamma T[i,j])^2 - sum_k mean_i M_k[i,i]`,
+//! `L_ortho = mean_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef = 1`).
+//!
+//! `z_i`: uniform on the sphere of radius `sqrt(d)`, except a fraction `mix_ratio = 0.5` of the
+//! batch uses `B(s)` of random dataset states (renormalised). Adam, Polyak targets (`tau`).
+//! Hand-written gradients of `L_fb + L_ortho` and of the normalisation are gradchecked in
+//! `tests/sm_families.rs`.
+//!
+//! # Successor-measure convention
+//!
+//! The loss's fixed point is `F_k(s,a,z)^T B(s+) rho(s+) = M^{pi_z}(s, a, s+)` with `rho` the
+//! dataset's next-state marginal (the cross term uses `s' = s_{t+1}`, weight `gamma^0`, so it
+//! counts `s_{t+1}` from `t = 0`: DESIGN.md's convention, rows summing to `1/(1-gamma)`). On
+//! the full-coverage four-room dataset every free cell is the successor of exactly 5
+//! (state, action) pairs, so `rho = 1/68`; the code uses the empirical `rho`. The predicted
+//! measure is `M_hat(s,a,s+) = rho(s+) * mean_k F_k(s,a,z)^T B(s+)`.
+//!
+//! # Inference
+//!
+//! Native: `z = sum_{s'} rho(s') r(s') B(s')` (the dataset mean of `r(s') B(s')`), rescaled to
+//! norm `sqrt(d)`; 0 trainable parameters. FB exposes `B` as state features (walls' rows are
+//! `B` of the wall's one-hot, never trained on) and the latent policy family.
+//!
+//! # Deviations
+//!
+//! * Full batch of the 340 dataset transitions resampled with replacement (`batch`), smaller
+//!   networks than the reference by default (see the profile); the paper gives no sizes.
+//! * `i != j` masks exactly as the reference; the batch's `s'_j` stand in for `s+ ~ rho`.
+
+use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
+use crate::env::N_ACTIONS;
+use crate::error::{Error, Result};
+use crate::infer::Inferred;
+use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
+use crate::policy::{self, Policy};
+use crate::rng::rng;
+use crate::tasks::Task;
+use faer::Mat;
+use rand::RngExt;
+use rand::rngs::StdRng;
+
+/// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 256`,
+/// `layers = 2`, `batch = 256`, `steps = 3000`, `lr = 1e-4`, `tau = 0.01`, `ortho_coef = 1`,
+/// `mix_ratio = 0.5`.
+#[derive(Clone, Debug)]
+pub struct FbParams {
+    pub d: usize,
+    pub hidden: usize,
+    pub layers: usize,
+    pub batch: usize,
+    pub steps: usize,
+    pub lr: f64,
+    pub tau: f64,
+    pub ortho_coef: f64,
+    pub mix_ratio: f64,
+}
+
+impl Default for FbParams {
+    fn default() -> Self {
+        FbParams {
+            d: 50,
+            hidden: 256,
+            layers: 2,
+            batch: 256,
+            steps: 3000,
+            lr: 1e-4,
+            tau: 0.01,
+            ortho_coef: 1.0,
+            mix_ratio: 0.5,
+        }
+    }
+}
+
+impl FbParams {
+    pub fn validate(&self) -> Result<()> {
+        let pos = |v: usize, f: &str| {
+            if v == 0 {
+                Err(Error::param("fb", f, "must be at least 1"))
+            } else {
+                Ok(())
+            }
+        };
+        pos(self.d, "d")?;
+        pos(self.hidden, "hidden")?;
+        pos(self.layers, "layers")?;
+        pos(self.steps, "steps")?;
+        if self.batch < 2 {
+            return Err(Error::param("fb", "batch", "must be at least 2"));
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(Error::param("fb", "lr", "must be positive"));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(Error::param("fb", "tau", "must lie in (0, 1]"));
+        }
+        if !(self.ortho_coef >= 0.0 && self.ortho_coef.is_finite()) {
+            return Err(Error::param("fb", "ortho_coef", "must be >= 0"));
+        }
+        if !(0.0..=1.0).contains(&self.mix_ratio) {
+            return Err(Error::param("fb", "mix_ratio", "must lie in [0, 1]"));
+        }
+        Ok(())
+    }
+}
+
+/// The FB learner.
+#[derive(Clone, Debug)]
+pub struct FbLearner {
+    pub params: FbParams,
+}
+
+impl FbLearner {
+    pub fn new(params: FbParams) -> Result<Self> {
+        params.validate()?;
+        Ok(FbLearner { params })
+    }
+}
+
+/// A two-headed forward network `F(s, z)`, shared with the `sf` phase (successor features).
+#[derive(Clone)]
+pub struct ForwardNet {
+    pub net: Mlp<f32>,
+    pub n_states: usize,
+    pub d: usize,
+}
+
+impl ForwardNet {
+    pub fn new(n_states: usize, d: usize, hidden: usize, layers: usize, seed: u64) -> Self {
+        let mut sizes = vec![n_states + d];
+        sizes.extend(std::iter::repeat_n(hidden, layers));
+        sizes.push(2 * N_ACTIONS * d);
+        ForwardNet {
+            net: MlpBuilder::new(&sizes).build(seed),
+            n_states,
+            d,
+        }
+    }
+    /// Input rows `[onehot(s_i), z_i]`.
+    pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
+        let mut x = Mat::zeros(states.len(), self.n_states + self.d);
+        for (i, (&s, z)) in states.iter().zip(zs).enumerate() {
+            x[(i, s)] = 1.0;
+            for k in 0..self.d {
+                x[(i, self.n_states + k)] = z[k] as f32;
+            }
+        }
+        x
+    }
+    /// Column offset of head `k`, action `a` in the output.
+    pub fn col(&self, k: usize, a: usize) -> usize {
+        (k * N_ACTIONS + a) * self.d
+    }
+    /// `F_k(s, a, z)` from an output row.
+    pub fn vec_of(&self, out: &Mat<f32>, i: usize, k: usize, a: usize) -> Vec<f64> {
+        let c = self.col(k, a);
+        (0..self.d).map(|t| out[(i, c + t)] as f64).collect()
+    }
+    /// `argmax_a min_k F_k(s, a, z)^T z` for output row `i` and its `z`; returns the action and
+    /// the head attaining the min there.
+    pub fn greedy(&self, out: &Mat<f32>, i: usize, z: &[f64]) -> (usize, usize) {
+        let mut best = (0, 0, f64::NEG_INFINITY);
+        for a in 0..N_ACTIONS {
+            let (mut mk, mut mv) = (0, f64::INFINITY);
+            for k in 0..2 {
+                let c = self.col(k, a);
+                let v: f64 = (0..self.d).map(|t| out[(i, c + t)] as f64 * z[t]).sum();
+                if v < mv {
+                    mv = v;
+                    mk = k;
+                }
+            }
+            if mv > best.2 {
+                best = (a, mk, mv);
+            }
+        }
+        (best.0, best.1)
+    }
+    /// The greedy policy of `z` over all states.
+    pub fn policy(&self, z: &[f64]) -> Policy {
+        let states: Vec<usize> = (0..self.n_states).collect();
+        let zs = vec![z.to_vec(); self.n_states];
+        let out = self.net.predict(self.input(&states, &zs).as_ref());
+        let acts: Vec<usize> = (0..self.n_states)
+            .map(|s| self.greedy(&out, s, z).0)
+            .collect();
+        policy::from_actions(&acts)
+    }
+    /// `mean_k F_k(s, a, z)` for every state: `(S*A) x d`.
+    pub fn mean_heads(&self, z: &[f64]) -> Mat<f64> {
+        let states: Vec<usize> = (0..self.n_states).collect();
+        let zs = vec![z.to_vec(); self.n_states];
+        let out = self.net.predict(self.input(&states, &zs).as_ref());
+        Mat::from_fn(self.n_states * N_ACTIONS, self.d, |row, t| {
+            let (s, a) = (row / N_ACTIONS, row % N_ACTIONS);
+            0.5 * (out[(s, self.col(0, a) + t)] + out[(s, self.col(1, a) + t)]) as f64
+        })
+    }
+}
+
+/// `sqrt(d) y / ||y||` per row, and its backward `dL/dy` from `dL/db`.
+pub fn normalise_rows(y: &Mat<f64>) -> Mat<f64> {
+    let d = y.ncols();
+    let mut b = y.clone();
+    for i in 0..y.nrows() {
+        let n = (0..d)
+            .map(|t| y[(i, t)] * y[(i, t)])
+            .sum::<f64>()
+            .sqrt()
+            .max(1e-12);
+        for t in 0..d {
+            b[(i, t)] = (d as f64).sqrt() * y[(i, t)] / n;
+        }
+    }
+    b
+}
+
+/// Backward of [`normalise_rows`]: `dL/dy = sqrt(d)/||y|| (g - bhat (bhat^T g))`.
+pub fn normalise_rows_backward(y: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
+    let d = y.ncols();
+    let mut out = g.clone();
+    for i in 0..y.nrows() {
+        let n = (0..d)
+            .map(|t| y[(i, t)] * y[(i, t)])
+            .sum::<f64>()
+            .sqrt()
+            .max(1e-12);
+        let dot: f64 = (0..d).map(|t| y[(i, t)] / n * g[(i, t)]).sum();
+        for t in 0..d {
+            out[(i, t)] = (d as f64).sqrt() / n * (g[(i, t)] - y[(i, t)] / n * dot);
+        }
+    }
+    out
+}
+
+/// `L_fb + ortho_coef L_ortho` (module doc) and its gradients with respect to the two heads'
+/// `F` rows (`n x d` each) and the normalised `B` rows (`n x d`). `t` is the `n x n` target.
+pub fn fb_loss(
+    f: [&Mat<f64>; 2],
+    b: &Mat<f64>,
+    t: &Mat<f64>,
+    gamma: f64,
+    ortho_coef: f64,
+) -> (f64, [Mat<f64>; 2], Mat<f64>) {
+    let n = b.nrows();
+    let off = 1.0 / (n * (n - 1)) as f64;
+    let mut loss = 0.0;
+    let mut db = Mat::<f64>::zeros(n, b.ncols());
+    let mut dfs = [
+        Mat::<f64>::zeros(n, b.ncols()),
+        Mat::<f64>::zeros(n, b.ncols()),
+    ];
+    for k in 0..2 {
+        let m = f[k] * b.transpose();
+        let mut g = Mat::<f64>::zeros(n, n);
+        for i in 0..n {
+            for j in 0..n {
+                if i == j {
+                    loss -= m[(i, i)] / n as f64;
+                    g[(i, i)] = -1.0 / n as f64;
+                } else {
+                    let r = m[(i, j)] - gamma * t[(i, j)];
+                    loss += 0.5 * off * r * r;
+                    g[(i, j)] = off * r;
+                }
+            }
+        }
+        dfs[k] = &g * b;
+        db += g.transpose() * f[k];
+    }
+    if ortho_coef > 0.0 {
+        let c = b * b.transpose();
+        let mut g = Mat::<f64>::zeros(n, n);
+        for i in 0..n {
+            for j in 0..n {
+                if i == j {
+                    loss -= ortho_coef * 2.0 * c[(i, i)] / n as f64;
+                    g[(i, i)] = -ortho_coef * 4.0 / n as f64;
+                } else {
+                    loss += ortho_coef * off * c[(i, j)] * c[(i, j)];
+                    g[(i, j)] = ortho_coef * 4.0 * off * c[(i, j)];
+                }
+            }
+        }
+        // dL/dB = G_sym B with the factors above (C symmetric: both (i,j) and (j,i) counted).
+        let gs = Mat::from_fn(n, n, |i, j| 0.5 * (g[(i, j)] + g[(j, i)]));
+        db += &gs * b;
+    }
+    (loss, dfs, db)
+}
+
+/// A point uniformly on the sphere of radius `sqrt(d)`.
+pub fn sphere(rng: &mut StdRng, d: usize) -> Vec<f64> {
+    loop {
+        let v: Vec<f64> = (0..d).map(|_| gaussian(rng)).collect();
+        let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if n > 1e-9 {
+            return v.iter().map(|x| x * (d as f64).sqrt() / n).collect();
+        }
+    }
+}
+
+/// A standard normal draw (Box-Muller).
+pub fn gaussian(rng: &mut StdRng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(1e-300);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+/// Rescales `z` to norm `sqrt(d)` (zero stays zero).
+pub fn to_sphere(z: &[f64]) -> Vec<f64> {
+    let n = z.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if n < 1e-12 {
+        return z.to_vec();
+    }
+    z.iter().map(|x| x * (z.len() as f64).sqrt() / n).collect()
+}
+
+fn onehot(states: &[usize], n_states: usize) -> Mat<f32> {
+    let mut x = Mat::zeros(states.len(), n_states);
+    for (i, &s) in states.iter().enumerate() {
+        x[(i, s)] = 1.0;
+    }
+    x
+}
+
+fn to_f64(m: &Mat<f32>) -> Mat<f64> {
+    Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] as f64)
+}
+
+/// The trained FB representation.
+pub struct FbRep {
+    pub forward: ForwardNet,
+    /// `S x d`, normalised `B` of every cell.
+    pub b: Mat<f64>,
+    /// Next-state marginal `rho(s+)` of the dataset.
+    pub rho: Vec<f64>,
+    pub d: usize,
+    pub final_loss: f64,
+}
+
+/// The dataset's next-state marginal.
+pub fn next_state_marginal(data: &crate::data::Dataset) -> Vec<f64> {
+    let mut rho = vec![0.0; data.n_states];
+    for t in &data.transitions {
+        rho[t.next] += 1.0 / data.len() as f64;
+    }
+    rho
+}
+
+impl Learner for FbLearner {
+    fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
+        let p = &self.params;
+        let n_states = ctx.data.n_states;
+        let d = p.d;
+        let mut rng = rng(ctx.seed, "fb/train");
+        let mut fwd = ForwardNet::new(n_states, d, p.hidden, p.layers, rng.random());
+        let mut b_sizes = vec![n_states];
+        b_sizes.extend(std::iter::repeat_n(p.hidden, p.layers));
+        b_sizes.push(d);
+        let mut bnet: Mlp<f32> = MlpBuilder::new(&b_sizes).build(rng.random());
+        let mut f_target = fwd.net.clone();
+        let mut b_target = bnet.clone();
+        let mut opt_f = Adam::for_mlp(&fwd.net, p.lr);
+        let mut opt_b = Adam::for_mlp(&bnet, p.lr);
+        let n = p.batch;
+        let mut last = 0.0;
+        for _ in 0..p.steps {
+            let idx = ctx.data.sample_indices(&mut rng, n);
+            let tr: Vec<_> = idx.iter().map(|&i| ctx.data.transitions[i]).collect();
+            let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
+            let a: Vec<usize> = tr.iter().map(|t| t.a).collect();
+            let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
+            // Latents: sphere, or B of random dataset states for a mix_ratio fraction.
+            let mix: Vec<usize> = (0..n)
+                .filter(|_| rng.random::<f64>() < p.mix_ratio)
+                .collect();
+            let mut zs: Vec<Vec<f64>> = (0..n).map(|_| sphere(&mut rng, d)).collect();
+            if !mix.is_empty() {
+                let ms: Vec<usize> = mix
+                    .iter()
+                    .map(|_| ctx.data.sample_state(&mut rng))
+                    .collect();
+                let bm = normalise_rows(&to_f64(&bnet.predict(onehot(&ms, n_states).as_ref())));
+                for (r, &i) in mix.iter().enumerate() {
+                    zs[i] = (0..d).map(|t| bm[(r, t)]).collect();
+                }
+            }
+            // Targets.
+            let ft = f_target.predict(fwd.input(&s2, &zs).as_ref());
+            let bt = normalise_rows(&to_f64(&b_target.predict(onehot(&s2, n_states).as_ref())));
+            let mut target = Mat::<f64>::zeros(n, n);
+            for i in 0..n {
+                let (astar, _) = fwd.greedy(&ft, i, &zs[i]);
+                let f1 = fwd.vec_of(&ft, i, 0, astar);
+                let f2 = fwd.vec_of(&ft, i, 1, astar);
+                for j in 0..n {
+                    let v1: f64 = (0..d).map(|t| f1[t] * bt[(j, t)]).sum();
+                    let v2: f64 = (0..d).map(|t| f2[t] * bt[(j, t)]).sum();
+                    target[(i, j)] = v1.min(v2);
+                }
+            }
+            // Online forward.
+            let fo = fwd.net.forward(fwd.input(&s, &zs).as_ref());
+            let f_rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
+                Mat::from_fn(n, d, |i, t| fo[(i, fwd.col(k, a[i]) + t)] as f64)
+            });
+            let by = to_f64(&bnet.forward(onehot(&s2, n_states).as_ref()));
+            let bo = normalise_rows(&by);
+            let (loss, dfs, db) = fb_loss(
+                [&f_rows[0], &f_rows[1]],
+                &bo,
+                &target,
+                ctx.gamma,
+                p.ortho_coef,
+            );
+            if !loss.is_finite() {
+                return Err(Error::Failed("fb: loss is not finite".into()));
+            }
+            last = loss;
+            let mut gf = Mat::<f32>::zeros(n, fwd.net.output_dim());
+            for k in 0..2 {
+                for i in 0..n {
+                    let c = fwd.col(k, a[i]);
+                    for t in 0..d {
+                        gf[(i, c + t)] = dfs[k][(i, t)] as f32;
+                    }
+                }
+            }
+            let gy = normalise_rows_backward(&by, &db);
+            let gy32 = Mat::from_fn(n, d, |i, t| gy[(i, t)] as f32);
+            fwd.net.zero_grad();
+            fwd.net.backward_params(gf.as_ref());
+            opt_f.step(&mut fwd.net);
+            bnet.zero_grad();
+            bnet.backward_params(gy32.as_ref());
+            opt_b.step(&mut bnet);
+            polyak(&mut f_target, &fwd.net, p.tau);
+            polyak(&mut b_target, &bnet, p.tau);
+        }
+        let all: Vec<usize> = (0..n_states).collect();
+        let b = normalise_rows(&to_f64(&bnet.predict(onehot(&all, n_states).as_ref())));
+        Ok(Box::new(FbRep {
+            forward: fwd,
+            b,
+            rho: next_state_marginal(ctx.data),
+            d,
+            final_loss: last,
+        }))
+    }
+}
+
+impl FbRep {
+    /// `z = sum_s' rho(s') r(s') B(s')`, rescaled to norm `sqrt(d)`.
+    pub fn z_of(&self, r: &[f64]) -> Vec<f64> {
+        let z: Vec<f64> = (0..self.d)
+            .map(|t| {
+                (0..r.len())
+                    .map(|s| self.rho[s] * r[s] * self.b[(s, t)])
+                    .sum()
+            })
+            .collect();
+        to_sphere(&z)
+    }
+}
+
+impl Representation for FbRep {
+    fn native(&self) -> Option<&dyn NativeInference> {
+        Some(self)
+    }
+    fn features(&self) -> Option<&dyn StateFeatures> {
+        Some(self)
+    }
+    fn latent(&self) -> Option<&dyn LatentPolicies> {
+        Some(self)
+    }
+    fn diagnostics(&self) -> Vec<(String, f64)> {
+        vec![("fb_loss".into(), self.final_loss)]
+    }
+}
+
+impl StateFeatures for FbRep {
+    fn phi(&self) -> &Mat<f64> {
+        &self.b
+    }
+}
+
+impl LatentPolicies for FbRep {
+    fn dim(&self) -> usize {
+        self.d
+    }
+    fn infer_z(&self, task: &Task, _ctx: &Context) -> Result<Vec<f64>> {
+        Ok(self.z_of(&task.reward))
+    }
+    fn policy(&self, z: &[f64], _task: &Task) -> Policy {
+        self.forward.policy(z)
+    }
+    fn predicted_measure(&self, z: &[f64]) -> Mat<f64> {
+        let f = self.forward.mean_heads(z);
+        let m = &f * self.b.transpose();
+        Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] * self.rho[j])
+    }
+}
+
+impl NativeInference for FbRep {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
+        let z = self.infer_z(task, ctx)?;
+        Ok(Inferred::new(self.policy(&z, task), 0).with_measure(self.predicted_measure(&z)))
+    }
+}
