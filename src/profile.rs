@@ -18,6 +18,8 @@ pub struct Profile {
     pub pvf: crate::learn::pvf::PvfParams,
     /// FB (`learn::fb`).
     pub fb: crate::learn::fb::FbParams,
+    /// Successor features over frozen features (`infer::sf`).
+    pub sf: crate::infer::sf::SfParams,
 }
 
 impl Profile {
@@ -37,6 +39,13 @@ impl Profile {
                 lr: 5e-4,
                 ..Default::default()
             },
+            sf: crate::infer::sf::SfParams {
+                hidden: 128,
+                batch: 128,
+                steps: 300,
+                lr: 5e-4,
+                ..Default::default()
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -47,6 +56,7 @@ impl Profile {
             seeds: 4,
             pvf: crate::learn::pvf::PvfParams::default(),
             fb: crate::learn::fb::FbParams::default(),
+            sf: crate::infer::sf::SfParams::default(),
         }
     }
     pub fn paper() -> Self {

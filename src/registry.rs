@@ -65,12 +65,20 @@ pub static LEARNERS: &[LearnerEntry] = &[
     },
 ];
 
-pub static INFERENCES: &[InferenceEntry] = &[InferenceEntry {
-    name: "native",
-    summary: "the family's own reward-based phase",
-    requires: Caps::NATIVE,
-    build: |_| Ok(Box::new(infer::native::Native)),
-}];
+pub static INFERENCES: &[InferenceEntry] = &[
+    InferenceEntry {
+        name: "native",
+        summary: "the family's own reward-based phase",
+        requires: Caps::NATIVE,
+        build: |_| Ok(Box::new(infer::native::Native)),
+    },
+    InferenceEntry {
+        name: "sf",
+        summary: "successor features over the representation's state features, z = least squares of r on phi",
+        requires: Caps::FEATURES,
+        build: |p| Ok(Box::new(infer::sf::Sf::new(p.sf.clone())?)),
+    },
+];
 
 pub fn learner(name: &str) -> Option<&'static LearnerEntry> {
     LEARNERS.iter().find(|e| e.name == name)

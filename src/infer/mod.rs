@@ -5,6 +5,7 @@
 
 pub mod lp;
 pub mod native;
+pub mod sf;
 
 use crate::error::Result;
 use crate::learn::{Context, Representation};

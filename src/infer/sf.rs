@@ -1,0 +1,245 @@
+//! `sf`: successor features over any representation's state features (X+SF in the paper;
+//! HILP and CSF use this phase as their own). Needs `Caps::FEATURES`.
+//!
+//! # Reward-free preparation (once per representation)
+//!
+//! Features `phi` (S x d) are rescaled by one constant so that `mean_{s in data} ||phi(s)||^2
+//! = 1` (the policies and `Q` do not depend on it). A two-headed network `psi_k(s, a, z)`
+//! (the FB forward network of [`crate::learn::fb::ForwardNet`], input `[onehot(s), z]`) is
+//! trained with the TD loss of successor features with cumulant `phi(s')` and the greedy
+//! policies `pi_z(s) = argmax_a min_k psi_k(s, a, z)^T z`:
+//!
+//! `L = 0.5 sum_k mean_i || psi_k(s_i, a_i, z_i) - phi(s'_i) - gamma psibar(s'_i, a*_i, z_i) ||^2`,
+//!
+//! with `a*_i` the greedy action of the target network and `psibar` the target head attaining
+//! the min at `a*_i`. `z_i` is uniform on the sphere of radius `sqrt(d)`, or, for a
+//! `mix_ratio` fraction of the batch, `phi(s)` of a random dataset state (renormalised), as in
+//! FB. This is "FB training with `B` fixed to `phi`" written as the successor-feature TD
+//! loss, whose fixed point is `psi^{pi_z}(s, a) = sum_t gamma^t E[phi(s_{t+1})]` (DESIGN.md's
+//! counting of `s_{t+1}` from `t = 0`), so that `Q = psi^T z` when `r = phi z`.
+//!
+//! # Inference
+//!
+//! `z = argmin ||Phi_D z - r_D||^2` over the dataset states (minimum-norm least squares by a
+//! thin SVD), rescaled to norm `sqrt(d)` for the network's input (positive scaling does not
+//! change the greedy policy); policy `pi_z`. 0 trainable parameters. No predicted measure
+//! (successor features predict `psi`, not `M`).
+
+use super::{Inference, Inferred, Prepared};
+use crate::error::{Error, Result};
+use crate::learn::fb::{ForwardNet, sphere, to_sphere};
+use crate::learn::pvf::pinv_solve;
+use crate::learn::{Context, Representation};
+use crate::nn::{Adam, polyak};
+use crate::rng::rng;
+use crate::tasks::Task;
+use faer::Mat;
+use rand::RngExt;
+
+/// `sf` hyper-parameters. Defaults: `hidden = 256`, `layers = 2`, `batch = 256`,
+/// `steps = 3000`, `lr = 1e-4`, `tau = 0.01`, `mix_ratio = 0.5`.
+#[derive(Clone, Debug)]
+pub struct SfParams {
+    pub hidden: usize,
+    pub layers: usize,
+    pub batch: usize,
+    pub steps: usize,
+    pub lr: f64,
+    pub tau: f64,
+    pub mix_ratio: f64,
+}
+
+impl Default for SfParams {
+    fn default() -> Self {
+        SfParams {
+            hidden: 256,
+            layers: 2,
+            batch: 256,
+            steps: 3000,
+            lr: 1e-4,
+            tau: 0.01,
+            mix_ratio: 0.5,
+        }
+    }
+}
+
+impl SfParams {
+    pub fn validate(&self) -> Result<()> {
+        for (v, f) in [
+            (self.hidden, "hidden"),
+            (self.layers, "layers"),
+            (self.batch, "batch"),
+            (self.steps, "steps"),
+        ] {
+            if v == 0 {
+                return Err(Error::param("sf", f, "must be at least 1"));
+            }
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(Error::param("sf", "lr", "must be positive"));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(Error::param("sf", "tau", "must lie in (0, 1]"));
+        }
+        if !(0.0..=1.0).contains(&self.mix_ratio) {
+            return Err(Error::param("sf", "mix_ratio", "must lie in [0, 1]"));
+        }
+        Ok(())
+    }
+}
+
+/// The `sf` phase.
+pub struct Sf {
+    pub params: SfParams,
+}
+
+impl Sf {
+    pub fn new(params: SfParams) -> Result<Self> {
+        params.validate()?;
+        Ok(Sf { params })
+    }
+}
+
+/// Successor features trained over frozen features.
+pub struct SfPrepared {
+    pub psi: ForwardNet,
+    /// Rescaled features, `S x d`.
+    pub phi: Mat<f64>,
+    dataset_states: Vec<usize>,
+}
+
+/// The TD loss (module doc) and its gradient with respect to both heads' `psi` rows, given
+/// the regression targets `y_i = phi(s'_i) + gamma psibar_i`.
+pub fn sf_td_loss(psi: [&Mat<f64>; 2], y: &Mat<f64>) -> (f64, [Mat<f64>; 2]) {
+    let n = y.nrows() as f64;
+    let mut loss = 0.0;
+    let grads = std::array::from_fn(|k| {
+        Mat::from_fn(y.nrows(), y.ncols(), |i, t| {
+            let r = psi[k][(i, t)] - y[(i, t)];
+            r / n
+        })
+    });
+    for p in psi {
+        for i in 0..y.nrows() {
+            for t in 0..y.ncols() {
+                let r = p[(i, t)] - y[(i, t)];
+                loss += 0.5 * r * r / n;
+            }
+        }
+    }
+    (loss, grads)
+}
+
+/// Least-squares `z` of `r` on `phi` over `states` (minimum norm).
+pub fn regress(phi: &Mat<f64>, states: &[usize], r: &[f64]) -> Result<Vec<f64>> {
+    let d = phi.ncols();
+    let a = Mat::from_fn(states.len(), d, |i, t| phi[(states[i], t)]);
+    let b = Mat::from_fn(states.len(), 1, |i, _| r[states[i]]);
+    let z = pinv_solve(&a, &b, 1e-10)?;
+    Ok((0..d).map(|t| z[(t, 0)]).collect())
+}
+
+/// Trains successor features over `phi` on the dataset.
+pub fn train_sf(phi_raw: &Mat<f64>, ctx: &Context, p: &SfParams) -> Result<SfPrepared> {
+    let data = ctx.data;
+    let d = phi_raw.ncols();
+    let n_states = data.n_states;
+    if phi_raw.nrows() != n_states || d == 0 {
+        return Err(Error::Failed(format!(
+            "sf: features have shape {}x{}, expected {n_states} x d",
+            phi_raw.nrows(),
+            d
+        )));
+    }
+    let ms: f64 = data
+        .states
+        .iter()
+        .map(|&s| (0..d).map(|t| phi_raw[(s, t)].powi(2)).sum::<f64>())
+        .sum::<f64>()
+        / data.states.len() as f64;
+    let scale = if ms > 0.0 { 1.0 / ms.sqrt() } else { 1.0 };
+    let phi = Mat::from_fn(n_states, d, |s, t| phi_raw[(s, t)] * scale);
+    let mut rng = rng(ctx.seed, "sf/train");
+    let mut psi = ForwardNet::new(n_states, d, p.hidden, p.layers, rng.random());
+    let mut target = psi.net.clone();
+    let mut opt = Adam::for_mlp(&psi.net, p.lr);
+    let n = p.batch;
+    for _ in 0..p.steps {
+        let idx = data.sample_indices(&mut rng, n);
+        let tr: Vec<_> = idx.iter().map(|&i| data.transitions[i]).collect();
+        let zs: Vec<Vec<f64>> = (0..n)
+            .map(|_| {
+                if rng.random::<f64>() < p.mix_ratio {
+                    let s = data.sample_state(&mut rng);
+                    let v: Vec<f64> = (0..d).map(|t| phi[(s, t)]).collect();
+                    let z = to_sphere(&v);
+                    if z.iter().any(|x| *x != 0.0) {
+                        return z;
+                    }
+                }
+                sphere(&mut rng, d)
+            })
+            .collect();
+        let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
+        let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
+        let ft = target.predict(psi.input(&s2, &zs).as_ref());
+        let y = {
+            let mut y = Mat::<f64>::zeros(n, d);
+            for i in 0..n {
+                let (a, k) = psi.greedy(&ft, i, &zs[i]);
+                let c = psi.col(k, a);
+                for t in 0..d {
+                    y[(i, t)] = phi[(s2[i], t)] + ctx.gamma * ft[(i, c + t)] as f64;
+                }
+            }
+            y
+        };
+        let out = psi.net.forward(psi.input(&s, &zs).as_ref());
+        let rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
+            Mat::from_fn(n, d, |i, t| out[(i, psi.col(k, tr[i].a) + t)] as f64)
+        });
+        let (loss, g) = sf_td_loss([&rows[0], &rows[1]], &y);
+        if !loss.is_finite() {
+            return Err(Error::Failed("sf: loss is not finite".into()));
+        }
+        let mut gout = Mat::<f32>::zeros(n, psi.net.output_dim());
+        for k in 0..2 {
+            for i in 0..n {
+                let c = psi.col(k, tr[i].a);
+                for t in 0..d {
+                    gout[(i, c + t)] = g[k][(i, t)] as f32;
+                }
+            }
+        }
+        psi.net.zero_grad();
+        psi.net.backward_params(gout.as_ref());
+        opt.step(&mut psi.net);
+        polyak(&mut target, &psi.net, p.tau);
+    }
+    Ok(SfPrepared {
+        psi,
+        phi,
+        dataset_states: data.states.clone(),
+    })
+}
+
+impl Inference for Sf {
+    fn prepare<'r>(
+        &self,
+        rep: &'r dyn Representation,
+        ctx: &Context,
+    ) -> Result<Box<dyn Prepared + 'r>> {
+        let f = rep
+            .features()
+            .ok_or_else(|| Error::Unsupported("representation has no state features".into()))?;
+        Ok(Box::new(train_sf(f.phi(), ctx, &self.params)?))
+    }
+}
+
+impl Prepared for SfPrepared {
+    fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
+        let z = regress(&self.phi, &self.dataset_states, &task.reward)?;
+        let z = to_sphere(&z);
+        Ok(Inferred::new(self.psi.policy(&z), 0))
+    }
+}
