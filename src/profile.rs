@@ -20,6 +20,8 @@ pub struct Profile {
     pub fb: crate::learn::fb::FbParams,
     /// Successor features over frozen features (`infer::sf`).
     pub sf: crate::infer::sf::SfParams,
+    /// Learned PSM (`learn::psm`).
+    pub psm: crate::learn::psm::PsmParams,
 }
 
 impl Profile {
@@ -46,6 +48,12 @@ impl Profile {
                 lr: 5e-4,
                 ..Default::default()
             },
+            psm: crate::learn::psm::PsmParams {
+                codes: 16,
+                steps: 200,
+                lr: 1e-2,
+                ..Default::default()
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -57,6 +65,7 @@ impl Profile {
             pvf: crate::learn::pvf::PvfParams::default(),
             fb: crate::learn::fb::FbParams::default(),
             sf: crate::infer::sf::SfParams::default(),
+            psm: crate::learn::psm::PsmParams::default(),
         }
     }
     pub fn paper() -> Self {

@@ -46,6 +46,13 @@ pub static LEARNERS: &[LearnerEntry] = &[
         build: |p| Ok(Box::new(learn::fb::FbLearner::new(p.fb.clone())?)),
     },
     LearnerEntry {
+        name: "psm",
+        family: "PSM",
+        summary: "proto successor measures over a codebook of random policies, LP (row generation) inference",
+        caps: Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT),
+        build: |p| Ok(Box::new(learn::psm::PsmLearner::new(p.psm.clone())?)),
+    },
+    LearnerEntry {
         name: "psm-exact",
         family: "PSM (exact)",
         summary: "exact proto successor measures (null space of the true Bellman flow), LP inference",

@@ -9,6 +9,7 @@
 
 pub mod fb;
 pub mod oracle;
+pub mod psm;
 pub mod psm_exact;
 pub mod pvf;
 
