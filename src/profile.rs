@@ -22,6 +22,8 @@ pub struct Profile {
     pub sf: crate::infer::sf::SfParams,
     /// Learned PSM (`learn::psm`).
     pub psm: crate::learn::psm::PsmParams,
+    /// Fast finetuning of latents (`infer::ff`).
+    pub ff: crate::infer::ff::FfParams,
 }
 
 impl Profile {
@@ -54,6 +56,7 @@ impl Profile {
                 lr: 1e-2,
                 ..Default::default()
             },
+            ff: crate::infer::ff::FfParams::default(),
         }
     }
     pub fn default_profile() -> Self {
@@ -66,6 +69,7 @@ impl Profile {
             fb: crate::learn::fb::FbParams::default(),
             sf: crate::infer::sf::SfParams::default(),
             psm: crate::learn::psm::PsmParams::default(),
+            ff: crate::infer::ff::FfParams::default(),
         }
     }
     pub fn paper() -> Self {

@@ -85,6 +85,12 @@ pub static INFERENCES: &[InferenceEntry] = &[
         requires: Caps::FEATURES,
         build: |p| Ok(Box::new(infer::sf::Sf::new(p.sf.clone())?)),
     },
+    InferenceEntry {
+        name: "ff",
+        summary: "fast finetuning: cross-entropy search of the latent, scored by the predicted measure",
+        requires: Caps::LATENT,
+        build: |p| Ok(Box::new(infer::ff::Ff::new(p.ff.clone())?)),
+    },
 ];
 
 pub fn learner(name: &str) -> Option<&'static LearnerEntry> {

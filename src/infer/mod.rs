@@ -3,6 +3,7 @@
 //! (e.g. training successor features over frozen features), and then maps each task to a
 //! policy and its cost.
 
+pub mod ff;
 pub mod lp;
 pub mod native;
 pub mod sf;

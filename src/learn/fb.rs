@@ -58,7 +58,7 @@ use rand::RngExt;
 use rand::rngs::StdRng;
 
 /// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 256`,
-/// `layers = 2`, `batch = 256`, `steps = 3000`, `lr = 1e-4`, `tau = 0.01`, `ortho_coef = 1`,
+/// `layers = 2`, `batch = 256`, `steps = 3000`, `lr = 5e-4` (the reference's 1e-4 with its ~1M steps; we take fewer, larger steps), `tau = 0.01`, `ortho_coef = 1`,
 /// `mix_ratio = 0.5`.
 #[derive(Clone, Debug)]
 pub struct FbParams {
@@ -81,7 +81,7 @@ impl Default for FbParams {
             layers: 2,
             batch: 256,
             steps: 3000,
-            lr: 1e-4,
+            lr: 5e-4,
             tau: 0.01,
             ortho_coef: 1.0,
             mix_ratio: 0.5,

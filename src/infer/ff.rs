@@ -1,0 +1,153 @@
+//! `ff`: fast finetuning of a latent (X+FF in the paper). Needs `Caps::LATENT`.
+//!
+//! Start from the representation's own latent `z0 = infer_z(task)` and run a cross-entropy
+//! method on `z`: each round samples `population` perturbations `z' = mu + sigma * eps`
+//! (`eps` standard normal), scores each by its **predicted** return
+//! `J_hat(z') = mean_{free s} sum_a pi_{z'}(s, a) (M_hat_{z'} r)(s, a)` (the representation's
+//! own predicted measure, never the true one), keeps the `elite` best, and moves `mu` to their
+//! mean and `sigma` to their standard deviation (floored at `min_sigma`). The best latent seen
+//! (including `z0`) is returned. Latents are rescaled to the norm of `z0` when it is non-zero
+//! (FB lives on the sphere; PSM's `w` in the ball), so search happens over directions.
+//! Trainable parameters: `dim z`. Predicted measure: `M_hat` of the returned latent.
+
+use super::{Inference, Inferred, Prepared};
+use crate::env::N_ACTIONS;
+use crate::error::{Error, Result};
+use crate::exact;
+use crate::learn::fb::gaussian;
+use crate::learn::{Context, LatentPolicies, Representation};
+use crate::rng::rng;
+use crate::tasks::Task;
+
+/// `ff` hyper-parameters. Defaults: `rounds = 4`, `population = 16`, `elite = 4`,
+/// `sigma = 0.3` (relative to `||z0|| / sqrt(dim)`), `min_sigma = 0.02`.
+#[derive(Clone, Debug)]
+pub struct FfParams {
+    pub rounds: usize,
+    pub population: usize,
+    pub elite: usize,
+    pub sigma: f64,
+    pub min_sigma: f64,
+}
+
+impl Default for FfParams {
+    fn default() -> Self {
+        FfParams {
+            rounds: 4,
+            population: 16,
+            elite: 4,
+            sigma: 0.3,
+            min_sigma: 0.02,
+        }
+    }
+}
+
+impl FfParams {
+    pub fn validate(&self) -> Result<()> {
+        if self.population == 0 || self.elite == 0 || self.elite > self.population {
+            return Err(Error::param("ff", "elite", "need 1 <= elite <= population"));
+        }
+        if !(self.sigma > 0.0 && self.min_sigma >= 0.0) {
+            return Err(Error::param("ff", "sigma", "must be positive"));
+        }
+        Ok(())
+    }
+}
+
+pub struct Ff {
+    pub params: FfParams,
+}
+
+impl Ff {
+    pub fn new(params: FfParams) -> Result<Self> {
+        params.validate()?;
+        Ok(Ff { params })
+    }
+}
+
+struct Bound<'r> {
+    latent: &'r dyn LatentPolicies,
+    params: FfParams,
+}
+
+impl Inference for Ff {
+    fn prepare<'r>(
+        &self,
+        rep: &'r dyn Representation,
+        _ctx: &Context,
+    ) -> Result<Box<dyn Prepared + 'r>> {
+        let latent = rep
+            .latent()
+            .ok_or_else(|| Error::Unsupported("representation has no latent policies".into()))?;
+        Ok(Box::new(Bound {
+            latent,
+            params: self.params.clone(),
+        }))
+    }
+}
+
+/// `J_hat(z)` (module doc).
+pub fn predicted_return(
+    latent: &dyn LatentPolicies,
+    z: &[f64],
+    task: &Task,
+    free: &[usize],
+) -> f64 {
+    let pi = latent.policy(z, task);
+    let q = exact::q_from_measure(&latent.predicted_measure(z), &task.reward);
+    free.iter()
+        .map(|&s| (0..N_ACTIONS).map(|a| pi[(s, a)] * q[(s, a)]).sum::<f64>())
+        .sum::<f64>()
+        / free.len() as f64
+}
+
+impl Prepared for Bound<'_> {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
+        let p = &self.params;
+        let z0 = self.latent.infer_z(task, ctx)?;
+        let dim = z0.len();
+        let norm0 = z0.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let fix = |z: Vec<f64>| -> Vec<f64> {
+            let n = z.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm0 > 0.0 && n > 0.0 {
+                z.iter().map(|x| x * norm0 / n).collect()
+            } else {
+                z
+            }
+        };
+        let free = &ctx.data.states;
+        let unit = if norm0 > 0.0 {
+            norm0 / (dim as f64).sqrt()
+        } else {
+            1.0
+        };
+        let mut rng = rng(ctx.seed, "ff");
+        let mut best = (predicted_return(self.latent, &z0, task, free), z0.clone());
+        let mut mu = z0.clone();
+        let mut sigma = vec![p.sigma * unit; dim];
+        for _ in 0..p.rounds {
+            let mut pop: Vec<(f64, Vec<f64>)> = (0..p.population)
+                .map(|_| {
+                    let z = fix((0..dim)
+                        .map(|k| mu[k] + sigma[k] * gaussian(&mut rng))
+                        .collect());
+                    (predicted_return(self.latent, &z, task, free), z)
+                })
+                .collect();
+            pop.sort_by(|a, b| b.0.total_cmp(&a.0));
+            if pop[0].0 > best.0 {
+                best = pop[0].clone();
+            }
+            let el = &pop[..p.elite];
+            for k in 0..dim {
+                let m = el.iter().map(|e| e.1[k]).sum::<f64>() / p.elite as f64;
+                let v = el.iter().map(|e| (e.1[k] - m).powi(2)).sum::<f64>() / p.elite as f64;
+                mu[k] = m;
+                sigma[k] = v.sqrt().max(p.min_sigma * unit);
+            }
+        }
+        let z = best.1;
+        Ok(Inferred::new(self.latent.policy(&z, task), dim)
+            .with_measure(self.latent.predicted_measure(&z)))
+    }
+}
