@@ -172,3 +172,216 @@ fn exact_psm_row_generation_agrees_with_full_lp() {
         }
     }
 }
+
+use urlab::infer::sf;
+use urlab::learn::{Caps, Context, fb, psm};
+use urlab::nn::gradcheck::check_gradient;
+use urlab::profile::Profile;
+use urlab::registry;
+
+fn pseudo(n: usize, m: usize, seed: u64) -> Mat<f64> {
+    Mat::from_fn(n, m, |i, j| {
+        let x = ((i * 31 + j * 17 + seed as usize * 7) % 97) as f64 / 97.0;
+        x - 0.5
+    })
+}
+
+fn flat(m: &Mat<f64>) -> Vec<f64> {
+    (0..m.ncols())
+        .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)]))
+        .collect()
+}
+fn unflat(v: &[f64], n: usize, m: usize) -> Mat<f64> {
+    Mat::from_fn(n, m, |i, j| v[i + j * n])
+}
+
+/// Gradcheck of the FB loss (both heads and B) and of the sqrt(d) normalisation.
+#[test]
+fn fb_loss_and_normalisation_gradients_pass_gradcheck() {
+    let (n, d) = (6, 4);
+    let f1 = pseudo(n, d, 1);
+    let f2 = pseudo(n, d, 2);
+    let y = pseudo(n, d, 3);
+    let t = pseudo(n, n, 4);
+    let loss_of = |f1: &Mat<f64>, f2: &Mat<f64>, y: &Mat<f64>| {
+        fb::fb_loss([f1, f2], &fb::normalise_rows(y), &t, 0.9, 1.0)
+    };
+    let (_, dfs, db) = loss_of(&f1, &f2, &y);
+    let dy = fb::normalise_rows_backward(&y, &db);
+    let mut x = flat(&f1);
+    x.extend(flat(&f2));
+    x.extend(flat(&y));
+    let mut g = flat(&dfs[0]);
+    g.extend(flat(&dfs[1]));
+    g.extend(flat(&dy));
+    let k = n * d;
+    let rep = check_gradient(
+        |v| {
+            loss_of(
+                &unflat(&v[..k], n, d),
+                &unflat(&v[k..2 * k], n, d),
+                &unflat(&v[2 * k..], n, d),
+            )
+            .0
+        },
+        &x,
+        &g,
+        1e-5,
+        1e-6,
+    );
+    println!("fb loss gradcheck: {rep}");
+    assert!(rep.passed(), "{rep}");
+}
+
+#[test]
+fn sf_td_loss_gradient_passes_gradcheck() {
+    let (n, d) = (5, 3);
+    let p1 = pseudo(n, d, 5);
+    let p2 = pseudo(n, d, 6);
+    let y = pseudo(n, d, 7);
+    let (_, g) = sf::sf_td_loss([&p1, &p2], &y);
+    let mut x = flat(&p1);
+    x.extend(flat(&p2));
+    let mut ga = flat(&g[0]);
+    ga.extend(flat(&g[1]));
+    let k = n * d;
+    let rep = check_gradient(
+        |v| sf::sf_td_loss([&unflat(&v[..k], n, d), &unflat(&v[k..], n, d)], &y).0,
+        &x,
+        &ga,
+        1e-5,
+        1e-6,
+    );
+    assert!(rep.passed(), "{rep}");
+}
+
+/// Gradcheck of the learned-PSM loss w.r.t. phi, b and w on a tiny problem.
+#[test]
+fn psm_loss_gradient_passes_gradcheck() {
+    let (nf, n_rows, d, k) = (3, 4, 2, 2);
+    let phi = pseudo(n_rows * nf, d, 8);
+    let b: Vec<f64> = flat(&pseudo(n_rows * nf, 1, 9));
+    let w = pseudo(k, d, 10);
+    let w_t = pseudo(k, d, 13);
+    let phi_t = pseudo(n_rows * nf, d, 11);
+    let b_t: Vec<f64> = flat(&pseudo(n_rows * nf, 1, 12));
+    let next_col = vec![0, 2, 1, 1];
+    let next_row = vec![vec![1, 3, 0, 2], vec![2, 2, 1, 0]];
+    let rho = vec![0.2, 0.5, 0.3];
+    let loss = |phi: &Mat<f64>, b: &[f64], w: &Mat<f64>| {
+        psm::psm_loss(
+            phi, b, w, &w_t, &phi_t, &b_t, &next_col, &next_row, &rho, 0.9,
+        )
+    };
+    let (_, dphi, db, dw) = loss(&phi, &b, &w);
+    let mut x = flat(&phi);
+    x.extend(&b);
+    x.extend(flat(&w));
+    let mut g = flat(&dphi);
+    g.extend(&db);
+    g.extend(flat(&dw));
+    let (a1, a2) = (n_rows * nf * d, n_rows * nf * d + n_rows * nf);
+    let rep = check_gradient(
+        |v| {
+            loss(
+                &unflat(&v[..a1], n_rows * nf, d),
+                &v[a1..a2],
+                &unflat(&v[a2..], k, d),
+            )
+            .0
+        },
+        &x,
+        &g,
+        1e-5,
+        1e-6,
+    );
+    assert!(rep.passed(), "{rep}");
+}
+
+/// The SF regression recovers z exactly when r lies in the span of phi.
+#[test]
+fn sf_regression_recovers_z_in_span() {
+    let (env, data) = setup();
+    let (phi, _) = pvf::laplacian_features(&data, 10).unwrap();
+    let z: Vec<f64> = (0..10).map(|k| (k as f64 - 4.5) / 3.0).collect();
+    let r: Vec<f64> = (0..env.n_states())
+        .map(|s| (0..10).map(|k| phi[(s, k)] * z[k]).sum())
+        .collect();
+    let got = sf::regress(&phi, &data.states, &r).unwrap();
+    for k in 0..10 {
+        assert!(
+            (got[k] - z[k]).abs() < 1e-9,
+            "z[{k}] {} vs {}",
+            got[k],
+            z[k]
+        );
+    }
+}
+
+fn ctx<'a>(env: &'a GridWorld, data: &'a Dataset, profile: &'a Profile) -> Context<'a> {
+    Context {
+        env,
+        data,
+        gamma: 0.99,
+        profile,
+        seed: 5,
+    }
+}
+
+/// Learned PSM: the LP with and without row generation agree; and a contract check for
+/// every learner of this module: declared caps == exposed caps, policies are distributions.
+#[test]
+fn learned_psm_rowgen_agrees_and_contract_holds() {
+    let (env, data) = setup();
+    let profile = Profile::quick();
+    let c = ctx(&env, &data, &profile);
+    let goal = tasks::goal_suite(&env).tasks[20].clone();
+    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
+    for name in ["pvf", "psm-exact", "psm", "fb"] {
+        let entry = registry::learner(name).unwrap();
+        let rep = (entry.build)(&profile).unwrap().train(&c).unwrap();
+        assert_eq!(Caps::of(rep.as_ref()), entry.caps, "{name}");
+        if let Some(f) = rep.features() {
+            assert_eq!(f.phi().nrows(), env.n_states(), "{name}");
+        }
+        for t in [&goal, &rni] {
+            if let Some(nat) = rep.native() {
+                let inf = nat.infer(t, &c).unwrap();
+                policy::validate(&env, &inf.policy, name).unwrap();
+                if let Some(m) = &inf.predicted_measure {
+                    assert_eq!((m.nrows(), m.ncols()), (605, 121), "{name}");
+                }
+            }
+            if let Some(l) = rep.latent() {
+                let z = l.infer_z(t, &c).unwrap();
+                assert_eq!(z.len(), l.dim());
+                policy::validate(&env, &l.policy(&z, t), name).unwrap();
+            }
+        }
+    }
+    let rep = psm::PsmLearner::new(profile.psm.clone())
+        .unwrap()
+        .fit(&c)
+        .unwrap();
+    for t in [&goal, &rni] {
+        let full = rep.solve(&t.reward, false).unwrap();
+        let rg = rep.solve(&t.reward, true).unwrap();
+        assert!(
+            (full.value - rg.value).abs() < 1e-5 * (1.0 + full.value.abs()),
+            "{}: full {} vs row generation {} ({} rounds, {} rows)",
+            t.name,
+            full.value,
+            rg.value,
+            rg.rounds,
+            rg.rows_used
+        );
+        assert!(rg.max_violation < 1e-5 + rep.slack);
+        println!(
+            "{}: rowgen {} rounds {} rows of {}",
+            t.name,
+            rg.rounds,
+            rg.rows_used,
+            rep.phi.nrows()
+        );
+    }
+}

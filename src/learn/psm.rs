@@ -135,13 +135,15 @@ pub fn code_action(z: u64, s: usize) -> usize {
 }
 
 /// The loss (module doc) for codes with weights `w` (`K x d`, already on the sphere) and its
-/// gradients w.r.t. `phi`, `b` and `w`. `next_row[i]` is, per code, the row index of
+/// semi-gradients w.r.t. `phi`, `b` and `w` (the target `phi_t w_t + b_t` is held fixed, as
+/// target networks are; training passes the current `w` as `w_t`). `next_row[i]` is, per code, the row index of
 /// `(s'_i, pi_z(s'_i))`; `phi_t`, `b_t` are the target tables.
 #[allow(clippy::too_many_arguments)]
 pub fn psm_loss(
     phi: &Mat<f64>,
     b: &[f64],
     w: &Mat<f64>,
+    w_t: &Mat<f64>,
     phi_t: &Mat<f64>,
     b_t: &[f64],
     next_col: &[usize],
@@ -153,7 +155,7 @@ pub fn psm_loss(
     let n_rows = phi.nrows() / nf;
     let k = w.nrows();
     let m = phi * w.transpose(); // (rows*nf) x K
-    let mt = phi_t * w.transpose();
+    let mt = phi_t * w_t.transpose();
     let mut g = Mat::<f64>::zeros(m.nrows(), k);
     let mut loss = 0.0;
     let scale = 1.0 / (n_rows as f64 * k as f64);
@@ -183,6 +185,13 @@ pub fn psm_loss(
 
 impl Learner for PsmLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
+        Ok(Box::new(self.fit(ctx)?))
+    }
+}
+
+impl PsmLearner {
+    /// Trains and returns the concrete representation.
+    pub fn fit(&self, ctx: &Context) -> Result<PsmRep> {
         let p = &self.params;
         let data = ctx.data;
         let free = data.states.clone();
@@ -234,7 +243,7 @@ impl Learner for PsmLearner {
         for _ in 0..p.steps {
             let w = normalise_rows(&u);
             let (loss, dphi, db, dw) = psm_loss(
-                &phi, &b, &w, &phi_t, &b_t, &next_col, &next_row, &rho_free, ctx.gamma,
+                &phi, &b, &w, &w, &phi_t, &b_t, &next_col, &next_row, &rho_free, ctx.gamma,
             );
             if !loss.is_finite() {
                 return Err(Error::Failed("psm: loss is not finite".into()));
@@ -309,7 +318,7 @@ impl Learner for PsmLearner {
                 state_features[(s, c)] = svd.U()[(j, c)] * sv[c];
             }
         }
-        Ok(Box::new(PsmRep {
+        Ok(PsmRep {
             free,
             phi,
             b,
@@ -320,7 +329,7 @@ impl Learner for PsmLearner {
             final_loss: last,
             n_states: data.n_states,
             slack,
-        }))
+        })
     }
 }
 
