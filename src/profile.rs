@@ -32,6 +32,14 @@ pub struct Profile {
     pub acro: AcroParams,
     /// CSF (`csf`).
     pub csf: CsfParams,
+    /// FB (`learn::fb`).
+    pub fb: crate::learn::fb::FbParams,
+    /// Successor features over frozen features (`infer::sf`).
+    pub sf: crate::infer::sf::SfParams,
+    /// Learned PSM (`learn::psm`).
+    pub psm: crate::learn::psm::PsmParams,
+    /// Fast finetuning of latents (`infer::ff`).
+    pub ff: crate::infer::ff::FfParams,
 }
 
 impl Profile {
@@ -78,6 +86,27 @@ impl Profile {
                 batch: 256,
                 ..CsfParams::default()
             },
+            fb: crate::learn::fb::FbParams {
+                hidden: 128,
+                batch: 128,
+                steps: 300,
+                lr: 5e-4,
+                ..Default::default()
+            },
+            sf: crate::infer::sf::SfParams {
+                hidden: 128,
+                batch: 128,
+                steps: 300,
+                lr: 5e-4,
+                ..Default::default()
+            },
+            psm: crate::learn::psm::PsmParams {
+                codes: 16,
+                steps: 200,
+                lr: 1e-2,
+                ..Default::default()
+            },
+            ff: crate::infer::ff::FfParams::default(),
         }
     }
     pub fn default_profile() -> Self {
@@ -98,6 +127,10 @@ impl Profile {
             hilp: HilpParams::default(),
             acro: AcroParams::default(),
             csf: CsfParams::default(),
+            fb: crate::learn::fb::FbParams::default(),
+            sf: crate::infer::sf::SfParams::default(),
+            psm: crate::learn::psm::PsmParams::default(),
+            ff: crate::infer::ff::FfParams::default(),
         }
     }
     pub fn paper() -> Self {

@@ -64,6 +64,9 @@ const fn i(
 #[rustfmt::skip]
 pub static LEARNERS: &[LearnerEntry] = &[
     l("oracle", "Oracle", Caps::NATIVE, "value iteration on the true MDP (exact optimum)", |_| Ok(Box::new(learn::oracle::OracleLearner))),
+    l("fb", "SF", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT), "discrete forward-backward representation (two F heads, normalised B), z = E[r B]", |p| Ok(Box::new(learn::fb::FbLearner::new(p.fb.clone())?))),
+    l("psm", "PSM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT), "proto successor measures over a codebook of random policies, LP (row generation) inference", |p| Ok(Box::new(learn::psm::PsmLearner::new(p.psm.clone())?))),
+    l("psm-exact", "PSM (exact)", Caps::NATIVE, "exact proto successor measures (null space of the true Bellman flow), LP inference", |_| Ok(Box::new(learn::psm_exact::PsmExactLearner { row_generation: false }))),
     l("pvf", "PVF", Caps::NATIVE.with(Caps::FEATURES), "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference", |p| Ok(Box::new(learn::pvf::PvfLearner::new(p.pvf.clone())?))),
     l("dqn", "RL", Caps::NATIVE, "offline double DQN on one-hot states, one network per task", |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?))),
     l("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search", |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?))),
@@ -76,6 +79,8 @@ pub static LEARNERS: &[LearnerEntry] = &[
 #[rustfmt::skip]
 pub static INFERENCES: &[InferenceEntry] = &[
     i("native", Caps::NATIVE, "the family's own reward-based phase", |_| Ok(Box::new(infer::native::Native))),
+    i("sf", Caps::FEATURES, "successor features over the representation's state features, z = least squares of r on phi", |p| Ok(Box::new(infer::sf::Sf::new(p.sf.clone())?))),
+    i("ff", Caps::LATENT, "fast finetuning: cross-entropy search of the latent, scored by the predicted measure", |p| Ok(Box::new(infer::ff::Ff::new(p.ff.clone())?))),
 ];
 
 pub fn learner(name: &str) -> Option<&'static LearnerEntry> {

@@ -11,8 +11,11 @@ pub mod acro;
 pub mod csf;
 pub mod diayn;
 pub mod dqn;
+pub mod fb;
 pub mod hilp;
 pub mod oracle;
+pub mod psm;
+pub mod psm_exact;
 pub mod pvf;
 
 use crate::data::Dataset;
