@@ -44,6 +44,9 @@ struct RunArgs {
     /// Use this RNI suite CSV instead of the committed one.
     #[arg(long)]
     rni_tasks: Option<PathBuf>,
+    /// Run only these rows (comma-separated labels, e.g. SF,PSM+FF); default every row.
+    #[arg(long, value_delimiter = ',')]
+    rows: Option<Vec<String>>,
 }
 
 impl RunArgs {
@@ -70,6 +73,7 @@ impl RunArgs {
                 rni_csv: self.rni_tasks.clone(),
                 show_progress,
                 shard,
+                rows: self.rows.clone(),
             })
             .collect();
         for s in &specs {

@@ -137,22 +137,21 @@ fn bad_inputs_get_clear_errors() {
 }
 
 #[test]
-fn reproduce_quick_writes_the_table_with_not_implemented_rows_marked() {
+fn reproduce_quick_writes_the_selected_rows_and_marks_the_rest() {
     let dir = tmp("results");
-    let st = urlab()
-        .args([
-            "reproduce",
-            "--table",
-            "3",
-            "--profile",
-            "quick",
-            "--seeds",
-            "1",
-            "--out",
-        ])
-        .arg(&dir)
-        .status()
-        .unwrap();
+    let args = [
+        "reproduce",
+        "--table",
+        "3",
+        "--profile",
+        "quick",
+        "--seeds",
+        "1",
+        "--rows",
+        "Oracle,MISL",
+        "--out",
+    ];
+    let st = urlab().args(args).arg(&dir).status().unwrap();
     assert!(st.success());
     let md = std::fs::read_to_string(dir.join("table3.md")).unwrap();
     assert!(
@@ -161,34 +160,31 @@ fn reproduce_quick_writes_the_table_with_not_implemented_rows_marked() {
     );
     let raw = std::fs::read_to_string(dir.join("table3.csv")).unwrap();
     for row in urlab::lab::tables::TABLE3 {
-        assert!(
+        let selected = row.label == "Oracle" || row.label == "MISL";
+        assert_eq!(
             raw.contains(&format!(",{},", row.label)),
-            "row {} missing from the raw CSV",
+            selected,
+            "row {} in the raw CSV",
             row.label
         );
-        if urlab::registry::learner(row.learner).is_none() {
-            assert!(md.contains(&format!(
-                "| {} | `{}` + `{}` | not implemented",
+        if !selected {
+            let registered = urlab::registry::learner(row.learner).is_some()
+                && urlab::registry::inference(row.inference).is_some();
+            let status = if registered {
+                "not run"
+            } else {
+                "not implemented"
+            };
+            let cell = format!(
+                "| {} | `{}` + `{}` | {status}",
                 row.label, row.learner, row.inference
-            )));
+            );
+            assert!(md.contains(&cell), "{md}");
         }
     }
-    // A rerun resumes: nothing new to run, identical deterministic content.
+    // A rerun resumes: nothing new to run, identical content.
     let before = raw.clone();
-    let st = urlab()
-        .args([
-            "reproduce",
-            "--table",
-            "3",
-            "--profile",
-            "quick",
-            "--seeds",
-            "1",
-            "--out",
-        ])
-        .arg(&dir)
-        .status()
-        .unwrap();
+    let st = urlab().args(args).arg(&dir).status().unwrap();
     assert!(st.success());
     assert_eq!(
         std::fs::read_to_string(dir.join("table3.csv")).unwrap(),

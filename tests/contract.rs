@@ -1,123 +1,175 @@
 //! One contract test run against every valid (learner, inference) pair in the registry (faer
-//! `test_all_solvers` style): policies are distributions, accuracy lies in [0, 1] and the
-//! normalised return at most 1, declared capabilities equal exposed ones, a fixed seed gives
-//! the same result, and the exact representation reaches the oracle.
+//! `test_all_solvers` style): declared capabilities equal exposed ones, policies are
+//! distributions, accuracy lies in [0, 1] and the normalised return is at most 1, predicted
+//! measures have the right shape, a fixed seed gives the same result, and the exact
+//! representation reaches the oracle. Each learner trains once per seed and is then run with
+//! every inference phase its capabilities allow.
 
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
-use urlab::learn::{Caps, Context};
+use urlab::learn::{Caps, Context, Representation};
 use urlab::profile::Profile;
-use urlab::registry;
+use urlab::registry::{self, InferenceEntry, LearnerEntry};
 use urlab::score::{self, TaskTruth};
 use urlab::tasks;
 
-fn sample_tasks(env: &GridWorld) -> Vec<tasks::Task> {
-    let goal = tasks::goal_suite(env).subset(2);
-    let rni = tasks::rni_suite(env, 2, tasks::RNI_SEED);
-    goal.tasks.into_iter().chain(rni.tasks).collect()
+struct Fixture {
+    env: GridWorld,
+    data: Dataset,
+    profile: Profile,
+    tasks: Vec<tasks::Task>,
+    truths: Vec<TaskTruth>,
 }
 
-/// (accuracy, normalised return) per task, or None for tasks outside the family's class.
-fn run_pair(
-    learner: &registry::LearnerEntry,
-    inference: &registry::InferenceEntry,
-    seed: u64,
-) -> Vec<Option<(f64, f64)>> {
-    let env = GridWorld::four_room();
-    let data = Dataset::full_coverage(&env);
-    let profile = Profile::quick();
-    let ctx = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed,
-    };
-    let rep = (learner.build)(&profile).unwrap().train(&ctx).unwrap();
-    assert_eq!(
-        Caps::of(rep.as_ref()),
-        learner.caps,
-        "{}: declared caps differ from exposed caps",
-        learner.name
-    );
-    let prepared = (inference.build)(&profile)
-        .unwrap()
-        .prepare(rep.as_ref(), &ctx)
-        .unwrap();
-    sample_tasks(&env)
-        .iter()
-        .map(|task| {
-            let inferred = match prepared.infer(task, &ctx) {
-                Ok(i) => i,
-                Err(urlab::Error::Unsupported(_)) => return None,
-                Err(e) => panic!(
-                    "{} + {} on {}: {e}",
-                    learner.name, inference.name, task.name
-                ),
-            };
-            let pi = &inferred.policy;
-            assert_eq!((pi.nrows(), pi.ncols()), (env.n_states(), N_ACTIONS));
-            for &s in env.free_states() {
-                let sum: f64 = (0..N_ACTIONS).map(|a| pi[(s, a)]).sum();
+impl Fixture {
+    fn new() -> Self {
+        let env = GridWorld::four_room();
+        let data = Dataset::full_coverage(&env);
+        let goal = tasks::goal_suite(&env).subset(2);
+        let rni = tasks::rni_suite(&env, 2, tasks::RNI_SEED);
+        let tasks: Vec<tasks::Task> = goal.tasks.into_iter().chain(rni.tasks).collect();
+        let truths = tasks
+            .iter()
+            .map(|t| TaskTruth::new(&env, t, 0.99).unwrap())
+            .collect();
+        Fixture {
+            env,
+            data,
+            profile: Profile::quick(),
+            tasks,
+            truths,
+        }
+    }
+    fn ctx(&self, seed: u64) -> Context<'_> {
+        Context {
+            env: &self.env,
+            data: &self.data,
+            gamma: 0.99,
+            profile: &self.profile,
+            seed,
+        }
+    }
+    fn train(&self, learner: &LearnerEntry, seed: u64) -> Box<dyn Representation> {
+        let rep = (learner.build)(&self.profile)
+            .unwrap()
+            .train(&self.ctx(seed))
+            .unwrap();
+        assert_eq!(
+            Caps::of(rep.as_ref()),
+            learner.caps,
+            "{}: declared caps differ from exposed caps",
+            learner.name
+        );
+        rep
+    }
+    /// (accuracy, normalised return) per task, or None for tasks outside the family's class.
+    fn scores(
+        &self,
+        rep: &dyn Representation,
+        l: &LearnerEntry,
+        i: &InferenceEntry,
+        seed: u64,
+    ) -> Vec<Option<(f64, f64)>> {
+        let ctx = self.ctx(seed);
+        let prepared = (i.build)(&self.profile)
+            .unwrap()
+            .prepare(rep, &ctx)
+            .unwrap();
+        let env = &self.env;
+        self.tasks
+            .iter()
+            .zip(&self.truths)
+            .map(|(task, truth)| {
+                let inferred = match prepared.infer(task, &ctx) {
+                    Ok(x) => x,
+                    Err(urlab::Error::Unsupported(_)) => return None,
+                    Err(e) => panic!("{} + {} on {}: {e}", l.name, i.name, task.name),
+                };
+                let pi = &inferred.policy;
+                assert_eq!((pi.nrows(), pi.ncols()), (env.n_states(), N_ACTIONS));
+                for &s in env.free_states() {
+                    let sum: f64 = (0..N_ACTIONS).map(|a| pi[(s, a)]).sum();
+                    assert!(
+                        (sum - 1.0).abs() < 1e-9,
+                        "{} + {}: row {s} sums to {sum}",
+                        l.name,
+                        i.name
+                    );
+                    assert!((0..N_ACTIONS).all(|a| pi[(s, a)] >= 0.0));
+                }
+                if let Some(m) = &inferred.predicted_measure {
+                    assert_eq!(
+                        (m.nrows(), m.ncols()),
+                        (env.n_states() * N_ACTIONS, env.n_states())
+                    );
+                    assert!(
+                        m.col_iter().all(|c| c.iter().all(|x| x.is_finite())),
+                        "{}: non-finite measure",
+                        l.name
+                    );
+                }
+                let s = score::score(env, pi, task, truth, 0.99).unwrap();
                 assert!(
-                    (sum - 1.0).abs() < 1e-9,
-                    "{} + {}: row {s} sums to {sum}",
-                    learner.name,
-                    inference.name
+                    (0.0..=1.0).contains(&s.accuracy),
+                    "{}: accuracy {}",
+                    l.name,
+                    s.accuracy
                 );
-                assert!((0..N_ACTIONS).all(|a| pi[(s, a)] >= 0.0));
-            }
-            if let Some(m) = &inferred.predicted_measure {
-                assert_eq!(
-                    (m.nrows(), m.ncols()),
-                    (env.n_states() * N_ACTIONS, env.n_states())
+                assert!(
+                    s.normalised_return <= 1.0 + 1e-9,
+                    "{}: return {}",
+                    l.name,
+                    s.normalised_return
                 );
-            }
-            let truth = TaskTruth::new(&env, task, 0.99).unwrap();
-            let s = score::score(&env, pi, task, &truth, 0.99).unwrap();
-            assert!(
-                (0.0..=1.0).contains(&s.accuracy),
-                "{}: accuracy {}",
-                learner.name,
-                s.accuracy
-            );
-            assert!(
-                s.normalised_return <= 1.0 + 1e-9,
-                "{}: return {}",
-                learner.name,
-                s.normalised_return
-            );
-            Some((s.accuracy, s.normalised_return))
-        })
-        .collect()
+                Some((s.accuracy, s.normalised_return))
+            })
+            .collect()
+    }
 }
 
 #[test]
 fn every_valid_pair_honours_the_contract_and_is_deterministic() {
+    let fx = Fixture::new();
     let pairs = registry::valid_pairs();
     assert!(!pairs.is_empty());
-    for (l, i) in pairs {
-        let first = run_pair(l, i, 7);
+    for learner in registry::LEARNERS {
+        let phases: Vec<&InferenceEntry> = pairs
+            .iter()
+            .filter(|(l, _)| l.name == learner.name)
+            .map(|(_, i)| *i)
+            .collect();
         assert!(
-            first.iter().any(Option::is_some),
-            "{} + {} supports none of the sample tasks",
-            l.name,
-            i.name
+            !phases.is_empty(),
+            "{} supports no inference phase",
+            learner.name
         );
-        let again = run_pair(l, i, 7);
-        assert_eq!(
-            first, again,
-            "{} + {}: same seed, different result",
-            l.name, i.name
-        );
+        let first = fx.train(learner, 7);
+        let again = fx.train(learner, 7);
+        for inference in phases {
+            let a = fx.scores(first.as_ref(), learner, inference, 7);
+            assert!(
+                a.iter().any(Option::is_some),
+                "{} + {} supports none of the sample tasks",
+                learner.name,
+                inference.name
+            );
+            let b = fx.scores(again.as_ref(), learner, inference, 7);
+            assert_eq!(
+                a, b,
+                "{} + {}: same seed, different result",
+                learner.name, inference.name
+            );
+        }
     }
 }
 
 #[test]
 fn the_exact_representation_reaches_the_oracle() {
+    let fx = Fixture::new();
     let oracle = registry::learner("oracle").unwrap();
     let native = registry::inference("native").unwrap();
-    for score in run_pair(oracle, native, 0) {
+    let rep = fx.train(oracle, 0);
+    for score in fx.scores(rep.as_ref(), oracle, native, 0) {
         let (acc, ret) = score.unwrap();
         assert_eq!(acc, 1.0);
         assert!((ret - 1.0).abs() < 1e-9);

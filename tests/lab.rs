@@ -16,6 +16,11 @@ fn spec(table: u8, out: PathBuf, shard: Option<(usize, usize)>) -> RunSpec {
         rni_csv: None,
         show_progress: false,
         shard,
+        // Cheap rows keep this file fast; `urlab reproduce --check` (CI) covers every row.
+        rows: Some(match table {
+            3 => vec!["MISL".into(), "PVF".into(), "Oracle".into()],
+            _ => vec!["PVF+SF".into(), "FB+FF".into()],
+        }),
     }
 }
 
@@ -36,10 +41,8 @@ fn two_shards_merged_equal_one_unsharded_run() {
                 let d = scratch(&format!("shard{table}-{i}"));
                 let part =
                     lab::run(&Plan::build(spec(table, d.clone(), Some((i, 2)))).unwrap()).unwrap();
-                assert!(
-                    part.len() < whole.len() || whole.is_empty(),
-                    "a shard ran everything"
-                );
+                assert!(part.len() < whole.len(), "a shard ran everything");
+                assert!(!part.is_empty(), "a shard ran nothing");
                 d
             })
             .collect();
@@ -67,4 +70,42 @@ fn a_rerun_from_scratch_is_identical_outside_measured_times() {
 fn bad_shards_are_rejected() {
     assert!(Plan::build(spec(3, scratch("bad"), Some((2, 2)))).is_err());
     assert!(Plan::build(spec(3, scratch("bad0"), Some((0, 0)))).is_err());
+}
+
+#[test]
+fn rows_that_are_not_registered_are_reported_not_implemented() {
+    static FAKE: urlab::lab::tables::TableRow = urlab::lab::tables::TableRow {
+        label: "Fake",
+        learner: "no-such-learner",
+        inference: "native",
+        paper: None,
+    };
+    let mut plan = Plan::build(spec(3, scratch("fake"), None)).unwrap();
+    plan.spec.rows = Some(vec!["Fake".into(), "Oracle".into()]);
+    plan.rows.push(lab::PlannedRow {
+        row: FAKE,
+        entries: None,
+    });
+    let records = lab::run(&plan).unwrap();
+    let fake: Vec<_> = records.iter().filter(|r| r.row == "Fake").collect();
+    assert_eq!(fake.len(), 2 * plan.suites.len());
+    assert!(
+        fake.iter()
+            .all(|r| r.status == "not implemented" && r.accuracy.is_none())
+    );
+    let md = std::fs::read_to_string(plan.spec.out_dir.join("table3.md")).unwrap();
+    assert!(
+        md.contains("| Fake | `no-such-learner` + `native` | not implemented |"),
+        "{md}"
+    );
+    // Rows not selected are reported as not run, never as numbers.
+    assert!(md.contains("| PVF | `pvf` + `native` | not run |"), "{md}");
+}
+
+#[test]
+fn unknown_row_names_are_rejected_with_the_table_rows() {
+    let mut s = spec(3, scratch("unknown"), None);
+    s.rows = Some(vec!["NoSuchRow".into()]);
+    let e = Plan::build(s).err().unwrap().to_string();
+    assert!(e.contains("NoSuchRow") && e.contains("Oracle"), "{e}");
 }

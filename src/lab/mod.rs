@@ -45,6 +45,8 @@ pub struct RunSpec {
     /// Run only shard `i` of `n` (0-based) of the (row, seed) pairs: pair `k` (seed-major,
     /// table order) belongs to shard `k % n`.
     pub shard: Option<(usize, usize)>,
+    /// Run only these rows (labels of the table); `None` runs every row.
+    pub rows: Option<Vec<String>>,
 }
 
 impl RunSpec {
@@ -131,6 +133,26 @@ impl Plan {
                 PlannedRow { row: *r, entries }
             })
             .collect();
+        let rows: Vec<PlannedRow> = match &spec.rows {
+            None => rows,
+            Some(wanted) => {
+                for w in wanted {
+                    if !rows.iter().any(|r| r.row.label == w) {
+                        let labels: Vec<&str> = rows.iter().map(|r| r.row.label).collect();
+                        return Err(Error::param(
+                            "reproduce",
+                            "rows",
+                            format!(
+                                "table {} has no row {w:?}; its rows are {}",
+                                spec.table,
+                                labels.join(", ")
+                            ),
+                        ));
+                    }
+                }
+                rows
+            }
+        };
         Ok(Plan {
             spec,
             env,
@@ -140,8 +162,14 @@ impl Plan {
         })
     }
 
-    /// Whether (row, seed) belongs to this run's shard.
+    /// Whether (row, seed) is to run: the row is selected (`--rows`) and the pair belongs to
+    /// this run's shard. Reports always cover every row of the table.
     pub fn in_shard(&self, row_index: usize, seed: usize) -> bool {
+        if let Some(wanted) = &self.spec.rows
+            && !wanted.iter().any(|w| w == self.rows[row_index].row.label)
+        {
+            return false;
+        }
         match self.spec.shard {
             None => true,
             Some((i, n)) => (seed * self.rows.len() + row_index) % n == i,

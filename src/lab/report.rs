@@ -187,8 +187,18 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
         let row = &pr.row;
         let pair = format!("`{}` + `{}`", row.learner, row.inference);
         let of_row: Vec<&Record> = records.iter().filter(|r| r.row == row.label).collect();
-        if pr.entries.is_none() || of_row.iter().all(|r| r.status == "not implemented") {
-            md.push_str(&format!("| {} | {pair} | not implemented | not implemented | not implemented | — | — | — | — |\n", row.label));
+        let implemented =
+            pr.entries.is_some() && !of_row.iter().any(|r| r.status == "not implemented");
+        if !implemented || of_row.is_empty() {
+            let what = if implemented {
+                "not run"
+            } else {
+                "not implemented"
+            };
+            md.push_str(&format!(
+                "| {} | {pair} | {what} | {what} | {what} | — | — | — | — |\n",
+                row.label
+            ));
             for (s, _) in &plan.suites {
                 summary.push(SummaryRow {
                     table,
@@ -196,7 +206,7 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
                     learner: row.learner.into(),
                     inference: row.inference.into(),
                     suite: s.name.clone(),
-                    status: "not implemented".into(),
+                    status: what.into(),
                     n_seeds: 0,
                     accuracy_mean: None,
                     accuracy_se: None,
