@@ -4,11 +4,14 @@
 
 use crate::error::{Error, Result};
 use crate::infer::dqn_core::DdqnParams;
+use crate::infer::rl::RlParams;
 use crate::learn::acro::AcroParams;
 use crate::learn::csf::CsfParams;
 use crate::learn::diayn::DiaynParams;
 use crate::learn::dqn::DqnParams;
+use crate::learn::gcrl::GcrlParams;
 use crate::learn::hilp::HilpParams;
+use crate::learn::wm::WmParams;
 
 /// All knobs of one profile.
 #[derive(Clone, Debug)]
@@ -40,6 +43,12 @@ pub struct Profile {
     pub psm: crate::learn::psm::PsmParams,
     /// Fast finetuning of latents (`infer::ff`).
     pub ff: crate::infer::ff::FfParams,
+    /// WM (`wm`): the world model and the double DQN run inside it.
+    pub wm: WmParams,
+    /// GCRL (`gcrl`): the goal-conditioned double DQN.
+    pub gcrl: GcrlParams,
+    /// X+RL (`rl` inference): the double-DQN head on frozen features.
+    pub rl: RlParams,
 }
 
 impl Profile {
@@ -107,6 +116,36 @@ impl Profile {
                 ..Default::default()
             },
             ff: crate::infer::ff::FfParams::default(),
+            wm: WmParams {
+                hidden: vec![64, 32],
+                steps: 500,
+                lr: 3e-3,
+                samples_per_pair: 1,
+                q: DdqnParams {
+                    hidden: vec![64, 64],
+                    steps: 800,
+                    ..DdqnParams::default()
+                },
+            },
+            gcrl: GcrlParams {
+                q: DdqnParams {
+                    hidden: vec![64, 64],
+                    steps: 3000,
+                    lr: 2e-3,
+                    tau: 0.1,
+                    reward_scale: 0.1,
+                    ..DdqnParams::default()
+                },
+                goals_per_block: 8,
+                gamma: Some(0.9),
+            },
+            rl: RlParams {
+                q: DdqnParams {
+                    hidden: vec![64],
+                    steps: 800,
+                    ..DdqnParams::default()
+                },
+            },
         }
     }
     pub fn default_profile() -> Self {
@@ -131,6 +170,34 @@ impl Profile {
             sf: crate::infer::sf::SfParams::default(),
             psm: crate::learn::psm::PsmParams::default(),
             ff: crate::infer::ff::FfParams::default(),
+            wm: WmParams {
+                hidden: vec![128, 64],
+                steps: 500,
+                lr: 3e-3,
+                samples_per_pair: 1,
+                q: DdqnParams {
+                    hidden: vec![128, 128],
+                    steps: 1000,
+                    ..DdqnParams::default()
+                },
+            },
+            gcrl: GcrlParams {
+                q: DdqnParams {
+                    hidden: vec![128, 128],
+                    steps: 4000,
+                    reward_scale: 0.1,
+                    ..DdqnParams::default()
+                },
+                goals_per_block: 8,
+                gamma: Some(0.9),
+            },
+            rl: RlParams {
+                q: DdqnParams {
+                    hidden: vec![128],
+                    steps: 1000,
+                    ..DdqnParams::default()
+                },
+            },
         }
     }
     pub fn paper() -> Self {
@@ -143,12 +210,41 @@ impl Profile {
                 hidden: vec![512, 512, 512],
                 ..HilpParams::default()
             },
+            wm: WmParams {
+                hidden: vec![512, 512],
+                steps: 1000,
+                lr: 1e-3,
+                samples_per_pair: 1,
+                q: paper_q(),
+            },
+            gcrl: GcrlParams {
+                q: DdqnParams {
+                    hidden: vec![512, 512, 512],
+                    steps: 8000,
+                    lr: 5e-4,
+                    reward_scale: 0.1,
+                    ..DdqnParams::default()
+                },
+                goals_per_block: 8,
+                gamma: Some(0.9),
+            },
+            // A small head on the frozen features (the paper's CR head has 26,112 weights).
+            rl: RlParams {
+                q: DdqnParams {
+                    hidden: vec![256],
+                    steps: 2000,
+                    ..DdqnParams::default()
+                },
+            },
             ..Self::default_profile()
         }
     }
     /// Checks every family's params.
     pub fn validate(&self) -> Result<()> {
         self.dqn.validate()?;
+        self.wm.validate()?;
+        self.gcrl.validate()?;
+        self.rl.validate()?;
         Ok(())
     }
 

@@ -69,6 +69,8 @@ pub static LEARNERS: &[LearnerEntry] = &[
     l("psm-exact", "PSM (exact)", Caps::NATIVE, "exact proto successor measures (null space of the true Bellman flow), LP inference", |_| Ok(Box::new(learn::psm_exact::PsmExactLearner { row_generation: false }))),
     l("pvf", "PVF", Caps::NATIVE.with(Caps::FEATURES), "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference", |p| Ok(Box::new(learn::pvf::PvfLearner::new(p.pvf.clone())?))),
     l("dqn", "RL", Caps::NATIVE, "offline double DQN on one-hot states, one network per task", |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?))),
+    l("wm", "WM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::DYNAMICS), "single-step world model p(s'|s,a), then double DQN on model transitions", |p| Ok(Box::new(learn::wm::WmLearner::new(p.wm.clone())?))),
+    l("gcrl", "GCRL", Caps::NATIVE.with(Caps::FEATURES), "goal-conditioned double DQN Q(s,a,g), goals relabelled over dataset states", |p| Ok(Box::new(learn::gcrl::GcrlLearner::new(p.gcrl.clone())?))),
     l("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search", |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?))),
     l("hilp", "GCRL+SF", Caps::FEATURES, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning", |p| Ok(Box::new(learn::hilp::Hilp::new(p.hilp.clone())?))),
     l("acro", "CR", Caps::FEATURES, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output", |p| Ok(Box::new(learn::acro::Acro::new(p.acro.clone())?))),
@@ -80,6 +82,7 @@ pub static LEARNERS: &[LearnerEntry] = &[
 pub static INFERENCES: &[InferenceEntry] = &[
     i("native", Caps::NATIVE, "the family's own reward-based phase", |_| Ok(Box::new(infer::native::Native))),
     i("sf", Caps::FEATURES, "successor features over the representation's state features, z = least squares of r on phi", |p| Ok(Box::new(infer::sf::Sf::new(p.sf.clone())?))),
+    i("rl", Caps::FEATURES, "offline double DQN with a small MLP head on frozen state features", |p| Ok(Box::new(infer::rl::RlHead::new(p.rl.clone())?))),
     i("ff", Caps::LATENT, "fast finetuning: cross-entropy search of the latent, scored by the predicted measure", |p| Ok(Box::new(infer::ff::Ff::new(p.ff.clone())?))),
 ];
 

@@ -7,6 +7,7 @@ pub mod dqn_core;
 pub mod ff;
 pub mod lp;
 pub mod native;
+pub mod rl;
 pub mod sf;
 
 use crate::error::Result;

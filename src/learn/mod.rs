@@ -12,11 +12,13 @@ pub mod csf;
 pub mod diayn;
 pub mod dqn;
 pub mod fb;
+pub mod gcrl;
 pub mod hilp;
 pub mod oracle;
 pub mod psm;
 pub mod psm_exact;
 pub mod pvf;
+pub mod wm;
 
 use crate::data::Dataset;
 use crate::env::GridWorld;
