@@ -198,7 +198,7 @@ fn evaluate_row(
         data: &plan.data,
         gamma: plan.spec.gamma,
         profile,
-        seed: derive_seed(seed as u64, &format!("infer/{}", row.label)),
+        seed: derive_seed(seed as u64, &format!("infer/{}+{}", row.learner, row.inference)),
     };
     let record = |suite: &str, n: usize, status: String| {
         Record::empty(plan.spec.table, row, seed, suite, n, status, profile.name)
