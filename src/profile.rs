@@ -5,8 +5,12 @@
 use crate::error::{Error, Result};
 use crate::infer::dqn_core::DdqnParams;
 use crate::infer::rl::RlParams;
+use crate::learn::acro::AcroParams;
+use crate::learn::csf::CsfParams;
+use crate::learn::diayn::DiaynParams;
 use crate::learn::dqn::DqnParams;
 use crate::learn::gcrl::GcrlParams;
+use crate::learn::hilp::HilpParams;
 use crate::learn::wm::WmParams;
 
 /// All knobs of one profile.
@@ -19,8 +23,26 @@ pub struct Profile {
     pub rni_tasks: usize,
     /// Seeds per row.
     pub seeds: usize,
+    /// PVF (`learn::pvf`).
+    pub pvf: crate::learn::pvf::PvfParams,
     /// RL (`dqn`): the per-task double DQN.
     pub dqn: DqnParams,
+    /// DIAYN (`diayn`).
+    pub diayn: DiaynParams,
+    /// HILP (`hilp`).
+    pub hilp: HilpParams,
+    /// ACRO (`acro`).
+    pub acro: AcroParams,
+    /// CSF (`csf`).
+    pub csf: CsfParams,
+    /// FB (`learn::fb`).
+    pub fb: crate::learn::fb::FbParams,
+    /// Successor features over frozen features (`infer::sf`).
+    pub sf: crate::infer::sf::SfParams,
+    /// Learned PSM (`learn::psm`).
+    pub psm: crate::learn::psm::PsmParams,
+    /// Fast finetuning of latents (`infer::ff`).
+    pub ff: crate::infer::ff::FfParams,
     /// WM (`wm`): the world model and the double DQN run inside it.
     pub wm: WmParams,
     /// GCRL (`gcrl`): the goal-conditioned double DQN.
@@ -38,6 +60,7 @@ impl Profile {
             goal_tasks: 8,
             rni_tasks: 8,
             seeds: 2,
+            pvf: crate::learn::pvf::PvfParams::default(),
             dqn: DqnParams {
                 q: DdqnParams {
                     hidden: vec![64, 64],
@@ -45,6 +68,54 @@ impl Profile {
                     ..DdqnParams::default()
                 },
             },
+            diayn: DiaynParams {
+                rounds: 15,
+                sweeps: 100,
+                disc_steps: 30,
+                ..DiaynParams::default()
+            },
+            hilp: HilpParams {
+                hidden: vec![128, 128],
+                steps: 1500,
+                batch: 512,
+                ..HilpParams::default()
+            },
+            acro: AcroParams {
+                hidden: vec![128, 128],
+                head_hidden: 128,
+                walks: 100,
+                steps: 800,
+                batch: 256,
+                ..AcroParams::default()
+            },
+            csf: CsfParams {
+                hidden: vec![128, 128],
+                walks: 100,
+                steps: 800,
+                batch: 256,
+                ..CsfParams::default()
+            },
+            fb: crate::learn::fb::FbParams {
+                hidden: 128,
+                batch: 128,
+                steps: 300,
+                lr: 5e-4,
+                ..Default::default()
+            },
+            sf: crate::infer::sf::SfParams {
+                hidden: 128,
+                batch: 128,
+                steps: 300,
+                lr: 5e-4,
+                ..Default::default()
+            },
+            psm: crate::learn::psm::PsmParams {
+                codes: 16,
+                steps: 200,
+                lr: 1e-2,
+                ..Default::default()
+            },
+            ff: crate::infer::ff::FfParams::default(),
             wm: WmParams {
                 hidden: vec![64, 32],
                 steps: 500,
@@ -83,6 +154,7 @@ impl Profile {
             goal_tasks: 0,
             rni_tasks: 0,
             seeds: 4,
+            pvf: crate::learn::pvf::PvfParams::default(),
             dqn: DqnParams {
                 q: DdqnParams {
                     hidden: vec![64, 64],
@@ -90,6 +162,14 @@ impl Profile {
                     ..DdqnParams::default()
                 },
             },
+            diayn: DiaynParams::default(),
+            hilp: HilpParams::default(),
+            acro: AcroParams::default(),
+            csf: CsfParams::default(),
+            fb: crate::learn::fb::FbParams::default(),
+            sf: crate::infer::sf::SfParams::default(),
+            psm: crate::learn::psm::PsmParams::default(),
+            ff: crate::infer::ff::FfParams::default(),
             wm: WmParams {
                 hidden: vec![128, 64],
                 steps: 500,
@@ -125,6 +205,11 @@ impl Profile {
             name: "paper",
             // The paper's 121-512-512-512-5 network (588,800 weights).
             dqn: DqnParams { q: paper_q() },
+            // HILP's own value network width (the paper fixes no size for it).
+            hilp: HilpParams {
+                hidden: vec![512, 512, 512],
+                ..HilpParams::default()
+            },
             wm: WmParams {
                 hidden: vec![512, 512],
                 steps: 1000,

@@ -4,8 +4,11 @@
 //! policy and its cost.
 
 pub mod dqn_core;
+pub mod ff;
+pub mod lp;
 pub mod native;
 pub mod rl;
+pub mod sf;
 
 use crate::error::Result;
 use crate::learn::{Context, Representation};
