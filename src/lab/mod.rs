@@ -52,6 +52,7 @@ pub struct RunSpec {
 impl RunSpec {
     pub fn validate(&self) -> Result<()> {
         crate::error::check_gamma(self.gamma)?;
+        self.profile.validate()?;
         if tables::table(self.table).is_none() {
             return Err(Error::param(
                 "reproduce",
