@@ -199,7 +199,10 @@ fn evaluate_row(
         data: &plan.data,
         gamma: plan.spec.gamma,
         profile,
-        seed: derive_seed(seed as u64, &format!("infer/{}+{}", row.learner, row.inference)),
+        seed: derive_seed(
+            seed as u64,
+            &format!("infer/{}+{}", row.learner, row.inference),
+        ),
     };
     let record = |suite: &str, n: usize, status: String| {
         Record::empty(plan.spec.table, row, seed, suite, n, status, profile.name)
@@ -377,7 +380,14 @@ pub fn run(plan: &Plan) -> Result<Vec<Record>> {
                 let diag = diag.join(";");
                 for (row, inf) in rows {
                     let recs = evaluate_row(plan, row, inf, rep.as_ref(), *seed, &diag);
-                    bar.println(report::one_line(row.label, *seed, &recs));
+                    let line = report::one_line(row.label, *seed, &recs);
+                    if bar.is_hidden() {
+                        if plan.spec.show_progress {
+                            eprintln!("{line}");
+                        }
+                    } else {
+                        bar.println(line);
+                    }
                     new_records.extend(recs);
                     bar.inc(1);
                 }
