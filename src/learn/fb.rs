@@ -153,13 +153,15 @@ impl ForwardNet {
             d,
         }
     }
-    /// Input rows `[onehot(s_i), z_i]`.
+    /// Input rows `[onehot(s_i), z_i / sqrt(d)]` (latents on the sphere of radius `sqrt(d)`
+    /// enter with unit norm, the scale of the one-hot part).
     pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
         let mut x = Mat::zeros(states.len(), self.n_states + self.d);
+        let c = 1.0 / (self.d as f64).sqrt();
         for (i, (&s, z)) in states.iter().zip(zs).enumerate() {
             x[(i, s)] = 1.0;
             for k in 0..self.d {
-                x[(i, self.n_states + k)] = z[k] as f32;
+                x[(i, self.n_states + k)] = (c * z[k]) as f32;
             }
         }
         x
@@ -259,6 +261,20 @@ pub fn fb_loss(
     gamma: f64,
     ortho_coef: f64,
 ) -> (f64, [Mat<f64>; 2], Mat<f64>) {
+    fb_loss_weighted(f, b, t, gamma, 1.0, ortho_coef)
+}
+
+/// [`fb_loss`] with the diagonal (cross) term weighted by `diag_coef`:
+/// `0.5 sum_k mean_{i != j} (M_k[i,j] - gamma T[i,j])^2 - diag_coef sum_k mean_i M_k[i,i]
+/// + ortho_coef L_ortho`. Training uses `diag_coef = 1 - gamma` (module doc).
+pub fn fb_loss_weighted(
+    f: [&Mat<f64>; 2],
+    b: &Mat<f64>,
+    t: &Mat<f64>,
+    gamma: f64,
+    diag_coef: f64,
+    ortho_coef: f64,
+) -> (f64, [Mat<f64>; 2], Mat<f64>) {
     let n = b.nrows();
     let off = 1.0 / (n * (n - 1)) as f64;
     let mut loss = 0.0;
@@ -273,8 +289,8 @@ pub fn fb_loss(
         for i in 0..n {
             for j in 0..n {
                 if i == j {
-                    loss -= m[(i, i)] / n as f64;
-                    g[(i, i)] = -1.0 / n as f64;
+                    loss -= diag_coef * m[(i, i)] / n as f64;
+                    g[(i, i)] = -diag_coef / n as f64;
                 } else {
                     let r = m[(i, j)] - gamma * t[(i, j)];
                     loss += 0.5 * off * r * r;
@@ -353,6 +369,8 @@ pub struct FbRep {
     /// Next-state marginal `rho(s+)` of the dataset.
     pub rho: Vec<f64>,
     pub d: usize,
+    /// The discount the representation was trained with.
+    pub gamma: f64,
     pub final_loss: f64,
 }
 
@@ -380,10 +398,15 @@ impl Learner for FbLearner {
         let mut b_target = bnet.clone();
         let mut opt_f = Adam::for_mlp(&fwd.net, p.lr);
         let mut opt_b = Adam::for_mlp(&bnet, p.lr);
-        let n = p.batch;
+        let full = p.batch >= ctx.data.len();
+        let n = if full { ctx.data.len() } else { p.batch };
         let mut last = 0.0;
         for _ in 0..p.steps {
-            let idx = ctx.data.sample_indices(&mut rng, n);
+            let idx: Vec<usize> = if full {
+                (0..n).collect()
+            } else {
+                ctx.data.sample_indices(&mut rng, n)
+            };
             let tr: Vec<_> = idx.iter().map(|&i| ctx.data.transitions[i]).collect();
             let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
             let a: Vec<usize> = tr.iter().map(|t| t.a).collect();
@@ -403,20 +426,15 @@ impl Learner for FbLearner {
                     zs[i] = (0..d).map(|t| bm[(r, t)]).collect();
                 }
             }
-            // Targets.
+            // Targets: T = min_k Fbar_k(s'_i, a*_i, z_i)^T Bbar(s'_j).
             let ft = f_target.predict(fwd.input(&s2, &zs).as_ref());
             let bt = normalise_rows(&to_f64(&b_target.predict(onehot(&s2, n_states).as_ref())));
-            let mut target = Mat::<f64>::zeros(n, n);
-            for i in 0..n {
-                let (astar, _) = fwd.greedy(&ft, i, &zs[i]);
-                let f1 = fwd.vec_of(&ft, i, 0, astar);
-                let f2 = fwd.vec_of(&ft, i, 1, astar);
-                for j in 0..n {
-                    let v1: f64 = (0..d).map(|t| f1[t] * bt[(j, t)]).sum();
-                    let v2: f64 = (0..d).map(|t| f2[t] * bt[(j, t)]).sum();
-                    target[(i, j)] = v1.min(v2);
-                }
-            }
+            let greedy: Vec<(usize, usize)> = (0..n).map(|i| fwd.greedy(&ft, i, &zs[i])).collect();
+            let fstar = Mat::from_fn(n, d, |i, t| {
+                let (a, k) = greedy[i];
+                ft[(i, fwd.col(k, a) + t)] as f64
+            });
+            let target = &fstar * bt.transpose();
             // Online forward.
             let fo = fwd.net.forward(fwd.input(&s, &zs).as_ref());
             let f_rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
@@ -424,11 +442,12 @@ impl Learner for FbLearner {
             });
             let by = to_f64(&bnet.forward(onehot(&s2, n_states).as_ref()));
             let bo = normalise_rows(&by);
-            let (loss, dfs, db) = fb_loss(
+            let (loss, dfs, db) = fb_loss_weighted(
                 [&f_rows[0], &f_rows[1]],
                 &bo,
                 &target,
                 ctx.gamma,
+                1.0 - ctx.gamma,
                 p.ortho_coef,
             );
             if !loss.is_finite() {
@@ -462,6 +481,7 @@ impl Learner for FbLearner {
             b,
             rho: next_state_marginal(ctx.data),
             d,
+            gamma: ctx.gamma,
             final_loss: last,
         }))
     }
@@ -515,7 +535,8 @@ impl LatentPolicies for FbRep {
     fn predicted_measure(&self, z: &[f64]) -> Mat<f64> {
         let f = self.forward.mean_heads(z);
         let m = &f * self.b.transpose();
-        Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] * self.rho[j])
+        let c = 1.0 / (1.0 - self.gamma);
+        Mat::from_fn(m.nrows(), m.ncols(), |i, j| c * m[(i, j)] * self.rho[j])
     }
 }
 
