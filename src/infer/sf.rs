@@ -26,10 +26,11 @@
 //! (successor features predict `psi`, not `M`).
 
 use super::{Inference, Inferred, Prepared};
+use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::learn::fb::{ForwardNet, sphere, to_sphere};
 use crate::learn::pvf::pinv_solve;
-use crate::learn::{Context, Representation};
+use crate::learn::{Context, Cumulant, Representation};
 use crate::nn::{Adam, polyak};
 use crate::rng::rng;
 use crate::tasks::Task;
@@ -47,6 +48,9 @@ pub struct SfParams {
     pub lr: f64,
     pub tau: f64,
     pub mix_ratio: f64,
+    /// Overrides the representation's declared cumulant (`None`: use
+    /// `StateFeatures::cumulant`).
+    pub cumulant: Option<Cumulant>,
 }
 
 impl Default for SfParams {
@@ -59,6 +63,7 @@ impl Default for SfParams {
             lr: 1e-4,
             tau: 0.01,
             mix_ratio: 0.5,
+            cumulant: None,
         }
     }
 }
@@ -105,7 +110,10 @@ pub struct SfPrepared {
     pub psi: ForwardNet,
     /// Rescaled features, `S x d`.
     pub phi: Mat<f64>,
-    dataset_states: Vec<usize>,
+    /// Cumulant rows over the dataset transitions (`|D| x d`), the regression design.
+    pub design: Mat<f64>,
+    pub cumulant: Cumulant,
+    next_states: Vec<usize>,
 }
 
 /// The TD loss (module doc) and its gradient with respect to both heads' `psi` rows, given
@@ -139,8 +147,26 @@ pub fn regress(phi: &Mat<f64>, states: &[usize], r: &[f64]) -> Result<Vec<f64>> 
     Ok((0..d).map(|t| z[(t, 0)]).collect())
 }
 
-/// Trains successor features over `phi` on the dataset.
-pub fn train_sf(phi_raw: &Mat<f64>, ctx: &Context, p: &SfParams) -> Result<SfPrepared> {
+/// The regression design of a cumulant over the dataset transitions: row `i` is
+/// `phi(s'_i)` ([`Cumulant::Next`]) or `phi(s'_i) - phi(s_i)` ([`Cumulant::Difference`]).
+pub fn cumulant_rows(phi: &Mat<f64>, data: &Dataset, cumulant: Cumulant) -> Mat<f64> {
+    let d = phi.ncols();
+    Mat::from_fn(data.len(), d, |i, t| {
+        let tr = data.transitions[i];
+        match cumulant {
+            Cumulant::Next => phi[(tr.next, t)],
+            Cumulant::Difference => phi[(tr.next, t)] - phi[(tr.s, t)],
+        }
+    })
+}
+
+/// Trains successor features over `phi` with the given cumulant on the dataset.
+pub fn train_sf(
+    phi_raw: &Mat<f64>,
+    cumulant: Cumulant,
+    ctx: &Context,
+    p: &SfParams,
+) -> Result<SfPrepared> {
     let data = ctx.data;
     let d = phi_raw.ncols();
     let n_states = data.n_states;
@@ -159,55 +185,71 @@ pub fn train_sf(phi_raw: &Mat<f64>, ctx: &Context, p: &SfParams) -> Result<SfPre
         / data.states.len() as f64;
     let scale = if ms > 0.0 { 1.0 / ms.sqrt() } else { 1.0 };
     let phi = Mat::from_fn(n_states, d, |s, t| phi_raw[(s, t)] * scale);
+    let design = cumulant_rows(&phi, data, cumulant);
+    // Latents of the goal tasks r = e_g, g in the dataset (the `mix_ratio` part of the prior).
+    let goal_targets = Mat::from_fn(data.len(), data.states.len(), |i, k| {
+        if data.transitions[i].next == data.states[k] {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let goal_z = pinv_solve(&design, &goal_targets, 1e-10)?;
+    let goal_z: Vec<Vec<f64>> = (0..data.states.len())
+        .map(|k| to_sphere(&(0..d).map(|t| goal_z[(t, k)]).collect::<Vec<_>>()))
+        .filter(|z| z.iter().any(|x| *x != 0.0))
+        .collect();
     let mut rng = rng(ctx.seed, "sf/train");
     let mut psi = ForwardNet::new(n_states, d, p.hidden, p.layers, rng.random());
     let mut target = psi.net.clone();
     let mut opt = Adam::for_mlp(&psi.net, p.lr);
-    let n = p.batch;
+    let full = p.batch >= data.len();
+    let n = if full { data.len() } else { p.batch };
+    let g = ctx.gamma;
     for _ in 0..p.steps {
-        let idx = data.sample_indices(&mut rng, n);
+        let idx: Vec<usize> = if full {
+            (0..n).collect()
+        } else {
+            data.sample_indices(&mut rng, n)
+        };
         let tr: Vec<_> = idx.iter().map(|&i| data.transitions[i]).collect();
         let zs: Vec<Vec<f64>> = (0..n)
             .map(|_| {
-                if rng.random::<f64>() < p.mix_ratio {
-                    let s = data.sample_state(&mut rng);
-                    let v: Vec<f64> = (0..d).map(|t| phi[(s, t)]).collect();
-                    let z = to_sphere(&v);
-                    if z.iter().any(|x| *x != 0.0) {
-                        return z;
-                    }
+                if !goal_z.is_empty() && rng.random::<f64>() < p.mix_ratio {
+                    goal_z[rng.random_range(0..goal_z.len())].clone()
+                } else {
+                    sphere(&mut rng, d)
                 }
-                sphere(&mut rng, d)
             })
             .collect();
         let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
         let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
         let ft = target.predict(psi.input(&s2, &zs).as_ref());
-        let y = {
-            let mut y = Mat::<f64>::zeros(n, d);
-            for i in 0..n {
-                let (a, k) = psi.greedy(&ft, i, &zs[i]);
-                let c = psi.col(k, a);
-                for t in 0..d {
-                    y[(i, t)] = phi[(s2[i], t)] + ctx.gamma * ft[(i, c + t)] as f64;
-                }
+        let mut y = Mat::<f64>::zeros(n, d);
+        for i in 0..n {
+            let (a, k) = psi.greedy(&ft, i, &zs[i]);
+            let c = psi.col(k, a);
+            for t in 0..d {
+                y[(i, t)] = (1.0 - g) * design[(idx[i], t)] + g * ft[(i, c + t)] as f64;
             }
-            y
-        };
+        }
         let out = psi.net.forward(psi.input(&s, &zs).as_ref());
         let rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
             Mat::from_fn(n, d, |i, t| out[(i, psi.col(k, tr[i].a) + t)] as f64)
         });
-        let (loss, g) = sf_td_loss([&rows[0], &rows[1]], &y);
+        let (loss, grad) = sf_td_loss([&rows[0], &rows[1]], &y);
         if !loss.is_finite() {
             return Err(Error::Failed("sf: loss is not finite".into()));
+        }
+        if std::env::var("URLAB_DEBUG").is_ok() && opt.steps() % 100 == 0 {
+            eprintln!("sf step {} loss {loss:.5}", opt.steps());
         }
         let mut gout = Mat::<f32>::zeros(n, psi.net.output_dim());
         for k in 0..2 {
             for i in 0..n {
                 let c = psi.col(k, tr[i].a);
                 for t in 0..d {
-                    gout[(i, c + t)] = g[k][(i, t)] as f32;
+                    gout[(i, c + t)] = grad[k][(i, t)] as f32;
                 }
             }
         }
@@ -219,8 +261,26 @@ pub fn train_sf(phi_raw: &Mat<f64>, ctx: &Context, p: &SfParams) -> Result<SfPre
     Ok(SfPrepared {
         psi,
         phi,
-        dataset_states: data.states.clone(),
+        design,
+        cumulant,
+        next_states: data.transitions.iter().map(|t| t.next).collect(),
     })
+}
+
+impl SfPrepared {
+    /// Least-squares `z` of the arrival reward `r(s'_i)` on the cumulant rows over the dataset
+    /// transitions (minimum norm), before rescaling.
+    pub fn z_of(&self, r: &[f64]) -> Result<Vec<f64>> {
+        let b = Mat::from_fn(self.next_states.len(), 1, |i, _| r[self.next_states[i]]);
+        let z = pinv_solve(&self.design, &b, 1e-10)?;
+        Ok((0..self.design.ncols()).map(|t| z[(t, 0)]).collect())
+    }
+    /// `psi^{pi_z}(s, a)` in DESIGN.md's units (`sum_t gamma^t E[c_{t+1}]`, the network's
+    /// `(1 - gamma)`-normalised output divided by `1 - gamma`), `(S*A) x d`, head mean.
+    pub fn successor_features(&self, z: &[f64], gamma: f64) -> Mat<f64> {
+        let m = self.psi.mean_heads(z);
+        Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] / (1.0 - gamma))
+    }
 }
 
 impl Inference for Sf {
@@ -232,14 +292,14 @@ impl Inference for Sf {
         let f = rep
             .features()
             .ok_or_else(|| Error::Unsupported("representation has no state features".into()))?;
-        Ok(Box::new(train_sf(f.phi(), ctx, &self.params)?))
+        let cumulant = self.params.cumulant.unwrap_or_else(|| f.cumulant());
+        Ok(Box::new(train_sf(f.phi(), cumulant, ctx, &self.params)?))
     }
 }
 
 impl Prepared for SfPrepared {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
-        let z = regress(&self.phi, &self.dataset_states, &task.reward)?;
-        let z = to_sphere(&z);
+        let z = to_sphere(&self.z_of(&task.reward)?);
         Ok(Inferred::new(self.psi.policy(&z), 0))
     }
 }

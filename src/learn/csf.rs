@@ -40,7 +40,7 @@
 //! # Features and the SF cumulant
 //!
 //! `phi(s)` over all 121 cells (`S x d`). CSF's own successor features use the cumulant
-//! `phi(s') - phi(s)`; the generic `sf` phase's cumulant is its own choice (see its docs). Since
+//! `phi(s') - phi(s)`, declared by `StateFeatures::cumulant` (`Cumulant::Difference`), which `sf` honours. Since
 //! the skills' intrinsic reward is `(phi(s') - phi(s))^T z`, the two cumulants differ by a
 //! potential-based shaping term `phi(s)`, which does not change the optimal policy for a fixed
 //! `z` but does change the least-squares `z` fitted to a task reward.
@@ -281,5 +281,8 @@ impl Representation for CsfModel {
 impl StateFeatures for CsfModel {
     fn phi(&self) -> &Mat<f64> {
         &self.phi
+    }
+    fn cumulant(&self) -> super::Cumulant {
+        super::Cumulant::Difference
     }
 }

@@ -144,11 +144,8 @@ pub struct ForwardNet {
 
 impl ForwardNet {
     pub fn new(n_states: usize, d: usize, hidden: usize, layers: usize, seed: u64) -> Self {
-        let mut sizes = vec![n_states + d];
-        sizes.extend(std::iter::repeat_n(hidden, layers));
-        sizes.push(2 * N_ACTIONS * d);
         ForwardNet {
-            net: MlpBuilder::new(&sizes).build(seed),
+            net: ln_tanh_mlp(n_states + d, hidden, layers, 2 * N_ACTIONS * d, seed),
             n_states,
             d,
         }
@@ -217,6 +214,39 @@ impl ForwardNet {
     }
 }
 
+/// `Linear -> LayerNorm -> Tanh -> (Linear -> ReLU) x (layers - 1) -> Linear`: the
+/// reference's "ntanh" input block (its `mlp(.., hidden, "ntanh", hidden, "relu", ..)`), which
+/// keeps the first hidden layer at unit scale for one-hot inputs.
+pub fn ln_tanh_mlp(input: usize, hidden: usize, layers: usize, out: usize, seed: u64) -> Mlp<f32> {
+    use crate::nn::{Init, Layer, LayerNorm, Linear, Relu, Tanh};
+    let mut l = vec![
+        Layer::Linear(Linear::new(input, hidden, true, Init::GlorotUniform)),
+        Layer::LayerNorm(LayerNorm::new(hidden)),
+        Layer::Tanh(Tanh),
+    ];
+    for _ in 1..layers {
+        l.push(Layer::Linear(Linear::new(
+            hidden,
+            hidden,
+            true,
+            Init::HeUniform,
+        )));
+        l.push(Layer::Relu(Relu));
+    }
+    l.push(Layer::Linear(Linear::new(
+        hidden,
+        out,
+        true,
+        Init::HeUniform,
+    )));
+    let mut net = Mlp::from_layers(input, l, seed);
+    // Zero output layer: every head starts at 0 (a random He-initialised 2*A*d-wide output
+    // starts far from the targets' scale and its first large gradients kill ReLU units).
+    let n = net.num_params();
+    net.params_mut()[n - (hidden * out + out)..].fill(0.0);
+    net
+}
+
 /// `sqrt(d) y / ||y||` per row, and its backward `dL/dy` from `dL/db`.
 pub fn normalise_rows(y: &Mat<f64>) -> Mat<f64> {
     let d = y.ncols();
@@ -261,12 +291,15 @@ pub fn fb_loss(
     gamma: f64,
     ortho_coef: f64,
 ) -> (f64, [Mat<f64>; 2], Mat<f64>) {
-    fb_loss_weighted(f, b, t, gamma, 1.0, ortho_coef)
+    fb_loss_weighted(f, b, t, gamma, 1.0, ortho_coef, false)
 }
 
 /// [`fb_loss`] with the diagonal (cross) term weighted by `diag_coef`:
 /// `0.5 sum_k mean_{i != j} (M_k[i,j] - gamma T[i,j])^2 - diag_coef sum_k mean_i M_k[i,i]
-/// + ortho_coef L_ortho`. Training uses `diag_coef = 1 - gamma` (module doc).
+/// + ortho_coef L_ortho`. Training uses `diag_coef = 1 - gamma` (module doc). With
+/// `all_pairs`, the squared term averages over every pair `(i, j)`, the diagonal included:
+/// the right estimator when the batch is the whole dataset (without replacement, the `j != i`
+/// pairs under-represent `s+ = s'_i`).
 pub fn fb_loss_weighted(
     f: [&Mat<f64>; 2],
     b: &Mat<f64>,
@@ -274,9 +307,14 @@ pub fn fb_loss_weighted(
     gamma: f64,
     diag_coef: f64,
     ortho_coef: f64,
+    all_pairs: bool,
 ) -> (f64, [Mat<f64>; 2], Mat<f64>) {
     let n = b.nrows();
-    let off = 1.0 / (n * (n - 1)) as f64;
+    let off = if all_pairs {
+        1.0 / (n * n) as f64
+    } else {
+        1.0 / (n * (n - 1)) as f64
+    };
     let mut loss = 0.0;
     let mut db = Mat::<f64>::zeros(n, b.ncols());
     let mut dfs = [
@@ -291,10 +329,11 @@ pub fn fb_loss_weighted(
                 if i == j {
                     loss -= diag_coef * m[(i, i)] / n as f64;
                     g[(i, i)] = -diag_coef / n as f64;
-                } else {
+                }
+                if i != j || all_pairs {
                     let r = m[(i, j)] - gamma * t[(i, j)];
                     loss += 0.5 * off * r * r;
-                    g[(i, j)] = off * r;
+                    g[(i, j)] += off * r;
                 }
             }
         }
@@ -449,6 +488,7 @@ impl Learner for FbLearner {
                 ctx.gamma,
                 1.0 - ctx.gamma,
                 p.ortho_coef,
+                full,
             );
             if !loss.is_finite() {
                 return Err(Error::Failed("fb: loss is not finite".into()));

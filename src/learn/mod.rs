@@ -88,6 +88,21 @@ pub trait NativeInference: Send + Sync {
 /// State features over all cells: `phi` has one row per state (walls included).
 pub trait StateFeatures: Send + Sync {
     fn phi(&self) -> &Mat<f64>;
+    /// The successor-feature cumulant the family's own paper pairs with `phi` (used by the
+    /// generic `sf` phase). Default: [`Cumulant::Next`].
+    fn cumulant(&self) -> Cumulant {
+        Cumulant::Next
+    }
+}
+
+/// The cumulant of successor features over state features `phi`, for a transition `(s, s')`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Cumulant {
+    /// `phi(s')` (FB, HILP's default).
+    #[default]
+    Next,
+    /// `phi(s') - phi(s)` (CSF, METRA; one of HILP's options).
+    Difference,
 }
 
 /// A family of policies `pi_z` indexed by a latent `z` in `R^dim`, with a predicted successor
