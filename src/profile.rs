@@ -86,18 +86,15 @@ impl Profile {
                 batch: 256,
                 ..CsfParams::default()
             },
+            // Full batch (batch >= the 340 transitions), a few hundred steps.
             fb: crate::learn::fb::FbParams {
                 hidden: 128,
-                batch: 128,
                 steps: 300,
-                lr: 5e-4,
                 ..Default::default()
             },
             sf: crate::infer::sf::SfParams {
                 hidden: 128,
-                batch: 128,
-                steps: 300,
-                lr: 5e-4,
+                steps: 250,
                 ..Default::default()
             },
             psm: crate::learn::psm::PsmParams {

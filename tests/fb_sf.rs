@@ -1,10 +1,16 @@
-//! Tests of FB (`learn::fb`) and the generic `sf` phase (`infer::sf`) against `exact`.
+//! Tests of FB (`learn::fb`) and the generic `sf` phase (`infer::sf`) against `exact`:
+//! gradchecks of the hand-written losses, FB's predicted measure against the exact `M^pi` of
+//! its own policy, `sf` over one-hot features (where successor features are exact FB:
+//! `psi = M phi`), and the least-squares `z` of both cumulants. Release, small budgets.
+//! The `diag_*` tests are `#[ignore]`d diagnostics (env-var driven) used for tuning.
 
 use faer::Mat;
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
-use urlab::learn::{Context, Learner, fb};
+use urlab::infer::sf;
+use urlab::learn::{Context, Cumulant, Learner, fb};
+use urlab::nn::gradcheck::check_gradient;
 use urlab::profile::Profile;
 use urlab::score;
 use urlab::tasks;
@@ -13,6 +19,253 @@ fn setup() -> (GridWorld, Dataset) {
     let env = GridWorld::four_room();
     let data = Dataset::full_coverage(&env);
     (env, data)
+}
+
+fn identity(n: usize) -> Mat<f64> {
+    Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 })
+}
+
+fn pseudo(n: usize, m: usize, seed: u64) -> Mat<f64> {
+    Mat::from_fn(n, m, |i, j| {
+        let x = ((i * 31 + j * 17 + seed as usize * 7) % 97) as f64 / 97.0;
+        x - 0.5
+    })
+}
+fn flat(m: &Mat<f64>) -> Vec<f64> {
+    (0..m.ncols())
+        .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)]))
+        .collect()
+}
+fn unflat(v: &[f64], n: usize, m: usize) -> Mat<f64> {
+    Mat::from_fn(n, m, |i, j| v[i + j * n])
+}
+
+/// Gradcheck of the training loss `fb_loss_weighted` (both pair estimators, a diagonal weight
+/// other than 1) through the `sqrt(d)` normalisation of `B`.
+#[test]
+fn fb_weighted_loss_gradients_pass_gradcheck() {
+    let (n, d) = (6, 4);
+    for all_pairs in [false, true] {
+        let f1 = pseudo(n, d, 1);
+        let f2 = pseudo(n, d, 2);
+        let y = pseudo(n, d, 3);
+        let t = pseudo(n, n, 4);
+        let loss_of = |f1: &Mat<f64>, f2: &Mat<f64>, y: &Mat<f64>| {
+            fb::fb_loss_weighted(
+                [f1, f2],
+                &fb::normalise_rows(y),
+                &t,
+                0.9,
+                0.1,
+                0.7,
+                all_pairs,
+            )
+        };
+        let (_, dfs, db) = loss_of(&f1, &f2, &y);
+        let dy = fb::normalise_rows_backward(&y, &db);
+        let mut x = flat(&f1);
+        x.extend(flat(&f2));
+        x.extend(flat(&y));
+        let mut g = flat(&dfs[0]);
+        g.extend(flat(&dfs[1]));
+        g.extend(flat(&dy));
+        let k = n * d;
+        let rep = check_gradient(
+            |v| {
+                loss_of(
+                    &unflat(&v[..k], n, d),
+                    &unflat(&v[k..2 * k], n, d),
+                    &unflat(&v[2 * k..], n, d),
+                )
+                .0
+            },
+            &x,
+            &g,
+            1e-5,
+            1e-6,
+        );
+        assert!(rep.passed(), "all_pairs {all_pairs}: {rep}");
+    }
+}
+
+/// A test representation exposing fixed features (e.g. the 121x121 identity).
+struct Fixed(Mat<f64>, Cumulant);
+impl urlab::learn::Representation for Fixed {
+    fn features(&self) -> Option<&dyn urlab::learn::StateFeatures> {
+        Some(self)
+    }
+}
+impl urlab::learn::StateFeatures for Fixed {
+    fn phi(&self) -> &Mat<f64> {
+        &self.0
+    }
+    fn cumulant(&self) -> Cumulant {
+        self.1
+    }
+}
+
+/// `sf`'s least squares over dataset transitions: with cumulant `phi(s')` it recovers `z`
+/// exactly when `r = phi z`; with `phi(s') - phi(s)` the design rows are the differences and
+/// `z` satisfies the normal equations `D^T (D z - r) = 0`.
+#[test]
+fn sf_regression_is_exact_least_squares_for_both_cumulants() {
+    let (env, data) = setup();
+    let profile = Profile::quick();
+    let c = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        profile: &profile,
+        seed: 1,
+    };
+    let p = sf::SfParams {
+        steps: 1,
+        hidden: 8,
+        batch: 8,
+        ..profile.sf.clone()
+    };
+    let (phi, _) = urlab::learn::pvf::laplacian_features(&data, 10).unwrap();
+    let zt: Vec<f64> = (0..10).map(|k| (k as f64 - 4.5) / 3.0).collect();
+    let prep = sf::train_sf(&phi, Cumulant::Next, &c, &p).unwrap();
+    // `train_sf` rescales phi by one constant; r = phi_scaled z.
+    let r: Vec<f64> = (0..env.n_states())
+        .map(|s| (0..10).map(|k| prep.phi[(s, k)] * zt[k]).sum())
+        .collect();
+    let z = prep.z_of(&r).unwrap();
+    for k in 0..10 {
+        assert!((z[k] - zt[k]).abs() < 1e-8, "z[{k}] {} vs {}", z[k], zt[k]);
+    }
+    let prep = sf::train_sf(&phi, Cumulant::Difference, &c, &p).unwrap();
+    for (i, t) in data.transitions.iter().enumerate() {
+        for k in 0..10 {
+            let want = prep.phi[(t.next, k)] - prep.phi[(t.s, k)];
+            assert!((prep.design[(i, k)] - want).abs() < 1e-12);
+        }
+    }
+    let goal = tasks::goal_suite(&env).tasks[30].clone();
+    let z = prep.z_of(&goal.reward).unwrap();
+    let resid: Vec<f64> = data
+        .transitions
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            (0..10).map(|k| prep.design[(i, k)] * z[k]).sum::<f64>() - goal.reward[t.next]
+        })
+        .collect();
+    let mut worst: f64 = 0.0;
+    for k in 0..10 {
+        let g: f64 = (0..resid.len())
+            .map(|i| prep.design[(i, k)] * resid[i])
+            .sum();
+        worst = worst.max(g.abs());
+    }
+    assert!(worst < 1e-8, "normal equations violated by {worst}");
+    // The fitted reward is not trivially zero.
+    assert!(z.iter().any(|x| x.abs() > 1e-6));
+}
+
+/// FB with `d = 68` (enough to represent any measure over the 68 free cells exactly) predicts
+/// the exact `M^pi` of its own policy `pi_z` for goal latents `z = E[r B]`, within a relative
+/// error measured at 0.47-0.50 on this budget (bound 0.6, against 1.0 for `M_hat = 0`), and its
+/// rows sum to `1/(1-gamma)`. The horizon is short (`gamma = 0.5`) so that the budget reaches
+/// the fixed point: at `gamma = 0.99` the one-step TD needs far more target iterations (module
+/// doc). This pins the measure conversion (`rho / (1-gamma)`), the row index `s*5+a` and the
+/// counting of `s_{t+1}`: a wrong factor, index or an off-by-one in `t` fails it.
+#[test]
+fn fb_predicts_exact_measure_of_its_own_policy() {
+    let (env, data) = setup();
+    let profile = Profile::quick();
+    let gamma = 0.5;
+    let c = Context {
+        env: &env,
+        data: &data,
+        gamma,
+        profile: &profile,
+        seed: 5,
+    };
+    let p = fb::FbParams {
+        d: 68,
+        hidden: 128,
+        batch: 512,
+        steps: 600,
+        lr: 1e-3,
+        tau: 0.2,
+        ..fb::FbParams::default()
+    };
+    let rep = fb::FbLearner::new(p).unwrap().train(&c).unwrap();
+    let l = rep.latent().unwrap();
+    let suite = tasks::goal_suite(&env);
+    for k in [0, 27, 54] {
+        let t = &suite.tasks[k];
+        let z = l.infer_z(t, &c).unwrap();
+        let pi = l.policy(&z, t);
+        let m = l.predicted_measure(&z);
+        let me = exact::successor_measure(&env, &pi, gamma).unwrap();
+        let err = exact::measure_error(&env, &m, &me);
+        let mut rows = 0.0;
+        for &s in env.free_states() {
+            for a in 0..N_ACTIONS {
+                rows += (0..env.n_states())
+                    .map(|j| m[(s * N_ACTIONS + a, j)])
+                    .sum::<f64>();
+            }
+        }
+        let mean_row = rows / (env.free_states().len() * N_ACTIONS) as f64;
+        println!("task {k}: measure error {err:.3}, mean row sum {mean_row:.3}");
+        assert!(err <= 0.6, "task {k}: relative error {err}");
+        assert!(
+            (mean_row - 1.0 / (1.0 - gamma)).abs() < 0.2,
+            "row sum {mean_row}"
+        );
+    }
+}
+
+/// `sf` over one-hot features (the 121x121 identity): successor features are then exact FB,
+/// `psi = M^{pi_z} phi = M^{pi_z}`, so the learned `psi` is compared with the exact measure of
+/// its own greedy policy (measured 0.47-0.48 at this budget, bound 0.6), and on a fixed sample of
+/// goal tasks the policies beat the uniform policy's accuracy by a wide margin.
+#[test]
+fn sf_one_hot_is_exact_fb() {
+    use urlab::infer::Inference;
+    let (env, data) = setup();
+    let profile = Profile::quick();
+    let gamma = 0.5;
+    let c = Context {
+        env: &env,
+        data: &data,
+        gamma,
+        profile: &profile,
+        seed: 5,
+    };
+    let p = sf::SfParams {
+        hidden: 128,
+        batch: 512,
+        steps: 600,
+        lr: 1e-3,
+        tau: 0.2,
+        ..sf::SfParams::default()
+    };
+    let rep = Fixed(identity(env.n_states()), Cumulant::Next);
+    let raw = sf::train_sf(&rep.0, rep.1, &c, &p).unwrap();
+    let prep = sf::Sf::new(p).unwrap().prepare(&rep, &c).unwrap();
+    let suite = tasks::goal_suite(&env);
+    let (mut acc, mut acc_u, mut n) = (0.0, 0.0, 0.0);
+    for t in suite.tasks.iter().step_by(9) {
+        let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
+        let pi = raw.psi.policy(&z);
+        let psi = raw.successor_features(&z, gamma);
+        let m = exact::successor_measure(&env, &pi, gamma).unwrap();
+        let err = exact::measure_error(&env, &psi, &m);
+        assert!(err <= 0.6, "goal {:?}: psi vs M error {err}", t.goal);
+        let truth = score::TaskTruth::new(&env, t, gamma).unwrap();
+        let inf = prep.infer(t, &c).unwrap();
+        acc += score::accuracy(&env, &inf.policy, &truth);
+        acc_u += score::accuracy(&env, &urlab::policy::uniform(&env), &truth);
+        n += 1.0;
+    }
+    let (acc, acc_u) = (acc / n, acc_u / n);
+    println!("sf one-hot: accuracy {acc:.3} vs uniform {acc_u:.3}");
+    assert!(acc >= acc_u + 0.2, "accuracy {acc} vs uniform {acc_u}");
 }
 
 #[test]
@@ -124,22 +377,6 @@ fn diag_fb() {
     println!("acc mean {}", acc / 8.0);
 }
 
-/// A test representation exposing fixed features (e.g. the 121x121 identity).
-struct Fixed(Mat<f64>, urlab::learn::Cumulant);
-impl urlab::learn::Representation for Fixed {
-    fn features(&self) -> Option<&dyn urlab::learn::StateFeatures> {
-        Some(self)
-    }
-}
-impl urlab::learn::StateFeatures for Fixed {
-    fn phi(&self) -> &Mat<f64> {
-        &self.0
-    }
-    fn cumulant(&self) -> urlab::learn::Cumulant {
-        self.1
-    }
-}
-
 #[test]
 #[ignore]
 fn diag_sf() {
@@ -227,4 +464,46 @@ fn diag_sf() {
         println!("task {k} acc {a:.3}");
     }
     println!("acc mean {}", acc / 8.0);
+}
+
+/// HILP + sf with either cumulant on a sample of goal tasks (for choosing HILP's default).
+#[test]
+#[ignore]
+fn diag_hilp_cumulant() {
+    use urlab::infer::Inference;
+    let (env, data) = setup();
+    let profile = if std::env::var("DEFAULT").is_ok() {
+        Profile::default_profile()
+    } else {
+        Profile::quick()
+    };
+    let c = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        profile: &profile,
+        seed: 5,
+    };
+    let entry = urlab::registry::learner("hilp").unwrap();
+    let rep = (entry.build)(&profile).unwrap().train(&c).unwrap();
+    let suite = tasks::goal_suite(&env);
+    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
+    for cum in [Cumulant::Next, Cumulant::Difference] {
+        let p = sf::SfParams {
+            cumulant: Some(cum),
+            ..profile.sf.clone()
+        };
+        let prep = sf::Sf::new(p).unwrap().prepare(rep.as_ref(), &c).unwrap();
+        for (name, ts) in [("goal", &suite.tasks), ("rni", &rni.tasks)] {
+            let mut acc = 0.0;
+            let mut n = 0.0;
+            for t in ts.iter().step_by(ts.len().div_ceil(12)) {
+                let inf = prep.infer(t, &c).unwrap();
+                let truth = score::TaskTruth::new(&env, t, 0.99).unwrap();
+                acc += score::accuracy(&env, &inf.policy, &truth);
+                n += 1.0;
+            }
+            println!("hilp {cum:?} {name} acc {:.3}", acc / n);
+        }
+    }
 }

@@ -4,26 +4,51 @@
 //! # Reward-free preparation (once per representation)
 //!
 //! Features `phi` (S x d) are rescaled by one constant so that `mean_{s in data} ||phi(s)||^2
-//! = 1` (the policies and `Q` do not depend on it). A two-headed network `psi_k(s, a, z)`
-//! (the FB forward network of [`crate::learn::fb::ForwardNet`], input `[onehot(s), z]`) is
-//! trained with the TD loss of successor features with cumulant `phi(s')` and the greedy
-//! policies `pi_z(s) = argmax_a min_k psi_k(s, a, z)^T z`:
+//! = 1` (the policies and `Q` do not depend on it). The cumulant `c(s, s')` is the one the
+//! representation declares ([`crate::learn::StateFeatures::cumulant`], overridable by
+//! `SfParams::cumulant`): `phi(s')` ([`Cumulant::Next`], the default: FB, HILP, PVF, PSM, ACRO,
+//! WM, DIAYN) or `phi(s') - phi(s)` ([`Cumulant::Difference`], CSF's paper). A two-headed network
+//! `psi_k(s, a, z)` (the FB forward network [`crate::learn::fb::ForwardNet`], input
+//! `[onehot(s), z / sqrt(d)]`, zero-initialised output) is trained with the TD loss of
+//! successor features, in `(1 - gamma)`-normalised units, for the greedy policies
+//! `pi_z(s) = argmax_a min_k psi_k(s, a, z)^T z`:
 //!
-//! `L = 0.5 sum_k mean_i || psi_k(s_i, a_i, z_i) - phi(s'_i) - gamma psibar(s'_i, a*_i, z_i) ||^2`,
+//! `L = 0.5 sum_k mean_i || psi_k(s_i, a_i, z_i) - y_i ||^2`,
+//! `y_i = (1 - gamma) c(s_i, s'_i) + gamma psibar_{k*}(s'_i, a*_i, z_i)`,
 //!
-//! with `a*_i` the greedy action of the target network and `psibar` the target head attaining
-//! the min at `a*_i`. `z_i` is uniform on the sphere of radius `sqrt(d)`, or, for a
-//! `mix_ratio` fraction of the batch, `phi(s)` of a random dataset state (renormalised), as in
-//! FB. This is "FB training with `B` fixed to `phi`" written as the successor-feature TD
-//! loss, whose fixed point is `psi^{pi_z}(s, a) = sum_t gamma^t E[phi(s_{t+1})]` (DESIGN.md's
-//! counting of `s_{t+1}` from `t = 0`), so that `Q = psi^T z` when `r = phi z`.
+//! with `(a*_i, k*)` the greedy action of the target network and the head attaining the min
+//! there (Polyak targets, `tau`). Its fixed point is `psi^{pi_z}(s, a) = (1 - gamma) sum_t
+//! gamma^t E[c(s_t, s_{t+1}) | s_0 = s, a_0 = a]`; [`SfPrepared::successor_features`] divides by
+//! `1 - gamma`, giving DESIGN.md's units (`s_{t+1}` counted from `t = 0`: with one-hot `phi` and
+//! cumulant `phi(s')`, `psi = M^{pi_z} phi`, exact FB with `B` fixed to `phi`). The gradient
+//! is gradchecked in `tests/sm_families.rs`.
+//!
+//! Latents `z_i`: uniform on the sphere of radius `sqrt(d)`, or, for a `mix_ratio` fraction of
+//! the batch, the (renormalised) least-squares latent of a goal task `r = e_g` for a random
+//! dataset state `g` (the latents inference will produce for goal tasks; FB's analogue is
+//! `B(g)`). Full batch over the dataset when `batch >= |D|`.
 //!
 //! # Inference
 //!
-//! `z = argmin ||Phi_D z - r_D||^2` over the dataset states (minimum-norm least squares by a
-//! thin SVD), rescaled to norm `sqrt(d)` for the network's input (positive scaling does not
-//! change the greedy policy); policy `pi_z`. 0 trainable parameters. No predicted measure
-//! (successor features predict `psi`, not `M`).
+//! `z = argmin_z sum_{(s,a,s') in D} (c(s, s')^T z - r(s'))^2` (minimum-norm least squares by a
+//! thin SVD over the dataset transitions, i.e. over arrival states weighted by `rho`), rescaled
+//! to norm `sqrt(d)` for the network's input (positive scaling does not change the greedy
+//! policy); policy `pi_z`. 0 trainable parameters. No predicted measure (successor features
+//! predict `psi`, not `M`).
+//!
+//! With `Cumulant::Difference` a state reward `r(s')` is fitted by `(phi(s') - phi(s))^T z`, a
+//! potential-shaped reward; the fit is exact only for rewards of that form (the self-loop rows
+//! `s' = s` have zero features).
+//!
+//! # Deviations
+//!
+//! * HILP's and CSF's papers train `psi` with IQL-style / online objectives over their own
+//!   policies; here every representation shares this one-step TD learner (the paper's X+SF).
+//! * The goal-task latents in the prior are ours (see above); sizes and budgets are ours (see
+//!   the profile); `(1 - gamma)` normalisation only rescales `psi`.
+//! * Within the profiles' budgets the TD fixed point is not reached at `gamma = 0.99` (it
+//!   needs `O(1/(1-gamma))` target iterations over every `(s, a, z)`); `tests/fb_sf.rs` checks
+//!   `psi = M phi` at a shorter horizon.
 
 use super::{Inference, Inferred, Prepared};
 use crate::data::Dataset;
@@ -37,8 +62,9 @@ use crate::tasks::Task;
 use faer::Mat;
 use rand::RngExt;
 
-/// `sf` hyper-parameters. Defaults: `hidden = 256`, `layers = 2`, `batch = 256`,
-/// `steps = 3000`, `lr = 1e-4`, `tau = 0.01`, `mix_ratio = 0.5`.
+/// `sf` hyper-parameters. Defaults: `hidden = 128`, `layers = 2`, `batch = 512` (>= the
+/// dataset's 340 transitions: full batch), `steps = 2000`, `lr = 1e-3`, `tau = 0.1`,
+/// `mix_ratio = 0.5`, `cumulant = None` (the representation's).
 #[derive(Clone, Debug)]
 pub struct SfParams {
     pub hidden: usize,
@@ -56,12 +82,12 @@ pub struct SfParams {
 impl Default for SfParams {
     fn default() -> Self {
         SfParams {
-            hidden: 256,
+            hidden: 128,
             layers: 2,
-            batch: 256,
-            steps: 3000,
-            lr: 1e-4,
-            tau: 0.01,
+            batch: 512,
+            steps: 2000,
+            lr: 1e-3,
+            tau: 0.1,
             mix_ratio: 0.5,
             cumulant: None,
         }
@@ -240,9 +266,6 @@ pub fn train_sf(
         let (loss, grad) = sf_td_loss([&rows[0], &rows[1]], &y);
         if !loss.is_finite() {
             return Err(Error::Failed("sf: loss is not finite".into()));
-        }
-        if std::env::var("URLAB_DEBUG").is_ok() && opt.steps() % 100 == 0 {
-            eprintln!("sf step {} loss {loss:.5}", opt.steps());
         }
         let mut gout = Mat::<f32>::zeros(n, psi.net.output_dim());
         for k in 0..2 {

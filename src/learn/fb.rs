@@ -3,8 +3,9 @@
 //!
 //! # Model
 //!
-//! * `F(s, z)`: an MLP over `[onehot(s), z]` (121 + d inputs) with two heads, each `d x A`
-//!   (`F_k(s, a, z) in R^d`).
+//! * `F(s, z)`: an MLP over `[onehot(s), z / sqrt(d)]` (121 + d inputs; first block
+//!   Linear -> LayerNorm -> tanh, the reference's "ntanh", then ReLU layers) with two heads,
+//!   each `d x A` (`F_k(s, a, z) in R^d`). The output layer starts at zero.
 //! * `B(s')`: an MLP over `onehot(s')`, output rescaled to norm `sqrt(d)`:
 //!   `B = sqrt(d) y / ||y||`.
 //! * Policies `pi_z(s) = argmax_a min_k F_k(s, a, z)^T z`.
@@ -12,38 +13,62 @@
 //! # Loss (per batch of `n` transitions `(s_i, a_i, s'_i)` with latents `z_i`)
 //!
 //! `M_k[i, j] = F_k(s_i, a_i, z_i)^T B(s'_j)`,
-//! `T[i, j] = min_k Fbar_k(s'_i, a*_i, z_i)^T Bbar(s'_j)`,
-//! `a*_i = argmax_a min_k Fbar_k(s'_i, a, z_i)^T z_i` (target networks, greedy — the config
-//! trap of the reference code, a Boltzmann target that never takes effect, is not reproduced),
+//! `T[i, j] = Fbar_{k*_i}(s'_i, a*_i, z_i)^T Bbar(s'_j)`, with
+//! `(a*_i, k*_i) = argmax_a min_k Fbar_k(s'_i, a, z_i)^T z_i` (target networks, greedy; `k*_i`
+//! the head attaining the min there),
 //!
-//! `L_fb = 0.5 sum_k mean_{i != j} (M_k[i,j] - gamma T[i,j])^2 - sum_k mean_i M_k[i,i]`,
-//! `L_ortho = mean_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef = 1`).
+//! `L_fb = 0.5 sum_k mean_{(i,j)} (M_k[i,j] - gamma T[i,j])^2 - (1 - gamma) sum_k mean_i M_k[i,i]`,
+//! `L_ortho = mean_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef = 1`; with
+//! `||B_i||^2 = d` fixed, its diagonal part is a constant).
 //!
+//! `mean_{(i,j)}` is over `i != j` for a sampled batch (as the reference) and over all pairs
+//! when the batch is the whole dataset (`batch >= |D|`: full batch, every transition once; the
+//! `j != i` pairs would then see `s+ = s'_i` 4 times instead of 5 and overshoot `M` by 5/4).
 //! `z_i`: uniform on the sphere of radius `sqrt(d)`, except a fraction `mix_ratio = 0.5` of the
 //! batch uses `B(s)` of random dataset states (renormalised). Adam, Polyak targets (`tau`).
 //! Hand-written gradients of `L_fb + L_ortho` and of the normalisation are gradchecked in
-//! `tests/sm_families.rs`.
+//! `tests/fb_sf.rs` (and `tests/sm_families.rs` for the unweighted reference form
+//! [`fb_loss`]).
 //!
-//! # Successor-measure convention
+//! # Successor-measure convention (derivation)
 //!
-//! The loss's fixed point is `F_k(s,a,z)^T B(s+) rho(s+) = M^{pi_z}(s, a, s+)` with `rho` the
-//! dataset's next-state marginal (the cross term uses `s' = s_{t+1}`, weight `gamma^0`, so it
-//! counts `s_{t+1}` from `t = 0`: DESIGN.md's convention, rows summing to `1/(1-gamma)`). On
-//! the full-coverage four-room dataset every free cell is the successor of exactly 5
-//! (state, action) pairs, so `rho = 1/68`; the code uses the empirical `rho`. The predicted
-//! measure is `M_hat(s,a,s+) = rho(s+) * mean_k F_k(s,a,z)^T B(s+)`.
+//! Write `m(s,a,s+) = F(s,a,z)^T B(s+)`, `rho` the dataset's next-state marginal and `D` its
+//! (state, action) marginal. In expectation `L_fb` is
+//! `0.5 E_{(s,a)~D, s+~rho} (m - gamma T)^2 - (1-gamma) E_{(s,a,s')~D} m(s,a,s')`; setting its
+//! derivative in `m(s,a,s+)` to zero gives
+//! `D(s,a) rho(s+) (m - gamma T) = (1-gamma) D(s,a) P(s+|s,a)`, i.e. with
+//! `T = sum_{s'} P(s'|s,a) m(s', pi(s'), s+)` (the Bellman target),
+//! `m rho = (1-gamma) P + gamma P_pi (m rho)`, so `m(s,a,s+) rho(s+) = (1-gamma) M^pi(s,a,s+)`
+//! with `M^pi = P (I - gamma P_pi)^{-1}`: DESIGN.md's measure (counts `s_{t+1}` from `t = 0`,
+//! rows summing to `1/(1-gamma)`). The predicted measure is therefore
+//! `M_hat(s,a,s+) = rho(s+) mean_k F_k(s,a,z)^T B(s+) / (1 - gamma)`, row `s*5 + a`, column
+//! `s+` (all 121 cells). On the full-coverage four-room dataset `rho = 1/68` on free cells.
 //!
 //! # Inference
 //!
 //! Native: `z = sum_{s'} rho(s') r(s') B(s')` (the dataset mean of `r(s') B(s')`), rescaled to
-//! norm `sqrt(d)`; 0 trainable parameters. FB exposes `B` as state features (walls' rows are
+//! norm `sqrt(d)`; 0 trainable parameters. (`Q = M r = F^T z / (1-gamma)` up to a positive
+//! factor, so the greedy policy is `pi_z`.) FB exposes `B` as state features (walls' rows are
 //! `B` of the wall's one-hot, never trained on) and the latent policy family.
 //!
-//! # Deviations
+//! # Deviations from the reference
 //!
-//! * Full batch of the 340 dataset transitions resampled with replacement (`batch`), smaller
-//!   networks than the reference by default (see the profile); the paper gives no sizes.
-//! * `i != j` masks exactly as the reference; the batch's `s'_j` stand in for `s+ ~ rho`.
+//! * The cross term is weighted by `1 - gamma` (the reference uses 1, so its `F^T B rho`
+//!   estimates `M` itself, entries up to `~68/(1-gamma)`); this only rescales the fixed point
+//!   by `1 - gamma` (undone above), keeps network outputs `O(1)` and makes `L_ortho`'s weight
+//!   relative to `L_fb` correspondingly larger.
+//! * The target uses the head attaining the min of `Fbar^T z` at `a*`, not the per-entry
+//!   minimum `min_k Fbar_k^T Bbar(s'_j)` of the reference, whose downward bias accumulates over
+//!   the `1/(1-gamma)` horizon (with our small budgets it drove `M_hat` negative).
+//! * `z` enters `F` scaled to unit norm; the output layer is zero-initialised (a random
+//!   `2 A d`-wide output collapsed the network to its mean); one input block instead of the
+//!   reference's separate `(s)` and `(s, z)` embeddings.
+//! * Full batch over the 340 dataset transitions when `batch >= |D|` (all-pairs estimator,
+//!   above); far fewer steps than the reference's ~1M and smaller networks (see the profile).
+//!   With `gamma = 0.99` a one-step TD fixed point needs `O(1/(1-gamma))` target iterations,
+//!   each of which must visit every `(s, a, z)`, so within our budgets `M_hat` is not converged
+//!   at `gamma = 0.99`; `tests/fb_sf.rs` checks the measure at a shorter horizon.
+//! * Greedy target (the reference's Boltzmann option never takes effect; see REFERENCE.md).
 
 use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
@@ -57,9 +82,10 @@ use faer::Mat;
 use rand::RngExt;
 use rand::rngs::StdRng;
 
-/// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 256`,
-/// `layers = 2`, `batch = 256`, `steps = 3000`, `lr = 5e-4` (the reference's 1e-4 with its ~1M steps; we take fewer, larger steps), `tau = 0.01`, `ortho_coef = 1`,
-/// `mix_ratio = 0.5`.
+/// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 128`,
+/// `layers = 2`, `batch = 512` (>= the dataset's 340 transitions: full batch), `steps = 3000`,
+/// `lr = 1e-3` (the reference's 1e-4 with its ~1M steps; we take far fewer steps),
+/// `tau = 0.1` (the reference's 0.01), `ortho_coef = 1`, `mix_ratio = 0.5`.
 #[derive(Clone, Debug)]
 pub struct FbParams {
     pub d: usize,
@@ -77,12 +103,12 @@ impl Default for FbParams {
     fn default() -> Self {
         FbParams {
             d: 50,
-            hidden: 256,
+            hidden: 128,
             layers: 2,
-            batch: 256,
+            batch: 512,
             steps: 3000,
-            lr: 5e-4,
-            tau: 0.01,
+            lr: 1e-3,
+            tau: 0.1,
             ortho_coef: 1.0,
             mix_ratio: 0.5,
         }
