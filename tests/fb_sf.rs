@@ -8,6 +8,7 @@ use faer::Mat;
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
+use urlab::infer::Inference;
 use urlab::infer::sf;
 use urlab::learn::{Context, Cumulant, Learner, fb};
 use urlab::nn::gradcheck::check_gradient;
@@ -226,7 +227,6 @@ fn fb_predicts_exact_measure_of_its_own_policy() {
 /// goal tasks the policies beat the uniform policy's accuracy by a wide margin.
 #[test]
 fn sf_one_hot_is_exact_fb() {
-    use urlab::infer::Inference;
     let (env, data) = setup();
     let profile = Profile::quick();
     let gamma = 0.5;
@@ -380,7 +380,6 @@ fn diag_fb() {
 #[test]
 #[ignore]
 fn diag_sf() {
-    use urlab::infer::Inference;
     let (env, data) = setup();
     let profile = Profile::quick();
     let gamma: f64 = std::env::var("FB_GAMMA")
@@ -470,7 +469,6 @@ fn diag_sf() {
 #[test]
 #[ignore]
 fn diag_hilp_cumulant() {
-    use urlab::infer::Inference;
     let (env, data) = setup();
     let profile = if std::env::var("DEFAULT").is_ok() {
         Profile::default_profile()
@@ -484,7 +482,8 @@ fn diag_hilp_cumulant() {
         profile: &profile,
         seed: 5,
     };
-    let entry = urlab::registry::learner("hilp").unwrap();
+    let ln = std::env::var("LEARNER").unwrap_or_else(|_| "hilp".into());
+    let entry = urlab::registry::learner(&ln).unwrap();
     let rep = (entry.build)(&profile).unwrap().train(&c).unwrap();
     let suite = tasks::goal_suite(&env);
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
@@ -503,7 +502,57 @@ fn diag_hilp_cumulant() {
                 acc += score::accuracy(&env, &inf.policy, &truth);
                 n += 1.0;
             }
-            println!("hilp {cum:?} {name} acc {:.3}", acc / n);
+            println!("{ln} {cum:?} {name} acc {:.3}", acc / n);
         }
+    }
+}
+
+/// Rows `learner+inference` (env ROWS, comma separated) on the default profile, one seed,
+/// the whole goal suite and the committed RNI suite: accuracy and wall times.
+#[test]
+#[ignore]
+fn diag_rows() {
+    let (env, data) = setup();
+    let profile = Profile::default_profile();
+    let c = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        profile: &profile,
+        seed: 0,
+    };
+    let rows = std::env::var("ROWS").unwrap_or_else(|_| "fb+native".into());
+    let goal = tasks::goal_suite(&env);
+    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
+    for row in rows.split(',') {
+        let (ln, inf_name) = row.split_once('+').unwrap();
+        let t0 = std::time::Instant::now();
+        let rep = (urlab::registry::learner(ln).unwrap().build)(&profile)
+            .unwrap()
+            .train(&c)
+            .unwrap();
+        let t_train = t0.elapsed();
+        let t1 = std::time::Instant::now();
+        let prep = (urlab::registry::inference(inf_name).unwrap().build)(&profile)
+            .unwrap()
+            .prepare(rep.as_ref(), &c)
+            .unwrap();
+        let t_prep = t1.elapsed();
+        let mut out = vec![];
+        for (name, ts) in [("goal", &goal.tasks), ("rni", &rni.tasks)] {
+            let (mut acc, mut acc_u) = (0.0, 0.0);
+            for t in ts.iter() {
+                let inf = prep.infer(t, &c).unwrap();
+                let truth = score::TaskTruth::new(&env, t, 0.99).unwrap();
+                acc += score::accuracy(&env, &inf.policy, &truth);
+                acc_u += score::accuracy(&env, &urlab::policy::uniform(&env), &truth);
+            }
+            let n = ts.len() as f64;
+            out.push(format!("{name} {:.3} (uniform {:.3})", acc / n, acc_u / n));
+        }
+        println!(
+            "{row}: {} (train {t_train:?}, prepare {t_prep:?})",
+            out.join(" ")
+        );
     }
 }

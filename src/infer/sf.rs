@@ -36,6 +36,12 @@
 //! policy); policy `pi_z`. 0 trainable parameters. No predicted measure (successor features
 //! predict `psi`, not `M`).
 //!
+//! Measured choice for HILP (it allows either; `tests/fb_sf.rs::diag_hilp_cumulant`, 12 goal
+//! and 12 RNI tasks, seed 5): `Next` is better or equal, quick profile goal 0.30 vs 0.14, RNI
+//! 0.44 vs 0.29; default profile goal 0.23 vs 0.23, RNI 0.42 vs 0.33. HILP therefore keeps the
+//! default `Next`. For CSF the same measurement also favours `Next` (quick: goal 0.42 vs 0.21,
+//! RNI 0.59 vs 0.42), but CSF declares `Difference`, its paper's cumulant.
+//!
 //! With `Cumulant::Difference` a state reward `r(s')` is fitted by `(phi(s') - phi(s))^T z`, a
 //! potential-shaped reward; the fit is exact only for rewards of that form (the self-loop rows
 //! `s' = s` have zero features).
