@@ -191,6 +191,7 @@ fn fb_predicts_exact_measure_of_its_own_policy() {
         steps: 600,
         lr: 1e-3,
         tau: 0.2,
+        mix_ratio: 0.5,
         ..fb::FbParams::default()
     };
     let rep = fb::FbLearner::new(p).unwrap().train(&c).unwrap();
@@ -243,6 +244,7 @@ fn sf_one_hot_is_exact_fb() {
         steps: 600,
         lr: 1e-3,
         tau: 0.2,
+        mix_ratio: 0.5,
         ..sf::SfParams::default()
     };
     let rep = Fixed(identity(env.n_states()), Cumulant::Next);
@@ -513,7 +515,16 @@ fn diag_hilp_cumulant() {
 #[ignore]
 fn diag_rows() {
     let (env, data) = setup();
-    let profile = Profile::default_profile();
+    let mut profile = Profile::default_profile();
+    if let Ok(v) = std::env::var("FB_MIX") {
+        profile.fb.mix_ratio = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("FB_STEPS") {
+        profile.fb.steps = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("SF_MIX") {
+        profile.sf.mix_ratio = v.parse().unwrap();
+    }
     let c = Context {
         env: &env,
         data: &data,

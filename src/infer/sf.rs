@@ -70,7 +70,8 @@ use rand::RngExt;
 
 /// `sf` hyper-parameters. Defaults: `hidden = 128`, `layers = 2`, `batch = 512` (>= the
 /// dataset's 340 transitions: full batch), `steps = 2000`, `lr = 1e-3`, `tau = 0.1`,
-/// `mix_ratio = 0.5`, `cumulant = None` (the representation's).
+/// `mix_ratio = 0.1` (PVF+SF default profile, seed 0: 0.5 -> goal 0.666 / RNI 0.636, 0.1 ->
+/// 0.664 / 0.669), `cumulant = None` (the representation's).
 #[derive(Clone, Debug)]
 pub struct SfParams {
     pub hidden: usize,
@@ -94,7 +95,7 @@ impl Default for SfParams {
             steps: 2000,
             lr: 1e-3,
             tau: 0.1,
-            mix_ratio: 0.5,
+            mix_ratio: 0.1,
             cumulant: None,
         }
     }

@@ -24,7 +24,7 @@
 //! `mean_{(i,j)}` is over `i != j` for a sampled batch (as the reference) and over all pairs
 //! when the batch is the whole dataset (`batch >= |D|`: full batch, every transition once; the
 //! `j != i` pairs would then see `s+ = s'_i` 4 times instead of 5 and overshoot `M` by 5/4).
-//! `z_i`: uniform on the sphere of radius `sqrt(d)`, except a fraction `mix_ratio = 0.5` of the
+//! `z_i`: uniform on the sphere of radius `sqrt(d)`, except a fraction `mix_ratio` of the
 //! batch uses `B(s)` of random dataset states (renormalised). Adam, Polyak targets (`tau`).
 //! Hand-written gradients of `L_fb + L_ortho` and of the normalisation are gradchecked in
 //! `tests/fb_sf.rs` (and `tests/sm_families.rs` for the unweighted reference form
@@ -69,6 +69,7 @@
 //!   each of which must visit every `(s, a, z)`, so within our budgets `M_hat` is not converged
 //!   at `gamma = 0.99`; `tests/fb_sf.rs` checks the measure at a shorter horizon.
 //! * Greedy target (the reference's Boltzmann option never takes effect; see REFERENCE.md).
+//! * `mix_ratio = 0.05` instead of 0.5 (measured, see [`FbParams`]).
 
 use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
@@ -85,7 +86,10 @@ use rand::rngs::StdRng;
 /// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 128`,
 /// `layers = 2`, `batch = 512` (>= the dataset's 340 transitions: full batch), `steps = 3000`,
 /// `lr = 1e-3` (the reference's 1e-4 with its ~1M steps; we take far fewer steps),
-/// `tau = 0.1` (the reference's 0.01), `ortho_coef = 1`, `mix_ratio = 0.5`.
+/// `tau = 0.1` (the reference's 0.01), `ortho_coef = 1`, `mix_ratio = 0.05` (the reference's
+/// 0.5; measured on the default profile, seed 0, goal / RNI accuracy: 0.5 -> 0.709 / 0.371,
+/// 0.2 -> 0.737 / 0.502, 0.05 -> 0.736 / 0.648, 0 -> 0.742 / 0.602: RNI latents are far from
+/// any `B(s)` and need the sphere samples).
 #[derive(Clone, Debug)]
 pub struct FbParams {
     pub d: usize,
@@ -110,7 +114,7 @@ impl Default for FbParams {
             lr: 1e-3,
             tau: 0.1,
             ortho_coef: 1.0,
-            mix_ratio: 0.5,
+            mix_ratio: 0.05,
         }
     }
 }
