@@ -4,40 +4,74 @@
 //! # Reward-free preparation (once per representation)
 //!
 //! Features `phi` (S x d) are rescaled by one constant so that `mean_{s in data} ||phi(s)||^2
-//! = 1` (the policies and `Q` do not depend on it). A two-headed network `psi_k(s, a, z)`
-//! (the FB forward network of [`crate::learn::fb::ForwardNet`], input `[onehot(s), z]`) is
-//! trained with the TD loss of successor features with cumulant `phi(s')` and the greedy
-//! policies `pi_z(s) = argmax_a min_k psi_k(s, a, z)^T z`:
+//! = 1` (the policies and `Q` do not depend on it). The cumulant `c(s, s')` is the one the
+//! representation declares ([`crate::learn::StateFeatures::cumulant`], overridable by
+//! `SfParams::cumulant`): `phi(s')` ([`Cumulant::Next`], the default: FB, HILP, PVF, PSM, ACRO,
+//! WM, DIAYN) or `phi(s') - phi(s)` ([`Cumulant::Difference`], CSF's paper). A two-headed network
+//! `psi_k(s, a, z)` (the FB forward network [`crate::learn::fb::ForwardNet`], input
+//! `[onehot(s), z / sqrt(d)]`, zero-initialised output) is trained with the TD loss of
+//! successor features, in `(1 - gamma)`-normalised units, for the greedy policies
+//! `pi_z(s) = argmax_a min_k psi_k(s, a, z)^T z`:
 //!
-//! `L = 0.5 sum_k mean_i || psi_k(s_i, a_i, z_i) - phi(s'_i) - gamma psibar(s'_i, a*_i, z_i) ||^2`,
+//! `L = 0.5 sum_k mean_i || psi_k(s_i, a_i, z_i) - y_i ||^2`,
+//! `y_i = (1 - gamma) c(s_i, s'_i) + gamma psibar_{k*}(s'_i, a*_i, z_i)`,
 //!
-//! with `a*_i` the greedy action of the target network and `psibar` the target head attaining
-//! the min at `a*_i`. `z_i` is uniform on the sphere of radius `sqrt(d)`, or, for a
-//! `mix_ratio` fraction of the batch, `phi(s)` of a random dataset state (renormalised), as in
-//! FB. This is "FB training with `B` fixed to `phi`" written as the successor-feature TD
-//! loss, whose fixed point is `psi^{pi_z}(s, a) = sum_t gamma^t E[phi(s_{t+1})]` (DESIGN.md's
-//! counting of `s_{t+1}` from `t = 0`), so that `Q = psi^T z` when `r = phi z`.
+//! with `(a*_i, k*)` the greedy action of the target network and the head attaining the min
+//! there (Polyak targets, `tau`). Its fixed point is `psi^{pi_z}(s, a) = (1 - gamma) sum_t
+//! gamma^t E[c(s_t, s_{t+1}) | s_0 = s, a_0 = a]`; [`SfPrepared::successor_features`] divides by
+//! `1 - gamma`, giving DESIGN.md's units (`s_{t+1}` counted from `t = 0`: with one-hot `phi` and
+//! cumulant `phi(s')`, `psi = M^{pi_z} phi`, exact FB with `B` fixed to `phi`). The gradient
+//! is gradchecked in `tests/sm_families.rs`.
+//!
+//! Latents `z_i`: uniform on the sphere of radius `sqrt(d)`, or, for a `mix_ratio` fraction of
+//! the batch, the (renormalised) least-squares latent of a goal task `r = e_g` for a random
+//! dataset state `g` (the latents inference will produce for goal tasks; FB's analogue is
+//! `B(g)`). Full batch over the dataset when `batch >= |D|`.
 //!
 //! # Inference
 //!
-//! `z = argmin ||Phi_D z - r_D||^2` over the dataset states (minimum-norm least squares by a
-//! thin SVD), rescaled to norm `sqrt(d)` for the network's input (positive scaling does not
-//! change the greedy policy); policy `pi_z`. 0 trainable parameters. No predicted measure
-//! (successor features predict `psi`, not `M`).
+//! `z = argmin_z sum_{(s,a,s') in D} (c(s, s')^T z - r(s'))^2` (minimum-norm least squares by a
+//! thin SVD over the dataset transitions, i.e. over arrival states weighted by `rho`), rescaled
+//! to norm `sqrt(d)` for the network's input (positive scaling does not change the greedy
+//! policy); policy `pi_z`. 0 trainable parameters. No predicted measure (successor features
+//! predict `psi`, not `M`).
+//!
+//! Measured choice for HILP (it allows either; `tests/fb_sf.rs::diag_hilp_cumulant`, 12 goal
+//! and 12 RNI tasks, seed 5): `Next` is better or equal, quick profile goal 0.30 vs 0.14, RNI
+//! 0.44 vs 0.29; default profile goal 0.23 vs 0.23, RNI 0.42 vs 0.33. HILP therefore keeps the
+//! default `Next`. For CSF the same measurement also favours `Next` (quick: goal 0.42 vs 0.21,
+//! RNI 0.59 vs 0.42), but CSF declares `Difference`, its paper's cumulant.
+//!
+//! With `Cumulant::Difference` a state reward `r(s')` is fitted by `(phi(s') - phi(s))^T z`, a
+//! potential-shaped reward; the fit is exact only for rewards of that form (the self-loop rows
+//! `s' = s` have zero features).
+//!
+//! # Deviations
+//!
+//! * HILP's and CSF's papers train `psi` with IQL-style / online objectives over their own
+//!   policies; here every representation shares this one-step TD learner (the paper's X+SF).
+//! * The goal-task latents in the prior are ours (see above); sizes and budgets are ours (see
+//!   the profile); `(1 - gamma)` normalisation only rescales `psi`.
+//! * Within the profiles' budgets the TD fixed point is not reached at `gamma = 0.99` (it
+//!   needs `O(1/(1-gamma))` target iterations over every `(s, a, z)`); `tests/fb_sf.rs` checks
+//!   `psi = M phi` at a shorter horizon.
 
 use super::{Inference, Inferred, Prepared};
+use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::learn::fb::{ForwardNet, sphere, to_sphere};
 use crate::learn::pvf::pinv_solve;
-use crate::learn::{Context, Representation};
+use crate::learn::{Context, Cumulant, Representation};
 use crate::nn::{Adam, polyak};
 use crate::rng::rng;
 use crate::tasks::Task;
 use faer::Mat;
 use rand::RngExt;
 
-/// `sf` hyper-parameters. Defaults: `hidden = 256`, `layers = 2`, `batch = 256`,
-/// `steps = 3000`, `lr = 1e-4`, `tau = 0.01`, `mix_ratio = 0.5`.
+/// `sf` hyper-parameters. Defaults: `hidden = 128`, `layers = 2`, `batch = 512` (>= the
+/// dataset's 340 transitions: full batch), `steps = 2000`, `lr = 1e-3`, `tau = 0.1`,
+/// `mix_ratio = 0.1` (PVF+SF default profile, seed 0: 0.5 -> goal 0.666 / RNI 0.636, 0.1 ->
+/// 0.664 / 0.669), `cumulant = None` (the representation's).
 #[derive(Clone, Debug)]
 pub struct SfParams {
     pub hidden: usize,
@@ -47,18 +81,22 @@ pub struct SfParams {
     pub lr: f64,
     pub tau: f64,
     pub mix_ratio: f64,
+    /// Overrides the representation's declared cumulant (`None`: use
+    /// `StateFeatures::cumulant`).
+    pub cumulant: Option<Cumulant>,
 }
 
 impl Default for SfParams {
     fn default() -> Self {
         SfParams {
-            hidden: 256,
+            hidden: 128,
             layers: 2,
-            batch: 256,
-            steps: 3000,
-            lr: 1e-4,
-            tau: 0.01,
-            mix_ratio: 0.5,
+            batch: 512,
+            steps: 2000,
+            lr: 1e-3,
+            tau: 0.1,
+            mix_ratio: 0.1,
+            cumulant: None,
         }
     }
 }
@@ -105,7 +143,10 @@ pub struct SfPrepared {
     pub psi: ForwardNet,
     /// Rescaled features, `S x d`.
     pub phi: Mat<f64>,
-    dataset_states: Vec<usize>,
+    /// Cumulant rows over the dataset transitions (`|D| x d`), the regression design.
+    pub design: Mat<f64>,
+    pub cumulant: Cumulant,
+    next_states: Vec<usize>,
 }
 
 /// The TD loss (module doc) and its gradient with respect to both heads' `psi` rows, given
@@ -139,8 +180,26 @@ pub fn regress(phi: &Mat<f64>, states: &[usize], r: &[f64]) -> Result<Vec<f64>> 
     Ok((0..d).map(|t| z[(t, 0)]).collect())
 }
 
-/// Trains successor features over `phi` on the dataset.
-pub fn train_sf(phi_raw: &Mat<f64>, ctx: &Context, p: &SfParams) -> Result<SfPrepared> {
+/// The regression design of a cumulant over the dataset transitions: row `i` is
+/// `phi(s'_i)` ([`Cumulant::Next`]) or `phi(s'_i) - phi(s_i)` ([`Cumulant::Difference`]).
+pub fn cumulant_rows(phi: &Mat<f64>, data: &Dataset, cumulant: Cumulant) -> Mat<f64> {
+    let d = phi.ncols();
+    Mat::from_fn(data.len(), d, |i, t| {
+        let tr = data.transitions[i];
+        match cumulant {
+            Cumulant::Next => phi[(tr.next, t)],
+            Cumulant::Difference => phi[(tr.next, t)] - phi[(tr.s, t)],
+        }
+    })
+}
+
+/// Trains successor features over `phi` with the given cumulant on the dataset.
+pub fn train_sf(
+    phi_raw: &Mat<f64>,
+    cumulant: Cumulant,
+    ctx: &Context,
+    p: &SfParams,
+) -> Result<SfPrepared> {
     let data = ctx.data;
     let d = phi_raw.ncols();
     let n_states = data.n_states;
@@ -159,46 +218,59 @@ pub fn train_sf(phi_raw: &Mat<f64>, ctx: &Context, p: &SfParams) -> Result<SfPre
         / data.states.len() as f64;
     let scale = if ms > 0.0 { 1.0 / ms.sqrt() } else { 1.0 };
     let phi = Mat::from_fn(n_states, d, |s, t| phi_raw[(s, t)] * scale);
+    let design = cumulant_rows(&phi, data, cumulant);
+    // Latents of the goal tasks r = e_g, g in the dataset (the `mix_ratio` part of the prior).
+    let goal_targets = Mat::from_fn(data.len(), data.states.len(), |i, k| {
+        if data.transitions[i].next == data.states[k] {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let goal_z = pinv_solve(&design, &goal_targets, 1e-10)?;
+    let goal_z: Vec<Vec<f64>> = (0..data.states.len())
+        .map(|k| to_sphere(&(0..d).map(|t| goal_z[(t, k)]).collect::<Vec<_>>()))
+        .filter(|z| z.iter().any(|x| *x != 0.0))
+        .collect();
     let mut rng = rng(ctx.seed, "sf/train");
     let mut psi = ForwardNet::new(n_states, d, p.hidden, p.layers, rng.random());
     let mut target = psi.net.clone();
     let mut opt = Adam::for_mlp(&psi.net, p.lr);
-    let n = p.batch;
+    let full = p.batch >= data.len();
+    let n = if full { data.len() } else { p.batch };
+    let g = ctx.gamma;
     for _ in 0..p.steps {
-        let idx = data.sample_indices(&mut rng, n);
+        let idx: Vec<usize> = if full {
+            (0..n).collect()
+        } else {
+            data.sample_indices(&mut rng, n)
+        };
         let tr: Vec<_> = idx.iter().map(|&i| data.transitions[i]).collect();
         let zs: Vec<Vec<f64>> = (0..n)
             .map(|_| {
-                if rng.random::<f64>() < p.mix_ratio {
-                    let s = data.sample_state(&mut rng);
-                    let v: Vec<f64> = (0..d).map(|t| phi[(s, t)]).collect();
-                    let z = to_sphere(&v);
-                    if z.iter().any(|x| *x != 0.0) {
-                        return z;
-                    }
+                if !goal_z.is_empty() && rng.random::<f64>() < p.mix_ratio {
+                    goal_z[rng.random_range(0..goal_z.len())].clone()
+                } else {
+                    sphere(&mut rng, d)
                 }
-                sphere(&mut rng, d)
             })
             .collect();
         let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
         let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
         let ft = target.predict(psi.input(&s2, &zs).as_ref());
-        let y = {
-            let mut y = Mat::<f64>::zeros(n, d);
-            for i in 0..n {
-                let (a, k) = psi.greedy(&ft, i, &zs[i]);
-                let c = psi.col(k, a);
-                for t in 0..d {
-                    y[(i, t)] = phi[(s2[i], t)] + ctx.gamma * ft[(i, c + t)] as f64;
-                }
+        let mut y = Mat::<f64>::zeros(n, d);
+        for i in 0..n {
+            let (a, k) = psi.greedy(&ft, i, &zs[i]);
+            let c = psi.col(k, a);
+            for t in 0..d {
+                y[(i, t)] = (1.0 - g) * design[(idx[i], t)] + g * ft[(i, c + t)] as f64;
             }
-            y
-        };
+        }
         let out = psi.net.forward(psi.input(&s, &zs).as_ref());
         let rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
             Mat::from_fn(n, d, |i, t| out[(i, psi.col(k, tr[i].a) + t)] as f64)
         });
-        let (loss, g) = sf_td_loss([&rows[0], &rows[1]], &y);
+        let (loss, grad) = sf_td_loss([&rows[0], &rows[1]], &y);
         if !loss.is_finite() {
             return Err(Error::Failed("sf: loss is not finite".into()));
         }
@@ -207,7 +279,7 @@ pub fn train_sf(phi_raw: &Mat<f64>, ctx: &Context, p: &SfParams) -> Result<SfPre
             for i in 0..n {
                 let c = psi.col(k, tr[i].a);
                 for t in 0..d {
-                    gout[(i, c + t)] = g[k][(i, t)] as f32;
+                    gout[(i, c + t)] = grad[k][(i, t)] as f32;
                 }
             }
         }
@@ -219,8 +291,26 @@ pub fn train_sf(phi_raw: &Mat<f64>, ctx: &Context, p: &SfParams) -> Result<SfPre
     Ok(SfPrepared {
         psi,
         phi,
-        dataset_states: data.states.clone(),
+        design,
+        cumulant,
+        next_states: data.transitions.iter().map(|t| t.next).collect(),
     })
+}
+
+impl SfPrepared {
+    /// Least-squares `z` of the arrival reward `r(s'_i)` on the cumulant rows over the dataset
+    /// transitions (minimum norm), before rescaling.
+    pub fn z_of(&self, r: &[f64]) -> Result<Vec<f64>> {
+        let b = Mat::from_fn(self.next_states.len(), 1, |i, _| r[self.next_states[i]]);
+        let z = pinv_solve(&self.design, &b, 1e-10)?;
+        Ok((0..self.design.ncols()).map(|t| z[(t, 0)]).collect())
+    }
+    /// `psi^{pi_z}(s, a)` in DESIGN.md's units (`sum_t gamma^t E[c_{t+1}]`, the network's
+    /// `(1 - gamma)`-normalised output divided by `1 - gamma`), `(S*A) x d`, head mean.
+    pub fn successor_features(&self, z: &[f64], gamma: f64) -> Mat<f64> {
+        let m = self.psi.mean_heads(z);
+        Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] / (1.0 - gamma))
+    }
 }
 
 impl Inference for Sf {
@@ -232,14 +322,14 @@ impl Inference for Sf {
         let f = rep
             .features()
             .ok_or_else(|| Error::Unsupported("representation has no state features".into()))?;
-        Ok(Box::new(train_sf(f.phi(), ctx, &self.params)?))
+        let cumulant = self.params.cumulant.unwrap_or_else(|| f.cumulant());
+        Ok(Box::new(train_sf(f.phi(), cumulant, ctx, &self.params)?))
     }
 }
 
 impl Prepared for SfPrepared {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
-        let z = regress(&self.phi, &self.dataset_states, &task.reward)?;
-        let z = to_sphere(&z);
+        let z = to_sphere(&self.z_of(&task.reward)?);
         Ok(Inferred::new(self.psi.policy(&z), 0))
     }
 }

@@ -3,8 +3,9 @@
 //!
 //! # Model
 //!
-//! * `F(s, z)`: an MLP over `[onehot(s), z]` (121 + d inputs) with two heads, each `d x A`
-//!   (`F_k(s, a, z) in R^d`).
+//! * `F(s, z)`: an MLP over `[onehot(s), z / sqrt(d)]` (121 + d inputs; first block
+//!   Linear -> LayerNorm -> tanh, the reference's "ntanh", then ReLU layers) with two heads,
+//!   each `d x A` (`F_k(s, a, z) in R^d`). The output layer starts at zero.
 //! * `B(s')`: an MLP over `onehot(s')`, output rescaled to norm `sqrt(d)`:
 //!   `B = sqrt(d) y / ||y||`.
 //! * Policies `pi_z(s) = argmax_a min_k F_k(s, a, z)^T z`.
@@ -12,38 +13,63 @@
 //! # Loss (per batch of `n` transitions `(s_i, a_i, s'_i)` with latents `z_i`)
 //!
 //! `M_k[i, j] = F_k(s_i, a_i, z_i)^T B(s'_j)`,
-//! `T[i, j] = min_k Fbar_k(s'_i, a*_i, z_i)^T Bbar(s'_j)`,
-//! `a*_i = argmax_a min_k Fbar_k(s'_i, a, z_i)^T z_i` (target networks, greedy — the config
-//! trap of the reference code, a Boltzmann target that never takes effect, is not reproduced),
+//! `T[i, j] = Fbar_{k*_i}(s'_i, a*_i, z_i)^T Bbar(s'_j)`, with
+//! `(a*_i, k*_i) = argmax_a min_k Fbar_k(s'_i, a, z_i)^T z_i` (target networks, greedy; `k*_i`
+//! the head attaining the min there),
 //!
-//! `L_fb = 0.5 sum_k mean_{i != j} (M_k[i,j] - gamma T[i,j])^2 - sum_k mean_i M_k[i,i]`,
-//! `L_ortho = mean_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef = 1`).
+//! `L_fb = 0.5 sum_k mean_{(i,j)} (M_k[i,j] - gamma T[i,j])^2 - (1 - gamma) sum_k mean_i M_k[i,i]`,
+//! `L_ortho = mean_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef = 1`; with
+//! `||B_i||^2 = d` fixed, its diagonal part is a constant).
 //!
-//! `z_i`: uniform on the sphere of radius `sqrt(d)`, except a fraction `mix_ratio = 0.5` of the
+//! `mean_{(i,j)}` is over `i != j` for a sampled batch (as the reference) and over all pairs
+//! when the batch is the whole dataset (`batch >= |D|`: full batch, every transition once; the
+//! `j != i` pairs would then see `s+ = s'_i` 4 times instead of 5 and overshoot `M` by 5/4).
+//! `z_i`: uniform on the sphere of radius `sqrt(d)`, except a fraction `mix_ratio` of the
 //! batch uses `B(s)` of random dataset states (renormalised). Adam, Polyak targets (`tau`).
 //! Hand-written gradients of `L_fb + L_ortho` and of the normalisation are gradchecked in
-//! `tests/sm_families.rs`.
+//! `tests/fb_sf.rs` (and `tests/sm_families.rs` for the unweighted reference form
+//! [`fb_loss`]).
 //!
-//! # Successor-measure convention
+//! # Successor-measure convention (derivation)
 //!
-//! The loss's fixed point is `F_k(s,a,z)^T B(s+) rho(s+) = M^{pi_z}(s, a, s+)` with `rho` the
-//! dataset's next-state marginal (the cross term uses `s' = s_{t+1}`, weight `gamma^0`, so it
-//! counts `s_{t+1}` from `t = 0`: DESIGN.md's convention, rows summing to `1/(1-gamma)`). On
-//! the full-coverage four-room dataset every free cell is the successor of exactly 5
-//! (state, action) pairs, so `rho = 1/68`; the code uses the empirical `rho`. The predicted
-//! measure is `M_hat(s,a,s+) = rho(s+) * mean_k F_k(s,a,z)^T B(s+)`.
+//! Write `m(s,a,s+) = F(s,a,z)^T B(s+)`, `rho` the dataset's next-state marginal and `D` its
+//! (state, action) marginal. In expectation `L_fb` is
+//! `0.5 E_{(s,a)~D, s+~rho} (m - gamma T)^2 - (1-gamma) E_{(s,a,s')~D} m(s,a,s')`; setting its
+//! derivative in `m(s,a,s+)` to zero gives
+//! `D(s,a) rho(s+) (m - gamma T) = (1-gamma) D(s,a) P(s+|s,a)`, i.e. with
+//! `T = sum_{s'} P(s'|s,a) m(s', pi(s'), s+)` (the Bellman target),
+//! `m rho = (1-gamma) P + gamma P_pi (m rho)`, so `m(s,a,s+) rho(s+) = (1-gamma) M^pi(s,a,s+)`
+//! with `M^pi = P (I - gamma P_pi)^{-1}`: DESIGN.md's measure (counts `s_{t+1}` from `t = 0`,
+//! rows summing to `1/(1-gamma)`). The predicted measure is therefore
+//! `M_hat(s,a,s+) = rho(s+) mean_k F_k(s,a,z)^T B(s+) / (1 - gamma)`, row `s*5 + a`, column
+//! `s+` (all 121 cells). On the full-coverage four-room dataset `rho = 1/68` on free cells.
 //!
 //! # Inference
 //!
 //! Native: `z = sum_{s'} rho(s') r(s') B(s')` (the dataset mean of `r(s') B(s')`), rescaled to
-//! norm `sqrt(d)`; 0 trainable parameters. FB exposes `B` as state features (walls' rows are
+//! norm `sqrt(d)`; 0 trainable parameters. (`Q = M r = F^T z / (1-gamma)` up to a positive
+//! factor, so the greedy policy is `pi_z`.) FB exposes `B` as state features (walls' rows are
 //! `B` of the wall's one-hot, never trained on) and the latent policy family.
 //!
-//! # Deviations
+//! # Deviations from the reference
 //!
-//! * Full batch of the 340 dataset transitions resampled with replacement (`batch`), smaller
-//!   networks than the reference by default (see the profile); the paper gives no sizes.
-//! * `i != j` masks exactly as the reference; the batch's `s'_j` stand in for `s+ ~ rho`.
+//! * The cross term is weighted by `1 - gamma` (the reference uses 1, so its `F^T B rho`
+//!   estimates `M` itself, entries up to `~68/(1-gamma)`); this only rescales the fixed point
+//!   by `1 - gamma` (undone above), keeps network outputs `O(1)` and makes `L_ortho`'s weight
+//!   relative to `L_fb` correspondingly larger.
+//! * The target uses the head attaining the min of `Fbar^T z` at `a*`, not the per-entry
+//!   minimum `min_k Fbar_k^T Bbar(s'_j)` of the reference, whose downward bias accumulates over
+//!   the `1/(1-gamma)` horizon (with our small budgets it drove `M_hat` negative).
+//! * `z` enters `F` scaled to unit norm; the output layer is zero-initialised (a random
+//!   `2 A d`-wide output collapsed the network to its mean); one input block instead of the
+//!   reference's separate `(s)` and `(s, z)` embeddings.
+//! * Full batch over the 340 dataset transitions when `batch >= |D|` (all-pairs estimator,
+//!   above); far fewer steps than the reference's ~1M and smaller networks (see the profile).
+//!   With `gamma = 0.99` a one-step TD fixed point needs `O(1/(1-gamma))` target iterations,
+//!   each of which must visit every `(s, a, z)`, so within our budgets `M_hat` is not converged
+//!   at `gamma = 0.99`; `tests/fb_sf.rs` checks the measure at a shorter horizon.
+//! * Greedy target (the reference's Boltzmann option never takes effect; see REFERENCE.md).
+//! * `mix_ratio = 0.05` instead of 0.5 (measured, see [`FbParams`]).
 
 use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
@@ -57,9 +83,13 @@ use faer::Mat;
 use rand::RngExt;
 use rand::rngs::StdRng;
 
-/// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 256`,
-/// `layers = 2`, `batch = 256`, `steps = 3000`, `lr = 5e-4` (the reference's 1e-4 with its ~1M steps; we take fewer, larger steps), `tau = 0.01`, `ortho_coef = 1`,
-/// `mix_ratio = 0.5`.
+/// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 128`,
+/// `layers = 2`, `batch = 512` (>= the dataset's 340 transitions: full batch), `steps = 3000`,
+/// `lr = 1e-3` (the reference's 1e-4 with its ~1M steps; we take far fewer steps),
+/// `tau = 0.1` (the reference's 0.01), `ortho_coef = 1`, `mix_ratio = 0.05` (the reference's
+/// 0.5; measured on the default profile, seed 0, goal / RNI accuracy: 0.5 -> 0.709 / 0.371,
+/// 0.2 -> 0.737 / 0.502, 0.05 -> 0.736 / 0.648, 0 -> 0.742 / 0.602: RNI latents are far from
+/// any `B(s)` and need the sphere samples).
 #[derive(Clone, Debug)]
 pub struct FbParams {
     pub d: usize,
@@ -77,14 +107,14 @@ impl Default for FbParams {
     fn default() -> Self {
         FbParams {
             d: 50,
-            hidden: 256,
+            hidden: 128,
             layers: 2,
-            batch: 256,
+            batch: 512,
             steps: 3000,
-            lr: 5e-4,
-            tau: 0.01,
+            lr: 1e-3,
+            tau: 0.1,
             ortho_coef: 1.0,
-            mix_ratio: 0.5,
+            mix_ratio: 0.05,
         }
     }
 }
@@ -144,22 +174,21 @@ pub struct ForwardNet {
 
 impl ForwardNet {
     pub fn new(n_states: usize, d: usize, hidden: usize, layers: usize, seed: u64) -> Self {
-        let mut sizes = vec![n_states + d];
-        sizes.extend(std::iter::repeat_n(hidden, layers));
-        sizes.push(2 * N_ACTIONS * d);
         ForwardNet {
-            net: MlpBuilder::new(&sizes).build(seed),
+            net: ln_tanh_mlp(n_states + d, hidden, layers, 2 * N_ACTIONS * d, seed),
             n_states,
             d,
         }
     }
-    /// Input rows `[onehot(s_i), z_i]`.
+    /// Input rows `[onehot(s_i), z_i / sqrt(d)]` (latents on the sphere of radius `sqrt(d)`
+    /// enter with unit norm, the scale of the one-hot part).
     pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
         let mut x = Mat::zeros(states.len(), self.n_states + self.d);
+        let c = 1.0 / (self.d as f64).sqrt();
         for (i, (&s, z)) in states.iter().zip(zs).enumerate() {
             x[(i, s)] = 1.0;
             for k in 0..self.d {
-                x[(i, self.n_states + k)] = z[k] as f32;
+                x[(i, self.n_states + k)] = (c * z[k]) as f32;
             }
         }
         x
@@ -215,6 +244,39 @@ impl ForwardNet {
     }
 }
 
+/// `Linear -> LayerNorm -> Tanh -> (Linear -> ReLU) x (layers - 1) -> Linear`: the
+/// reference's "ntanh" input block (its `mlp(.., hidden, "ntanh", hidden, "relu", ..)`), which
+/// keeps the first hidden layer at unit scale for one-hot inputs.
+pub fn ln_tanh_mlp(input: usize, hidden: usize, layers: usize, out: usize, seed: u64) -> Mlp<f32> {
+    use crate::nn::{Init, Layer, LayerNorm, Linear, Relu, Tanh};
+    let mut l = vec![
+        Layer::Linear(Linear::new(input, hidden, true, Init::GlorotUniform)),
+        Layer::LayerNorm(LayerNorm::new(hidden)),
+        Layer::Tanh(Tanh),
+    ];
+    for _ in 1..layers {
+        l.push(Layer::Linear(Linear::new(
+            hidden,
+            hidden,
+            true,
+            Init::HeUniform,
+        )));
+        l.push(Layer::Relu(Relu));
+    }
+    l.push(Layer::Linear(Linear::new(
+        hidden,
+        out,
+        true,
+        Init::HeUniform,
+    )));
+    let mut net = Mlp::from_layers(input, l, seed);
+    // Zero output layer: every head starts at 0 (a random He-initialised 2*A*d-wide output
+    // starts far from the targets' scale and its first large gradients kill ReLU units).
+    let n = net.num_params();
+    net.params_mut()[n - (hidden * out + out)..].fill(0.0);
+    net
+}
+
 /// `sqrt(d) y / ||y||` per row, and its backward `dL/dy` from `dL/db`.
 pub fn normalise_rows(y: &Mat<f64>) -> Mat<f64> {
     let d = y.ncols();
@@ -259,8 +321,30 @@ pub fn fb_loss(
     gamma: f64,
     ortho_coef: f64,
 ) -> (f64, [Mat<f64>; 2], Mat<f64>) {
+    fb_loss_weighted(f, b, t, gamma, 1.0, ortho_coef, false)
+}
+
+/// [`fb_loss`] with the diagonal (cross) term weighted by `diag_coef`:
+/// `0.5 sum_k mean_{i != j} (M_k[i,j] - gamma T[i,j])^2 - diag_coef sum_k mean_i M_k[i,i]
+/// + ortho_coef L_ortho`. Training uses `diag_coef = 1 - gamma` (module doc). With
+/// `all_pairs`, the squared term averages over every pair `(i, j)`, the diagonal included:
+/// the right estimator when the batch is the whole dataset (without replacement, the `j != i`
+/// pairs under-represent `s+ = s'_i`).
+pub fn fb_loss_weighted(
+    f: [&Mat<f64>; 2],
+    b: &Mat<f64>,
+    t: &Mat<f64>,
+    gamma: f64,
+    diag_coef: f64,
+    ortho_coef: f64,
+    all_pairs: bool,
+) -> (f64, [Mat<f64>; 2], Mat<f64>) {
     let n = b.nrows();
-    let off = 1.0 / (n * (n - 1)) as f64;
+    let off = if all_pairs {
+        1.0 / (n * n) as f64
+    } else {
+        1.0 / (n * (n - 1)) as f64
+    };
     let mut loss = 0.0;
     let mut db = Mat::<f64>::zeros(n, b.ncols());
     let mut dfs = [
@@ -273,12 +357,13 @@ pub fn fb_loss(
         for i in 0..n {
             for j in 0..n {
                 if i == j {
-                    loss -= m[(i, i)] / n as f64;
-                    g[(i, i)] = -1.0 / n as f64;
-                } else {
+                    loss -= diag_coef * m[(i, i)] / n as f64;
+                    g[(i, i)] = -diag_coef / n as f64;
+                }
+                if i != j || all_pairs {
                     let r = m[(i, j)] - gamma * t[(i, j)];
                     loss += 0.5 * off * r * r;
-                    g[(i, j)] = off * r;
+                    g[(i, j)] += off * r;
                 }
             }
         }
@@ -353,6 +438,8 @@ pub struct FbRep {
     /// Next-state marginal `rho(s+)` of the dataset.
     pub rho: Vec<f64>,
     pub d: usize,
+    /// The discount the representation was trained with.
+    pub gamma: f64,
     pub final_loss: f64,
 }
 
@@ -380,10 +467,15 @@ impl Learner for FbLearner {
         let mut b_target = bnet.clone();
         let mut opt_f = Adam::for_mlp(&fwd.net, p.lr);
         let mut opt_b = Adam::for_mlp(&bnet, p.lr);
-        let n = p.batch;
+        let full = p.batch >= ctx.data.len();
+        let n = if full { ctx.data.len() } else { p.batch };
         let mut last = 0.0;
         for _ in 0..p.steps {
-            let idx = ctx.data.sample_indices(&mut rng, n);
+            let idx: Vec<usize> = if full {
+                (0..n).collect()
+            } else {
+                ctx.data.sample_indices(&mut rng, n)
+            };
             let tr: Vec<_> = idx.iter().map(|&i| ctx.data.transitions[i]).collect();
             let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
             let a: Vec<usize> = tr.iter().map(|t| t.a).collect();
@@ -403,20 +495,15 @@ impl Learner for FbLearner {
                     zs[i] = (0..d).map(|t| bm[(r, t)]).collect();
                 }
             }
-            // Targets.
+            // Targets: T = min_k Fbar_k(s'_i, a*_i, z_i)^T Bbar(s'_j).
             let ft = f_target.predict(fwd.input(&s2, &zs).as_ref());
             let bt = normalise_rows(&to_f64(&b_target.predict(onehot(&s2, n_states).as_ref())));
-            let mut target = Mat::<f64>::zeros(n, n);
-            for i in 0..n {
-                let (astar, _) = fwd.greedy(&ft, i, &zs[i]);
-                let f1 = fwd.vec_of(&ft, i, 0, astar);
-                let f2 = fwd.vec_of(&ft, i, 1, astar);
-                for j in 0..n {
-                    let v1: f64 = (0..d).map(|t| f1[t] * bt[(j, t)]).sum();
-                    let v2: f64 = (0..d).map(|t| f2[t] * bt[(j, t)]).sum();
-                    target[(i, j)] = v1.min(v2);
-                }
-            }
+            let greedy: Vec<(usize, usize)> = (0..n).map(|i| fwd.greedy(&ft, i, &zs[i])).collect();
+            let fstar = Mat::from_fn(n, d, |i, t| {
+                let (a, k) = greedy[i];
+                ft[(i, fwd.col(k, a) + t)] as f64
+            });
+            let target = &fstar * bt.transpose();
             // Online forward.
             let fo = fwd.net.forward(fwd.input(&s, &zs).as_ref());
             let f_rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
@@ -424,12 +511,14 @@ impl Learner for FbLearner {
             });
             let by = to_f64(&bnet.forward(onehot(&s2, n_states).as_ref()));
             let bo = normalise_rows(&by);
-            let (loss, dfs, db) = fb_loss(
+            let (loss, dfs, db) = fb_loss_weighted(
                 [&f_rows[0], &f_rows[1]],
                 &bo,
                 &target,
                 ctx.gamma,
+                1.0 - ctx.gamma,
                 p.ortho_coef,
+                full,
             );
             if !loss.is_finite() {
                 return Err(Error::Failed("fb: loss is not finite".into()));
@@ -462,6 +551,7 @@ impl Learner for FbLearner {
             b,
             rho: next_state_marginal(ctx.data),
             d,
+            gamma: ctx.gamma,
             final_loss: last,
         }))
     }
@@ -515,7 +605,8 @@ impl LatentPolicies for FbRep {
     fn predicted_measure(&self, z: &[f64]) -> Mat<f64> {
         let f = self.forward.mean_heads(z);
         let m = &f * self.b.transpose();
-        Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] * self.rho[j])
+        let c = 1.0 / (1.0 - self.gamma);
+        Mat::from_fn(m.nrows(), m.ncols(), |i, j| c * m[(i, j)] * self.rho[j])
     }
 }
 
