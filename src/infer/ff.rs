@@ -14,8 +14,8 @@ use super::{Inference, Inferred, Prepared};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
-use crate::learn::fb::gaussian;
 use crate::learn::{Context, LatentPolicies, Representation};
+use crate::rng::normal as gaussian;
 use crate::rng::rng;
 use crate::tasks::Task;
 

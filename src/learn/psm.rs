@@ -51,7 +51,6 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::infer::Inferred;
 use crate::infer::lp::{self, Program, RowGen, WBound};
-use crate::learn::fb::{gaussian, next_state_marginal, normalise_rows, normalise_rows_backward};
 use crate::nn::Adam;
 use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
@@ -59,8 +58,13 @@ use crate::tasks::Task;
 use faer::Mat;
 use rand::RngExt;
 
-/// PSM hyper-parameters. Defaults: `d = 50`, `codes = 32`, `steps = 2000`, `lr = 3e-3`,
+/// PSM hyper-parameters. Defaults: `d = 50`, `codes = 128`, `steps = 0`, `lr = 1e-4`,
 /// `tau = 0.01`.
+///
+/// * `d`: dimension of `w` (the paper's 50);
+/// * `codes`: codebook size `K` (random deterministic policies);
+/// * `steps`: full-batch Adam steps on the reference loss after the closed-form start;
+/// * `lr`, `tau`: Adam learning rate and Polyak rate of the target tables for those steps.
 #[derive(Clone, Debug)]
 pub struct PsmParams {
     pub d: usize,
@@ -74,9 +78,9 @@ impl Default for PsmParams {
     fn default() -> Self {
         PsmParams {
             d: 50,
-            codes: 32,
-            steps: 2000,
-            lr: 3e-3,
+            codes: 128,
+            steps: 0,
+            lr: 1e-4,
             tau: 0.01,
         }
     }
@@ -84,10 +88,13 @@ impl Default for PsmParams {
 
 impl PsmParams {
     pub fn validate(&self) -> Result<()> {
-        for (v, f) in [(self.d, "d"), (self.codes, "codes"), (self.steps, "steps")] {
+        for (v, f) in [(self.d, "d"), (self.codes, "codes")] {
             if v == 0 {
                 return Err(Error::param("psm", f, "must be at least 1"));
             }
+        }
+        if self.codes < 2 {
+            return Err(Error::param("psm", "codes", "need at least 2 codes"));
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return Err(Error::param("psm", "lr", "must be positive"));
@@ -118,26 +125,46 @@ pub struct PsmRep {
     /// `(68*5*68) x d`, row `(i*A + a) * 68 + j` for free indices `i`, `j`.
     pub phi: Mat<f64>,
     pub b: Vec<f64>,
+    /// Next-state marginal of the dataset over free states.
     pub rho: Vec<f64>,
     pub gamma: f64,
     pub d: usize,
     pub state_features: Mat<f64>,
+    /// The reference loss at the returned tables (targets = the tables themselves).
     pub final_loss: f64,
     pub n_states: usize,
     /// Slack of the nonnegativity constraint: the largest violation `max(0, -min M_z)` among
     /// the trained codebook's own measures (so every trained code is feasible).
     pub slack: f64,
+    /// Codebook codes `z` (16-bit integers) and their weights `w(z)` (`K x d`).
+    pub codes: Vec<u64>,
+    pub code_w: Mat<f64>,
+    /// Radius of the inference ball: the largest code norm `max_z ||w(z)||`.
+    pub radius: f64,
 }
+
+/// Smallest slack of the nonnegativity constraint (keeps the program strictly feasible: the
+/// codes' measures have many exact zeros, which makes the program degenerate at zero slack).
+pub const SLACK_FLOOR: f64 = 1e-6;
 
 /// `pi_z(s)` of codebook code `z`.
 pub fn code_action(z: u64, s: usize) -> usize {
     (derive_seed(z, &format!("psm/{s}")) % N_ACTIONS as u64) as usize
 }
 
-/// The loss (module doc) for codes with weights `w` (`K x d`, already on the sphere) and its
-/// semi-gradients w.r.t. `phi`, `b` and `w` (the target `phi_t w_t + b_t` is held fixed, as
-/// target networks are; training passes the current `w` as `w_t`). `next_row[i]` is, per code, the row index of
-/// `(s'_i, pi_z(s'_i))`; `phi_t`, `b_t` are the target tables.
+/// The deterministic policy `pi_z` over all `n_states` cells (walls get action 0).
+pub fn code_policy(z: u64, n_states: usize, free: &[usize]) -> Policy {
+    let mut acts = vec![0; n_states];
+    for &s in free {
+        acts[s] = code_action(z, s);
+    }
+    policy::from_actions(&acts)
+}
+
+/// The loss (module doc) for codes with weights `w` (`K x d`) and its semi-gradients w.r.t.
+/// `phi`, `b` and `w` (the target `phi_t w_t + b_t` is held fixed, as target networks are).
+/// `next_row[z][i]` is the row index of `(s'_i, pi_z(s'_i))`, `next_col[i]` the free index of
+/// `s'_i`; `phi_t`, `b_t`, `w_t` are the target tables.
 #[allow(clippy::too_many_arguments)]
 pub fn psm_loss(
     phi: &Mat<f64>,
@@ -183,6 +210,85 @@ pub fn psm_loss(
     (loss, dphi, db, dw)
 }
 
+/// The tabular fixed point of the loss for one code: `Y(i, j) = (1 - gamma) N(i, j) / rho(j)`
+/// with `N(i, .) = e_{s'_i} + gamma N(next(i), .)` (`next` = `next_row` of the code), i.e.
+/// the Bellman target applied `2^12 = 4096` times (by doubling: `N_{2k}(i) = N_k(i) +
+/// gamma^k N_k(next^k(i))`, `gamma^4096 < 1e-17`). Returned as a vector over `i * nf + j`.
+pub fn code_fixed_point(
+    next_col: &[usize],
+    next: &[usize],
+    rho_free: &[f64],
+    gamma: f64,
+) -> Vec<f64> {
+    let nf = rho_free.len();
+    let n_rows = next_col.len();
+    let mut n = vec![0.0; n_rows * nf];
+    for i in 0..n_rows {
+        n[i * nf + next_col[i]] = 1.0;
+    }
+    let mut f = next.to_vec();
+    let mut g = gamma;
+    for _ in 0..12 {
+        let mut out = n.clone();
+        for i in 0..n_rows {
+            let (o, src) = (i * nf, f[i] * nf);
+            for j in 0..nf {
+                out[o + j] += g * n[src + j];
+            }
+        }
+        n = out;
+        f = f.iter().map(|&x| f[x]).collect();
+        g *= g;
+    }
+    for i in 0..n_rows {
+        for j in 0..nf {
+            n[i * nf + j] *= (1.0 - gamma) / rho_free[j];
+        }
+    }
+    n
+}
+
+/// The `rho`-weighted affine principal subspace of the code tables: with
+/// `X(idx, z) = sqrt(rho_j) Y_z(idx)`, `mu` its mean over codes and `X - mu 1^T = U S V^T`,
+/// `b = mu / sqrt(rho)`, `phi = diag(1/sqrt(rho)) U_d S_d / sqrt(K)`, `w(z) = sqrt(K) V_d(z, .)`
+/// (whitened codes: `mean_z w w^T = I`, so `mean_z ||w(z)||^2 = d`). This minimises the squared
+/// term of the loss at a fixed target (columns beyond the rank `K - 1` are zero).
+fn affine_pca(
+    y: &[Vec<f64>],
+    rho_free: &[f64],
+    d: usize,
+) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+    let k = y.len();
+    let n_par = y[0].len();
+    let nf = rho_free.len();
+    let sq = |idx: usize| rho_free[idx % nf].sqrt();
+    let mu: Vec<f64> = (0..n_par)
+        .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
+        .collect();
+    let x = Mat::from_fn(n_par, k, |idx, z| sq(idx) * (y[z][idx] - mu[idx]));
+    let svd = x
+        .thin_svd()
+        .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
+    let sv = svd.S().column_vector();
+    let r = d.min(k);
+    let kf = k as f64;
+    let phi = Mat::from_fn(n_par, d, |idx, c| {
+        if c < r {
+            svd.U()[(idx, c)] * sv[c] / (kf.sqrt() * sq(idx))
+        } else {
+            0.0
+        }
+    });
+    let w = Mat::from_fn(k, d, |z, c| {
+        if c < r {
+            kf.sqrt() * svd.V()[(z, c)]
+        } else {
+            0.0
+        }
+    });
+    Ok((phi, mu, w))
+}
+
 impl Learner for PsmLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
         Ok(Box::new(self.fit(ctx)?))
@@ -211,8 +317,11 @@ impl PsmLearner {
                 next_col[i * N_ACTIONS + a] = index[t];
             }
         }
-        let rho_all = next_state_marginal(data);
-        let rho_free: Vec<f64> = free.iter().map(|&s| rho_all[s]).collect();
+        // Next-state marginal of the dataset (over free states).
+        let mut rho_free = vec![0.0; nf];
+        for t in &data.transitions {
+            rho_free[index[t.next]] += 1.0 / data.len() as f64;
+        }
         let mut rng = rng(ctx.seed, "psm/train");
         let codes: Vec<u64> = (0..p.codes)
             .map(|_| rng.random_range(0..65536u64))
@@ -230,76 +339,83 @@ impl PsmLearner {
             .collect();
         let d = p.d;
         let n_par = n_rows * nf;
-        let mut phi = Mat::from_fn(n_par, d, |_, _| 0.01 * gaussian(&mut rng));
-        let mut b = vec![0.0; n_par];
-        let mut u = Mat::from_fn(p.codes, d, |_, _| gaussian(&mut rng));
-        let mut phi_t = phi.clone();
-        let mut b_t = b.clone();
-        let total = n_par * d + n_par + p.codes * d;
-        let mut opt = Adam::<f64>::new(total, p.lr);
-        let mut params = vec![0.0; total];
-        let mut grads = vec![0.0; total];
-        let mut last = 0.0;
-        for _ in 0..p.steps {
-            let w = normalise_rows(&u);
-            let (loss, dphi, db, dw) = psm_loss(
-                &phi, &b, &w, &w, &phi_t, &b_t, &next_col, &next_row, &rho_free, ctx.gamma,
-            );
-            if !loss.is_finite() {
-                return Err(Error::Failed("psm: loss is not finite".into()));
-            }
-            last = loss;
-            let du = normalise_rows_backward(&u, &dw);
-            // Pack, step, unpack.
-            let mut o = 0;
-            for c in 0..d {
+        let tables: Vec<Vec<f64>> = next_row
+            .iter()
+            .map(|nr| code_fixed_point(&next_col, nr, &rho_free, ctx.gamma))
+            .collect();
+        let (mut phi, mut b, mut w) = affine_pca(&tables, &rho_free, d)?;
+        drop(tables);
+        if p.steps > 0 {
+            let mut phi_t = phi.clone();
+            let mut b_t = b.clone();
+            let mut w_t = w.clone();
+            let total = n_par * d + n_par + p.codes * d;
+            let mut opt = Adam::<f64>::new(total, p.lr);
+            let mut params = vec![0.0; total];
+            let mut grads = vec![0.0; total];
+            for _ in 0..p.steps {
+                let (loss, dphi, db, dw) = psm_loss(
+                    &phi, &b, &w, &w_t, &phi_t, &b_t, &next_col, &next_row, &rho_free, ctx.gamma,
+                );
+                if !loss.is_finite() {
+                    return Err(Error::Failed("psm: loss is not finite".into()));
+                }
+                let mut o = 0;
+                for c in 0..d {
+                    for r in 0..n_par {
+                        params[o] = phi[(r, c)];
+                        grads[o] = dphi[(r, c)];
+                        o += 1;
+                    }
+                }
                 for r in 0..n_par {
-                    params[o] = phi[(r, c)];
-                    grads[o] = dphi[(r, c)];
+                    params[o] = b[r];
+                    grads[o] = db[r];
                     o += 1;
                 }
-            }
-            for r in 0..n_par {
-                params[o] = b[r];
-                grads[o] = db[r];
-                o += 1;
-            }
-            for c in 0..d {
-                for r in 0..p.codes {
-                    params[o] = u[(r, c)];
-                    grads[o] = du[(r, c)];
-                    o += 1;
+                for c in 0..d {
+                    for r in 0..p.codes {
+                        params[o] = w[(r, c)];
+                        grads[o] = dw[(r, c)];
+                        o += 1;
+                    }
                 }
-            }
-            opt.step_slices(&mut params, &grads);
-            let mut o = 0;
-            for c in 0..d {
+                opt.step_slices(&mut params, &grads);
+                let mut o = 0;
+                for c in 0..d {
+                    for r in 0..n_par {
+                        phi[(r, c)] = params[o];
+                        phi_t[(r, c)] += p.tau * (params[o] - phi_t[(r, c)]);
+                        o += 1;
+                    }
+                }
                 for r in 0..n_par {
-                    phi[(r, c)] = params[o];
-                    phi_t[(r, c)] += p.tau * (params[o] - phi_t[(r, c)]);
+                    b[r] = params[o];
+                    b_t[r] += p.tau * (params[o] - b_t[r]);
                     o += 1;
                 }
-            }
-            for r in 0..n_par {
-                b[r] = params[o];
-                b_t[r] += p.tau * (params[o] - b_t[r]);
-                o += 1;
-            }
-            for c in 0..d {
-                for r in 0..p.codes {
-                    u[(r, c)] = params[o];
-                    o += 1;
+                for c in 0..d {
+                    for r in 0..p.codes {
+                        w[(r, c)] = params[o];
+                        w_t[(r, c)] += p.tau * (params[o] - w_t[(r, c)]);
+                        o += 1;
+                    }
                 }
             }
         }
-        let wfin = normalise_rows(&u);
-        let mfin = &phi * wfin.transpose();
-        let mut slack: f64 = 0.0;
+        let (final_loss, ..) = psm_loss(
+            &phi, &b, &w, &w, &phi, &b, &next_col, &next_row, &rho_free, ctx.gamma,
+        );
+        let mfin = &phi * w.transpose();
+        let mut slack: f64 = SLACK_FLOOR;
         for r in 0..n_par {
             for z in 0..p.codes {
                 slack = slack.max(-(mfin[(r, z)] + b[r]));
             }
         }
+        let radius = (0..p.codes)
+            .map(|z| (0..d).map(|c| w[(z, c)] * w[(z, c)]).sum::<f64>().sqrt())
+            .fold(0.0, f64::max);
         // State features: top-d left singular vectors of the per-s+ table.
         let width = n_rows * (d + 1);
         let x = Mat::from_fn(nf, width, |j, col| {
@@ -326,9 +442,12 @@ impl PsmLearner {
             gamma: ctx.gamma,
             d,
             state_features,
-            final_loss: last,
+            final_loss,
             n_states: data.n_states,
             slack,
+            codes,
+            code_w: w,
+            radius,
         })
     }
 }
@@ -343,37 +462,41 @@ impl PsmRep {
             .map(|r| self.b[r] + (0..self.d).map(|c| self.phi[(r, c)] * w[c]).sum::<f64>())
             .collect()
     }
-    /// The inference program's solution `w*` for reward `r`.
-    pub fn solve(&self, r: &[f64], row_generation: bool) -> Result<lp::Solution> {
+    /// `w(z)` of the `k`-th codebook code.
+    pub fn code_weights(&self, k: usize) -> Vec<f64> {
+        (0..self.d).map(|c| self.code_w[(k, c)]).collect()
+    }
+    /// The inference program for reward `r` (module doc): objective `c`, constraint offset `h`.
+    pub fn program_parts(&self, r: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let nf = self.nf();
         let n_rows = self.phi.nrows() / nf;
+        // Weight of raw entry (i, j) in the mean predicted Q: rho_j r_j / ((1 - gamma) n_rows).
+        let wt: Vec<f64> = (0..nf)
+            .map(|j| self.rho[j] * r[self.free[j]] / ((1.0 - self.gamma) * n_rows as f64))
+            .collect();
         let c: Vec<f64> = (0..self.d)
             .map(|k| {
                 (0..self.phi.nrows())
-                    .map(|idx| self.phi[(idx, k)] * r[self.free[idx % nf]])
+                    .map(|idx| self.phi[(idx, k)] * wt[idx % nf])
                     .sum::<f64>()
-                    / n_rows as f64
             })
             .collect();
         let h: Vec<f64> = self.b.iter().map(|v| v + self.slack).collect();
+        (c, h)
+    }
+    /// The inference program's solution `w*` for reward `r`.
+    pub fn solve(&self, r: &[f64], row_generation: bool) -> Result<lp::Solution> {
+        let (c, h) = self.program_parts(r);
         let prog = Program {
             c: &c,
             g: &self.phi,
             h: &h,
             bound: WBound::Ball {
-                radius: (self.d as f64).sqrt(),
+                radius: self.radius,
             },
         };
         if row_generation {
-            lp::solve_rowgen(
-                &prog,
-                &RowGen {
-                    initial: 512,
-                    batch: 512,
-                    tol: 1e-6,
-                    max_rounds: 200,
-                },
-            )
+            lp::solve_rowgen(&prog, &RowGen::default())
         } else {
             lp::solve_full(&prog)
         }
