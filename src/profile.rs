@@ -101,9 +101,7 @@ impl Profile {
                 ..Default::default()
             },
             psm: crate::learn::psm::PsmParams {
-                codes: 16,
-                steps: 200,
-                lr: 1e-2,
+                codes: 128,
                 ..Default::default()
             },
             ff: crate::infer::ff::FfParams::default(),

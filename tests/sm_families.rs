@@ -328,16 +328,172 @@ fn ctx<'a>(env: &'a GridWorld, data: &'a Dataset, profile: &'a Profile) -> Conte
     }
 }
 
-/// Learned PSM: the LP with and without row generation agree; and a contract check for
-/// every learner of this module: declared caps == exposed caps, policies are distributions.
+fn fit_psm(c: &Context, codes: usize) -> psm::PsmRep {
+    psm::PsmLearner::new(psm::PsmParams {
+        codes,
+        ..psm::PsmParams::default()
+    })
+    .unwrap()
+    .fit(c)
+    .unwrap()
+}
+
+/// Mean relative error of the predicted measures of the codebook's own policies,
+/// `M(z) = rho (phi w(z) + b) / (1 - gamma)`, against `exact::successor_measure(pi_z)`.
+fn codebook_error(env: &GridWorld, rep: &psm::PsmRep) -> (f64, f64) {
+    let mut errs = Vec::new();
+    for (k, &z) in rep.codes.iter().enumerate() {
+        let pi = psm::code_policy(z, env.n_states(), env.free_states());
+        let m = exact::successor_measure(env, &pi, 0.99).unwrap();
+        let pred = rep.predicted_measure(&rep.code_weights(k));
+        errs.push(exact::measure_error(env, &pred, &m));
+        // DESIGN.md convention: rows of the predicted measure sum to 1/(1 - gamma).
+        if k == 0 {
+            for &s in env.free_states() {
+                for a in 0..N_ACTIONS {
+                    let sum: f64 = (0..env.n_states())
+                        .map(|t| pred[(s * N_ACTIONS + a, t)])
+                        .sum();
+                    assert!((sum - 100.0).abs() < 1e-6 * 100.0, "row sum {sum}");
+                }
+            }
+        }
+    }
+    let mean = errs.iter().sum::<f64>() / errs.len() as f64;
+    let max = errs.iter().copied().fold(0.0, f64::max);
+    (mean, max)
+}
+
+/// Learned PSM reconstructs the measures of its own codebook policies. With `K <= d + 1`
+/// codes the affine model is exact (error < 1e-6 per code) and the tables sit at a
+/// stationary point of the reference loss (its gradient vanishes); with the quick profile's
+/// `K = 128 > d + 1` codes the error is the rank-50 truncation (measured 0.48 mean; bound 0.55).
 #[test]
-fn learned_psm_rowgen_agrees_and_contract_holds() {
+fn learned_psm_reconstructs_its_codebook_measures() {
+    let (env, data) = setup();
+    let profile = Profile::quick();
+    let c = ctx(&env, &data, &profile);
+    let rep = fit_psm(&c, 32);
+    let (mean, max) = codebook_error(&env, &rep);
+    println!("K = 32: codebook measure error mean {mean:.2e} max {max:.2e}");
+    assert!(max < 1e-6, "K = 32: max error {max}");
+    assert!(rep.code_violation < 1e-6);
+    // Stationary point of the loss (targets = the tables): gradients vanish.
+    let nf = rep.free.len();
+    let mut index = vec![usize::MAX; env.n_states()];
+    for (i, &s) in rep.free.iter().enumerate() {
+        index[s] = i;
+    }
+    let next_col: Vec<usize> = (0..nf * N_ACTIONS)
+        .map(|i| {
+            index[data
+                .next_of(rep.free[i / N_ACTIONS], i % N_ACTIONS)
+                .unwrap()]
+        })
+        .collect();
+    let next_row: Vec<Vec<usize>> = rep
+        .codes
+        .iter()
+        .map(|&z| {
+            next_col
+                .iter()
+                .map(|&j| j * N_ACTIONS + psm::code_action(z, rep.free[j]))
+                .collect()
+        })
+        .collect();
+    let (_, dphi, db, dw) = psm::psm_loss(
+        &rep.phi,
+        &rep.b,
+        &rep.code_w,
+        &rep.code_w,
+        &rep.phi,
+        &rep.b,
+        &next_col,
+        &next_row,
+        &rep.rho,
+        0.99,
+    );
+    let gmax = db
+        .iter()
+        .copied()
+        .chain(flat(&dphi))
+        .chain(flat(&dw))
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(gmax < 1e-9, "loss gradient at the fit: {gmax}");
+
+    let rep = fit_psm(&c, profile.psm.codes);
+    let (mean, max) = codebook_error(&env, &rep);
+    println!(
+        "K = {}: codebook measure error mean {mean:.3} max {max:.3}",
+        profile.psm.codes
+    );
+    assert!(mean < 0.55, "K = {}: mean error {mean}", profile.psm.codes);
+}
+
+/// Learned PSM's program: row generation reaches the full program's optimum, the optimum is
+/// at least every (feasible) code's objective, and `w*` satisfies the constraints.
+#[test]
+fn learned_psm_lp_rowgen_agrees_and_beats_every_code() {
     let (env, data) = setup();
     let profile = Profile::quick();
     let c = ctx(&env, &data, &profile);
     let goal = tasks::goal_suite(&env).tasks[20].clone();
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
-    for name in ["pvf", "psm-exact", "psm", "fb"] {
+    for codes in [32, profile.psm.codes] {
+        let rep = fit_psm(&c, codes);
+        for t in [&goal, &rni] {
+            let full = rep.solve(&t.reward, false).unwrap();
+            let rg = rep.solve(&t.reward, true).unwrap();
+            assert!(
+                (full.value - rg.value).abs() < 1e-5 * (1.0 + full.value.abs()),
+                "{}: full {} vs row generation {} ({} rounds, {} rows)",
+                t.name,
+                full.value,
+                rg.value,
+                rg.rounds,
+                rg.rows_used
+            );
+            assert!(rg.max_violation < 1e-6 + rep.slack);
+            let norm = rg.w.iter().map(|x| x * x).sum::<f64>().sqrt();
+            assert!(norm <= rep.radius * (1.0 + 1e-6));
+            if codes <= rep.d + 1 {
+                // Every code is feasible, so the optimum is at least each code's objective.
+                let (cvec, _) = rep.program_parts(&t.reward);
+                for k in 0..codes {
+                    let v: f64 = rep
+                        .code_weights(k)
+                        .iter()
+                        .zip(&cvec)
+                        .map(|(a, b)| a * b)
+                        .sum();
+                    assert!(
+                        v <= rg.value + 1e-6 * (1.0 + v.abs()),
+                        "code {k}: {v} > {}",
+                        rg.value
+                    );
+                }
+            }
+            println!(
+                "K = {codes} {}: rowgen {} rounds {} rows of {}",
+                t.name,
+                rg.rounds,
+                rg.rows_used,
+                rep.lp_rows.len()
+            );
+        }
+    }
+}
+
+/// Contract check for the learners of this module: declared caps == exposed caps, policies
+/// are distributions, measures have the DESIGN.md shape (FB is checked in tests/contract.rs).
+#[test]
+fn sm_learners_honour_the_contract() {
+    let (env, data) = setup();
+    let profile = Profile::quick();
+    let c = ctx(&env, &data, &profile);
+    let goal = tasks::goal_suite(&env).tasks[20].clone();
+    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
+    for name in ["pvf", "psm-exact", "psm"] {
         let entry = registry::learner(name).unwrap();
         let rep = (entry.build)(&profile).unwrap().train(&c).unwrap();
         assert_eq!(Caps::of(rep.as_ref()), entry.caps, "{name}");
@@ -359,29 +515,91 @@ fn learned_psm_rowgen_agrees_and_contract_holds() {
             }
         }
     }
-    let rep = psm::PsmLearner::new(profile.psm.clone())
-        .unwrap()
-        .fit(&c)
-        .unwrap();
-    for t in [&goal, &rni] {
-        let full = rep.solve(&t.reward, false).unwrap();
-        let rg = rep.solve(&t.reward, true).unwrap();
+}
+
+use urlab::infer::{Inference, ff};
+use urlab::learn::{LatentPolicies, Representation};
+
+/// `J_hat` of an `Inferred` (its own policy and predicted measure).
+fn inferred_return(inf: &urlab::infer::Inferred, task: &tasks::Task, free: &[usize]) -> f64 {
+    let q = exact::q_from_measure(inf.predicted_measure.as_ref().unwrap(), &task.reward);
+    free.iter()
+        .map(|&s| {
+            (0..N_ACTIONS)
+                .map(|a| inf.policy[(s, a)] * q[(s, a)])
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / free.len() as f64
+}
+
+/// A latent family whose predicted measure is `(1 + z_0) M_unif` while its policy is always
+/// uniform: the predicted return grows with `z_0`, the true return never changes.
+struct Scaled {
+    m: Mat<f64>,
+    n: usize,
+}
+impl Representation for Scaled {
+    fn latent(&self) -> Option<&dyn LatentPolicies> {
+        Some(self)
+    }
+}
+impl LatentPolicies for Scaled {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn infer_z(&self, _: &tasks::Task, _: &Context) -> urlab::error::Result<Vec<f64>> {
+        Ok(vec![0.0, 1.0])
+    }
+    fn policy(&self, _: &[f64], _: &tasks::Task) -> policy::Policy {
+        Mat::from_fn(self.n, N_ACTIONS, |_, _| 1.0 / N_ACTIONS as f64)
+    }
+    fn predicted_measure(&self, z: &[f64]) -> Mat<f64> {
+        Mat::from_fn(self.m.nrows(), self.m.ncols(), |i, j| {
+            (1.0 + z[0]) * self.m[(i, j)]
+        })
+    }
+}
+
+/// `ff` is scored by the predicted return: on a family where only the predicted return can
+/// change it moves `z` to raise it; and on learned PSM it never lowers the predicted return
+/// of the starting latent (the LP's `w*`).
+#[test]
+fn ff_maximises_the_predicted_return_and_never_lowers_it() {
+    let (env, data) = setup();
+    let profile = Profile::quick();
+    let c = ctx(&env, &data, &profile);
+    let free = env.free_states();
+    let goal = tasks::goal_suite(&env).tasks[20].clone();
+    let ff = ff::Ff::new(profile.ff.clone()).unwrap();
+    let mock = Scaled {
+        m: exact::successor_measure(&env, &policy::uniform(&env), 0.99).unwrap(),
+        n: env.n_states(),
+    };
+    let start = ff::predicted_return(&mock, &[0.0, 1.0], &goal, free);
+    let inf = ff.prepare(&mock, &c).unwrap().infer(&goal, &c).unwrap();
+    let got = inferred_return(&inf, &goal, free);
+    assert!(got > start * 1.2, "mock: ff {got} vs start {start}");
+
+    let rep = fit_psm(&c, profile.psm.codes);
+    let prepared = ff.prepare(&rep, &c).unwrap();
+    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
+    let suite = tasks::goal_suite(&env);
+    for t in suite
+        .tasks
+        .iter()
+        .step_by(17)
+        .chain(rni.tasks.iter().step_by(10))
+    {
+        let z0 = rep.infer_z(t, &c).unwrap();
+        let start = ff::predicted_return(&rep, &z0, t, free);
+        let inf = prepared.infer(t, &c).unwrap();
+        policy::validate(&env, &inf.policy, "psm+ff").unwrap();
+        let got = inferred_return(&inf, t, free);
         assert!(
-            (full.value - rg.value).abs() < 1e-5 * (1.0 + full.value.abs()),
-            "{}: full {} vs row generation {} ({} rounds, {} rows)",
-            t.name,
-            full.value,
-            rg.value,
-            rg.rounds,
-            rg.rows_used
-        );
-        assert!(rg.max_violation < 1e-5 + rep.slack);
-        println!(
-            "{}: rowgen {} rounds {} rows of {}",
-            t.name,
-            rg.rounds,
-            rg.rows_used,
-            rep.phi.nrows()
+            got >= start - 1e-9 * (1.0 + start.abs()),
+            "{}: ff {got} < start {start}",
+            t.name
         );
     }
 }

@@ -80,10 +80,9 @@ impl Default for RowGen {
 }
 
 fn residuals(p: &Program, w: &[f64]) -> Vec<f64> {
-    let d = w.len();
-    (0..p.g.nrows())
-        .map(|i| p.h[i] + (0..d).map(|k| p.g[(i, k)] * w[k]).sum::<f64>())
-        .collect()
+    let wv = faer::Col::from_fn(w.len(), |k| w[k]);
+    let gw = p.g * &wv;
+    (0..p.g.nrows()).map(|i| p.h[i] + gw[i]).collect()
 }
 
 /// Solves the program restricted to `rows`.
@@ -201,8 +200,20 @@ pub fn solve_rowgen(p: &Program, rg: &RowGen) -> Result<Solution> {
     let n = p.g.nrows();
     let mut active = vec![false; n];
     let d = p.c.len();
-    let res0 = residuals(p, &vec![0.0; d]);
-    // First round: the most violated rows at w = 0, then the rows with the smallest residual.
+    // First round: the rows with the smallest residual at the maximiser of c^T w over the
+    // bound alone (the most violated rows there come first).
+    let w0: Vec<f64> = match p.bound {
+        WBound::Ball { radius } => {
+            let n = p.c.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if n > 0.0 {
+                p.c.iter().map(|v| radius * v / n).collect()
+            } else {
+                vec![0.0; d]
+            }
+        }
+        WBound::Box { lo, hi } => p.c.iter().map(|&v| if v > 0.0 { hi } else { lo }).collect(),
+    };
+    let res0 = residuals(p, &w0);
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&a, &b| res0[a].total_cmp(&res0[b]).then(a.cmp(&b)));
     let mut rows: Vec<usize> = order.into_iter().take(rg.initial.min(n)).collect();

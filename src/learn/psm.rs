@@ -58,7 +58,7 @@ use crate::tasks::Task;
 use faer::Mat;
 use rand::RngExt;
 
-/// PSM hyper-parameters. Defaults: `d = 50`, `codes = 128`, `steps = 0`, `lr = 1e-4`,
+/// PSM hyper-parameters. Defaults: `d = 50`, `codes = 512`, `steps = 0`, `lr = 1e-4`,
 /// `tau = 0.01`.
 ///
 /// * `d`: dimension of `w` (the paper's 50);
@@ -78,7 +78,7 @@ impl Default for PsmParams {
     fn default() -> Self {
         PsmParams {
             d: 50,
-            codes: 128,
+            codes: 512,
             steps: 0,
             lr: 1e-4,
             tau: 0.01,
@@ -133,9 +133,15 @@ pub struct PsmRep {
     /// The reference loss at the returned tables (targets = the tables themselves).
     pub final_loss: f64,
     pub n_states: usize,
-    /// Slack of the nonnegativity constraint: the largest violation `max(0, -min M_z)` among
-    /// the trained codebook's own measures (so every trained code is feasible).
+    /// The largest entry of `row_slack`.
     pub slack: f64,
+    /// Per-entry slack `eps = SLACK_FLOOR + max(0, -b)` (so `w = 0` is feasible).
+    pub row_slack: Vec<f64>,
+    /// `max(0, -min_z min (phi w(z) + b))`: how far the codes' own reconstructions dip below 0.
+    pub code_violation: f64,
+    /// Entries with a non-zero `phi` row (the inference program's rows) and their `phi` rows.
+    pub lp_rows: Vec<usize>,
+    pub lp_g: Mat<f64>,
     /// Codebook codes `z` (16-bit integers) and their weights `w(z)` (`K x d`).
     pub codes: Vec<u64>,
     pub code_w: Mat<f64>,
@@ -146,6 +152,14 @@ pub struct PsmRep {
 /// Smallest slack of the nonnegativity constraint (keeps the program strictly feasible: the
 /// codes' measures have many exact zeros, which makes the program degenerate at zero slack).
 pub const SLACK_FLOOR: f64 = 1e-6;
+
+/// Row-generation settings of the inference program.
+pub const PSM_ROWGEN: RowGen = RowGen {
+    initial: 2048,
+    batch: 2048,
+    tol: 1e-7,
+    max_rounds: 200,
+};
 
 /// `pi_z(s)` of codebook code `z`.
 pub fn code_action(z: u64, s: usize) -> usize {
@@ -407,12 +421,22 @@ impl PsmLearner {
             &phi, &b, &w, &w, &phi, &b, &next_col, &next_row, &rho_free, ctx.gamma,
         );
         let mfin = &phi * w.transpose();
-        let mut slack: f64 = SLACK_FLOOR;
+        // The codes' own largest violation of M >= 0 (rank-d reconstruction error; a
+        // diagnostic) and the per-entry slack that keeps w = 0 feasible.
+        let mut code_violation: f64 = 0.0;
         for r in 0..n_par {
             for z in 0..p.codes {
-                slack = slack.max(-(mfin[(r, z)] + b[r]));
+                code_violation = code_violation.max(-(mfin[(r, z)] + b[r]));
             }
         }
+        let row_slack: Vec<f64> = b.iter().map(|&v| SLACK_FLOOR + (-v).max(0.0)).collect();
+        let slack = row_slack.iter().copied().fold(0.0, f64::max);
+        // Entries whose phi row is zero (never reached by any code) hold for every w
+        // (b + eps > 0); the inference program keeps only the others.
+        let lp_rows: Vec<usize> = (0..n_par)
+            .filter(|&r| (0..d).any(|c| phi[(r, c)] != 0.0))
+            .collect();
+        let lp_g = Mat::from_fn(lp_rows.len(), d, |i, c| phi[(lp_rows[i], c)]);
         let radius = (0..p.codes)
             .map(|z| (0..d).map(|c| w[(z, c)] * w[(z, c)]).sum::<f64>().sqrt())
             .fold(0.0, f64::max);
@@ -445,6 +469,10 @@ impl PsmLearner {
             final_loss,
             n_states: data.n_states,
             slack,
+            row_slack,
+            code_violation,
+            lp_rows,
+            lp_g,
             codes,
             code_w: w,
             radius,
@@ -481,24 +509,31 @@ impl PsmRep {
                     .sum::<f64>()
             })
             .collect();
-        let h: Vec<f64> = self.b.iter().map(|v| v + self.slack).collect();
+        let h: Vec<f64> = self
+            .lp_rows
+            .iter()
+            .map(|&r| self.b[r] + self.row_slack[r])
+            .collect();
         (c, h)
     }
     /// The inference program's solution `w*` for reward `r`.
     pub fn solve(&self, r: &[f64], row_generation: bool) -> Result<lp::Solution> {
+        self.solve_with(r, row_generation.then_some(&PSM_ROWGEN))
+    }
+    /// As [`PsmRep::solve`], with explicit row-generation settings (`None`: the full program).
+    pub fn solve_with(&self, r: &[f64], rg: Option<&RowGen>) -> Result<lp::Solution> {
         let (c, h) = self.program_parts(r);
         let prog = Program {
             c: &c,
-            g: &self.phi,
+            g: &self.lp_g,
             h: &h,
             bound: WBound::Ball {
                 radius: self.radius,
             },
         };
-        if row_generation {
-            lp::solve_rowgen(&prog, &RowGen::default())
-        } else {
-            lp::solve_full(&prog)
+        match rg {
+            Some(rg) => lp::solve_rowgen(&prog, rg),
+            None => lp::solve_full(&prog),
         }
     }
 }
@@ -517,6 +552,7 @@ impl Representation for PsmRep {
         vec![
             ("psm_loss".into(), self.final_loss),
             ("psm_slack".into(), self.slack),
+            ("psm_code_violation".into(), self.code_violation),
         ]
     }
 }
