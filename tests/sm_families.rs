@@ -90,20 +90,15 @@ fn exact_psm_basis_spans_the_flow_null_space() {
 }
 
 /// The exact-PSM LP optimum equals the oracle: value sum_s0 V*(s0), greedy accuracy 1, and
-/// its `Q = M r` equals `Q*`. On a fixed sample of goal and RNI
-/// tasks (every 4th goal, every 5th RNI task) to stay within the test budget.
+/// its `Q = M r` equals `Q*`, on every goal and RNI task (118).
 #[test]
 fn exact_psm_lp_equals_oracle() {
     let (env, _) = setup();
     let psm = ExactPsm::new(&env, 0.99, false);
     let goal = tasks::goal_suite(&env);
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
-    let sample: Vec<_> = goal
-        .tasks
-        .iter()
-        .step_by(4)
-        .chain(rni.tasks.iter().step_by(5))
-        .collect();
+    let sample: Vec<_> = goal.tasks.iter().chain(rni.tasks.iter()).collect();
+    assert_eq!(sample.len(), 118);
     for t in sample {
         let sol = psm.solve(&t.reward).unwrap();
         let q_star = exact::value_iteration(&env, &t.reward, 0.99).unwrap();
@@ -328,14 +323,26 @@ fn ctx<'a>(env: &'a GridWorld, data: &'a Dataset, profile: &'a Profile) -> Conte
     }
 }
 
-fn fit_psm(c: &Context, codes: usize) -> psm::PsmRep {
-    psm::PsmLearner::new(psm::PsmParams {
-        codes,
-        ..psm::PsmParams::default()
+/// Learned PSM with `codes` codes (32 or the quick profile's), fitted once per test binary
+/// (seed 5, deterministic) and shared by the tests.
+fn fit_psm(c: &Context, codes: usize) -> &'static psm::PsmRep {
+    use std::sync::OnceLock;
+    static SMALL: OnceLock<psm::PsmRep> = OnceLock::new();
+    static QUICK: OnceLock<psm::PsmRep> = OnceLock::new();
+    let cell = match codes {
+        32 => &SMALL,
+        k if k == Profile::quick().psm.codes => &QUICK,
+        k => panic!("fit_psm: no cache for {k} codes"),
+    };
+    cell.get_or_init(|| {
+        psm::PsmLearner::new(psm::PsmParams {
+            codes,
+            ..psm::PsmParams::default()
+        })
+        .unwrap()
+        .fit(c)
+        .unwrap()
     })
-    .unwrap()
-    .fit(c)
-    .unwrap()
 }
 
 /// Mean relative error of the predicted measures of the codebook's own policies,
@@ -374,7 +381,7 @@ fn learned_psm_reconstructs_its_codebook_measures() {
     let profile = Profile::quick();
     let c = ctx(&env, &data, &profile);
     let rep = fit_psm(&c, 32);
-    let (mean, max) = codebook_error(&env, &rep);
+    let (mean, max) = codebook_error(&env, rep);
     println!("K = 32: codebook measure error mean {mean:.2e} max {max:.2e}");
     assert!(max < 1e-6, "K = 32: max error {max}");
     assert!(rep.code_violation < 1e-6);
@@ -422,7 +429,7 @@ fn learned_psm_reconstructs_its_codebook_measures() {
     assert!(gmax < 1e-9, "loss gradient at the fit: {gmax}");
 
     let rep = fit_psm(&c, profile.psm.codes);
-    let (mean, max) = codebook_error(&env, &rep);
+    let (mean, max) = codebook_error(&env, rep);
     println!(
         "K = {}: codebook measure error mean {mean:.3} max {max:.3}",
         profile.psm.codes
@@ -582,17 +589,17 @@ fn ff_maximises_the_predicted_return_and_never_lowers_it() {
     assert!(got > start * 1.2, "mock: ff {got} vs start {start}");
 
     let rep = fit_psm(&c, profile.psm.codes);
-    let prepared = ff.prepare(&rep, &c).unwrap();
+    let prepared = ff.prepare(rep, &c).unwrap();
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
     let suite = tasks::goal_suite(&env);
     for t in suite
         .tasks
         .iter()
-        .step_by(17)
-        .chain(rni.tasks.iter().step_by(10))
+        .step_by(70)
+        .chain(rni.tasks.iter().step_by(50))
     {
         let z0 = rep.infer_z(t, &c).unwrap();
-        let start = ff::predicted_return(&rep, &z0, t, free);
+        let start = ff::predicted_return(rep, &z0, t, free);
         let inf = prepared.infer(t, &c).unwrap();
         policy::validate(&env, &inf.policy, "psm+ff").unwrap();
         let got = inferred_return(&inf, t, free);

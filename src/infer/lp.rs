@@ -30,6 +30,8 @@ pub enum WBound {
     Box { lo: f64, hi: f64 },
     /// `||w||_2 <= radius`.
     Ball { radius: f64 },
+    /// No bound (only for programs whose rows already bound `w`; row generation rejects it).
+    Free,
 }
 
 /// An instance: `max c^T w` s.t. `G w + h >= 0`, `w in bound`.
@@ -109,6 +111,7 @@ fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
             v.extend(std::iter::repeat_n(0.0, d));
             v
         }),
+        WBound::Free => (0, Vec::new()),
     };
     let mut colptr = Vec::with_capacity(d + 1);
     let mut rowval = Vec::new();
@@ -133,6 +136,7 @@ fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
                 rowval.push(m + 1 + k);
                 nzval.push(-1.0);
             }
+            WBound::Free => {}
         }
         colptr.push(rowval.len());
     }
@@ -148,6 +152,7 @@ fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
     match p.bound {
         WBound::Box { .. } => cones.push(NonnegativeConeT(2 * d)),
         WBound::Ball { .. } => cones.push(SecondOrderConeT(d + 1)),
+        WBound::Free => {}
     }
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
@@ -212,6 +217,11 @@ pub fn solve_rowgen(p: &Program, rg: &RowGen) -> Result<Solution> {
             }
         }
         WBound::Box { lo, hi } => p.c.iter().map(|&v| if v > 0.0 { hi } else { lo }).collect(),
+        WBound::Free => {
+            return Err(Error::Failed(
+                "lp: row generation needs a bounded w (Box or Ball)".into(),
+            ));
+        }
     };
     let res0 = residuals(p, &w0);
     let mut order: Vec<usize> = (0..n).collect();

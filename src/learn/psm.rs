@@ -486,9 +486,9 @@ impl PsmRep {
     }
     /// Raw `M_w = phi w + b` over (free row, free column) index `row * 68 + j`.
     fn raw(&self, w: &[f64]) -> Vec<f64> {
-        (0..self.phi.nrows())
-            .map(|r| self.b[r] + (0..self.d).map(|c| self.phi[(r, c)] * w[c]).sum::<f64>())
-            .collect()
+        let wv = faer::Col::from_fn(self.d, |c| w[c]);
+        let pw = &self.phi * &wv;
+        (0..self.phi.nrows()).map(|r| self.b[r] + pw[r]).collect()
     }
     /// `w(z)` of the `k`-th codebook code.
     pub fn code_weights(&self, k: usize) -> Vec<f64> {

@@ -50,6 +50,7 @@ use crate::infer::lp::{self, Program, RowGen, WBound};
 use crate::policy;
 use crate::tasks::Task;
 use faer::Mat;
+use rayon::prelude::*;
 
 /// Exact PSM has no hyper-parameters beyond the solver choice.
 #[derive(Clone, Debug, Default)]
@@ -150,34 +151,48 @@ impl ExactPsm {
         let c: Vec<f64> = (0..self.phi.ncols())
             .map(|k| (0..n_rows).map(|row| self.phi[(row, k)] * rbar[row]).sum())
             .collect();
-        let bound = WBound::Box {
-            lo: -1.0 / (1.0 - self.gamma),
-            hi: 1.0 / (1.0 - self.gamma),
+        // The flow rows with D >= 0 already bound w; the box only keeps the rounds of row
+        // generation bounded, so the full program goes without it.
+        let bound = if self.row_generation {
+            WBound::Box {
+                lo: -1.0 / (1.0 - self.gamma),
+                hi: 1.0 / (1.0 - self.gamma),
+            }
+        } else {
+            WBound::Free
         };
         let mut value = 0.0;
         let mut rounds = 0;
         // N(s0, s+) = sum_a+ D(s0; s+, a+), per free start.
         let mut n_mat = Mat::<f64>::zeros(nf, nf);
-        for i0 in 0..nf {
+        // The 68 programs are independent: solve them in parallel, combine in order.
+        let sols: Vec<Result<lp::Solution>> = (0..nf)
+            .into_par_iter()
+            .map(|i0| {
+                let h = self.particular(i0);
+                let prog = Program {
+                    c: &c,
+                    g: &self.phi,
+                    h: &h,
+                    bound,
+                };
+                if self.row_generation {
+                    lp::solve_rowgen(
+                        &prog,
+                        &RowGen {
+                            initial: 68,
+                            batch: 68,
+                            ..RowGen::default()
+                        },
+                    )
+                } else {
+                    lp::solve_full(&prog)
+                }
+            })
+            .collect();
+        for (i0, sol) in sols.into_iter().enumerate() {
+            let sol = sol?;
             let h = self.particular(i0);
-            let prog = Program {
-                c: &c,
-                g: &self.phi,
-                h: &h,
-                bound,
-            };
-            let sol = if self.row_generation {
-                lp::solve_rowgen(
-                    &prog,
-                    &RowGen {
-                        initial: 68,
-                        batch: 68,
-                        ..RowGen::default()
-                    },
-                )?
-            } else {
-                lp::solve_full(&prog)?
-            };
             rounds += sol.rounds;
             let const_term: f64 = h.iter().zip(&rbar).map(|(a, b)| a * b).sum();
             value += sol.value + const_term;
