@@ -9,6 +9,16 @@
 //! (including `z0`) is returned. Latents are rescaled to the norm of `z0` when it is non-zero
 //! (FB lives on the sphere; PSM's `w` in the ball), so search happens over directions.
 //! Trainable parameters: `dim z`. Predicted measure: `M_hat` of the returned latent.
+//!
+//! Guarantees (tested in `tests/sm_families.rs`): the search is scored only with `J_hat` (on a
+//! family whose true return cannot change, ff still raises `J_hat`), and since `z0` is the
+//! initial incumbent and only a strictly better `J_hat` replaces it, the returned latent never
+//! has a lower predicted return than `z0`.
+//!
+//! Cost for learned PSM (default profile, `K = 512`): one inference program for `z0` (the
+//! native LP, ~0.5 s) plus `rounds * population = 64` evaluations of `J_hat` (~1.5 ms each:
+//! one `phi w` product and a `605 x 121` measure): median 0.57 s per task on one core
+//! (measured on a shared machine, 18 tasks), i.e. ~4.5 min for 4 seeds x 118 tasks.
 
 use super::{Inference, Inferred, Prepared};
 use crate::env::N_ACTIONS;

@@ -10,10 +10,17 @@
 //!
 //! Two solvers that must reach the same optimum (tested):
 //! * [`solve_full`]: every row at once;
-//! * [`solve_rowgen`]: row generation (cutting planes). Solve with a subset of rows, evaluate
-//!   all rows at the solution, add the `batch` most violated ones (violation > `tol`), repeat.
-//!   Each round's feasible set contains the full one, so its optimum is an upper bound that
-//!   decreases to the full optimum; it stops when no row is violated by more than `tol`.
+//! * [`solve_rowgen`]: row generation (cutting planes). Start from the `initial` rows with the
+//!   smallest residual at the maximiser of `c^T w` over the bound alone (the most violated
+//!   there), solve, evaluate all rows at the solution, add the `batch` most violated ones
+//!   (violation > `tol`), repeat. Each round's feasible set contains the full one, so its
+//!   optimum is an upper bound that decreases to the full optimum; it stops when no row is
+//!   violated by more than `tol`. Needs a bounded `w` (`Box` or `Ball`).
+//!
+//! Cost: clarabel's time per interior-point iteration grows with the number of rows (the
+//! columns of `G` are dense), and clarabel has no warm start, so row generation pays one full
+//! solve per round; it wins only when the final row set is a small fraction of all rows (for
+//! learned PSM it is about a third, and row generation is 1.1-1.5x faster; see `learn::psm`).
 
 use crate::error::{Error, Result};
 use clarabel::algebra::CscMatrix;
@@ -53,6 +60,8 @@ pub struct Solution {
     pub rounds: usize,
     /// Rows in the last solved program.
     pub rows_used: usize,
+    /// Interior-point iterations summed over rounds.
+    pub iterations: usize,
     /// `max(0, -min_i (G w + h)_i)` over all rows.
     pub max_violation: f64,
 }
@@ -60,7 +69,7 @@ pub struct Solution {
 /// Row-generation settings.
 #[derive(Clone, Copy, Debug)]
 pub struct RowGen {
-    /// Rows in the first round (the most violated at `w = 0`, then by index).
+    /// Rows in the first round (smallest residual at the bound's maximiser of `c^T w`).
     pub initial: usize,
     /// Rows added per round.
     pub batch: usize,
@@ -88,7 +97,7 @@ fn residuals(p: &Program, w: &[f64]) -> Vec<f64> {
 }
 
 /// Solves the program restricted to `rows`.
-fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
+fn solve_rows(p: &Program, rows: &[usize]) -> Result<(Vec<f64>, usize)> {
     let d = p.c.len();
     if p.g.ncols() != d || p.h.len() != p.g.nrows() {
         return Err(Error::Failed(format!(
@@ -165,12 +174,21 @@ fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
         .map_err(|e| Error::Failed(format!("clarabel setup: {e:?}")))?;
     solver.solve();
     match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok((
+            solver.solution.x.clone(),
+            solver.solution.iterations as usize,
+        )),
         other => Err(Error::Failed(format!("psm lp: solver status {other:?}"))),
     }
 }
 
-fn finish(p: &Program, w: Vec<f64>, rounds: usize, rows_used: usize) -> Solution {
+fn finish(
+    p: &Program,
+    w: Vec<f64>,
+    rounds: usize,
+    rows_used: usize,
+    iterations: usize,
+) -> Solution {
     let res = residuals(p, &w);
     let max_violation = res.iter().fold(0.0f64, |m, &r| m.max(-r));
     let value = p.c.iter().zip(&w).map(|(a, b)| a * b).sum();
@@ -179,6 +197,7 @@ fn finish(p: &Program, w: Vec<f64>, rounds: usize, rows_used: usize) -> Solution
         value,
         rounds,
         rows_used,
+        iterations,
         max_violation,
     }
 }
@@ -186,8 +205,8 @@ fn finish(p: &Program, w: Vec<f64>, rounds: usize, rows_used: usize) -> Solution
 /// Solves with every row.
 pub fn solve_full(p: &Program) -> Result<Solution> {
     let rows: Vec<usize> = (0..p.g.nrows()).collect();
-    let w = solve_rows(p, &rows)?;
-    Ok(finish(p, w, 1, rows.len()))
+    let (w, it) = solve_rows(p, &rows)?;
+    Ok(finish(p, w, 1, rows.len(), it))
 }
 
 /// Indices of the `k` smallest residuals below `-tol`, most violated first.
@@ -230,12 +249,14 @@ pub fn solve_rowgen(p: &Program, rg: &RowGen) -> Result<Solution> {
     for &i in &rows {
         active[i] = true;
     }
+    let mut iterations = 0;
     for round in 1..=rg.max_rounds {
-        let w = solve_rows(p, &rows)?;
+        let (w, it) = solve_rows(p, &rows)?;
+        iterations += it;
         let res = residuals(p, &w);
         let add = most_violated(&res, &active, rg.batch, rg.tol);
         if add.is_empty() {
-            return Ok(finish(p, w, round, rows.len()));
+            return Ok(finish(p, w, round, rows.len(), iterations));
         }
         for i in add {
             active[i] = true;

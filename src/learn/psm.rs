@@ -4,48 +4,96 @@
 //! # Model (tabular parameterisation — our choice for one-hot states)
 //!
 //! `M_z(s, a, s+) = phi(s, a, s+)^T w(z) + b(s, a, s+)` over free `(s, a)` rows and free `s+`
-//! columns, with `phi` a free table (`(68*5*68) x d`), `b` a free table, and `w(z)` a free
-//! vector per code, used through `w = sqrt(d) u / ||u||` (on the sphere of radius `sqrt(d)`).
-//! The codebook has `codes` deterministic random policies: code `z` is a random 16-bit
-//! integer and `pi_z(s)` is a uniformly random action from an RNG seeded with
-//! `(z, s)` (`rng::derive_seed(z, "psm/<s>")`).
+//! columns (`68*5*68 = 23,120` entries), with `phi` a table (`23,120 x d`), `b` a table and
+//! `w(z)` a vector per code. The codebook has `codes` (`K`) deterministic random policies:
+//! code `z` is a random 16-bit integer and `pi_z(s)` is a uniformly random action from an RNG
+//! seeded with `(z, s)` (`rng::derive_seed(z, "psm/<s>")`).
 //!
-//! # Loss (full batch: every dataset transition `i`, every next state `j`)
+//! # Loss (the reference's, full batch: every dataset transition `i`, every next state `j`)
 //!
 //! `L = mean_z [ 0.5 mean_i sum_j rho(j) (M_z(i, j) - gamma Mbar_z(s'_i pi_z(s'_i), j))^2
 //!              - (1 - gamma) mean_i M_z(i, s'_i) ]`,
 //!
 //! the reference's `0.5 mean_{i != j} (M_ij - gamma target_ij)^2 - (1 - gamma) mean_i M_ii` in
-//! expectation (`s+ ~ rho`, the next-state marginal; the `i = j` term is not removed). `Mbar`
-//! uses Polyak-averaged target tables. Adam on `phi`, `b`, `u`; the gradients are plain
-//! matrix products (gradchecked in `tests/sm_families.rs`).
+//! expectation (`s+ ~ rho`, the dataset's next-state marginal). `Mbar` is the target.
+//! [`psm_loss`] computes it and its gradients (gradchecked in `tests/sm_families.rs`).
+//!
+//! # Training (how the loss is minimised)
+//!
+//! For a one-hot, full-batch problem the loss has a closed-form minimiser, reached in two steps:
+//! 1. Targets: for each code, the loss's fixed point with a free table,
+//!    `Y_z(i, j) = gamma Y_z(s'_i pi_z(s'_i), j) + (1 - gamma) 1[j = s'_i] / rho(j)`, is computed
+//!    on the dataset's transition table by applying this Bellman target `2^12` times (by
+//!    doubling, [`code_fixed_point`]; `gamma^4096 < 1e-17`).
+//! 2. Fit: the squared term at a fixed target is a `rho`-weighted rank-`d` affine regression
+//!    of the `K` tables, solved by a thin SVD (weighted affine PCA): `b` the mean table,
+//!    `phi` the top-`d` weighted principal directions, `w(z)` whitened code coordinates
+//!    (`mean_z w w^T = I`, so `mean_z ||w(z)||^2 = d`).
+//!
+//! With `K <= d + 1` this is exact: every code's measure is reproduced (tested: error
+//! < 1e-6) and the gradient of the loss at the tables vanishes (tested). With `K > d + 1` it is
+//! the best rank-`d` fit (quick `K = 128`: mean codebook error 0.47; default `K = 512`: 0.62).
+//! `steps > 0` adds full-batch Adam steps on [`psm_loss`] with Polyak targets (`tau`) from
+//! there (default 0: the targets of step 1 are already the loss's fixed point per code).
+//! Cost: quick 0.7 s, default 3-4 s per seed on one core.
+//!
+//! The previous version trained from a random start with 200/2000 Adam steps and `tau = 0.01`:
+//! a target network that moves 1% per step performs only ~20 Bellman backups in 2000 steps
+//! while the horizon is `1 / (1 - gamma) = 100`, so the measures held ~`1 - 0.99^20` of their
+//! mass (relative error 0.985 against the exact `M^pi`): gross undertraining, not a
+//! convention bug. Its LP objective also missed the density factor `rho(j)` (below).
 //!
 //! # Successor-measure convention
 //!
 //! The fixed point is `M_z(s, a, s+) rho(s+) = (1 - gamma) M^{pi_z}(s, a, s+)` (DESIGN.md's
 //! measure, counting `s_{t+1}` from `t = 0`), so the predicted measure is
-//! `M_hat = rho(s+) M_z / (1 - gamma)`.
+//! `M_hat = rho(s+) M_z / (1 - gamma)`; its rows sum to `1 / (1 - gamma)` (tested).
 //!
 //! # Inference (native and `ff`'s start point)
 //!
-//! `max_w mean_{(s,a)} sum_{s+} (phi w + b)(s, a, s+) r(s+)` subject to `phi w + b >= 0` on
-//! every free `(s, a, s+)` triple and `||w|| <= sqrt(d)`, by row generation
-//! ([`crate::infer::lp`]), with the nonnegativity relaxed to `>= -slack`, `slack` the largest
-//! violation among the trained codes' own measures (without it the program is infeasible: the
-//! learned measures dip slightly below zero); then `Q = (phi w* + b) r` and the greedy policy. The objective
-//! "return from the free start states" is the mean `Q` over free states and all first actions
-//! (linear in `w`). Trainable parameters: `d`.
+//! `max_w mean_{(s,a)} sum_{s+} M_hat_w(s, a, s+) r(s+)` (the mean predicted `Q` over free
+//! states and first actions; linear in `w`, with the `rho(s+) / (1 - gamma)` factor) subject to
+//! `phi w + b >= -eps` and `||w|| <= R`, then `Q = M_hat_w* r` and the greedy policy.
+//! `eps = 1e-6 + max(0, -b)` (so `w = 0`, the mean code, is strictly feasible; the codes'
+//! measures have many exact zeros, which makes the program degenerate at `eps = 0`);
+//! `R = max_z ||w(z)||` (every code lies in the ball). Entries whose `phi` row is zero (never
+//! reached by any code; 75% of them at `K = 128`) hold for every `w` and are left out. Solved by
+//! row generation ([`crate::infer::lp`], [`PSM_ROWGEN`]: first 2048 rows most violated at the
+//! ball's maximiser of the objective, then up to 2048 violated rows per round); the full
+//! program gives the same optimum (tested). Trainable parameters: `d`.
+//!
+//! Measured (release, one core, median over 18 tasks, on a shared and loaded machine):
+//! quick (`K = 128`, 5.9k rows): full 0.71 s, row generation 0.64 s (ratio 1.1);
+//! default (`K = 512`, 7.7k rows): full 0.77 s (about 19 interior-point iterations), row
+//! generation 0.64 s (3-5 rounds, about 75 iterations in all on at most 2.5k rows): ratio 1.2
+//! (1.45 in a quieter run: 0.67 s vs 0.46 s). Row generation is not 10x faster here:
+//! clarabel's cost per iteration grows with the number of rows (dense `phi` columns), it has
+//! no warm start, so each round is a fresh solve, and the final row set still holds about a
+//! third of the program. The lab uses row generation (`infer_z`, slightly faster);
+//! `benches/psm_lp.rs` benches both per task.
 //!
 //! State features (for `sf`/`rl`): `phi_state(s+) = U_d Sigma_d`, the top-`d` left singular
 //! vectors (scaled) of the `68 x (340 (d + 1))` matrix whose row `s+` lists `phi(., ., s+)`
 //! and `b(., ., s+)`; zero rows on walls.
 //!
+//! # Why the scores stay low (measured, not a bug)
+//!
+//! The affine span of `K` random deterministic policies' state measures, intersected with
+//! `M >= 0`, is a relaxation: an affine combination of measures is not the measure of a
+//! policy (the paper's theorem is over state-action visitations, per start), and a random
+//! deterministic policy from a far state rarely passes through a given goal, so for far
+//! states every code (and the LP's combination) predicts `Q(s, ., g) = 0`. Even with an exact
+//! codebook (`K = 16, 32`, error 1e-15) goal accuracy is ~0.2; it grows slowly with `K`
+//! (0.32 at 128, 0.43 at 512, 12-task samples) while RNI reaches ~0.87.
+//!
 //! # Deviations
 //!
-//! * Tabular `phi`, `b`, `w` instead of networks (exact for one-hot states, full batch).
+//! * Tabular `phi`, `b`, `w` instead of networks (exact for one-hot states, full batch), and
+//!   the loss minimised in closed form (fixed-point targets + weighted affine PCA) instead of
+//!   by SGD; `w(z)` whitened, not on the sphere of radius `sqrt(d)`.
+//! * A fixed codebook of `K` codes instead of a fresh 16-bit code per sample.
 //! * The published inference is gradient descent-ascent; we solve the program exactly with
-//!   clarabel, with a norm-ball bound on `w` (a second-order cone) instead of a box.
-
+//!   clarabel, with a norm ball of radius `max_z ||w(z)||` on `w` (a second-order cone).
 use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
