@@ -16,9 +16,9 @@
 //! has a lower predicted return than `z0`.
 //!
 //! Cost for learned PSM (default profile, `K = 512`): one inference program for `z0` (the
-//! native LP, ~0.5 s) plus `rounds * population = 64` evaluations of `J_hat` (~1.5 ms each:
-//! one `phi w` product and a `605 x 121` measure): median 0.57 s per task on one core
-//! (measured on a shared machine, 18 tasks), i.e. ~4.5 min for 4 seeds x 118 tasks.
+//! native LP by row generation, ~0.17 s) plus `rounds * population = 64` evaluations of
+//! `J_hat` (~1 ms each: one `phi w` product and a `605 x 121` measure): median 0.24 s per task
+//! on one core (measured on a shared machine, 18 tasks), i.e. ~2 min for 4 seeds x 118 tasks.
 
 use super::{Inference, Inferred, Prepared};
 use crate::env::N_ACTIONS;

@@ -19,8 +19,9 @@
 //!
 //! Cost: clarabel's time per interior-point iteration grows with the number of rows (the
 //! columns of `G` are dense), and clarabel has no warm start, so row generation pays one full
-//! solve per round; it wins only when the final row set is a small fraction of all rows (for
-//! learned PSM it is about a third, and row generation is 1.1-1.5x faster; see `learn::psm`).
+//! solve per round; it wins only when the working set stays a small fraction of all rows.
+//! Optional constraint dropping (`drop_rounds`, `drop_above`) keeps it small: for learned PSM
+//! it turns a 1.1-1.5x gain into 1.8-2.8x (see `learn::psm`).
 
 use crate::error::{Error, Result};
 use clarabel::algebra::CscMatrix;
@@ -77,6 +78,12 @@ pub struct RowGen {
     pub tol: f64,
     /// Maximum rounds before giving up with an error.
     pub max_rounds: usize,
+    /// In the first `drop_rounds` rounds, rows whose residual at the round's solution exceeds
+    /// `drop_above` are removed from the working set before the violated rows are added
+    /// (constraint dropping: the working set stays small; after these rounds rows are only
+    /// added, so the method still terminates at the full optimum). 0 = never drop.
+    pub drop_rounds: usize,
+    pub drop_above: f64,
 }
 
 impl Default for RowGen {
@@ -86,6 +93,8 @@ impl Default for RowGen {
             batch: 256,
             tol: 1e-7,
             max_rounds: 200,
+            drop_rounds: 0,
+            drop_above: f64::INFINITY,
         }
     }
 }
@@ -257,6 +266,13 @@ pub fn solve_rowgen(p: &Program, rg: &RowGen) -> Result<Solution> {
         let add = most_violated(&res, &active, rg.batch, rg.tol);
         if add.is_empty() {
             return Ok(finish(p, w, round, rows.len(), iterations));
+        }
+        if round <= rg.drop_rounds {
+            rows.retain(|&i| {
+                let keep = res[i] <= rg.drop_above;
+                active[i] = keep;
+                keep
+            });
         }
         for i in add {
             active[i] = true;

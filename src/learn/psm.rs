@@ -58,19 +58,21 @@
 //! measures have many exact zeros, which makes the program degenerate at `eps = 0`);
 //! `R = max_z ||w(z)||` (every code lies in the ball). Entries whose `phi` row is zero (never
 //! reached by any code; 75% of them at `K = 128`) hold for every `w` and are left out. Solved by
-//! row generation ([`crate::infer::lp`], [`PSM_ROWGEN`]: first 2048 rows most violated at the
-//! ball's maximiser of the objective, then up to 2048 violated rows per round); the full
-//! program gives the same optimum (tested). Trainable parameters: `d`.
+//! row generation ([`crate::infer::lp`], [`PSM_ROWGEN`]: first the 2048 rows most violated at
+//! the ball's maximiser of the objective, then up to 256 violated rows per round, and in the
+//! first 5 rounds rows with residual above 0.1 are dropped from the working set, so it stays
+//! near the few rows that bind); the full program gives the same optimum (tested).
+//! Trainable parameters: `d`.
 //!
-//! Measured (release, one core, median over 18 tasks, on a shared and loaded machine):
-//! quick (`K = 128`, 5.9k rows): full 0.71 s, row generation 0.64 s (ratio 1.1);
-//! default (`K = 512`, 7.7k rows): full 0.77 s (about 19 interior-point iterations), row
-//! generation 0.64 s (3-5 rounds, about 75 iterations in all on at most 2.5k rows): ratio 1.2
-//! (1.45 in a quieter run: 0.67 s vs 0.46 s). Row generation is not 10x faster here:
-//! clarabel's cost per iteration grows with the number of rows (dense `phi` columns), it has
-//! no warm start, so each round is a fresh solve, and the final row set still holds about a
-//! third of the program. The lab uses row generation (`infer_z`, slightly faster);
-//! `benches/psm_lp.rs` benches both per task.
+//! Measured (release, one core, median over 18 tasks, on a shared machine):
+//! quick (`K = 128`, 5.9k rows): full 0.42 s, row generation 0.23 s (ratio 1.8);
+//! default (`K = 512`, 7.7k rows): full 0.48 s (about 19 interior-point iterations), row
+//! generation 0.17 s (4-5 rounds): ratio 2.8. Without constraint dropping, row generation was
+//! only 1.1-1.5x faster (every round re-solves the growing set from scratch: clarabel has no
+//! warm start and its cost per iteration grows with the rows). Not the 10x: the full
+//! program is already small after the never-reached rows are removed, and each round is a
+//! fresh interior-point solve. The lab uses row generation (`infer_z`); `benches/psm_lp.rs`
+//! benches both per task.
 //!
 //! State features (for `sf`/`rl`): `phi_state(s+) = U_d Sigma_d`, the top-`d` left singular
 //! vectors (scaled) of the `68 x (340 (d + 1))` matrix whose row `s+` lists `phi(., ., s+)`
@@ -204,9 +206,11 @@ pub const SLACK_FLOOR: f64 = 1e-6;
 /// Row-generation settings of the inference program.
 pub const PSM_ROWGEN: RowGen = RowGen {
     initial: 2048,
-    batch: 2048,
+    batch: 256,
     tol: 1e-7,
     max_rounds: 200,
+    drop_rounds: 5,
+    drop_above: 0.1,
 };
 
 /// `pi_z(s)` of codebook code `z`.
