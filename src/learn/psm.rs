@@ -35,7 +35,7 @@
 //! the best rank-`d` fit (quick `K = 128`: mean codebook error 0.47; default `K = 512`: 0.62).
 //! `steps > 0` adds full-batch Adam steps on [`psm_loss`] with Polyak targets (`tau`) from
 //! there (default 0: the targets of step 1 are already the loss's fixed point per code).
-//! Cost: quick 0.7 s, default 3-4 s per seed on one core.
+//! Cost: quick 0.7 s, default 2-4 s per seed on one core.
 //!
 //! The previous version trained from a random start with 200/2000 Adam steps and `tau = 0.01`:
 //! a target network that moves 1% per step performs only ~20 Bellman backups in 2000 steps
@@ -86,7 +86,9 @@
 //! deterministic policy from a far state rarely passes through a given goal, so for far
 //! states every code (and the LP's combination) predicts `Q(s, ., g) = 0`. Even with an exact
 //! codebook (`K = 16, 32`, error 1e-15) goal accuracy is ~0.2; it grows slowly with `K`
-//! (0.32 at 128, 0.43 at 512, 12-task samples) while RNI reaches ~0.87.
+//! (0.32 at 128, 0.43 at 512, 12-task samples) while RNI reaches ~0.87. Default profile,
+//! seed 0, all 118 tasks: goal accuracy 0.397 (normalised return 0.398), RNI 0.864 (0.734);
+//! the uniform policy scores ~0.31 on goal tasks.
 //!
 //! # Deviations
 //!
