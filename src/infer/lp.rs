@@ -10,10 +10,18 @@
 //!
 //! Two solvers that must reach the same optimum (tested):
 //! * [`solve_full`]: every row at once;
-//! * [`solve_rowgen`]: row generation (cutting planes). Solve with a subset of rows, evaluate
-//!   all rows at the solution, add the `batch` most violated ones (violation > `tol`), repeat.
-//!   Each round's feasible set contains the full one, so its optimum is an upper bound that
-//!   decreases to the full optimum; it stops when no row is violated by more than `tol`.
+//! * [`solve_rowgen`]: row generation (cutting planes). Start from the `initial` rows with the
+//!   smallest residual at the maximiser of `c^T w` over the bound alone (the most violated
+//!   there), solve, evaluate all rows at the solution, add the `batch` most violated ones
+//!   (violation > `tol`), repeat. Each round's feasible set contains the full one, so its
+//!   optimum is an upper bound that decreases to the full optimum; it stops when no row is
+//!   violated by more than `tol`. Needs a bounded `w` (`Box` or `Ball`).
+//!
+//! Cost: clarabel's time per interior-point iteration grows with the number of rows (the
+//! columns of `G` are dense), and clarabel has no warm start, so row generation pays one full
+//! solve per round; it wins only when the working set stays a small fraction of all rows.
+//! Optional constraint dropping (`drop_rounds`, `drop_above`) keeps it small: for learned PSM
+//! it turns a 1.1-1.5x gain into 1.8-2.8x (see `learn::psm`).
 
 use crate::error::{Error, Result};
 use clarabel::algebra::CscMatrix;
@@ -30,6 +38,8 @@ pub enum WBound {
     Box { lo: f64, hi: f64 },
     /// `||w||_2 <= radius`.
     Ball { radius: f64 },
+    /// No bound (only for programs whose rows already bound `w`; row generation rejects it).
+    Free,
 }
 
 /// An instance: `max c^T w` s.t. `G w + h >= 0`, `w in bound`.
@@ -51,6 +61,8 @@ pub struct Solution {
     pub rounds: usize,
     /// Rows in the last solved program.
     pub rows_used: usize,
+    /// Interior-point iterations summed over rounds.
+    pub iterations: usize,
     /// `max(0, -min_i (G w + h)_i)` over all rows.
     pub max_violation: f64,
 }
@@ -58,7 +70,7 @@ pub struct Solution {
 /// Row-generation settings.
 #[derive(Clone, Copy, Debug)]
 pub struct RowGen {
-    /// Rows in the first round (the most violated at `w = 0`, then by index).
+    /// Rows in the first round (smallest residual at the bound's maximiser of `c^T w`).
     pub initial: usize,
     /// Rows added per round.
     pub batch: usize,
@@ -66,6 +78,12 @@ pub struct RowGen {
     pub tol: f64,
     /// Maximum rounds before giving up with an error.
     pub max_rounds: usize,
+    /// In the first `drop_rounds` rounds, rows whose residual at the round's solution exceeds
+    /// `drop_above` are removed from the working set before the violated rows are added
+    /// (constraint dropping: the working set stays small; after these rounds rows are only
+    /// added, so the method still terminates at the full optimum). 0 = never drop.
+    pub drop_rounds: usize,
+    pub drop_above: f64,
 }
 
 impl Default for RowGen {
@@ -75,19 +93,20 @@ impl Default for RowGen {
             batch: 256,
             tol: 1e-7,
             max_rounds: 200,
+            drop_rounds: 0,
+            drop_above: f64::INFINITY,
         }
     }
 }
 
 fn residuals(p: &Program, w: &[f64]) -> Vec<f64> {
-    let d = w.len();
-    (0..p.g.nrows())
-        .map(|i| p.h[i] + (0..d).map(|k| p.g[(i, k)] * w[k]).sum::<f64>())
-        .collect()
+    let wv = faer::Col::from_fn(w.len(), |k| w[k]);
+    let gw = p.g * &wv;
+    (0..p.g.nrows()).map(|i| p.h[i] + gw[i]).collect()
 }
 
 /// Solves the program restricted to `rows`.
-fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
+fn solve_rows(p: &Program, rows: &[usize]) -> Result<(Vec<f64>, usize)> {
     let d = p.c.len();
     if p.g.ncols() != d || p.h.len() != p.g.nrows() {
         return Err(Error::Failed(format!(
@@ -110,6 +129,7 @@ fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
             v.extend(std::iter::repeat_n(0.0, d));
             v
         }),
+        WBound::Free => (0, Vec::new()),
     };
     let mut colptr = Vec::with_capacity(d + 1);
     let mut rowval = Vec::new();
@@ -134,6 +154,7 @@ fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
                 rowval.push(m + 1 + k);
                 nzval.push(-1.0);
             }
+            WBound::Free => {}
         }
         colptr.push(rowval.len());
     }
@@ -149,6 +170,7 @@ fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
     match p.bound {
         WBound::Box { .. } => cones.push(NonnegativeConeT(2 * d)),
         WBound::Ball { .. } => cones.push(SecondOrderConeT(d + 1)),
+        WBound::Free => {}
     }
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
@@ -161,12 +183,21 @@ fn solve_rows(p: &Program, rows: &[usize]) -> Result<Vec<f64>> {
         .map_err(|e| Error::Failed(format!("clarabel setup: {e:?}")))?;
     solver.solve();
     match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok((
+            solver.solution.x.clone(),
+            solver.solution.iterations as usize,
+        )),
         other => Err(Error::Failed(format!("psm lp: solver status {other:?}"))),
     }
 }
 
-fn finish(p: &Program, w: Vec<f64>, rounds: usize, rows_used: usize) -> Solution {
+fn finish(
+    p: &Program,
+    w: Vec<f64>,
+    rounds: usize,
+    rows_used: usize,
+    iterations: usize,
+) -> Solution {
     let res = residuals(p, &w);
     let max_violation = res.iter().fold(0.0f64, |m, &r| m.max(-r));
     let value = p.c.iter().zip(&w).map(|(a, b)| a * b).sum();
@@ -175,6 +206,7 @@ fn finish(p: &Program, w: Vec<f64>, rounds: usize, rows_used: usize) -> Solution
         value,
         rounds,
         rows_used,
+        iterations,
         max_violation,
     }
 }
@@ -182,8 +214,8 @@ fn finish(p: &Program, w: Vec<f64>, rounds: usize, rows_used: usize) -> Solution
 /// Solves with every row.
 pub fn solve_full(p: &Program) -> Result<Solution> {
     let rows: Vec<usize> = (0..p.g.nrows()).collect();
-    let w = solve_rows(p, &rows)?;
-    Ok(finish(p, w, 1, rows.len()))
+    let (w, it) = solve_rows(p, &rows)?;
+    Ok(finish(p, w, 1, rows.len(), it))
 }
 
 /// Indices of the `k` smallest residuals below `-tol`, most violated first.
@@ -201,20 +233,46 @@ pub fn solve_rowgen(p: &Program, rg: &RowGen) -> Result<Solution> {
     let n = p.g.nrows();
     let mut active = vec![false; n];
     let d = p.c.len();
-    let res0 = residuals(p, &vec![0.0; d]);
-    // First round: the most violated rows at w = 0, then the rows with the smallest residual.
+    // First round: the rows with the smallest residual at the maximiser of c^T w over the
+    // bound alone (the most violated rows there come first).
+    let w0: Vec<f64> = match p.bound {
+        WBound::Ball { radius } => {
+            let n = p.c.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if n > 0.0 {
+                p.c.iter().map(|v| radius * v / n).collect()
+            } else {
+                vec![0.0; d]
+            }
+        }
+        WBound::Box { lo, hi } => p.c.iter().map(|&v| if v > 0.0 { hi } else { lo }).collect(),
+        WBound::Free => {
+            return Err(Error::Failed(
+                "lp: row generation needs a bounded w (Box or Ball)".into(),
+            ));
+        }
+    };
+    let res0 = residuals(p, &w0);
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&a, &b| res0[a].total_cmp(&res0[b]).then(a.cmp(&b)));
     let mut rows: Vec<usize> = order.into_iter().take(rg.initial.min(n)).collect();
     for &i in &rows {
         active[i] = true;
     }
+    let mut iterations = 0;
     for round in 1..=rg.max_rounds {
-        let w = solve_rows(p, &rows)?;
+        let (w, it) = solve_rows(p, &rows)?;
+        iterations += it;
         let res = residuals(p, &w);
         let add = most_violated(&res, &active, rg.batch, rg.tol);
         if add.is_empty() {
-            return Ok(finish(p, w, round, rows.len()));
+            return Ok(finish(p, w, round, rows.len(), iterations));
+        }
+        if round <= rg.drop_rounds {
+            rows.retain(|&i| {
+                let keep = res[i] <= rg.drop_above;
+                active[i] = keep;
+                keep
+            });
         }
         for i in add {
             active[i] = true;

@@ -4,54 +4,105 @@
 //! # Model (tabular parameterisation — our choice for one-hot states)
 //!
 //! `M_z(s, a, s+) = phi(s, a, s+)^T w(z) + b(s, a, s+)` over free `(s, a)` rows and free `s+`
-//! columns, with `phi` a free table (`(68*5*68) x d`), `b` a free table, and `w(z)` a free
-//! vector per code, used through `w = sqrt(d) u / ||u||` (on the sphere of radius `sqrt(d)`).
-//! The codebook has `codes` deterministic random policies: code `z` is a random 16-bit
-//! integer and `pi_z(s)` is a uniformly random action from an RNG seeded with
-//! `(z, s)` (`rng::derive_seed(z, "psm/<s>")`).
+//! columns (`68*5*68 = 23,120` entries), with `phi` a table (`23,120 x d`), `b` a table and
+//! `w(z)` a vector per code. The codebook has `codes` (`K`) deterministic random policies:
+//! code `z` is a random 16-bit integer and `pi_z(s)` is a uniformly random action from an RNG
+//! seeded with `(z, s)` (`rng::derive_seed(z, "psm/<s>")`).
 //!
-//! # Loss (full batch: every dataset transition `i`, every next state `j`)
+//! # Loss (the reference's, full batch: every dataset transition `i`, every next state `j`)
 //!
 //! `L = mean_z [ 0.5 mean_i sum_j rho(j) (M_z(i, j) - gamma Mbar_z(s'_i pi_z(s'_i), j))^2
 //!              - (1 - gamma) mean_i M_z(i, s'_i) ]`,
 //!
 //! the reference's `0.5 mean_{i != j} (M_ij - gamma target_ij)^2 - (1 - gamma) mean_i M_ii` in
-//! expectation (`s+ ~ rho`, the next-state marginal; the `i = j` term is not removed). `Mbar`
-//! uses Polyak-averaged target tables. Adam on `phi`, `b`, `u`; the gradients are plain
-//! matrix products (gradchecked in `tests/sm_families.rs`).
+//! expectation (`s+ ~ rho`, the dataset's next-state marginal). `Mbar` is the target.
+//! [`psm_loss`] computes it and its gradients (gradchecked in `tests/sm_families.rs`).
+//!
+//! # Training (how the loss is minimised)
+//!
+//! For a one-hot, full-batch problem the loss has a closed-form minimiser, reached in two steps:
+//! 1. Targets: for each code, the loss's fixed point with a free table,
+//!    `Y_z(i, j) = gamma Y_z(s'_i pi_z(s'_i), j) + (1 - gamma) 1[j = s'_i] / rho(j)`, is computed
+//!    on the dataset's transition table by applying this Bellman target `2^12` times (by
+//!    doubling, [`code_fixed_point`]; `gamma^4096 < 1e-17`).
+//! 2. Fit: the squared term at a fixed target is a `rho`-weighted rank-`d` affine regression
+//!    of the `K` tables, solved by a thin SVD (weighted affine PCA): `b` the mean table,
+//!    `phi` the top-`d` weighted principal directions, `w(z)` whitened code coordinates
+//!    (`mean_z w w^T = I`, so `mean_z ||w(z)||^2 = d`).
+//!
+//! With `K <= d + 1` this is exact: every code's measure is reproduced (tested: error
+//! < 1e-6) and the gradient of the loss at the tables vanishes (tested). With `K > d + 1` it is
+//! the best rank-`d` fit (quick `K = 128`: mean codebook error 0.47; default `K = 512`: 0.62).
+//! `steps > 0` adds full-batch Adam steps on [`psm_loss`] with Polyak targets (`tau`) from
+//! there (default 0: the targets of step 1 are already the loss's fixed point per code).
+//! Cost: quick 0.7 s, default 2-4 s per seed on one core.
+//!
+//! The previous version trained from a random start with 200/2000 Adam steps and `tau = 0.01`:
+//! a target network that moves 1% per step performs only ~20 Bellman backups in 2000 steps
+//! while the horizon is `1 / (1 - gamma) = 100`, so the measures held ~`1 - 0.99^20` of their
+//! mass (relative error 0.985 against the exact `M^pi`): gross undertraining, not a
+//! convention bug. Its LP objective also missed the density factor `rho(j)` (below).
 //!
 //! # Successor-measure convention
 //!
 //! The fixed point is `M_z(s, a, s+) rho(s+) = (1 - gamma) M^{pi_z}(s, a, s+)` (DESIGN.md's
 //! measure, counting `s_{t+1}` from `t = 0`), so the predicted measure is
-//! `M_hat = rho(s+) M_z / (1 - gamma)`.
+//! `M_hat = rho(s+) M_z / (1 - gamma)`; its rows sum to `1 / (1 - gamma)` (tested).
 //!
 //! # Inference (native and `ff`'s start point)
 //!
-//! `max_w mean_{(s,a)} sum_{s+} (phi w + b)(s, a, s+) r(s+)` subject to `phi w + b >= 0` on
-//! every free `(s, a, s+)` triple and `||w|| <= sqrt(d)`, by row generation
-//! ([`crate::infer::lp`]), with the nonnegativity relaxed to `>= -slack`, `slack` the largest
-//! violation among the trained codes' own measures (without it the program is infeasible: the
-//! learned measures dip slightly below zero); then `Q = (phi w* + b) r` and the greedy policy. The objective
-//! "return from the free start states" is the mean `Q` over free states and all first actions
-//! (linear in `w`). Trainable parameters: `d`.
+//! `max_w mean_{(s,a)} sum_{s+} M_hat_w(s, a, s+) r(s+)` (the mean predicted `Q` over free
+//! states and first actions; linear in `w`, with the `rho(s+) / (1 - gamma)` factor) subject to
+//! `phi w + b >= -eps` and `||w|| <= R`, then `Q = M_hat_w* r` and the greedy policy.
+//! `eps = 1e-6 + max(0, -b)` (so `w = 0`, the mean code, is strictly feasible; the codes'
+//! measures have many exact zeros, which makes the program degenerate at `eps = 0`);
+//! `R = max_z ||w(z)||` (every code lies in the ball). Entries whose `phi` row is zero (never
+//! reached by any code; 75% of them at `K = 128`) hold for every `w` and are left out. Solved by
+//! row generation ([`crate::infer::lp`], [`PSM_ROWGEN`]: first the 2048 rows most violated at
+//! the ball's maximiser of the objective, then up to 256 violated rows per round, and in the
+//! first 5 rounds rows with residual above 0.1 are dropped from the working set, so it stays
+//! near the few rows that bind); the full program gives the same optimum (tested).
+//! Trainable parameters: `d`.
+//!
+//! Measured (release, one core, median over 18 tasks, on a shared machine):
+//! quick (`K = 128`, 5.9k rows): full 0.42 s, row generation 0.23 s (ratio 1.8);
+//! default (`K = 512`, 7.7k rows): full 0.48 s (about 19 interior-point iterations), row
+//! generation 0.17 s (4-5 rounds): ratio 2.8. Without constraint dropping, row generation was
+//! only 1.1-1.5x faster (every round re-solves the growing set from scratch: clarabel has no
+//! warm start and its cost per iteration grows with the rows). Not the 10x: the full
+//! program is already small after the never-reached rows are removed, and each round is a
+//! fresh interior-point solve. The lab uses row generation (`infer_z`); `benches/psm_lp.rs`
+//! benches both per task.
 //!
 //! State features (for `sf`/`rl`): `phi_state(s+) = U_d Sigma_d`, the top-`d` left singular
 //! vectors (scaled) of the `68 x (340 (d + 1))` matrix whose row `s+` lists `phi(., ., s+)`
 //! and `b(., ., s+)`; zero rows on walls.
 //!
+//! # Why the scores stay low (measured, not a bug)
+//!
+//! The affine span of `K` random deterministic policies' state measures, intersected with
+//! `M >= 0`, is a relaxation: an affine combination of measures is not the measure of a
+//! policy (the paper's theorem is over state-action visitations, per start), and a random
+//! deterministic policy from a far state rarely passes through a given goal, so for far
+//! states every code (and the LP's combination) predicts `Q(s, ., g) = 0`. Even with an exact
+//! codebook (`K = 16, 32`, error 1e-15) goal accuracy is ~0.2; it grows slowly with `K`
+//! (0.32 at 128, 0.43 at 512, 12-task samples) while RNI reaches ~0.87. Default profile,
+//! seed 0, all 118 tasks: goal accuracy 0.397 (normalised return 0.398), RNI 0.864 (0.734);
+//! the uniform policy scores ~0.31 on goal tasks.
+//!
 //! # Deviations
 //!
-//! * Tabular `phi`, `b`, `w` instead of networks (exact for one-hot states, full batch).
+//! * Tabular `phi`, `b`, `w` instead of networks (exact for one-hot states, full batch), and
+//!   the loss minimised in closed form (fixed-point targets + weighted affine PCA) instead of
+//!   by SGD; `w(z)` whitened, not on the sphere of radius `sqrt(d)`.
+//! * A fixed codebook of `K` codes instead of a fresh 16-bit code per sample.
 //! * The published inference is gradient descent-ascent; we solve the program exactly with
-//!   clarabel, with a norm-ball bound on `w` (a second-order cone) instead of a box.
-
+//!   clarabel, with a norm ball of radius `max_z ||w(z)||` on `w` (a second-order cone).
 use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::infer::Inferred;
 use crate::infer::lp::{self, Program, RowGen, WBound};
-use crate::learn::fb::{gaussian, next_state_marginal, normalise_rows, normalise_rows_backward};
 use crate::nn::Adam;
 use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
@@ -59,8 +110,13 @@ use crate::tasks::Task;
 use faer::Mat;
 use rand::RngExt;
 
-/// PSM hyper-parameters. Defaults: `d = 50`, `codes = 32`, `steps = 2000`, `lr = 3e-3`,
+/// PSM hyper-parameters. Defaults: `d = 50`, `codes = 512`, `steps = 0`, `lr = 1e-4`,
 /// `tau = 0.01`.
+///
+/// * `d`: dimension of `w` (the paper's 50);
+/// * `codes`: codebook size `K` (random deterministic policies);
+/// * `steps`: full-batch Adam steps on the reference loss after the closed-form start;
+/// * `lr`, `tau`: Adam learning rate and Polyak rate of the target tables for those steps.
 #[derive(Clone, Debug)]
 pub struct PsmParams {
     pub d: usize,
@@ -74,9 +130,9 @@ impl Default for PsmParams {
     fn default() -> Self {
         PsmParams {
             d: 50,
-            codes: 32,
-            steps: 2000,
-            lr: 3e-3,
+            codes: 512,
+            steps: 0,
+            lr: 1e-4,
             tau: 0.01,
         }
     }
@@ -84,10 +140,13 @@ impl Default for PsmParams {
 
 impl PsmParams {
     pub fn validate(&self) -> Result<()> {
-        for (v, f) in [(self.d, "d"), (self.codes, "codes"), (self.steps, "steps")] {
+        for (v, f) in [(self.d, "d"), (self.codes, "codes")] {
             if v == 0 {
                 return Err(Error::param("psm", f, "must be at least 1"));
             }
+        }
+        if self.codes < 2 {
+            return Err(Error::param("psm", "codes", "need at least 2 codes"));
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return Err(Error::param("psm", "lr", "must be positive"));
@@ -118,26 +177,62 @@ pub struct PsmRep {
     /// `(68*5*68) x d`, row `(i*A + a) * 68 + j` for free indices `i`, `j`.
     pub phi: Mat<f64>,
     pub b: Vec<f64>,
+    /// Next-state marginal of the dataset over free states.
     pub rho: Vec<f64>,
     pub gamma: f64,
     pub d: usize,
     pub state_features: Mat<f64>,
+    /// The reference loss at the returned tables (targets = the tables themselves).
     pub final_loss: f64,
     pub n_states: usize,
-    /// Slack of the nonnegativity constraint: the largest violation `max(0, -min M_z)` among
-    /// the trained codebook's own measures (so every trained code is feasible).
+    /// The largest entry of `row_slack`.
     pub slack: f64,
+    /// Per-entry slack `eps = SLACK_FLOOR + max(0, -b)` (so `w = 0` is feasible).
+    pub row_slack: Vec<f64>,
+    /// `max(0, -min_z min (phi w(z) + b))`: how far the codes' own reconstructions dip below 0.
+    pub code_violation: f64,
+    /// Entries with a non-zero `phi` row (the inference program's rows) and their `phi` rows.
+    pub lp_rows: Vec<usize>,
+    pub lp_g: Mat<f64>,
+    /// Codebook codes `z` (16-bit integers) and their weights `w(z)` (`K x d`).
+    pub codes: Vec<u64>,
+    pub code_w: Mat<f64>,
+    /// Radius of the inference ball: the largest code norm `max_z ||w(z)||`.
+    pub radius: f64,
 }
+
+/// Smallest slack of the nonnegativity constraint (keeps the program strictly feasible: the
+/// codes' measures have many exact zeros, which makes the program degenerate at zero slack).
+pub const SLACK_FLOOR: f64 = 1e-6;
+
+/// Row-generation settings of the inference program.
+pub const PSM_ROWGEN: RowGen = RowGen {
+    initial: 2048,
+    batch: 256,
+    tol: 1e-7,
+    max_rounds: 200,
+    drop_rounds: 5,
+    drop_above: 0.1,
+};
 
 /// `pi_z(s)` of codebook code `z`.
 pub fn code_action(z: u64, s: usize) -> usize {
     (derive_seed(z, &format!("psm/{s}")) % N_ACTIONS as u64) as usize
 }
 
-/// The loss (module doc) for codes with weights `w` (`K x d`, already on the sphere) and its
-/// semi-gradients w.r.t. `phi`, `b` and `w` (the target `phi_t w_t + b_t` is held fixed, as
-/// target networks are; training passes the current `w` as `w_t`). `next_row[i]` is, per code, the row index of
-/// `(s'_i, pi_z(s'_i))`; `phi_t`, `b_t` are the target tables.
+/// The deterministic policy `pi_z` over all `n_states` cells (walls get action 0).
+pub fn code_policy(z: u64, n_states: usize, free: &[usize]) -> Policy {
+    let mut acts = vec![0; n_states];
+    for &s in free {
+        acts[s] = code_action(z, s);
+    }
+    policy::from_actions(&acts)
+}
+
+/// The loss (module doc) for codes with weights `w` (`K x d`) and its semi-gradients w.r.t.
+/// `phi`, `b` and `w` (the target `phi_t w_t + b_t` is held fixed, as target networks are).
+/// `next_row[z][i]` is the row index of `(s'_i, pi_z(s'_i))`, `next_col[i]` the free index of
+/// `s'_i`; `phi_t`, `b_t`, `w_t` are the target tables.
 #[allow(clippy::too_many_arguments)]
 pub fn psm_loss(
     phi: &Mat<f64>,
@@ -183,6 +278,85 @@ pub fn psm_loss(
     (loss, dphi, db, dw)
 }
 
+/// The tabular fixed point of the loss for one code: `Y(i, j) = (1 - gamma) N(i, j) / rho(j)`
+/// with `N(i, .) = e_{s'_i} + gamma N(next(i), .)` (`next` = `next_row` of the code), i.e.
+/// the Bellman target applied `2^12 = 4096` times (by doubling: `N_{2k}(i) = N_k(i) +
+/// gamma^k N_k(next^k(i))`, `gamma^4096 < 1e-17`). Returned as a vector over `i * nf + j`.
+pub fn code_fixed_point(
+    next_col: &[usize],
+    next: &[usize],
+    rho_free: &[f64],
+    gamma: f64,
+) -> Vec<f64> {
+    let nf = rho_free.len();
+    let n_rows = next_col.len();
+    let mut n = vec![0.0; n_rows * nf];
+    for i in 0..n_rows {
+        n[i * nf + next_col[i]] = 1.0;
+    }
+    let mut f = next.to_vec();
+    let mut g = gamma;
+    for _ in 0..12 {
+        let mut out = n.clone();
+        for i in 0..n_rows {
+            let (o, src) = (i * nf, f[i] * nf);
+            for j in 0..nf {
+                out[o + j] += g * n[src + j];
+            }
+        }
+        n = out;
+        f = f.iter().map(|&x| f[x]).collect();
+        g *= g;
+    }
+    for i in 0..n_rows {
+        for j in 0..nf {
+            n[i * nf + j] *= (1.0 - gamma) / rho_free[j];
+        }
+    }
+    n
+}
+
+/// The `rho`-weighted affine principal subspace of the code tables: with
+/// `X(idx, z) = sqrt(rho_j) Y_z(idx)`, `mu` its mean over codes and `X - mu 1^T = U S V^T`,
+/// `b = mu / sqrt(rho)`, `phi = diag(1/sqrt(rho)) U_d S_d / sqrt(K)`, `w(z) = sqrt(K) V_d(z, .)`
+/// (whitened codes: `mean_z w w^T = I`, so `mean_z ||w(z)||^2 = d`). This minimises the squared
+/// term of the loss at a fixed target (columns beyond the rank `K - 1` are zero).
+fn affine_pca(
+    y: &[Vec<f64>],
+    rho_free: &[f64],
+    d: usize,
+) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+    let k = y.len();
+    let n_par = y[0].len();
+    let nf = rho_free.len();
+    let sq = |idx: usize| rho_free[idx % nf].sqrt();
+    let mu: Vec<f64> = (0..n_par)
+        .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
+        .collect();
+    let x = Mat::from_fn(n_par, k, |idx, z| sq(idx) * (y[z][idx] - mu[idx]));
+    let svd = x
+        .thin_svd()
+        .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
+    let sv = svd.S().column_vector();
+    let r = d.min(k);
+    let kf = k as f64;
+    let phi = Mat::from_fn(n_par, d, |idx, c| {
+        if c < r {
+            svd.U()[(idx, c)] * sv[c] / (kf.sqrt() * sq(idx))
+        } else {
+            0.0
+        }
+    });
+    let w = Mat::from_fn(k, d, |z, c| {
+        if c < r {
+            kf.sqrt() * svd.V()[(z, c)]
+        } else {
+            0.0
+        }
+    });
+    Ok((phi, mu, w))
+}
+
 impl Learner for PsmLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
         Ok(Box::new(self.fit(ctx)?))
@@ -211,8 +385,11 @@ impl PsmLearner {
                 next_col[i * N_ACTIONS + a] = index[t];
             }
         }
-        let rho_all = next_state_marginal(data);
-        let rho_free: Vec<f64> = free.iter().map(|&s| rho_all[s]).collect();
+        // Next-state marginal of the dataset (over free states).
+        let mut rho_free = vec![0.0; nf];
+        for t in &data.transitions {
+            rho_free[index[t.next]] += 1.0 / data.len() as f64;
+        }
         let mut rng = rng(ctx.seed, "psm/train");
         let codes: Vec<u64> = (0..p.codes)
             .map(|_| rng.random_range(0..65536u64))
@@ -230,76 +407,93 @@ impl PsmLearner {
             .collect();
         let d = p.d;
         let n_par = n_rows * nf;
-        let mut phi = Mat::from_fn(n_par, d, |_, _| 0.01 * gaussian(&mut rng));
-        let mut b = vec![0.0; n_par];
-        let mut u = Mat::from_fn(p.codes, d, |_, _| gaussian(&mut rng));
-        let mut phi_t = phi.clone();
-        let mut b_t = b.clone();
-        let total = n_par * d + n_par + p.codes * d;
-        let mut opt = Adam::<f64>::new(total, p.lr);
-        let mut params = vec![0.0; total];
-        let mut grads = vec![0.0; total];
-        let mut last = 0.0;
-        for _ in 0..p.steps {
-            let w = normalise_rows(&u);
-            let (loss, dphi, db, dw) = psm_loss(
-                &phi, &b, &w, &w, &phi_t, &b_t, &next_col, &next_row, &rho_free, ctx.gamma,
-            );
-            if !loss.is_finite() {
-                return Err(Error::Failed("psm: loss is not finite".into()));
-            }
-            last = loss;
-            let du = normalise_rows_backward(&u, &dw);
-            // Pack, step, unpack.
-            let mut o = 0;
-            for c in 0..d {
+        let tables: Vec<Vec<f64>> = next_row
+            .iter()
+            .map(|nr| code_fixed_point(&next_col, nr, &rho_free, ctx.gamma))
+            .collect();
+        let (mut phi, mut b, mut w) = affine_pca(&tables, &rho_free, d)?;
+        drop(tables);
+        if p.steps > 0 {
+            let mut phi_t = phi.clone();
+            let mut b_t = b.clone();
+            let mut w_t = w.clone();
+            let total = n_par * d + n_par + p.codes * d;
+            let mut opt = Adam::<f64>::new(total, p.lr);
+            let mut params = vec![0.0; total];
+            let mut grads = vec![0.0; total];
+            for _ in 0..p.steps {
+                let (loss, dphi, db, dw) = psm_loss(
+                    &phi, &b, &w, &w_t, &phi_t, &b_t, &next_col, &next_row, &rho_free, ctx.gamma,
+                );
+                if !loss.is_finite() {
+                    return Err(Error::Failed("psm: loss is not finite".into()));
+                }
+                let mut o = 0;
+                for c in 0..d {
+                    for r in 0..n_par {
+                        params[o] = phi[(r, c)];
+                        grads[o] = dphi[(r, c)];
+                        o += 1;
+                    }
+                }
                 for r in 0..n_par {
-                    params[o] = phi[(r, c)];
-                    grads[o] = dphi[(r, c)];
+                    params[o] = b[r];
+                    grads[o] = db[r];
                     o += 1;
                 }
-            }
-            for r in 0..n_par {
-                params[o] = b[r];
-                grads[o] = db[r];
-                o += 1;
-            }
-            for c in 0..d {
-                for r in 0..p.codes {
-                    params[o] = u[(r, c)];
-                    grads[o] = du[(r, c)];
-                    o += 1;
+                for c in 0..d {
+                    for r in 0..p.codes {
+                        params[o] = w[(r, c)];
+                        grads[o] = dw[(r, c)];
+                        o += 1;
+                    }
                 }
-            }
-            opt.step_slices(&mut params, &grads);
-            let mut o = 0;
-            for c in 0..d {
+                opt.step_slices(&mut params, &grads);
+                let mut o = 0;
+                for c in 0..d {
+                    for r in 0..n_par {
+                        phi[(r, c)] = params[o];
+                        phi_t[(r, c)] += p.tau * (params[o] - phi_t[(r, c)]);
+                        o += 1;
+                    }
+                }
                 for r in 0..n_par {
-                    phi[(r, c)] = params[o];
-                    phi_t[(r, c)] += p.tau * (params[o] - phi_t[(r, c)]);
+                    b[r] = params[o];
+                    b_t[r] += p.tau * (params[o] - b_t[r]);
                     o += 1;
                 }
-            }
-            for r in 0..n_par {
-                b[r] = params[o];
-                b_t[r] += p.tau * (params[o] - b_t[r]);
-                o += 1;
-            }
-            for c in 0..d {
-                for r in 0..p.codes {
-                    u[(r, c)] = params[o];
-                    o += 1;
+                for c in 0..d {
+                    for r in 0..p.codes {
+                        w[(r, c)] = params[o];
+                        w_t[(r, c)] += p.tau * (params[o] - w_t[(r, c)]);
+                        o += 1;
+                    }
                 }
             }
         }
-        let wfin = normalise_rows(&u);
-        let mfin = &phi * wfin.transpose();
-        let mut slack: f64 = 0.0;
+        let (final_loss, ..) = psm_loss(
+            &phi, &b, &w, &w, &phi, &b, &next_col, &next_row, &rho_free, ctx.gamma,
+        );
+        let mfin = &phi * w.transpose();
+        // The codes' own largest violation of M >= 0 (rank-d reconstruction error; a
+        // diagnostic) and the per-entry slack that keeps w = 0 feasible.
+        let mut code_violation: f64 = 0.0;
         for r in 0..n_par {
             for z in 0..p.codes {
-                slack = slack.max(-(mfin[(r, z)] + b[r]));
+                code_violation = code_violation.max(-(mfin[(r, z)] + b[r]));
             }
         }
+        let row_slack: Vec<f64> = b.iter().map(|&v| SLACK_FLOOR + (-v).max(0.0)).collect();
+        let slack = row_slack.iter().copied().fold(0.0, f64::max);
+        // Entries whose phi row is zero (never reached by any code) hold for every w
+        // (b + eps > 0); the inference program keeps only the others.
+        let lp_rows: Vec<usize> = (0..n_par)
+            .filter(|&r| (0..d).any(|c| phi[(r, c)] != 0.0))
+            .collect();
+        let lp_g = Mat::from_fn(lp_rows.len(), d, |i, c| phi[(lp_rows[i], c)]);
+        let radius = (0..p.codes)
+            .map(|z| (0..d).map(|c| w[(z, c)] * w[(z, c)]).sum::<f64>().sqrt())
+            .fold(0.0, f64::max);
         // State features: top-d left singular vectors of the per-s+ table.
         let width = n_rows * (d + 1);
         let x = Mat::from_fn(nf, width, |j, col| {
@@ -326,9 +520,16 @@ impl PsmLearner {
             gamma: ctx.gamma,
             d,
             state_features,
-            final_loss: last,
+            final_loss,
             n_states: data.n_states,
             slack,
+            row_slack,
+            code_violation,
+            lp_rows,
+            lp_g,
+            codes,
+            code_w: w,
+            radius,
         })
     }
 }
@@ -339,43 +540,54 @@ impl PsmRep {
     }
     /// Raw `M_w = phi w + b` over (free row, free column) index `row * 68 + j`.
     fn raw(&self, w: &[f64]) -> Vec<f64> {
-        (0..self.phi.nrows())
-            .map(|r| self.b[r] + (0..self.d).map(|c| self.phi[(r, c)] * w[c]).sum::<f64>())
-            .collect()
+        let wv = faer::Col::from_fn(self.d, |c| w[c]);
+        let pw = &self.phi * &wv;
+        (0..self.phi.nrows()).map(|r| self.b[r] + pw[r]).collect()
     }
-    /// The inference program's solution `w*` for reward `r`.
-    pub fn solve(&self, r: &[f64], row_generation: bool) -> Result<lp::Solution> {
+    /// `w(z)` of the `k`-th codebook code.
+    pub fn code_weights(&self, k: usize) -> Vec<f64> {
+        (0..self.d).map(|c| self.code_w[(k, c)]).collect()
+    }
+    /// The inference program for reward `r` (module doc): objective `c`, constraint offset `h`.
+    pub fn program_parts(&self, r: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let nf = self.nf();
         let n_rows = self.phi.nrows() / nf;
+        // Weight of raw entry (i, j) in the mean predicted Q: rho_j r_j / ((1 - gamma) n_rows).
+        let wt: Vec<f64> = (0..nf)
+            .map(|j| self.rho[j] * r[self.free[j]] / ((1.0 - self.gamma) * n_rows as f64))
+            .collect();
         let c: Vec<f64> = (0..self.d)
             .map(|k| {
                 (0..self.phi.nrows())
-                    .map(|idx| self.phi[(idx, k)] * r[self.free[idx % nf]])
+                    .map(|idx| self.phi[(idx, k)] * wt[idx % nf])
                     .sum::<f64>()
-                    / n_rows as f64
             })
             .collect();
-        let h: Vec<f64> = self.b.iter().map(|v| v + self.slack).collect();
+        let h: Vec<f64> = self
+            .lp_rows
+            .iter()
+            .map(|&r| self.b[r] + self.row_slack[r])
+            .collect();
+        (c, h)
+    }
+    /// The inference program's solution `w*` for reward `r`.
+    pub fn solve(&self, r: &[f64], row_generation: bool) -> Result<lp::Solution> {
+        self.solve_with(r, row_generation.then_some(&PSM_ROWGEN))
+    }
+    /// As [`PsmRep::solve`], with explicit row-generation settings (`None`: the full program).
+    pub fn solve_with(&self, r: &[f64], rg: Option<&RowGen>) -> Result<lp::Solution> {
+        let (c, h) = self.program_parts(r);
         let prog = Program {
             c: &c,
-            g: &self.phi,
+            g: &self.lp_g,
             h: &h,
             bound: WBound::Ball {
-                radius: (self.d as f64).sqrt(),
+                radius: self.radius,
             },
         };
-        if row_generation {
-            lp::solve_rowgen(
-                &prog,
-                &RowGen {
-                    initial: 512,
-                    batch: 512,
-                    tol: 1e-6,
-                    max_rounds: 200,
-                },
-            )
-        } else {
-            lp::solve_full(&prog)
+        match rg {
+            Some(rg) => lp::solve_rowgen(&prog, rg),
+            None => lp::solve_full(&prog),
         }
     }
 }
@@ -394,6 +606,7 @@ impl Representation for PsmRep {
         vec![
             ("psm_loss".into(), self.final_loss),
             ("psm_slack".into(), self.slack),
+            ("psm_code_violation".into(), self.code_violation),
         ]
     }
 }
