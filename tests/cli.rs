@@ -182,19 +182,55 @@ fn reproduce_quick_writes_the_selected_rows_and_marks_the_rest() {
             assert!(md.contains(&cell), "{md}");
         }
     }
-    // A rerun resumes: nothing new to run, identical content.
-    let before = raw.clone();
+    // Running a finished run again regenerates it: identical outside measured times.
+    let before = urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap();
     let st = urlab().args(args).arg(&dir).status().unwrap();
     assert!(st.success());
-    assert_eq!(
-        std::fs::read_to_string(dir.join("table3.csv")).unwrap(),
-        before
-    );
+    let after = urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap();
+    urlab::lab::report::compare_deterministic(&before, &after, "rerun").unwrap();
     assert!(
         std::fs::read_dir(&dir).unwrap().all(|e| !e
             .unwrap()
             .file_name()
             .to_string_lossy()
             .ends_with(".tmp"))
+    );
+}
+
+#[test]
+fn an_interrupted_run_resumes_from_what_is_on_disk() {
+    let dir = tmp("resume");
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = |rows: &str| {
+        let args = [
+            "reproduce",
+            "--table",
+            "3",
+            "--profile",
+            "quick",
+            "--seeds",
+            "1",
+            "--rows",
+            rows,
+            "--out",
+        ];
+        assert!(urlab().args(args).arg(&dir).status().unwrap().success());
+        urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap()
+    };
+    let first = run("Oracle");
+    // A larger run over the same directory keeps the Oracle records (its measured times are
+    // unchanged, so they were not recomputed) and adds MISL.
+    let second = run("Oracle,MISL");
+    let oracle = |rs: &[urlab::lab::report::Record]| {
+        rs.iter()
+            .filter(|r| r.row == "Oracle")
+            .cloned()
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(oracle(&first), oracle(&second));
+    assert!(
+        second
+            .iter()
+            .any(|r| r.row == "MISL" && r.accuracy.is_some())
     );
 }

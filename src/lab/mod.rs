@@ -288,13 +288,35 @@ pub fn run(plan: &Plan) -> Result<Vec<Record>> {
             && r.status != "not implemented"
             && !r.status.starts_with("failed")
     });
-    let done = |label: &str, seed: usize| {
+    let is_done = |existing: &[Record], label: &str, seed: usize| {
         plan.suites.iter().all(|(s, _)| {
             existing
                 .iter()
                 .any(|r| r.row == label && r.seed == seed && r.suite == s.name)
         })
     };
+    // An interrupted run resumes; a run whose every target (selected row, seed in this shard)
+    // is already on disk is a finished run, and running it again regenerates those targets.
+    let targets: Vec<(&str, usize)> = (0..plan.spec.seeds)
+        .flat_map(|seed| {
+            plan.rows
+                .iter()
+                .enumerate()
+                .filter(move |(ri, _)| plan.in_shard(*ri, seed))
+                .map(move |(_, pr)| (pr.row.label, seed))
+        })
+        .collect();
+    if targets
+        .iter()
+        .all(|&(label, seed)| is_done(&existing, label, seed))
+    {
+        existing.retain(|r| {
+            !targets
+                .iter()
+                .any(|&(label, seed)| r.row == label && r.seed == seed)
+        });
+    }
+    let done = |label: &str, seed: usize| is_done(&existing, label, seed);
     let mut records: Vec<Record> = existing.clone();
     // Rows that are not implemented are recorded without running anything.
     for (ri, pr) in plan.rows.iter().enumerate() {
