@@ -47,6 +47,9 @@ struct RunArgs {
     /// Run only these rows (comma-separated labels, e.g. SF,PSM+FF); default every row.
     #[arg(long, value_delimiter = ',')]
     rows: Option<Vec<String>>,
+    /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
+    #[arg(long)]
+    map: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -74,6 +77,7 @@ impl RunArgs {
                 show_progress,
                 shard,
                 rows: self.rows.clone(),
+                map: self.map.clone(),
             })
             .collect();
         for s in &specs {
@@ -122,6 +126,9 @@ enum Command {
         /// A task-suite CSV (header `task,0,...,120`, then name and r(s) per row).
         #[arg(long)]
         tasks: PathBuf,
+        /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
+        #[arg(long)]
+        map: Option<PathBuf>,
         #[arg(long)]
         out: PathBuf,
         #[arg(long, default_value_t = 0.99)]
@@ -132,6 +139,9 @@ enum Command {
         /// `uniform`, or a policy CSV (`s,0,1,2,3,4` header, then the state and 5 probabilities per row).
         #[arg(long, default_value = "uniform")]
         policy: String,
+        /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
+        #[arg(long)]
+        map: Option<PathBuf>,
         #[arg(long, default_value_t = 0.99)]
         gamma: f64,
         #[arg(long)]
@@ -176,6 +186,14 @@ enum Command {
     List,
 }
 
+/// The MDP: a map file, or the built-in four-room.
+fn load_env(map: Option<&std::path::Path>) -> Result<GridWorld> {
+    match map {
+        Some(path) => Ok(GridWorld::from_map_file(path)?),
+        None => Ok(GridWorld::four_room()),
+    }
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Tasks { out } => {
@@ -198,10 +216,11 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Oracle {
             tasks: path,
+            map,
             out,
             gamma,
         } => {
-            let env = GridWorld::four_room();
+            let env = load_env(map.as_deref())?;
             let suite = tasks::read_csv(&path, env.n_states())?;
             let mut text = String::from("task,s,a,q_star,optimal\n");
             for task in &suite.tasks {
@@ -223,10 +242,11 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Measure {
             policy: which,
+            map,
             gamma,
             out,
         } => {
-            let env = GridWorld::four_room();
+            let env = load_env(map.as_deref())?;
             let pi = if which == "uniform" {
                 policy::uniform(&env)
             } else {

@@ -234,3 +234,38 @@ fn an_interrupted_run_resumes_from_what_is_on_disk() {
             .any(|r| r.row == "MISL" && r.accuracy.is_some())
     );
 }
+
+#[test]
+fn custom_maps_are_used_and_malformed_maps_are_named() {
+    let good = tmp("small.map");
+    std::fs::write(&good, "#####\n#   #\n# # #\n#   #\n#####\n").unwrap();
+    let out = tmp("small_m.csv");
+    let st = urlab()
+        .args(["measure", "--map", good.to_str().unwrap(), "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(
+        text.lines().count(),
+        1 + 25 * 5,
+        "5x5 map: 25 states x 5 actions"
+    );
+    let bad = tmp("bad.map");
+    std::fs::write(&bad, "#####\n#  x#\n#####\n").unwrap();
+    expect_error(
+        &[
+            "measure",
+            "--map",
+            bad.to_str().unwrap(),
+            "--out",
+            "/dev/null",
+        ],
+        "row 2, column 4",
+    );
+    expect_error(
+        &["reproduce", "--map", "/nonexistent.map", "--dry-run"],
+        "/nonexistent.map",
+    );
+}

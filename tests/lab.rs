@@ -14,6 +14,7 @@ fn spec(table: u8, out: PathBuf, shard: Option<(usize, usize)>) -> RunSpec {
         out_dir: out,
         goal_csv: None,
         rni_csv: None,
+        map: None,
         show_progress: false,
         shard,
         // Cheap rows keep this file fast; `urlab reproduce --check` (CI) covers every row.

@@ -41,6 +41,8 @@ pub struct RunSpec {
     /// Suites to use instead of the committed/generated ones (goal, rni).
     pub goal_csv: Option<PathBuf>,
     pub rni_csv: Option<PathBuf>,
+    /// An ASCII map file instead of the built-in four-room map.
+    pub map: Option<PathBuf>,
     pub show_progress: bool,
     /// Run only shard `i` of `n` (0-based) of the (row, seed) pairs: pair `k` (seed-major,
     /// table order) belongs to shard `k % n`.
@@ -94,7 +96,10 @@ pub struct Plan {
 impl Plan {
     pub fn build(spec: RunSpec) -> Result<Plan> {
         spec.validate()?;
-        let env = GridWorld::four_room();
+        let env = match &spec.map {
+            Some(path) => GridWorld::from_map_file(path)?,
+            None => GridWorld::four_room(),
+        };
         let data = Dataset::full_coverage(&env);
         let goal = match &spec.goal_csv {
             Some(p) => tasks::read_csv(p, env.n_states())?,
