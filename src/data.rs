@@ -122,6 +122,57 @@ pub struct Trajectory {
     pub actions: Vec<usize>,
 }
 
+/// The dataset as a state-major table over its free states: `free[i]` the `i`-th free state,
+/// `next[i * A + a]` the free index of the successor of `(free[i], a)`, and `rho[j]` the
+/// dataset's next-state marginal over free index `j`. Only a full-coverage dataset (every action
+/// of every free state, successors among the free states) has one: state-major sweeps (every
+/// free state and every action for a latent) are then legal.
+#[derive(Clone, Debug)]
+pub struct StateTable {
+    pub free: Vec<usize>,
+    pub next: Vec<usize>,
+    pub rho: Vec<f64>,
+}
+
+impl StateTable {
+    pub fn new(data: &Dataset) -> crate::error::Result<StateTable> {
+        let free = data.states.clone();
+        let mut index = vec![usize::MAX; data.n_states];
+        for (i, &s) in free.iter().enumerate() {
+            index[s] = i;
+        }
+        let mut next = Vec::with_capacity(free.len() * N_ACTIONS);
+        for &s in &free {
+            for a in 0..N_ACTIONS {
+                let t = data
+                    .next_of(s, a)
+                    .map(|t| index[t])
+                    .filter(|&t| t != usize::MAX);
+                next.push(t.ok_or_else(|| {
+                    crate::error::Error::Failed(format!(
+                        "state-major sweeps need a full-coverage dataset: (state {s}, action {a}) \
+                         is missing or leaves the dataset's states"
+                    ))
+                })?);
+            }
+        }
+        let mut rho = vec![0.0; free.len()];
+        for t in &data.transitions {
+            if index[t.next] != usize::MAX {
+                rho[index[t.next]] += 1.0 / data.len() as f64;
+            }
+        }
+        Ok(StateTable { free, next, rho })
+    }
+    /// Number of free states.
+    pub fn len(&self) -> usize {
+        self.free.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.free.is_empty()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -5,6 +5,7 @@
 //! The modules mirror the paper's two phases:
 //! `env -> exact -> data -> learn (reward-free) -> infer (reward-based) -> score -> lab`.
 
+pub mod ceiling;
 pub mod data;
 pub mod env;
 pub mod error;
@@ -13,6 +14,7 @@ pub mod infer;
 pub mod io;
 pub mod lab;
 pub mod learn;
+pub mod linalg;
 pub mod nn;
 pub mod policy;
 pub mod profile;

@@ -64,6 +64,7 @@ const fn i(
 #[rustfmt::skip]
 pub static LEARNERS: &[LearnerEntry] = &[
     l("oracle", "Oracle", Caps::NATIVE, "value iteration on the true MDP (exact optimum)", |_| Ok(Box::new(learn::oracle::OracleLearner))),
+    l("one-step-exact", "1-step (exact)", Caps::NATIVE, "greedy on the exact Q of the uniform behaviour policy (one policy-improvement step)", |_| Ok(Box::new(learn::one_step_exact::OneStepExactLearner))),
     l("fb", "SF", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT), "discrete forward-backward representation (two F heads, normalised B), z = E[r B]", |p| Ok(Box::new(learn::fb::FbLearner::new(p.fb.clone())?))),
     l("psm", "PSM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT), "proto successor measures over a codebook of random policies, LP (row generation) inference", |p| Ok(Box::new(learn::psm::PsmLearner::new(p.psm.clone())?))),
     l("psm-exact", "PSM (exact)", Caps::NATIVE, "exact proto successor measures (null space of the true Bellman flow), LP inference", |_| Ok(Box::new(learn::psm_exact::PsmExactLearner { row_generation: false }))),

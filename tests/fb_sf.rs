@@ -89,6 +89,101 @@ fn fb_weighted_loss_gradients_pass_gradcheck() {
     }
 }
 
+/// Gradcheck of the state-major sweep loss `fb_sweep_loss` (cell weights `rho`, a diagonal
+/// weight other than 1) plus the `rho`-weighted `ortho_loss`, through the `sqrt(d)`
+/// normalisation of `B`.
+#[test]
+fn fb_sweep_and_ortho_losses_pass_gradcheck() {
+    let (n, m, d) = (7, 4, 3);
+    let f1 = pseudo(n, d, 1);
+    let f2 = pseudo(n, d, 2);
+    let y = pseudo(m, d, 3);
+    let t = pseudo(n, m, 4);
+    let rho = [0.1, 0.2, 0.3, 0.4];
+    let next = [0, 1, 2, 3, 0, 2, 1];
+    let loss_of = |f1: &Mat<f64>, f2: &Mat<f64>, y: &Mat<f64>| {
+        let b = fb::normalise_rows(y);
+        let (l, dfs, db) = fb::fb_sweep_loss([f1, f2], &b, &t, &rho, &next, 0.9, 0.1);
+        let (lo, dbo) = fb::ortho_loss(&b, &rho, 0.3);
+        (l + lo, dfs, db + dbo)
+    };
+    let (_, dfs, db) = loss_of(&f1, &f2, &y);
+    let dy = fb::normalise_rows_backward(&y, &db);
+    let mut x = flat(&f1);
+    x.extend(flat(&f2));
+    x.extend(flat(&y));
+    let mut g = flat(&dfs[0]);
+    g.extend(flat(&dfs[1]));
+    g.extend(flat(&dy));
+    let k = n * d;
+    let rep = check_gradient(
+        |v| {
+            loss_of(
+                &unflat(&v[..k], n, d),
+                &unflat(&v[k..2 * k], n, d),
+                &unflat(&v[2 * k..], m, d),
+            )
+            .0
+        },
+        &x,
+        &g,
+        1e-5,
+        1e-6,
+    );
+    assert!(rep.passed(), "{rep}");
+}
+
+/// On a full-coverage table with uniform `rho` and every cell reached equally often, the sweep
+/// loss of one latent equals the all-pairs full-batch loss over the same transitions.
+#[test]
+fn fb_sweep_loss_is_the_full_batch_loss_over_the_table() {
+    let (_, data) = setup();
+    let table = urlab::data::StateTable::new(&data).unwrap();
+    let (nf, d) = (table.len(), 3);
+    let rows = nf * N_ACTIONS;
+    let f1 = pseudo(rows, d, 5);
+    let f2 = pseudo(rows, d, 6);
+    let bcells = fb::normalise_rows(&pseudo(nf, d, 7));
+    let t = pseudo(rows, nf, 8);
+    let (sweep, ..) =
+        fb::fb_sweep_loss([&f1, &f2], &bcells, &t, &table.rho, &table.next, 0.95, 0.05);
+    // Full batch: row r = (free i, action a) is the transition to next[r]; B rows at s'_j.
+    let bt = Mat::from_fn(rows, d, |j, c| bcells[(table.next[j], c)]);
+    let tt = Mat::from_fn(rows, rows, |i, j| t[(i, table.next[j])]);
+    let (full, ..) = fb::fb_loss_weighted([&f1, &f2], &bt, &tt, 0.95, 0.05, 0.0, true);
+    assert!(
+        (sweep - full).abs() < 1e-10 * (1.0 + full.abs()),
+        "{sweep} vs {full}"
+    );
+}
+
+/// The documented training discount: on both committed suites, the policies optimal at
+/// `train_gamma = 0.95` (uniform over their optimal actions) are optimal at the scoring
+/// discount 0.99 on at least 99.9% of (task, state) pairs.
+#[test]
+fn train_gamma_optimal_policies_are_optimal_at_the_scoring_gamma() {
+    let env = GridWorld::four_room();
+    let tg = fb::FbParams::default().train_gamma.unwrap();
+    assert_eq!(Some(tg), sf::SfParams::default().train_gamma);
+    for suite in [
+        tasks::read_csv(std::path::Path::new("tasks/goal.csv"), env.n_states()).unwrap(),
+        tasks::read_csv(std::path::Path::new("tasks/rni.csv"), env.n_states()).unwrap(),
+    ] {
+        let mut acc = 0.0;
+        for t in &suite.tasks {
+            let pi = urlab::ceiling::optimal_policy(&env, &t.reward, tg).unwrap();
+            let truth = score::TaskTruth::new(&env, t, 0.99).unwrap();
+            acc += score::accuracy(&env, &pi, &truth);
+        }
+        let acc = acc / suite.tasks.len() as f64;
+        println!(
+            "{}: optimal at {tg}, accuracy at 0.99 = {acc:.5}",
+            suite.name
+        );
+        assert!(acc >= 0.999, "{}: {acc}", suite.name);
+    }
+}
+
 /// A test representation exposing fixed features (e.g. the 121x121 identity).
 struct Fixed(Mat<f64>, Cumulant);
 impl urlab::learn::Representation for Fixed {
@@ -255,7 +350,7 @@ fn sf_one_hot_is_exact_fb() {
     for t in suite.tasks.iter().step_by(9) {
         let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
         let pi = raw.psi.policy(&z);
-        let psi = raw.successor_features(&z, gamma);
+        let psi = raw.successor_features(&z);
         let m = exact::successor_measure(&env, &pi, gamma).unwrap();
         let err = exact::measure_error(&env, &psi, &m);
         assert!(err <= 0.6, "goal {:?}: psi vs M error {err}", t.goal);
@@ -431,7 +526,7 @@ fn diag_sf() {
         for t in suite.tasks.iter().step_by(20) {
             let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
             let pi = raw.psi.policy(&z);
-            let psi = raw.successor_features(&z, gamma);
+            let psi = raw.successor_features(&z);
             let m = exact::successor_measure(&env, &pi, gamma).unwrap();
             // one-hot phi: psi == M (columns = states)
             let err = exact::measure_error(&env, &psi, &m);

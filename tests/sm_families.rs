@@ -610,3 +610,64 @@ fn ff_maximises_the_predicted_return_and_never_lowers_it() {
         );
     }
 }
+
+/// Guards PSM's LP and read-out: the same state-only LP over the affine span of the 68 exact
+/// optimal goal measures (affine PCA centred at their mean, d = 50) scores 1.0 on the goal
+/// tasks (every 23rd of the 68, to keep the suite fast: the optimal measures are dense, so
+/// this program has every entry as a row and takes seconds per task; all 68 measured 1.0), so a low learned score comes from the basis, not
+/// from the program.
+#[test]
+fn psm_lp_over_the_optimal_goal_span_solves_every_goal_task() {
+    use urlab::learn::psm;
+    let (env, data) = setup();
+    let gamma = 0.99;
+    let table = urlab::data::StateTable::new(&data).unwrap();
+    let (free, nf) = (table.free.clone(), table.len());
+    let goals = tasks::goal_suite(&env);
+    let tables: Vec<Vec<f64>> = goals
+        .tasks
+        .iter()
+        .map(|t| {
+            let q = exact::value_iteration(&env, &t.reward, gamma).unwrap();
+            let m = exact::successor_measure(&env, &policy::greedy(&q), gamma).unwrap();
+            let mut y = vec![0.0; nf * N_ACTIONS * nf];
+            for (i, &s) in free.iter().enumerate() {
+                for a in 0..N_ACTIONS {
+                    for (j, &t) in free.iter().enumerate() {
+                        y[(i * N_ACTIONS + a) * nf + j] =
+                            (1.0 - gamma) * m[(s * N_ACTIONS + a, t)] / table.rho[j];
+                    }
+                }
+            }
+            y
+        })
+        .collect();
+    let (phi, b, w) = psm::affine_pca(&tables, &table.rho, 50, None).unwrap();
+    let rep = psm::PsmRep::assemble(
+        free,
+        env.n_states(),
+        phi,
+        b,
+        w,
+        table.rho.clone(),
+        gamma,
+        Vec::new(),
+        0.0,
+    )
+    .unwrap();
+    for t in goals.tasks.iter().step_by(23) {
+        let t0 = std::time::Instant::now();
+        let sol = rep.solve(&t.reward, true).unwrap();
+        println!(
+            "{}: LP {:.2} s, {} rounds",
+            t.name,
+            t0.elapsed().as_secs_f64(),
+            sol.rounds
+        );
+        let m = urlab::learn::LatentPolicies::predicted_measure(&rep, &sol.w);
+        let pi = policy::greedy(&exact::q_from_measure(&m, &t.reward));
+        let truth = urlab::score::TaskTruth::new(&env, t, gamma).unwrap();
+        let acc = urlab::score::accuracy(&env, &pi, &truth);
+        assert!(acc > 1.0 - 1e-12, "{}: accuracy {acc}", t.name);
+    }
+}

@@ -6,7 +6,9 @@
 //! `J_hat(z') = mean_{free s} sum_a pi_{z'}(s, a) (M_hat_{z'} r)(s, a)` (the representation's
 //! own predicted measure, never the true one), keeps the `elite` best, and moves `mu` to their
 //! mean and `sigma` to their standard deviation (floored at `min_sigma`). The best latent seen
-//! (including `z0`) is returned. Latents are rescaled to the norm of `z0` when it is non-zero
+//! (including `z0`) is returned. Latents outside the family's feasible set
+//! ([`LatentPolicies::feasible`]: PSM's `phi w + b >= 0` and its ball) score `-inf`: their
+//! predicted measures are not measures, so their `J_hat` is meaningless. Latents are rescaled to the norm of `z0` when it is non-zero
 //! (FB lives on the sphere; PSM's `w` in the ball), so search happens over directions.
 //! Trainable parameters: `dim z`. Predicted measure: `M_hat` of the returned latent.
 //!
@@ -141,7 +143,12 @@ impl Prepared for Bound<'_> {
                     let z = fix((0..dim)
                         .map(|k| mu[k] + sigma[k] * gaussian(&mut rng))
                         .collect());
-                    (predicted_return(self.latent, &z, task, free), z)
+                    let j = if self.latent.feasible(&z) {
+                        predicted_return(self.latent, &z, task, free)
+                    } else {
+                        f64::NEG_INFINITY
+                    };
+                    (j, z)
                 })
                 .collect();
             pop.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -157,7 +164,11 @@ impl Prepared for Bound<'_> {
             }
         }
         let z = best.1;
-        Ok(Inferred::new(self.latent.policy(&z, task), dim)
-            .with_measure(self.latent.predicted_measure(&z)))
+        Ok(
+            Inferred::new(self.latent.policy(&z, task), dim).with_measure_at(
+                self.latent.predicted_measure(&z),
+                self.latent.measure_gamma(),
+            ),
+        )
     }
 }

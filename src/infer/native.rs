@@ -5,6 +5,7 @@
 use super::{Inference, Inferred, Prepared};
 use crate::error::{Error, Result};
 use crate::learn::{Context, NativeInference, Representation};
+use crate::policy::Policy;
 use crate::tasks::Task;
 
 pub struct Native;
@@ -27,5 +28,15 @@ impl Inference for Native {
 impl Prepared for Bound<'_> {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         self.0.infer(task, ctx)
+    }
+    fn ceiling(&self, task: &Task, ctx: &Context, inferred: &Inferred) -> Option<Result<Policy>> {
+        self.0.ceiling(task, ctx, inferred)
+    }
+    fn checkpoints(&self) -> Vec<(usize, Box<dyn Prepared + '_>)> {
+        self.0
+            .checkpoints()
+            .into_iter()
+            .map(|(step, n)| (step, Box::new(Bound(n)) as Box<dyn Prepared>))
+            .collect()
     }
 }

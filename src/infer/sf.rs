@@ -58,11 +58,16 @@
 
 use super::{Inference, Inferred, Prepared};
 use crate::data::Dataset;
+use crate::data::StateTable;
+use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::fb::{ForwardNet, sphere, to_sphere};
-use crate::learn::pvf::pinv_solve;
+use crate::learn::fb::{
+    ForwardNet, check_lr, check_train_gamma, scheduled_lr, sphere, sweep_rows, to_sphere,
+};
 use crate::learn::{Context, Cumulant, Representation};
+use crate::linalg::pinv_solve;
 use crate::nn::{Adam, polyak};
+use crate::policy::Policy;
 use crate::rng::rng;
 use crate::tasks::Task;
 use faer::Mat;
@@ -81,6 +86,13 @@ pub struct SfParams {
     pub lr: f64,
     pub tau: f64,
     pub mix_ratio: f64,
+    /// Cosine decay of the learning rate from `lr` to `lr_final` (`None`: constant).
+    pub lr_final: Option<f64>,
+    /// The discount of the TD phase (`None`: the lab's scoring discount).
+    pub train_gamma: Option<f64>,
+    /// State-major full sweeps: `K` latents per step over every free state and all five
+    /// action heads (`0`: batches of dataset transitions, one latent per row).
+    pub sweep_latents: usize,
     /// Overrides the representation's declared cumulant (`None`: use
     /// `StateFeatures::cumulant`).
     pub cumulant: Option<Cumulant>,
@@ -96,6 +108,9 @@ impl Default for SfParams {
             lr: 1e-3,
             tau: 0.1,
             mix_ratio: 0.1,
+            lr_final: None,
+            train_gamma: Some(0.95),
+            sweep_latents: 5,
             cumulant: None,
         }
     }
@@ -113,9 +128,8 @@ impl SfParams {
                 return Err(Error::param("sf", f, "must be at least 1"));
             }
         }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return Err(Error::param("sf", "lr", "must be positive"));
-        }
+        check_lr("sf", self.lr, self.lr_final)?;
+        check_train_gamma("sf", self.train_gamma)?;
         if !(self.tau > 0.0 && self.tau <= 1.0) {
             return Err(Error::param("sf", "tau", "must lie in (0, 1]"));
         }
@@ -139,6 +153,7 @@ impl Sf {
 }
 
 /// Successor features trained over frozen features.
+#[derive(Clone)]
 pub struct SfPrepared {
     pub psi: ForwardNet,
     /// Rescaled features, `S x d`.
@@ -146,7 +161,11 @@ pub struct SfPrepared {
     /// Cumulant rows over the dataset transitions (`|D| x d`), the regression design.
     pub design: Mat<f64>,
     pub cumulant: Cumulant,
+    /// The discount the successor features were trained at.
+    pub gamma: f64,
     next_states: Vec<usize>,
+    /// Snapshots during training ([`crate::learn::fb::curve_steps`]), for learning curves.
+    pub checkpoints: Vec<(usize, SfPrepared)>,
 }
 
 /// The TD loss (module doc) and its gradient with respect to both heads' `psi` rows, given
@@ -236,50 +255,105 @@ pub fn train_sf(
     let mut psi = ForwardNet::new(n_states, d, p.hidden, p.layers, rng.random());
     let mut target = psi.net.clone();
     let mut opt = Adam::for_mlp(&psi.net, p.lr);
-    let full = p.batch >= data.len();
-    let n = if full { data.len() } else { p.batch };
-    let g = ctx.gamma;
-    for _ in 0..p.steps {
-        let idx: Vec<usize> = if full {
-            (0..n).collect()
+    let g = p.train_gamma.unwrap_or(ctx.gamma);
+    let table = if p.sweep_latents > 0 {
+        Some(StateTable::new(data)?)
+    } else {
+        None
+    };
+    let latent = |rng: &mut rand::rngs::StdRng| {
+        if !goal_z.is_empty() && rng.random::<f64>() < p.mix_ratio {
+            goal_z[rng.random_range(0..goal_z.len())].clone()
         } else {
-            data.sample_indices(&mut rng, n)
-        };
-        let tr: Vec<_> = idx.iter().map(|&i| data.transitions[i]).collect();
-        let zs: Vec<Vec<f64>> = (0..n)
-            .map(|_| {
-                if !goal_z.is_empty() && rng.random::<f64>() < p.mix_ratio {
-                    goal_z[rng.random_range(0..goal_z.len())].clone()
-                } else {
-                    sphere(&mut rng, d)
-                }
-            })
-            .collect();
-        let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
-        let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
-        let ft = target.predict(psi.input(&s2, &zs).as_ref());
-        let mut y = Mat::<f64>::zeros(n, d);
-        for i in 0..n {
-            let (a, k) = psi.greedy(&ft, i, &zs[i]);
-            let c = psi.col(k, a);
-            for t in 0..d {
-                y[(i, t)] = (1.0 - g) * design[(idx[i], t)] + g * ft[(i, c + t)] as f64;
-            }
+            sphere(rng, d)
         }
-        let out = psi.net.forward(psi.input(&s, &zs).as_ref());
-        let rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
-            Mat::from_fn(n, d, |i, t| out[(i, psi.col(k, tr[i].a) + t)] as f64)
+    };
+    let curve = crate::learn::fb::curve_steps(p.steps);
+    let next_states: Vec<usize> = data.transitions.iter().map(|t| t.next).collect();
+    let mut snapshots = Vec::new();
+    for step in 0..p.steps {
+        opt.lr = scheduled_lr(p.lr, p.lr_final, step, p.steps);
+        // Rows (state, action, cumulant row, latent) and their TD targets y (module doc).
+        let (input, acts, y) = match &table {
+            None => {
+                let full = p.batch >= data.len();
+                let n = if full { data.len() } else { p.batch };
+                let idx: Vec<usize> = if full {
+                    (0..n).collect()
+                } else {
+                    data.sample_indices(&mut rng, n)
+                };
+                let tr: Vec<_> = idx.iter().map(|&i| data.transitions[i]).collect();
+                let zs: Vec<Vec<f64>> = (0..n).map(|_| latent(&mut rng)).collect();
+                let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
+                let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
+                let ft = target.predict(psi.input(&s2, &zs).as_ref());
+                let mut y = Mat::<f64>::zeros(n, d);
+                for i in 0..n {
+                    let (a, k) = psi.greedy(&ft, i, &zs[i]);
+                    let c = psi.col(k, a);
+                    for t in 0..d {
+                        y[(i, t)] = (1.0 - g) * design[(idx[i], t)] + g * ft[(i, c + t)] as f64;
+                    }
+                }
+                let rows: Vec<(usize, usize)> =
+                    tr.iter().enumerate().map(|(i, t)| (i, t.a)).collect();
+                (psi.input(&s, &zs), rows, y)
+            }
+            Some(tab) => {
+                // K latents, each over every free state: input row k * nf + i; the target row of
+                // (free i, action a) is k * nf + next(i, a), in the same forward pass.
+                let nf = tab.len();
+                let zs: Vec<Vec<f64>> = (0..p.sweep_latents).map(|_| latent(&mut rng)).collect();
+                let (states, zrows) = sweep_rows(&tab.free, &zs);
+                let input = psi.input(&states, &zrows);
+                let ft = target.predict(input.as_ref());
+                let greedy: Vec<(usize, usize)> = (0..zrows.len())
+                    .map(|r| psi.greedy(&ft, r, &zrows[r]))
+                    .collect();
+                let n = zs.len() * nf * N_ACTIONS;
+                let mut y = Mat::<f64>::zeros(n, d);
+                let mut rows = Vec::with_capacity(n);
+                for k in 0..zs.len() {
+                    for i in 0..nf {
+                        for a in 0..N_ACTIONS {
+                            let j = tab.next[i * N_ACTIONS + a];
+                            let tr = k * nf + j;
+                            let (at, kt) = greedy[tr];
+                            let c = psi.col(kt, at);
+                            let (s, s2) = (tab.free[i], tab.free[j]);
+                            for t in 0..d {
+                                let cum = match cumulant {
+                                    Cumulant::Next => phi[(s2, t)],
+                                    Cumulant::Difference => phi[(s2, t)] - phi[(s, t)],
+                                };
+                                y[(rows.len(), t)] = (1.0 - g) * cum + g * ft[(tr, c + t)] as f64;
+                            }
+                            rows.push((k * nf + i, a));
+                        }
+                    }
+                }
+                (input, rows, y)
+            }
+        };
+        let n = acts.len();
+        let out = psi.net.forward(input.as_ref());
+        let heads: [Mat<f64>; 2] = std::array::from_fn(|k| {
+            Mat::from_fn(n, d, |r, t| {
+                let (i, a) = acts[r];
+                out[(i, psi.col(k, a) + t)] as f64
+            })
         });
-        let (loss, grad) = sf_td_loss([&rows[0], &rows[1]], &y);
+        let (loss, grad) = sf_td_loss([&heads[0], &heads[1]], &y);
         if !loss.is_finite() {
             return Err(Error::Failed("sf: loss is not finite".into()));
         }
-        let mut gout = Mat::<f32>::zeros(n, psi.net.output_dim());
+        let mut gout = Mat::<f32>::zeros(out.nrows(), psi.net.output_dim());
         for k in 0..2 {
-            for i in 0..n {
-                let c = psi.col(k, tr[i].a);
+            for (r, &(i, a)) in acts.iter().enumerate() {
+                let c = psi.col(k, a);
                 for t in 0..d {
-                    gout[(i, c + t)] = grad[k][(i, t)] as f32;
+                    gout[(i, c + t)] += grad[k][(r, t)] as f32;
                 }
             }
         }
@@ -287,13 +361,29 @@ pub fn train_sf(
         psi.net.backward_params(gout.as_ref());
         opt.step(&mut psi.net);
         polyak(&mut target, &psi.net, p.tau);
+        if curve.contains(&(step + 1)) {
+            snapshots.push((
+                step + 1,
+                SfPrepared {
+                    psi: psi.clone(),
+                    phi: phi.clone(),
+                    design: design.clone(),
+                    cumulant,
+                    gamma: g,
+                    next_states: next_states.clone(),
+                    checkpoints: Vec::new(),
+                },
+            ));
+        }
     }
     Ok(SfPrepared {
         psi,
         phi,
         design,
         cumulant,
-        next_states: data.transitions.iter().map(|t| t.next).collect(),
+        gamma: g,
+        next_states,
+        checkpoints: snapshots,
     })
 }
 
@@ -307,9 +397,9 @@ impl SfPrepared {
     }
     /// `psi^{pi_z}(s, a)` in DESIGN.md's units (`sum_t gamma^t E[c_{t+1}]`, the network's
     /// `(1 - gamma)`-normalised output divided by `1 - gamma`), `(S*A) x d`, head mean.
-    pub fn successor_features(&self, z: &[f64], gamma: f64) -> Mat<f64> {
+    pub fn successor_features(&self, z: &[f64]) -> Mat<f64> {
         let m = self.psi.mean_heads(z);
-        Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] / (1.0 - gamma))
+        Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] / (1.0 - self.gamma))
     }
 }
 
@@ -331,5 +421,22 @@ impl Prepared for SfPrepared {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
         let z = to_sphere(&self.z_of(&task.reward)?);
         Ok(Inferred::new(self.psi.policy(&z), 0))
+    }
+    fn checkpoints(&self) -> Vec<(usize, Box<dyn Prepared + '_>)> {
+        self.checkpoints
+            .iter()
+            .map(|(s, p)| (*s, Box::new(p.clone()) as Box<dyn Prepared>))
+            .collect()
+    }
+    /// The optimal policy of the projected reward `phi z` at the lab's discount.
+    fn ceiling(&self, task: &Task, ctx: &Context, _: &Inferred) -> Option<Result<Policy>> {
+        Some(crate::ceiling::projected_reward_policy(
+            ctx.env,
+            &self.phi,
+            &self.design,
+            &self.next_states,
+            &task.reward,
+            ctx.gamma,
+        ))
     }
 }

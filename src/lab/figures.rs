@@ -147,6 +147,7 @@ pub fn pareto_svg(path: &Path, title: &str, points: &[ParetoPoint]) -> Result<()
             .draw_series(LineSeries::new(steps, RED.stroke_width(2)))
             .map_err(plot_err)?
             .label("Pareto frontier");
+        let mut placed: Vec<(f64, f64)> = Vec::new();
         for (i, p) in points.iter().enumerate() {
             let on_front = front.contains(&i);
             let colour = if on_front { RED } else { BLUE };
@@ -154,10 +155,20 @@ pub fn pareto_svg(path: &Path, title: &str, points: &[ParetoPoint]) -> Result<()
             chart
                 .draw_series(std::iter::once(Circle::new(xy, 5, colour.filled())))
                 .map_err(plot_err)?;
+            // Labels of nearby points (within a factor 3 in params and 0.03 in accuracy) are
+            // stacked downwards so that they do not overprint.
+            let mut label = (xy.0 * 1.15, xy.1 + 0.015);
+            while placed
+                .iter()
+                .any(|&(x, y)| (label.0 / x).ln().abs() < 3f64.ln() && (label.1 - y).abs() < 0.03)
+            {
+                label.1 -= 0.035;
+            }
+            placed.push(label);
             chart
                 .draw_series(std::iter::once(Text::new(
                     p.label.clone(),
-                    (xy.0 * 1.15, xy.1 + 0.015),
+                    label,
                     ("sans-serif", 13).into_font(),
                 )))
                 .map_err(plot_err)?;
@@ -176,6 +187,188 @@ fn heat(v: f64, max: f64) -> RGBColor {
     };
     let c = |a: f64, b: f64| (a + (b - a) * t.clamp(0.0, 1.0)) as u8;
     RGBColor(c(255.0, 8.0), c(255.0, 48.0), c(255.0, 107.0))
+}
+
+/// One panel of a curve figure: a title, a y-axis label and named series of
+/// `(step, mean, standard error)` points.
+pub struct CurvePanel {
+    pub title: String,
+    pub y_desc: String,
+    pub series: Vec<(String, Vec<(f64, f64, f64)>)>,
+}
+
+/// Learning curves: panels side by side, each series a line with standard-error bars.
+pub fn curves_svg(path: &Path, title: &str, panels: &[CurvePanel]) -> Result<()> {
+    register_font();
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let tmp = path.with_extension("svg.tmp");
+    {
+        let root =
+            SVGBackend::new(&tmp, (460 * panels.len().max(1) as u32, 420)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let (top, body) = root.split_vertically(34);
+        top.draw(&Text::new(
+            title.to_string(),
+            (10, 8),
+            ("sans-serif", 15).into_font(),
+        ))
+        .map_err(plot_err)?;
+        let areas = body.split_evenly((1, panels.len().max(1)));
+        for (panel, area) in panels.iter().zip(&areas) {
+            let pts = panel.series.iter().flat_map(|s| s.1.iter());
+            let xmax = pts.clone().map(|p| p.0).fold(1.0, f64::max);
+            let ymax = pts.map(|p| p.1 + p.2).fold(0.0, f64::max).max(1e-9) * 1.05;
+            let mut chart = ChartBuilder::on(area)
+                .caption(&panel.title, ("sans-serif", 13))
+                .margin(12)
+                .x_label_area_size(35)
+                .y_label_area_size(45)
+                .build_cartesian_2d(0.0..xmax, 0.0..ymax)
+                .map_err(plot_err)?;
+            chart
+                .configure_mesh()
+                .x_desc("training steps")
+                .y_desc(panel.y_desc.as_str())
+                .label_style(("sans-serif", 11))
+                .draw()
+                .map_err(plot_err)?;
+            for (k, (name, pts)) in panel.series.iter().enumerate() {
+                let colour = Palette99::pick(k).to_rgba();
+                chart
+                    .draw_series(LineSeries::new(
+                        pts.iter().map(|p| (p.0, p.1)),
+                        colour.stroke_width(2),
+                    ))
+                    .map_err(plot_err)?
+                    .label(name.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
+                chart
+                    .draw_series(pts.iter().map(|p| {
+                        PathElement::new(vec![(p.0, p.1 - p.2), (p.0, p.1 + p.2)], colour)
+                    }))
+                    .map_err(plot_err)?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 11))
+                .position(SeriesLabelPosition::LowerRight)
+                .draw()
+                .map_err(plot_err)?;
+        }
+        root.present().map_err(plot_err)?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// Parses a record's curve (`step:accuracy:sm_error|...`).
+pub fn parse_curve(s: &str) -> Vec<(usize, f64, Option<f64>)> {
+    s.split('|')
+        .filter_map(|p| {
+            let mut it = p.split(':');
+            let step = it.next()?.parse().ok()?;
+            let acc = it.next()?.parse().ok()?;
+            let sm = it.next().and_then(|x| x.parse().ok());
+            Some((step, acc, sm))
+        })
+        .collect()
+}
+
+/// Mean and standard error over seeds of one row's curve on one suite (`sm`: the error
+/// column instead of accuracy); points where every seed has a value.
+fn curve_stats(records: &[&Record], suite: &str, sm: bool) -> Vec<(f64, f64, f64)> {
+    let curves: Vec<Vec<(usize, f64, Option<f64>)>> = records
+        .iter()
+        .filter(|r| r.suite == suite && !r.curve.is_empty())
+        .map(|r| parse_curve(&r.curve))
+        .collect();
+    let Some(first) = curves.first() else {
+        return Vec::new();
+    };
+    first
+        .iter()
+        .enumerate()
+        .filter_map(|(k, &(step, ..))| {
+            let v: Option<Vec<f64>> = curves
+                .iter()
+                .map(|c| c.get(k).and_then(|p| if sm { p.2 } else { Some(p.1) }))
+                .collect();
+            let v = v?;
+            let (m, se) = mean_se(&v);
+            Some((step as f64, m, se))
+        })
+        .collect()
+}
+
+/// The learning-curve figures from the raw records of both tables: `curves_fb.svg` (row SF:
+/// accuracy and measure error per suite) and `curves_sf.svg` (every X+SF row, accuracy per
+/// suite).
+pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::PathBuf>> {
+    let mut written = Vec::new();
+    let rows_of = |label: &str| -> Vec<&Record> {
+        let t: Vec<&Record> = records.iter().filter(|r| r.row == label).collect();
+        let first = t.first().map(|r| r.table);
+        t.into_iter().filter(|r| Some(r.table) == first).collect()
+    };
+    let fb = rows_of("SF");
+    if fb.iter().any(|r| !r.curve.is_empty()) {
+        let panels = vec![
+            CurvePanel {
+                title: "accuracy (curve subset of tasks)".into(),
+                y_desc: "accuracy".into(),
+                series: ["goal", "rni"]
+                    .iter()
+                    .map(|s| (s.to_string(), curve_stats(&fb, s, false)))
+                    .collect(),
+            },
+            CurvePanel {
+                title: "successor-measure error (at train_gamma)".into(),
+                y_desc: "relative Frobenius error".into(),
+                series: ["goal", "rni"]
+                    .iter()
+                    .map(|s| (s.to_string(), curve_stats(&fb, s, true)))
+                    .collect(),
+            },
+        ];
+        let path = dir.join("curves_fb.svg");
+        curves_svg(
+            &path,
+            "SF (FB): learning curves, mean ± s.e. over seeds",
+            &panels,
+        )?;
+        written.push(path);
+    }
+    let mut labels: Vec<String> = records
+        .iter()
+        .filter(|r| r.inference == "sf" && !r.curve.is_empty())
+        .map(|r| r.row.clone())
+        .collect();
+    labels.sort();
+    labels.dedup();
+    if !labels.is_empty() {
+        let panels: Vec<CurvePanel> = ["goal", "rni"]
+            .iter()
+            .map(|s| CurvePanel {
+                title: format!("{s} accuracy (curve subset of tasks)"),
+                y_desc: "accuracy".into(),
+                series: labels
+                    .iter()
+                    .map(|l| (l.clone(), curve_stats(&rows_of(l), s, false)))
+                    .collect(),
+            })
+            .collect();
+        let path = dir.join("curves_sf.svg");
+        curves_svg(
+            &path,
+            "X+SF: learning curves of the sf phase, mean ± s.e. over seeds",
+            &panels,
+        )?;
+        written.push(path);
+    }
+    Ok(written)
 }
 
 /// Heatmaps of predicted vs exact `M^{pi_z}(s0, a0, .)` for each latent in `zs`: one row of two
@@ -212,7 +405,8 @@ pub fn measure_svg(
         for (k, z) in zs.iter().enumerate() {
             let pi = family.policy(z, task);
             let predicted = family.predicted_measure(z);
-            let truth = exact::successor_measure(env, &pi, gamma)?;
+            let truth =
+                exact::successor_measure(env, &pi, family.measure_gamma().unwrap_or(gamma))?;
             let row = s0 * N_ACTIONS + a0;
             for (j, (m, name)) in [(&predicted, "predicted"), (&truth, "exact")]
                 .into_iter()
@@ -225,7 +419,10 @@ pub fn measure_svg(
                     .map(|&s| m[(row, s)])
                     .fold(0.0, f64::max);
                 let mut chart = ChartBuilder::on(area)
-                    .caption(format!("z{k} {name}"), ("sans-serif", 13))
+                    .caption(
+                        format!("z{k} {name} (white 0 .. dark blue {max:.2}, log)"),
+                        ("sans-serif", 11),
+                    )
                     .margin(6)
                     .build_cartesian_2d(0..env.cols() as i32, 0..env.rows() as i32)
                     .map_err(plot_err)?;
@@ -333,6 +530,13 @@ pub fn write_all(
         )?;
         written.push(path);
     }
+    let mut all = Vec::new();
+    for table in [3u8, 4] {
+        all.extend(super::report::read_raw(
+            &results_dir.join(format!("table{table}.csv")),
+        )?);
+    }
+    written.extend(write_curves(&dir, &all)?);
     let env = GridWorld::four_room();
     let data = crate::data::Dataset::full_coverage(&env);
     let goal = crate::tasks::goal_suite(&env);

@@ -8,6 +8,7 @@
 
 pub mod bench;
 pub mod figures;
+pub mod probes;
 pub mod report;
 pub mod tables;
 
@@ -230,6 +231,8 @@ fn evaluate_row(
         let mut sm_err = Vec::new();
         let mut params = 0usize;
         let mut task_seconds = Vec::new();
+        let mut probes = probes::Probes::default();
+        let mut probe_acc: Vec<(&'static str, f64)> = Vec::new();
         let mut status = "ok".to_string();
         for (k, (task, truth)) in suite.tasks.iter().zip(truths).enumerate() {
             let ctx = base.with_seed(derive_seed(base.seed, &format!("{}/{k}", suite.name)));
@@ -257,10 +260,25 @@ fn evaluate_row(
                     break;
                 }
             }
+            let ceiling = match prepared.ceiling(task, &ctx, &inferred) {
+                Some(Ok(pi)) => Some(pi),
+                Some(Err(e)) => {
+                    status = format!("failed: ceiling: {e}");
+                    break;
+                }
+                None => None,
+            };
+            probes.add(&plan.env, task, truth, &inferred, ceiling.as_ref());
+            for (name, pi) in &inferred.probe_policies {
+                probe_acc.push((name, score::accuracy(&plan.env, pi, truth)));
+            }
             params = params.max(inferred.trainable_params);
             if let Some(m) = &inferred.predicted_measure
-                && let Ok(exact_m) =
-                    exact::successor_measure(&plan.env, &inferred.policy, plan.spec.gamma)
+                && let Ok(exact_m) = exact::successor_measure(
+                    &plan.env,
+                    &inferred.policy,
+                    inferred.measure_gamma.unwrap_or(plan.spec.gamma),
+                )
             {
                 sm_err.push(exact::measure_error(&plan.env, m, &exact_m));
             }
@@ -275,7 +293,32 @@ fn evaluate_row(
             r.task_seconds = task_seconds;
             r.sm_error =
                 (!sm_err.is_empty()).then(|| sm_err.iter().sum::<f64>() / sm_err.len() as f64);
-            r.diagnostics = diagnostics.to_string();
+            let pm = probes.means();
+            r.ceiling = pm.ceiling;
+            r.pred_return_ratio = pm.pred_return_ratio;
+            r.overshoot_frac = pm.overshoot_frac;
+            [r.acc_goal_near, r.acc_goal_mid, r.acc_goal_far] = pm.acc_goal;
+            let mut diag = diagnostics.to_string();
+            let mut names: Vec<&str> = probe_acc.iter().map(|p| p.0).collect();
+            names.sort_unstable();
+            names.dedup();
+            for name in names {
+                let v: Vec<f64> = probe_acc
+                    .iter()
+                    .filter(|p| p.0 == name)
+                    .map(|p| p.1)
+                    .collect();
+                diag.push_str(&format!(";{name}_acc={:.4}", v.iter().sum::<f64>() / n));
+            }
+            r.diagnostics = diag;
+            r.curve = probes::curve(
+                plan,
+                prepared.as_ref(),
+                &suite.name,
+                &suite.tasks,
+                truths,
+                &base,
+            );
         }
         out.push(r);
     }

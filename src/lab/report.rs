@@ -29,6 +29,19 @@ pub struct Record {
     /// Relative Frobenius error of the predicted successor measure of the acting policy
     /// against the exact one, over free states, where the family predicts one.
     pub sm_error: Option<f64>,
+    /// Mean accuracy of the row's exact ceiling ([`crate::ceiling`]); empty where the row has
+    /// none below the optimum.
+    pub ceiling: Option<f64>,
+    /// Probes ([`super::probes`]): predicted over optimal mean `Q`, the fraction of `(s, a)`
+    /// whose predicted `Q` exceeds `Q*`, and goal-task accuracy by distance to the goal.
+    pub pred_return_ratio: Option<f64>,
+    pub overshoot_frac: Option<f64>,
+    pub acc_goal_near: Option<f64>,
+    pub acc_goal_mid: Option<f64>,
+    pub acc_goal_far: Option<f64>,
+    /// Learning curve of TD-trained rows ([`super::probes::curve`]): `step:accuracy:sm_error`
+    /// per snapshot, `|`-separated, on the suite's curve subset of tasks.
+    pub curve: String,
     pub diagnostics: String,
     /// Inference seconds of each task (kept in memory for `urlab bench`, not written).
     #[serde(skip)]
@@ -60,6 +73,13 @@ impl Record {
             trainable_params: None,
             inference_seconds_per_task: None,
             sm_error: None,
+            ceiling: None,
+            pred_return_ratio: None,
+            overshoot_frac: None,
+            acc_goal_near: None,
+            acc_goal_mid: None,
+            acc_goal_far: None,
+            curve: String::new(),
             diagnostics: String::new(),
             task_seconds: Vec::new(),
         }
@@ -155,6 +175,8 @@ pub struct SummaryRow {
     pub trainable_params: Option<u64>,
     pub inference_seconds_per_task: Option<f64>,
     pub sm_error_mean: Option<f64>,
+    /// Mean over seeds of the exact ceiling's accuracy ([`Record::ceiling`]).
+    pub ceiling_mean: Option<f64>,
     pub paper_accuracy: Option<f64>,
 }
 
@@ -178,8 +200,8 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
          Each cell: our mean ± standard error over seeds (the paper's value). Accuracy is the fraction of \
          free states whose action is optimal; Overall is the mean of Goal and RNI. Trainable params and \
          inference seconds per task are for the reward-based phase.\n\n\
-         | Row | Pair | Goal | RNI | Overall | Trainable params | Inference s/task (paper wall s) | Normalised return (goal / rni) | SM error |\n\
-         |---|---|---|---|---|---|---|---|---|\n",
+         | Row | Pair | Goal | RNI | Overall | Ceiling (goal / rni) | Trainable params | Inference s/task (paper wall s) | Normalised return (goal / rni) | SM error |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
         plan.spec.profile.name, plan.spec.seeds, plan.spec.gamma
     );
     let mut notes = Vec::new();
@@ -196,7 +218,7 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
                 "not implemented"
             };
             md.push_str(&format!(
-                "| {} | {pair} | {what} | {what} | {what} | — | — | — | — |\n",
+                "| {} | {pair} | {what} | {what} | {what} | — | — | — | — | — |\n",
                 row.label
             ));
             for (s, _) in &plan.suites {
@@ -215,6 +237,7 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
                     trainable_params: None,
                     inference_seconds_per_task: None,
                     sm_error_mean: None,
+                    ceiling_mean: None,
                     paper_accuracy: None,
                 });
             }
@@ -227,6 +250,7 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
         let mut seconds = Vec::new();
         let mut sm = Vec::new();
         let mut returns = Vec::new();
+        let mut ceilings = Vec::new();
         for (si, (s, _)) in plan.suites.iter().enumerate() {
             let recs: Vec<&&Record> = of_row.iter().filter(|r| r.suite == s.name).collect();
             let ok: Vec<&&Record> = recs.iter().copied().filter(|r| r.is_ok()).collect();
@@ -244,6 +268,14 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
             let acc: Vec<f64> = ok.iter().filter_map(|r| r.accuracy).collect();
             let ret: Vec<f64> = ok.iter().filter_map(|r| r.normalised_return).collect();
             let sm_vals: Vec<f64> = ok.iter().filter_map(|r| r.sm_error).collect();
+            let ceil_vals: Vec<f64> = ok.iter().filter_map(|r| r.ceiling).collect();
+            let ceiling_mean = (!ceil_vals.is_empty())
+                .then(|| ceil_vals.iter().sum::<f64>() / ceil_vals.len() as f64);
+            ceilings.push(
+                ceiling_mean
+                    .map(|c| format!("{c:.3}"))
+                    .unwrap_or_else(|| "—".into()),
+            );
             for r in &ok {
                 params = params.max(r.trainable_params);
                 seconds.extend(r.inference_seconds_per_task);
@@ -299,6 +331,7 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
                 }),
                 sm_error_mean: (!sm_vals.is_empty())
                     .then(|| sm_vals.iter().sum::<f64>() / sm_vals.len() as f64),
+                ceiling_mean,
                 paper_accuracy: paper,
             });
         }
@@ -338,10 +371,11 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
             format!("{:.3}", sm.iter().sum::<f64>() / sm.len() as f64)
         };
         md.push_str(&format!(
-            "| {} | {pair} | {} | {} | {overall_cell} | {params_cell} | {secs_cell} | {} | {sm_cell} |\n",
+            "| {} | {pair} | {} | {} | {overall_cell} | {} | {params_cell} | {secs_cell} | {} | {sm_cell} |\n",
             row.label,
             suite_cells[0],
             suite_cells.get(1).cloned().unwrap_or_default(),
+            ceilings.join(" / "),
             returns.join(" / ")
         ));
     }
@@ -355,7 +389,11 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
     md.push_str(
         "\nThe paper reports wall-clock seconds of its inference phase on its own hardware; ours are seconds per \
          task measured here (see `results/inference_cost.csv` where present). SM error: relative Frobenius error \
-         of the predicted successor measure of the acting policy against the exact one, over free states.\n",
+         of the predicted successor measure of the acting policy against the exact one, over free states \
+         (at the discount the family trained at, where it has its own `train_gamma`). Ceiling: accuracy of the \
+         row's exact ceiling, the policy the family acts with when its own assumption is kept and its learning \
+         is exact, on the true dynamics (`src/ceiling.rs`); — where the row has none below the optimum \
+         (value-based heads and exact rows).\n",
     );
     let dir = &plan.spec.out_dir;
     write_atomic(

@@ -54,13 +54,26 @@ pub static TABLE3: &[TableRow] = &[
     row("GCRL+SF", "hilp", "sf", (0.772, 0.764, 0.768, 0, 0.03)),
     row("MISL+SF", "csf", "sf", (0.696, 0.814, 0.755, 0, 0.01)),
     row("PVF+SF", "pvf", "sf", (0.798, 0.839, 0.819, 0, 0.01)),
-    TableRow {
-        label: "Oracle",
-        learner: "oracle",
-        inference: "native",
-        paper: None,
-    },
+    ORACLE,
+    ONE_STEP_EXACT,
 ];
+
+/// The exact optimum (value iteration on the true MDP).
+const ORACLE: TableRow = TableRow {
+    label: "Oracle",
+    learner: "oracle",
+    inference: "native",
+    paper: None,
+};
+
+/// The reference row below Oracle in both tables: one exact policy-improvement step over the
+/// uniform behaviour policy (not in the paper).
+const ONE_STEP_EXACT: TableRow = TableRow {
+    label: "1-step (exact)",
+    learner: "one-step-exact",
+    inference: "native",
+    paper: None,
+};
 
 /// Table 4: cross-combinations.
 pub static TABLE4: &[TableRow] = &[
@@ -77,6 +90,8 @@ pub static TABLE4: &[TableRow] = &[
     row("CR+RL", "acro", "rl", (0.871, 0.773, 0.822, 26112, 55.70)),
     row("FB+FF", "fb", "ff", (0.834, 0.841, 0.837, 50, 0.05)),
     row("PSM+FF", "psm", "ff", (0.912, 0.929, 0.921, 50, 48.61)),
+    ORACLE,
+    ONE_STEP_EXACT,
 ];
 
 /// The rows of table `n` (3 or 4).

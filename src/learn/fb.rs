@@ -72,6 +72,7 @@
 //! * `mix_ratio = 0.05` instead of 0.5 (measured, see [`FbParams`]).
 
 use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
+use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::infer::Inferred;
@@ -98,9 +99,16 @@ pub struct FbParams {
     pub batch: usize,
     pub steps: usize,
     pub lr: f64,
+    /// Cosine decay of the learning rate from `lr` to `lr_final` over `steps` (`None`: constant).
+    pub lr_final: Option<f64>,
     pub tau: f64,
     pub ortho_coef: f64,
     pub mix_ratio: f64,
+    /// The discount of the TD phase (`None`: the lab's scoring discount).
+    pub train_gamma: Option<f64>,
+    /// State-major full sweeps: `K` latents per step, each over every free state and all five
+    /// action heads (`0`: batches of dataset transitions with one latent per row).
+    pub sweep_latents: usize,
 }
 
 impl Default for FbParams {
@@ -112,9 +120,12 @@ impl Default for FbParams {
             batch: 512,
             steps: 3000,
             lr: 1e-3,
+            lr_final: None,
             tau: 0.1,
-            ortho_coef: 1.0,
+            ortho_coef: 0.01,
             mix_ratio: 0.05,
+            train_gamma: Some(0.95),
+            sweep_latents: 5,
         }
     }
 }
@@ -135,9 +146,7 @@ impl FbParams {
         if self.batch < 2 {
             return Err(Error::param("fb", "batch", "must be at least 2"));
         }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return Err(Error::param("fb", "lr", "must be positive"));
-        }
+        check_lr("fb", self.lr, self.lr_final)?;
         if !(self.tau > 0.0 && self.tau <= 1.0) {
             return Err(Error::param("fb", "tau", "must lie in (0, 1]"));
         }
@@ -147,7 +156,43 @@ impl FbParams {
         if !(0.0..=1.0).contains(&self.mix_ratio) {
             return Err(Error::param("fb", "mix_ratio", "must lie in [0, 1]"));
         }
-        Ok(())
+        check_train_gamma("fb", self.train_gamma)
+    }
+}
+
+/// Validates a learning rate and its optional cosine-decay end point.
+pub fn check_lr(family: &str, lr: f64, lr_final: Option<f64>) -> Result<()> {
+    if !(lr > 0.0 && lr.is_finite()) {
+        return Err(Error::param(family, "lr", "must be positive"));
+    }
+    if let Some(f) = lr_final
+        && !(f > 0.0 && f <= lr)
+    {
+        return Err(Error::param(family, "lr_final", "must lie in (0, lr]"));
+    }
+    Ok(())
+}
+
+/// Validates an optional training discount.
+pub fn check_train_gamma(family: &str, g: Option<f64>) -> Result<()> {
+    match g {
+        Some(g) if !(g > 0.0 && g < 1.0) => Err(Error::param(
+            family,
+            "train_gamma",
+            format!("{g} must lie in (0, 1)"),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The learning rate at `step` of `steps`: constant, or a cosine decay from `lr` to `lr_final`.
+pub fn scheduled_lr(lr: f64, lr_final: Option<f64>, step: usize, steps: usize) -> f64 {
+    match lr_final {
+        None => lr,
+        Some(f) => {
+            let x = step as f64 / steps.max(1) as f64;
+            f + 0.5 * (lr - f) * (1.0 + (std::f64::consts::PI * x).cos())
+        }
     }
 }
 
@@ -431,6 +476,7 @@ fn to_f64(m: &Mat<f32>) -> Mat<f64> {
 }
 
 /// The trained FB representation.
+#[derive(Clone)]
 pub struct FbRep {
     pub forward: ForwardNet,
     /// `S x d`, normalised `B` of every cell.
@@ -441,6 +487,8 @@ pub struct FbRep {
     /// The discount the representation was trained with.
     pub gamma: f64,
     pub final_loss: f64,
+    /// Snapshots during training ([`curve_steps`]), for learning curves.
+    pub checkpoints: Vec<(usize, FbRep)>,
 }
 
 /// The dataset's next-state marginal.
@@ -454,107 +502,344 @@ pub fn next_state_marginal(data: &crate::data::Dataset) -> Vec<f64> {
 
 impl Learner for FbLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
+        let mut snapshots = Vec::new();
+        let mut rep = self.fit(ctx, &curve_steps(self.params.steps), &mut |step, rep| {
+            snapshots.push((step, rep.clone()))
+        })?;
+        rep.checkpoints = snapshots;
+        Ok(Box::new(rep))
+    }
+}
+
+/// The steps at which TD learners keep a snapshot for learning curves: ten, evenly spaced.
+pub fn curve_steps(steps: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = (1..=10)
+        .map(|k| k * steps / 10)
+        .filter(|&s| s > 0)
+        .collect();
+    v.dedup();
+    v
+}
+
+/// Networks, targets and optimisers of one FB training run.
+struct FbState {
+    fwd: ForwardNet,
+    bnet: Mlp<f32>,
+    f_target: Mlp<f32>,
+    b_target: Mlp<f32>,
+    opt_f: Adam<f32>,
+    opt_b: Adam<f32>,
+    rng: StdRng,
+}
+
+impl FbLearner {
+    /// Trains FB and returns the concrete representation; `on_checkpoint(step, rep)` sees a
+    /// snapshot after each step listed in `checkpoints` (learning curves).
+    pub fn fit(
+        &self,
+        ctx: &Context,
+        checkpoints: &[usize],
+        on_checkpoint: &mut dyn FnMut(usize, &FbRep),
+    ) -> Result<FbRep> {
         let p = &self.params;
         let n_states = ctx.data.n_states;
-        let d = p.d;
+        let gamma = p.train_gamma.unwrap_or(ctx.gamma);
         let mut rng = rng(ctx.seed, "fb/train");
-        let mut fwd = ForwardNet::new(n_states, d, p.hidden, p.layers, rng.random());
+        let fwd = ForwardNet::new(n_states, p.d, p.hidden, p.layers, rng.random());
         let mut b_sizes = vec![n_states];
         b_sizes.extend(std::iter::repeat_n(p.hidden, p.layers));
-        b_sizes.push(d);
-        let mut bnet: Mlp<f32> = MlpBuilder::new(&b_sizes).build(rng.random());
-        let mut f_target = fwd.net.clone();
-        let mut b_target = bnet.clone();
-        let mut opt_f = Adam::for_mlp(&fwd.net, p.lr);
-        let mut opt_b = Adam::for_mlp(&bnet, p.lr);
+        b_sizes.push(p.d);
+        let bnet: Mlp<f32> = MlpBuilder::new(&b_sizes).build(rng.random());
+        let mut st = FbState {
+            f_target: fwd.net.clone(),
+            b_target: bnet.clone(),
+            opt_f: Adam::for_mlp(&fwd.net, p.lr),
+            opt_b: Adam::for_mlp(&bnet, p.lr),
+            fwd,
+            bnet,
+            rng,
+        };
+        let table = if p.sweep_latents > 0 {
+            Some(StateTable::new(ctx.data)?)
+        } else {
+            None
+        };
+        let rho = next_state_marginal(ctx.data);
+        let mut last = 0.0;
+        for step in 0..p.steps {
+            let lr = scheduled_lr(p.lr, p.lr_final, step, p.steps);
+            st.opt_f.lr = lr;
+            st.opt_b.lr = lr;
+            last = match &table {
+                Some(t) => self.step_sweep(&mut st, ctx, t, gamma)?,
+                None => self.step_transitions(&mut st, ctx, gamma)?,
+            };
+            polyak(&mut st.f_target, &st.fwd.net, p.tau);
+            polyak(&mut st.b_target, &st.bnet, p.tau);
+            if checkpoints.contains(&(step + 1)) {
+                on_checkpoint(step + 1, &self.snapshot(&st, &rho, gamma, last));
+            }
+        }
+        Ok(self.snapshot(&st, &rho, gamma, last))
+    }
+
+    fn snapshot(&self, st: &FbState, rho: &[f64], gamma: f64, loss: f64) -> FbRep {
+        let n_states = st.fwd.n_states;
+        let all: Vec<usize> = (0..n_states).collect();
+        let b = normalise_rows(&to_f64(&st.bnet.predict(onehot(&all, n_states).as_ref())));
+        FbRep {
+            forward: st.fwd.clone(),
+            b,
+            rho: rho.to_vec(),
+            d: self.params.d,
+            gamma,
+            final_loss: loss,
+            checkpoints: Vec::new(),
+        }
+    }
+
+    /// Latents for `n` rows: the sphere, or `B(s)` of random dataset states for a `mix_ratio`
+    /// fraction.
+    fn latents(&self, st: &mut FbState, ctx: &Context, n: usize) -> Vec<Vec<f64>> {
+        let (d, n_states) = (self.params.d, ctx.data.n_states);
+        let mix: Vec<usize> = (0..n)
+            .filter(|_| st.rng.random::<f64>() < self.params.mix_ratio)
+            .collect();
+        let mut zs: Vec<Vec<f64>> = (0..n).map(|_| sphere(&mut st.rng, d)).collect();
+        if !mix.is_empty() {
+            let ms: Vec<usize> = mix
+                .iter()
+                .map(|_| ctx.data.sample_state(&mut st.rng))
+                .collect();
+            let bm = normalise_rows(&to_f64(&st.bnet.predict(onehot(&ms, n_states).as_ref())));
+            for (r, &i) in mix.iter().enumerate() {
+                zs[i] = (0..d).map(|t| bm[(r, t)]).collect();
+            }
+        }
+        zs
+    }
+
+    /// One step on a batch of dataset transitions, one latent per row.
+    fn step_transitions(&self, st: &mut FbState, ctx: &Context, gamma: f64) -> Result<f64> {
+        let p = &self.params;
+        let (d, n_states) = (p.d, ctx.data.n_states);
         let full = p.batch >= ctx.data.len();
         let n = if full { ctx.data.len() } else { p.batch };
-        let mut last = 0.0;
-        for _ in 0..p.steps {
-            let idx: Vec<usize> = if full {
-                (0..n).collect()
-            } else {
-                ctx.data.sample_indices(&mut rng, n)
-            };
-            let tr: Vec<_> = idx.iter().map(|&i| ctx.data.transitions[i]).collect();
-            let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
-            let a: Vec<usize> = tr.iter().map(|t| t.a).collect();
-            let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
-            // Latents: sphere, or B of random dataset states for a mix_ratio fraction.
-            let mix: Vec<usize> = (0..n)
-                .filter(|_| rng.random::<f64>() < p.mix_ratio)
-                .collect();
-            let mut zs: Vec<Vec<f64>> = (0..n).map(|_| sphere(&mut rng, d)).collect();
-            if !mix.is_empty() {
-                let ms: Vec<usize> = mix
-                    .iter()
-                    .map(|_| ctx.data.sample_state(&mut rng))
-                    .collect();
-                let bm = normalise_rows(&to_f64(&bnet.predict(onehot(&ms, n_states).as_ref())));
-                for (r, &i) in mix.iter().enumerate() {
-                    zs[i] = (0..d).map(|t| bm[(r, t)]).collect();
+        let idx: Vec<usize> = if full {
+            (0..n).collect()
+        } else {
+            ctx.data.sample_indices(&mut st.rng, n)
+        };
+        let tr: Vec<_> = idx.iter().map(|&i| ctx.data.transitions[i]).collect();
+        let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
+        let a: Vec<usize> = tr.iter().map(|t| t.a).collect();
+        let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
+        let zs = self.latents(st, ctx, n);
+        let fwd = &st.fwd;
+        // Targets: T = Fbar_{k*}(s'_i, a*_i, z_i)^T Bbar(s'_j).
+        let ft = st.f_target.predict(fwd.input(&s2, &zs).as_ref());
+        let bt = normalise_rows(&to_f64(
+            &st.b_target.predict(onehot(&s2, n_states).as_ref()),
+        ));
+        let greedy: Vec<(usize, usize)> = (0..n).map(|i| fwd.greedy(&ft, i, &zs[i])).collect();
+        let fstar = Mat::from_fn(n, d, |i, t| {
+            let (a, k) = greedy[i];
+            ft[(i, fwd.col(k, a) + t)] as f64
+        });
+        let target = &fstar * bt.transpose();
+        let fo = st.fwd.net.forward(st.fwd.input(&s, &zs).as_ref());
+        let f_rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
+            Mat::from_fn(n, d, |i, t| fo[(i, st.fwd.col(k, a[i]) + t)] as f64)
+        });
+        let by = to_f64(&st.bnet.forward(onehot(&s2, n_states).as_ref()));
+        let bo = normalise_rows(&by);
+        let (loss, dfs, db) = fb_loss_weighted(
+            [&f_rows[0], &f_rows[1]],
+            &bo,
+            &target,
+            gamma,
+            1.0 - gamma,
+            p.ortho_coef,
+            full,
+        );
+        if !loss.is_finite() {
+            return Err(Error::Failed("fb: loss is not finite".into()));
+        }
+        let mut gf = Mat::<f32>::zeros(n, st.fwd.net.output_dim());
+        for k in 0..2 {
+            for i in 0..n {
+                let c = st.fwd.col(k, a[i]);
+                for t in 0..d {
+                    gf[(i, c + t)] = dfs[k][(i, t)] as f32;
                 }
             }
-            // Targets: T = min_k Fbar_k(s'_i, a*_i, z_i)^T Bbar(s'_j).
-            let ft = f_target.predict(fwd.input(&s2, &zs).as_ref());
-            let bt = normalise_rows(&to_f64(&b_target.predict(onehot(&s2, n_states).as_ref())));
-            let greedy: Vec<(usize, usize)> = (0..n).map(|i| fwd.greedy(&ft, i, &zs[i])).collect();
-            let fstar = Mat::from_fn(n, d, |i, t| {
-                let (a, k) = greedy[i];
-                ft[(i, fwd.col(k, a) + t)] as f64
+        }
+        self.apply(st, &gf, &by, &db);
+        Ok(loss)
+    }
+
+    /// One state-major step: `K` latents, each over every free state and every action
+    /// ([`fb_sweep_loss`], averaged over the latents), plus the `rho`-weighted
+    /// orthonormality loss of `B` over the free states ([`ortho_loss`]).
+    fn step_sweep(
+        &self,
+        st: &mut FbState,
+        ctx: &Context,
+        table: &StateTable,
+        gamma: f64,
+    ) -> Result<f64> {
+        let p = &self.params;
+        let (d, n_states, nf, k_lat) = (p.d, ctx.data.n_states, table.len(), p.sweep_latents);
+        let zs = self.latents(st, ctx, k_lat);
+        let (states, zrows) = sweep_rows(&table.free, &zs);
+        let input = st.fwd.input(&states, &zrows);
+        let ft = st.f_target.predict(input.as_ref());
+        let fo = st.fwd.net.forward(input.as_ref());
+        let bt = normalise_rows(&to_f64(
+            &st.b_target.predict(onehot(&table.free, n_states).as_ref()),
+        ));
+        let by = to_f64(&st.bnet.forward(onehot(&table.free, n_states).as_ref()));
+        let bo = normalise_rows(&by);
+        let rows = nf * N_ACTIONS;
+        let mut gf = Mat::<f32>::zeros(k_lat * nf, st.fwd.net.output_dim());
+        let mut db = Mat::<f64>::zeros(nf, d);
+        let mut loss = 0.0;
+        let inv_k = 1.0 / k_lat as f64;
+        for (k, z) in zs.iter().enumerate() {
+            let fwd = &st.fwd;
+            let greedy: Vec<(usize, usize)> =
+                (0..nf).map(|j| fwd.greedy(&ft, k * nf + j, z)).collect();
+            let fstar = Mat::from_fn(rows, d, |r, t| {
+                let j = table.next[r];
+                let (a, h) = greedy[j];
+                ft[(k * nf + j, fwd.col(h, a) + t)] as f64
             });
             let target = &fstar * bt.transpose();
-            // Online forward.
-            let fo = fwd.net.forward(fwd.input(&s, &zs).as_ref());
-            let f_rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
-                Mat::from_fn(n, d, |i, t| fo[(i, fwd.col(k, a[i]) + t)] as f64)
+            let f_rows: [Mat<f64>; 2] = std::array::from_fn(|h| {
+                Mat::from_fn(rows, d, |r, t| {
+                    let (i, a) = (r / N_ACTIONS, r % N_ACTIONS);
+                    fo[(k * nf + i, fwd.col(h, a) + t)] as f64
+                })
             });
-            let by = to_f64(&bnet.forward(onehot(&s2, n_states).as_ref()));
-            let bo = normalise_rows(&by);
-            let (loss, dfs, db) = fb_loss_weighted(
+            let (l, dfs, dbk) = fb_sweep_loss(
                 [&f_rows[0], &f_rows[1]],
                 &bo,
                 &target,
-                ctx.gamma,
-                1.0 - ctx.gamma,
-                p.ortho_coef,
-                full,
+                &table.rho,
+                &table.next,
+                gamma,
+                1.0 - gamma,
             );
-            if !loss.is_finite() {
-                return Err(Error::Failed("fb: loss is not finite".into()));
-            }
-            last = loss;
-            let mut gf = Mat::<f32>::zeros(n, fwd.net.output_dim());
-            for k in 0..2 {
-                for i in 0..n {
-                    let c = fwd.col(k, a[i]);
+            loss += inv_k * l;
+            db += inv_k * dbk;
+            for h in 0..2 {
+                for r in 0..rows {
+                    let (i, a) = (r / N_ACTIONS, r % N_ACTIONS);
+                    let c = fwd.col(h, a);
                     for t in 0..d {
-                        gf[(i, c + t)] = dfs[k][(i, t)] as f32;
+                        gf[(k * nf + i, c + t)] = (inv_k * dfs[h][(r, t)]) as f32;
                     }
                 }
             }
-            let gy = normalise_rows_backward(&by, &db);
-            let gy32 = Mat::from_fn(n, d, |i, t| gy[(i, t)] as f32);
-            fwd.net.zero_grad();
-            fwd.net.backward_params(gf.as_ref());
-            opt_f.step(&mut fwd.net);
-            bnet.zero_grad();
-            bnet.backward_params(gy32.as_ref());
-            opt_b.step(&mut bnet);
-            polyak(&mut f_target, &fwd.net, p.tau);
-            polyak(&mut b_target, &bnet, p.tau);
         }
-        let all: Vec<usize> = (0..n_states).collect();
-        let b = normalise_rows(&to_f64(&bnet.predict(onehot(&all, n_states).as_ref())));
-        Ok(Box::new(FbRep {
-            forward: fwd,
-            b,
-            rho: next_state_marginal(ctx.data),
-            d,
-            gamma: ctx.gamma,
-            final_loss: last,
-        }))
+        if p.ortho_coef > 0.0 {
+            let (lo, dbo) = ortho_loss(&bo, &table.rho, p.ortho_coef);
+            loss += lo;
+            db += dbo;
+        }
+        if !loss.is_finite() {
+            return Err(Error::Failed("fb: loss is not finite".into()));
+        }
+        self.apply(st, &gf, &by, &db);
+        Ok(loss)
     }
+
+    /// Backward through both networks (`gf`: gradient at F's output rows; `db`: at the
+    /// normalised `B` rows, whose pre-normalisation outputs are `by`) and one Adam step each.
+    fn apply(&self, st: &mut FbState, gf: &Mat<f32>, by: &Mat<f64>, db: &Mat<f64>) {
+        let gy = normalise_rows_backward(by, db);
+        let gy32 = Mat::from_fn(gy.nrows(), gy.ncols(), |i, t| gy[(i, t)] as f32);
+        st.fwd.net.zero_grad();
+        st.fwd.net.backward_params(gf.as_ref());
+        st.opt_f.step(&mut st.fwd.net);
+        st.bnet.zero_grad();
+        st.bnet.backward_params(gy32.as_ref());
+        st.opt_b.step(&mut st.bnet);
+    }
+}
+
+/// The input rows of a state-major sweep: latent `k` times every state of `free`, row
+/// `k * |free| + i`.
+pub fn sweep_rows(free: &[usize], zs: &[Vec<f64>]) -> (Vec<usize>, Vec<Vec<f64>>) {
+    let states = zs.iter().flat_map(|_| free.iter().copied()).collect();
+    let zrows = zs
+        .iter()
+        .flat_map(|z| std::iter::repeat_n(z.clone(), free.len()))
+        .collect();
+    (states, zrows)
+}
+
+/// The FB loss of one latent over every `(s, a)` row of a full-coverage table (state-major
+/// sweep): with `M_k = F_k B^T` (`n x m`, columns the free cells `s+`),
+/// `L = 0.5 sum_k (1/n) sum_{i, j} rho_j (M_k[i,j] - gamma T[i,j])^2
+///      - diag_coef sum_k (1/n) sum_i M_k[i, next_i]`,
+/// the population form of the all-pairs full-batch estimator of [`fb_loss_weighted`] (a cell
+/// reached by `c` dataset transitions appears `c` times among the `s'_j` there; here it is
+/// weighted by `rho_j = c / |D|`). Returns the loss and its gradients w.r.t. both heads'
+/// `F` rows and the `B` rows.
+pub fn fb_sweep_loss(
+    f: [&Mat<f64>; 2],
+    b: &Mat<f64>,
+    t: &Mat<f64>,
+    rho: &[f64],
+    next: &[usize],
+    gamma: f64,
+    diag_coef: f64,
+) -> (f64, [Mat<f64>; 2], Mat<f64>) {
+    let (n, m) = (f[0].nrows(), b.nrows());
+    let inv_n = 1.0 / n as f64;
+    let mut loss = 0.0;
+    let mut db = Mat::<f64>::zeros(m, b.ncols());
+    let mut dfs = [
+        Mat::<f64>::zeros(n, b.ncols()),
+        Mat::<f64>::zeros(n, b.ncols()),
+    ];
+    for k in 0..2 {
+        let mk = f[k] * b.transpose();
+        let mut g = Mat::<f64>::zeros(n, m);
+        for i in 0..n {
+            for j in 0..m {
+                let r = mk[(i, j)] - gamma * t[(i, j)];
+                loss += 0.5 * inv_n * rho[j] * r * r;
+                g[(i, j)] = inv_n * rho[j] * r;
+            }
+            loss -= diag_coef * inv_n * mk[(i, next[i])];
+            g[(i, next[i])] -= diag_coef * inv_n;
+        }
+        dfs[k] = &g * b;
+        db += g.transpose() * f[k];
+    }
+    (loss, dfs, db)
+}
+
+/// The `rho`-weighted orthonormality loss of `B` over cells with marginal `rho`:
+/// `coef (sum_{i,j} rho_i rho_j (B_i^T B_j)^2 - 2 sum_i rho_i B_i^T B_i)` (the population form
+/// of `L_ortho`), and its gradient `4 coef ((rho rho^T o B B^T) B - diag(rho) B)`.
+pub fn ortho_loss(b: &Mat<f64>, rho: &[f64], coef: f64) -> (f64, Mat<f64>) {
+    let m = b.nrows();
+    let c = b * b.transpose();
+    let mut w = Mat::<f64>::zeros(m, m);
+    let mut loss = 0.0;
+    for i in 0..m {
+        loss -= 2.0 * coef * rho[i] * c[(i, i)];
+        for j in 0..m {
+            let x = rho[i] * rho[j] * c[(i, j)];
+            loss += coef * x * c[(i, j)];
+            w[(i, j)] = 4.0 * coef * x;
+        }
+        w[(i, i)] -= 4.0 * coef * rho[i];
+    }
+    (loss, &w * b)
 }
 
 impl FbRep {
@@ -602,6 +887,9 @@ impl LatentPolicies for FbRep {
     fn policy(&self, z: &[f64], _task: &Task) -> Policy {
         self.forward.policy(z)
     }
+    fn measure_gamma(&self) -> Option<f64> {
+        Some(self.gamma)
+    }
     fn predicted_measure(&self, z: &[f64]) -> Mat<f64> {
         let f = self.forward.mean_heads(z);
         let m = &f * self.b.transpose();
@@ -613,6 +901,27 @@ impl LatentPolicies for FbRep {
 impl NativeInference for FbRep {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let z = self.infer_z(task, ctx)?;
-        Ok(Inferred::new(self.policy(&z, task), 0).with_measure(self.predicted_measure(&z)))
+        Ok(Inferred::new(self.policy(&z, task), 0)
+            .with_measure_at(self.predicted_measure(&z), self.measure_gamma()))
+    }
+    /// X+SF's ceiling with `phi = B` (cumulant `B(s')`): the optimal policy of `B z`, `z` the
+    /// least squares of `r(s')` on `B(s')` over the dataset's transitions.
+    fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
+        self.checkpoints
+            .iter()
+            .map(|(s, r)| (*s, r as &dyn NativeInference))
+            .collect()
+    }
+    fn ceiling(&self, task: &Task, ctx: &Context, _: &Inferred) -> Option<Result<Policy>> {
+        let arrivals: Vec<usize> = ctx.data.transitions.iter().map(|t| t.next).collect();
+        let design = Mat::from_fn(arrivals.len(), self.d, |i, t| self.b[(arrivals[i], t)]);
+        Some(crate::ceiling::projected_reward_policy(
+            ctx.env,
+            &self.b,
+            &design,
+            &arrivals,
+            &task.reward,
+            ctx.gamma,
+        ))
     }
 }

@@ -14,6 +14,7 @@ pub mod dqn;
 pub mod fb;
 pub mod gcrl;
 pub mod hilp;
+pub mod one_step_exact;
 pub mod oracle;
 pub mod psm;
 pub mod psm_exact;
@@ -85,6 +86,20 @@ pub trait Representation: Send + Sync {
 /// The family's own inference: a task in, a policy and its cost out.
 pub trait NativeInference: Send + Sync {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred>;
+    /// The exact ceiling of the family's own inference (see [`crate::infer::Prepared::ceiling`]).
+    fn ceiling(
+        &self,
+        _task: &Task,
+        _ctx: &Context,
+        _inferred: &Inferred,
+    ) -> Option<Result<Policy>> {
+        None
+    }
+    /// Snapshots of the representation during training (see
+    /// [`crate::infer::Prepared::checkpoints`]), each with its own native inference.
+    fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
+        Vec::new()
+    }
 }
 
 /// State features over all cells: `phi` has one row per state (walls included).
@@ -118,6 +133,16 @@ pub trait LatentPolicies: Send + Sync {
     fn policy(&self, z: &[f64], task: &Task) -> Policy;
     /// Predicted `M^{pi_z}`.
     fn predicted_measure(&self, z: &[f64]) -> Mat<f64>;
+    /// The discount of [`LatentPolicies::predicted_measure`] when the family trained at its own
+    /// `train_gamma` (`None`: the lab's).
+    fn measure_gamma(&self) -> Option<f64> {
+        None
+    }
+    /// Whether `z` lies in the family's own feasible set (PSM: `phi w + b >= 0`, the constraint
+    /// of its program); searches over latents (`ff`) only consider feasible ones. Default: all.
+    fn feasible(&self, _z: &[f64]) -> bool {
+        true
+    }
     /// A latent drawn from the family's prior (default: uniform on the sphere of radius
     /// `sqrt(dim)`, FB's and PSM's prior). Used for figures and fast finetuning.
     fn sample_latent(&self, rng: &mut rand::rngs::StdRng) -> Vec<f64> {

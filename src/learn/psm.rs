@@ -108,6 +108,7 @@ use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
 use crate::tasks::Task;
 use faer::Mat;
+use faer::linalg::solvers::Solve;
 use rand::RngExt;
 
 /// PSM hyper-parameters. Defaults: `d = 50`, `codes = 512`, `steps = 0`, `lr = 1e-4`,
@@ -124,6 +125,18 @@ pub struct PsmParams {
     pub steps: usize,
     pub lr: f64,
     pub tau: f64,
+    /// Where the affine family `phi w + b` is centred (module doc).
+    pub centre: PsmCentre,
+}
+
+/// The centre `b` of the fitted affine family.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PsmCentre {
+    /// The mean of the codes' fixed-point tables (plain affine PCA).
+    CodeMean,
+    /// The code-blind fixed point of the reference's bootstrapped loss: the measure of the
+    /// code-averaged policy `pibar(a|s) = Pr_z[pi_z(s) = a]` (module doc).
+    CodeBlind,
 }
 
 impl Default for PsmParams {
@@ -134,6 +147,7 @@ impl Default for PsmParams {
             steps: 0,
             lr: 1e-4,
             tau: 0.01,
+            centre: PsmCentre::CodeBlind,
         }
     }
 }
@@ -321,18 +335,21 @@ pub fn code_fixed_point(
 /// `b = mu / sqrt(rho)`, `phi = diag(1/sqrt(rho)) U_d S_d / sqrt(K)`, `w(z) = sqrt(K) V_d(z, .)`
 /// (whitened codes: `mean_z w w^T = I`, so `mean_z ||w(z)||^2 = d`). This minimises the squared
 /// term of the loss at a fixed target (columns beyond the rank `K - 1` are zero).
-fn affine_pca(
+pub fn affine_pca(
     y: &[Vec<f64>],
     rho_free: &[f64],
     d: usize,
+    centre: Option<Vec<f64>>,
 ) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
     let k = y.len();
     let n_par = y[0].len();
     let nf = rho_free.len();
     let sq = |idx: usize| rho_free[idx % nf].sqrt();
-    let mu: Vec<f64> = (0..n_par)
-        .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
-        .collect();
+    let mu: Vec<f64> = centre.unwrap_or_else(|| {
+        (0..n_par)
+            .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
+            .collect()
+    });
     let x = Mat::from_fn(n_par, k, |idx, z| sq(idx) * (y[z][idx] - mu[idx]));
     let svd = x
         .thin_svd()
@@ -355,6 +372,54 @@ fn affine_pca(
         }
     });
     Ok((phi, mu, w))
+}
+
+/// The code-blind fixed point of the loss (`d = 0`: a model that ignores the code), in the
+/// tables' units: `Y(i, j) = (1 - gamma) N(i, j) / rho(j)` with `N(i, .)` the row of
+/// `(I - gamma P_pibar)^{-1}` at the successor of row `i`, `P_pibar` the dataset's
+/// state-to-state table under `pibar(a|s) = Pr_z[pi_z(s) = a]` over the codebook.
+pub fn code_blind_table(
+    next_col: &[usize],
+    next_row: &[Vec<usize>],
+    rho_free: &[f64],
+    gamma: f64,
+) -> Result<Vec<f64>> {
+    let nf = rho_free.len();
+    let k = next_row.len() as f64;
+    // P_pibar(s, t): code z acts pi_z(s) at free state s, read off the rows whose successor
+    // is s (action 0, stay, is one: its successor is s itself).
+    let arrive: Vec<usize> = (0..nf)
+        .map(|s| {
+            (0..next_col.len())
+                .find(|&i| next_col[i] == s)
+                .ok_or_else(|| Error::Failed(format!("psm: free state {s} is never reached")))
+        })
+        .collect::<Result<_>>()?;
+    let mut p = Mat::<f64>::zeros(nf, nf);
+    for rows in next_row {
+        for s in 0..nf {
+            let a = rows[arrive[s]] % N_ACTIONS;
+            p[(s, next_col[s * N_ACTIONS + a])] += 1.0 / k;
+        }
+    }
+    let sys = Mat::from_fn(nf, nf, |i, j| {
+        (if i == j { 1.0 } else { 0.0 }) - gamma * p[(i, j)]
+    });
+    let inv = sys
+        .partial_piv_lu()
+        .solve(Mat::<f64>::identity(nf, nf).as_ref());
+    if !(0..nf).all(|i| (0..nf).all(|j| inv[(i, j)].is_finite())) {
+        return Err(Error::Failed(
+            "psm: the code-averaged policy's measure is singular".into(),
+        ));
+    }
+    let mut y = vec![0.0; next_col.len() * nf];
+    for (i, &c) in next_col.iter().enumerate() {
+        for j in 0..nf {
+            y[i * nf + j] = (1.0 - gamma) * inv[(c, j)] / rho_free[j];
+        }
+    }
+    Ok(y)
 }
 
 impl Learner for PsmLearner {
@@ -411,7 +476,13 @@ impl PsmLearner {
             .iter()
             .map(|nr| code_fixed_point(&next_col, nr, &rho_free, ctx.gamma))
             .collect();
-        let (mut phi, mut b, mut w) = affine_pca(&tables, &rho_free, d)?;
+        let centre = match p.centre {
+            PsmCentre::CodeMean => None,
+            PsmCentre::CodeBlind => Some(code_blind_table(
+                &next_col, &next_row, &rho_free, ctx.gamma,
+            )?),
+        };
+        let (mut phi, mut b, mut w) = affine_pca(&tables, &rho_free, d, centre)?;
         drop(tables);
         if p.steps > 0 {
             let mut phi_t = phi.clone();
@@ -474,26 +545,64 @@ impl PsmLearner {
         let (final_loss, ..) = psm_loss(
             &phi, &b, &w, &w, &phi, &b, &next_col, &next_row, &rho_free, ctx.gamma,
         );
+        PsmRep::assemble(
+            free,
+            data.n_states,
+            phi,
+            b,
+            w,
+            rho_free,
+            ctx.gamma,
+            codes,
+            final_loss,
+        )
+    }
+}
+
+impl PsmRep {
+    /// The representation of a fitted affine family `M_w = phi w + b` (tables over free
+    /// `(s, a)` rows and free `s+` columns, in the loss's units) with code weights `w` (`K x d`,
+    /// possibly empty): the inference program's rows and slack, the ball radius and the state
+    /// features. `final_loss` is reported as a diagnostic.
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble(
+        free: Vec<usize>,
+        n_states: usize,
+        phi: Mat<f64>,
+        b: Vec<f64>,
+        w: Mat<f64>,
+        rho_free: Vec<f64>,
+        gamma: f64,
+        codes: Vec<u64>,
+        final_loss: f64,
+    ) -> Result<PsmRep> {
+        let (nf, d, n_par, n_codes) = (free.len(), phi.ncols(), phi.nrows(), w.nrows());
+        let n_rows = n_par / nf;
         let mfin = &phi * w.transpose();
         // The codes' own largest violation of M >= 0 (rank-d reconstruction error; a
         // diagnostic) and the per-entry slack that keeps w = 0 feasible.
         let mut code_violation: f64 = 0.0;
         for r in 0..n_par {
-            for z in 0..p.codes {
+            for z in 0..n_codes {
                 code_violation = code_violation.max(-(mfin[(r, z)] + b[r]));
             }
         }
         let row_slack: Vec<f64> = b.iter().map(|&v| SLACK_FLOOR + (-v).max(0.0)).collect();
         let slack = row_slack.iter().copied().fold(0.0, f64::max);
-        // Entries whose phi row is zero (never reached by any code) hold for every w
-        // (b + eps > 0); the inference program keeps only the others.
-        let lp_rows: Vec<usize> = (0..n_par)
-            .filter(|&r| (0..d).any(|c| phi[(r, c)] != 0.0))
-            .collect();
-        let lp_g = Mat::from_fn(lp_rows.len(), d, |i, c| phi[(lp_rows[i], c)]);
-        let radius = (0..p.codes)
+        let radius = (0..n_codes)
             .map(|z| (0..d).map(|c| w[(z, c)] * w[(z, c)]).sum::<f64>().sqrt())
             .fold(0.0, f64::max);
+        // Exact presolve: in the ball ||w|| <= R the row phi_r w + b_r + eps_r >= 0 holds for
+        // every w when R ||phi_r|| <= b_r + eps_r (Cauchy-Schwarz; in particular for phi_r = 0,
+        // entries no code reaches); the inference program keeps only the others. Without
+        // codes (an assembled basis) the ball is unbounded and every non-zero row is kept.
+        let lp_rows: Vec<usize> = (0..n_par)
+            .filter(|&r| {
+                let norm = (0..d).map(|c| phi[(r, c)].powi(2)).sum::<f64>().sqrt();
+                norm > 0.0 && (n_codes == 0 || radius * norm > b[r] + row_slack[r])
+            })
+            .collect();
+        let lp_g = Mat::from_fn(lp_rows.len(), d, |i, c| phi[(lp_rows[i], c)]);
         // State features: top-d left singular vectors of the per-s+ table.
         let width = n_rows * (d + 1);
         let x = Mat::from_fn(nf, width, |j, col| {
@@ -506,7 +615,7 @@ impl PsmLearner {
             .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
         let sv = svd.S().column_vector();
         let kf = d.min(nf);
-        let mut state_features = Mat::zeros(data.n_states, d);
+        let mut state_features = Mat::zeros(n_states, d);
         for (j, &s) in free.iter().enumerate() {
             for c in 0..kf {
                 state_features[(s, c)] = svd.U()[(j, c)] * sv[c];
@@ -517,11 +626,11 @@ impl PsmLearner {
             phi,
             b,
             rho: rho_free,
-            gamma: ctx.gamma,
+            gamma,
             d,
             state_features,
             final_loss,
-            n_states: data.n_states,
+            n_states: n_states,
             slack,
             row_slack,
             code_violation,
@@ -532,9 +641,7 @@ impl PsmLearner {
             radius,
         })
     }
-}
 
-impl PsmRep {
     fn nf(&self) -> usize {
         self.free.len()
     }
@@ -628,6 +735,18 @@ impl LatentPolicies for PsmRep {
         let m = self.predicted_measure(z);
         policy::greedy(&crate::exact::q_from_measure(&m, &task.reward))
     }
+    /// The program's constraint `phi w + b >= -eps` on its rows, and the ball.
+    fn feasible(&self, z: &[f64]) -> bool {
+        let w = faer::Col::from_fn(self.d, |c| z[c]);
+        let gw = &self.lp_g * &w;
+        let norm = z.iter().map(|x| x * x).sum::<f64>().sqrt();
+        norm <= self.radius * (1.0 + 1e-9)
+            && self
+                .lp_rows
+                .iter()
+                .enumerate()
+                .all(|(i, &r)| gw[i] + self.b[r] + self.row_slack[r] >= -1e-9)
+    }
     fn predicted_measure(&self, z: &[f64]) -> Mat<f64> {
         let raw = self.raw(z);
         let nf = self.nf();
@@ -650,6 +769,18 @@ impl NativeInference for PsmRep {
         let z = self.infer_z(task, ctx)?;
         let m = self.predicted_measure(&z);
         let pi = policy::greedy(&crate::exact::q_from_measure(&m, &task.reward));
-        Ok(Inferred::new(pi, self.d).with_measure(m))
+        let centre = self.predicted_measure(&vec![0.0; self.d]);
+        let mut out = Inferred::new(pi, self.d).with_measure(m);
+        out.probe_policies.push((
+            "psm_centre",
+            policy::greedy(&crate::exact::q_from_measure(&centre, &task.reward)),
+        ));
+        Ok(out)
+    }
+    /// The same LP over the exact measures of the codes: the fit is closed form (each code's
+    /// exact fixed point on the dataset's table, then the affine fit), so where the table is the
+    /// true dynamics the learned basis is the exact one and the ceiling is the row's own policy.
+    fn ceiling(&self, _: &Task, ctx: &Context, inferred: &Inferred) -> Option<Result<Policy>> {
+        crate::ceiling::data_is_exact(ctx.env, ctx.data).then(|| Ok(inferred.policy.clone()))
     }
 }

@@ -53,6 +53,7 @@ use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::infer::Inferred;
+use crate::linalg::pinv_solve;
 use crate::policy::{self, Policy};
 use crate::tasks::Task;
 use faer::Mat;
@@ -167,25 +168,6 @@ pub fn laplacian_features(data: &Dataset, k: usize) -> Result<(Mat<f64>, Vec<f64
         }
     }
     Ok((phi, (0..k).map(|c| vals[c]).collect()))
-}
-
-/// `x = A^+ b` by a thin SVD, dropping singular values below `rcond * sigma_max`.
-pub fn pinv_solve(a: &Mat<f64>, b: &Mat<f64>, rcond: f64) -> Result<Mat<f64>> {
-    let svd = a
-        .thin_svd()
-        .map_err(|e| Error::Failed(format!("svd: {e:?}")))?;
-    let (u, v) = (svd.U(), svd.V());
-    let s = svd.S().column_vector();
-    let smax = (0..s.nrows()).map(|i| s[i]).fold(0.0, f64::max);
-    let utb = u.transpose() * b;
-    let scaled = Mat::from_fn(utb.nrows(), utb.ncols(), |i, j| {
-        if s[i] > rcond * smax && s[i] > 0.0 {
-            utb[(i, j)] / s[i]
-        } else {
-            0.0
-        }
-    });
-    Ok(v * scaled)
 }
 
 /// The result of LSTDQ on one policy.
@@ -392,5 +374,11 @@ impl NativeInference for PvfRep {
             out = out.with_measure(m);
         }
         Ok(out)
+    }
+    /// LSPI with exact expectations: LSTDQ on a full-coverage table weights every `(s, a)` once
+    /// with its true successor, so where the dataset's table is the true dynamics the row's own
+    /// policy is the ceiling.
+    fn ceiling(&self, _: &Task, ctx: &Context, inferred: &Inferred) -> Option<Result<Policy>> {
+        crate::ceiling::data_is_exact(ctx.env, ctx.data).then(|| Ok(inferred.policy.clone()))
     }
 }
