@@ -5,7 +5,7 @@
 //! `cargo run --release --example tune_sm -- ROW SEED [key=value ...]`, ROW one of `fb`
 //! (FB native), `pvf+sf`, `acro+sf`, `psm+sf`, `fb+ff`, `psm`, keys `fb.<field>` or
 //! `sf.<field>` for `steps`, `lr`, `lr_final`, `tau`, `ortho_coef`, `mix_ratio`,
-//! `train_gamma`, `sweep_latents`, `hidden`.
+//! `train_gamma`, `sweep_latents`, `hidden`; `ff.sigma`, `ff.rounds`.
 use std::time::Instant;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
@@ -45,6 +45,8 @@ fn main() {
             "sf.train_gamma" => p.sf.train_gamma = o(v),
             "sf.sweep_latents" => p.sf.sweep_latents = f(v) as usize,
             "sf.hidden" => p.sf.hidden = f(v) as usize,
+            "ff.sigma" => p.ff.sigma = f(v),
+            "ff.rounds" => p.ff.rounds = f(v) as usize,
             _ => panic!("unknown key {k}"),
         }
     }

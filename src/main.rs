@@ -182,6 +182,12 @@ enum Command {
         #[command(flatten)]
         run: RunArgs,
     },
+    /// Ablations of the successor-measure families' training choices (train_gamma, sweeps,
+    /// PSM centre, FB ortho weight), each on and off over the run's seeds: <out>/ablations.md.
+    Ablate {
+        #[command(flatten)]
+        run: RunArgs,
+    },
     /// List registered learners, inference phases and every valid (learner, inference) pair.
     List,
 }
@@ -338,6 +344,11 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             println!("wrote {}", out.display());
+        }
+        Command::Ablate { run } => {
+            let spec = run.specs(None, true)?.remove(0);
+            let path = lab::ablations::run(&spec)?;
+            println!("wrote {}", path.display());
         }
         Command::List => {
             println!("learners:");

@@ -279,41 +279,52 @@ fn fb_predicts_exact_measure_of_its_own_policy() {
         profile: &profile,
         seed: 5,
     };
-    let p = fb::FbParams {
-        d: 68,
-        hidden: 128,
-        batch: 512,
-        steps: 600,
-        lr: 1e-3,
-        tau: 0.2,
-        mix_ratio: 0.5,
-        ..fb::FbParams::default()
-    };
-    let rep = fb::FbLearner::new(p).unwrap().train(&c).unwrap();
-    let l = rep.latent().unwrap();
-    let suite = tasks::goal_suite(&env);
-    for k in [0, 27, 54] {
-        let t = &suite.tasks[k];
-        let z = l.infer_z(t, &c).unwrap();
-        let pi = l.policy(&z, t);
-        let m = l.predicted_measure(&z);
-        let me = exact::successor_measure(&env, &pi, gamma).unwrap();
-        let err = exact::measure_error(&env, &m, &me);
-        let mut rows = 0.0;
-        for &s in env.free_states() {
-            for a in 0..N_ACTIONS {
-                rows += (0..env.n_states())
-                    .map(|j| m[(s * N_ACTIONS + a, j)])
-                    .sum::<f64>();
+    // Both batch layouts: state-major sweeps (the default) and transition batches; trained at
+    // the context's discount (train_gamma unset) so that the measure is checked at gamma 0.5.
+    for sweep_latents in [5, 0] {
+        let p = fb::FbParams {
+            d: 68,
+            hidden: 128,
+            batch: 512,
+            steps: 600,
+            lr: 1e-3,
+            tau: 0.2,
+            mix_ratio: 0.5,
+            train_gamma: None,
+            sweep_latents,
+            ..fb::FbParams::default()
+        };
+        let rep = fb::FbLearner::new(p).unwrap().train(&c).unwrap();
+        let l = rep.latent().unwrap();
+        let suite = tasks::goal_suite(&env);
+        for k in [0, 27, 54] {
+            let t = &suite.tasks[k];
+            let z = l.infer_z(t, &c).unwrap();
+            let pi = l.policy(&z, t);
+            let m = l.predicted_measure(&z);
+            let me = exact::successor_measure(&env, &pi, gamma).unwrap();
+            let err = exact::measure_error(&env, &m, &me);
+            let mut rows = 0.0;
+            for &s in env.free_states() {
+                for a in 0..N_ACTIONS {
+                    rows += (0..env.n_states())
+                        .map(|j| m[(s * N_ACTIONS + a, j)])
+                        .sum::<f64>();
+                }
             }
+            let mean_row = rows / (env.free_states().len() * N_ACTIONS) as f64;
+            println!(
+                "sweeps {sweep_latents}, task {k}: measure error {err:.3}, mean row sum {mean_row:.3}"
+            );
+            assert!(
+                err <= 0.6,
+                "sweeps {sweep_latents}, task {k}: relative error {err}"
+            );
+            assert!(
+                (mean_row - 1.0 / (1.0 - gamma)).abs() < 0.2,
+                "row sum {mean_row}"
+            );
         }
-        let mean_row = rows / (env.free_states().len() * N_ACTIONS) as f64;
-        println!("task {k}: measure error {err:.3}, mean row sum {mean_row:.3}");
-        assert!(err <= 0.6, "task {k}: relative error {err}");
-        assert!(
-            (mean_row - 1.0 / (1.0 - gamma)).abs() < 0.2,
-            "row sum {mean_row}"
-        );
     }
 }
 
@@ -333,36 +344,43 @@ fn sf_one_hot_is_exact_fb() {
         profile: &profile,
         seed: 5,
     };
-    let p = sf::SfParams {
-        hidden: 128,
-        batch: 512,
-        steps: 600,
-        lr: 1e-3,
-        tau: 0.2,
-        mix_ratio: 0.5,
-        ..sf::SfParams::default()
-    };
-    let rep = Fixed(identity(env.n_states()), Cumulant::Next);
-    let raw = sf::train_sf(&rep.0, rep.1, &c, &p).unwrap();
-    let prep = sf::Sf::new(p).unwrap().prepare(&rep, &c).unwrap();
-    let suite = tasks::goal_suite(&env);
-    let (mut acc, mut acc_u, mut n) = (0.0, 0.0, 0.0);
-    for t in suite.tasks.iter().step_by(9) {
-        let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
-        let pi = raw.psi.policy(&z);
-        let psi = raw.successor_features(&z);
-        let m = exact::successor_measure(&env, &pi, gamma).unwrap();
-        let err = exact::measure_error(&env, &psi, &m);
-        assert!(err <= 0.6, "goal {:?}: psi vs M error {err}", t.goal);
-        let truth = score::TaskTruth::new(&env, t, gamma).unwrap();
-        let inf = prep.infer(t, &c).unwrap();
-        acc += score::accuracy(&env, &inf.policy, &truth);
-        acc_u += score::accuracy(&env, &urlab::policy::uniform(&env), &truth);
-        n += 1.0;
+    for sweep_latents in [5, 0] {
+        let p = sf::SfParams {
+            hidden: 128,
+            batch: 512,
+            steps: 600,
+            lr: 1e-3,
+            tau: 0.2,
+            mix_ratio: 0.5,
+            train_gamma: None,
+            sweep_latents,
+            ..sf::SfParams::default()
+        };
+        let rep = Fixed(identity(env.n_states()), Cumulant::Next);
+        let raw = sf::train_sf(&rep.0, rep.1, &c, &p).unwrap();
+        let prep = sf::Sf::new(p).unwrap().prepare(&rep, &c).unwrap();
+        let suite = tasks::goal_suite(&env);
+        let (mut acc, mut acc_u, mut n) = (0.0, 0.0, 0.0);
+        for t in suite.tasks.iter().step_by(9) {
+            let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
+            let pi = raw.psi.policy(&z);
+            let psi = raw.successor_features(&z);
+            let m = exact::successor_measure(&env, &pi, gamma).unwrap();
+            let err = exact::measure_error(&env, &psi, &m);
+            assert!(err <= 0.6, "goal {:?}: psi vs M error {err}", t.goal);
+            let truth = score::TaskTruth::new(&env, t, gamma).unwrap();
+            let inf = prep.infer(t, &c).unwrap();
+            acc += score::accuracy(&env, &inf.policy, &truth);
+            acc_u += score::accuracy(&env, &urlab::policy::uniform(&env), &truth);
+            n += 1.0;
+        }
+        let (acc, acc_u) = (acc / n, acc_u / n);
+        println!("sf one-hot, sweeps {sweep_latents}: accuracy {acc:.3} vs uniform {acc_u:.3}");
+        assert!(
+            acc >= acc_u + 0.2,
+            "sweeps {sweep_latents}: accuracy {acc} vs uniform {acc_u}"
+        );
     }
-    let (acc, acc_u) = (acc / n, acc_u / n);
-    println!("sf one-hot: accuracy {acc:.3} vs uniform {acc_u:.3}");
-    assert!(acc >= acc_u + 0.2, "accuracy {acc} vs uniform {acc_u}");
 }
 
 #[test]

@@ -6,6 +6,7 @@
 //! on it. Groups run in parallel with rayon, each single-threaded inside. After each group the
 //! raw CSV is rewritten atomically, so an interrupted run resumes from what is on disk.
 
+pub mod ablations;
 pub mod bench;
 pub mod figures;
 pub mod probes;
