@@ -15,6 +15,8 @@ use std::path::Path;
 
 /// Number of actions: stay, up, down, left, right.
 pub const N_ACTIONS: usize = 5;
+/// Largest map, in cells (walls included): dense `(S*A) x S` matrices stay near 100 MB.
+pub const MAX_STATES: usize = 1600;
 /// Names of the actions, in index order.
 pub const ACTION_NAMES: [&str; N_ACTIONS] = ["stay", "up", "down", "left", "right"];
 /// (d_row, d_col) of each action.
@@ -49,13 +51,13 @@ pub enum MapError {
         ch: char,
     },
     NoFreeCell,
+    TooLarge {
+        rows: usize,
+        cols: usize,
+    },
     FreeOnBorder {
         row: usize,
         col: usize,
-    },
-    Io {
-        path: String,
-        msg: String,
     },
 }
 
@@ -72,11 +74,15 @@ impl fmt::Display for MapError {
                 "map row {row}, column {col}: unknown character {ch:?} (use '#' for a wall, ' ' or '.' for a free cell)"
             ),
             MapError::NoFreeCell => write!(f, "map has no free cell"),
+            MapError::TooLarge { rows, cols } => write!(
+                f,
+                "map is {rows}x{cols} = {} cells, more than the limit of {MAX_STATES} cells",
+                rows.saturating_mul(*cols)
+            ),
             MapError::FreeOnBorder { row, col } => write!(
                 f,
                 "map row {row}, column {col}: free cell on the border (the map must be enclosed by walls)"
             ),
-            MapError::Io { path, msg } => write!(f, "cannot read map {path}: {msg}"),
         }
     }
 }
@@ -99,13 +105,11 @@ impl GridWorld {
         Self::from_map_str(FOUR_ROOM).expect("built-in map is valid")
     }
 
-    /// Reads a map file.
-    pub fn from_map_file(path: &Path) -> Result<Self, MapError> {
-        let text = std::fs::read_to_string(path).map_err(|e| MapError::Io {
-            path: path.display().to_string(),
-            msg: e.to_string(),
-        })?;
+    /// Reads a map file; errors name the file (and the row and column where the map is wrong).
+    pub fn from_map_file(path: &Path) -> crate::error::Result<Self> {
+        let text = crate::io::read_text(path)?;
         Self::from_map_str(&text)
+            .map_err(|e| crate::error::Error::Input(format!("{}: {e}", path.display())))
     }
 
     /// Parses an ASCII map. Trailing blank lines are ignored; every other row must have the
@@ -121,6 +125,9 @@ impl GridWorld {
         }
         let cols = lines[0].chars().count();
         let rows = lines.len();
+        if rows.saturating_mul(cols) > MAX_STATES {
+            return Err(MapError::TooLarge { rows, cols });
+        }
         let mut free = Vec::with_capacity(rows * cols);
         for (r, line) in lines.iter().enumerate() {
             let len = line.chars().count();

@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::error::{Error, Result};
 use urlab::io::write_atomic;
-use urlab::lab::{self, Plan, RunSpec};
+use urlab::lab::tables::TableId;
+use urlab::lab::{self, Plan, RepCache, RunSpec};
 use urlab::profile::Profile;
 use urlab::{exact, policy, registry, tasks};
 
@@ -17,16 +18,20 @@ use urlab::{exact, policy, registry, tasks};
     about = "Compare unsupervised RL algorithms through the successor measures they approximate"
 )]
 struct Cli {
+    /// Worker threads for the (learner, seed) groups (default: all cores). Results do not
+    /// depend on it.
+    #[arg(long, global = true)]
+    jobs: Option<usize>,
     #[command(subcommand)]
     command: Command,
 }
 
-/// What to run: shared by `reproduce`, `merge` and `bench`.
+/// What to run: shared by `reproduce`, `merge`, `figures` and `bench`.
 #[derive(clap::Args, Clone)]
 struct RunArgs {
-    /// Which table: 3 or 4 (default: both).
-    #[arg(long)]
-    table: Option<u8>,
+    /// Which tables: 3, 4, beyond, or a comma-separated list (default: 3,4).
+    #[arg(long, value_delimiter = ',')]
+    table: Option<Vec<String>>,
     /// Seeds per row (default: the profile's).
     #[arg(long)]
     seeds: Option<usize>,
@@ -44,7 +49,8 @@ struct RunArgs {
     /// Use this RNI suite CSV instead of the committed one.
     #[arg(long)]
     rni_tasks: Option<PathBuf>,
-    /// Run only these rows (comma-separated labels, e.g. SF,PSM+FF); default every row.
+    /// Run only these rows (comma-separated labels of any requested table, e.g. SF,PSM+FF);
+    /// default every row.
     #[arg(long, value_delimiter = ',')]
     rows: Option<Vec<String>>,
     /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
@@ -53,37 +59,52 @@ struct RunArgs {
 }
 
 impl RunArgs {
-    /// One validated spec per requested table.
-    fn specs(&self, shard: Option<(usize, usize)>, show_progress: bool) -> Result<Vec<RunSpec>> {
-        let profile = Profile::by_name(&self.profile)?;
-        let out_dir = self
-            .out
-            .clone()
-            .unwrap_or_else(|| default_out_dir(&profile));
-        let tables = match self.table {
-            Some(t) => vec![t],
-            None => vec![3, 4],
-        };
-        let specs: Vec<RunSpec> = tables
-            .into_iter()
-            .map(|table| RunSpec {
-                table,
-                seeds: self.seeds.unwrap_or(profile.seeds),
-                profile: profile.clone(),
-                gamma: self.gamma,
-                out_dir: out_dir.clone(),
-                goal_csv: self.goal_tasks.clone(),
-                rni_csv: self.rni_tasks.clone(),
-                show_progress,
-                shard,
-                rows: self.rows.clone(),
-                map: self.map.clone(),
-            })
-            .collect();
-        for s in &specs {
-            s.validate()?;
+    fn tables(&self) -> Result<Vec<TableId>> {
+        match &self.table {
+            None => Ok(vec![TableId::Three, TableId::Four]),
+            Some(names) => names
+                .iter()
+                .map(|n| {
+                    TableId::parse(n).ok_or_else(|| {
+                        Error::param(
+                            "reproduce",
+                            "table",
+                            format!("{n:?} is not a table; use 3, 4 or beyond"),
+                        )
+                    })
+                })
+                .collect(),
         }
-        Ok(specs)
+    }
+
+    fn out_dir(&self, profile: &Profile) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| default_out_dir(profile))
+    }
+
+    /// The validated spec of every requested table (one plan covers them all).
+    fn spec(
+        &self,
+        shard: Option<(usize, usize)>,
+        show_progress: bool,
+        fresh: bool,
+    ) -> Result<RunSpec> {
+        let profile = Profile::by_name(&self.profile)?;
+        let spec = RunSpec {
+            tables: self.tables()?,
+            seeds: self.seeds.unwrap_or(profile.seeds),
+            out_dir: self.out_dir(&profile),
+            profile,
+            gamma: self.gamma,
+            goal_csv: self.goal_tasks.clone(),
+            rni_csv: self.rni_tasks.clone(),
+            show_progress,
+            shard,
+            rows: self.rows.clone(),
+            map: self.map.clone(),
+            fresh,
+        };
+        spec.validate()?;
+        Ok(spec)
     }
 }
 
@@ -123,7 +144,7 @@ enum Command {
     },
     /// Exact optimal values: per task, free state and action, Q* and whether the action is optimal.
     Oracle {
-        /// A task-suite CSV (header `task,0,...,120`, then name and r(s) per row).
+        /// A task-suite CSV (header `task,0,...,S-1`, then name and r(s) per row).
         #[arg(long)]
         tasks: PathBuf,
         /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
@@ -134,7 +155,7 @@ enum Command {
         #[arg(long, default_value_t = 0.99)]
         gamma: f64,
     },
-    /// The exact successor measure M^pi as CSV (header `s,a,0,...,120`; rows s*5 + a).
+    /// The exact successor measure M^pi as CSV (header `s,a,0,...,S-1`; rows s*5 + a).
     Measure {
         /// `uniform`, or a policy CSV (`s,0,1,2,3,4` header, then the state and 5 probabilities per row).
         #[arg(long, default_value = "uniform")]
@@ -147,7 +168,8 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Run the rows of Table 3 and/or 4 over seeds and write results/.
+    /// Run the rows of the requested tables over seeds and write results/. Resumes from the
+    /// results on disk unless --fresh.
     Reproduce {
         #[command(flatten)]
         run: RunArgs,
@@ -158,9 +180,12 @@ enum Command {
         /// results/quick/ byte for byte, measured times excepted (determinism check).
         #[arg(long)]
         check: bool,
-        /// Run only shard i of n (e.g. 0/4) of the (row, seed) pairs; combine with `urlab merge`.
+        /// Run only shard i of n (e.g. 0/4) of the (learner, seed) groups; combine with `urlab merge`.
         #[arg(long, value_parser = parse_shard)]
         shard: Option<(usize, usize)>,
+        /// Ignore the results on disk and regenerate every selected row (default: resume).
+        #[arg(long)]
+        fresh: bool,
     },
     /// Merge the outputs of `reproduce --shard` runs (directories) into one set of results.
     Merge {
@@ -186,33 +211,47 @@ enum Command {
     List,
 }
 
+/// Writes a line to stdout; a closed pipe (`urlab list | head -1`) ends the process quietly.
+fn say(line: &str) {
+    use std::io::Write;
+    if let Err(e) = writeln!(std::io::stdout().lock(), "{line}") {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+    }
+}
+
 /// The MDP: a map file, or the built-in four-room.
 fn load_env(map: Option<&std::path::Path>) -> Result<GridWorld> {
     match map {
-        Some(path) => Ok(GridWorld::from_map_file(path)?),
+        Some(path) => GridWorld::from_map_file(path),
         None => Ok(GridWorld::four_room()),
     }
 }
 
 fn run(cli: Cli) -> Result<()> {
+    if let Some(jobs) = cli.jobs {
+        if jobs == 0 {
+            return Err(Error::param("urlab", "jobs", "must be at least 1"));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(jobs)
+            .build_global()
+            .map_err(|e| Error::Failed(format!("thread pool: {e}")))?;
+    }
     match cli.command {
         Command::Tasks { out } => {
             let env = GridWorld::four_room();
-            tasks::write_csv(
-                &tasks::goal_suite(&env),
-                env.n_states(),
-                &out.join("goal.csv"),
-            )?;
+            let (goal, rni) = (out.join("goal.csv"), out.join("rni.csv"));
+            urlab::io::check_output(&goal)?;
+            urlab::io::check_output(&rni)?;
+            tasks::write_csv(&tasks::goal_suite(&env), env.n_states(), &goal)?;
             tasks::write_csv(
                 &tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED),
                 env.n_states(),
-                &out.join("rni.csv"),
+                &rni,
             )?;
-            println!(
-                "wrote {} and {}",
-                out.join("goal.csv").display(),
-                out.join("rni.csv").display()
-            );
+            say(&format!("wrote {} and {}", goal.display(), rni.display()));
         }
         Command::Oracle {
             tasks: path,
@@ -220,6 +259,8 @@ fn run(cli: Cli) -> Result<()> {
             out,
             gamma,
         } => {
+            urlab::io::check_output(&out)?;
+            urlab::error::check_gamma(gamma)?;
             let env = load_env(map.as_deref())?;
             let suite = tasks::read_csv(&path, env.n_states())?;
             let mut text = String::from("task,s,a,q_star,optimal\n");
@@ -230,7 +271,7 @@ fn run(cli: Cli) -> Result<()> {
                     for a in 0..N_ACTIONS {
                         text.push_str(&format!(
                             "{},{s},{a},{},{}\n",
-                            task.name,
+                            tasks::csv_field(&task.name),
                             q[(s, a)],
                             opt[s][a] as u8
                         ));
@@ -238,7 +279,11 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             write_atomic(&out, text.as_bytes())?;
-            println!("wrote {} ({} tasks)", out.display(), suite.tasks.len());
+            say(&format!(
+                "wrote {} ({} tasks)",
+                out.display(),
+                suite.tasks.len()
+            ));
         }
         Command::Measure {
             policy: which,
@@ -246,6 +291,8 @@ fn run(cli: Cli) -> Result<()> {
             gamma,
             out,
         } => {
+            urlab::io::check_output(&out)?;
+            urlab::error::check_gamma(gamma)?;
             let env = load_env(map.as_deref())?;
             let pi = if which == "uniform" {
                 policy::uniform(&env)
@@ -268,165 +315,193 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             write_atomic(&out, text.as_bytes())?;
-            println!("wrote {}", out.display());
+            say(&format!("wrote {}", out.display()));
         }
         Command::Reproduce {
             run,
             dry_run,
             check,
             shard,
+            fresh,
         } => {
             if check {
                 return check_quick(&run);
             }
-            for spec in run.specs(shard, !dry_run)? {
-                let plan = Plan::build(spec)?;
-                if dry_run {
-                    print_plan(&plan);
-                    continue;
-                }
-                let t0 = std::time::Instant::now();
-                lab::run(&plan)?;
-                println!(
-                    "wrote {} and its summary in {:.1}s",
-                    plan.raw_path().display(),
-                    t0.elapsed().as_secs_f64()
-                );
+            let spec = run.spec(shard, !dry_run, fresh)?;
+            let plan = Plan::build(spec)?;
+            if dry_run {
+                print_plan(&plan);
+                return Ok(());
             }
-            if !dry_run && shard.is_none() && run.table.is_none() {
-                draw_figures(&run)?;
+            let t0 = std::time::Instant::now();
+            let cache = RepCache::new();
+            lab::run(&plan, &cache)?;
+            for t in &plan.tables {
+                say(&format!(
+                    "wrote {} and its summary",
+                    plan.raw_path(t.id).display()
+                ));
+            }
+            say(&format!(
+                "{} trainings, {:.1}s",
+                cache.trainings().len(),
+                t0.elapsed().as_secs_f64()
+            ));
+            let both = [TableId::Three, TableId::Four]
+                .iter()
+                .all(|t| plan.table(*t).is_some());
+            if shard.is_none() && both {
+                draw_figures(&plan, &cache)?;
             }
         }
         Command::Figures { run } => {
-            draw_figures(&run)?;
+            let plan = Plan::build(run.spec(None, false, false)?)?;
+            draw_figures(&plan, &RepCache::new())?;
         }
         Command::Merge { run, shards } => {
-            for spec in run.specs(None, false)? {
-                let plan = Plan::build(spec)?;
-                let records = lab::merge(&plan, &shards)?;
-                println!(
+            let plan = Plan::build(run.spec(None, false, false)?)?;
+            let results = lab::merge(&plan, &shards)?;
+            for (id, records) in &results.tables {
+                say(&format!(
                     "merged {} records into {}",
                     records.len(),
-                    plan.raw_path().display()
-                );
+                    plan.raw_path(*id).display()
+                ));
             }
         }
         Command::Bench { run } => {
-            let scratch = std::env::temp_dir().join(format!("urlab-bench-{}", std::process::id()));
-            let specs: Vec<RunSpec> = run
-                .specs(None, true)?
-                .into_iter()
-                .map(|mut s| {
-                    s.seeds = 1;
-                    s.out_dir = scratch.clone();
-                    s
-                })
-                .collect();
-            let rows = lab::bench::measure(specs)?;
-            let _ = std::fs::remove_dir_all(&scratch);
             let profile = Profile::by_name(&run.profile)?;
-            let out = run
-                .out
-                .clone()
-                .unwrap_or_else(|| default_out_dir(&profile))
-                .join("inference_cost.csv");
+            let out = run.out_dir(&profile).join("inference_cost.csv");
+            urlab::io::check_output(&out)?;
+            let scratch = std::env::temp_dir().join(format!("urlab-bench-{}", std::process::id()));
+            let mut spec = run.spec(None, true, true)?;
+            spec.seeds = 1;
+            spec.out_dir = scratch.clone();
+            let measured =
+                Plan::build(spec).and_then(|plan| lab::bench::measure(&plan, &RepCache::new()));
+            let _ = std::fs::remove_dir_all(&scratch);
+            let rows = measured?;
             lab::bench::write(&out, &rows)?;
             for r in &rows {
-                println!(
+                say(&format!(
                     "table {} {:10} median {:.6} s/task over {} tasks (paper wall {:?} s)",
                     r.table, r.row, r.median_seconds_per_task, r.n_tasks, r.paper_wall_seconds
-                );
+                ));
             }
-            println!("wrote {}", out.display());
+            say(&format!("wrote {}", out.display()));
         }
         Command::List => {
-            println!("learners:");
+            say("learners:");
             for l in registry::LEARNERS {
-                println!(
+                say(&format!(
                     "  {:8} {:8} [{}] {}",
                     l.name,
                     l.family,
                     l.caps.names().join(", "),
                     l.summary
-                );
+                ));
             }
-            println!("inference phases:");
+            say("inference phases:");
             for i in registry::INFERENCES {
-                println!(
+                say(&format!(
                     "  {:8} needs [{}] {}",
                     i.name,
                     i.requires.names().join(", "),
                     i.summary
-                );
+                ));
             }
-            println!("valid pairs:");
+            say("valid pairs:");
             for (l, i) in registry::valid_pairs() {
-                println!("  {} + {}", l.name, i.name);
+                say(&format!("  {} + {}", l.name, i.name));
             }
         }
     }
     Ok(())
 }
 
-fn draw_figures(run: &RunArgs) -> Result<()> {
-    let profile = Profile::by_name(&run.profile)?;
-    let dir = run.out.clone().unwrap_or_else(|| default_out_dir(&profile));
-    for path in lab::figures::write_all(&dir, &profile, run.gamma)? {
-        println!("wrote {}", path.display());
+fn draw_figures(plan: &Plan, cache: &RepCache) -> Result<()> {
+    for path in lab::figures::write_all(plan, cache)? {
+        say(&format!("wrote {}", path.display()));
     }
     Ok(())
 }
 
 fn print_plan(plan: &Plan) {
-    println!("table {}: {:#?}", plan.spec.table, plan.spec.profile);
-    println!(
+    say(&format!(
+        "tables {}; {} seeds (--seeds, or the profile's); gamma {}; output {}",
+        plan.tables
+            .iter()
+            .map(|t| t.id.name())
+            .collect::<Vec<_>>()
+            .join(", "),
+        plan.spec.seeds,
+        plan.spec.gamma,
+        plan.spec.out_dir.display()
+    ));
+    say(&format!("profile {:#?}", plan.spec.profile));
+    say(&format!(
         "suites: goal {} tasks, rni {} tasks",
         plan.suites[0].0.tasks.len(),
         plan.suites[1].0.tasks.len()
-    );
-    for pr in &plan.rows {
-        let status = if pr.entries.is_some() {
-            "runs"
-        } else {
-            "not implemented"
-        };
-        println!(
-            "  {:10} {} + {}: {status}",
-            pr.row.label, pr.row.learner, pr.row.inference
-        );
+    ));
+    for t in &plan.tables {
+        say(&format!("{}:", t.id.title()));
+        for pr in &t.rows {
+            let status = match pr.entries {
+                None => "not implemented",
+                Some(_) if !plan.selected(pr.row.label) => "not selected",
+                Some(_) => "runs",
+            };
+            say(&format!(
+                "  {:10} {} + {}: {status}",
+                pr.row.label, pr.row.learner, pr.row.inference
+            ));
+        }
     }
 }
 
 /// `reproduce --check`: the quick profile, rerun from scratch, must reproduce the committed
-/// results/quick/ tables outside measured times.
+/// results/quick/ tables outside measured times. The committed files are read first, and the
+/// scratch directory is removed whatever happens.
 fn check_quick(run: &RunArgs) -> Result<()> {
     let committed = run
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("results/quick"));
-    let scratch = std::env::temp_dir().join(format!("urlab-check-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&scratch);
     let quick = RunArgs {
         profile: "quick".into(),
-        out: Some(scratch.clone()),
+        out: None,
         seeds: None,
         ..run.clone()
     };
-    for spec in quick.specs(None, true)? {
-        let plan = Plan::build(spec)?;
-        let fresh = lab::run(&plan)?;
-        let path = committed.join(format!("table{}.csv", plan.spec.table));
-        let expected = lab::report::read_raw(&path)?;
-        if expected.is_empty() {
+    let mut spec = quick.spec(None, true, true)?;
+    let mut expected = Vec::new();
+    for &t in &spec.tables {
+        let path = committed.join(format!("{}.csv", t.stem()));
+        let records = lab::report::read_raw(&path)?;
+        if records.is_empty() {
             return Err(Error::Input(format!(
                 "{}: no committed quick results to check against",
                 path.display()
             )));
         }
-        lab::report::compare_deterministic(&expected, &fresh, &path.display().to_string())?;
-        println!("{}: reproduced ({} records)", path.display(), fresh.len());
+        expected.push((t, path, records));
     }
+    let scratch = std::env::temp_dir().join(format!("urlab-check-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&scratch);
+    spec.out_dir = scratch.clone();
+    let outcome = Plan::build(spec).and_then(|plan| lab::run(&plan, &RepCache::new()));
+    let _ = std::fs::remove_dir_all(&scratch);
+    let fresh = outcome?;
+    for (t, path, records) in expected {
+        let got = fresh.records(t);
+        lab::report::compare_deterministic(&records, got, &path.display().to_string())?;
+        say(&format!(
+            "{}: reproduced ({} records)",
+            path.display(),
+            got.len()
+        ));
+    }
     Ok(())
 }
 
@@ -435,7 +510,8 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("urlab: {e}");
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "urlab: {e}");
             match e {
                 Error::Input(_) | Error::Param { .. } => ExitCode::from(2),
                 _ => ExitCode::FAILURE,

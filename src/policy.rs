@@ -76,10 +76,19 @@ pub fn validate(env: &GridWorld, pi: &Policy, origin: &str) -> Result<()> {
 }
 
 /// Reads a policy CSV: an optional header line (`s,0,1,2,3,4`), then one row per state with
-/// the state index and its 5 action probabilities, in state order.
+/// the state index and its 5 action probabilities, in state order. Read faults are input
+/// errors naming the file.
 pub fn read_csv(env: &GridWorld, path: &Path) -> Result<Policy> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let origin = path.display().to_string();
+    let text = crate::io::read_text(path)?;
+    parse_csv(env, &text, &path.display().to_string())
+}
+
+/// Parses policy-CSV text (see [`read_csv`]); `origin` names the source in errors. A
+/// byte-order mark and CRLF line ends are tolerated; more state rows than the map has
+/// states is an error.
+pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Policy> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let origin = origin.to_string();
     let mut pi = Mat::zeros(env.n_states(), N_ACTIONS);
     let mut next_state = 0;
     for (i, line) in text.lines().enumerate() {
@@ -104,6 +113,13 @@ pub fn read_csv(env: &GridWorld, path: &Path) -> Result<Policy> {
                 fields[0]
             ))
         })?;
+        if s >= env.n_states() {
+            return Err(Error::Input(format!(
+                "{origin}, line {line_no}, field 1: state {s}, but the map has only {} states (0..{})",
+                env.n_states(),
+                env.n_states() - 1
+            )));
+        }
         if s != next_state {
             return Err(Error::Input(format!(
                 "{origin}, line {line_no}, field 1: state {s}, expected {next_state} (rows in state order)"

@@ -137,7 +137,23 @@ pub fn rni_suite(env: &GridWorld, n: usize, seed: u64) -> Suite {
     }
 }
 
-/// CSV text of a suite.
+/// Largest reward magnitude a task file may hold (larger values would overflow the exact
+/// values at gamma near 1 and leave states without an optimal action).
+pub const MAX_ABS_REWARD: f64 = 1e6;
+/// Most tasks a suite file may hold.
+pub const MAX_TASKS: usize = 100_000;
+
+/// One CSV field, quoted when it holds a comma, a quote, a line break or edge spaces.
+pub fn csv_field(text: &str) -> std::borrow::Cow<'_, str> {
+    let needs = text.contains([',', '"', '\n', '\r']) || text.trim() != text;
+    if needs {
+        format!("\"{}\"", text.replace('"', "\"\"")).into()
+    } else {
+        text.into()
+    }
+}
+
+/// CSV text of a suite (task names quoted where CSV needs it).
 pub fn to_csv(suite: &Suite, n_states: usize) -> String {
     let mut out = String::from("task");
     for s in 0..n_states {
@@ -145,7 +161,7 @@ pub fn to_csv(suite: &Suite, n_states: usize) -> String {
     }
     out.push('\n');
     for t in &suite.tasks {
-        out.push_str(&t.name);
+        out.push_str(&csv_field(&t.name));
         for v in &t.reward {
             out.push_str(&format!(",{v}"));
         }
@@ -159,25 +175,69 @@ pub fn write_csv(suite: &Suite, n_states: usize, path: &Path) -> Result<()> {
     write_atomic(path, to_csv(suite, n_states).as_bytes())
 }
 
-/// Parses a suite CSV (see the module doc). `origin` names the source in errors. A task whose
-/// reward is 1 on exactly one cell and 0 elsewhere is recognised as a goal task.
+/// Whether a first line is a header: more than half of its cells after the first are their
+/// state label (`0, 1, ..., S-1` in place). A header's labels are then checked one by one (an
+/// error names the first wrong one), so `task`, `Task` or `name` in the first cell all work
+/// and a mislabelled header is an error rather than a bogus task.
+fn header_kind(fields: &[&str], n_states: usize, origin: &str) -> Result<bool> {
+    let labels = &fields[1..];
+    let in_place = labels
+        .iter()
+        .enumerate()
+        .filter(|(j, l)| **l == j.to_string())
+        .count();
+    if 2 * in_place <= labels.len().max(1) {
+        return Ok(false);
+    }
+    if labels.len() != n_states {
+        return Err(Error::Input(format!(
+            "{origin}, line 1: header has {} columns, expected {} (task name, then one per state 0..{})",
+            fields.len(),
+            n_states + 1,
+            n_states.saturating_sub(1)
+        )));
+    }
+    match labels
+        .iter()
+        .enumerate()
+        .find(|(j, l)| **l != j.to_string())
+    {
+        None => Ok(true),
+        Some((j, bad)) => Err(Error::Input(format!(
+            "{origin}, line 1, column {}: header label {bad:?}, expected \"{j}\" (the header is the task-name cell, then the states 0..{})",
+            j + 2,
+            n_states.saturating_sub(1)
+        ))),
+    }
+}
+
+/// Parses a suite CSV (see the module doc). `origin` names the source in errors. A UTF-8
+/// byte-order mark, CRLF line ends and blank lines are tolerated; task names may be quoted.
+/// The header (optional) is recognised by its cell labels `0..S-1`; rewards must be finite
+/// with `|r| <= MAX_ABS_REWARD`. A task whose reward is 1 on exactly one cell and 0
+/// elsewhere is recognised as a goal task.
 pub fn parse_csv(text: &str, n_states: usize, suite_name: &str, origin: &str) -> Result<Suite> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
     let mut tasks = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line_no = i + 1;
-        if line.trim().is_empty() {
+    let mut first = true;
+    for rec in reader.records() {
+        let rec =
+            rec.map_err(|e| Error::Input(format!("{origin}: {}", crate::io::csv_error(&e))))?;
+        let line_no = rec.position().map_or(0, |p| p.line());
+        let fields: Vec<&str> = rec.iter().collect();
+        if fields.iter().all(|f| f.is_empty()) {
             continue;
         }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if i == 0 && fields[0] == "task" {
-            if fields.len() != n_states + 1 {
-                return Err(Error::Input(format!(
-                    "{origin}, line 1: header has {} columns, expected {} (task name, then one per state)",
-                    fields.len(),
-                    n_states + 1
-                )));
+        if first {
+            first = false;
+            if header_kind(&fields, n_states, origin)? {
+                continue;
             }
-            continue;
         }
         if fields.len() != n_states + 1 {
             return Err(Error::Input(format!(
@@ -187,18 +247,28 @@ pub fn parse_csv(text: &str, n_states: usize, suite_name: &str, origin: &str) ->
                 n_states
             )));
         }
+        if tasks.len() == MAX_TASKS {
+            return Err(Error::Input(format!(
+                "{origin}, line {line_no}: more than {MAX_TASKS} tasks (the limit)"
+            )));
+        }
+        if fields[0].is_empty() {
+            return Err(Error::Input(format!(
+                "{origin}, line {line_no}, column 1: the task name is empty"
+            )));
+        }
         let mut reward = Vec::with_capacity(n_states);
         for (j, field) in fields[1..].iter().enumerate() {
-            let v: f64 = field.parse().map_err(|_| {
-                Error::Input(format!(
-                    "{origin}, line {line_no}, column {} (state {j}): {field:?} is not a number",
-                    j + 2
-                ))
-            })?;
+            let at = format!("{origin}, line {line_no}, column {} (state {j})", j + 2);
+            let v: f64 = field
+                .parse()
+                .map_err(|_| Error::Input(format!("{at}: {field:?} is not a number")))?;
             if !v.is_finite() {
+                return Err(Error::Input(format!("{at}: reward {v} is not finite")));
+            }
+            if v.abs() > MAX_ABS_REWARD {
                 return Err(Error::Input(format!(
-                    "{origin}, line {line_no}, column {} (state {j}): reward {v} is not finite",
-                    j + 2
+                    "{at}: reward {v} exceeds the bound |r| <= {MAX_ABS_REWARD:e}"
                 )));
             }
             reward.push(v);
@@ -225,7 +295,7 @@ pub fn parse_csv(text: &str, n_states: usize, suite_name: &str, origin: &str) ->
 
 /// Reads a suite CSV file; the suite is named after the file stem.
 pub fn read_csv(path: &Path, n_states: usize) -> Result<Suite> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text(path)?;
     let name = path
         .file_stem()
         .map(|s| s.to_string_lossy().to_string())

@@ -59,7 +59,20 @@ fn oracle_writes_q_star_and_optimal_flags() {
 }
 
 fn expect_error(args: &[&str], needle: &str) {
-    let out = urlab().args(args).output().unwrap();
+    // Errors come before any output: `--out` names a file that must stay unwritten.
+    let sink = tmp("never-written.csv");
+    let args: Vec<&str> = args
+        .iter()
+        .map(|a| {
+            if *a == "/dev/null" {
+                sink.to_str().unwrap()
+            } else {
+                *a
+            }
+        })
+        .collect();
+    let out = urlab().args(&args).output().unwrap();
+    assert!(!sink.exists(), "{args:?} wrote its output");
     assert!(!out.status.success(), "{args:?} should fail");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -182,12 +195,27 @@ fn reproduce_quick_writes_the_selected_rows_and_marks_the_rest() {
             assert!(md.contains(&cell), "{md}");
         }
     }
-    // Running a finished run again regenerates it: identical outside measured times.
+    // Running a finished run again resumes: nothing is recomputed (measured times included).
     let before = urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap();
     let st = urlab().args(args).arg(&dir).status().unwrap();
     assert!(st.success());
     let after = urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap();
-    urlab::lab::report::compare_deterministic(&before, &after, "rerun").unwrap();
+    assert_eq!(before, after);
+    // --fresh regenerates it: identical outside measured times.
+    let st = urlab()
+        .args(args)
+        .arg(&dir)
+        .arg("--fresh")
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let fresh = urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap();
+    urlab::lab::report::compare_deterministic(&before, &fresh, "fresh").unwrap();
+    assert_ne!(
+        before.iter().map(|r| r.train_s).collect::<Vec<_>>(),
+        fresh.iter().map(|r| r.train_s).collect::<Vec<_>>(),
+        "--fresh retrained"
+    );
     assert!(
         std::fs::read_dir(&dir).unwrap().all(|e| !e
             .unwrap()

@@ -1,9 +1,11 @@
-//! `urlab bench`: the cost of every inference phase. Runs each implemented row of a table on one
-//! seed and reports, per row, the median and mean inference seconds per task over all tasks of
+//! `urlab bench`: the cost of every inference phase. Runs each implemented row of the requested
+//! tables on one seed, as one plan (each learner trains once, each pair is evaluated once),
+//! and reports, per row, the median and mean inference seconds per task over all tasks of
 //! both suites, the machine's core count and the paper's wall-clock column, in
 //! `results/inference_cost.csv`. Seconds are noisy: compare rows measured in the same run.
 
-use super::{Plan, RunSpec};
+use super::tables::TableId;
+use super::{Plan, RepCache};
 use crate::error::Result;
 use crate::io::write_atomic;
 use serde::Serialize;
@@ -11,7 +13,7 @@ use std::path::Path;
 
 #[derive(Serialize, Debug)]
 pub struct CostRow {
-    pub table: u8,
+    pub table: TableId,
     pub row: String,
     pub learner: String,
     pub inference: String,
@@ -34,17 +36,17 @@ fn median(xs: &mut [f64]) -> f64 {
     }
 }
 
-/// Runs the rows of each spec (one seed, into a scratch directory) and returns one cost row per
-/// implemented table row.
-pub fn measure(specs: Vec<RunSpec>) -> Result<Vec<CostRow>> {
+/// Runs the plan (meant for one seed, into a scratch directory) and returns one cost row per
+/// implemented row of each table.
+pub fn measure(plan: &Plan, cache: &RepCache) -> Result<Vec<CostRow>> {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
+    let results = super::run(plan, cache)?;
     let mut rows = Vec::new();
-    for spec in specs {
-        let plan = Plan::build(spec)?;
-        let records = super::run(&plan)?;
-        for pr in &plan.rows {
+    for planned in &plan.tables {
+        let records = results.records(planned.id);
+        for pr in &planned.rows {
             let recs: Vec<_> = records
                 .iter()
                 .filter(|r| r.row == pr.row.label && r.is_ok())
@@ -58,7 +60,7 @@ pub fn measure(specs: Vec<RunSpec>) -> Result<Vec<CostRow>> {
             }
             let mean = secs.iter().sum::<f64>() / secs.len() as f64;
             rows.push(CostRow {
-                table: plan.spec.table,
+                table: planned.id,
                 row: pr.row.label.to_string(),
                 learner: pr.row.learner.to_string(),
                 inference: pr.row.inference.to_string(),

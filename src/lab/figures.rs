@@ -56,7 +56,7 @@ pub fn pareto_points(records: &[Record], order: &[&str]) -> Vec<ParetoPoint> {
                 .iter()
                 .filter(|r| r.seed == seed)
                 .map(|r| {
-                    if r.status.starts_with("outside task class") {
+                    if r.status.is_outside() {
                         Some(0.0)
                     } else {
                         r.accuracy
@@ -300,24 +300,19 @@ mod tests {
     }
 }
 
-/// Writes every figure into `dir`: `fig2_pareto.svg` and `fig5_pareto.svg` from the raw
-/// results of Tables 3 and 4 found in `results_dir`, and `measure_<learner>.svg` for every
-/// registered learner with a latent policy family (trained on seed 0 of `profile`).
-pub fn write_all(
-    results_dir: &Path,
-    profile: &crate::profile::Profile,
-    gamma: f64,
-) -> Result<Vec<std::path::PathBuf>> {
-    use crate::learn::{Caps, Context};
+/// Writes every figure into `<out>/figures/`: `fig2_pareto.svg` and `fig5_pareto.svg` from the
+/// raw results of Tables 3 and 4 found in the plan's output directory, and
+/// `measure_<learner>.svg` for every registered learner with a latent policy family, trained on
+/// seed 0 of the plan (taken from `cache` when the run trained it, trained once otherwise).
+pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<std::path::PathBuf>> {
+    use super::tables::TableId;
+    use crate::learn::Caps;
+    let results_dir = &plan.spec.out_dir;
     let dir = results_dir.join("figures");
     let mut written = Vec::new();
-    for (table, fig) in [(3u8, 2u8), (4, 5)] {
-        let records = super::report::read_raw(&results_dir.join(format!("table{table}.csv")))?;
-        let order: Vec<&str> = super::tables::table(table)
-            .expect("3 and 4 exist")
-            .iter()
-            .map(|r| r.label)
-            .collect();
+    for (table, fig) in [(TableId::Three, 2u8), (TableId::Four, 5)] {
+        let records = super::report::read_raw(&plan.raw_path(table))?;
+        let order: Vec<&str> = table.rows().iter().map(|r| r.label).collect();
         let points = pareto_points(&records, &order);
         if points.is_empty() {
             continue;
@@ -326,47 +321,48 @@ pub fn write_all(
         pareto_svg(
             &path,
             &format!(
-                "Figure {fig}: accuracy vs reward-based cost (Table {table}, profile {})",
-                profile.name
+                "Figure {fig}: accuracy vs reward-based cost ({}, profile {})",
+                table.title(),
+                plan.spec.profile.name
             ),
             &points,
         )?;
         written.push(path);
     }
-    let env = GridWorld::four_room();
-    let data = crate::data::Dataset::full_coverage(&env);
-    let goal = crate::tasks::goal_suite(&env);
+    let env = &plan.env;
+    // The middle goal of the whole goal suite, from cell (2, 2) where it is free.
+    let goal = crate::tasks::goal_suite(env);
     let task = &goal.tasks[goal.tasks.len() / 2];
-    let s0 = env.state(2, 2);
+    let s0 = if env.rows() > 2 && env.cols() > 2 && env.is_free(env.state(2, 2)) {
+        env.state(2, 2)
+    } else {
+        env.free_states()[0]
+    };
+    let (r0, c0) = env.coords(s0);
     for entry in crate::registry::LEARNERS
         .iter()
         .filter(|e| e.caps.covers(Caps::LATENT))
     {
-        let ctx = Context {
-            env: &env,
-            data: &data,
-            gamma,
-            profile,
-            seed: crate::rng::derive_seed(0, &format!("learn/{}", entry.name)),
+        let trained = cache.get_or_train(plan, entry, 0)?;
+        let Some(family) = trained.rep.latent() else {
+            continue;
         };
-        let rep = (entry.build)(profile)?.train(&ctx)?;
-        let Some(family) = rep.latent() else { continue };
         let mut rng = crate::rng::rng(0, &format!("figures/{}", entry.name));
         let zs: Vec<Vec<f64>> = (0..3).map(|_| family.sample_latent(&mut rng)).collect();
         let path = dir.join(format!("measure_{}.svg", entry.name));
         measure_svg(
             &path,
             &format!(
-                "{}: M(s0=(2,2), a0=right, .) for sampled z, learned vs exact",
+                "{}: M(s0=({r0},{c0}), a0=right, .) for sampled z, learned vs exact",
                 entry.name
             ),
-            &env,
+            env,
             family,
             &zs,
             task,
             s0,
             4,
-            gamma,
+            plan.spec.gamma,
         )?;
         written.push(path);
     }

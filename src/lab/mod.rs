@@ -1,13 +1,27 @@
 //! The lab: runs table rows, as (learner, inference) pairs, over seeds and writes `results/`.
 //!
-//! `RunSpec` (cheap, validated) -> `Plan` (env, dataset, suites, exact truth per task, resolved
-//! rows; built once) -> `run` (the runner consumes only the plan). Work is grouped by
-//! (learner, seed): a representation is trained once and every row that uses it is evaluated
-//! on it. Groups run in parallel with rayon, each single-threaded inside. After each group the
-//! raw CSV is rewritten atomically, so an interrupted run resumes from what is on disk.
+//! `RunSpec` (cheap, validated) -> `Plan` (env, dataset, suites, exact truth per task, the
+//! resolved rows of every requested table, the run's provenance; built once) -> `run` (the
+//! runner consumes only the plan).
+//!
+//! * One plan covers every requested table. Work is grouped by (learner, seed): the learner
+//!   trains once (through the [`RepCache`]), each distinct (learner, inference) pair of the
+//!   group is evaluated once, and its records are written into every row of every table that
+//!   names the pair. Groups run in parallel with rayon (`--jobs`), each single-threaded inside.
+//! * Shards are cut by (learner, seed) group: group `k` (seed-major, learners in registry
+//!   order among those the requested tables use) belongs to shard `k % n`, so a learner trains
+//!   in exactly one shard.
+//! * Resume (the default): records on disk whose provenance equals the run's are kept; a
+//!   (row, seed) with finished records (ok or outside the task class) is not recomputed, and a
+//!   pair finished in one table fills the rows that name it in the others. Records that failed
+//!   or were not implemented rerun. A record whose provenance differs is an error naming the
+//!   field. `fresh` ignores what is on disk. After each group every table's raw CSV is
+//!   rewritten atomically. When a resumed run retrains a learner, every record of that
+//!   (learner, seed) takes the new `train_s`, so each (learner, seed) carries one training.
 
 pub mod bench;
 pub mod figures;
+pub mod provenance;
 pub mod report;
 pub mod tables;
 
@@ -16,24 +30,31 @@ use crate::env::GridWorld;
 use crate::error::{Error, Result};
 use crate::exact;
 use crate::infer::Inferred;
-use crate::learn::{Caps, Context};
+use crate::learn::{Caps, Context, Representation};
 use crate::profile::Profile;
 use crate::registry::{self, InferenceEntry, LearnerEntry};
 use crate::rng::derive_seed;
 use crate::score::{self, TaskTruth};
 use crate::tasks::{self, Suite};
 use indicatif::{ProgressBar, ProgressStyle};
+use provenance::Provenance;
 use rayon::prelude::*;
-use report::Record;
+use report::{Record, Status};
+use std::collections::HashMap;
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
-use tables::TableRow;
+use tables::{TableId, TableRow};
+
+/// Most seeds a run accepts.
+pub const MAX_SEEDS: usize = 1000;
 
 /// What the user asked for (validated before anything heavy is built).
 #[derive(Clone, Debug)]
 pub struct RunSpec {
-    pub table: u8,
+    /// The tables to run, in order (duplicates are ignored).
+    pub tables: Vec<TableId>,
     pub seeds: usize,
     pub profile: Profile,
     pub gamma: f64,
@@ -43,23 +64,25 @@ pub struct RunSpec {
     pub rni_csv: Option<PathBuf>,
     /// An ASCII map file instead of the built-in four-room map.
     pub map: Option<PathBuf>,
+    /// Report progress on stderr: a bar with ETA on a terminal, one line per pair otherwise.
     pub show_progress: bool,
-    /// Run only shard `i` of `n` (0-based) of the (row, seed) pairs: pair `k` (seed-major,
-    /// table order) belongs to shard `k % n`.
+    /// Run only shard `i` of `n` (0-based) of the (learner, seed) groups.
     pub shard: Option<(usize, usize)>,
-    /// Run only these rows (labels of the table); `None` runs every row.
+    /// Run only these rows (labels of any requested table); `None` runs every row.
     pub rows: Option<Vec<String>>,
+    /// Ignore results on disk and regenerate every selected row (default: resume).
+    pub fresh: bool,
 }
 
 impl RunSpec {
     pub fn validate(&self) -> Result<()> {
         crate::error::check_gamma(self.gamma)?;
         self.profile.validate()?;
-        if tables::table(self.table).is_none() {
+        if self.tables.is_empty() {
             return Err(Error::param(
                 "reproduce",
                 "table",
-                format!("{} is not a table; use 3 or 4", self.table),
+                "no table requested; use 3, 4 or beyond",
             ));
         }
         if let Some((i, n)) = self.shard
@@ -71,8 +94,12 @@ impl RunSpec {
                 format!("{i}/{n} is not a shard: use i/n with 0 <= i < n"),
             ));
         }
-        if self.seeds == 0 {
-            return Err(Error::param("reproduce", "seeds", "must be at least 1"));
+        if self.seeds == 0 || self.seeds > MAX_SEEDS {
+            return Err(Error::param(
+                "reproduce",
+                "seeds",
+                format!("{} is not in 1..={MAX_SEEDS}", self.seeds),
+            ));
         }
         Ok(())
     }
@@ -84,18 +111,34 @@ pub struct PlannedRow {
     pub entries: Option<(&'static LearnerEntry, &'static InferenceEntry)>,
 }
 
+/// One requested table, its rows resolved.
+pub struct PlannedTable {
+    pub id: TableId,
+    pub rows: Vec<PlannedRow>,
+}
+
 /// Everything the runner needs, built once.
 pub struct Plan {
     pub spec: RunSpec,
     pub env: GridWorld,
     pub data: Dataset,
     pub suites: Vec<(Suite, Vec<TaskTruth>)>,
-    pub rows: Vec<PlannedRow>,
+    pub tables: Vec<PlannedTable>,
+    /// What every record of this run carries (and what resume and merge check).
+    pub provenance: Provenance,
+    /// Fingerprint of the map and the dataset (part of the representation cache key).
+    pub world: String,
 }
 
 impl Plan {
-    pub fn build(spec: RunSpec) -> Result<Plan> {
+    pub fn build(mut spec: RunSpec) -> Result<Plan> {
         spec.validate()?;
+        let mut seen = Vec::new();
+        spec.tables.retain(|t| {
+            let new = !seen.contains(t);
+            seen.push(*t);
+            new
+        });
         let env = match &spec.map {
             Some(path) => GridWorld::from_map_file(path)?,
             None => GridWorld::four_room(),
@@ -112,12 +155,8 @@ impl Plan {
         let goal = goal.subset(spec.profile.goal_tasks);
         let rni = rni.subset(spec.profile.rni_tasks);
         let mut suites = Vec::new();
-        for mut suite in [goal, rni] {
-            suite.name = if suites.is_empty() {
-                "goal".into()
-            } else {
-                "rni".into()
-            };
+        for (mut suite, name) in [(goal, "goal"), (rni, "rni")] {
+            suite.name = name.into();
             let truths = suite
                 .tasks
                 .iter()
@@ -125,80 +164,250 @@ impl Plan {
                 .collect::<Result<Vec<_>>>()?;
             suites.push((suite, truths));
         }
-        let rows = tables::table(spec.table)
-            .expect("validated")
+        let tables: Vec<PlannedTable> = spec
+            .tables
             .iter()
-            .map(|r| {
-                let entries = match (
-                    registry::learner(r.learner),
-                    registry::inference(r.inference),
-                ) {
-                    (Some(l), Some(i)) if l.caps.covers(i.requires) => Some((l, i)),
-                    _ => None,
-                };
-                PlannedRow { row: *r, entries }
+            .map(|&id| PlannedTable {
+                id,
+                rows: id
+                    .rows()
+                    .iter()
+                    .map(|r| {
+                        let entries = match (
+                            registry::learner(r.learner),
+                            registry::inference(r.inference),
+                        ) {
+                            (Some(l), Some(i)) if l.caps.covers(i.requires) => Some((l, i)),
+                            _ => None,
+                        };
+                        PlannedRow { row: *r, entries }
+                    })
+                    .collect(),
             })
             .collect();
-        let rows: Vec<PlannedRow> = match &spec.rows {
-            None => rows,
-            Some(wanted) => {
-                for w in wanted {
-                    if !rows.iter().any(|r| r.row.label == w) {
-                        let labels: Vec<&str> = rows.iter().map(|r| r.row.label).collect();
-                        return Err(Error::param(
-                            "reproduce",
-                            "rows",
-                            format!(
-                                "table {} has no row {w:?}; its rows are {}",
-                                spec.table,
-                                labels.join(", ")
-                            ),
-                        ));
-                    }
+        if let Some(wanted) = &spec.rows {
+            for w in wanted {
+                if !tables
+                    .iter()
+                    .any(|t| t.rows.iter().any(|r| r.row.label == w))
+                {
+                    let labels: Vec<String> = tables
+                        .iter()
+                        .map(|t| {
+                            let rows: Vec<&str> = t.rows.iter().map(|r| r.row.label).collect();
+                            format!("table {}: {}", t.id, rows.join(", "))
+                        })
+                        .collect();
+                    return Err(Error::param(
+                        "reproduce",
+                        "rows",
+                        format!(
+                            "no requested table has a row {w:?}; the rows are {}",
+                            labels.join("; ")
+                        ),
+                    ));
                 }
-                rows
             }
+        }
+        let provenance = Provenance {
+            profile: spec.profile.name.to_string(),
+            gamma: spec.gamma,
+            map: provenance::map_fingerprint(&env),
+            goal_tasks: provenance::suite_fingerprint(&suites[0].0, env.n_states()),
+            rni_tasks: provenance::suite_fingerprint(&suites[1].0, env.n_states()),
+            profile_hash: provenance::profile_fingerprint(&spec.profile),
+            seeds: spec.seeds,
+            version: Provenance::VERSION.to_string(),
         };
+        let dataset_text: String = data
+            .transitions
+            .iter()
+            .map(|t| format!("{},{},{};", t.s, t.a, t.next))
+            .collect();
+        let world = provenance::fingerprint(
+            format!(
+                "{}|{}",
+                provenance.map,
+                provenance::fingerprint(dataset_text.as_bytes())
+            )
+            .as_bytes(),
+        );
         Ok(Plan {
             spec,
             env,
             data,
             suites,
-            rows,
+            tables,
+            provenance,
+            world,
         })
     }
 
-    /// Whether (row, seed) is to run: the row is selected (`--rows`) and the pair belongs to
-    /// this run's shard. Reports always cover every row of the table.
-    pub fn in_shard(&self, row_index: usize, seed: usize) -> bool {
-        if let Some(wanted) = &self.spec.rows
-            && !wanted.iter().any(|w| w == self.rows[row_index].row.label)
-        {
-            return false;
-        }
-        match self.spec.shard {
-            None => true,
-            Some((i, n)) => (seed * self.rows.len() + row_index) % n == i,
+    /// The planned table `id`, if requested.
+    pub fn table(&self, id: TableId) -> Option<&PlannedTable> {
+        self.tables.iter().find(|t| t.id == id)
+    }
+
+    /// Raw CSV of table `id` in the output directory.
+    pub fn raw_path(&self, id: TableId) -> PathBuf {
+        self.spec.out_dir.join(format!("{}.csv", id.stem()))
+    }
+
+    /// Whether a row is selected (`--rows`).
+    pub fn selected(&self, label: &str) -> bool {
+        self.spec
+            .rows
+            .as_ref()
+            .is_none_or(|wanted| wanted.iter().any(|w| w == label))
+    }
+
+    /// The learners the requested tables use (registered rows only), in registry order.
+    pub fn learners(&self) -> Vec<&'static LearnerEntry> {
+        registry::LEARNERS
+            .iter()
+            .filter(|l| {
+                self.tables.iter().any(|t| {
+                    t.rows
+                        .iter()
+                        .any(|r| r.entries.is_some_and(|(e, _)| e.name == l.name))
+                })
+            })
+            .collect()
+    }
+
+    /// Whether the (learner, seed) group belongs to this run's shard: group
+    /// `k = seed * L + (learner's index among the plan's L learners)` goes to shard `k % n`.
+    pub fn in_shard(&self, learner: &str, seed: usize) -> bool {
+        let Some((i, n)) = self.spec.shard else {
+            return true;
+        };
+        let learners = self.learners();
+        match learners.iter().position(|l| l.name == learner) {
+            Some(li) => (seed * learners.len() + li) % n == i,
+            None => false,
         }
     }
 
-    pub fn raw_path(&self) -> PathBuf {
-        self.spec
-            .out_dir
-            .join(format!("table{}.csv", self.spec.table))
+    /// The training context of a learner on a seed.
+    pub fn train_context(&self, learner: &str, seed: usize) -> Context<'_> {
+        Context {
+            env: &self.env,
+            data: &self.data,
+            gamma: self.spec.gamma,
+            profile: &self.spec.profile,
+            seed: derive_seed(seed as u64, &format!("learn/{learner}")),
+        }
     }
 }
 
-/// Scores of one (row, seed, suite).
-fn evaluate_row(
+/// What identifies a trained representation: the learner, a fingerprint of its parameters,
+/// the derived training seed, the discount and a fingerprint of the map and dataset.
+///
+/// Deviation: the parameter fingerprint covers the whole resolved profile (a superset of the
+/// learner's own section), since a learner's parameters are not yet addressable by name; two
+/// keys can only differ when they should, never collide when they should not.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct CacheKey {
+    pub learner: &'static str,
+    pub params: String,
+    pub seed: u64,
+    pub gamma_bits: u64,
+    pub world: String,
+}
+
+/// A trained representation with its training time and reward-free diagnostics.
+pub struct Trained {
+    pub rep: Box<dyn Representation>,
+    pub train_s: f64,
+    /// `name=value` pairs joined by `;` (the `diagnostics` column).
+    pub diagnostics: String,
+}
+
+/// Representations trained in this process, keyed by [`CacheKey`]: a learner trains once for
+/// every table, figure and bench that uses it.
+#[derive(Default)]
+pub struct RepCache {
+    entries: Mutex<HashMap<CacheKey, Arc<Trained>>>,
+    trainings: Mutex<Vec<CacheKey>>,
+}
+
+impl RepCache {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn key(plan: &Plan, learner: &'static LearnerEntry, seed: usize) -> CacheKey {
+        CacheKey {
+            learner: learner.name,
+            params: plan.provenance.profile_hash.clone(),
+            seed: plan.train_context(learner.name, seed).seed,
+            gamma_bits: plan.spec.gamma.to_bits(),
+            world: plan.world.clone(),
+        }
+    }
+
+    /// The cached representation, or a new training (checked against the learner's declared
+    /// capabilities). Failures are not cached.
+    pub fn get_or_train(
+        &self,
+        plan: &Plan,
+        learner: &'static LearnerEntry,
+        seed: usize,
+    ) -> Result<Arc<Trained>> {
+        let key = Self::key(plan, learner, seed);
+        if let Some(t) = self.entries.lock().expect("cache lock").get(&key) {
+            return Ok(t.clone());
+        }
+        let ctx = plan.train_context(learner.name, seed);
+        let t0 = Instant::now();
+        let rep = (learner.build)(&plan.spec.profile).and_then(|l| l.train(&ctx))?;
+        let train_s = t0.elapsed().as_secs_f64();
+        let actual = Caps::of(rep.as_ref());
+        if learner.caps != actual {
+            return Err(Error::Failed(format!(
+                "learner {} declares capabilities {:?} but its representation exposes {:?}",
+                learner.name,
+                learner.caps.names(),
+                actual.names()
+            )));
+        }
+        let diagnostics = rep
+            .diagnostics()
+            .iter()
+            .map(|(k, v)| format!("{k}={v:.4}"))
+            .collect::<Vec<_>>()
+            .join(";");
+        let trained = Arc::new(Trained {
+            rep,
+            train_s,
+            diagnostics,
+        });
+        self.trainings.lock().expect("cache lock").push(key.clone());
+        self.entries
+            .lock()
+            .expect("cache lock")
+            .insert(key, trained.clone());
+        Ok(trained)
+    }
+
+    /// Every training this cache ran, in order.
+    pub fn trainings(&self) -> Vec<CacheKey> {
+        self.trainings.lock().expect("cache lock").clone()
+    }
+}
+
+/// Scores of one (learner, inference, seed) on every suite, labelled with `table` and `row`
+/// (one of the rows that name the pair; [`Record::relabelled`] gives the others).
+fn evaluate_pair(
     plan: &Plan,
+    table: TableId,
     row: &TableRow,
     inference: &InferenceEntry,
-    rep: &dyn crate::learn::Representation,
+    trained: &Trained,
     seed: usize,
-    diagnostics: &str,
 ) -> Vec<Record> {
     let profile = &plan.spec.profile;
+    let rep = trained.rep.as_ref();
     let base = Context {
         env: &plan.env,
         data: &plan.data,
@@ -209,8 +418,10 @@ fn evaluate_row(
             &format!("infer/{}+{}", row.learner, row.inference),
         ),
     };
-    let record = |suite: &str, n: usize, status: String| {
-        Record::empty(plan.spec.table, row, seed, suite, n, status, profile.name)
+    let record = |suite: &str, n: usize, status: Status| {
+        let mut r = Record::empty(table, row, seed, suite, n, status, &plan.provenance);
+        r.train_s = Some(trained.train_s);
+        r
     };
     let prepared = (inference.build)(profile).and_then(|inf| inf.prepare(rep, &base));
     let prepared = match prepared {
@@ -219,7 +430,7 @@ fn evaluate_row(
             return plan
                 .suites
                 .iter()
-                .map(|(s, _)| record(&s.name, s.tasks.len(), format!("failed: {e}")))
+                .map(|(s, _)| record(&s.name, s.tasks.len(), Status::Failed(e.to_string())))
                 .collect();
         }
     };
@@ -230,7 +441,7 @@ fn evaluate_row(
         let mut sm_err = Vec::new();
         let mut params = 0usize;
         let mut task_seconds = Vec::new();
-        let mut status = "ok".to_string();
+        let mut status = Status::Ok;
         for (k, (task, truth)) in suite.tasks.iter().zip(truths).enumerate() {
             let ctx = base.with_seed(derive_seed(base.seed, &format!("{}/{k}", suite.name)));
             let t0 = Instant::now();
@@ -239,11 +450,11 @@ fn evaluate_row(
             let inferred = match inferred {
                 Ok(i) => i,
                 Err(Error::Unsupported(m)) => {
-                    status = format!("outside task class: {m}");
+                    status = Status::OutsideTaskClass(m);
                     break;
                 }
                 Err(e) => {
-                    status = format!("failed: {e}");
+                    status = Status::Failed(e.to_string());
                     break;
                 }
             };
@@ -253,7 +464,7 @@ fn evaluate_row(
                     ret.push(s.normalised_return);
                 }
                 Err(e) => {
-                    status = format!("failed: {e}");
+                    status = Status::Failed(e.to_string());
                     break;
                 }
             }
@@ -265,8 +476,9 @@ fn evaluate_row(
                 sm_err.push(exact::measure_error(&plan.env, m, &exact_m));
             }
         }
-        let mut r = record(&suite.name, suite.tasks.len(), status.clone());
-        if status == "ok" {
+        let ok = status.is_ok();
+        let mut r = record(&suite.name, suite.tasks.len(), status);
+        if ok {
             let n = suite.tasks.len() as f64;
             r.accuracy = Some(acc.iter().sum::<f64>() / n);
             r.normalised_return = Some(ret.iter().sum::<f64>() / n);
@@ -275,227 +487,354 @@ fn evaluate_row(
             r.task_seconds = task_seconds;
             r.sm_error =
                 (!sm_err.is_empty()).then(|| sm_err.iter().sum::<f64>() / sm_err.len() as f64);
-            r.diagnostics = diagnostics.to_string();
+            r.diagnostics = trained.diagnostics.clone();
         }
         out.push(r);
     }
     out
 }
 
-/// Runs the plan, writing the raw CSV after each group and the summary and Markdown at the end.
-/// Returns every record (old and new).
-pub fn run(plan: &Plan) -> Result<Vec<Record>> {
-    let raw_path = plan.raw_path();
-    let mut existing = report::read_raw(&raw_path)?;
-    // Keep finished results of this profile; rows that were not implemented or failed rerun.
-    existing.retain(|r| {
-        r.profile == plan.spec.profile.name
-            && r.status != "not implemented"
-            && !r.status.starts_with("failed")
-    });
-    let is_done = |existing: &[Record], label: &str, seed: usize| {
-        plan.suites.iter().all(|(s, _)| {
-            existing
-                .iter()
-                .any(|r| r.row == label && r.seed == seed && r.suite == s.name)
-        })
-    };
-    // An interrupted run resumes; a run whose every target (selected row, seed in this shard)
-    // is already on disk is a finished run, and running it again regenerates those targets.
-    let targets: Vec<(&str, usize)> = (0..plan.spec.seeds)
-        .flat_map(|seed| {
-            plan.rows
-                .iter()
-                .enumerate()
-                .filter(move |(ri, _)| plan.in_shard(*ri, seed))
-                .map(move |(_, pr)| (pr.row.label, seed))
-        })
-        .collect();
-    if targets
-        .iter()
-        .all(|&(label, seed)| is_done(&existing, label, seed))
-    {
-        existing.retain(|r| {
-            !targets
-                .iter()
-                .any(|&(label, seed)| r.row == label && r.seed == seed)
+/// Every record of one run, per requested table (table order, then seed, then suite).
+pub struct RunResults {
+    pub tables: Vec<(TableId, Vec<Record>)>,
+}
+
+impl RunResults {
+    /// The records of table `id` (empty when it was not requested).
+    pub fn records(&self, id: TableId) -> &[Record] {
+        self.tables
+            .iter()
+            .find(|(t, _)| *t == id)
+            .map(|(_, r)| r.as_slice())
+            .unwrap_or(&[])
+    }
+    /// Every record of every table.
+    pub fn all(&self) -> Vec<Record> {
+        self.tables
+            .iter()
+            .flat_map(|(_, r)| r.iter().cloned())
+            .collect()
+    }
+}
+
+/// One (learner, seed) group: the distinct inference phases to evaluate on it.
+struct Group {
+    learner: &'static LearnerEntry,
+    seed: usize,
+    phases: Vec<&'static InferenceEntry>,
+}
+
+/// Reads table `id`'s raw CSV for resuming: every record must carry the run's provenance,
+/// name a row of the table and a seed below the seed count. Returns the finished records.
+fn resumable_records(plan: &Plan, planned: &PlannedTable) -> Result<Vec<Record>> {
+    let path = plan.raw_path(planned.id);
+    let origin = path.display().to_string();
+    let records = report::read_raw(&path)?;
+    let hint = "rerun with --fresh to regenerate, or write to another --out";
+    for (i, r) in records.iter().enumerate() {
+        let at = format!("{origin}, record {} (line {})", i + 1, i + 2);
+        plan.provenance.check(&r.provenance(), &at, hint)?;
+        if r.table != planned.id {
+            return Err(Error::Input(format!(
+                "{at}: field table is {} but the file holds table {}",
+                r.table, planned.id
+            )));
+        }
+        if r.seed >= plan.spec.seeds {
+            return Err(Error::Input(format!(
+                "{at}: field seed is {} but the run has {} seeds",
+                r.seed, plan.spec.seeds
+            )));
+        }
+    }
+    Ok(records
+        .into_iter()
+        .filter(|r| r.status.is_final() && planned.rows.iter().any(|p| p.row.label == r.row))
+        .collect())
+}
+
+/// Whether `records` hold every suite of (row, seed).
+fn has_all_suites(plan: &Plan, records: &[Record], label: &str, seed: usize) -> bool {
+    plan.suites.iter().all(|(s, _)| {
+        records
+            .iter()
+            .any(|r| r.row == label && r.seed == seed && r.suite == s.name)
+    })
+}
+
+/// The labels of every row (any table) naming (learner, inference), deduplicated.
+fn pair_labels(plan: &Plan, learner: &str, inference: &str) -> String {
+    let mut labels: Vec<&str> = Vec::new();
+    for t in &plan.tables {
+        for pr in &t.rows {
+            if pr.row.learner == learner
+                && pr.row.inference == inference
+                && !labels.contains(&pr.row.label)
+            {
+                labels.push(pr.row.label);
+            }
+        }
+    }
+    labels.join("/")
+}
+
+/// Prints a progress line on stderr; a closed stderr is ignored.
+fn say(bar: &ProgressBar, line: &str) {
+    if bar.is_hidden() {
+        let _ = writeln!(std::io::stderr(), "{line}");
+    } else {
+        bar.println(line);
+    }
+}
+
+/// Runs the plan, writing every table's raw CSV after each group and the summaries and
+/// Markdown at the end. Representations come from (and stay in) `cache`.
+pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
+    crate::io::check_output_dir(&plan.spec.out_dir)?;
+    crate::io::sweep_temp_files(&plan.spec.out_dir);
+    let seeds = plan.spec.seeds;
+    // Finished records on disk, per table.
+    let mut kept: Vec<Vec<Record>> = Vec::new();
+    for t in &plan.tables {
+        kept.push(if plan.spec.fresh {
+            Vec::new()
+        } else {
+            resumable_records(plan, t)?
         });
     }
-    let done = |label: &str, seed: usize| is_done(&existing, label, seed);
-    let mut records: Vec<Record> = existing.clone();
-    // Rows that are not implemented are recorded without running anything.
-    for (ri, pr) in plan.rows.iter().enumerate() {
-        if pr.entries.is_none() {
-            for seed in 0..plan.spec.seeds {
-                if plan.in_shard(ri, seed) && !done(pr.row.label, seed) {
-                    for (s, _) in &plan.suites {
-                        records.push(Record::empty(
-                            plan.spec.table,
-                            &pr.row,
-                            seed,
-                            &s.name,
-                            s.tasks.len(),
-                            "not implemented".into(),
-                            plan.spec.profile.name,
-                        ));
-                    }
+    // Finished pair results (any table), by (learner, inference, seed).
+    let mut finished: HashMap<(String, String, usize), Vec<Record>> = HashMap::new();
+    for (ti, t) in plan.tables.iter().enumerate() {
+        for pr in &t.rows {
+            for seed in 0..seeds {
+                let key = (
+                    pr.row.learner.to_string(),
+                    pr.row.inference.to_string(),
+                    seed,
+                );
+                if !finished.contains_key(&key)
+                    && has_all_suites(plan, &kept[ti], pr.row.label, seed)
+                {
+                    let recs = kept[ti]
+                        .iter()
+                        .filter(|r| r.row == pr.row.label && r.seed == seed)
+                        .cloned()
+                        .collect();
+                    finished.insert(key, recs);
                 }
             }
         }
     }
-    // Groups: (learner, seed) -> the rows to evaluate on that representation.
-    let mut groups: Vec<(
-        &'static LearnerEntry,
-        usize,
-        Vec<(&TableRow, &'static InferenceEntry)>,
-    )> = Vec::new();
-    for seed in 0..plan.spec.seeds {
-        for (ri, pr) in plan.rows.iter().enumerate() {
-            let Some((l, i)) = pr.entries else { continue };
-            if !plan.in_shard(ri, seed) || done(pr.row.label, seed) {
-                continue;
-            }
-            match groups
-                .iter_mut()
-                .find(|g| g.0.name == l.name && g.1 == seed)
-            {
-                Some(g) => g.2.push((&pr.row, i)),
-                None => groups.push((l, seed, vec![(&pr.row, i)])),
+    // Fill rows from finished pairs, record unimplemented rows, and collect the groups to run.
+    let mut groups: Vec<Group> = Vec::new();
+    for seed in 0..seeds {
+        for (ti, t) in plan.tables.iter().enumerate() {
+            for pr in &t.rows {
+                if !plan.selected(pr.row.label)
+                    || has_all_suites(plan, &kept[ti], pr.row.label, seed)
+                {
+                    continue;
+                }
+                let Some((learner, inference)) = pr.entries else {
+                    for (s, _) in &plan.suites {
+                        kept[ti].push(Record::empty(
+                            t.id,
+                            &pr.row,
+                            seed,
+                            &s.name,
+                            s.tasks.len(),
+                            Status::NotImplemented,
+                            &plan.provenance,
+                        ));
+                    }
+                    continue;
+                };
+                if !plan.in_shard(learner.name, seed) {
+                    continue;
+                }
+                kept[ti].retain(|r| !(r.row == pr.row.label && r.seed == seed));
+                let key = (learner.name.to_string(), inference.name.to_string(), seed);
+                if let Some(recs) = finished.get(&key) {
+                    kept[ti].extend(recs.iter().map(|r| r.relabelled(t.id, &pr.row)));
+                    continue;
+                }
+                match groups
+                    .iter_mut()
+                    .find(|g| g.learner.name == learner.name && g.seed == seed)
+                {
+                    Some(g) if g.phases.iter().any(|p| p.name == inference.name) => {}
+                    Some(g) => g.phases.push(inference),
+                    None => groups.push(Group {
+                        learner,
+                        seed,
+                        phases: vec![inference],
+                    }),
+                }
             }
         }
     }
-    let total: usize = groups.iter().map(|g| g.2.len()).sum();
-    let bar = if plan.spec.show_progress {
+    // Learners in registry order within a seed: a stable schedule.
+    let order = plan.learners();
+    groups.sort_by_key(|g| {
+        (
+            g.seed,
+            order
+                .iter()
+                .position(|l| l.name == g.learner.name)
+                .unwrap_or(usize::MAX),
+        )
+    });
+    let total: usize = groups.iter().map(|g| g.phases.len()).sum();
+    let bar = if plan.spec.show_progress && std::io::stderr().is_terminal() {
         ProgressBar::new(total as u64)
     } else {
         ProgressBar::hidden()
     };
     bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} (row, seed) {msg}")
-            .expect("static template")
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} (learner, inference, seed), ETA {eta} {msg}",
+        )
+        .expect("static template")
+        .progress_chars("=> "),
     );
-    let shared = Mutex::new(records);
+    let shared = Mutex::new(kept);
     let write_lock = Mutex::new(());
-    groups.par_iter().try_for_each(|(learner, seed, rows)| -> Result<()> {
-        bar.set_message(format!("training {} seed {seed}", learner.name));
-        let ctx = Context {
-            env: &plan.env,
-            data: &plan.data,
-            gamma: plan.spec.gamma,
-            profile: &plan.spec.profile,
-            seed: derive_seed(*seed as u64, &format!("learn/{}", learner.name)),
-        };
-        let t0 = Instant::now();
-        let trained = (learner.build)(&plan.spec.profile).and_then(|l| l.train(&ctx));
-        let train_seconds = t0.elapsed().as_secs_f64();
-        let mut new_records = Vec::new();
-        match trained {
-            Ok(rep) => {
-                let declared = learner.caps;
-                let actual = Caps::of(rep.as_ref());
-                if declared != actual {
-                    return Err(Error::Failed(format!(
-                        "learner {} declares capabilities {:?} but its representation exposes {:?}",
-                        learner.name,
-                        declared.names(),
-                        actual.names()
-                    )));
-                }
-                let mut diag: Vec<String> = rep.diagnostics().iter().map(|(k, v)| format!("{k}={v:.4}")).collect();
-                diag.insert(0, format!("train_s={train_seconds:.2}"));
-                let diag = diag.join(";");
-                for (row, inf) in rows {
-                    let recs = evaluate_row(plan, row, inf, rep.as_ref(), *seed, &diag);
-                    let line = report::one_line(row.label, *seed, &recs);
-                    if bar.is_hidden() {
-                        if plan.spec.show_progress {
-                            eprintln!("{line}");
-                        }
-                    } else {
-                        bar.println(line);
-                    }
-                    new_records.extend(recs);
-                    bar.inc(1);
-                }
-            }
-            Err(e) => {
-                for (row, _) in rows {
-                    for (s, _) in &plan.suites {
-                        new_records.push(Record::empty(
-                            plan.spec.table,
+    groups.par_iter().try_for_each(|g| -> Result<()> {
+        bar.set_message(format!("training {} seed {}", g.learner.name, g.seed));
+        let trained = cache.get_or_train(plan, g.learner, g.seed);
+        // The records of each phase, labelled with the first row that names the pair.
+        let mut evaluated: Vec<(&'static str, Vec<Record>)> = Vec::new();
+        for inf in &g.phases {
+            let (t, row) = plan
+                .tables
+                .iter()
+                .flat_map(|t| t.rows.iter().map(move |r| (t.id, &r.row)))
+                .find(|(_, r)| r.learner == g.learner.name && r.inference == inf.name)
+                .expect("a group's phases come from table rows");
+            let recs = match &trained {
+                Ok(tr) => evaluate_pair(plan, t, row, inf, tr, g.seed),
+                Err(e) => plan
+                    .suites
+                    .iter()
+                    .map(|(s, _)| {
+                        Record::empty(
+                            t,
                             row,
-                            *seed,
+                            g.seed,
                             &s.name,
                             s.tasks.len(),
-                            format!("failed: training {}: {e}", learner.name),
-                            plan.spec.profile.name,
-                        ));
+                            Status::Failed(format!("training {}: {e}", g.learner.name)),
+                            &plan.provenance,
+                        )
+                    })
+                    .collect(),
+            };
+            if plan.spec.show_progress {
+                let labels = pair_labels(plan, g.learner.name, inf.name);
+                say(&bar, &report::one_line(&labels, g.seed, &recs));
+            }
+            bar.inc(1);
+            evaluated.push((inf.name, recs));
+        }
+        let train_s = trained.as_ref().ok().map(|t| t.train_s);
+        let _guard = write_lock.lock().expect("writer lock");
+        let snapshot: Vec<Vec<Record>> = {
+            let mut all = shared.lock().expect("records lock");
+            for (ti, t) in plan.tables.iter().enumerate() {
+                for pr in &t.rows {
+                    let Some((_, recs)) = evaluated.iter().find(|(inf, _)| {
+                        pr.row.learner == g.learner.name && pr.row.inference == *inf
+                    }) else {
+                        continue;
+                    };
+                    if !plan.selected(pr.row.label) {
+                        continue;
                     }
-                    bar.inc(1);
+                    all[ti].retain(|r| !(r.row == pr.row.label && r.seed == g.seed));
+                    all[ti].extend(recs.iter().map(|r| r.relabelled(t.id, &pr.row)));
+                }
+                // One training per (learner, seed): kept records take this one's time.
+                if let Some(s) = train_s {
+                    for r in all[ti]
+                        .iter_mut()
+                        .filter(|r| r.learner == g.learner.name && r.seed == g.seed)
+                    {
+                        r.train_s = Some(s);
+                    }
                 }
             }
-        }
-        let _guard = write_lock.lock().expect("writer lock");
-        let snapshot = {
-            let mut all = shared.lock().expect("records lock");
-            all.extend(new_records);
             all.clone()
         };
-        report::write_raw(&raw_path, &snapshot)
+        for (t, recs) in plan.tables.iter().zip(&snapshot) {
+            report::write_raw(&plan.raw_path(t.id), recs)?;
+        }
+        Ok(())
     })?;
     bar.finish_and_clear();
-    let mut records = shared.into_inner().expect("records lock");
-    report::sort_records(&mut records, plan);
-    report::write_raw(&raw_path, &records)?;
-    report::write_summary(plan, &records)?;
-    Ok(records)
+    let mut out = Vec::new();
+    for (t, mut recs) in plan
+        .tables
+        .iter()
+        .zip(shared.into_inner().expect("records lock"))
+    {
+        report::sort_records(&mut recs, plan, t);
+        report::write_raw(&plan.raw_path(t.id), &recs)?;
+        report::write_summary(plan, t, &recs)?;
+        out.push((t.id, recs));
+    }
+    Ok(RunResults { tables: out })
 }
 
-/// Merges shard outputs (raw CSVs of the same table and profile) into one raw CSV, summary and
-/// Markdown in `plan.spec.out_dir`. A (row, seed, suite) present in two shards must agree
+/// Merges shard outputs (raw CSVs of the same tables, profile and provenance) into one raw CSV,
+/// summary and Markdown per table in `plan.spec.out_dir`. Every record must carry the plan's
+/// provenance (an error names the field); a (row, seed, suite) present in two shards must agree
 /// outside measured times.
-pub fn merge(plan: &Plan, shard_dirs: &[PathBuf]) -> Result<Vec<Record>> {
-    let mut records: Vec<Record> = Vec::new();
-    for dir in shard_dirs {
-        let path = dir.join(format!("table{}.csv", plan.spec.table));
-        if !path.exists() {
-            return Err(Error::Input(format!(
-                "{}: no such shard output",
-                path.display()
-            )));
-        }
-        for r in report::read_raw(&path)? {
-            if r.profile != plan.spec.profile.name {
+pub fn merge(plan: &Plan, shard_dirs: &[PathBuf]) -> Result<RunResults> {
+    crate::io::check_output_dir(&plan.spec.out_dir)?;
+    let mut out = Vec::new();
+    for t in &plan.tables {
+        let mut records: Vec<Record> = Vec::new();
+        for dir in shard_dirs {
+            let path = dir.join(format!("{}.csv", t.id.stem()));
+            if !path.is_file() {
                 return Err(Error::Input(format!(
-                    "{}: record for row {} seed {} has profile {}, expected {}",
-                    path.display(),
-                    r.row,
-                    r.seed,
-                    r.profile,
-                    plan.spec.profile.name
+                    "{}: no such shard output",
+                    path.display()
                 )));
             }
-            match records
-                .iter()
-                .find(|e| e.row == r.row && e.seed == r.seed && e.suite == r.suite)
-            {
-                Some(e) if report::deterministic_part(e) != report::deterministic_part(&r) => {
+            let origin = path.display().to_string();
+            for (i, r) in report::read_raw(&path)?.into_iter().enumerate() {
+                let at = format!("{origin}, record {} (line {})", i + 1, i + 2);
+                plan.provenance.check(
+                    &r.provenance(),
+                    &at,
+                    "merge only shards of one run (same --gamma, --map, suites, --profile, --seeds)",
+                )?;
+                if r.seed >= plan.spec.seeds {
                     return Err(Error::Input(format!(
-                        "{}: row {} seed {} suite {} disagrees with another shard",
-                        path.display(),
-                        r.row,
-                        r.seed,
-                        r.suite
+                        "{at}: field seed is {} but the run has {} seeds",
+                        r.seed, plan.spec.seeds
                     )));
                 }
-                Some(_) => {}
-                None => records.push(r),
+                match records
+                    .iter()
+                    .find(|e| e.row == r.row && e.seed == r.seed && e.suite == r.suite)
+                {
+                    Some(e) if report::deterministic_part(e) != report::deterministic_part(&r) => {
+                        return Err(Error::Input(format!(
+                            "{at}: row {} seed {} suite {} disagrees with another shard",
+                            r.row, r.seed, r.suite
+                        )));
+                    }
+                    Some(_) => {}
+                    None => records.push(r),
+                }
             }
         }
+        report::sort_records(&mut records, plan, t);
+        report::write_raw(&plan.raw_path(t.id), &records)?;
+        report::write_summary(plan, t, &records)?;
+        out.push((t.id, records));
     }
-    report::sort_records(&mut records, plan);
-    report::write_raw(&plan.raw_path(), &records)?;
-    report::write_summary(plan, &records)?;
-    Ok(records)
+    Ok(RunResults { tables: out })
 }

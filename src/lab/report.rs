@@ -2,18 +2,91 @@
 //! Markdown table (mean +- standard error over seeds, the paper's number beside each cell).
 //! Every file is written atomically.
 
-use super::Plan;
-use super::tables::TableRow;
+use super::provenance::Provenance;
+use super::tables::{TableId, TableRow};
+use super::{Plan, PlannedTable};
 use crate::error::{Error, Result};
 use crate::io::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// One (row, seed, suite) result. Everything but `inference_seconds_per_task` and the
-/// `train_s` diagnostic is deterministic for a given seed.
+/// What became of one (row, seed, suite). Written to the `status` column as `ok`,
+/// `not implemented`, `outside task class: WHY` or `failed: WHY`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Status {
+    Ok,
+    /// The row's learner or inference phase is not registered.
+    NotImplemented,
+    /// The family declines the suite (e.g. RNI tasks for goal-conditioned RL); Overall counts 0.
+    OutsideTaskClass(String),
+    /// Training, inference or scoring failed; the row reruns on resume.
+    Failed(String),
+}
+
+impl Status {
+    pub fn is_ok(&self) -> bool {
+        matches!(self, Status::Ok)
+    }
+    pub fn is_outside(&self) -> bool {
+        matches!(self, Status::OutsideTaskClass(_))
+    }
+    /// Whether a resumed run keeps the record (finished results), or reruns it.
+    pub fn is_final(&self) -> bool {
+        matches!(self, Status::Ok | Status::OutsideTaskClass(_))
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Status::Ok => f.write_str("ok"),
+            Status::NotImplemented => f.write_str("not implemented"),
+            Status::OutsideTaskClass(why) => write!(f, "outside task class: {why}"),
+            Status::Failed(why) => write!(f, "failed: {why}"),
+        }
+    }
+}
+
+impl std::str::FromStr for Status {
+    type Err = String;
+    fn from_str(text: &str) -> std::result::Result<Self, String> {
+        match text {
+            "ok" => Ok(Status::Ok),
+            "not implemented" => Ok(Status::NotImplemented),
+            _ => {
+                if let Some(why) = text.strip_prefix("outside task class: ") {
+                    Ok(Status::OutsideTaskClass(why.to_string()))
+                } else if let Some(why) = text.strip_prefix("failed: ") {
+                    Ok(Status::Failed(why.to_string()))
+                } else {
+                    Err(format!(
+                        "status {text:?} is not ok, not implemented, outside task class: ... or failed: ..."
+                    ))
+                }
+            }
+        }
+    }
+}
+
+impl Serialize for Status {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for Status {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        String::deserialize(d)?
+            .parse()
+            .map_err(serde::de::Error::custom)
+    }
+}
+
+/// One (row, seed, suite) result. Everything but `inference_seconds_per_task` and `train_s`
+/// is deterministic for a given seed. The last eight columns are the record's provenance.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Record {
-    pub table: u8,
+    pub table: TableId,
     pub row: String,
     pub learner: String,
     pub inference: String,
@@ -21,7 +94,7 @@ pub struct Record {
     pub seed: usize,
     pub suite: String,
     pub n_tasks: usize,
-    pub status: String,
+    pub status: Status,
     pub accuracy: Option<f64>,
     pub normalised_return: Option<f64>,
     pub trainable_params: Option<u64>,
@@ -30,27 +103,46 @@ pub struct Record {
     /// against the exact one, over free states, where the family predicts one.
     pub sm_error: Option<f64>,
     pub diagnostics: String,
+    /// Seconds of the (learner, seed) training these results were evaluated on; every record
+    /// of one (learner, seed) carries the same value (one training per learner and seed).
+    #[serde(default)]
+    pub train_s: Option<f64>,
+    #[serde(default)]
+    pub gamma: Option<f64>,
+    #[serde(default)]
+    pub map_fingerprint: String,
+    #[serde(default)]
+    pub goal_fingerprint: String,
+    #[serde(default)]
+    pub rni_fingerprint: String,
+    #[serde(default)]
+    pub profile_fingerprint: String,
+    #[serde(default)]
+    pub n_seeds: Option<usize>,
+    #[serde(default)]
+    pub urlab_version: String,
     /// Inference seconds of each task (kept in memory for `urlab bench`, not written).
     #[serde(skip)]
     pub task_seconds: Vec<f64>,
 }
 
 impl Record {
+    /// A record without results (`status` says why), stamped with the run's provenance.
     pub fn empty(
-        table: u8,
+        table: TableId,
         row: &TableRow,
         seed: usize,
         suite: &str,
         n_tasks: usize,
-        status: String,
-        profile: &str,
+        status: Status,
+        prov: &Provenance,
     ) -> Self {
         Record {
             table,
             row: row.label.to_string(),
             learner: row.learner.to_string(),
             inference: row.inference.to_string(),
-            profile: profile.to_string(),
+            profile: prov.profile.clone(),
             seed,
             suite: suite.to_string(),
             n_tasks,
@@ -61,11 +153,40 @@ impl Record {
             inference_seconds_per_task: None,
             sm_error: None,
             diagnostics: String::new(),
+            train_s: None,
+            gamma: Some(prov.gamma),
+            map_fingerprint: prov.map.clone(),
+            goal_fingerprint: prov.goal_tasks.clone(),
+            rni_fingerprint: prov.rni_tasks.clone(),
+            profile_fingerprint: prov.profile_hash.clone(),
+            n_seeds: Some(prov.seeds),
+            urlab_version: prov.version.clone(),
             task_seconds: Vec::new(),
         }
     }
     pub fn is_ok(&self) -> bool {
-        self.status == "ok"
+        self.status.is_ok()
+    }
+    /// The provenance the record carries (empty fields when written by an older urlab).
+    pub fn provenance(&self) -> Provenance {
+        Provenance {
+            profile: self.profile.clone(),
+            gamma: self.gamma.unwrap_or(f64::NAN),
+            map: self.map_fingerprint.clone(),
+            goal_tasks: self.goal_fingerprint.clone(),
+            rni_tasks: self.rni_fingerprint.clone(),
+            profile_hash: self.profile_fingerprint.clone(),
+            seeds: self.n_seeds.unwrap_or(0),
+            version: self.urlab_version.clone(),
+        }
+    }
+    /// The same results under another table and row (a pair shared by several rows).
+    pub fn relabelled(&self, table: TableId, row: &TableRow) -> Record {
+        Record {
+            table,
+            row: row.label.to_string(),
+            ..self.clone()
+        }
     }
 }
 
@@ -74,11 +195,17 @@ pub fn read_raw(path: &Path) -> Result<Vec<Record>> {
     if !path.exists() {
         return Ok(Vec::new());
     }
-    let mut reader = csv::Reader::from_path(path).map_err(|e| Error::io(path, e))?;
+    let bytes = crate::io::read_input(path, crate::io::MAX_INPUT_BYTES)?;
+    parse_raw(&bytes, &path.display().to_string())
+}
+
+/// Parses raw-CSV bytes; errors name `origin`, the line and the field.
+pub fn parse_raw(bytes: &[u8], origin: &str) -> Result<Vec<Record>> {
+    let mut reader = csv::Reader::from_reader(bytes);
     let mut out = Vec::new();
-    for (i, rec) in reader.deserialize().enumerate() {
+    for rec in reader.deserialize() {
         let rec: Record =
-            rec.map_err(|e| Error::Input(format!("{}, line {}: {e}", path.display(), i + 2)))?;
+            rec.map_err(|e| Error::Input(format!("{origin}: {}", crate::io::csv_error(&e))))?;
         out.push(rec);
     }
     Ok(out)
@@ -99,9 +226,10 @@ pub fn write_raw(path: &Path, records: &[Record]) -> Result<()> {
 }
 
 /// Table order, then seed, then suite order.
-pub fn sort_records(records: &mut [Record], plan: &Plan) {
+pub fn sort_records(records: &mut [Record], plan: &Plan, table: &PlannedTable) {
     let row_pos = |r: &Record| {
-        plan.rows
+        table
+            .rows
             .iter()
             .position(|p| p.row.label == r.row)
             .unwrap_or(usize::MAX)
@@ -141,7 +269,7 @@ pub fn one_line(label: &str, seed: usize, recs: &[Record]) -> String {
 /// One line of the summary CSV.
 #[derive(Serialize, Debug)]
 pub struct SummaryRow {
-    pub table: u8,
+    pub table: TableId,
     pub row: String,
     pub learner: String,
     pub inference: String,
@@ -169,26 +297,41 @@ fn fmt_cell(mean_se: Option<(f64, f64)>, paper: Option<f64>) -> String {
     }
 }
 
-/// Writes `table{N}_summary.csv` and `table{N}.md`.
-pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
-    let table = plan.spec.table;
+/// Writes `<stem>_summary.csv` and `<stem>.md` of one table. The header reports the
+/// provenance the records carry (the run checked that they all agree with it).
+pub fn write_summary(plan: &Plan, planned: &PlannedTable, records: &[Record]) -> Result<()> {
+    let table: TableId = planned.id;
+    let prov = records
+        .first()
+        .map(Record::provenance)
+        .unwrap_or_else(|| plan.provenance.clone());
     let mut summary = Vec::new();
     let mut md = format!(
-        "# Table {table} (profile `{}`, {} seeds, gamma {})\n\n\
+        "# {} (profile `{}`, {} seeds, gamma {})\n\n\
+         Provenance, from the records: map `{}`, goal suite `{}`, RNI suite `{}`, profile `{}` \
+         (FNV-1a fingerprints), urlab {}.\n\n\
          Each cell: our mean ± standard error over seeds (the paper's value). Accuracy is the fraction of \
          free states whose action is optimal; Overall is the mean of Goal and RNI. Trainable params and \
          inference seconds per task are for the reward-based phase.\n\n\
          | Row | Pair | Goal | RNI | Overall | Trainable params | Inference s/task (paper wall s) | Normalised return (goal / rni) | SM error |\n\
          |---|---|---|---|---|---|---|---|---|\n",
-        plan.spec.profile.name, plan.spec.seeds, plan.spec.gamma
+        table.title(),
+        prov.profile,
+        prov.seeds,
+        prov.gamma,
+        prov.map,
+        prov.goal_tasks,
+        prov.rni_tasks,
+        prov.profile_hash,
+        prov.version,
     );
     let mut notes = Vec::new();
-    for pr in &plan.rows {
+    for pr in &planned.rows {
         let row = &pr.row;
         let pair = format!("`{}` + `{}`", row.learner, row.inference);
         let of_row: Vec<&Record> = records.iter().filter(|r| r.row == row.label).collect();
         let implemented =
-            pr.entries.is_some() && !of_row.iter().any(|r| r.status == "not implemented");
+            pr.entries.is_some() && !of_row.iter().any(|r| r.status == Status::NotImplemented);
         if !implemented || of_row.is_empty() {
             let what = if implemented {
                 "not run"
@@ -221,7 +364,8 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
             continue;
         }
         let mut suite_cells = Vec::new();
-        let mut per_seed_acc: Vec<Vec<Option<f64>>> = Vec::new();
+        let mut per_seed_acc: std::collections::BTreeMap<usize, Vec<Option<f64>>> =
+            std::collections::BTreeMap::new();
         let mut outside = false;
         let mut params = None;
         let mut seconds = Vec::new();
@@ -230,15 +374,13 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
         for (si, (s, _)) in plan.suites.iter().enumerate() {
             let recs: Vec<&&Record> = of_row.iter().filter(|r| r.suite == s.name).collect();
             let ok: Vec<&&Record> = recs.iter().copied().filter(|r| r.is_ok()).collect();
-            let status = if ok.len() == recs.len() && !recs.is_empty() {
-                "ok".to_string()
+            // None: no record of this suite (a shard or `--rows` left it out).
+            let status: Option<Status> = if ok.len() == recs.len() && !recs.is_empty() {
+                Some(Status::Ok)
             } else {
-                recs.iter()
-                    .find(|r| !r.is_ok())
-                    .map(|r| r.status.clone())
-                    .unwrap_or_else(|| "missing".into())
+                recs.iter().find(|r| !r.is_ok()).map(|r| r.status.clone())
             };
-            if status.starts_with("outside task class") {
+            if status.as_ref().is_some_and(Status::is_outside) {
                 outside = true;
             }
             let acc: Vec<f64> = ok.iter().filter_map(|r| r.accuracy).collect();
@@ -250,12 +392,12 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
             }
             sm.extend(sm_vals.iter().copied());
             for r in recs.iter() {
-                while per_seed_acc.len() <= r.seed {
-                    per_seed_acc.push(vec![None; plan.suites.len()]);
-                }
-                per_seed_acc[r.seed][si] = if r.is_ok() {
+                let cells = per_seed_acc
+                    .entry(r.seed)
+                    .or_insert_with(|| vec![None; plan.suites.len()]);
+                cells[si] = if r.is_ok() {
                     r.accuracy
-                } else if r.status.starts_with("outside task class") {
+                } else if r.status.is_outside() {
                     Some(0.0)
                 } else {
                     None
@@ -268,16 +410,16 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
                 rs.map(|(m, _)| format!("{m:.3}"))
                     .unwrap_or_else(|| "—".into()),
             );
-            suite_cells.push(if status == "ok" {
-                fmt_cell(ms, paper)
-            } else if status.starts_with("outside task class") {
-                format!(
+            suite_cells.push(match &status {
+                Some(Status::Ok) => fmt_cell(ms, paper),
+                Some(Status::OutsideTaskClass(_)) => format!(
                     "outside task class ({})",
                     paper.map(|p| format!("{p:.3}")).unwrap_or_default()
-                )
-            } else {
-                format!("{status}")
+                ),
+                Some(other) => other.to_string(),
+                None => "missing".into(),
             });
+            let status = status.map_or_else(|| "missing".to_string(), |s| s.to_string());
             summary.push(SummaryRow {
                 table,
                 row: row.label.into(),
@@ -303,7 +445,7 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
             });
         }
         let overall: Vec<f64> = per_seed_acc
-            .iter()
+            .values()
             .filter(|v| v.iter().all(Option::is_some))
             .map(|v| v.iter().map(|x| x.unwrap()).sum::<f64>() / v.len() as f64)
             .collect();
@@ -359,10 +501,10 @@ pub fn write_summary(plan: &Plan, records: &[Record]) -> Result<()> {
     );
     let dir = &plan.spec.out_dir;
     write_atomic(
-        &dir.join(format!("table{table}_summary.csv")),
+        &dir.join(format!("{}_summary.csv", table.stem())),
         &to_csv_bytes(&summary)?,
     )?;
-    write_atomic(&dir.join(format!("table{table}.md")), md.as_bytes())
+    write_atomic(&dir.join(format!("{}.md", table.stem())), md.as_bytes())
 }
 
 /// A record with its measured-time fields blanked: what must be reproduced byte for byte.
@@ -370,6 +512,8 @@ pub fn deterministic_part(r: &Record) -> Record {
     let mut r = r.clone();
     r.inference_seconds_per_task = None;
     r.task_seconds.clear();
+    r.train_s = None;
+    // Records written before `train_s` had its own column kept it in the diagnostics.
     r.diagnostics = r
         .diagnostics
         .split(';')
@@ -380,7 +524,26 @@ pub fn deterministic_part(r: &Record) -> Record {
 }
 
 /// Compares two runs byte for byte outside measured times; the error names the first difference.
+/// Records written before records carried their provenance (empty `urlab_version`) are
+/// compared on their results only.
 pub fn compare_deterministic(expected: &[Record], actual: &[Record], origin: &str) -> Result<()> {
+    let expected: Vec<Record> = expected
+        .iter()
+        .enumerate()
+        .map(|(i, e)| match actual.get(i) {
+            Some(a) if e.urlab_version.is_empty() => Record {
+                gamma: a.gamma,
+                map_fingerprint: a.map_fingerprint.clone(),
+                goal_fingerprint: a.goal_fingerprint.clone(),
+                rni_fingerprint: a.rni_fingerprint.clone(),
+                profile_fingerprint: a.profile_fingerprint.clone(),
+                n_seeds: a.n_seeds,
+                urlab_version: a.urlab_version.clone(),
+                ..e.clone()
+            },
+            _ => e.clone(),
+        })
+        .collect();
     let a = to_csv_bytes(&expected.iter().map(deterministic_part).collect::<Vec<_>>())?;
     let b = to_csv_bytes(&actual.iter().map(deterministic_part).collect::<Vec<_>>())?;
     if a == b {

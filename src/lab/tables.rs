@@ -79,6 +79,9 @@ pub static TABLE4: &[TableRow] = &[
     row("PSM+FF", "psm", "ff", (0.912, 0.929, 0.921, 50, 48.61)),
 ];
 
+/// Families and phases not in the paper (same columns as Tables 3 and 4; no paper numbers).
+pub static BEYOND: &[TableRow] = &[];
+
 /// The rows of table `n` (3 or 4).
 pub fn table(n: u8) -> Option<&'static [TableRow]> {
     match n {
@@ -88,13 +91,82 @@ pub fn table(n: u8) -> Option<&'static [TableRow]> {
     }
 }
 
+/// A table the lab writes: `3`, `4` or `beyond` on the command line and in the raw CSVs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum TableId {
+    Three,
+    Four,
+    Beyond,
+}
+
+impl TableId {
+    pub const ALL: [TableId; 3] = [TableId::Three, TableId::Four, TableId::Beyond];
+
+    /// `3`, `4` or `beyond`.
+    pub fn parse(text: &str) -> Option<TableId> {
+        TableId::ALL.into_iter().find(|t| t.name() == text.trim())
+    }
+    /// The name used on the command line and in the `table` column.
+    pub fn name(self) -> &'static str {
+        match self {
+            TableId::Three => "3",
+            TableId::Four => "4",
+            TableId::Beyond => "beyond",
+        }
+    }
+    /// File stem of its outputs: `table3`, `table4`, `beyond`.
+    pub fn stem(self) -> &'static str {
+        match self {
+            TableId::Three => "table3",
+            TableId::Four => "table4",
+            TableId::Beyond => "beyond",
+        }
+    }
+    /// Heading of its Markdown file.
+    pub fn title(self) -> &'static str {
+        match self {
+            TableId::Three => "Table 3",
+            TableId::Four => "Table 4",
+            TableId::Beyond => "Beyond the paper: families and phases not in the paper",
+        }
+    }
+    pub fn rows(self) -> &'static [TableRow] {
+        match self {
+            TableId::Three => TABLE3,
+            TableId::Four => TABLE4,
+            TableId::Beyond => BEYOND,
+        }
+    }
+}
+
+impl std::fmt::Display for TableId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl serde::Serialize for TableId {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for TableId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        TableId::parse(&text).ok_or_else(|| {
+            serde::de::Error::custom(format!("table {text:?} is not 3, 4 or beyond"))
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn labels_unique_and_overall_is_mean_of_suites_in_the_paper() {
-        for t in [TABLE3, TABLE4] {
+        for t in [TABLE3, TABLE4, BEYOND] {
             let mut labels: Vec<&str> = t.iter().map(|r| r.label).collect();
             labels.sort();
             labels.dedup();

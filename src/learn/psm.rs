@@ -338,7 +338,8 @@ fn affine_pca(
         .thin_svd()
         .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
     let sv = svd.S().column_vector();
-    let r = d.min(k);
+    // The thin SVD has min(rows, K) singular values: a tiny map can have fewer than d.
+    let r = d.min(k).min(sv.nrows());
     let kf = k as f64;
     let phi = Mat::from_fn(n_par, d, |idx, c| {
         if c < r {
