@@ -297,3 +297,33 @@ fn custom_maps_are_used_and_malformed_maps_are_named() {
         "/nonexistent.map",
     );
 }
+
+#[test]
+fn jobs_sets_the_thread_count_without_changing_results() {
+    expect_error(&["--jobs", "0", "list"], "jobs");
+    let run = |jobs: &str| {
+        let dir = tmp(&format!("jobs{jobs}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        let st = urlab()
+            .args([
+                "--jobs",
+                jobs,
+                "reproduce",
+                "--profile",
+                "quick",
+                "--seeds",
+                "2",
+            ])
+            .args(["--rows", "Oracle,PVF+SF", "--out"])
+            .arg(&dir)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        let mut all = urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap();
+        all.extend(urlab::lab::report::read_raw(&dir.join("table4.csv")).unwrap());
+        all
+    };
+    let (one, two) = (run("1"), run("2"));
+    assert!(one.iter().any(|r| r.row == "PVF+SF" && r.is_ok()));
+    urlab::lab::report::compare_deterministic(&one, &two, "--jobs 1 vs 2").unwrap();
+}
