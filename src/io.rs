@@ -174,6 +174,19 @@ mod tests {
     use super::*;
 
     #[test]
+    fn inputs_above_the_size_limit_are_refused_with_the_limit() {
+        let path = std::env::temp_dir().join(format!("urlab-io-{}.txt", std::process::id()));
+        std::fs::write(&path, "\u{feff}abcdef").unwrap();
+        let e = read_input(&path, 4).unwrap_err().to_string();
+        assert!(
+            e.contains("limit of 4 bytes") && e.contains("urlab-io-"),
+            "{e}"
+        );
+        assert_eq!(read_text(&path).unwrap(), "abcdef", "the BOM is dropped");
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
     fn temp_names_are_recognised() {
         assert_eq!(temp_owner(".table3.csv.123.tmp"), Some(123));
         assert_eq!(temp_owner(".x.tmp"), None);

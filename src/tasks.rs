@@ -337,6 +337,23 @@ mod tests {
     }
 
     #[test]
+    fn more_tasks_than_the_limit_is_an_error_naming_it() {
+        let text = "t,1\n".repeat(MAX_TASKS + 1);
+        let e = parse_csv(&text, 1, "x", "f.csv").unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("more than {MAX_TASKS} tasks")) && e.contains("f.csv"),
+            "{e}"
+        );
+        assert_eq!(
+            parse_csv(&"t,1\n".repeat(10), 1, "x", "f.csv")
+                .unwrap()
+                .tasks
+                .len(),
+            10
+        );
+    }
+
+    #[test]
     fn bad_csv_names_the_line() {
         let ok_row = |name: &str| format!("{name}{}", ",0".repeat(121));
         let e = parse_csv("", 121, "x", "f.csv").unwrap_err().to_string();
