@@ -5,6 +5,7 @@
 //! (read from `<out>/table{3,4}.csv` when they hold every seed; otherwise they are run too).
 
 use super::report::{Record, mean_se, read_raw};
+use super::tables::TableId;
 use super::{Plan, RunSpec};
 use crate::error::Result;
 use crate::io::write_atomic;
@@ -20,7 +21,7 @@ pub struct Ablation {
     /// The alternative measured against it.
     pub off: &'static str,
     /// Affected rows: (table, row label).
-    pub rows: &'static [(u8, &'static str)],
+    pub rows: &'static [(TableId, &'static str)],
     pub switch_off: fn(&mut Profile),
 }
 
@@ -30,7 +31,7 @@ pub static ABLATIONS: &[Ablation] = &[
         name: "train_gamma",
         on: "TD phases of fb and sf at train_gamma 0.95",
         off: "train_gamma = the scoring discount 0.99",
-        rows: &[(3, "SF"), (3, "PVF+SF")],
+        rows: &[(TableId::Three, "SF"), (TableId::Three, "PVF+SF")],
         switch_off: |p| {
             p.fb.train_gamma = None;
             p.sf.train_gamma = None;
@@ -40,7 +41,7 @@ pub static ABLATIONS: &[Ablation] = &[
         name: "sweeps",
         on: "state-major sweeps, 5 latents x every free state x 5 actions per step",
         off: "full batches of the 340 dataset transitions, one latent per row",
-        rows: &[(3, "SF"), (3, "PVF+SF")],
+        rows: &[(TableId::Three, "SF"), (TableId::Three, "PVF+SF")],
         switch_off: |p| {
             p.fb.sweep_latents = 0;
             p.sf.sweep_latents = 0;
@@ -50,14 +51,14 @@ pub static ABLATIONS: &[Ablation] = &[
         name: "psm_centre",
         on: "PSM centred at the code-blind fixed point (measure of the code-averaged policy)",
         off: "PSM centred at the mean of the codes' tables",
-        rows: &[(3, "PSM")],
+        rows: &[(TableId::Three, "PSM")],
         switch_off: |p| p.psm.centre = PsmCentre::CodeMean,
     },
     Ablation {
         name: "fb_ortho",
         on: "FB orthonormality weight 0.01",
         off: "FB orthonormality weight 1 (the reference's, unweighted cross term)",
-        rows: &[(3, "SF")],
+        rows: &[(TableId::Three, "SF")],
         switch_off: |p| p.fb.ortho_coef = 1.0,
     },
 ];
@@ -73,13 +74,13 @@ fn train_seconds(r: &Record) -> Option<f64> {
 /// Runs `rows` of `table` with `profile` into `dir` and returns their records.
 fn run_rows(
     base: &RunSpec,
-    table: u8,
+    table: TableId,
     rows: &[&str],
     profile: Profile,
     dir: &Path,
 ) -> Result<Vec<Record>> {
     let spec = RunSpec {
-        table,
+        tables: vec![table],
         profile,
         out_dir: dir.to_path_buf(),
         rows: Some(rows.iter().map(|r| r.to_string()).collect()),
@@ -87,10 +88,12 @@ fn run_rows(
         ..base.clone()
     };
     let plan = Plan::build(spec)?;
-    let recs = super::run(&plan)?;
-    Ok(recs
-        .into_iter()
+    let results = super::run(&plan, &super::RepCache::new())?;
+    Ok(results
+        .records(table)
+        .iter()
         .filter(|r| rows.contains(&r.row.as_str()))
+        .cloned()
         .collect())
 }
 
@@ -126,7 +129,7 @@ pub fn run(base: &RunSpec) -> Result<std::path::PathBuf> {
     );
     for ab in ABLATIONS {
         for &(table, row) in ab.rows {
-            let committed = read_raw(&out.join(format!("table{table}.csv")))?;
+            let committed = read_raw(&out.join(format!("table{}.csv", table.name())))?;
             let have = |recs: &[Record]| {
                 (0..base.seeds).all(|s| {
                     ["goal", "rni"].iter().all(|suite| {
