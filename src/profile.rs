@@ -43,6 +43,8 @@ pub struct Profile {
     pub psm: crate::learn::psm::PsmParams,
     /// Fast finetuning of latents (`infer::ff`).
     pub ff: crate::infer::ff::FfParams,
+    /// Generalised policy improvement over policy sets (`infer::gpi`).
+    pub gpi: crate::infer::gpi::GpiParams,
     /// WM (`wm`): the world model and the double DQN run inside it.
     pub wm: WmParams,
     /// GCRL (`gcrl`): the goal-conditioned double DQN.
@@ -111,6 +113,7 @@ impl Profile {
                 ..Default::default()
             },
             ff: crate::infer::ff::FfParams::default(),
+            gpi: crate::infer::gpi::GpiParams::default(),
             wm: WmParams {
                 hidden: vec![64, 32],
                 steps: 500,
@@ -165,6 +168,7 @@ impl Profile {
             sf: crate::infer::sf::SfParams::default(),
             psm: crate::learn::psm::PsmParams::default(),
             ff: crate::infer::ff::FfParams::default(),
+            gpi: crate::infer::gpi::GpiParams::default(),
             wm: WmParams {
                 hidden: vec![128, 64],
                 steps: 500,

@@ -64,14 +64,14 @@ const fn i(
 #[rustfmt::skip]
 pub static LEARNERS: &[LearnerEntry] = &[
     l("oracle", "Oracle", Caps::NATIVE, "value iteration on the true MDP (exact optimum)", |_| Ok(Box::new(learn::oracle::OracleLearner))),
-    l("fb", "SF", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT), "discrete forward-backward representation (two F heads, normalised B), z = E[r B]", |p| Ok(Box::new(learn::fb::FbLearner::new(p.fb.clone())?))),
-    l("psm", "PSM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT), "proto successor measures over a codebook of random policies, LP (row generation) inference", |p| Ok(Box::new(learn::psm::PsmLearner::new(p.psm.clone())?))),
+    l("fb", "SF", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "discrete forward-backward representation (two F heads, normalised B), z = E[r B]", |p| Ok(Box::new(learn::fb::FbLearner::new(p.fb.clone())?))),
+    l("psm", "PSM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "proto successor measures over a codebook of random policies, LP (row generation) inference", |p| Ok(Box::new(learn::psm::PsmLearner::new(p.psm.clone())?))),
     l("psm-exact", "PSM (exact)", Caps::NATIVE, "exact proto successor measures (null space of the true Bellman flow), LP inference", |_| Ok(Box::new(learn::psm_exact::PsmExactLearner { row_generation: false }))),
     l("pvf", "PVF", Caps::NATIVE.with(Caps::FEATURES), "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference", |p| Ok(Box::new(learn::pvf::PvfLearner::new(p.pvf.clone())?))),
     l("dqn", "RL", Caps::NATIVE, "offline double DQN on one-hot states, one network per task", |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?))),
     l("wm", "WM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::DYNAMICS), "single-step world model p(s'|s,a), then double DQN on model transitions", |p| Ok(Box::new(learn::wm::WmLearner::new(p.wm.clone())?))),
     l("gcrl", "GCRL", Caps::NATIVE.with(Caps::FEATURES), "goal-conditioned double DQN Q(s,a,g), goals relabelled over dataset states", |p| Ok(Box::new(learn::gcrl::GcrlLearner::new(p.gcrl.clone())?))),
-    l("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search", |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?))),
+    l("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES).with(Caps::POLICY_SET), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search", |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?))),
     l("hilp", "GCRL+SF", Caps::FEATURES, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning", |p| Ok(Box::new(learn::hilp::Hilp::new(p.hilp.clone())?))),
     l("acro", "CR", Caps::FEATURES, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output", |p| Ok(Box::new(learn::acro::Acro::new(p.acro.clone())?))),
     l("csf", "MISL+SF", Caps::FEATURES, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills", |p| Ok(Box::new(learn::csf::Csf::new(p.csf.clone())?))),
@@ -84,6 +84,7 @@ pub static INFERENCES: &[InferenceEntry] = &[
     i("sf", Caps::FEATURES, "successor features over the representation's state features, z = least squares of r on phi", |p| Ok(Box::new(infer::sf::Sf::new(p.sf.clone())?))),
     i("rl", Caps::FEATURES, "offline double DQN with a small MLP head on frozen state features", |p| Ok(Box::new(infer::rl::RlHead::new(p.rl.clone())?))),
     i("ff", Caps::LATENT, "fast finetuning: cross-entropy search of the latent, scored by the predicted measure", |p| Ok(Box::new(infer::ff::Ff::new(p.ff.clone())?))),
+    i("gpi", Caps::POLICY_SET, "generalised policy improvement: greedy in max_i M_hat_i r over the representation's policy set", |p| Ok(Box::new(infer::gpi::Gpi::new(&p.gpi)?))),
 ];
 
 pub fn learner(name: &str) -> Option<&'static LearnerEntry> {

@@ -5,6 +5,7 @@
 
 pub mod dqn_core;
 pub mod ff;
+pub mod gpi;
 pub mod lp;
 pub mod native;
 pub mod rl;

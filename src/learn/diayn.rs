@@ -430,6 +430,9 @@ impl Representation for DiaynModel {
     fn features(&self) -> Option<&dyn StateFeatures> {
         Some(self)
     }
+    fn policy_set(&self) -> Option<&dyn super::PolicySet> {
+        Some(self)
+    }
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("disc_accuracy".into(), self.disc_accuracy()),
@@ -449,5 +452,13 @@ impl NativeInference for DiaynModel {
         let j = self.skill_returns(&task.reward);
         let z = policy::argmax(j.iter().copied());
         Ok(Inferred::new(self.mode_policies[z].clone(), 0).with_measure(self.measures[z].clone()))
+    }
+}
+
+/// The skills' mode policies with their empirical measures (the set `native` searches).
+impl super::PolicySet for DiaynModel {
+    fn members(&self, _task: &Task, _ctx: &Context) -> Result<Vec<super::SetMember>> {
+        Ok(self.mode_policies.iter().zip(&self.measures))
+            .map(|it| it.map(|(p, m)| super::SetMember { policy: p.clone(), measure: m.clone() }).collect())
     }
 }

@@ -581,6 +581,9 @@ impl Representation for FbRep {
     fn latent(&self) -> Option<&dyn LatentPolicies> {
         Some(self)
     }
+    fn policy_set(&self) -> Option<&dyn super::PolicySet> {
+        Some(self)
+    }
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![("fb_loss".into(), self.final_loss)]
     }

@@ -76,6 +76,10 @@ pub trait Representation: Send + Sync {
     fn dynamics(&self) -> Option<&dyn DynamicsModel> {
         None
     }
+    /// A finite or sampled policy set with predicted successor measures (for GPI).
+    fn policy_set(&self) -> Option<&dyn PolicySet> {
+        None
+    }
     /// Reward-free diagnostics reported with the results (name, value).
     fn diagnostics(&self) -> Vec<(String, f64)> {
         Vec::new()
@@ -125,6 +129,41 @@ pub trait LatentPolicies: Send + Sync {
     }
 }
 
+/// A finite or sampled set of policies, each with its predicted successor measure (DESIGN.md's
+/// convention), for generalised policy improvement (`infer::gpi`).
+pub trait PolicySet: Send + Sync {
+    /// The set on `task`. A finite family returns its whole set; a latent family its inferred
+    /// latent plus `ctx.profile.gpi.sampled_latents` latents from its prior, drawn from
+    /// `rng(ctx.seed, "gpi/latents")` (the gpi phase passes one seed for every task, so the
+    /// sampled latents are one fixed set).
+    fn members(&self, task: &Task, ctx: &Context) -> Result<Vec<SetMember>>;
+}
+
+/// One policy of a [`PolicySet`] and its predicted `M^pi` (`(S*A) x S`).
+pub struct SetMember {
+    pub policy: Policy,
+    pub measure: Mat<f64>,
+}
+
+/// Every latent family is a sampled policy set: its inferred latent plus a fixed seeded sample.
+impl<T: LatentPolicies> PolicySet for T {
+    fn members(&self, task: &Task, ctx: &Context) -> Result<Vec<SetMember>> {
+        let mut rng = crate::rng::rng(ctx.seed, "gpi/latents");
+        let sampled: Vec<Vec<f64>> = (0..ctx.profile.gpi.sampled_latents)
+            .map(|_| self.sample_latent(&mut rng))
+            .collect();
+        std::iter::once(self.infer_z(task, ctx)?)
+            .chain(sampled)
+            .map(|z| {
+                Ok(SetMember {
+                    policy: self.policy(&z, task),
+                    measure: self.predicted_measure(&z),
+                })
+            })
+            .collect()
+    }
+}
+
 /// A learned dynamics model `p_hat(s' | s, a)`.
 pub trait DynamicsModel: Send + Sync {
     /// The predicted distribution over all states.
@@ -139,6 +178,7 @@ pub struct Caps {
     pub features: bool,
     pub latent: bool,
     pub dynamics: bool,
+    pub policy_set: bool,
 }
 
 impl Caps {
@@ -147,6 +187,7 @@ impl Caps {
         features: false,
         latent: false,
         dynamics: false,
+        policy_set: false,
     };
     pub const NATIVE: Caps = Caps {
         native: true,
@@ -164,6 +205,10 @@ impl Caps {
         dynamics: true,
         ..Caps::NONE
     };
+    pub const POLICY_SET: Caps = Caps {
+        policy_set: true,
+        ..Caps::NONE
+    };
 
     pub const fn with(self, other: Caps) -> Caps {
         Caps {
@@ -171,6 +216,7 @@ impl Caps {
             features: self.features || other.features,
             latent: self.latent || other.latent,
             dynamics: self.dynamics || other.dynamics,
+            policy_set: self.policy_set || other.policy_set,
         }
     }
     /// Whether `self` has every capability in `needed`.
@@ -179,6 +225,7 @@ impl Caps {
             && (!needed.features || self.features)
             && (!needed.latent || self.latent)
             && (!needed.dynamics || self.dynamics)
+            && (!needed.policy_set || self.policy_set)
     }
     /// The capabilities a trained representation actually exposes.
     pub fn of(rep: &dyn Representation) -> Caps {
@@ -187,6 +234,7 @@ impl Caps {
             features: rep.features().is_some(),
             latent: rep.latent().is_some(),
             dynamics: rep.dynamics().is_some(),
+            policy_set: rep.policy_set().is_some(),
         }
     }
     pub fn names(self) -> Vec<&'static str> {
@@ -202,6 +250,9 @@ impl Caps {
         }
         if self.dynamics {
             v.push("dynamics");
+        }
+        if self.policy_set {
+            v.push("policy-set");
         }
         v
     }

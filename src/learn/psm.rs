@@ -602,6 +602,9 @@ impl Representation for PsmRep {
     fn latent(&self) -> Option<&dyn LatentPolicies> {
         Some(self)
     }
+    fn policy_set(&self) -> Option<&dyn super::PolicySet> {
+        Some(self)
+    }
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("psm_loss".into(), self.final_loss),

@@ -1,0 +1,109 @@
+//! `gpi`: generalised policy improvement over a representation's policy set (Barreto et al.
+//! 2017; the GPI of the second seed, Alegre et al.). Needs `Caps::POLICY_SET`.
+//!
+//! For a task `r` and the set `{pi_i}` with predicted measures `M_hat_i` (FB and PSM: the
+//! inferred latent plus a fixed seeded sample of `sampled_latents` prior latents; DIAYN: its
+//! skills), `Q_hat_i = M_hat_i r` and the GPI policy is greedy in their upper envelope:
+//!
+//! `pi_GPI(s) = argmax_a max_i Q_hat_i(s, a)` (lowest action index on ties).
+//!
+//! GPI theorem: with exact measures, `Q^{pi_GPI} >= max_i Q^{pi_i}` everywhere, so
+//! `V^{pi_GPI}(s) >= max_i V^{pi_i}(s)` at every state (tested in `tests/gpi.rs` on random tasks
+//! and random policy sets). With predicted measures the guarantee degrades by the prediction
+//! error (Barreto et al., Theorem 2). Trainable parameters: 0 (the set is reward-free; only the
+//! envelope is computed). Predicted measure: none (the GPI policy is not a member of the set).
+//!
+//! Deviation: only predicted successor *measures* are used (every family with the capability
+//! predicts one); GPI over successor features `psi_i . w` is the same envelope with
+//! `Q_hat_i = psi_i w` and is what `morl::gpi_ls` does.
+
+use super::{Inference, Inferred, Prepared};
+use crate::env::N_ACTIONS;
+use crate::error::{Error, Result};
+use crate::exact;
+use crate::learn::{Context, PolicySet, Representation};
+use crate::policy::{self, Policy};
+use crate::rng::derive_seed;
+use crate::tasks::Task;
+use faer::Mat;
+
+/// `gpi` hyper-parameters. Default: `sampled_latents = 16` (latent families only).
+#[derive(Clone, Debug)]
+pub struct GpiParams {
+    /// Latents drawn from the family's prior besides the inferred one.
+    pub sampled_latents: usize,
+}
+
+impl Default for GpiParams {
+    fn default() -> Self {
+        GpiParams {
+            sampled_latents: 16,
+        }
+    }
+}
+
+impl GpiParams {
+    pub fn validate(&self) -> Result<()> {
+        if self.sampled_latents > 4096 {
+            return Err(Error::param(
+                "gpi",
+                "sampled_latents",
+                format!("at most 4096, got {}", self.sampled_latents),
+            ));
+        }
+        Ok(())
+    }
+}
+
+pub struct Gpi;
+
+impl Gpi {
+    pub fn new(params: &GpiParams) -> Result<Self> {
+        params.validate()?;
+        Ok(Gpi)
+    }
+}
+
+struct Bound<'r> {
+    set: &'r dyn PolicySet,
+    /// One seed for every task, so that sampled latents form one fixed set.
+    seed: u64,
+}
+
+impl Inference for Gpi {
+    fn prepare<'r>(
+        &self,
+        rep: &'r dyn Representation,
+        ctx: &Context,
+    ) -> Result<Box<dyn Prepared + 'r>> {
+        let set = rep
+            .policy_set()
+            .ok_or_else(|| Error::Unsupported("representation has no policy set".into()))?;
+        Ok(Box::new(Bound {
+            set,
+            seed: derive_seed(ctx.seed, "gpi"),
+        }))
+    }
+}
+
+/// The GPI policy of a set of action-value tables (`S x A` each): greedy in `max_i Q_i`.
+pub fn gpi_policy(qs: &[Mat<f64>]) -> Result<Policy> {
+    let first = qs
+        .first()
+        .ok_or_else(|| Error::Failed("gpi: the policy set is empty".into()))?;
+    let envelope = Mat::from_fn(first.nrows(), N_ACTIONS, |s, a| {
+        qs.iter().map(|q| q[(s, a)]).fold(f64::NEG_INFINITY, f64::max)
+    });
+    Ok(policy::greedy(&envelope))
+}
+
+impl Prepared for Bound<'_> {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
+        let members = self.set.members(task, &ctx.with_seed(self.seed))?;
+        let qs: Vec<Mat<f64>> = members
+            .iter()
+            .map(|m| exact::q_from_measure(&m.measure, &task.reward))
+            .collect();
+        Ok(Inferred::new(gpi_policy(&qs)?, 0))
+    }
+}

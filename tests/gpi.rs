@@ -1,0 +1,192 @@
+//! The `gpi` phase: the GPI theorem with exact measures (`V^GPI >= max_i V^{pi_i}` at every
+//! state, on random tasks), through the registry phase, and its fixed seeded latent sample.
+
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use urlab::data::Dataset;
+use urlab::env::{GridWorld, N_ACTIONS};
+use urlab::exact;
+use urlab::learn::{Context, PolicySet, Representation, SetMember};
+use urlab::policy::{self, Policy};
+use urlab::profile::Profile;
+use urlab::registry;
+use urlab::tasks::Task;
+
+fn random_policy(env: &GridWorld, rng: &mut StdRng, deterministic: bool) -> Policy {
+    if deterministic {
+        let actions: Vec<usize> = (0..env.n_states())
+            .map(|_| rng.random_range(0..N_ACTIONS))
+            .collect();
+        return policy::from_actions(&actions);
+    }
+    let mut pi = Policy::zeros(env.n_states(), N_ACTIONS);
+    for s in 0..env.n_states() {
+        let w: Vec<f64> = (0..N_ACTIONS).map(|_| rng.random::<f64>() + 1e-3).collect();
+        let z: f64 = w.iter().sum();
+        for a in 0..N_ACTIONS {
+            pi[(s, a)] = w[a] / z;
+        }
+    }
+    pi
+}
+
+fn random_task(env: &GridWorld, rng: &mut StdRng, k: usize) -> Task {
+    Task {
+        name: format!("random_{k}"),
+        reward: (0..env.n_states())
+            .map(|s| {
+                if env.is_free(s) {
+                    rng.random_range(-1.0..1.0)
+                } else {
+                    0.0
+                }
+            })
+            .collect(),
+        goal: None,
+    }
+}
+
+/// A representation whose policy set carries exact measures.
+struct ExactSet(Vec<SetMember>);
+impl Representation for ExactSet {
+    fn policy_set(&self) -> Option<&dyn PolicySet> {
+        Some(self)
+    }
+}
+impl PolicySet for ExactSet {
+    fn members(&self, _task: &Task, _ctx: &Context) -> urlab::Result<Vec<SetMember>> {
+        Ok(self
+            .0
+            .iter()
+            .map(|m| SetMember {
+                policy: m.policy.clone(),
+                measure: m.measure.clone(),
+            })
+            .collect())
+    }
+}
+
+fn assert_gpi_theorem(env: &GridWorld, gpi: &Policy, set: &[Policy], task: &Task, gamma: f64) {
+    let v_gpi = exact::v_pi(env, gpi, gamma, &task.reward).unwrap();
+    let vs: Vec<Vec<f64>> = set
+        .iter()
+        .map(|pi| exact::v_pi(env, pi, gamma, &task.reward).unwrap())
+        .collect();
+    let mut strict = 0;
+    for &s in env.free_states() {
+        let best = vs.iter().map(|v| v[s]).fold(f64::NEG_INFINITY, f64::max);
+        assert!(
+            v_gpi[s] >= best - 1e-9 * (1.0 + best.abs()),
+            "{}: state {s}: V^GPI {} < max_i V^pi_i {best}",
+            task.name,
+            v_gpi[s]
+        );
+        strict += (v_gpi[s] > best + 1e-6) as usize;
+    }
+    // Random policies are far from optimal: GPI must improve strictly somewhere.
+    assert!(strict > 0, "{}: GPI never improved on the set", task.name);
+}
+
+#[test]
+fn gpi_theorem_holds_with_exact_measures_on_random_tasks() {
+    let env = GridWorld::four_room();
+    let data = Dataset::full_coverage(&env);
+    let profile = Profile::quick();
+    let gpi = (registry::inference("gpi").unwrap().build)(&profile).unwrap();
+    let mut rng = StdRng::seed_from_u64(12);
+    for (k, gamma) in [0.9, 0.99, 0.5].into_iter().enumerate() {
+        let set: Vec<Policy> = (0..4)
+            .map(|i| random_policy(&env, &mut rng, i % 2 == 0))
+            .collect();
+        let rep = ExactSet(
+            set.iter()
+                .map(|pi| SetMember {
+                    policy: pi.clone(),
+                    measure: exact::successor_measure(&env, pi, gamma).unwrap(),
+                })
+                .collect(),
+        );
+        let ctx = Context {
+            env: &env,
+            data: &data,
+            gamma,
+            profile: &profile,
+            seed: k as u64,
+        };
+        let prepared = gpi.prepare(&rep, &ctx).unwrap();
+        for t in 0..3 {
+            let task = random_task(&env, &mut rng, 10 * k + t);
+            let out = prepared.infer(&task, &ctx).unwrap();
+            assert_eq!(out.trainable_params, 0);
+            assert_gpi_theorem(&env, &out.policy, &set, &task, gamma);
+        }
+    }
+}
+
+#[test]
+fn gpi_over_diayn_skills_is_at_least_every_skill() {
+    // DIAYN's set carries empirical measures, equal to the exact ones on full coverage: the
+    // theorem applies to the trained family itself.
+    let env = GridWorld::four_room();
+    let data = Dataset::full_coverage(&env);
+    let profile = Profile::quick();
+    let ctx = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        profile: &profile,
+        seed: 3,
+    };
+    let rep = (registry::learner("diayn").unwrap().build)(&profile)
+        .unwrap()
+        .train(&ctx)
+        .unwrap();
+    let set = rep.policy_set().expect("diayn declares a policy set");
+    let gpi = (registry::inference("gpi").unwrap().build)(&profile).unwrap();
+    let prepared = gpi.prepare(rep.as_ref(), &ctx).unwrap();
+    let mut rng = StdRng::seed_from_u64(5);
+    for t in 0..3 {
+        let task = random_task(&env, &mut rng, t);
+        let members = set.members(&task, &ctx).unwrap();
+        assert_eq!(members.len(), profile.diayn.n_skills);
+        let policies: Vec<Policy> = members.iter().map(|m| m.policy.clone()).collect();
+        for m in &members {
+            let exact_m = exact::successor_measure(&env, &m.policy, 0.99).unwrap();
+            assert!(exact::measure_error(&env, &m.measure, &exact_m) < 1e-9);
+        }
+        let out = prepared.infer(&task, &ctx).unwrap();
+        assert_gpi_theorem(&env, &out.policy, &policies, &task, 0.99);
+    }
+}
+
+#[test]
+fn latent_sets_are_the_inferred_latent_plus_one_fixed_sample() {
+    let env = GridWorld::four_room();
+    let data = Dataset::full_coverage(&env);
+    let profile = Profile::quick();
+    let ctx = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        profile: &profile,
+        seed: 1,
+    };
+    let rep = (registry::learner("psm").unwrap().build)(&profile)
+        .unwrap()
+        .train(&ctx)
+        .unwrap();
+    let set = rep.policy_set().expect("psm declares a policy set");
+    let mut rng = StdRng::seed_from_u64(9);
+    let (t1, t2) = (random_task(&env, &mut rng, 1), random_task(&env, &mut rng, 2));
+    let a = set.members(&t1, &ctx).unwrap();
+    let b = set.members(&t2, &ctx).unwrap();
+    assert_eq!(a.len(), 1 + profile.gpi.sampled_latents);
+    // Same seed: the sampled latents (members 1..) predict the same measures on every task.
+    for (x, y) in a.iter().zip(&b).skip(1) {
+        assert_eq!(x.measure, y.measure);
+    }
+    // The inferred latent depends on the task; the sample depends on the seed.
+    assert_ne!(a[0].measure, b[0].measure);
+    let c = set.members(&t1, &ctx.with_seed(2)).unwrap();
+    assert_ne!(a[1].measure, c[1].measure);
+}
