@@ -1,6 +1,9 @@
 //! The tabular gridworld MDP.
 //!
-//! A map is ASCII: `#` is a wall, a space (or `.`) is a free cell. The four-room map of
+//! A map is ASCII: `#` is a wall, a space (or `.`) is a free cell, `T` a terminal free cell
+//! (absorbing: every action stays; used by episodic maps such as Deep Sea Treasure) and `S` the
+//! free start cell (at most one; maps without one start uniformly over free cells). The
+//! four-room map of
 //! Touati & Ollivier (2021) is built in ([`FOUR_ROOM`]): 11x11, doors at (row, col) (2,5),
 //! (8,5), (5,2), (5,7), 68 free cells.
 //!
@@ -49,6 +52,10 @@ pub enum MapError {
         ch: char,
     },
     NoFreeCell,
+    TwoStarts {
+        row: usize,
+        col: usize,
+    },
     FreeOnBorder {
         row: usize,
         col: usize,
@@ -69,7 +76,11 @@ impl fmt::Display for MapError {
             ),
             MapError::UnknownChar { row, col, ch } => write!(
                 f,
-                "map row {row}, column {col}: unknown character {ch:?} (use '#' for a wall, ' ' or '.' for a free cell)"
+                "map row {row}, column {col}: unknown character {ch:?} (use '#' for a wall, ' ' or '.' for a free cell, 'T' for a terminal cell, 'S' for the start)"
+            ),
+            MapError::TwoStarts { row, col } => write!(
+                f,
+                "map row {row}, column {col}: a second start cell 'S' (at most one)"
             ),
             MapError::NoFreeCell => write!(f, "map has no free cell"),
             MapError::FreeOnBorder { row, col } => write!(
@@ -89,6 +100,9 @@ pub struct GridWorld {
     cols: usize,
     free: Vec<bool>,
     free_states: Vec<usize>,
+    /// Terminal (absorbing) cells.
+    terminal: Vec<bool>,
+    start: Option<usize>,
     /// `next[s * A + a]`: the successor of (s, a). Walls map to themselves.
     next: Vec<usize>,
 }
@@ -122,6 +136,8 @@ impl GridWorld {
         let cols = lines[0].chars().count();
         let rows = lines.len();
         let mut free = Vec::with_capacity(rows * cols);
+        let mut terminal = vec![false; rows * cols];
+        let mut start = None;
         for (r, line) in lines.iter().enumerate() {
             let len = line.chars().count();
             if len != cols {
@@ -134,9 +150,18 @@ impl GridWorld {
             for (c, ch) in line.chars().enumerate() {
                 match ch {
                     '#' => free.push(false),
-                    ' ' | '.' => {
+                    ' ' | '.' | 'T' | 'S' => {
                         if r == 0 || c == 0 || r + 1 == rows || c + 1 == cols {
                             return Err(MapError::FreeOnBorder {
+                                row: r + 1,
+                                col: c + 1,
+                            });
+                        }
+                        if ch == 'T' {
+                            terminal[r * cols + c] = true;
+                        }
+                        if ch == 'S' && start.replace(r * cols + c).is_some() {
+                            return Err(MapError::TwoStarts {
                                 row: r + 1,
                                 col: c + 1,
                             });
@@ -161,7 +186,7 @@ impl GridWorld {
         for s in 0..free.len() {
             let (r, c) = (s / cols, s % cols);
             for (a, (dr, dc)) in ACTION_DELTAS.iter().enumerate() {
-                next[s * N_ACTIONS + a] = if !free[s] {
+                next[s * N_ACTIONS + a] = if !free[s] || terminal[s] {
                     s
                 } else {
                     // Free cells are never on the border, so the neighbour is in range.
@@ -175,6 +200,8 @@ impl GridWorld {
             cols,
             free,
             free_states,
+            terminal,
+            start,
             next,
         })
     }
@@ -203,6 +230,14 @@ impl GridWorld {
     pub fn free_states(&self) -> &[usize] {
         &self.free_states
     }
+    /// Whether `s` is a terminal (absorbing) cell.
+    pub fn is_terminal(&self, s: usize) -> bool {
+        self.terminal[s]
+    }
+    /// The start cell `S`, if the map has one.
+    pub fn start(&self) -> Option<usize> {
+        self.start
+    }
     /// (row, col) of a state.
     pub fn coords(&self, s: usize) -> (usize, usize) {
         (s / self.cols, s % self.cols)
@@ -215,7 +250,9 @@ impl GridWorld {
         self.next[s * N_ACTIONS + a]
     }
     /// Dense transition matrix P, `(S*A) x S`, row `s * A + a`. Wall rows are self-loops so
-    /// that every row is a distribution.
+    /// that every row is a distribution; terminal rows are self-loops too (absorbing). Under
+    /// state rewards on arrival a terminal cell's reward recurs every step, so a reward meant
+    /// once on arrival, `R_T`, is the state reward `(1 - gamma) R_T` (its discounted sum).
     pub fn transition_matrix(&self) -> Mat<f64> {
         let s_n = self.n_states();
         Mat::from_fn(s_n * N_ACTIONS, s_n, |i, j| {
@@ -277,6 +314,21 @@ mod tests {
             let sum: f64 = (0..p.ncols()).map(|j| p[(i, j)]).sum();
             assert_eq!(sum, 1.0);
         }
+    }
+
+    #[test]
+    fn terminal_cells_absorb_and_the_start_is_read() {
+        let env = GridWorld::from_map_str("#####\n#S T#\n#####").unwrap();
+        let (s, t) = (env.state(1, 1), env.state(1, 3));
+        assert_eq!(env.start(), Some(s));
+        assert!(env.is_terminal(t) && !env.is_terminal(s));
+        assert!((0..N_ACTIONS).all(|a| env.next_state(t, a) == t));
+        assert_eq!(env.next_state(env.state(1, 2), 4), t);
+        assert_eq!(GridWorld::four_room().start(), None);
+        assert_eq!(
+            GridWorld::from_map_str("#####\n#S S#\n#####").unwrap_err(),
+            MapError::TwoStarts { row: 2, col: 4 }
+        );
     }
 
     #[test]

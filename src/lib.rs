@@ -13,6 +13,7 @@ pub mod infer;
 pub mod io;
 pub mod lab;
 pub mod learn;
+pub mod morl;
 pub mod nn;
 pub mod policy;
 pub mod profile;

@@ -177,7 +177,10 @@ fn latent_sets_are_the_inferred_latent_plus_one_fixed_sample() {
         .unwrap();
     let set = rep.policy_set().expect("psm declares a policy set");
     let mut rng = StdRng::seed_from_u64(9);
-    let (t1, t2) = (random_task(&env, &mut rng, 1), random_task(&env, &mut rng, 2));
+    let (t1, t2) = (
+        random_task(&env, &mut rng, 1),
+        random_task(&env, &mut rng, 2),
+    );
     let a = set.members(&t1, &ctx).unwrap();
     let b = set.members(&t2, &ctx).unwrap();
     assert_eq!(a.len(), 1 + profile.gpi.sampled_latents);

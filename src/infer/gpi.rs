@@ -92,7 +92,9 @@ pub fn gpi_policy(qs: &[Mat<f64>]) -> Result<Policy> {
         .first()
         .ok_or_else(|| Error::Failed("gpi: the policy set is empty".into()))?;
     let envelope = Mat::from_fn(first.nrows(), N_ACTIONS, |s, a| {
-        qs.iter().map(|q| q[(s, a)]).fold(f64::NEG_INFINITY, f64::max)
+        qs.iter()
+            .map(|q| q[(s, a)])
+            .fold(f64::NEG_INFINITY, f64::max)
     });
     Ok(policy::greedy(&envelope))
 }
