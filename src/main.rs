@@ -95,6 +95,39 @@ fn default_out_dir(profile: &Profile) -> PathBuf {
     }
 }
 
+/// A multi-objective problem: a built-in one or a map with a multi-objective task file.
+#[derive(clap::Args, Clone)]
+struct MoArgs {
+    /// four-room | dst | dst-concave (`morl` default: all three).
+    #[arg(long)]
+    env: Option<String>,
+    /// An ASCII map file ('#' wall, ' ' free, 'T' terminal, 'S' start), with --tasks.
+    #[arg(long, requires = "tasks", conflicts_with = "env")]
+    map: Option<PathBuf>,
+    /// A multi-objective task file (header `s,<objective>,...`, one row per cell), with --map.
+    #[arg(long, requires = "map")]
+    tasks: Option<PathBuf>,
+    #[arg(long, default_value_t = 0.99)]
+    gamma: f64,
+}
+
+impl MoArgs {
+    fn problems(&self, all_by_default: bool) -> Result<Vec<urlab::morl::MoProblem>> {
+        use urlab::morl::MoProblem;
+        match (&self.map, &self.tasks, &self.env) {
+            (Some(map), Some(tasks), _) => Ok(vec![MoProblem::from_files(map, tasks)?]),
+            (_, _, Some(env)) => Ok(vec![MoProblem::builtin(env)?]),
+            _ if all_by_default => ["dst", "dst-concave", "four-room"]
+                .iter()
+                .map(|e| MoProblem::builtin(e))
+                .collect(),
+            _ => Err(Error::Input(
+                "give --env NAME or --map FILE --tasks MO_FILE".into(),
+            )),
+        }
+    }
+}
+
 fn parse_shard(text: &str) -> std::result::Result<(usize, usize), String> {
     let (i, n) = text
         .split_once('/')
@@ -184,6 +217,33 @@ enum Command {
     },
     /// List registered learners, inference phases and every valid (learner, inference) pair.
     List,
+    /// Multi-objective runs (GPI-PD, GPI-LS, OLS, random weights) scored against the exact CCS:
+    /// morl.csv, morl_runs.csv, morl.md and figures/{morl_eu,ccs}_<env>.svg in the output dir.
+    Morl {
+        #[command(flatten)]
+        mo: MoArgs,
+        /// Seeds (default: the profile's).
+        #[arg(long)]
+        seeds: Option<usize>,
+        /// Environment steps per run (default: the profile's).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// quick | default | paper.
+        #[arg(long, default_value = "default")]
+        profile: String,
+        /// Output directory (default: results/ for the default profile, results/<profile>/ otherwise).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The exact convex coverage set as CSV: `point,v_<objective>...,w_<objective>...` (a weight
+    /// where the vector is optimal). `--gamma 1` (episodic maps) writes the undiscounted Pareto
+    /// front, with a weight on its CCS members and empty weights elsewhere.
+    Ccs {
+        #[command(flatten)]
+        mo: MoArgs,
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 /// The MDP: a map file, or the built-in four-room.
@@ -337,6 +397,27 @@ fn run(cli: Cli) -> Result<()> {
                     r.table, r.row, r.median_seconds_per_task, r.n_tasks, r.paper_wall_seconds
                 );
             }
+            println!("wrote {}", out.display());
+        }
+        Command::Morl {
+            mo,
+            seeds,
+            steps,
+            profile,
+            out,
+        } => {
+            let profile = Profile::by_name(&profile)?;
+            let mut params = profile.morl.clone();
+            params.seeds = seeds.unwrap_or(params.seeds);
+            params.steps = steps.unwrap_or(params.steps);
+            let out = out.unwrap_or_else(|| default_out_dir(&profile));
+            for path in lab::morl::run(mo.problems(true)?, &params, mo.gamma, &out)? {
+                println!("wrote {}", path.display());
+            }
+        }
+        Command::Ccs { mo, out } => {
+            let problem = mo.problems(false)?.remove(0);
+            write_atomic(&out, lab::morl::ccs_csv(&problem, mo.gamma)?.as_bytes())?;
             println!("wrote {}", out.display());
         }
         Command::List => {

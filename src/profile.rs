@@ -45,6 +45,8 @@ pub struct Profile {
     pub ff: crate::infer::ff::FfParams,
     /// Generalised policy improvement over policy sets (`infer::gpi`).
     pub gpi: crate::infer::gpi::GpiParams,
+    /// Multi-objective learners of `urlab morl` (`morl::gpi_ls`).
+    pub morl: crate::morl::gpi_ls::MorlParams,
     /// WM (`wm`): the world model and the double DQN run inside it.
     pub wm: WmParams,
     /// GCRL (`gcrl`): the goal-conditioned double DQN.
@@ -114,6 +116,11 @@ impl Profile {
             },
             ff: crate::infer::ff::FfParams::default(),
             gpi: crate::infer::gpi::GpiParams::default(),
+            morl: crate::morl::gpi_ls::MorlParams {
+                seeds: 2,
+                steps: 4_000,
+                ..Default::default()
+            },
             wm: WmParams {
                 hidden: vec![64, 32],
                 steps: 500,
@@ -169,6 +176,7 @@ impl Profile {
             psm: crate::learn::psm::PsmParams::default(),
             ff: crate::infer::ff::FfParams::default(),
             gpi: crate::infer::gpi::GpiParams::default(),
+            morl: crate::morl::gpi_ls::MorlParams::default(),
             wm: WmParams {
                 hidden: vec![128, 64],
                 steps: 500,

@@ -22,7 +22,7 @@ use std::sync::Once;
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-fn register_font() {
+pub(crate) fn register_font() {
     REGISTER.call_once(|| {
         // The font is compiled in; if it failed to parse, drawing text reports the error.
         if plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_err() {
@@ -31,7 +31,7 @@ fn register_font() {
     });
 }
 
-fn plot_err(e: impl std::fmt::Display) -> Error {
+pub(crate) fn plot_err(e: impl std::fmt::Display) -> Error {
     Error::Failed(format!("plotting: {e}"))
 }
 

@@ -8,6 +8,7 @@
 
 pub mod bench;
 pub mod figures;
+pub mod morl;
 pub mod report;
 pub mod tables;
 

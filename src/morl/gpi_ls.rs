@@ -5,8 +5,13 @@
 //!
 //! A policy set of members `(w_i, psi_i)`: tabular successor features `psi_i(s, a) in R^m` (the
 //! multi-objective action value, `q_w = psi . w`) of the policy greedy in `psi_i . w_i`. A new
-//! member for weight `w` is warm-started from the member best for `w` (or zero) and trained for
-//! `steps_per_weight` environment steps by SF Q-learning:
+//! member for weight `w` is warm-started from the member best for `w` (the first one from the
+//! optimistic bound [`optimistic_bound`] on every entry, so untried pairs look good and are
+//! explored, as in R-max style optimism) and trained for
+//! `steps_per_weight` environment steps. Every transition updates every member, each under its
+//! own weight (the tabular form of the seed's weight-conditioned `Q(s, a, w)` trained on all
+//! experience; without it stale optimistic members would steer GPI behaviour forever), by SF
+//! Q-learning:
 //!
 //! `psi(s, a) <- psi(s, a) + alpha [R(s') + gamma (1 - done) psi(s', a') - psi(s, a)]`,
 //! `a' = argmax_a psi(s', a) . w`,
@@ -27,7 +32,7 @@
 //!   After each weight, members not optimal at any corner weight (predicted) are removed.
 //! * `gpi-pd`: `gpi-ls` plus a learned tabular model (deterministic: the observed successor of
 //!   every tried `(s, a)`, exact once tried) and prioritised Dyna: after every environment step,
-//!   `dyna_steps` model updates of the new member on pairs sampled with probability proportional
+//!   `dyna_steps` model updates (of every member) on pairs sampled with probability proportional
 //!   to `|w . delta(s, a)| + 1e-6` (the TD error under the model; prioritised sweeping: after
 //!   each update the priorities of the pair and of its model predecessors are recomputed).
 //! * `ols`: the same learner and weight loop, but corner weights in creation order (first
@@ -36,8 +41,8 @@
 //!
 //! # Deviations from the seed
 //!
-//! * Tabular SFs per member instead of one weight-conditioned network; no update of a second
-//!   support weight per step (Alg. 2, line 23).
+//! * Tabular SFs per member instead of one weight-conditioned network; every member is updated
+//!   on every transition (Alg. 2, line 23 updates one other support weight per step).
 //! * GPI-PD's Dyna priority is the model TD error (prioritised sweeping), not the seed's GPI gap
 //!   `q^GPI_w - q^pi_w`: with one table per member, own-policy updates never close that gap, so
 //!   it would not decay. The model is the deterministic table, not a probabilistic ensemble.
@@ -75,9 +80,9 @@ impl Method {
     }
 }
 
-/// Learning hyper-parameters. Defaults: 20,000 steps, 1,000 per weight, evaluation every 500,
-/// `alpha = 1` (deterministic dynamics), `epsilon = 0.2`, episodes of 100 steps, 8 Dyna
-/// updates per step, 5 seeds.
+/// Learning hyper-parameters. Defaults: 40,000 steps, 1,000 per weight, evaluation every 500,
+/// `alpha = 1` (deterministic dynamics), `epsilon = 0.1`, episodes of 100 steps, 8 Dyna
+/// updates per step, 5 seeds (quick: 2 seeds, 4,000 steps).
 #[derive(Clone, Debug)]
 pub struct MorlParams {
     pub seeds: usize,
@@ -94,11 +99,11 @@ impl Default for MorlParams {
     fn default() -> Self {
         MorlParams {
             seeds: 5,
-            steps: 20_000,
+            steps: 40_000,
             steps_per_weight: 1_000,
             eval_every: 500,
             alpha: 1.0,
-            epsilon: 0.2,
+            epsilon: 0.1,
             episode_len: 100,
             dyna_steps: 8,
         }
@@ -324,23 +329,25 @@ impl<'a> Agent<'a> {
         ties[self.rng.random_range(0..ties.len())]
     }
 
-    /// TD error vector of member `cur` on `(s, a, s')` under `w`, and applies the update.
-    fn td_update(&mut self, cur: usize, s: usize, a: usize, next: usize, w: &[f64]) {
+    /// The SF Q-learning update of every member (each under its own weight) on `(s, a, s')`.
+    fn td_update(&mut self, s: usize, a: usize, next: usize) {
         let m = self.m;
         let (alpha, gamma) = (self.params.alpha, self.gamma);
         let done = self.p.env.is_terminal(next);
-        let mem = &mut self.members[cur];
-        let a2 = mem.greedy(next, w, m);
-        let base = (s * N_ACTIONS + a) * m;
-        let nbase = (next * N_ACTIONS + a2) * m;
-        for k in 0..m {
-            let boot = if done {
-                0.0
-            } else {
-                gamma * mem.psi[nbase + k]
-            };
-            let target = self.p.rewards[next][k] + boot;
-            mem.psi[base + k] += alpha * (target - mem.psi[base + k]);
+        for mem in &mut self.members {
+            let a2 = mem.greedy(next, &mem.w, m);
+            let base = (s * N_ACTIONS + a) * m;
+            let nbase = (next * N_ACTIONS + a2) * m;
+            for k in 0..m {
+                let boot = if done {
+                    0.0
+                } else {
+                    gamma * mem.psi[nbase + k]
+                };
+                let target = self.p.rewards[next][k] + boot;
+                mem.psi[base + k] += alpha * (target - mem.psi[base + k]);
+            }
+            mem.exact = None;
         }
     }
 
@@ -382,7 +389,7 @@ impl<'a> Agent<'a> {
             let Some(i) = pick else { return };
             let next = self.model[i].expect("only tried pairs have priority");
             let (s, a) = (i / N_ACTIONS, i % N_ACTIONS);
-            self.td_update(cur, s, a, next, w);
+            self.td_update(s, a, next);
             self.priority[i] = self.model_priority(cur, i, w);
             for j in self.preds[s].clone() {
                 self.priority[j] = self.model_priority(cur, j, w);
@@ -397,7 +404,7 @@ impl<'a> Agent<'a> {
         let next = self.p.env.next_state(s, a);
         self.steps += 1;
         self.episode_t += 1;
-        self.td_update(cur, s, a, next, w);
+        self.td_update(s, a, next);
         if self.method == Method::GpiPd {
             let i = s * N_ACTIONS + a;
             if self.model[i].is_none() {
@@ -431,6 +438,30 @@ impl<'a> Agent<'a> {
             .map(|mem| mem.exact.clone().expect("just computed"))
             .collect())
     }
+}
+
+/// An upper bound `U_k` on every return of objective `k`, the optimistic initial SF: with `c`
+/// the largest non-terminal and `t` the largest terminal (one-shot) reward,
+/// `U_k = max(c, 0) / (1 - gamma) + max(t, 0)` when either is positive, else `max(c, t)`.
+pub fn optimistic_bound(problem: &MoProblem, gamma: f64) -> Vec<f64> {
+    let env = &problem.env;
+    (0..problem.m())
+        .map(|k| {
+            let max_of = |terminal: bool| {
+                env.free_states()
+                    .iter()
+                    .filter(|&&s| env.is_terminal(s) == terminal)
+                    .map(|&s| problem.rewards[s][k])
+                    .fold(f64::NEG_INFINITY, f64::max)
+            };
+            let (c, t) = (max_of(false), max_of(true));
+            if c > 0.0 || t > 0.0 {
+                c.max(0.0) / (1.0 - gamma) + t.max(0.0)
+            } else {
+                c.max(t)
+            }
+        })
+        .collect()
 }
 
 /// Runs one method on one problem for `params.steps` environment steps, scoring the set every
@@ -477,7 +508,10 @@ pub fn run(
             .max_by(|&i, &j| dot(&values[i], &w).total_cmp(&dot(&values[j], &w)));
         let psi = match start {
             Some(i) => agent.members[i].psi.clone(),
-            None => vec![0.0; n * N_ACTIONS * m],
+            None => {
+                let u = optimistic_bound(problem, gamma);
+                (0..n * N_ACTIONS * m).map(|i| u[i % m]).collect()
+            }
         };
         agent.members.push(Member {
             w: w.clone(),
@@ -495,7 +529,6 @@ pub fn run(
                 break;
             }
             agent.env_step(cur, &w);
-            agent.members[cur].exact = None;
             if agent.steps % params.eval_every == 0 {
                 let values = agent.exact_values(gamma)?;
                 curve.push(scoring.score(&values, agent.steps));
@@ -506,7 +539,17 @@ pub fn run(
         let values: Vec<Vec<f64>> = (0..agent.members.len())
             .map(|i| agent.predicted(i))
             .collect();
-        let keep = optimal_at_corners(&values, m, 1);
+        let optimal = optimal_at_corners(&values, m, 1);
+        // Of members with equal predicted values, keep the newest.
+        let keep: Vec<usize> = optimal
+            .iter()
+            .copied()
+            .filter(|&i| {
+                !optimal
+                    .iter()
+                    .any(|&j| j > i && same_weight(&values[i], &values[j]))
+            })
+            .collect();
         if !keep.is_empty() && keep.len() < agent.members.len() {
             let mut i = 0;
             agent.members.retain(|_| {
