@@ -193,3 +193,14 @@ fn latent_sets_are_the_inferred_latent_plus_one_fixed_sample() {
     let c = set.members(&t1, &ctx.with_seed(2)).unwrap();
     assert_ne!(a[1].measure, c[1].measure);
 }
+
+#[test]
+fn beyond_the_paper_gpi_rows_name_compatible_registered_entries() {
+    let rows = urlab::lab::tables::BEYOND;
+    for label in ["FB+GPI", "PSM+GPI", "MISL+GPI"] {
+        let row = rows.iter().find(|r| r.label == label).expect(label);
+        let l = registry::learner(row.learner).unwrap();
+        let i = registry::inference(row.inference).unwrap();
+        assert!(l.caps.covers(i.requires), "{label}");
+    }
+}

@@ -185,3 +185,157 @@ fn learners_are_deterministic_and_bounded_by_the_ccs() {
     let e = gpi_ls::run(&p, Method::GpiLs, &bad, gamma, 0, &scoring).unwrap_err();
     assert!(e.to_string().contains("alpha"), "{e}");
 }
+
+fn urlab() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_urlab"))
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("urlab-morl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn ccs_command_writes_the_front_and_the_discounted_ccs() {
+    let out = tmp("dst1.csv");
+    let st = urlab()
+        .args(["ccs", "--env", "dst", "--gamma", "1", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let text = std::fs::read_to_string(&out).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "point,v_treasure,v_time,w_treasure,w_time");
+    assert_eq!(lines.len(), 11);
+    let t = dst::treasures(dst::Variant::Convex);
+    for (k, line) in lines[1..].iter().enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        let (v0, v1): (f64, f64) = (f[1].parse().unwrap(), f[2].parse().unwrap());
+        assert_eq!((v0, v1), (t[k], -STEPS[k]), "{line}");
+    }
+    let out = tmp("dst99.csv");
+    let st = urlab()
+        .args(["ccs", "--env", "dst", "--gamma", "0.99", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let rows: Vec<Vec<f64>> = std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .skip(1)
+                .take(2)
+                .map(|x| x.parse().unwrap())
+                .collect()
+        })
+        .collect();
+    let p = MoProblem::builtin("dst").unwrap();
+    let ccs: Vec<Vec<f64>> = exact_ccs(&p, 0.99)
+        .unwrap()
+        .into_iter()
+        .map(|c| c.value)
+        .collect();
+    assert_same_points(&rows, &ccs, 1e-12);
+}
+
+#[test]
+fn bad_multi_objective_input_is_a_located_error_and_writes_nothing() {
+    let map = tmp("line.txt");
+    std::fs::write(&map, "#####\n#S T#\n#####\n").unwrap();
+    let tasks = tmp("bad.csv");
+    let mut text = String::from("s,treasure,time\n");
+    for s in 0..15 {
+        let r = if s == 8 {
+            "5,-1"
+        } else if s == 6 {
+            "0,oops"
+        } else {
+            "0,0"
+        };
+        text.push_str(&format!("{s},{r}\n"));
+    }
+    std::fs::write(&tasks, &text).unwrap();
+    let out = tmp("never.csv");
+    let res = urlab()
+        .args(["ccs", "--gamma", "0.9", "--map"])
+        .arg(&map)
+        .arg("--tasks")
+        .arg(&tasks)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!res.status.success());
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(
+        err.contains("bad.csv, line 8, field 3 (time)") && err.contains("not a number"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let res = urlab()
+        .args(["ccs", "--env", "nowhere", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!res.status.success());
+    assert!(String::from_utf8_lossy(&res.stderr).contains("unknown environment"));
+}
+
+#[test]
+fn morl_command_on_a_custom_map_is_deterministic() {
+    let map = tmp("room.txt");
+    std::fs::write(&map, "#######\n#S    #\n# ##  #\n#    T#\n#######\n").unwrap();
+    let env = urlab::env::GridWorld::from_map_file(&map).unwrap();
+    let mut text = String::from("s,gold,time\n");
+    for s in 0..env.n_states() {
+        let r = match (env.is_free(s), env.is_terminal(s)) {
+            (false, _) => "0,0",
+            (true, true) => "3,-1",
+            (true, false) if s == env.state(2, 4) => "1,-1",
+            _ => "0,-1",
+        };
+        text.push_str(&format!("{s},{r}\n"));
+    }
+    let tasks = tmp("room.csv");
+    std::fs::write(&tasks, text).unwrap();
+    let run = |dir: &str| {
+        let out = tmp(dir);
+        let st = urlab()
+            .args([
+                "morl",
+                "--seeds",
+                "2",
+                "--steps",
+                "1000",
+                "--profile",
+                "quick",
+                "--map",
+            ])
+            .arg(&map)
+            .arg("--tasks")
+            .arg(&tasks)
+            .arg("--out")
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        for f in [
+            "morl.csv",
+            "morl_runs.csv",
+            "morl.md",
+            "figures/morl_eu_room.svg",
+            "figures/ccs_room.svg",
+        ] {
+            assert!(out.join(f).exists(), "{f}");
+        }
+        std::fs::read_to_string(out.join("morl_runs.csv")).unwrap()
+    };
+    let a = run("morl_a");
+    assert_eq!(a, run("morl_b"));
+    assert!(a.lines().count() > 1 + 4);
+}

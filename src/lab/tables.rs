@@ -79,6 +79,14 @@ pub static TABLE4: &[TableRow] = &[
     row("PSM+FF", "psm", "ff", (0.912, 0.929, 0.921, 50, 48.61)),
 ];
 
+/// Beyond the paper: rows the paper does not report (no paper numbers).
+#[rustfmt::skip]
+pub static BEYOND: &[TableRow] = &[
+    TableRow { label: "FB+GPI", learner: "fb", inference: "gpi", paper: None },
+    TableRow { label: "PSM+GPI", learner: "psm", inference: "gpi", paper: None },
+    TableRow { label: "MISL+GPI", learner: "diayn", inference: "gpi", paper: None },
+];
+
 /// The rows of table `n` (3 or 4).
 pub fn table(n: u8) -> Option<&'static [TableRow]> {
     match n {
