@@ -11,7 +11,8 @@
 //! * `morl.md`: per env and method, the final EU and MUL and the environment steps at which the
 //!   mean EU first comes within 1% of the CCS's EU (`|EU_ccs - EU| <= 0.01 |EU_ccs|`);
 //! * `figures/morl_eu_<env>.svg` (EU against steps, mean and standard-error band, the CCS's EU
-//!   dashed) and `figures/ccs_<env>.svg` (the exact CCS and each method's final set, seed 0, in
+//!   dashed; the axis starts at `EU_ccs - |EU_ccs| / 2 - 1`, so the first, far lower points
+//!   of a run are cut off) and `figures/ccs_<env>.svg` (the exact CCS and each method's final set, seed 0, in
 //!   value space; two objectives only).
 
 use super::figures::{plot_err, register_font};
@@ -289,7 +290,13 @@ fn eu_svg(
         root.fill(&WHITE).map_err(plot_err)?;
         let pts = curves.iter().flat_map(|c| c.1.iter());
         let x_max = pts.clone().map(|p| p.0).fold(1.0, f64::max);
-        let lo = pts.clone().map(|p| p.1 - p.2).fold(eu_ccs, f64::min);
+        // Early sets (looping optimistic policies) score far below; the axis starts at
+        // EU_ccs - |EU_ccs| / 2 - 1 so that the approach to the CCS stays readable.
+        let lo = pts
+            .clone()
+            .map(|p| p.1 - p.2)
+            .fold(eu_ccs, f64::min)
+            .max(eu_ccs - 0.5 * eu_ccs.abs() - 1.0);
         let hi = pts.map(|p| p.1 + p.2).fold(eu_ccs, f64::max);
         let pad = 0.05 * (hi - lo).max(1e-6);
         let mut chart = ChartBuilder::on(&root)
@@ -318,10 +325,12 @@ fn eu_svg(
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
         for (i, (name, c)) in curves.iter().enumerate() {
             let colour = COLOURS[i % COLOURS.len()];
+            let y_min = lo - pad;
+            let clip = |y: f64| y.max(y_min);
             let band: Vec<(f64, f64)> = c
                 .iter()
-                .map(|p| (p.0, p.1 + p.2))
-                .chain(c.iter().rev().map(|p| (p.0, p.1 - p.2)))
+                .map(|p| (p.0, clip(p.1 + p.2)))
+                .chain(c.iter().rev().map(|p| (p.0, clip(p.1 - p.2))))
                 .collect();
             chart
                 .draw_series(std::iter::once(Polygon::new(
@@ -331,7 +340,7 @@ fn eu_svg(
                 .map_err(plot_err)?;
             chart
                 .draw_series(LineSeries::new(
-                    c.iter().map(|p| (p.0, p.1)),
+                    c.iter().map(|p| (p.0, clip(p.1))),
                     colour.stroke_width(2),
                 ))
                 .map_err(plot_err)?

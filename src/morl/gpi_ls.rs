@@ -18,25 +18,29 @@
 //!
 //! acting epsilon-greedily (random tie-breaks) with a behaviour policy that depends on the
 //! method. Episodes start from the problem's start distribution, end at a terminal cell and are
-//! truncated (bootstrapped) after `episode_len` steps. Predicted values
-//! `v_i = sum_s mu(s) psi_i(s, pi_i(s))` drive the choice of weights; the reported metrics use
-//! exact values of each member's greedy policy ([`MoProblem::value_vector`]).
+//! truncated (bootstrapped) after `episode_len` steps. Policy evaluation (the seed's
+//! `V <- evaluate v^{pi_w}`, Alg. 2 line 5) is exact: `v_i` is the exact value vector of member
+//! `i`'s greedy policy ([`MoProblem::value_vector`]), which in this deterministic MDP equals an
+//! untruncated Monte-Carlo rollout from each start; like MORL-Baselines' evaluation episodes in
+//! a separate environment, it is not counted by the sample counter. These values drive the
+//! choice of weights, the warm start and RemoveDominated, and are the reported metrics.
 //!
 //! # Methods
 //!
-//! * `gpi-ls`: the first `m` weights are the extrema; then the corner weight of the predicted
+//! * `gpi-ls`: the first `m` weights are the extrema; then the corner weight of the evaluated
 //!   values (not yet in the support `M`) with the largest GPI priority
 //!   `g(w) - max_i v_i . w`, `g(w) = sum_s mu(s) max_a max_i psi_i(s, a) . w` (the GPI
 //!   estimate); behaviour: GPI over the set and the new member, `argmax_a max_i psi_i(s, a) . w`.
-//!   When every corner is in `M`, the corner of largest priority is refined again.
-//!   After each weight, members not optimal at any corner weight (predicted) are removed.
+//!   When every corner is in `M`, the corner of largest priority is refined again (its member
+//!   continues training).
 //! * `gpi-pd`: `gpi-ls` plus a learned tabular model (deterministic: the observed successor of
 //!   every tried `(s, a)`, exact once tried) and prioritised Dyna: after every environment step,
 //!   `dyna_steps` model updates (of every member) on pairs sampled with probability proportional
 //!   to `|w . delta(s, a)| + 1e-6` (the TD error under the model; prioritised sweeping: after
 //!   each update the priorities of the pair and of its model predecessors are recomputed).
 //! * `ols`: the same learner and weight loop, but corner weights in creation order (first
-//!   unchecked corner) and the behaviour is the new member alone (no GPI).
+//!   unchecked corner; when none is left, every corner in turn) and the behaviour is the new
+//!   member alone (no GPI).
 //! * `random`: a weight drawn uniformly on the simplex per iteration, behaviour the new member.
 //!
 //! # Deviations from the seed
@@ -47,12 +51,15 @@
 //!   `q^GPI_w - q^pi_w`: with one table per member, own-policy updates never close that gap, so
 //!   it would not decay. The model is the deterministic table, not a probabilistic ensemble.
 //! * Every member is trained for a fixed `steps_per_weight` (`done` is always true).
+//! * No RemoveDominated: with one table per member, removing an unfinished member (e.g. one
+//!   whose optimistic greedy policy still loops) would discard its learning, which the seed's
+//!   shared network keeps; dominated members change neither EU, MUL nor hypervolume.
 
-use super::ccs::{corner_weights, extrema, optimal_at_corners, same_weight};
+use super::ccs::{corner_weights, extrema, same_weight};
 use super::{MoProblem, dot, metrics};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::policy::{self, Policy};
+use crate::policy;
 use rand::RngExt;
 use rand::rngs::StdRng;
 
@@ -179,8 +186,8 @@ struct Member {
     w: Vec<f64>,
     /// `psi[(s * A + a) * m + k]`.
     psi: Vec<f64>,
-    /// Exact value vector, once the member is final.
-    exact: Option<Vec<f64>>,
+    /// Exact value vector of the greedy policy it was computed for (the greedy actions).
+    exact: Option<(Vec<usize>, Vec<f64>)>,
 }
 
 struct Agent<'a> {
@@ -210,12 +217,8 @@ impl Member {
     fn greedy(&self, s: usize, w: &[f64], m: usize) -> usize {
         policy::argmax((0..N_ACTIONS).map(|a| self.q(s, a, w, m)))
     }
-    fn policy(&self, n: usize, m: usize) -> Policy {
-        policy::from_actions(
-            &(0..n)
-                .map(|s| self.greedy(s, &self.w, m))
-                .collect::<Vec<_>>(),
-        )
+    fn actions(&self, n: usize, m: usize) -> Vec<usize> {
+        (0..n).map(|s| self.greedy(s, &self.w, m)).collect()
     }
 }
 
@@ -236,24 +239,7 @@ impl<'a> Agent<'a> {
         self.mu.iter().rposition(|&p| p > 0.0).unwrap_or(0)
     }
 
-    /// Predicted value vector of member `i` under its own greedy policy.
-    fn predicted(&self, i: usize) -> Vec<f64> {
-        let mem = &self.members[i];
-        let mut v = vec![0.0; self.m];
-        for (s, &p) in self.mu.iter().enumerate() {
-            if p == 0.0 {
-                continue;
-            }
-            let a = mem.greedy(s, &mem.w, self.m);
-            let base = (s * N_ACTIONS + a) * self.m;
-            for k in 0..self.m {
-                v[k] += p * mem.psi[base + k];
-            }
-        }
-        v
-    }
-
-    /// The GPI estimate `g(w)` minus the best member's predicted value at `w`.
+    /// The GPI estimate `g(w)` minus the best member's evaluated value at `w`.
     fn gpi_priority(&self, w: &[f64], values: &[Vec<f64>]) -> f64 {
         let g: f64 = self
             .mu
@@ -271,7 +257,8 @@ impl<'a> Agent<'a> {
         g - metrics::utility(values, w)
     }
 
-    fn next_weight(&mut self, iteration: usize) -> Vec<f64> {
+    /// The next weight, from the evaluated values of the members (module doc).
+    fn next_weight(&mut self, iteration: usize, values: &[Vec<f64>]) -> Vec<f64> {
         if self.method == Method::Random {
             let e: Vec<f64> = (0..self.m)
                 .map(|_| -(1.0 - self.rng.random::<f64>()).ln())
@@ -282,24 +269,23 @@ impl<'a> Agent<'a> {
         if iteration < self.m {
             return extrema(self.m)[iteration].clone();
         }
-        let values: Vec<Vec<f64>> = (0..self.members.len()).map(|i| self.predicted(i)).collect();
-        let corners = corner_weights(&values, self.m);
+        let corners = corner_weights(values, self.m);
         let fresh: Vec<Vec<f64>> = corners
             .iter()
             .filter(|w| !self.support.iter().any(|s| same_weight(s, w)))
             .cloned()
             .collect();
         if self.method == Method::Ols {
-            return fresh
-                .first()
-                .or(corners.first())
-                .cloned()
-                .unwrap_or_else(|| extrema(self.m)[0].clone());
+            // The first unchecked corner; when none is left, refine the corners in turn.
+            return match fresh.first() {
+                Some(w) => w.clone(),
+                None => corners[iteration % corners.len()].clone(),
+            };
         }
         let pool = if fresh.is_empty() { &corners } else { &fresh };
         let mut best = (f64::NEG_INFINITY, extrema(self.m)[0].clone());
         for w in pool {
-            let pr = self.gpi_priority(w, &values);
+            let pr = self.gpi_priority(w, values);
             if pr > best.0 {
                 best = (pr, w.clone());
             }
@@ -347,7 +333,6 @@ impl<'a> Agent<'a> {
                 let target = self.p.rewards[next][k] + boot;
                 mem.psi[base + k] += alpha * (target - mem.psi[base + k]);
             }
-            mem.exact = None;
         }
     }
 
@@ -425,18 +410,24 @@ impl<'a> Agent<'a> {
         }
     }
 
+    /// Exact value vectors of every member's greedy policy (recomputed only when it changed).
     fn exact_values(&mut self, gamma: f64) -> Result<Vec<Vec<f64>>> {
         let (n, m) = (self.n(), self.m);
+        let mut out = Vec::with_capacity(self.members.len());
         for mem in &mut self.members {
-            if mem.exact.is_none() {
-                mem.exact = Some(self.p.value_vector(&mem.policy(n, m), gamma)?);
+            let actions = mem.actions(n, m);
+            match &mem.exact {
+                Some((cached, v)) if *cached == actions => out.push(v.clone()),
+                _ => {
+                    let v = self
+                        .p
+                        .value_vector(&policy::from_actions(&actions), gamma)?;
+                    out.push(v.clone());
+                    mem.exact = Some((actions, v));
+                }
             }
         }
-        Ok(self
-            .members
-            .iter()
-            .map(|mem| mem.exact.clone().expect("just computed"))
-            .collect())
+        Ok(out)
     }
 }
 
@@ -499,26 +490,31 @@ pub fn run(
     let mut curve = Vec::new();
     let mut iteration = 0;
     while agent.steps < params.steps {
-        let w = agent.next_weight(iteration);
+        let values = agent.exact_values(gamma)?;
+        let w = agent.next_weight(iteration, &values);
         iteration += 1;
-        let values: Vec<Vec<f64>> = (0..agent.members.len())
-            .map(|i| agent.predicted(i))
-            .collect();
-        let start = (0..agent.members.len())
-            .max_by(|&i, &j| dot(&values[i], &w).total_cmp(&dot(&values[j], &w)));
-        let psi = match start {
-            Some(i) => agent.members[i].psi.clone(),
+        // A weight already in the set continues its member (the seed's Q(s, a, w) for w in M
+        // keeps learning); a new weight starts from the member best for it.
+        let cur = match agent.members.iter().position(|mem| same_weight(&mem.w, &w)) {
+            Some(i) => i,
             None => {
-                let u = optimistic_bound(problem, gamma);
-                (0..n * N_ACTIONS * m).map(|i| u[i % m]).collect()
+                let start = (0..agent.members.len())
+                    .max_by(|&i, &j| dot(&values[i], &w).total_cmp(&dot(&values[j], &w)));
+                let psi = match start {
+                    Some(i) => agent.members[i].psi.clone(),
+                    None => {
+                        let u = optimistic_bound(problem, gamma);
+                        (0..n * N_ACTIONS * m).map(|i| u[i % m]).collect()
+                    }
+                };
+                agent.members.push(Member {
+                    w: w.clone(),
+                    psi,
+                    exact: None,
+                });
+                agent.members.len() - 1
             }
         };
-        agent.members.push(Member {
-            w: w.clone(),
-            psi,
-            exact: None,
-        });
-        let cur = agent.members.len() - 1;
         if method == Method::GpiPd {
             for i in 0..n * N_ACTIONS {
                 agent.priority[i] = agent.model_priority(cur, i, &w);
@@ -535,29 +531,6 @@ pub fn run(
             }
         }
         agent.support.push(w);
-        // RemoveDominated on predicted values (keep members optimal at some corner weight).
-        let values: Vec<Vec<f64>> = (0..agent.members.len())
-            .map(|i| agent.predicted(i))
-            .collect();
-        let optimal = optimal_at_corners(&values, m, 1);
-        // Of members with equal predicted values, keep the newest.
-        let keep: Vec<usize> = optimal
-            .iter()
-            .copied()
-            .filter(|&i| {
-                !optimal
-                    .iter()
-                    .any(|&j| j > i && same_weight(&values[i], &values[j]))
-            })
-            .collect();
-        if !keep.is_empty() && keep.len() < agent.members.len() {
-            let mut i = 0;
-            agent.members.retain(|_| {
-                let k = keep.contains(&i);
-                i += 1;
-                k
-            });
-        }
     }
     let final_values = agent.exact_values(gamma)?;
     Ok(Run {
