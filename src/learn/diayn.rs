@@ -458,12 +458,14 @@ impl NativeInference for DiaynModel {
 /// The skills' mode policies with their empirical measures (the set `native` searches).
 impl super::PolicySet for DiaynModel {
     fn members(&self, _task: &Task, _ctx: &Context) -> Result<Vec<super::SetMember>> {
-        Ok(self.mode_policies.iter().zip(&self.measures)).map(|it| {
-            it.map(|(p, m)| super::SetMember {
+        Ok(self
+            .mode_policies
+            .iter()
+            .zip(&self.measures)
+            .map(|(p, m)| super::SetMember {
                 policy: p.clone(),
                 measure: m.clone(),
             })
-            .collect()
-        })
+            .collect())
     }
 }
