@@ -279,6 +279,7 @@ impl<'a> Agent<'a> {
             // The first unchecked corner; when none is left, refine the corners in turn.
             return match fresh.first() {
                 Some(w) => w.clone(),
+                None if corners.is_empty() => extrema(self.m)[iteration % self.m].clone(),
                 None => corners[iteration % corners.len()].clone(),
             };
         }
