@@ -15,6 +15,7 @@ pub mod io;
 pub mod lab;
 pub mod learn;
 pub mod linalg;
+pub mod morl;
 pub mod nn;
 pub mod policy;
 pub mod profile;

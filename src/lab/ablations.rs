@@ -63,14 +63,6 @@ pub static ABLATIONS: &[Ablation] = &[
     },
 ];
 
-/// `train_s` of a record (its own column, or the diagnostics' `train_s=`).
-fn train_seconds(r: &Record) -> Option<f64> {
-    r.diagnostics
-        .split(';')
-        .find_map(|d| d.strip_prefix("train_s="))
-        .and_then(|v| v.parse().ok())
-}
-
 /// Runs `rows` of `table` with `profile` into `dir` and returns their records.
 fn run_rows(
     base: &RunSpec,
@@ -108,7 +100,7 @@ fn cell(records: &[Record], row: &str, suite: &str) -> (String, Option<f64>, Opt
         return ("—".into(), None, None);
     }
     let (m, se) = mean_se(&acc);
-    let ts: Vec<f64> = ok.iter().filter_map(|r| train_seconds(r)).collect();
+    let ts: Vec<f64> = ok.iter().filter_map(|r| r.train_s).collect();
     let t = (!ts.is_empty()).then(|| ts.iter().sum::<f64>() / ts.len() as f64);
     (format!("{m:.3} ± {se:.3}"), Some(m), t)
 }

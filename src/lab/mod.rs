@@ -22,6 +22,7 @@
 pub mod ablations;
 pub mod bench;
 pub mod figures;
+pub mod morl;
 pub mod probes;
 pub mod provenance;
 pub mod report;

@@ -94,8 +94,13 @@ pub static TABLE4: &[TableRow] = &[
     ONE_STEP_EXACT,
 ];
 
-/// Families and phases not in the paper (same columns as Tables 3 and 4; no paper numbers).
-pub static BEYOND: &[TableRow] = &[];
+/// Beyond the paper: rows the paper does not report (no paper numbers).
+#[rustfmt::skip]
+pub static BEYOND: &[TableRow] = &[
+    TableRow { label: "FB+GPI", learner: "fb", inference: "gpi", paper: None },
+    TableRow { label: "PSM+GPI", learner: "psm", inference: "gpi", paper: None },
+    TableRow { label: "MISL+GPI", learner: "diayn", inference: "gpi", paper: None },
+];
 
 /// The rows of table `n` (3 or 4).
 pub fn table(n: u8) -> Option<&'static [TableRow]> {
