@@ -1,7 +1,8 @@
 //! Exact dynamic programming on the tabular MDP: the ground truth every learned quantity is
 //! checked against.
 //!
-//! * `P_pi(s, s') = sum_a pi(a|s) P(s'|s, a)`, the `S x S` state transition under `pi`.
+//! * `P_pi(s, s') = sum_a pi(a|s) P(s'|s, a)`, the `S x S` state transition under `pi` (each
+//!   policy row is divided by its sum, so `P_pi` is exactly row-stochastic).
 //! * Successor measure (DESIGN.md, paper Section 3):
 //!   `M^pi(s, a, s+) = sum_{t>=0} gamma^t Pr(s_{t+1} = s+ | s_0 = s, a_0 = a, pi)`,
 //!   in matrix form `M^pi = P (I - gamma P_pi)^{-1}` (shape `(S*A) x S`); rows sum to
@@ -12,18 +13,101 @@
 //!   `sum_a d(s',a) = (1-gamma) mu(s') + gamma sum_{s,a} P(s'|s,a) d(s,a)` for every free `s'`
 //!   and `d >= 0`, with `rbar(s,a) = sum_s' P(s'|s,a) r(s')` and `mu` uniform over free cells.
 //!   Its optimum is `(1 - gamma) mu^T V*`.
+//!
+//! # How it is computed
+//!
+//! `P` is a 0/1 selection matrix (row `(s, a)` is `e_{next(s,a)}`), the free states form a
+//! closed class and every wall is an absorbing self-loop. So `R = (I - gamma P_pi)^{-1}` is
+//! block diagonal: `1/(1-gamma)` on each wall, and on the free states the inverse of the
+//! `F x F` block `A = I - gamma P_ff` (`F = 68` on the four-room map). Row `(s, a)` of `M^pi`
+//! is row `next(s, a)` of `R`: one small inverse, gathered by next state.
+//!
+//! `A` is a row diagonally dominant M-matrix whose row sums are exactly `1 - gamma`. It is
+//! factorised `A = L U` without pivoting in the GTH style (Grassmann, Taksar & Heyman 1985;
+//! Alfa, Xue & Ye 2002): the off-diagonal magnitudes `gamma p_ij` and the row sums are carried,
+//! and each pivot is recomputed as `u_kk = rowsum_k + sum_{j>k} |a_kj|` instead of by
+//! subtraction. Every operation then adds non-negative numbers, so `L`, `U` and
+//! `A^{-1} = U^{-1} L^{-1}` are accurate entry by entry to a few ulps *whatever the
+//! conditioning*: the rows of `M^pi` sum to `1/(1-gamma)` within `2e-15` relative even at
+//! `gamma = 1 - 2^-53`, where a pivoted dense LU is wrong by tens of percent. The free states
+//! are numbered row-major, so `A` is banded (bandwidth `b` = the largest index gap between
+//! neighbours, 10 on the four-room map); fill-in stays in the band and the inverse costs
+//! `O(F^2 b)`.
+//!
+//! `Q*` is computed by policy iteration. A deterministic policy on deterministic dynamics is a
+//! functional graph (each state has one successor), so its exact evaluation is `O(S)`: on each
+//! cycle `c_0 -> ... -> c_{L-1} -> c_0`,
+//! `V(c_0) = sum_{k<L} gamma^k r(c_{k+1}) / (1 - gamma^L)` (with `1 - gamma^L` as
+//! `-expm1(L ln gamma)`), then `V(s) = r(s') + gamma V(s')` back along the cycle and the trees
+//! that feed it. A state switches action only when the gain exceeds a few ulps of the values
+//! involved, so rounding alone does not make it switch. The result is then certified a posteriori:
+//! `|Q - Q*| <= B = gamma ||T V - V||_inf / (1 - gamma)` (`T` the Bellman optimality operator;
+//! the residual includes a bound on the rounding of computing `T V`), and `Q*` is returned only when
+//! `B <= CERTIFIED_FRACTION x` the optimality tolerance at every free state; otherwise it is an
+//! error.
+//!
+//! `optimal_q` and `occupancy_lp` refuse `gamma > GAMMA_MAX_Q_STAR` (see its doc for the
+//! measurement behind it); the successor measure and `V^pi` take any gamma in (0, 1).
+//!
+//! Deviation from a textbook: none in the definitions; `value_iteration` is the historical name
+//! of `optimal_q` (the same function).
 
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result, check_gamma};
-use crate::policy::Policy;
+use crate::policy::{self, Policy};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
 };
 use faer::Mat;
-use faer::prelude::Solve;
 
-/// `P_pi`, the `S x S` state transition matrix under `pi`.
+/// The largest discount at which [`optimal_q`] (and the [`occupancy_lp`] checked against it)
+/// runs. Chosen by measurement (tests/exact_core.rs,
+/// `q_star_certifies_on_every_committed_task_up_to_gamma_max`): on the four-room map every goal
+/// and RNI task certifies up to `1 - 2e-8`, 5x beyond this bound, and 10 of 118 fail at
+/// `1 - 1e-8`, where the certificate `B ~ ulp(|V|) / (1 - gamma)` overtakes
+/// `CERTIFIED_FRACTION x 1e-6 (1 + |V|)`. The successor measure and `V^pi` have no such
+/// bound: their rows sum to `1/(1-gamma)` within `2e-15` relative at every gamma in (0, 1),
+/// `1 - 2^-53` included.
+pub const GAMMA_MAX_Q_STAR: f64 = 0.999_999_9;
+
+/// `Q*` is returned only when its certified error bound is at most this fraction of the
+/// optimality tolerance at every free state.
+pub const CERTIFIED_FRACTION: f64 = 0.1;
+
+/// Checks `0 < gamma <= GAMMA_MAX_Q_STAR`.
+fn check_q_star_gamma(gamma: f64) -> Result<()> {
+    check_gamma(gamma)?;
+    if gamma > GAMMA_MAX_Q_STAR {
+        return Err(Error::param(
+            "mdp",
+            "gamma",
+            format!(
+                "{gamma} is above {GAMMA_MAX_Q_STAR}, the largest discount at which Q* can be certified in f64"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn check_reward(env: &GridWorld, r: &[f64]) -> Result<()> {
+    if r.len() != env.n_states() {
+        return Err(Error::Input(format!(
+            "reward has {} entries, expected one per state ({})",
+            r.len(),
+            env.n_states()
+        )));
+    }
+    if let Some(s) = r.iter().position(|x| !x.is_finite()) {
+        return Err(Error::Input(format!(
+            "reward at state {s} is {}, not a finite number",
+            r[s]
+        )));
+    }
+    Ok(())
+}
+
+/// `P_pi`, the `S x S` state transition matrix under `pi` (dense; for callers that need it).
 pub fn state_transition(env: &GridWorld, pi: &Policy) -> Mat<f64> {
     let n = env.n_states();
     let mut p_pi = Mat::zeros(n, n);
@@ -35,21 +119,170 @@ pub fn state_transition(env: &GridWorld, pi: &Policy) -> Mat<f64> {
     p_pi
 }
 
-/// `I - gamma P_pi`.
-fn resolvent_base(env: &GridWorld, pi: &Policy, gamma: f64) -> Mat<f64> {
-    let n = env.n_states();
-    let p_pi = state_transition(env, pi);
-    Mat::from_fn(n, n, |i, j| {
-        (if i == j { 1.0 } else { 0.0 }) - gamma * p_pi[(i, j)]
-    })
+/// The free states numbered `0..F` in ascending state order, and the bandwidth of the
+/// transition graph in that numbering.
+struct FreeBlock<'a> {
+    free: &'a [usize],
+    /// `index[s]`: the number of free state `s`; `usize::MAX` on walls.
+    index: Vec<usize>,
+    band: usize,
 }
 
-/// The dense successor measure `M^pi = P (I - gamma P_pi)^{-1}`, `(S*A) x S`, row `s*A + a`.
+impl<'a> FreeBlock<'a> {
+    fn new(env: &'a GridWorld) -> Self {
+        let free = env.free_states();
+        let mut index = vec![usize::MAX; env.n_states()];
+        for (i, &s) in free.iter().enumerate() {
+            index[s] = i;
+        }
+        let band = free
+            .iter()
+            .flat_map(|&s| (0..N_ACTIONS).map(move |a| (s, a)))
+            .map(|(s, a)| index[s].abs_diff(index[env.next_state(s, a)]))
+            .max()
+            .unwrap_or(0);
+        FreeBlock { free, index, band }
+    }
+
+    fn len(&self) -> usize {
+        self.free.len()
+    }
+}
+
+/// `A = L U`, the GTH-style factorisation of the free block of `I - gamma P_pi` (module doc).
+/// One dense row-major `F x F` array holds, in magnitudes, `|l_ik|` below the diagonal, the
+/// pivots `u_kk` on it and `|u_kj|` above it; all entries outside the band are zero.
+struct Resolvent {
+    n: usize,
+    band: usize,
+    lu: Vec<f64>,
+}
+
+impl Resolvent {
+    /// Factorises the free block of `I - gamma P_pi`; `pi` must be a validated policy.
+    fn new(env: &GridWorld, block: &FreeBlock, pi: &Policy, gamma: f64) -> Self {
+        let (n, band) = (block.len(), block.band);
+        let mut lu = vec![0.0; n * n];
+        for (i, &s) in block.free.iter().enumerate() {
+            let total: f64 = (0..N_ACTIONS).map(|a| pi[(s, a)]).sum();
+            for a in 0..N_ACTIONS {
+                let j = block.index[env.next_state(s, a)];
+                if j != i {
+                    lu[i * n + j] += gamma * (pi[(s, a)] / total);
+                }
+            }
+        }
+        // Row sums of the active submatrix: exactly 1 - gamma before any elimination.
+        let mut rowsum = vec![1.0 - gamma; n];
+        for k in 0..n {
+            let hi = (k + band + 1).min(n);
+            let (upper, lower) = lu.split_at_mut((k + 1) * n);
+            let row_k = &mut upper[k * n..];
+            let pivot = rowsum[k] + row_k[k + 1..hi].iter().sum::<f64>();
+            row_k[k] = pivot;
+            for i in k + 1..hi {
+                let row_i = &mut lower[(i - k - 1) * n..(i - k) * n];
+                if row_i[k] == 0.0 {
+                    continue;
+                }
+                let l = row_i[k] / pivot;
+                row_i[k] = l;
+                for j in k + 1..hi {
+                    if j != i {
+                        row_i[j] += l * row_k[j];
+                    }
+                }
+                rowsum[i] += l * rowsum[k];
+            }
+        }
+        Resolvent { n, band, lu }
+    }
+
+    /// Solves `A x = b` in place (`b` in free-state numbering).
+    fn solve(&self, x: &mut [f64]) {
+        let (n, band, lu) = (self.n, self.band, &self.lu);
+        for i in 1..n {
+            let lo = i.saturating_sub(band);
+            x[i] += dot(&lu[i * n + lo..i * n + i], &x[lo..i]);
+        }
+        for i in (0..n).rev() {
+            let hi = (i + band + 1).min(n);
+            x[i] = (x[i] + dot(&lu[i * n + i + 1..i * n + hi], &x[i + 1..hi])) / lu[i * n + i];
+        }
+    }
+
+    /// `A^{-1}`, row-major, as `U^{-1} (L^{-1})`: whole rows at a time, so every update is an
+    /// `axpy` over a contiguous row.
+    fn inverse(&self) -> Vec<f64> {
+        let (n, band, lu) = (self.n, self.band, &self.lu);
+        let mut x = vec![0.0; n * n];
+        // Y = L^{-1}: row i is e_i + sum_k |l_ik| Y[k, :], and Y[k, :] is zero beyond k.
+        for i in 0..n {
+            let (done, rest) = x.split_at_mut(i * n);
+            let row_i = &mut rest[..n];
+            row_i[i] = 1.0;
+            for k in i.saturating_sub(band)..i {
+                let l = lu[i * n + k];
+                if l != 0.0 {
+                    axpy(l, &done[k * n..k * n + k + 1], &mut row_i[..k + 1]);
+                }
+            }
+        }
+        // X = U^{-1} Y: row i is (Y[i, :] + sum_{k>i} |u_ik| X[k, :]) / u_ii.
+        for i in (0..n).rev() {
+            let (head, done) = x.split_at_mut((i + 1) * n);
+            let row_i = &mut head[i * n..];
+            for k in i + 1..(i + band + 1).min(n) {
+                let c = lu[i * n + k];
+                if c != 0.0 {
+                    axpy(c, &done[(k - i - 1) * n..(k - i) * n], row_i);
+                }
+            }
+            let pivot = lu[i * n + i];
+            row_i.iter_mut().for_each(|v| *v /= pivot);
+        }
+        x
+    }
+}
+
+/// `y += alpha x`.
+fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The successor measure `M^pi = P (I - gamma P_pi)^{-1}`, `(S*A) x S`, row `s*A + a` (every
+/// state and cell, walls included: a wall's rows are `e_w / (1 - gamma)`).
 pub fn successor_measure(env: &GridWorld, pi: &Policy, gamma: f64) -> Result<Mat<f64>> {
     check_gamma(gamma)?;
-    let lu = resolvent_base(env, pi, gamma).partial_piv_lu();
-    // M (I - gamma P_pi) = P  <=>  M = P (I - gamma P_pi)^{-1}
-    Ok(lu.rsolve(env.transition_matrix()))
+    policy::validate(env, pi, "successor_measure")?;
+    let block = FreeBlock::new(env);
+    let inv = Resolvent::new(env, &block, pi, gamma).inverse();
+    let n = block.len();
+    let rows = env.n_states() * N_ACTIONS;
+    // Free-state number of next(s, a) for every row; usize::MAX on wall rows.
+    let next_index: Vec<usize> = (0..rows)
+        .map(|row| block.index[env.next_state(row / N_ACTIONS, row % N_ACTIONS)])
+        .collect();
+    let mut m = Mat::zeros(rows, env.n_states());
+    for (j, &t) in block.free.iter().enumerate() {
+        for (x, &i) in m.col_as_slice_mut(t).iter_mut().zip(&next_index) {
+            if i != usize::MAX {
+                *x = inv[i * n + j];
+            }
+        }
+    }
+    for w in (0..env.n_states()).filter(|&w| !env.is_free(w)) {
+        for a in 0..N_ACTIONS {
+            m[(w * N_ACTIONS + a, w)] = 1.0 / (1.0 - gamma);
+        }
+    }
+    Ok(m)
 }
 
 /// `Q = M r` as an `S x A` table, from any `(S*A) x S` measure.
@@ -61,64 +294,191 @@ pub fn q_from_measure(m: &Mat<f64>, r: &[f64]) -> Mat<f64> {
     })
 }
 
-/// `V^pi`, solving `(I - gamma P_pi) V = P_pi r`.
+/// `V^pi`, solving `(I - gamma P_pi) V = P_pi r` on the free block (a wall's value is
+/// `r(w) / (1 - gamma)`).
 pub fn v_pi(env: &GridWorld, pi: &Policy, gamma: f64, r: &[f64]) -> Result<Vec<f64>> {
     check_gamma(gamma)?;
-    let n = env.n_states();
-    let p_pi = state_transition(env, pi);
-    let rhs = Mat::from_fn(n, 1, |s, _| {
-        (0..n).map(|j| p_pi[(s, j)] * r[j]).sum::<f64>()
-    });
-    let v = resolvent_base(env, pi, gamma).partial_piv_lu().solve(rhs);
-    Ok((0..n).map(|s| v[(s, 0)]).collect())
+    check_reward(env, r)?;
+    policy::validate(env, pi, "v_pi")?;
+    let block = FreeBlock::new(env);
+    let mut x: Vec<f64> = block
+        .free
+        .iter()
+        .map(|&s| {
+            let total: f64 = (0..N_ACTIONS).map(|a| pi[(s, a)]).sum();
+            (0..N_ACTIONS)
+                .map(|a| pi[(s, a)] / total * r[env.next_state(s, a)])
+                .sum()
+        })
+        .collect();
+    Resolvent::new(env, &block, pi, gamma).solve(&mut x);
+    Ok((0..env.n_states())
+        .map(|s| match block.index[s] {
+            usize::MAX => r[s] / (1.0 - gamma),
+            i => x[i],
+        })
+        .collect())
 }
 
 /// `Q^pi(s, a) = r(s') + gamma V^pi(s')` with `s'` the successor of (s, a).
 pub fn q_pi(env: &GridWorld, pi: &Policy, gamma: f64, r: &[f64]) -> Result<Mat<f64>> {
     let v = v_pi(env, pi, gamma, r)?;
-    Ok(Mat::from_fn(env.n_states(), N_ACTIONS, |s, a| {
-        let t = env.next_state(s, a);
-        r[t] + gamma * v[t]
-    }))
+    Ok(q_from_values(env, r, gamma, &v))
 }
 
-/// `Q*` by value iteration, iterated to the fixed point in floating point (sup-norm change
-/// below `1e-12 (1 + |Q|)` or 100k sweeps), then polished by one exact evaluation of the greedy
-/// policy so that the result is `Q^{greedy}` solved directly.
-pub fn value_iteration(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
-    check_gamma(gamma)?;
+/// `Q(s, a) = r(s') + gamma V(s')`, `s' = next(s, a)`.
+fn q_from_values(env: &GridWorld, r: &[f64], gamma: f64, v: &[f64]) -> Mat<f64> {
+    Mat::from_fn(env.n_states(), N_ACTIONS, |s, a| {
+        let t = env.next_state(s, a);
+        r[t] + gamma * v[t]
+    })
+}
+
+/// Exact `V` of the deterministic policy `actions` (one action per state) on the functional
+/// graph `s -> next(s, actions[s])`: closed form on each cycle, then back along the trees
+/// (module doc). `O(S)`.
+fn evaluate_deterministic(env: &GridWorld, actions: &[usize], r: &[f64], gamma: f64) -> Vec<f64> {
+    const NEW: u8 = 0;
+    const ON_PATH: u8 = 1;
+    const DONE: u8 = 2;
     let n = env.n_states();
+    let succ = |s: usize| env.next_state(s, actions[s]);
     let mut v = vec![0.0; n];
-    let mut q = Mat::zeros(n, N_ACTIONS);
-    for _ in 0..100_000 {
-        let mut delta: f64 = 0.0;
-        let mut scale: f64 = 0.0;
-        let mut v_new = vec![0.0; n];
-        for s in 0..n {
-            let mut best = f64::NEG_INFINITY;
-            for a in 0..N_ACTIONS {
-                let t = env.next_state(s, a);
-                let val = r[t] + gamma * v[t];
-                q[(s, a)] = val;
-                best = best.max(val);
-            }
-            v_new[s] = best;
-            delta = delta.max((best - v[s]).abs());
-            scale = scale.max(best.abs());
+    let mut mark = vec![NEW; n];
+    let mut path = Vec::with_capacity(n);
+    let ln_gamma = gamma.ln();
+    for start in 0..n {
+        if mark[start] == DONE {
+            continue;
         }
-        v = v_new;
-        if delta <= 1e-12 * (1.0 + scale) {
-            break;
+        path.clear();
+        let mut s = start;
+        while mark[s] == NEW {
+            mark[s] = ON_PATH;
+            path.push(s);
+            s = succ(s);
+        }
+        if mark[s] == ON_PATH {
+            // path[c..] is the cycle c_0 = s -> c_1 -> ... -> c_{L-1} -> c_0.
+            let c = path.iter().position(|&x| x == s).unwrap_or(0);
+            let cycle = &path[c..];
+            let len = cycle.len();
+            let discounted = (0..len)
+                .rev()
+                .fold(0.0, |acc, k| r[cycle[(k + 1) % len]] + gamma * acc);
+            v[cycle[0]] = discounted / -(len as f64 * ln_gamma).exp_m1();
+            for k in (1..len).rev() {
+                let t = cycle[(k + 1) % len];
+                v[cycle[k]] = r[t] + gamma * v[t];
+            }
+            for &x in cycle {
+                mark[x] = DONE;
+            }
+            path.truncate(c);
+        }
+        for &x in path.iter().rev() {
+            let t = succ(x);
+            v[x] = r[t] + gamma * v[t];
+            mark[x] = DONE;
         }
     }
-    // Policy-evaluation polish: exact Q of the greedy policy (equal to Q* once greedy is optimal).
-    let pi = crate::policy::greedy(&q);
-    let q_exact = q_pi(env, &pi, gamma, r)?;
-    let max_gap = (0..n)
-        .flat_map(|s| (0..N_ACTIONS).map(move |a| (s, a)))
-        .map(|(s, a)| (q_exact[(s, a)] - q[(s, a)]).abs())
-        .fold(0.0, f64::max);
-    Ok(if max_gap < 1e-6 { q_exact } else { q })
+    v
+}
+
+/// `Q*`, by policy iteration with exact `O(S)` evaluations, certified (module doc): an error
+/// when the certified bound `B` on `|Q - Q*|` exceeds `CERTIFIED_FRACTION` of the optimality
+/// tolerance at some free state, or when the values overflow.
+pub fn optimal_q(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
+    check_q_star_gamma(gamma)?;
+    check_reward(env, r)?;
+    let n = env.n_states();
+    let free = env.free_states();
+    let q_at = |v: &[f64], s: usize, a: usize| {
+        let t = env.next_state(s, a);
+        r[t] + gamma * v[t]
+    };
+    // Start from the myopic policy argmax_a r(next(s, a)).
+    let mut actions: Vec<usize> = (0..n)
+        .map(|s| policy::argmax((0..N_ACTIONS).map(|a| r[env.next_state(s, a)])))
+        .collect();
+    let mut v = evaluate_deterministic(env, &actions, r, gamma);
+    // Each sweep strictly improves the policy, so it stabilises in at most as many sweeps as
+    // there are deterministic policies; in practice within the map's diameter.
+    let max_sweeps = 10 * free.len() + 100;
+    let mut stable = false;
+    for _ in 0..max_sweeps {
+        let mut changed = false;
+        for &s in free {
+            let best = policy::argmax((0..N_ACTIONS).map(|a| q_at(&v, s, a)));
+            let (t_best, t_now) = (env.next_state(s, best), env.next_state(s, actions[s]));
+            // Switch only on a gain larger than a few ulps of the terms involved.
+            let margin = 4.0
+                * f64::EPSILON
+                * (r[t_best].abs() + v[t_best].abs() + r[t_now].abs() + v[t_now].abs());
+            if q_at(&v, s, best) > q_at(&v, s, actions[s]) + margin {
+                actions[s] = best;
+                changed = true;
+            }
+        }
+        if !changed {
+            stable = true;
+            break;
+        }
+        v = evaluate_deterministic(env, &actions, r, gamma);
+    }
+    let q = q_from_values(env, r, gamma, &v);
+    certify(env, r, gamma, &v, stable)?;
+    Ok(q)
+}
+
+/// The historical name of [`optimal_q`] (the same function).
+pub fn value_iteration(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
+    optimal_q(env, r, gamma)
+}
+
+/// Certifies `V` as `V*` (module doc): `B = gamma ||T V - V||_inf / (1 - gamma)`, where each
+/// state's residual also covers the rounding of `T V` (`|fl(r + gamma v) - (r + gamma v)| <=
+/// eps (|r| + |v|)` for every action). An error when `B` exceeds `CERTIFIED_FRACTION` of the
+/// optimality tolerance at some free state, or when the values overflow.
+fn certify(env: &GridWorld, r: &[f64], gamma: f64, v: &[f64], stable: bool) -> Result<()> {
+    let free = env.free_states();
+    let mut residual: f64 = 0.0;
+    for &s in free {
+        let (mut best, mut best_err, mut upper) = (f64::NEG_INFINITY, 0.0, f64::NEG_INFINITY);
+        for a in 0..N_ACTIONS {
+            let t = env.next_state(s, a);
+            let q = r[t] + gamma * v[t];
+            let err = f64::EPSILON * (r[t].abs() + v[t].abs());
+            if q > best {
+                (best, best_err) = (q, err);
+            }
+            upper = upper.max(q + err);
+        }
+        residual = residual
+            .max((upper - v[s]).abs())
+            .max((best - best_err - v[s]).abs());
+    }
+    if !residual.is_finite() {
+        let r_max = r.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        return Err(Error::Failed(format!(
+            "Q* overflows f64 at gamma {gamma} (largest |reward| {r_max:e})"
+        )));
+    }
+    let bound = gamma * residual / (1.0 - gamma);
+    for &s in free {
+        let allowed = CERTIFIED_FRACTION * optimality_tol(v[s]);
+        if bound > allowed {
+            return Err(Error::Failed(format!(
+                "cannot certify Q* at gamma {gamma}: error bound {bound:e} exceeds {allowed:e} at state {s}{}",
+                if stable {
+                    ""
+                } else {
+                    " (policy iteration did not stabilise)"
+                }
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Tolerance for "optimal" (DESIGN.md): `1e-6 (1 + |max_a Q*(s,a)|)`.
@@ -156,7 +516,8 @@ pub struct OccupancyLp {
 
 /// Solves the occupancy LP with clarabel (see the module doc).
 pub fn occupancy_lp(env: &GridWorld, r: &[f64], gamma: f64) -> Result<OccupancyLp> {
-    check_gamma(gamma)?;
+    check_q_star_gamma(gamma)?;
+    check_reward(env, r)?;
     let free = env.free_states();
     let nf = free.len();
     let n_var = nf * N_ACTIONS;

@@ -24,7 +24,7 @@ pub struct TaskTruth {
 
 impl TaskTruth {
     pub fn new(env: &GridWorld, task: &Task, gamma: f64) -> Result<Self> {
-        let q_star = exact::value_iteration(env, &task.reward, gamma)?;
+        let q_star = exact::optimal_q(env, &task.reward, gamma)?;
         let optimal = exact::optimal_actions(&q_star);
         let v_star: Vec<f64> = (0..env.n_states())
             .map(|s| {
