@@ -114,12 +114,27 @@ pub struct Mlp<T: Scalar> {
     offsets: Vec<usize>,
     params: Vec<T>,
     grads: Vec<T>,
-    /// `acts[0]` = input, `acts[i + 1]` = output of layer `i`.
+    /// `acts[0]` = input, `acts[i + 1]` = output of layer `i` (rows padded, see
+    /// [`padded_zeros`]; the first `cached_rows` rows are the batch).
     acts: Vec<Mat<T>>,
-    /// `dacts[i]` = dL/d`acts[i]` for `i < L`.
+    /// `dacts[i]` = dL/d`acts[i]` for `i < L`; `dacts[L]` = a padded copy of `dL/d(output)`.
     dacts: Vec<Mat<T>>,
     /// Batch size of the cached forward pass, if any.
     cached_rows: Option<usize>,
+    /// Batch size the buffers are allocated for.
+    batch_rows: usize,
+}
+
+/// Rows are padded to a multiple of this many elements (64 bytes of `f32`).
+const ROW_PAD: usize = 16;
+
+/// An `n x d` zero matrix with `n` rounded up to a multiple of [`ROW_PAD`]; callers use its
+/// first `n` rows. faer pads each column of a `Mat` to a SIMD multiple but leaves the padding
+/// uninitialised, and its matmul kernels read that padding of the left operand; stale bytes
+/// there decode as subnormal floats and slow every product 30x (measured). Allocating the
+/// padding as real zero rows keeps the layout, and so every result, bit for bit the same.
+fn padded_zeros<T: Scalar>(n: usize, d: usize) -> Mat<T> {
+    Mat::zeros(n.next_multiple_of(ROW_PAD), d)
 }
 
 impl<T: Scalar> Mlp<T> {
@@ -149,6 +164,7 @@ impl<T: Scalar> Mlp<T> {
             acts: Vec::new(),
             dacts: Vec::new(),
             cached_rows: None,
+            batch_rows: 0,
         }
     }
 
@@ -229,15 +245,16 @@ impl<T: Scalar> Mlp<T> {
             acts: Vec::new(),
             dacts: Vec::new(),
             cached_rows: None,
+            batch_rows: 0,
         }
     }
 
     fn ensure_buffers(&mut self, n: usize) {
-        let l = self.layers.len();
-        let ok = self.acts.len() == l + 1 && self.acts[0].nrows() == n;
+        let ok = !self.acts.is_empty() && self.batch_rows == n;
         if !ok {
-            self.acts = self.dims.iter().map(|&d| Mat::zeros(n, d)).collect();
-            self.dacts = self.dims[..l].iter().map(|&d| Mat::zeros(n, d)).collect();
+            self.acts = self.dims.iter().map(|&d| padded_zeros(n, d)).collect();
+            self.dacts = self.dims.iter().map(|&d| padded_zeros(n, d)).collect();
+            self.batch_rows = n;
         }
     }
 
@@ -247,14 +264,18 @@ impl<T: Scalar> Mlp<T> {
         assert_eq!(x.ncols(), self.input_dim(), "Mlp::forward: input width");
         let n = x.nrows();
         self.ensure_buffers(n);
-        self.acts[0].as_mut().copy_from(x);
+        self.acts[0].as_mut().subrows_mut(0, n).copy_from(x);
         for (i, layer) in self.layers.iter().enumerate() {
             let (lo, hi) = self.acts.split_at_mut(i + 1);
             let p = &self.params[self.offsets[i]..self.offsets[i + 1]];
-            layer.forward(p, lo[i].as_ref(), hi[0].as_mut());
+            layer.forward(
+                p,
+                lo[i].as_ref().subrows(0, n),
+                hi[0].as_mut().subrows_mut(0, n),
+            );
         }
         self.cached_rows = Some(n);
-        self.acts[self.layers.len()].as_ref()
+        self.acts[self.layers.len()].as_ref().subrows(0, n)
     }
 
     /// Training forward pass (caches activations); returns an owned output.
@@ -266,14 +287,19 @@ impl<T: Scalar> Mlp<T> {
     pub fn predict(&self, x: MatRef<'_, T>) -> Mat<T> {
         assert_eq!(x.ncols(), self.input_dim(), "Mlp::predict: input width");
         let n = x.nrows();
-        let mut cur = x.to_owned();
+        let mut cur = padded_zeros(n, x.ncols());
+        cur.as_mut().subrows_mut(0, n).copy_from(x);
         for (i, layer) in self.layers.iter().enumerate() {
-            let mut next = Mat::zeros(n, self.dims[i + 1]);
+            let mut next = padded_zeros(n, self.dims[i + 1]);
             let p = &self.params[self.offsets[i]..self.offsets[i + 1]];
-            layer.forward(p, cur.as_ref(), next.as_mut());
+            layer.forward(
+                p,
+                cur.as_ref().subrows(0, n),
+                next.as_mut().subrows_mut(0, n),
+            );
             cur = next;
         }
-        cur
+        cur.as_ref().subrows(0, n).to_owned()
     }
 
     fn backward_impl(&mut self, dy: MatRef<'_, T>, want_input_grad: bool) {
@@ -284,11 +310,12 @@ impl<T: Scalar> Mlp<T> {
             "Mlp::backward: needs a forward pass with the same batch size"
         );
         assert_eq!(dy.ncols(), self.output_dim(), "Mlp::backward: grad width");
+        let n = dy.nrows();
+        self.dacts[l].as_mut().subrows_mut(0, n).copy_from(dy);
         for i in (0..l).rev() {
             let (lo, hi) = self.dacts.split_at_mut(i + 1);
-            let dyi = if i + 1 == l { dy } else { hi[0].as_ref() };
             let dx = if i > 0 || want_input_grad {
-                Some(lo[i].as_mut())
+                Some(lo[i].as_mut().subrows_mut(0, n))
             } else {
                 None
             };
@@ -296,9 +323,9 @@ impl<T: Scalar> Mlp<T> {
             self.layers[i].backward(
                 &self.params[r.clone()],
                 &mut self.grads[r],
-                self.acts[i].as_ref(),
-                self.acts[i + 1].as_ref(),
-                dyi,
+                self.acts[i].as_ref().subrows(0, n),
+                self.acts[i + 1].as_ref().subrows(0, n),
+                hi[0].as_ref().subrows(0, n),
                 dx,
             );
         }
@@ -308,7 +335,8 @@ impl<T: Scalar> Mlp<T> {
     /// accumulates parameter gradients and returns `dL/d(input)` as a view.
     pub fn backward_view(&mut self, grad_out: MatRef<'_, T>) -> MatRef<'_, T> {
         self.backward_impl(grad_out, true);
-        self.dacts[0].as_ref()
+        let n = grad_out.nrows();
+        self.dacts[0].as_ref().subrows(0, n)
     }
 
     /// Like [`backward_view`](Mlp::backward_view) but returns an owned matrix.
