@@ -6,10 +6,29 @@
 
 use super::{Scalar, c};
 use faer::linalg::matmul::matmul;
-use faer::reborrow::ReborrowMut;
+use faer::reborrow::{Reborrow, ReborrowMut};
 use faer::{Accum, MatMut, MatRef, Par, unzip, zip};
 use rand::RngExt;
 use rand::rngs::StdRng;
+
+/// Column `j` of `m` as a slice (callers check `m.row_stride() == 1`).
+fn col<T>(m: MatRef<'_, T>, j: usize) -> &[T] {
+    m.col(j).try_as_col_major().map_or(&[], |c| c.as_slice())
+}
+
+/// Column `j` of `m` as a mutable slice (callers check `m.row_stride() == 1`).
+fn col_mut<T>(m: MatMut<'_, T>, j: usize) -> &mut [T] {
+    m.col_mut(j)
+        .try_as_col_major_mut()
+        .map_or(&mut [], |c| c.as_slice_mut())
+}
+
+/// Whether every column of these matrices is a contiguous slice (then the elementwise loops
+/// below run on slices and vectorise; otherwise they go entry by entry through faer's `zip!`,
+/// with the same results).
+fn contiguous<T>(ms: &[MatRef<'_, T>]) -> bool {
+    ms.iter().all(|m| m.row_stride() == 1 || m.nrows() <= 1)
+}
 
 /// Weight initialisation scheme for [`Linear`] (biases start at zero).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -85,8 +104,13 @@ impl Linear {
         );
         if self.bias {
             let b = &p[self.num_weights()..];
+            let fast = contiguous(&[y.rb()]);
             for (j, &bj) in b.iter().enumerate() {
-                zip!(y.rb_mut().col_mut(j)).for_each(|unzip!(v)| *v += bj);
+                if fast {
+                    col_mut(y.rb_mut(), j).iter_mut().for_each(|v| *v += bj);
+                } else {
+                    zip!(y.rb_mut().col_mut(j)).for_each(|unzip!(v)| *v += bj);
+                }
             }
         }
     }
@@ -104,11 +128,7 @@ impl Linear {
         let gw = MatMut::from_column_major_slice_mut(gw, self.fan_in, self.fan_out);
         matmul(gw, Accum::Add, x.transpose(), dy, c(1.0), Par::Seq);
         if self.bias {
-            for (j, gbj) in gb.iter_mut().enumerate() {
-                let mut s: T = c(0.0);
-                zip!(dy.col(j)).for_each(|unzip!(v)| s += *v);
-                *gbj += s;
-            }
+            column_sums_into(dy, gb);
         }
         if let Some(dx) = dx {
             matmul(
@@ -123,20 +143,66 @@ impl Linear {
     }
 }
 
+/// `g[j] += sum_i dy[i, j]`, each column summed top to bottom from zero (the order of a plain
+/// loop, so results are bit for bit those of one); eight columns at a time on slices, so the
+/// eight dependency chains overlap.
+fn column_sums_into<T: Scalar>(dy: MatRef<'_, T>, g: &mut [T]) {
+    const LANES: usize = 8;
+    let mut j0 = 0;
+    if contiguous(&[dy]) {
+        while j0 + LANES <= g.len() {
+            let cols: [&[T]; LANES] = std::array::from_fn(|l| col(dy, j0 + l));
+            let mut s: [T; LANES] = [c(0.0); LANES];
+            for i in 0..dy.nrows() {
+                for l in 0..LANES {
+                    s[l] += cols[l][i];
+                }
+            }
+            for l in 0..LANES {
+                g[j0 + l] += s[l];
+            }
+            j0 += LANES;
+        }
+    }
+    for (j, gj) in g.iter_mut().enumerate().skip(j0) {
+        let mut s: T = c(0.0);
+        zip!(dy.col(j)).for_each(|unzip!(v)| s += *v);
+        *gj += s;
+    }
+}
+
 /// Rectified linear unit `Y = max(X, 0)`.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Relu;
 
 impl Relu {
-    pub fn forward<T: Scalar>(&self, x: MatRef<'_, T>, y: MatMut<'_, T>) {
+    pub fn forward<T: Scalar>(&self, x: MatRef<'_, T>, mut y: MatMut<'_, T>) {
         let zero: T = c(0.0);
-        zip!(y, x).for_each(|unzip!(y, x)| *y = if *x > zero { *x } else { zero });
+        if contiguous(&[x, y.rb()]) {
+            for j in 0..x.ncols() {
+                let (yc, xc) = (col_mut(y.rb_mut(), j), col(x, j));
+                for (y, &x) in yc.iter_mut().zip(xc) {
+                    *y = if x > zero { x } else { zero };
+                }
+            }
+        } else {
+            zip!(y, x).for_each(|unzip!(y, x)| *y = if *x > zero { *x } else { zero });
+        }
     }
 
     /// Uses the saved output: `Y > 0 ⇔ X > 0`.
-    pub fn backward<T: Scalar>(&self, y: MatRef<'_, T>, dy: MatRef<'_, T>, dx: MatMut<'_, T>) {
+    pub fn backward<T: Scalar>(&self, y: MatRef<'_, T>, dy: MatRef<'_, T>, mut dx: MatMut<'_, T>) {
         let zero: T = c(0.0);
-        zip!(dx, y, dy).for_each(|unzip!(dx, y, dy)| *dx = if *y > zero { *dy } else { zero });
+        if contiguous(&[y, dy, dx.rb()]) {
+            for j in 0..y.ncols() {
+                let (dxc, yc, dyc) = (col_mut(dx.rb_mut(), j), col(y, j), col(dy, j));
+                for ((dx, &y), &dy) in dxc.iter_mut().zip(yc).zip(dyc) {
+                    *dx = if y > zero { dy } else { zero };
+                }
+            }
+        } else {
+            zip!(dx, y, dy).for_each(|unzip!(dx, y, dy)| *dx = if *y > zero { *dy } else { zero });
+        }
     }
 }
 

@@ -65,20 +65,31 @@ impl<T: Scalar> Adam<T> {
         self.step_slices(p, g)
     }
 
-    /// One update of `params` from `grads`; returns the pre-clip gradient norm.
+    /// One update of `params` from `grads`; returns the pre-clip gradient norm (summed in 8
+    /// lanes, so it may differ from a sequential sum in the last bits).
     pub fn step_slices(&mut self, params: &mut [T], grads: &[T]) -> f64 {
         assert_eq!(params.len(), self.m.len(), "Adam: parameter count");
         assert_eq!(grads.len(), self.m.len(), "Adam: gradient count");
-        let norm = grads
-            .iter()
-            .map(|g| {
-                let g = g.to_f64();
-                g * g
-            })
-            .sum::<f64>()
-            .sqrt();
+        let norm = sum_of_squares_8_lanes(grads).sqrt();
+        // The 8-lane sum differs from a sequential one by at most ~n eps relative, so it can
+        // only decide "no clipping" wrongly within 1e-6 of the threshold; there (and whenever
+        // clipping applies) the scale comes from the sequential sum, exactly as before.
         let scale = match self.clip_norm {
-            Some(max) if norm > max && norm > 0.0 => max / norm,
+            Some(max) if norm > max * (1.0 - 1e-6) => {
+                let exact = grads
+                    .iter()
+                    .map(|g| {
+                        let g = g.to_f64();
+                        g * g
+                    })
+                    .sum::<f64>()
+                    .sqrt();
+                if exact > max && exact > 0.0 {
+                    max / exact
+                } else {
+                    1.0
+                }
+            }
             _ => 1.0,
         };
         self.t += 1;
@@ -105,6 +116,22 @@ impl<T: Scalar> Adam<T> {
         }
         norm
     }
+}
+
+/// `sum_i g_i^2` in f64, accumulated in 8 interleaved lanes (fast; not bit-equal to a
+/// sequential sum).
+fn sum_of_squares_8_lanes<T: Scalar>(g: &[T]) -> f64 {
+    let mut lanes = [0.0f64; 8];
+    let chunks = g.chunks_exact(8);
+    let tail = chunks.remainder();
+    for ch in chunks {
+        for (l, &v) in lanes.iter_mut().zip(ch) {
+            let v = v.to_f64();
+            *l += v * v;
+        }
+    }
+    let tail: f64 = tail.iter().map(|&v| v.to_f64() * v.to_f64()).sum();
+    lanes.iter().sum::<f64>() + tail
 }
 
 /// Polyak averaging `θ_target ← (1-τ) θ_target + τ θ_online`.
