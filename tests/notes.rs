@@ -1,14 +1,19 @@
 //! The committed default-profile results are complete and accounted for: every row of Tables 3
 //! and 4 ran on every seed (no "not implemented", no failure), and `results/NOTES.md` has a
-//! line `**<row> <Goal|RNI|Overall>**` for every cell more than 0.05 from the paper.
+//! line `**<row> <Goal|RNI|Overall>**` for every cell more than 0.05 from the paper. That line
+//! states our committed number (`ours X.XXX`) and says which kind of gap it is: "assumption
+//! (ceiling ...)", "training (ceiling ..., learned ...)" or "the paper is below our ceiling";
+//! where the row has an exact ceiling, the ceiling it quotes is the committed one.
 
 use std::collections::BTreeMap;
 use urlab::lab::tables;
 
 const FAR: f64 = 0.05;
 
-/// (row, suite) -> (status, accuracy mean) from a committed summary CSV.
-fn summary(table: u8) -> BTreeMap<(String, String), (String, Option<f64>)> {
+/// (row, suite) -> (status, accuracy mean, ceiling mean) from a committed summary CSV.
+type Summary = BTreeMap<(String, String), (String, Option<f64>, Option<f64>)>;
+
+fn summary(table: u8) -> Summary {
     let path = format!("results/table{table}_summary.csv");
     let mut reader = csv::Reader::from_path(&path)
         .unwrap_or_else(|e| panic!("{path}: {e} (run `urlab reproduce`)"));
@@ -19,20 +24,22 @@ fn summary(table: u8) -> BTreeMap<(String, String), (String, Option<f64>)> {
             .position(|h| h == name)
             .unwrap_or_else(|| panic!("{path}: no column {name}"))
     };
-    let (row, suite, status, acc) = (
+    let (row, suite, status, acc, ceil) = (
         col("row"),
         col("suite"),
         col("status"),
         col("accuracy_mean"),
+        col("ceiling_mean"),
     );
     reader
         .records()
         .map(|r| {
             let r = r.unwrap();
             let a = r[acc].parse::<f64>().ok();
+            let c = r[ceil].parse::<f64>().ok();
             (
                 (r[row].to_string(), r[suite].to_string()),
-                (r[status].to_string(), a),
+                (r[status].to_string(), a, c),
             )
         })
         .collect()
@@ -42,12 +49,14 @@ fn summary(table: u8) -> BTreeMap<(String, String), (String, Option<f64>)> {
 fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
     let notes = std::fs::read_to_string("results/NOTES.md").expect("results/NOTES.md");
     let mut missing = Vec::new();
+    let mut wrong = Vec::new();
     for t in [3u8, 4] {
         let s = summary(t);
         for row in tables::table(t).unwrap() {
             let mut acc = Vec::new();
+            let mut ceilings = Vec::new();
             for suite in ["goal", "rni"] {
-                let (status, mean) = s
+                let (status, mean, ceiling) = s
                     .get(&(row.label.to_string(), suite.to_string()))
                     .unwrap_or_else(|| {
                         panic!("table {t}: row {} suite {suite} missing", row.label)
@@ -63,6 +72,7 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
                     mean.unwrap()
                 };
                 acc.push(value);
+                ceilings.push(*ceiling);
             }
             let Some(p) = row.paper else { continue };
             let overall = (acc[0] + acc[1]) / 2.0;
@@ -72,8 +82,33 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
                 ("Overall", overall, p.overall),
             ] {
                 let key = format!("**{} {cell}**", row.label);
-                if (ours - paper).abs() > FAR && !notes.contains(&key) {
+                if (ours - paper).abs() <= FAR {
+                    continue;
+                }
+                let Some(line) = notes.lines().find(|l| l.contains(&key)) else {
                     missing.push(format!("{key} ours {ours:.3} paper {paper:.3} (table {t})"));
+                    continue;
+                };
+                if !line.contains(&format!("ours {ours:.3}")) {
+                    wrong.push(format!("{key}: the committed value is {ours:.3}: {line}"));
+                }
+                let kinds = [
+                    "assumption (ceiling",
+                    "training (ceiling",
+                    "the paper is below our ceiling",
+                ];
+                if !kinds.iter().any(|k| line.contains(k)) {
+                    wrong.push(format!("{key}: says neither {kinds:?}: {line}"));
+                }
+                let ceiling = match cell {
+                    "Goal" => ceilings[0],
+                    "RNI" => ceilings[1],
+                    _ => ceilings[0].zip(ceilings[1]).map(|(g, r)| (g + r) / 2.0),
+                };
+                if let Some(c) = ceiling
+                    && !line.contains(&format!("ceiling {c:.3}"))
+                {
+                    wrong.push(format!("{key}: the committed ceiling is {c:.3}: {line}"));
                 }
             }
         }
@@ -82,5 +117,10 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
         missing.is_empty(),
         "results/NOTES.md does not account for:\n{}",
         missing.join("\n")
+    );
+    assert!(
+        wrong.is_empty(),
+        "results/NOTES.md lines do not hold to the committed results:\n{}",
+        wrong.join("\n")
     );
 }

@@ -52,9 +52,21 @@
 //!   policies; here every representation shares this one-step TD learner (the paper's X+SF).
 //! * The goal-task latents in the prior are ours (see above); sizes and budgets are ours (see
 //!   the profile); `(1 - gamma)` normalisation only rescales `psi`.
-//! * Within the profiles' budgets the TD fixed point is not reached at `gamma = 0.99` (it
-//!   needs `O(1/(1-gamma))` target iterations over every `(s, a, z)`); `tests/fb_sf.rs` checks
-//!   `psi = M phi` at a shorter horizon.
+//! * The TD phase trains at `train_gamma = 0.95` (the paper gives no discount; scoring stays at
+//!   0.99; the policies optimal at 0.95 are optimal at 0.99 on 100% / 99.97% of the goal / RNI
+//!   (task, state) pairs, `tests/fb_sf.rs`) with state-major sweeps (`sweep_latents = K`): `K`
+//!   latents per step, each over every free state and all five action heads, the target from
+//!   the same forward pass at the table's successor; legal because the dataset covers every
+//!   transition. See [`SfParams`] for the measurements behind both.
+//! * The values of `psi` converge more slowly than its greedy policy (`O(1/(1-gamma))` target
+//!   iterations over every `(s, a, z)`); `tests/fb_sf.rs` checks `psi = M phi` at `gamma = 0.5`.
+//!
+//! # Ceiling and curves
+//!
+//! The ceiling ([`crate::ceiling::projected_reward_policy`]) is the optimal policy of the
+//! projected reward `phi z` at the lab's discount: what this phase acts with once its TD
+//! fixed point is reached. Snapshots at ten evenly spaced steps feed
+//! `results/figures/curves_sf.svg`.
 
 use super::{Inference, Inferred, Prepared};
 use crate::data::Dataset;
@@ -74,9 +86,18 @@ use faer::Mat;
 use rand::RngExt;
 
 /// `sf` hyper-parameters. Defaults: `hidden = 128`, `layers = 2`, `batch = 512` (>= the
-/// dataset's 340 transitions: full batch), `steps = 2000`, `lr = 1e-3`, `tau = 0.1`,
-/// `mix_ratio = 0.1` (PVF+SF default profile, seed 0: 0.5 -> goal 0.666 / RNI 0.636, 0.1 ->
-/// 0.664 / 0.669), `cumulant = None` (the representation's).
+/// dataset's 340 transitions: full batch when not sweeping), `steps = 2000`, `lr = 1e-3`,
+/// `lr_final = None`, `tau = 0.1`, `mix_ratio = 0.1` (PVF+SF default profile, seed 0: 0.5 ->
+/// goal 0.666 / RNI 0.636, 0.1 -> 0.664 / 0.669), `train_gamma = 0.95`, `sweep_latents = 5`,
+/// `cumulant = None` (the representation's).
+///
+/// Measured on PVF+SF (deterministic features), held-out seed 7, every committed task,
+/// goal / RNI accuracy (`examples/tune_sm.rs`): old defaults (0.99, transition batches)
+/// 0.672 / 0.566; `train_gamma` 0.95 alone 0.752 / 0.787; sweeps alone 0.460 / 0.655; both
+/// 0.776 / 0.829 (the default); both at `train_gamma` 0.9 0.689 / 0.859; both + `tau` 0.2
+/// 0.784 / 0.807; both + cosine decay to 1e-5 0.765 / 0.806; both + 3000 steps + cosine
+/// 0.823 / 0.837 (1.5x the cost; not taken). `results/ablations.md` measures the two choices on
+/// the table seeds.
 #[derive(Clone, Debug)]
 pub struct SfParams {
     pub hidden: usize,

@@ -65,11 +65,31 @@
 //!   reference's separate `(s)` and `(s, z)` embeddings.
 //! * Full batch over the 340 dataset transitions when `batch >= |D|` (all-pairs estimator,
 //!   above); far fewer steps than the reference's ~1M and smaller networks (see the profile).
-//!   With `gamma = 0.99` a one-step TD fixed point needs `O(1/(1-gamma))` target iterations,
-//!   each of which must visit every `(s, a, z)`, so within our budgets `M_hat` is not converged
-//!   at `gamma = 0.99`; `tests/fb_sf.rs` checks the measure at a shorter horizon.
+//! * The TD phase trains at `train_gamma = 0.95` (the paper gives no discount; scoring stays
+//!   at the lab's 0.99). The policies optimal at 0.95 are optimal at 0.99 on every goal task and
+//!   on 99.97% of the RNI (task, state) pairs (`tests/fb_sf.rs`), and the horizon is five times
+//!   shorter, so the policies converge within our budget; the predicted measure is the measure
+//!   at 0.95 and `sm_error` compares it with the exact measure at 0.95.
+//! * State-major sweeps (`sweep_latents = K`): each step draws `K` latents and, for each,
+//!   evaluates `F` on every free state and supervises all five action heads, with the loss
+//!   [`fb_sweep_loss`] over the `(s, a)` rows of the full-coverage table (the population form
+//!   of the all-pairs estimator: a cell `s+` weighted by `rho(s+)`) and the orthonormality loss
+//!   [`ortho_loss`] over the free cells. A synchronous backup of all 340 pairs per latent, at
+//!   the cost of one full batch for `K = 5`; legal because the dataset covers every transition.
+//!   Transition batches (`sweep_latents = 0`) remain available.
+//! * Even at 0.95 the measure's *values* converge much more slowly than the greedy policy (the
+//!   policy needs about 20 backups on this map, the values `ln(1/eps)/(1 - gamma)`), so
+//!   `sm_error` stays high while accuracy is near the ceiling; `tests/fb_sf.rs` checks the
+//!   measure itself at `gamma = 0.5`, where the budget reaches the fixed point.
 //! * Greedy target (the reference's Boltzmann option never takes effect; see REFERENCE.md).
-//! * `mix_ratio = 0.05` instead of 0.5 (measured, see [`FbParams`]).
+//! * `mix_ratio = 0.05` instead of 0.5 and `ortho_coef = 0.01` instead of 1 (measured, see
+//!   [`FbParams`]).
+//!
+//! # Ceiling
+//!
+//! X+SF's with `phi = B`: the optimal policy of the projected reward `B z`, `z` the least
+//! squares of `r(s')` on `B(s')` over the dataset ([`crate::ceiling`]). Training snapshots at
+//! ten evenly spaced steps feed the learning curves (`results/figures/curves_fb.svg`).
 
 use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
 use crate::data::StateTable;
@@ -85,12 +105,25 @@ use rand::RngExt;
 use rand::rngs::StdRng;
 
 /// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 128`,
-/// `layers = 2`, `batch = 512` (>= the dataset's 340 transitions: full batch), `steps = 3000`,
-/// `lr = 1e-3` (the reference's 1e-4 with its ~1M steps; we take far fewer steps),
-/// `tau = 0.1` (the reference's 0.01), `ortho_coef = 1`, `mix_ratio = 0.05` (the reference's
-/// 0.5; measured on the default profile, seed 0, goal / RNI accuracy: 0.5 -> 0.709 / 0.371,
-/// 0.2 -> 0.737 / 0.502, 0.05 -> 0.736 / 0.648, 0 -> 0.742 / 0.602: RNI latents are far from
-/// any `B(s)` and need the sphere samples).
+/// `layers = 2`, `batch = 512` (>= the dataset's 340 transitions: full batch when not
+/// sweeping), `steps = 3000`, `lr = 1e-3` (the reference's 1e-4 with its ~1M steps; we take
+/// far fewer steps), `lr_final = None`, `tau = 0.1` (the reference's 0.01),
+/// `ortho_coef = 0.01`, `mix_ratio = 0.05`, `train_gamma = 0.95`, `sweep_latents = 5`.
+///
+/// Choices measured on held-out seeds (7 and 8, never a table seed; every committed task;
+/// `examples/tune_sm.rs`), goal / RNI accuracy, default profile otherwise:
+/// * the old defaults (`train_gamma` = 0.99, transition batches, ortho 1): seed 7
+///   0.706 / 0.526;
+/// * `train_gamma = 0.95` + `sweep_latents = 5`: seed 7 0.811 / 0.782;
+/// * then `ortho_coef` 0.1: 0.815 / 0.809; 0.01: 0.814 / 0.829 (seed 8: 0.833 / 0.769 against
+///   0.803 / 0.765 at 1). Under the `(1 - gamma)` weighting of the cross term, weight 1 is
+///   about 1e4 times stronger relative to the FB term than in the unweighted reference;
+/// * a cosine decay to 1e-5 at the same 3000 steps lost: 0.738 / 0.735;
+/// * `mix_ratio` (earlier measurement, seed 0): 0.5 -> 0.709 / 0.371, 0.2 -> 0.737 / 0.502,
+///   0.05 -> 0.736 / 0.648, 0 -> 0.742 / 0.602: RNI latents are far from any `B(s)` and need
+///   the sphere samples.
+///
+/// `results/ablations.md` measures each choice on and off on the table seeds.
 #[derive(Clone, Debug)]
 pub struct FbParams {
     pub d: usize,

@@ -26,11 +26,12 @@
 //!    on the dataset's transition table by applying this Bellman target `2^12` times (by
 //!    doubling, [`code_fixed_point`]; `gamma^4096 < 1e-17`).
 //! 2. Fit: the squared term at a fixed target is a `rho`-weighted rank-`d` affine regression
-//!    of the `K` tables, solved by a thin SVD (weighted affine PCA): `b` the mean table,
-//!    `phi` the top-`d` weighted principal directions, `w(z)` whitened code coordinates
+//!    of the `K` tables around a centre `b` (below; the mean table for `CodeMean`), solved by a
+//!    thin SVD (weighted PCA of the deviations from `b`): `phi` the top-`d` weighted principal
+//!    directions, `w(z)` whitened code coordinates
 //!    (`mean_z w w^T = I`, so `mean_z ||w(z)||^2 = d`).
 //!
-//! With `K <= d + 1` this is exact: every code's measure is reproduced (tested: error
+//! With `K <= d` (`K <= d + 1` when centred at the mean) this is exact: every code's measure is reproduced (tested: error
 //! < 1e-6) and the gradient of the loss at the tables vanishes (tested). With `K > d + 1` it is
 //! the best rank-`d` fit (quick `K = 128`: mean codebook error 0.47; default `K = 512`: 0.62).
 //! `steps > 0` adds full-batch Adam steps on [`psm_loss`] with Polyak targets (`tau`) from
@@ -56,15 +57,18 @@
 //! `phi w + b >= -eps` and `||w|| <= R`, then `Q = M_hat_w* r` and the greedy policy.
 //! `eps = 1e-6 + max(0, -b)` (so `w = 0`, the mean code, is strictly feasible; the codes'
 //! measures have many exact zeros, which makes the program degenerate at `eps = 0`);
-//! `R = max_z ||w(z)||` (every code lies in the ball). Entries whose `phi` row is zero (never
-//! reached by any code; 75% of them at `K = 128`) hold for every `w` and are left out. Solved by
+//! `R = max_z ||w(z)||` (every code lies in the ball). An exact presolve leaves out every entry
+//! that holds for all `w` in the ball, `R ||phi_r|| <= b_r + eps_r` (Cauchy-Schwarz; this
+//! includes `phi_r = 0`); with the code-blind centre `b > 0` almost everywhere, so no entry is
+//! "never reached" and the presolve is what keeps the program small. Solved by
 //! row generation ([`crate::infer::lp`], [`PSM_ROWGEN`]: first the 2048 rows most violated at
 //! the ball's maximiser of the objective, then up to 256 violated rows per round, and in the
 //! first 5 rounds rows with residual above 0.1 are dropped from the working set, so it stays
 //! near the few rows that bind); the full program gives the same optimum (tested).
 //! Trainable parameters: `d`.
 //!
-//! Measured (release, one core, median over 18 tasks, on a shared machine):
+//! Measured with the code-mean centre (release, one core, median over 18 tasks, on a shared
+//! machine; the code-blind centre keeps more rows, about 0.4 s a task on a loaded machine):
 //! quick (`K = 128`, 5.9k rows): full 0.42 s, row generation 0.23 s (ratio 1.8);
 //! default (`K = 512`, 7.7k rows): full 0.48 s (about 19 interior-point iterations), row
 //! generation 0.17 s (4-5 rounds): ratio 2.8. Without constraint dropping, row generation was
@@ -78,17 +82,38 @@
 //! vectors (scaled) of the `68 x (340 (d + 1))` matrix whose row `s+` lists `phi(., ., s+)`
 //! and `b(., ., s+)`; zero rows on walls.
 //!
-//! # Why the scores stay low (measured, not a bug)
+//! # The centre `b` (measured; `PsmParams::centre`)
 //!
-//! The affine span of `K` random deterministic policies' state measures, intersected with
-//! `M >= 0`, is a relaxation: an affine combination of measures is not the measure of a
-//! policy (the paper's theorem is over state-action visitations, per start), and a random
-//! deterministic policy from a far state rarely passes through a given goal, so for far
-//! states every code (and the LP's combination) predicts `Q(s, ., g) = 0`. Even with an exact
-//! codebook (`K = 16, 32`, error 1e-15) goal accuracy is ~0.2; it grows slowly with `K`
-//! (0.32 at 128, 0.43 at 512, 12-task samples) while RNI reaches ~0.87. Default profile,
-//! seed 0, all 118 tasks: goal accuracy 0.397 (normalised return 0.398), RNI 0.864 (0.734);
-//! the uniform policy scores ~0.31 on goal tasks.
+//! The LP's feasible set `{phi w + b >= 0}` is a small neighbourhood of the centre `b`: the
+//! program's optimum sits at `||w*||` of order 1 while the codes' norms are about `sqrt(d)`, so
+//! the acting policy is close to greedy on `Q_b = M_b r`, tilted near the rewarded cells. Which
+//! centre therefore decides the row:
+//! * `CodeMean` (plain affine PCA): `b` is the mean of random deterministic policies' measures.
+//!   Such policies get trapped (stay actions, 2-cycles), so from far cells no code, and not their
+//!   mean, puts mass on a goal: `Q_b` is about 0 there and goal accuracy is 0.41 (default
+//!   profile, 4 seeds, the previous committed tables; 0.01 at 9 or more steps from the goal).
+//! * `CodeBlind` (default): the fixed point of the reference's bootstrapped loss with a
+//!   code-independent model (`d = 0`) is the measure of the code-averaged policy
+//!   `pibar(a|s) = Pr_z[pi_z(s) = a]` (about uniform for uniformly random codes), because `M^pi`
+//!   is not linear in `pi` (`E_z M^{pi_z} != M^{E_z pi_z}`). We centre there
+//!   ([`code_blind_table`]) and take `phi`, `w` as the top-`d` weighted principal directions of
+//!   the codes' deviations from it (no re-centring). Held-out seed 7, every task: goal 0.989 /
+//!   RNI 0.894; `results/ablations.md` has both centres on the table seeds. The reference network
+//!   reaching this code-blind solution is a conjecture (no reference run could be inspected),
+//!   and the exact projected TD iteration through the rank-`d` model diverged in an independent
+//!   re-creation, so we compute the fixed point directly.
+//!
+//! The program never exploits the state-only relaxation here: the fraction of `(s, a)` whose
+//! predicted `Q` exceeds `Q*` is recorded per row (`overshoot_frac`), with the LP's predicted
+//! over optimal mean `Q` (`pred_return_ratio`) and the accuracy of greedy on `b` alone
+//! (`psm_centre_acc` in the diagnostics). The LP and read-out are guarded by a test: over the
+//! affine span of the 68 exact optimal goal measures (`d = 50`) the same program scores 1.0.
+//!
+//! # Ceiling
+//!
+//! The fit is closed form on the dataset's transition table (each code's exact fixed point, then
+//! the affine fit), so where that table is the true dynamics the learned basis is the exact one:
+//! the row's ceiling is its own policy ([`crate::ceiling::data_is_exact`]).
 //!
 //! # Deviations
 //!
