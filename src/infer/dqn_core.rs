@@ -186,6 +186,9 @@ pub struct Tr {
 pub struct Block {
     pub x: Mat<f32>,
     pub transitions: Vec<Tr>,
+    /// When every row of `x` is a distinct one-hot vector: the column of each row's 1 (the
+    /// network then gathers weight rows instead of multiplying; same results, bit for bit).
+    pub hot: Option<Vec<usize>>,
 }
 
 impl Block {
@@ -220,10 +223,33 @@ impl Block {
             encoding[(states[r], c)] as f32
         });
         Block {
+            hot: one_hot_columns(&x),
             x,
             transitions: trs,
         }
     }
+}
+
+/// The column of each row's single 1 when every row of `x` is one-hot and no two rows are
+/// equal; `None` otherwise.
+pub fn one_hot_columns(x: &Mat<f32>) -> Option<Vec<usize>> {
+    let mut hot = vec![usize::MAX; x.nrows()];
+    for j in 0..x.ncols() {
+        for i in 0..x.nrows() {
+            match x[(i, j)] {
+                0.0 => {}
+                1.0 if hot[i] == usize::MAX => hot[i] = j,
+                _ => return None,
+            }
+        }
+    }
+    let mut seen = vec![false; x.ncols()];
+    for &k in &hot {
+        if k == usize::MAX || std::mem::replace(&mut seen[k], true) {
+            return None;
+        }
+    }
+    Some(hot)
 }
 
 /// Where batches come from.
@@ -336,9 +362,15 @@ impl Trainer {
 
     /// One Adam step on `block` followed by the Polyak target update; returns the loss.
     pub fn step(&mut self, block: &Block) -> Result<f64> {
-        let qt = self.target.predict(block.x.as_ref());
+        let qt = match &block.hot {
+            Some(hot) => self.target.predict_one_hot(hot),
+            None => self.target.predict(block.x.as_ref()),
+        };
         self.q.zero_grad();
-        let out = self.q.forward_view(block.x.as_ref());
+        let out = match &block.hot {
+            Some(hot) => self.q.forward_one_hot(hot),
+            None => self.q.forward_view(block.x.as_ref()),
+        };
         let (loss, grad) = td_loss(
             out,
             qt.as_ref(),

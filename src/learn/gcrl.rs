@@ -178,6 +178,7 @@ pub fn goal_block(ctx: &Context, goals: &[usize], gamma: f64) -> Block {
     Block {
         x: goal_inputs(n, &pairs),
         transitions,
+        hot: None,
     }
 }
 

@@ -115,6 +115,46 @@ impl Linear {
         }
     }
 
+    /// [`Linear::forward`] for the one-hot input whose row `i` is `e_{hot[i]}`: row `i` of `Y`
+    /// is row `hot[i]` of `W` plus `b`, bit for bit what the product gives (`0 w` terms add
+    /// exact zeros).
+    pub fn forward_one_hot<T: Scalar>(&self, p: &[T], hot: &[usize], mut y: MatMut<'_, T>) {
+        let w = self.weight(p);
+        for j in 0..self.fan_out {
+            let mut yc = y.rb_mut().col_mut(j);
+            for (i, &k) in hot.iter().enumerate() {
+                yc[i] = w[(k, j)];
+            }
+        }
+        if self.bias {
+            let b = &p[self.num_weights()..];
+            for (j, &bj) in b.iter().enumerate() {
+                zip!(y.rb_mut().col_mut(j)).for_each(|unzip!(v)| *v += bj);
+            }
+        }
+    }
+
+    /// The parameter gradients of [`Linear::backward`] for a one-hot input with *distinct*
+    /// `hot` indices: `dW[hot[i], :] += dY[i, :]` (the product's single nonzero term).
+    pub fn backward_params_one_hot<T: Scalar>(
+        &self,
+        g: &mut [T],
+        hot: &[usize],
+        dy: MatRef<'_, T>,
+    ) {
+        let nw = self.num_weights();
+        let (gw, gb) = g.split_at_mut(nw);
+        for j in 0..self.fan_out {
+            let (gcol, dcol) = (&mut gw[j * self.fan_in..(j + 1) * self.fan_in], dy.col(j));
+            for (i, &k) in hot.iter().enumerate() {
+                gcol[k] += dcol[i];
+            }
+        }
+        if self.bias {
+            column_sums_into(dy, gb);
+        }
+    }
+
     pub fn backward<T: Scalar>(
         &self,
         p: &[T],

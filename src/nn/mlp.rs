@@ -123,6 +123,15 @@ pub struct Mlp<T: Scalar> {
     cached_rows: Option<usize>,
     /// Batch size the buffers are allocated for.
     batch_rows: usize,
+    /// The one-hot indices of the cached forward pass's input, if it was one-hot.
+    hot: Option<Vec<usize>>,
+}
+
+/// The `hot.len() x width` matrix whose row `i` is `e_{hot[i]}`.
+fn one_hot<T: Scalar>(hot: &[usize], width: usize) -> Mat<T> {
+    Mat::from_fn(hot.len(), width, |i, j| {
+        c(if hot[i] == j { 1.0 } else { 0.0 })
+    })
 }
 
 /// Rows are padded to a multiple of this many elements (64 bytes of `f32`).
@@ -165,6 +174,7 @@ impl<T: Scalar> Mlp<T> {
             dacts: Vec::new(),
             cached_rows: None,
             batch_rows: 0,
+            hot: None,
         }
     }
 
@@ -246,6 +256,7 @@ impl<T: Scalar> Mlp<T> {
             dacts: Vec::new(),
             cached_rows: None,
             batch_rows: 0,
+            hot: None,
         }
     }
 
@@ -275,7 +286,62 @@ impl<T: Scalar> Mlp<T> {
             );
         }
         self.cached_rows = Some(n);
+        self.hot = None;
         self.acts[self.layers.len()].as_ref().subrows(0, n)
+    }
+
+    /// [`forward_view`](Mlp::forward_view) for the one-hot input whose row `i` is
+    /// `e_{hot[i]}` (`hot` distinct, each `< input_dim`): the first Linear gathers rows of
+    /// its weights instead of multiplying, and the backward pass scatters into them; results
+    /// are bit for bit those of the dense input.
+    pub fn forward_one_hot(&mut self, hot: &[usize]) -> MatRef<'_, T> {
+        let Some(Layer::Linear(first)) = self.layers.first().copied() else {
+            return self.forward_view(one_hot(hot, self.input_dim()).as_ref());
+        };
+        let n = hot.len();
+        self.ensure_buffers(n);
+        first.forward_one_hot(
+            &self.params[self.offsets[0]..self.offsets[1]],
+            hot,
+            self.acts[1].as_mut().subrows_mut(0, n),
+        );
+        for (i, layer) in self.layers.iter().enumerate().skip(1) {
+            let (lo, hi) = self.acts.split_at_mut(i + 1);
+            let p = &self.params[self.offsets[i]..self.offsets[i + 1]];
+            layer.forward(
+                p,
+                lo[i].as_ref().subrows(0, n),
+                hi[0].as_mut().subrows_mut(0, n),
+            );
+        }
+        self.cached_rows = Some(n);
+        self.hot = Some(hot.to_vec());
+        self.acts[self.layers.len()].as_ref().subrows(0, n)
+    }
+
+    /// [`predict`](Mlp::predict) for a one-hot input (see [`Mlp::forward_one_hot`]).
+    pub fn predict_one_hot(&self, hot: &[usize]) -> Mat<T> {
+        let Some(Layer::Linear(first)) = self.layers.first().copied() else {
+            return self.predict(one_hot(hot, self.input_dim()).as_ref());
+        };
+        let n = hot.len();
+        let mut cur = padded_zeros(n, self.dims[1]);
+        first.forward_one_hot(
+            &self.params[self.offsets[0]..self.offsets[1]],
+            hot,
+            cur.as_mut().subrows_mut(0, n),
+        );
+        for (i, layer) in self.layers.iter().enumerate().skip(1) {
+            let mut next = padded_zeros(n, self.dims[i + 1]);
+            let p = &self.params[self.offsets[i]..self.offsets[i + 1]];
+            layer.forward(
+                p,
+                cur.as_ref().subrows(0, n),
+                next.as_mut().subrows_mut(0, n),
+            );
+            cur = next;
+        }
+        cur.as_ref().subrows(0, n).to_owned()
     }
 
     /// Training forward pass (caches activations); returns an owned output.
@@ -320,6 +386,25 @@ impl<T: Scalar> Mlp<T> {
                 None
             };
             let r = self.offsets[i]..self.offsets[i + 1];
+            if let (0, Some(hot), Layer::Linear(first), None) =
+                (i, &self.hot, self.layers[0], dx.as_ref())
+            {
+                first.backward_params_one_hot(
+                    &mut self.grads[r],
+                    hot,
+                    hi[0].as_ref().subrows(0, n),
+                );
+                continue;
+            }
+            if i == 0
+                && let Some(hot) = &self.hot
+            {
+                // The input gradient is wanted: materialise the one-hot input once.
+                self.acts[0]
+                    .as_mut()
+                    .subrows_mut(0, n)
+                    .copy_from(one_hot::<T>(hot, self.dims[0]).as_ref());
+            }
             self.layers[i].backward(
                 &self.params[r.clone()],
                 &mut self.grads[r],

@@ -392,3 +392,38 @@ fn nn_chained_encoder_head_gradcheck() {
     let r = check_gradient(f, enc.params(), e.grads(), EPS, TOL);
     assert!(r.passed(), "{r}");
 }
+
+#[test]
+fn nn_one_hot_input_is_bit_identical_to_the_dense_product() {
+    let hot = vec![7, 0, 120, 33, 5, 64, 2];
+    let x = Mat::<f32>::from_fn(hot.len(), 121, |i, j| if hot[i] == j { 1.0 } else { 0.0 });
+    let mut dense: Mlp<f32> = MlpBuilder::new(&[121, 32, 16, 5]).build(3);
+    let mut sparse = dense.clone();
+    let dy = Mat::<f32>::from_fn(hot.len(), 5, |i, j| ((i * 5 + j) as f32 - 17.0) * 0.013);
+    let bits = |m: MatRef<'_, f32>| -> Vec<u32> {
+        (0..m.ncols())
+            .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)].to_bits()))
+            .collect()
+    };
+    assert_eq!(
+        bits(dense.predict(x.as_ref()).as_ref()),
+        bits(sparse.predict_one_hot(&hot).as_ref())
+    );
+    dense.zero_grad();
+    sparse.zero_grad();
+    let a = bits(dense.forward_view(x.as_ref()));
+    let b = bits(sparse.forward_one_hot(&hot));
+    assert_eq!(a, b);
+    dense.backward_params(dy.as_ref());
+    sparse.backward_params(dy.as_ref());
+    let gb = |g: &[f32]| g.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(gb(dense.grads()), gb(sparse.grads()));
+    assert!(dense.grads().iter().any(|&g| g != 0.0));
+    // With the input gradient wanted, the one-hot input is materialised: same results.
+    sparse.forward_one_hot(&hot);
+    dense.forward_view(x.as_ref());
+    assert_eq!(
+        bits(dense.backward(dy.as_ref()).as_ref()),
+        bits(sparse.backward(dy.as_ref()).as_ref())
+    );
+}
