@@ -29,9 +29,9 @@
 //! subtraction. Every operation then adds non-negative numbers, so `L`, `U` and
 //! `A^{-1} = U^{-1} L^{-1}` are accurate entry by entry to a few ulps *whatever the
 //! conditioning*: the rows of `M^pi` sum to `1/(1-gamma)` within `2e-15` relative even at
-//! `gamma = 1 - 2^-53`, where a pivoted dense LU is wrong by tens of percent. The free states
+//! `gamma = 1 - 2^-53`, where a pivoted dense LU is off by 10 %. The free states
 //! are numbered row-major, so `A` is banded (bandwidth `b` = the largest index gap between
-//! neighbours, 10 on the four-room map); fill-in stays in the band and the inverse costs
+//! neighbours, 9 on the four-room map); fill-in stays in the band and the inverse costs
 //! `O(F^2 b)`.
 //!
 //! `Q*` is computed by policy iteration. A deterministic policy on deterministic dynamics is a
@@ -40,7 +40,8 @@
 //! `V(c_0) = sum_{k<L} gamma^k r(c_{k+1}) / (1 - gamma^L)` (with `1 - gamma^L` as
 //! `-expm1(L ln gamma)`), then `V(s) = r(s') + gamma V(s')` back along the cycle and the trees
 //! that feed it. A state switches action only when the gain exceeds a few ulps of the values
-//! involved, so rounding alone does not make it switch. The result is then certified a posteriori:
+//! involved, so rounding alone does not make it switch. The result is then certified a
+//! posteriori:
 //! `|Q - Q*| <= B = gamma ||T V - V||_inf / (1 - gamma)` (`T` the Bellman optimality operator;
 //! the residual includes a bound on the rounding of computing `T V`), and `Q*` is returned only when
 //! `B <= CERTIFIED_FRACTION x` the optimality tolerance at every free state; otherwise it is an
@@ -64,7 +65,7 @@ use faer::Mat;
 /// The largest discount at which [`optimal_q`] (and the [`occupancy_lp`] checked against it)
 /// runs. Chosen by measurement (tests/exact_core.rs,
 /// `q_star_certifies_on_every_committed_task_up_to_gamma_max`): on the four-room map every goal
-/// and RNI task certifies up to `1 - 2e-8`, 5x beyond this bound, and 10 of 118 fail at
+/// and RNI task certifies up to `1 - 2e-8`, 5x beyond this bound, and 6 of 118 fail at
 /// `1 - 1e-8`, where the certificate `B ~ ulp(|V|) / (1 - gamma)` overtakes
 /// `CERTIFIED_FRACTION x 1e-6 (1 + |V|)`. The successor measure and `V^pi` have no such
 /// bound: their rows sum to `1/(1-gamma)` within `2e-15` relative at every gamma in (0, 1),
