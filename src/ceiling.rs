@@ -8,7 +8,7 @@
 //!   state reward `phi z` on arrival. For `phi(s') - phi(s)` it is the potential difference
 //!   `Phi(s') - Phi(s)` with `Phi = phi z`, whose discounted return from `(s, a)` is
 //!   `(1 - gamma) Q_Phi(s, a) - Phi(s)`: the same greedy actions as the state reward `Phi`. So
-//!   both are [`projected_reward_policy`]: value iteration on `phi z`.
+//!   both are [`projected_reward_policy`]: the exact optimum (`exact::optimal_q`) of `phi z`.
 //! * PSM, PVF: their fits use only the dataset's transition table; where that table is the true
 //!   dynamics ([`data_is_exact`]) the learned representation *is* the exact one.
 //!
@@ -37,9 +37,9 @@ pub fn set_policy(sets: &[[bool; N_ACTIONS]]) -> Policy {
 }
 
 /// Uniform over the optimal actions of the state reward `r` (on arrival) at `gamma`, by exact
-/// value iteration on the true dynamics.
+/// policy iteration on the true dynamics (`exact::optimal_q`).
 pub fn optimal_policy(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Policy> {
-    let q = exact::value_iteration(env, r, gamma)?;
+    let q = exact::optimal_q(env, r, gamma)?;
     Ok(set_policy(&exact::optimal_actions(&q)))
 }
 

@@ -50,8 +50,7 @@
 //! `optimal_q` and `occupancy_lp` refuse `gamma > GAMMA_MAX_Q_STAR` (see its doc for the
 //! measurement behind it); the successor measure and `V^pi` take any gamma in (0, 1).
 //!
-//! Deviation from a textbook: none in the definitions; `value_iteration` is the historical name
-//! of `optimal_q` (the same function).
+//! Deviation from a textbook: none in the definitions.
 
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result, check_gamma};
@@ -430,11 +429,6 @@ pub fn optimal_q(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
     let q = q_from_values(env, r, gamma, &v);
     certify(env, r, gamma, &v, stable)?;
     Ok(q)
-}
-
-/// The historical name of [`optimal_q`] (the same function).
-pub fn value_iteration(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
-    optimal_q(env, r, gamma)
 }
 
 /// Certifies `V` as `V*` (module doc): `B = gamma ||T V - V||_inf / (1 - gamma)`, where each

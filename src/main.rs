@@ -331,7 +331,7 @@ fn run(cli: Cli) -> Result<()> {
             let suite = tasks::read_csv(&path, env.n_states())?;
             let mut text = String::from("task,s,a,q_star,optimal\n");
             for task in &suite.tasks {
-                let q = exact::value_iteration(&env, &task.reward, gamma)?;
+                let q = exact::optimal_q(&env, &task.reward, gamma)?;
                 let opt = exact::optimal_actions(&q);
                 for &s in env.free_states() {
                     for a in 0..N_ACTIONS {

@@ -101,7 +101,7 @@ fn exact_psm_lp_equals_oracle() {
     assert_eq!(sample.len(), 118);
     for t in sample {
         let sol = psm.solve(&t.reward).unwrap();
-        let q_star = exact::value_iteration(&env, &t.reward, 0.99).unwrap();
+        let q_star = exact::optimal_q(&env, &t.reward, 0.99).unwrap();
         let v_star: f64 = env
             .free_states()
             .iter()
@@ -628,7 +628,7 @@ fn psm_lp_over_the_optimal_goal_span_solves_every_goal_task() {
         .tasks
         .iter()
         .map(|t| {
-            let q = exact::value_iteration(&env, &t.reward, gamma).unwrap();
+            let q = exact::optimal_q(&env, &t.reward, gamma).unwrap();
             let m = exact::successor_measure(&env, &policy::greedy(&q), gamma).unwrap();
             let mut y = vec![0.0; nf * N_ACTIONS * nf];
             for (i, &s) in free.iter().enumerate() {

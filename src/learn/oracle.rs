@@ -1,4 +1,4 @@
-//! Oracle: the exact optimum by value iteration on the true MDP (`exact::value_iteration`),
+//! Oracle: the exact optimum by certified policy iteration on the true MDP (`exact::optimal_q`),
 //! greedy with the lowest-index tie-break. 0 trainable parameters.
 //!
 //! Deviation from the paper: the paper's oracle is tabular Q-learning; value iteration is its
@@ -32,7 +32,7 @@ impl Representation for ExactModel {
 
 impl NativeInference for ExactModel {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
-        let q = exact::value_iteration(ctx.env, &task.reward, ctx.gamma)?;
+        let q = exact::optimal_q(ctx.env, &task.reward, ctx.gamma)?;
         let pi = policy::greedy(&q);
         let m = exact::successor_measure(ctx.env, &pi, ctx.gamma)?;
         Ok(Inferred::new(pi, 0).with_measure(m))

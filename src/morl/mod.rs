@@ -179,7 +179,7 @@ impl MoProblem {
     /// The optimal policy for weight `w` (exact value iteration, greedy) and its value vector.
     pub fn solve(&self, w: &[f64], gamma: f64) -> Result<(Policy, Vec<f64>)> {
         check_gamma(gamma)?;
-        let q = exact::value_iteration(&self.env, &self.scalarised(w, gamma), gamma)?;
+        let q = exact::optimal_q(&self.env, &self.scalarised(w, gamma), gamma)?;
         let pi = crate::policy::greedy(&q);
         let v = self.value_vector(&pi, gamma)?;
         Ok((pi, v))
