@@ -29,11 +29,12 @@ fn uniform_policy_csv(n: usize) -> String {
 fn raw_results() -> String {
     // A real record, as the runner writes it.
     "table,row,learner,inference,profile,seed,suite,n_tasks,status,accuracy,normalised_return,\
-trainable_params,inference_seconds_per_task,sm_error,diagnostics,train_s,gamma,map_fingerprint,\
+trainable_params,inference_seconds_per_task,sm_error,ceiling,pred_return_ratio,overshoot_frac,\
+acc_goal_near,acc_goal_mid,acc_goal_far,curve,diagnostics,train_s,gamma,map_fingerprint,\
 goal_fingerprint,rni_fingerprint,profile_fingerprint,n_seeds,urlab_version\n\
-3,Oracle,oracle,native,quick,0,goal,8,ok,1.0,1.0,0,0.001,,,0.01,0.99,9313880e0f6679b2,\
+3,Oracle,oracle,native,quick,0,goal,8,ok,1.0,1.0,0,0.001,,,,,1.0,1.0,1.0,,,0.01,0.99,9313880e0f6679b2,\
 3a614df631e4c2d6,9bae4ca10cba8b8d,b109500d84bdfea4,2,0.1.0\n\
-3,GCRL,gcrl,native,quick,0,rni,8,outside task class: RNI tasks are outside GCRL's task class,,,,,,,,0.99,a,b,c,d,2,0.1.0\n"
+3,GCRL,gcrl,native,quick,0,rni,8,outside task class: RNI tasks are outside GCRL's task class,,,,,,,,,,,,,,,0.99,a,b,c,d,2,0.1.0\n"
         .to_string()
 }
 
