@@ -59,8 +59,12 @@
 //! measures have many exact zeros, which makes the program degenerate at `eps = 0`);
 //! `R = max_z ||w(z)||` (every code lies in the ball). An exact presolve leaves out every entry
 //! that holds for all `w` in the ball, `R ||phi_r|| <= b_r + eps_r` (Cauchy-Schwarz; this
-//! includes `phi_r = 0`); with the code-blind centre `b > 0` almost everywhere, so no entry is
-//! "never reached" and the presolve is what keeps the program small. Solved by
+//! includes `phi_r = 0`). With the code-mean centre it removed the entries no code reaches
+//! (75% at `K = 128`); with the code-blind centre it removes nothing on the four-room (all
+//! 23,120 entries stay, `examples/psm_lp_probe.rs`), and row generation keeps the solved
+//! programs small: about 7 rounds and 0.16 s a task on a quiet machine (`urlab bench`); smaller
+//! first rounds or batches were slower (256/128: 0.30 s, 1024/512: 0.24 s against 0.21 s for
+//! the committed 2048/256 in the same probe, held-out seed 7). Solved by
 //! row generation ([`crate::infer::lp`], [`PSM_ROWGEN`]: first the 2048 rows most violated at
 //! the ball's maximiser of the objective, then up to 256 violated rows per round, and in the
 //! first 5 rounds rows with residual above 0.1 are dropped from the working set, so it stays
