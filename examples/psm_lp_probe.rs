@@ -4,9 +4,9 @@
 use std::time::Instant;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::infer::lp::RowGen;
 use urlab::learn::Context;
 use urlab::learn::psm::{PSM_ROWGEN, PsmLearner};
+use urlab::numerics::lp::RowGen;
 use urlab::profile::Profile;
 use urlab::tasks;
 

@@ -20,7 +20,7 @@ use crate::data::Dataset;
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::Result;
 use crate::exact;
-use crate::linalg::pinv_solve;
+use crate::numerics::linalg::pinv_solve;
 use crate::policy::Policy;
 use faer::Mat;
 

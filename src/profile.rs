@@ -3,7 +3,6 @@
 //! the paper's network sizes. `urlab reproduce --profile P --dry-run` prints one.
 
 use crate::error::{Error, Result};
-use crate::infer::dqn_core::DdqnParams;
 use crate::infer::rl::RlParams;
 use crate::learn::acro::AcroParams;
 use crate::learn::csf::CsfParams;
@@ -12,6 +11,7 @@ use crate::learn::dqn::DqnParams;
 use crate::learn::gcrl::GcrlParams;
 use crate::learn::hilp::HilpParams;
 use crate::learn::wm::WmParams;
+use crate::numerics::dqn_core::DdqnParams;
 
 /// All knobs of one profile.
 #[derive(Clone, Debug)]

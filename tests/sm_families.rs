@@ -528,7 +528,7 @@ use urlab::infer::{Inference, ff};
 use urlab::learn::{LatentPolicies, Representation};
 
 /// `J_hat` of an `Inferred` (its own policy and predicted measure).
-fn inferred_return(inf: &urlab::infer::Inferred, task: &tasks::Task, free: &[usize]) -> f64 {
+fn inferred_return(inf: &urlab::learn::Inferred, task: &tasks::Task, free: &[usize]) -> f64 {
     let q = exact::q_from_measure(inf.predicted_measure.as_ref().unwrap(), &task.reward);
     free.iter()
         .map(|&s| {

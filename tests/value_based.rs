@@ -6,10 +6,10 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
-use urlab::infer::dqn_core::{self, Tr};
 use urlab::learn::{Context, Representation};
 use urlab::nn::TdLoss;
 use urlab::nn::gradcheck::{EPS, TOL, check_loss, check_mlp};
+use urlab::numerics::dqn_core::{self, Tr};
 use urlab::profile::Profile;
 use urlab::registry;
 use urlab::score::{self, TaskTruth};
@@ -61,7 +61,7 @@ impl Fixture {
     fn mean_accuracy(
         &self,
         suite: &Suite,
-        mut infer: impl FnMut(&Task, &Context) -> urlab::infer::Inferred,
+        mut infer: impl FnMut(&Task, &Context) -> urlab::learn::Inferred,
     ) -> f64 {
         let mut acc = 0.0;
         for (k, t) in suite.tasks.iter().enumerate() {

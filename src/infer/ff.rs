@@ -22,10 +22,11 @@
 //! `J_hat` (~1 ms each: one `phi w` product and a `605 x 121` measure): median 0.24 s per task
 //! on one core (measured on a shared machine, 18 tasks), i.e. ~2 min for 4 seeds x 118 tasks.
 
-use super::{Inference, Inferred, Prepared};
+use super::{Inference, Prepared};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
+use crate::learn::Inferred;
 use crate::learn::{Context, LatentPolicies, Representation};
 use crate::rng::normal as gaussian;
 use crate::rng::rng;

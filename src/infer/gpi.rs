@@ -17,10 +17,11 @@
 //! predicts one); GPI over successor features `psi_i . w` is the same envelope with
 //! `Q_hat_i = psi_i w` and is what `morl::gpi_ls` does.
 
-use super::{Inference, Inferred, Prepared};
+use super::{Inference, Prepared};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
+use crate::learn::Inferred;
 use crate::learn::{Context, PolicySet, Representation};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;

@@ -2,8 +2,9 @@
 //! FB's `z = E[r B]`, PSM's LP, LSPI for PVF, double DQN for RL, value iteration for the
 //! oracle. Needs the `native` capability.
 
-use super::{Inference, Inferred, Prepared};
+use super::{Inference, Prepared};
 use crate::error::{Error, Result};
+use crate::learn::Inferred;
 use crate::learn::{Context, NativeInference, Representation};
 use crate::policy::Policy;
 use crate::tasks::Task;

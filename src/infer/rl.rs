@@ -7,7 +7,7 @@
 //! 0). The encoder is frozen: nothing flows back into `phi`.
 //!
 //! Per task: a small MLP head `Q(s, .) = head(phi~(s))` is fitted by the shared offline double
-//! DQN ([`crate::infer::dqn_core`]) on the dataset's transitions with reward `r(s')`:
+//! DQN ([`crate::numerics::dqn_core`]) on the dataset's transitions with reward `r(s')`:
 //! `L = mean_t l(Q(s_t, a_t) - c r(s'_t) - gamma Q_target(s'_t, argmax_b Q(s'_t, b)))`. The
 //! policy is greedy in `Q`. Trainable parameters = the head's weights and biases (the paper's
 //! 26,112 for CR is "a small MLP head"; its exact shape is not given).
@@ -17,10 +17,11 @@
 //! Deviations from the paper: feature standardisation (the paper is silent on it); the
 //! double-DQN deviations listed in `dqn_core`.
 
-use super::dqn_core::{self, DdqnParams};
-use super::{Inference, Inferred, Prepared};
+use super::{Inference, Prepared};
 use crate::error::{Error, Result};
+use crate::learn::Inferred;
 use crate::learn::{Context, Representation};
+use crate::numerics::dqn_core::{self, DdqnParams};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;

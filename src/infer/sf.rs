@@ -68,17 +68,18 @@
 //! fixed point is reached. Snapshots at ten evenly spaced steps feed
 //! `results/figures/curves_sf.svg`.
 
-use super::{Inference, Inferred, Prepared};
+use super::{Inference, Prepared};
 use crate::data::Dataset;
 use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
+use crate::learn::Inferred;
 use crate::learn::fb::{
     ForwardNet, check_lr, check_train_gamma, scheduled_lr, sphere, sweep_rows, to_sphere,
 };
 use crate::learn::{Context, Cumulant, Representation};
-use crate::linalg::pinv_solve;
 use crate::nn::{Adam, polyak};
+use crate::numerics::linalg::pinv_solve;
 use crate::policy::Policy;
 use crate::rng::rng;
 use crate::tasks::Task;

@@ -32,7 +32,7 @@ use crate::data::Dataset;
 use crate::env::GridWorld;
 use crate::error::{Error, Result};
 use crate::exact;
-use crate::infer::Inferred;
+use crate::learn::Inferred;
 use crate::learn::{Caps, Context, Representation};
 use crate::profile::Profile;
 use crate::registry::{self, InferenceEntry, LearnerEntry};

@@ -10,9 +10,9 @@
 
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::exact;
-use crate::infer::Inferred;
 use crate::infer::Prepared;
 use crate::learn::Context;
+use crate::learn::Inferred;
 use crate::policy::Policy;
 use crate::rng::derive_seed;
 use crate::score::TaskTruth;

@@ -63,7 +63,7 @@ use super::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::infer::Inferred;
+use crate::learn::Inferred;
 use crate::nn::{Adam, Mlp, MlpBuilder, loss};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;

@@ -1,10 +1,10 @@
 //! RL (`dqn`): plain offline double DQN, one network per task (paper, Table 3 row "RL").
 //!
 //! The reward-free phase learns nothing; the native inference fits a double DQN
-//! ([`crate::infer::dqn_core`]) on the dataset's transitions `(s, a, s')` with the task's
+//! ([`crate::numerics::dqn_core`]) on the dataset's transitions `(s, a, s')` with the task's
 //! reward `r(s')`, input `one-hot(s)` over all 121 cells, and acts greedily on its Q-values.
 //!
-//! Loss (see [`crate::infer::dqn_core`]): `mean_t l(Q(s_t, a_t) - c r(s'_t) - gamma
+//! Loss (see [`crate::numerics::dqn_core`]): `mean_t l(Q(s_t, a_t) - c r(s'_t) - gamma
 //! Q_target(s'_t, argmax_b Q(s'_t, b)))`, full batch over all dataset transitions, Polyak target.
 //! `Q = M r` in DESIGN.md's successor-measure convention (rows sum to `1/(1-gamma)`).
 //!
@@ -18,8 +18,8 @@
 
 use super::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
-use crate::infer::Inferred;
-use crate::infer::dqn_core::{self, DdqnParams};
+use crate::learn::Inferred;
+use crate::numerics::dqn_core::{self, DdqnParams};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;

@@ -95,7 +95,7 @@ use super::{Context, LatentPolicies, Learner, NativeInference, Representation, S
 use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::infer::Inferred;
+use crate::learn::Inferred;
 use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
 use crate::policy::{self, Policy};
 use crate::rng::rng;

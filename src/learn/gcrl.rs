@@ -3,7 +3,7 @@
 //! # Reward-free phase
 //!
 //! One network `Q(s, a, g)` with input `one-hot(s) ++ one-hot(g)` (`2 * 121` wide), trained
-//! with the shared double DQN ([`crate::infer::dqn_core`]) on goal-relabelled transitions:
+//! with the shared double DQN ([`crate::numerics::dqn_core`]) on goal-relabelled transitions:
 //! every dataset transition `(s, a, s')` is paired with every goal `g` among the dataset's
 //! states (full coverage makes this the complete relabelling), with reward `1[s' = g]`:
 //!
@@ -66,9 +66,9 @@
 use super::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::infer::Inferred;
-use crate::infer::dqn_core::{self, Block, DdqnParams, Source, Tr};
+use crate::learn::Inferred;
 use crate::nn::Mlp;
+use crate::numerics::dqn_core::{self, Block, DdqnParams, Source, Tr};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;

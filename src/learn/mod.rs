@@ -24,7 +24,6 @@ pub mod wm;
 use crate::data::Dataset;
 use crate::env::GridWorld;
 use crate::error::Result;
-use crate::infer::Inferred;
 use crate::policy::Policy;
 use crate::profile::Profile;
 use crate::tasks::Task;
@@ -51,6 +50,45 @@ impl Context<'_> {
             profile: self.profile,
             seed,
         }
+    }
+}
+
+/// The output of inference on one task.
+pub struct Inferred {
+    /// `S x A` action probabilities.
+    pub policy: Policy,
+    /// Parameters trained during the reward-based phase (the paper's "Trainable Params").
+    pub trainable_params: usize,
+    /// The representation's predicted successor measure of the policy it acts with, in
+    /// DESIGN.md's convention, if it predicts one; scored against the exact `M^pi`.
+    pub predicted_measure: Option<Mat<f64>>,
+    /// The discount of `predicted_measure` when it is not the lab's (a family trained at its
+    /// own `train_gamma` predicts the measure at that discount and is scored against it).
+    pub measure_gamma: Option<f64>,
+    /// Named reference policies the lab scores beside the acting one (reported as
+    /// `<name>_acc` diagnostics; e.g. PSM's greedy policy on its centre `b` alone).
+    pub probe_policies: Vec<(&'static str, Policy)>,
+}
+
+impl Inferred {
+    pub fn new(policy: Policy, trainable_params: usize) -> Self {
+        Inferred {
+            policy,
+            trainable_params,
+            predicted_measure: None,
+            measure_gamma: None,
+            probe_policies: Vec::new(),
+        }
+    }
+    pub fn with_measure(mut self, m: Mat<f64>) -> Self {
+        self.predicted_measure = Some(m);
+        self
+    }
+    /// A predicted measure at discount `gamma` (`None`: the lab's).
+    pub fn with_measure_at(mut self, m: Mat<f64>, gamma: Option<f64>) -> Self {
+        self.predicted_measure = Some(m);
+        self.measure_gamma = gamma;
+        self
     }
 }
 
@@ -90,7 +128,7 @@ pub trait Representation: Send + Sync {
 /// The family's own inference: a task in, a policy and its cost out.
 pub trait NativeInference: Send + Sync {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred>;
-    /// The exact ceiling of the family's own inference (see [`crate::infer::Prepared::ceiling`]).
+    /// The exact ceiling of the family's own inference (see the inference phases' `Prepared::ceiling`).
     fn ceiling(
         &self,
         _task: &Task,
@@ -100,7 +138,7 @@ pub trait NativeInference: Send + Sync {
         None
     }
     /// Snapshots of the representation during training (see
-    /// [`crate::infer::Prepared::checkpoints`]), each with its own native inference.
+    /// `Prepared::checkpoints` of the inference phases), each with its own native inference.
     fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
         Vec::new()
     }

@@ -7,7 +7,7 @@
 use super::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
 use crate::exact;
-use crate::infer::Inferred;
+use crate::learn::Inferred;
 use crate::policy;
 use crate::tasks::Task;
 

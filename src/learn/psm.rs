@@ -65,7 +65,7 @@
 //! programs small: about 7 rounds and 0.16 s a task on a quiet machine (`urlab bench`); smaller
 //! first rounds or batches were slower (256/128: 0.30 s, 1024/512: 0.24 s against 0.21 s for
 //! the committed 2048/256 in the same probe, held-out seed 7). Solved by
-//! row generation ([`crate::infer::lp`], [`PSM_ROWGEN`]: first the 2048 rows most violated at
+//! row generation ([`crate::numerics::lp`], [`PSM_ROWGEN`]: first the 2048 rows most violated at
 //! the ball's maximiser of the objective, then up to 256 violated rows per round, and in the
 //! first 5 rounds rows with residual above 0.1 are dropped from the working set, so it stays
 //! near the few rows that bind); the full program gives the same optimum (tested).
@@ -130,9 +130,9 @@
 use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::infer::Inferred;
-use crate::infer::lp::{self, Program, RowGen, WBound};
+use crate::learn::Inferred;
 use crate::nn::Adam;
+use crate::numerics::lp::{self, Program, RowGen, WBound};
 use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
 use crate::tasks::Task;

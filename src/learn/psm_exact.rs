@@ -24,7 +24,7 @@
 //! `b = e_{(s0, stay)} / (1 - gamma)` (the always-stay policy) is a particular solution. The
 //! tests check `L Phi = 0` and `L b = e_{s0}` on the true `P`.
 //!
-//! # Inference (an LP, [`crate::infer::lp`])
+//! # Inference (an LP, [`crate::numerics::lp`])
 //!
 //! For each free start `s0`: `max_w rbar^T (Phi w + b)` subject to `Phi w + b >= 0` on every
 //! free `(s, a)` and `|w_k| <= 1/(1-gamma)` (implied by the flow, it only keeps every round of
@@ -45,8 +45,8 @@
 use super::{Context, Learner, NativeInference, Representation};
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::Result;
-use crate::infer::Inferred;
-use crate::infer::lp::{self, Program, RowGen, WBound};
+use crate::learn::Inferred;
+use crate::numerics::lp::{self, Program, RowGen, WBound};
 use crate::policy;
 use crate::tasks::Task;
 use faer::Mat;

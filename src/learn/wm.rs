@@ -18,7 +18,7 @@
 //!
 //! For a task `r`: for every dataset pair `(s, a)` draw `samples_per_pair` next states
 //! `s' ~ p_hat(. | s, a)` (seeded by the task's context), and fit the shared double DQN
-//! ([`crate::infer::dqn_core`]) on those `(s, a, s')` with reward `r(s')` and one-hot inputs.
+//! ([`crate::numerics::dqn_core`]) on those `(s, a, s')` with reward `r(s')` and one-hot inputs.
 //! The dataset's own `s'` is never used here. Trainable parameters = the Q-network's weights
 //! and biases (the paper's 588,800 counts the weights of 121-512-512-512-5).
 //!
@@ -41,9 +41,9 @@
 use super::{Context, DynamicsModel, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::infer::Inferred;
-use crate::infer::dqn_core::{self, DdqnParams};
+use crate::learn::Inferred;
 use crate::nn::{Adam, Init, Layer, Linear, Mlp, MlpBuilder, Relu, Scalar, loss};
+use crate::numerics::dqn_core::{self, DdqnParams};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;
