@@ -41,6 +41,41 @@ fn unflat(v: &[f64], n: usize, m: usize) -> Mat<f64> {
     Mat::from_fn(n, m, |i, j| v[i + j * n])
 }
 
+/// Gradcheck of an FB-style loss of two `n x d` head matrices and the `m x d` pre-normalisation
+/// `B` outputs `y`, through the `sqrt(d)` normalisation (`loss_of` returns the loss and its
+/// gradients w.r.t. both heads and the normalised `B` rows).
+fn fb_gradcheck(
+    f1: &Mat<f64>,
+    f2: &Mat<f64>,
+    y: &Mat<f64>,
+    loss_of: impl Fn(&Mat<f64>, &Mat<f64>, &Mat<f64>) -> (f64, [Mat<f64>; 2], Mat<f64>),
+) -> urlab::nn::gradcheck::GradCheck {
+    let (n, m, d) = (f1.nrows(), y.nrows(), f1.ncols());
+    let (_, dfs, db) = loss_of(f1, f2, y);
+    let dy = fb::normalise_rows_backward(y, &db);
+    let mut x = flat(f1);
+    x.extend(flat(f2));
+    x.extend(flat(y));
+    let mut g = flat(&dfs[0]);
+    g.extend(flat(&dfs[1]));
+    g.extend(flat(&dy));
+    let k = n * d;
+    check_gradient(
+        |v| {
+            loss_of(
+                &unflat(&v[..k], n, d),
+                &unflat(&v[k..2 * k], n, d),
+                &unflat(&v[2 * k..], m, d),
+            )
+            .0
+        },
+        &x,
+        &g,
+        1e-5,
+        1e-6,
+    )
+}
+
 /// Gradcheck of the training loss `fb_loss_weighted` (both pair estimators, a diagonal weight
 /// other than 1) through the `sqrt(d)` normalisation of `B`.
 #[test]
@@ -62,29 +97,7 @@ fn fb_weighted_loss_gradients_pass_gradcheck() {
                 all_pairs,
             )
         };
-        let (_, dfs, db) = loss_of(&f1, &f2, &y);
-        let dy = fb::normalise_rows_backward(&y, &db);
-        let mut x = flat(&f1);
-        x.extend(flat(&f2));
-        x.extend(flat(&y));
-        let mut g = flat(&dfs[0]);
-        g.extend(flat(&dfs[1]));
-        g.extend(flat(&dy));
-        let k = n * d;
-        let rep = check_gradient(
-            |v| {
-                loss_of(
-                    &unflat(&v[..k], n, d),
-                    &unflat(&v[k..2 * k], n, d),
-                    &unflat(&v[2 * k..], n, d),
-                )
-                .0
-            },
-            &x,
-            &g,
-            1e-5,
-            1e-6,
-        );
+        let rep = fb_gradcheck(&f1, &f2, &y, loss_of);
         assert!(rep.passed(), "all_pairs {all_pairs}: {rep}");
     }
 }
@@ -107,29 +120,7 @@ fn fb_sweep_and_ortho_losses_pass_gradcheck() {
         let (lo, dbo) = fb::ortho_loss(&b, &rho, 0.3);
         (l + lo, dfs, db + dbo)
     };
-    let (_, dfs, db) = loss_of(&f1, &f2, &y);
-    let dy = fb::normalise_rows_backward(&y, &db);
-    let mut x = flat(&f1);
-    x.extend(flat(&f2));
-    x.extend(flat(&y));
-    let mut g = flat(&dfs[0]);
-    g.extend(flat(&dfs[1]));
-    g.extend(flat(&dy));
-    let k = n * d;
-    let rep = check_gradient(
-        |v| {
-            loss_of(
-                &unflat(&v[..k], n, d),
-                &unflat(&v[k..2 * k], n, d),
-                &unflat(&v[2 * k..], m, d),
-            )
-            .0
-        },
-        &x,
-        &g,
-        1e-5,
-        1e-6,
-    );
+    let rep = fb_gradcheck(&f1, &f2, &y, loss_of);
     assert!(rep.passed(), "{rep}");
 }
 
