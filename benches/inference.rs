@@ -33,14 +33,16 @@ fn bench_inference(c: &mut Criterion) {
         .warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_secs(3));
     for learner in registry::LEARNERS {
-        let Ok(rep) = (learner.build)(&profile).and_then(|l| l.train(&ctx)) else {
+        let Ok(rep) = learner.build(&profile).and_then(|l| l.train(&ctx)) else {
             continue;
         };
         for (l, phase) in registry::valid_pairs()
             .into_iter()
             .filter(|(l, _)| l.name == learner.name)
         {
-            let Ok(prepared) = (phase.build)(&profile).and_then(|p| p.prepare(rep.as_ref(), &ctx))
+            let Ok(prepared) = phase
+                .build(&profile)
+                .and_then(|p| p.prepare(rep.as_ref(), &ctx))
             else {
                 continue;
             };

@@ -7,6 +7,7 @@ use std::hint::black_box;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::learn::{Context, psm};
+use urlab::profile::FromParams;
 use urlab::profile::Profile;
 use urlab::tasks;
 
@@ -26,16 +27,26 @@ fn bench_psm_lp(c: &mut Criterion) {
             profile: &profile,
             seed: 1,
         };
-        let rep = psm::PsmLearner::new(profile.psm.clone())
-            .unwrap()
-            .fit(&ctx)
-            .unwrap();
+        let rep = psm::PsmLearner::new(
+            profile
+                .section::<urlab::learn::psm::PsmParams>("psm")
+                .unwrap(),
+        )
+        .unwrap()
+        .fit(&ctx)
+        .unwrap();
         for t in [&goal, &rni] {
             for (name, rg) in [("full", false), ("rowgen", true)] {
                 let id = format!(
                     "{name}/codes={}/d={}/rows={}/{}",
-                    profile.psm.codes,
-                    profile.psm.d,
+                    profile
+                        .section::<urlab::learn::psm::PsmParams>("psm")
+                        .unwrap()
+                        .codes,
+                    profile
+                        .section::<urlab::learn::psm::PsmParams>("psm")
+                        .unwrap()
+                        .d,
                     rep.lp_rows.len(),
                     t.name
                 );

@@ -13,6 +13,7 @@ use urlab::learn::gcrl::goal_block;
 use urlab::learn::wm::ModelTrainer;
 use urlab::learn::{Context, Representation, StateFeatures};
 use urlab::numerics::dqn_core::{Block, Trainer, return_bounds};
+use urlab::profile::FromParams;
 use urlab::profile::Profile;
 use urlab::registry;
 use urlab::tasks;
@@ -66,20 +67,44 @@ fn training_steps(c: &mut Criterion) {
         // RL: one full-batch step over the 340 dataset transitions.
         let block = Block::over_states(eye.as_ref(), &triples, &goal.reward);
         let b = return_bounds(&block.transitions, 0.99);
-        let mut t = Trainer::new(&p.dqn.q, 0.99, n, 1, b);
+        let mut t = Trainer::new(
+            &p.section::<urlab::learn::dqn::DqnParams>("dqn").unwrap().q,
+            0.99,
+            n,
+            1,
+            b,
+        );
         g.bench_function(
             BenchmarkId::new(
                 "dqn_full_batch",
-                format!("{}/{}", p.name, hid(&p.dqn.q.hidden)),
+                format!(
+                    "{}/{}",
+                    p.name,
+                    hid(&p
+                        .section::<urlab::learn::dqn::DqnParams>("dqn")
+                        .unwrap()
+                        .q
+                        .hidden)
+                ),
             ),
             |bch| bch.iter(|| black_box(t.step(&block).unwrap())),
         );
         // WM: one full-batch step of the model.
-        let mut m = ModelTrainer::new(&p.wm, &ctx);
+        let mut m = ModelTrainer::new(
+            &p.section::<urlab::learn::wm::WmParams>("wm").unwrap(),
+            &ctx,
+        );
         g.bench_function(
             BenchmarkId::new(
                 "wm_model_full_batch",
-                format!("{}/{}", p.name, hid(&p.wm.hidden)),
+                format!(
+                    "{}/{}",
+                    p.name,
+                    hid(&p
+                        .section::<urlab::learn::wm::WmParams>("wm")
+                        .unwrap()
+                        .hidden)
+                ),
             ),
             |bch| bch.iter(|| black_box(m.step().unwrap())),
         );
@@ -88,12 +113,22 @@ fn training_steps(c: &mut Criterion) {
             .states
             .iter()
             .copied()
-            .take(p.gcrl.goals_per_block)
+            .take(
+                p.section::<urlab::learn::gcrl::GcrlParams>("gcrl")
+                    .unwrap()
+                    .goals_per_block,
+            )
             .collect();
-        let gamma = p.gcrl.gamma.unwrap_or(0.99);
+        let gamma = p
+            .section::<urlab::learn::gcrl::GcrlParams>("gcrl")
+            .unwrap()
+            .gamma
+            .unwrap_or(0.99);
         let gb = goal_block(&ctx, &goals, gamma);
         let mut t = Trainer::new(
-            &p.gcrl.q,
+            &p.section::<urlab::learn::gcrl::GcrlParams>("gcrl")
+                .unwrap()
+                .q,
             gamma,
             2 * n,
             1,
@@ -102,16 +137,39 @@ fn training_steps(c: &mut Criterion) {
         g.bench_function(
             BenchmarkId::new(
                 "gcrl_goal_block",
-                format!("{}/{}/goals{}", p.name, hid(&p.gcrl.q.hidden), goals.len()),
+                format!(
+                    "{}/{}/goals{}",
+                    p.name,
+                    hid(&p
+                        .section::<urlab::learn::gcrl::GcrlParams>("gcrl")
+                        .unwrap()
+                        .q
+                        .hidden),
+                    goals.len()
+                ),
             ),
             |bch| bch.iter(|| black_box(t.step(&gb).unwrap())),
         );
         // X+RL: one full-batch step of the head on 121-dim one-hot features.
-        let mut t = Trainer::new(&p.rl.q, 0.99, n, 1, b);
+        let mut t = Trainer::new(
+            &p.section::<urlab::infer::rl::RlParams>("rl").unwrap().q,
+            0.99,
+            n,
+            1,
+            b,
+        );
         g.bench_function(
             BenchmarkId::new(
                 "rl_head_full_batch",
-                format!("{}/{}", p.name, hid(&p.rl.q.hidden)),
+                format!(
+                    "{}/{}",
+                    p.name,
+                    hid(&p
+                        .section::<urlab::infer::rl::RlParams>("rl")
+                        .unwrap()
+                        .q
+                        .hidden)
+                ),
             ),
             |bch| bch.iter(|| black_box(t.step(&block).unwrap())),
         );
@@ -135,9 +193,11 @@ fn inference_per_task(c: &mut Criterion) {
             profile: p,
             seed: 0,
         };
-        let native = (registry::inference("native").unwrap().build)(p).unwrap();
+        let native = registry::inference("native").unwrap().build(p).unwrap();
         for name in ["dqn", "wm", "gcrl"] {
-            let rep = (registry::learner(name).unwrap().build)(p)
+            let rep = registry::learner(name)
+                .unwrap()
+                .build(p)
                 .unwrap()
                 .train(&ctx)
                 .unwrap();
@@ -154,7 +214,7 @@ fn inference_per_task(c: &mut Criterion) {
             }
         }
         let rep = OneHot(Mat::identity(n, n));
-        let rl = (registry::inference("rl").unwrap().build)(p).unwrap();
+        let rl = registry::inference("rl").unwrap().build(p).unwrap();
         let prep = rl.prepare(&rep, &ctx).unwrap();
         g.bench_function(
             BenchmarkId::new("onehot+rl", format!("{}/goal", p.name)),

@@ -7,6 +7,7 @@ use urlab::env::GridWorld;
 use urlab::learn::Context;
 use urlab::learn::psm::{PSM_ROWGEN, PsmLearner};
 use urlab::numerics::lp::RowGen;
+use urlab::profile::FromParams;
 use urlab::profile::Profile;
 use urlab::tasks;
 
@@ -25,7 +26,10 @@ fn main() {
         profile: &p,
         seed: a[0] as u64,
     };
-    let rep = PsmLearner::new(p.psm.clone()).unwrap().fit(&ctx).unwrap();
+    let rep = PsmLearner::new(p.section::<urlab::learn::psm::PsmParams>("psm").unwrap())
+        .unwrap()
+        .fit(&ctx)
+        .unwrap();
     let rg = RowGen {
         initial: a[1],
         batch: a[2],

@@ -35,9 +35,13 @@ struct RunArgs {
     /// Seeds per row (default: the profile's).
     #[arg(long)]
     seeds: Option<usize>,
-    /// quick | default | paper.
+    /// A built-in profile (quick | default | paper: profiles/<name>.toml) or a profile file.
     #[arg(long, default_value = "default")]
     profile: String,
+    /// Override one profile key, e.g. `--set fb.steps=5000` (repeatable; `none` switches an
+    /// optional value off, e.g. `--set fb.train_gamma=none`).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    set: Vec<String>,
     #[arg(long, default_value_t = 0.99)]
     gamma: f64,
     /// Output directory (default: results/ for the default profile, results/<profile>/ otherwise).
@@ -77,6 +81,15 @@ impl RunArgs {
         }
     }
 
+    /// The profile with every `--set` applied (validated when the spec is).
+    fn profile(&self) -> Result<Profile> {
+        let mut profile = Profile::by_name(&self.profile)?;
+        for s in &self.set {
+            profile.set(s)?;
+        }
+        Ok(profile)
+    }
+
     fn out_dir(&self, profile: &Profile) -> PathBuf {
         self.out.clone().unwrap_or_else(|| default_out_dir(profile))
     }
@@ -88,7 +101,7 @@ impl RunArgs {
         show_progress: bool,
         fresh: bool,
     ) -> Result<RunSpec> {
-        let profile = Profile::by_name(&self.profile)?;
+        let profile = self.profile()?;
         let spec = RunSpec {
             tables: self.tables()?,
             seeds: self.seeds.unwrap_or(profile.seeds),
@@ -112,7 +125,7 @@ fn default_out_dir(profile: &Profile) -> PathBuf {
     if profile.name == "default" {
         PathBuf::from("results")
     } else {
-        PathBuf::from("results").join(profile.name)
+        PathBuf::from("results").join(&profile.name)
     }
 }
 
@@ -206,7 +219,7 @@ enum Command {
     Reproduce {
         #[command(flatten)]
         run: RunArgs,
-        /// Print the plan and the profile's parameters, run nothing.
+        /// Print the plan (stderr) and the resolved profile as TOML (stdout), run nothing.
         #[arg(long)]
         dry_run: bool,
         /// Rerun the quick profile into a scratch directory and compare it with the committed
@@ -397,6 +410,7 @@ fn run(cli: Cli) -> Result<()> {
             let plan = Plan::build(spec)?;
             if dry_run {
                 print_plan(&plan);
+                print!("{}", registry::profile_toml(&plan.spec.profile)?);
                 return Ok(());
             }
             let t0 = std::time::Instant::now();
@@ -436,8 +450,7 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Bench { run } => {
-            let profile = Profile::by_name(&run.profile)?;
-            let out = run.out_dir(&profile).join("inference_cost.csv");
+            let out = run.out_dir(&run.profile()?).join("inference_cost.csv");
             urlab::io::check_output(&out)?;
             let scratch = std::env::temp_dir().join(format!("urlab-bench-{}", std::process::id()));
             let mut spec = run.spec(None, true, true)?;
@@ -469,7 +482,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
         } => {
             let profile = Profile::by_name(&profile)?;
-            let mut params = profile.morl.clone();
+            let mut params: urlab::morl::gpi_ls::MorlParams = profile.section("morl")?;
             params.seeds = seeds.unwrap_or(params.seeds);
             params.steps = steps.unwrap_or(params.steps);
             let out = out.unwrap_or_else(|| default_out_dir(&profile));
@@ -530,7 +543,10 @@ fn print_plan(plan: &Plan) {
         plan.spec.gamma,
         plan.spec.out_dir.display()
     ));
-    say(&format!("profile {:#?}", plan.spec.profile));
+    say(&format!(
+        "profile {} (resolved below; --set section.key=value overrides a key)",
+        plan.spec.profile.name
+    ));
     say(&format!(
         "suites: goal {} tasks, rni {} tasks",
         plan.suites[0].0.tasks.len(),

@@ -1,283 +1,486 @@
-//! Run profiles: every size, step count and learning rate of every family, in one place.
-//! `quick` runs in seconds (CI and tests), `default` is the committed table run, `paper` uses
-//! the paper's network sizes. `urlab reproduce --profile P --dry-run` prints one.
+//! Run profiles as data: every size, step count and learning rate of every family, in TOML.
+//!
+//! `profiles/quick.toml` (seconds; CI and tests), `profiles/default.toml` (the committed table
+//! run) and `profiles/paper.toml` (the paper's network sizes) are built in; `--profile FILE`
+//! reads a user profile and `--set section.key=value` (repeatable) overrides one key. A
+//! profile holds three top-level keys (`goal_tasks`, `rni_tasks`, `seeds`), an optional
+//! `base = "NAME|FILE"` whose keys it overrides, and one table per registry name (a learner or
+//! an inference phase, e.g. `[fb]`, `[sf]`, `[dqn.q]`), plus `[morl]` for `urlab morl`.
+//!
+//! A section is owned by its family's params type: every key the section does not give takes
+//! the type's `Default` (the defaults live in the type, next to their measured justification),
+//! then the merged table is deserialised with `deny_unknown_fields` and handed to the family's
+//! validating constructor ([`FromParams::new`]), the only way to build a learner or a phase.
+//! The registry resolves and validates every section before anything trains
+//! (`registry::check_profile`); an unknown section or key, a value of the wrong type or a bad
+//! value is an error naming the file, line, section and key. `urlab reproduce --dry-run`
+//! prints the resolved profile (defaults filled in).
+//!
+//! Optional values (`Option` fields) are written as a number (or name) or the string
+//! `"none"`, through [`opt`], so every resolved key is explicit.
 
 use crate::error::{Error, Result};
-use crate::infer::rl::RlParams;
-use crate::learn::acro::AcroParams;
-use crate::learn::csf::CsfParams;
-use crate::learn::diayn::DiaynParams;
-use crate::learn::dqn::DqnParams;
-use crate::learn::gcrl::GcrlParams;
-use crate::learn::hilp::HilpParams;
-use crate::learn::wm::WmParams;
-use crate::numerics::dqn_core::DdqnParams;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use std::collections::BTreeMap;
+use std::path::Path;
 
-/// All knobs of one profile.
+/// A learner or an inference phase built from its profile section: `Params` is the section's
+/// type (defaults in its `Default`), `new` the validating constructor.
+pub trait FromParams: Sized {
+    type Params: Serialize + DeserializeOwned + Default;
+    fn new(params: Self::Params) -> Result<Self>;
+}
+
+/// The params of a family without knobs: its section must be empty.
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoParams {}
+
+/// Where a key of a profile came from: a file and line, or a `--set` override.
+#[derive(Clone, Debug, PartialEq)]
+struct Origin {
+    file: String,
+    line: Option<usize>,
+}
+
+impl std::fmt::Display for Origin {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{} line {l}", self.file),
+            None => write!(f, "{}", self.file),
+        }
+    }
+}
+
+/// A resolved profile: the top-level knobs and the raw tables of its sections.
 #[derive(Clone, Debug)]
 pub struct Profile {
-    pub name: &'static str,
+    /// Built-in name, or the stem of the user's file (names the output directory).
+    pub name: String,
     /// Goal tasks per seed (0 = the whole suite, one per free cell).
     pub goal_tasks: usize,
     /// RNI tasks per seed (0 = the whole committed suite).
     pub rni_tasks: usize,
     /// Seeds per row.
     pub seeds: usize,
-    /// PVF (`learn::pvf`).
-    pub pvf: crate::learn::pvf::PvfParams,
-    /// RL (`dqn`): the per-task double DQN.
-    pub dqn: DqnParams,
-    /// DIAYN (`diayn`).
-    pub diayn: DiaynParams,
-    /// HILP (`hilp`).
-    pub hilp: HilpParams,
-    /// ACRO (`acro`).
-    pub acro: AcroParams,
-    /// CSF (`csf`).
-    pub csf: CsfParams,
-    /// FB (`learn::fb`).
-    pub fb: crate::learn::fb::FbParams,
-    /// Successor features over frozen features (`infer::sf`).
-    pub sf: crate::infer::sf::SfParams,
-    /// Learned PSM (`learn::psm`).
-    pub psm: crate::learn::psm::PsmParams,
-    /// Fast finetuning of latents (`infer::ff`).
-    pub ff: crate::infer::ff::FfParams,
-    /// Generalised policy improvement over policy sets (`infer::gpi`).
-    pub gpi: crate::infer::gpi::GpiParams,
-    /// Multi-objective learners of `urlab morl` (`morl::gpi_ls`).
-    pub morl: crate::morl::gpi_ls::MorlParams,
-    /// WM (`wm`): the world model and the double DQN run inside it.
-    pub wm: WmParams,
-    /// GCRL (`gcrl`): the goal-conditioned double DQN.
-    pub gcrl: GcrlParams,
-    /// X+RL (`rl` inference): the double-DQN head on frozen features.
-    pub rl: RlParams,
+    sections: BTreeMap<String, toml::Table>,
+    /// Origin of every `(section, top-level key)` and of every section header.
+    origins: BTreeMap<(String, String), Origin>,
+    /// The file the profile was read from (for errors about a section as a whole).
+    file: String,
 }
 
+const TOP_KEYS: [&str; 4] = ["base", "goal_tasks", "rni_tasks", "seeds"];
+
 impl Profile {
+    /// The built-in profiles, their files embedded in the binary.
     pub const NAMES: [&'static str; 3] = ["quick", "default", "paper"];
 
-    pub fn quick() -> Self {
-        Profile {
-            name: "quick",
-            goal_tasks: 8,
-            rni_tasks: 8,
-            seeds: 2,
-            pvf: crate::learn::pvf::PvfParams::default(),
-            dqn: DqnParams {
-                q: DdqnParams {
-                    hidden: vec![64, 64],
-                    steps: 800,
-                    ..DdqnParams::default()
-                },
-            },
-            diayn: DiaynParams {
-                rounds: 15,
-                sweeps: 100,
-                disc_steps: 30,
-                ..DiaynParams::default()
-            },
-            hilp: HilpParams {
-                hidden: vec![128, 128],
-                steps: 1500,
-                batch: 512,
-                ..HilpParams::default()
-            },
-            acro: AcroParams {
-                hidden: vec![128, 128],
-                head_hidden: 128,
-                walks: 100,
-                steps: 800,
-                batch: 256,
-                ..AcroParams::default()
-            },
-            csf: CsfParams {
-                hidden: vec![128, 128],
-                walks: 100,
-                steps: 800,
-                batch: 256,
-                ..CsfParams::default()
-            },
-            // Full batch (batch >= the 340 transitions), a few hundred steps.
-            fb: crate::learn::fb::FbParams {
-                hidden: 128,
-                steps: 300,
-                ..Default::default()
-            },
-            sf: crate::infer::sf::SfParams {
-                hidden: 128,
-                steps: 250,
-                ..Default::default()
-            },
-            psm: crate::learn::psm::PsmParams {
-                codes: 128,
-                ..Default::default()
-            },
-            ff: crate::infer::ff::FfParams::default(),
-            gpi: crate::infer::gpi::GpiParams::default(),
-            morl: crate::morl::gpi_ls::MorlParams {
-                seeds: 2,
-                steps: 4_000,
-                ..Default::default()
-            },
-            wm: WmParams {
-                hidden: vec![64, 32],
-                steps: 500,
-                lr: 3e-3,
-                samples_per_pair: 1,
-                q: DdqnParams {
-                    hidden: vec![64, 64],
-                    steps: 800,
-                    ..DdqnParams::default()
-                },
-            },
-            gcrl: GcrlParams {
-                q: DdqnParams {
-                    hidden: vec![64, 64],
-                    steps: 3000,
-                    lr: 2e-3,
-                    tau: 0.1,
-                    reward_scale: 0.1,
-                    ..DdqnParams::default()
-                },
-                goals_per_block: 8,
-                gamma: Some(0.9),
-            },
-            rl: RlParams {
-                q: DdqnParams {
-                    hidden: vec![64],
-                    steps: 800,
-                    ..DdqnParams::default()
-                },
-            },
+    fn builtin(name: &str) -> Option<&'static str> {
+        match name {
+            "quick" => Some(include_str!("../profiles/quick.toml")),
+            "default" => Some(include_str!("../profiles/default.toml")),
+            "paper" => Some(include_str!("../profiles/paper.toml")),
+            _ => None,
         }
-    }
-    pub fn default_profile() -> Self {
-        Profile {
-            name: "default",
-            goal_tasks: 0,
-            rni_tasks: 0,
-            seeds: 4,
-            pvf: crate::learn::pvf::PvfParams::default(),
-            dqn: DqnParams {
-                q: DdqnParams {
-                    hidden: vec![64, 64],
-                    steps: 1000,
-                    ..DdqnParams::default()
-                },
-            },
-            diayn: DiaynParams::default(),
-            hilp: HilpParams::default(),
-            acro: AcroParams::default(),
-            csf: CsfParams::default(),
-            fb: crate::learn::fb::FbParams::default(),
-            sf: crate::infer::sf::SfParams::default(),
-            psm: crate::learn::psm::PsmParams::default(),
-            ff: crate::infer::ff::FfParams::default(),
-            gpi: crate::infer::gpi::GpiParams::default(),
-            morl: crate::morl::gpi_ls::MorlParams::default(),
-            wm: WmParams {
-                hidden: vec![128, 64],
-                steps: 500,
-                lr: 3e-3,
-                samples_per_pair: 1,
-                q: DdqnParams {
-                    hidden: vec![64, 64],
-                    steps: 1000,
-                    ..DdqnParams::default()
-                },
-            },
-            gcrl: GcrlParams {
-                q: DdqnParams {
-                    hidden: vec![128, 128],
-                    steps: 4000,
-                    reward_scale: 0.1,
-                    ..DdqnParams::default()
-                },
-                goals_per_block: 8,
-                gamma: Some(0.9),
-            },
-            rl: RlParams {
-                q: DdqnParams {
-                    hidden: vec![128],
-                    steps: 1000,
-                    ..DdqnParams::default()
-                },
-            },
-        }
-    }
-    pub fn paper() -> Self {
-        Profile {
-            name: "paper",
-            // The paper's 121-512-512-512-5 network (588,800 weights).
-            dqn: DqnParams { q: paper_q() },
-            // HILP's own value network width (the paper fixes no size for it).
-            hilp: HilpParams {
-                hidden: vec![512, 512, 512],
-                ..HilpParams::default()
-            },
-            wm: WmParams {
-                hidden: vec![512, 512],
-                steps: 1000,
-                lr: 1e-3,
-                samples_per_pair: 1,
-                q: paper_q(),
-            },
-            gcrl: GcrlParams {
-                q: DdqnParams {
-                    hidden: vec![512, 512, 512],
-                    steps: 8000,
-                    lr: 5e-4,
-                    reward_scale: 0.1,
-                    ..DdqnParams::default()
-                },
-                goals_per_block: 8,
-                gamma: Some(0.9),
-            },
-            // A small head on the frozen features (the paper's CR head has 26,112 weights).
-            rl: RlParams {
-                q: DdqnParams {
-                    hidden: vec![256],
-                    steps: 2000,
-                    ..DdqnParams::default()
-                },
-            },
-            ..Self::default_profile()
-        }
-    }
-    /// Checks every family's params.
-    pub fn validate(&self) -> Result<()> {
-        self.dqn.validate()?;
-        self.wm.validate()?;
-        self.gcrl.validate()?;
-        self.rl.validate()?;
-        Ok(())
     }
 
-    pub fn by_name(name: &str) -> Result<Self> {
-        match name {
-            "quick" => Ok(Self::quick()),
-            "default" => Ok(Self::default_profile()),
-            "paper" => Ok(Self::paper()),
-            other => Err(Error::param(
+    /// The quick profile (`profiles/quick.toml`).
+    pub fn quick() -> Self {
+        Self::by_name("quick").expect("profiles/quick.toml is valid")
+    }
+    /// The default profile (`profiles/default.toml`).
+    pub fn default_profile() -> Self {
+        Self::by_name("default").expect("profiles/default.toml is valid")
+    }
+    /// The paper profile (`profiles/paper.toml`).
+    pub fn paper() -> Self {
+        Self::by_name("paper").expect("profiles/paper.toml is valid")
+    }
+
+    /// A built-in profile by name, or a TOML file by path.
+    pub fn by_name(name_or_file: &str) -> Result<Self> {
+        Self::load(name_or_file, 0)
+    }
+
+    fn load(name_or_file: &str, depth: usize) -> Result<Self> {
+        if depth > 8 {
+            return Err(Error::Input(format!(
+                "profile {name_or_file:?}: `base` chain deeper than 8 (a cycle?)"
+            )));
+        }
+        if let Some(text) = Self::builtin(name_or_file) {
+            let file = format!("profiles/{name_or_file}.toml");
+            return Self::parse(text, &file, name_or_file, depth);
+        }
+        let path = Path::new(name_or_file);
+        if !path.exists() {
+            return Err(Error::param(
                 "profile",
                 "name",
                 format!(
-                    "unknown profile {other:?}; expected one of {:?}",
+                    "{name_or_file:?} is neither a built-in profile {:?} nor an existing file",
                     Self::NAMES
                 ),
+            ));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let stem = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("profile")
+            .to_string();
+        Self::parse(&text, name_or_file, &stem, depth)
+    }
+
+    /// Parses a profile's TOML text; `file` names it in errors.
+    pub fn parse(text: &str, file: &str, name: &str, depth: usize) -> Result<Self> {
+        let doc: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            let line = e.span().map(|s| line_of(text, s.start));
+            Error::Input(format!(
+                "{}: {}",
+                Origin {
+                    file: file.into(),
+                    line
+                },
+                e.message()
+            ))
+        })?;
+        let mut profile = match doc.get("base") {
+            Some(toml::Value::String(b)) => {
+                let mut p = Self::load(b, depth + 1)?;
+                p.name = name.to_string();
+                p.file = file.to_string();
+                p
+            }
+            Some(other) => {
+                return Err(Error::Input(format!(
+                    "{file}: base: expected a profile name or file, got {other}"
+                )));
+            }
+            None => Profile {
+                name: name.to_string(),
+                goal_tasks: 0,
+                rni_tasks: 0,
+                seeds: 4,
+                sections: BTreeMap::new(),
+                origins: BTreeMap::new(),
+                file: file.to_string(),
+            },
+        };
+        let lines = key_lines(text);
+        for (key, value) in doc {
+            let origin = Origin {
+                file: file.to_string(),
+                line: lines.get(&(String::new(), key.clone())).copied(),
+            };
+            match (key.as_str(), value) {
+                ("base", _) => {}
+                (k @ ("goal_tasks" | "rni_tasks" | "seeds"), v) => {
+                    let n = v
+                        .as_integer()
+                        .and_then(|n| usize::try_from(n).ok())
+                        .ok_or_else(|| {
+                            Error::Input(format!(
+                                "{origin}: {k}: expected a whole number >= 0, got {v}"
+                            ))
+                        })?;
+                    match k {
+                        "goal_tasks" => profile.goal_tasks = n,
+                        "rni_tasks" => profile.rni_tasks = n,
+                        _ => profile.seeds = n,
+                    }
+                }
+                (section, toml::Value::Table(table)) => {
+                    for k in table.keys() {
+                        let line = lines.get(&(section.to_string(), k.clone())).copied();
+                        profile.origins.insert(
+                            (section.to_string(), k.clone()),
+                            Origin {
+                                file: file.to_string(),
+                                line,
+                            },
+                        );
+                    }
+                    let merged = profile.sections.entry(section.to_string()).or_default();
+                    deep_merge(merged, table);
+                }
+                (k, v) => {
+                    return Err(Error::Input(format!(
+                        "{origin}: {k} = {v}: a top-level key must be one of {TOP_KEYS:?}, \
+                         and a family's keys go in its [section]"
+                    )));
+                }
+            }
+        }
+        Ok(profile)
+    }
+
+    /// Applies one `section.key[.subkey]=value` override. The value is read as a TOML value
+    /// (`5000`, `0.95`, `[64, 64]`, `"none"`), or as a string when it is not one.
+    pub fn set(&mut self, assignment: &str) -> Result<()> {
+        let bad = |msg: String| Error::Input(format!("--set {assignment:?}: {msg}"));
+        let (path, value) = assignment
+            .split_once('=')
+            .ok_or_else(|| bad("expected section.key=value, e.g. fb.steps=5000".into()))?;
+        let keys: Vec<&str> = path.trim().split('.').map(str::trim).collect();
+        if keys.len() < 2 || keys.iter().any(|k| k.is_empty()) {
+            return Err(bad(
+                "the key must name a section and a key, e.g. fb.steps".into()
+            ));
+        }
+        let value = parse_value(value.trim());
+        let origin = Origin {
+            file: format!("--set {assignment}"),
+            line: None,
+        };
+        match keys[0] {
+            "goal_tasks" | "rni_tasks" | "seeds" | "base" => {
+                return Err(bad(format!(
+                    "{} is a top-level key; use --seeds or a profile file",
+                    keys[0]
+                )));
+            }
+            _ => {}
+        }
+        self.origins
+            .insert((keys[0].to_string(), keys[1].to_string()), origin);
+        let mut table = self.sections.entry(keys[0].to_string()).or_default();
+        for k in &keys[1..keys.len() - 1] {
+            let entry = table
+                .entry(k.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if !entry.is_table() {
+                *entry = toml::Value::Table(toml::Table::new());
+            }
+            table = entry.as_table_mut().expect("just made a table");
+        }
+        table.insert(keys[keys.len() - 1].to_string(), value);
+        Ok(())
+    }
+
+    /// The names of the sections the profile gives.
+    pub fn section_names(&self) -> impl Iterator<Item = &str> {
+        self.sections.keys().map(String::as_str)
+    }
+
+    /// The section `name` resolved into its params type: the type's defaults, overridden by
+    /// every key the profile gives. Errors name the file, line, section and key.
+    pub fn section<T: Serialize + DeserializeOwned + Default>(&self, name: &str) -> Result<T> {
+        let table = self.resolved_table::<T>(name)?;
+        self.deserialize(name, table)
+    }
+
+    /// The section `name` with every key resolved (for `--dry-run` and the fingerprint).
+    pub fn resolved_table<T: Serialize + DeserializeOwned + Default>(
+        &self,
+        name: &str,
+    ) -> Result<toml::Table> {
+        let mut table = toml::Table::try_from(T::default()).map_err(|e| {
+            Error::Failed(format!("[{name}]: defaults do not serialise as TOML: {e}"))
+        })?;
+        if let Some(given) = self.sections.get(name) {
+            deep_merge(&mut table, given.clone());
+        }
+        // Round trip through the type, so the printed table is exactly what the family reads.
+        let value: T = self.deserialize(name, table)?;
+        toml::Table::try_from(value)
+            .map_err(|e| Error::Failed(format!("[{name}]: does not serialise as TOML: {e}")))
+    }
+
+    fn deserialize<T: DeserializeOwned + Default + Serialize>(
+        &self,
+        name: &str,
+        table: toml::Table,
+    ) -> Result<T> {
+        toml::Value::Table(table.clone()).try_into().map_err(|e| {
+            // Find the key at fault: the first given key that fails on its own.
+            let given = self.sections.get(name).cloned().unwrap_or_default();
+            let culprit = given.keys().find(|k| {
+                let mut one = toml::Table::try_from(T::default()).unwrap_or_default();
+                let mut only = toml::Table::new();
+                only.insert((*k).clone(), given[*k].clone());
+                deep_merge(&mut one, only);
+                toml::Value::Table(one).try_into::<T>().is_err()
+            });
+            let msg = e.message().trim().to_string();
+            match culprit {
+                Some(k) => self.key_error(name, k, msg),
+                None => self.key_error(name, "", msg),
+            }
+        })
+    }
+
+    /// An error about `[section] key`, at the key's origin (file and line, or `--set`).
+    pub fn key_error(&self, section: &str, key: &str, msg: impl Into<String>) -> Error {
+        let origin = self
+            .origins
+            .get(&(section.to_string(), key.to_string()))
+            .map(|o| o.to_string())
+            .unwrap_or_else(|| self.file.clone());
+        let what = if key.is_empty() {
+            format!("[{section}]")
+        } else {
+            format!("[{section}] {key}")
+        };
+        Error::Input(format!("{origin}: {what}: {}", msg.into()))
+    }
+
+    /// The error for a section no registry entry owns.
+    pub fn unknown_section(&self, section: &str, known: &[&str]) -> Error {
+        let origin = self
+            .origins
+            .iter()
+            .find(|((s, _), _)| s == section)
+            .map(|(_, o)| o.to_string())
+            .unwrap_or_else(|| self.file.clone());
+        Error::Input(format!(
+            "{origin}: [{section}] is not a learner, an inference phase or [morl]; known sections: {}",
+            known.join(", ")
+        ))
+    }
+
+    /// The profile as TOML, given resolved section tables in order (what `--dry-run` prints).
+    pub fn to_toml(&self, resolved: &[(&str, toml::Table)]) -> String {
+        let mut out = format!(
+            "# profile {} ({}), every key resolved\ngoal_tasks = {}\nrni_tasks = {}\nseeds = {}\n",
+            self.name, self.file, self.goal_tasks, self.rni_tasks, self.seeds
+        );
+        for (name, table) in resolved {
+            if table.is_empty() {
+                continue;
+            }
+            let mut doc = toml::Table::new();
+            doc.insert(name.to_string(), toml::Value::Table(table.clone()));
+            out.push('\n');
+            out.push_str(&toml::to_string(&doc).expect("a table serialises"));
+        }
+        out
+    }
+}
+
+/// Overlays `over` on `base`: tables merge key by key, any other value replaces.
+fn deep_merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => deep_merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+/// A `--set` value: TOML when it parses as one, else the text as a string.
+fn parse_value(text: &str) -> toml::Value {
+    format!("v = {text}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(text.to_string()))
+}
+
+/// 1-based line of byte offset `at`.
+fn line_of(text: &str, at: usize) -> usize {
+    text[..at.min(text.len())].matches('\n').count() + 1
+}
+
+/// The line of every `(section, top-level key)` of a profile's text (`("", key)` for
+/// top-level keys; a key of `[dqn.q]` is filed under `("dqn", "q")`, as is the header).
+fn key_lines(text: &str) -> BTreeMap<(String, String), usize> {
+    let mut out = BTreeMap::new();
+    let mut section = String::new();
+    let mut sub: Option<String> = None;
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.split('#').next().unwrap_or("").trim();
+        if let Some(h) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            let mut parts = h.split('.').map(|p| p.trim().to_string());
+            section = parts.next().unwrap_or_default();
+            sub = parts.next();
+            if let Some(s) = &sub {
+                out.entry((section.clone(), s.clone())).or_insert(i + 1);
+            }
+            continue;
+        }
+        if let Some((k, _)) = line.split_once('=') {
+            let k = k.trim().to_string();
+            let key = sub.clone().unwrap_or(k);
+            out.entry((section.clone(), key)).or_insert(i + 1);
+        }
+    }
+    out
+}
+
+/// Serde for `Option<T>` fields of params: `None` is the string `"none"`, so a resolved
+/// profile spells every key (TOML has no null) and `--set fb.train_gamma=none` switches a
+/// default-on option off.
+pub mod opt {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<T: Serialize, S: Serializer>(v: &Option<T>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(v) => v.serialize(s),
+            None => s.serialize_str("none"),
+        }
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OrNone<T> {
+        Tag(NoneTag),
+        Some(T),
+    }
+
+    struct NoneTag;
+    impl<'de> Deserialize<'de> for NoneTag {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            let s = String::deserialize(d)?;
+            if s == "none" {
+                Ok(NoneTag)
+            } else {
+                Err(serde::de::Error::custom("not none"))
+            }
+        }
+    }
+
+    pub fn deserialize<'de, T: Deserialize<'de>, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Option<T>, D::Error> {
+        match OrNone::<T>::deserialize(d) {
+            Ok(OrNone::Tag(_)) => Ok(None),
+            Ok(OrNone::Some(v)) => Ok(Some(v)),
+            Err(_) => Err(serde::de::Error::custom(
+                "expected a value of the key's type or \"none\"",
             )),
         }
     }
 }
 
-/// The paper's double-DQN network, 121-512-512-512-5, with more steps for the wider net.
-fn paper_q() -> DdqnParams {
-    DdqnParams {
-        hidden: vec![512, 512, 512],
-        steps: 3000,
-        lr: 5e-4,
-        ..DdqnParams::default()
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn key_lines_file_keys_under_their_sections() {
+        let text = "seeds = 2\n[fb]\nsteps = 3 # c\n[dqn.q]\nsteps = 5\n";
+        let l = key_lines(text);
+        assert_eq!(l[&(String::new(), "seeds".to_string())], 1);
+        assert_eq!(l[&("fb".to_string(), "steps".to_string())], 3);
+        assert_eq!(l[&("dqn".to_string(), "q".to_string())], 4);
+    }
+
+    #[test]
+    fn set_parses_values_and_nests_keys() {
+        let mut p = Profile::parse("", "x.toml", "x", 0).unwrap();
+        p.set("dqn.q.hidden=[8, 8]").unwrap();
+        p.set("fb.steps=abc").unwrap();
+        assert_eq!(
+            p.sections["dqn"]["q"]["hidden"],
+            toml::Value::Array(vec![8.into(), 8.into()])
+        );
+        assert_eq!(p.sections["fb"]["steps"], toml::Value::String("abc".into()));
+        assert!(p.set("steps=3").is_err());
+        assert!(p.set("fb.steps").is_err());
     }
 }

@@ -2,14 +2,14 @@
 //! style). Names are stable: they appear in results, the CLI and the table definitions.
 //! Valid (learner, inference) pairs follow from declared capabilities alone.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::infer::{self, Inference};
 use crate::learn::{self, Caps, Learner};
-use crate::profile::Profile;
+use crate::profile::{FromParams, Profile};
 
 /// A reward-free learner.
 pub struct LearnerEntry {
-    /// Stable registry name.
+    /// Stable registry name; also the name of its profile section.
     pub name: &'static str,
     /// The paper's family (Table 3 row name).
     pub family: &'static str,
@@ -17,76 +17,178 @@ pub struct LearnerEntry {
     pub summary: &'static str,
     /// Capabilities its representation exposes (checked by the contract tests).
     pub caps: Caps,
-    /// Builds the learner with validated parameters from a profile.
-    pub build: fn(&Profile) -> Result<Box<dyn Learner>>,
+    make: fn(&Profile, &str) -> Result<Box<dyn Learner>>,
+    resolve: fn(&Profile, &str) -> Result<toml::Table>,
 }
 
 /// A reward-based phase.
 pub struct InferenceEntry {
+    /// Stable registry name; also the name of its profile section.
     pub name: &'static str,
     pub summary: &'static str,
     /// Capabilities a representation must expose.
     pub requires: Caps,
-    pub build: fn(&Profile) -> Result<Box<dyn Inference>>,
+    make: fn(&Profile, &str) -> Result<Box<dyn Inference>>,
+    resolve: fn(&Profile, &str) -> Result<toml::Table>,
 }
 
-const fn l(
+impl LearnerEntry {
+    /// The learner, built by its validating constructor from its profile section.
+    pub fn build(&self, profile: &Profile) -> Result<Box<dyn Learner>> {
+        (self.make)(profile, self.name).map_err(|e| at_key(profile, self.name, e))
+    }
+}
+
+impl InferenceEntry {
+    /// The phase, built by its validating constructor from its profile section.
+    pub fn build(&self, profile: &Profile) -> Result<Box<dyn Inference>> {
+        (self.make)(profile, self.name).map_err(|e| at_key(profile, self.name, e))
+    }
+}
+
+fn make_learner<T: FromParams + Learner + 'static>(
+    p: &Profile,
+    section: &str,
+) -> Result<Box<dyn Learner>> {
+    Ok(Box::new(T::new(p.section(section)?)?))
+}
+
+fn make_inference<T: FromParams + Inference + 'static>(
+    p: &Profile,
+    section: &str,
+) -> Result<Box<dyn Inference>> {
+    Ok(Box::new(T::new(p.section(section)?)?))
+}
+
+fn resolve<T: FromParams>(p: &Profile, section: &str) -> Result<toml::Table> {
+    p.resolved_table::<T::Params>(section)
+}
+
+fn resolve_params<T: serde::Serialize + serde::de::DeserializeOwned + Default>(
+    p: &Profile,
+    section: &str,
+) -> Result<toml::Table> {
+    p.resolved_table::<T>(section)
+}
+
+/// A parameter error of a constructor, placed at its key in the profile (file and line, or
+/// the `--set` that gave it). A nested owner (`dqn.q`) names the nested table.
+fn at_key(profile: &Profile, section: &str, e: Error) -> Error {
+    match e {
+        Error::Param { owner, field, msg } => {
+            let key = match owner.split_once('.') {
+                Some((_, sub)) => format!("{sub}.{field}"),
+                None => field,
+            };
+            profile.key_error(section, &key, msg)
+        }
+        other => other,
+    }
+}
+
+/// A learner whose params are `T::Params`, section `name`.
+const fn l<T: FromParams + Learner + 'static>(
     name: &'static str,
     family: &'static str,
     caps: Caps,
     summary: &'static str,
-    build: fn(&Profile) -> Result<Box<dyn Learner>>,
 ) -> LearnerEntry {
     LearnerEntry {
         name,
         family,
         summary,
         caps,
-        build,
+        make: make_learner::<T>,
+        resolve: resolve::<T>,
     }
 }
 
-const fn i(
+/// An inference phase whose params are `T::Params`, section `name`.
+const fn i<T: FromParams + Inference + 'static>(
     name: &'static str,
     requires: Caps,
     summary: &'static str,
-    build: fn(&Profile) -> Result<Box<dyn Inference>>,
 ) -> InferenceEntry {
     InferenceEntry {
         name,
         summary,
         requires,
-        build,
+        make: make_inference::<T>,
+        resolve: resolve::<T>,
     }
 }
 
-/// Every learner: one line each (name, paper family, capabilities, summary, builder).
+/// Every learner: one line each (type, name = profile section, paper family, capabilities, summary).
 #[rustfmt::skip]
 pub static LEARNERS: &[LearnerEntry] = &[
-    l("oracle", "Oracle", Caps::NATIVE, "value iteration on the true MDP (exact optimum)", |_| Ok(Box::new(learn::oracle::OracleLearner))),
-    l("one-step-exact", "1-step (exact)", Caps::NATIVE, "greedy on the exact Q of the uniform behaviour policy (one policy-improvement step)", |_| Ok(Box::new(learn::one_step_exact::OneStepExactLearner))),
-    l("fb", "SF", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "discrete forward-backward representation (two F heads, normalised B), z = E[r B]", |p| Ok(Box::new(learn::fb::FbLearner::new(p.fb.clone())?))),
-    l("psm", "PSM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "proto successor measures over a codebook of random policies, LP (row generation) inference", |p| Ok(Box::new(learn::psm::PsmLearner::new(p.psm.clone())?))),
-    l("psm-exact", "PSM (exact)", Caps::NATIVE, "exact proto successor measures (null space of the true Bellman flow), LP inference", |_| Ok(Box::new(learn::psm_exact::PsmExactLearner { row_generation: false }))),
-    l("pvf", "PVF", Caps::NATIVE.with(Caps::FEATURES), "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference", |p| Ok(Box::new(learn::pvf::PvfLearner::new(p.pvf.clone())?))),
-    l("dqn", "RL", Caps::NATIVE, "offline double DQN on one-hot states, one network per task", |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?))),
-    l("wm", "WM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::DYNAMICS), "single-step world model p(s'|s,a), then double DQN on model transitions", |p| Ok(Box::new(learn::wm::WmLearner::new(p.wm.clone())?))),
-    l("gcrl", "GCRL", Caps::NATIVE.with(Caps::FEATURES), "goal-conditioned double DQN Q(s,a,g), goals relabelled over dataset states", |p| Ok(Box::new(learn::gcrl::GcrlLearner::new(p.gcrl.clone())?))),
-    l("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES).with(Caps::POLICY_SET), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search", |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?))),
-    l("hilp", "GCRL+SF", Caps::FEATURES, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning", |p| Ok(Box::new(learn::hilp::Hilp::new(p.hilp.clone())?))),
-    l("acro", "CR", Caps::FEATURES, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output", |p| Ok(Box::new(learn::acro::Acro::new(p.acro.clone())?))),
-    l("csf", "MISL+SF", Caps::FEATURES, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills", |p| Ok(Box::new(learn::csf::Csf::new(p.csf.clone())?))),
+    l::<learn::oracle::OracleLearner>("oracle", "Oracle", Caps::NATIVE, "value iteration on the true MDP (exact optimum)"),
+    l::<learn::one_step_exact::OneStepExactLearner>("one-step-exact", "1-step (exact)", Caps::NATIVE, "greedy on the exact Q of the uniform behaviour policy (one policy-improvement step)"),
+    l::<learn::fb::FbLearner>("fb", "SF", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "discrete forward-backward representation (two F heads, normalised B), z = E[r B]"),
+    l::<learn::psm::PsmLearner>("psm", "PSM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "proto successor measures over a codebook of random policies, LP (row generation) inference"),
+    l::<learn::psm_exact::PsmExactLearner>("psm-exact", "PSM (exact)", Caps::NATIVE, "exact proto successor measures (null space of the true Bellman flow), LP inference"),
+    l::<learn::pvf::PvfLearner>("pvf", "PVF", Caps::NATIVE.with(Caps::FEATURES), "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference"),
+    l::<learn::dqn::DqnLearner>("dqn", "RL", Caps::NATIVE, "offline double DQN on one-hot states, one network per task"),
+    l::<learn::wm::WmLearner>("wm", "WM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::DYNAMICS), "single-step world model p(s'|s,a), then double DQN on model transitions"),
+    l::<learn::gcrl::GcrlLearner>("gcrl", "GCRL", Caps::NATIVE.with(Caps::FEATURES), "goal-conditioned double DQN Q(s,a,g), goals relabelled over dataset states"),
+    l::<learn::diayn::Diayn>("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES).with(Caps::POLICY_SET), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search"),
+    l::<learn::hilp::Hilp>("hilp", "GCRL+SF", Caps::FEATURES, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning"),
+    l::<learn::acro::Acro>("acro", "CR", Caps::FEATURES, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output"),
+    l::<learn::csf::Csf>("csf", "MISL+SF", Caps::FEATURES, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills"),
 ];
 
-/// Every inference phase: one line each (name, required capabilities, summary, builder).
+/// Every inference phase: one line each (type, name = profile section, required capabilities, summary).
 #[rustfmt::skip]
 pub static INFERENCES: &[InferenceEntry] = &[
-    i("native", Caps::NATIVE, "the family's own reward-based phase", |_| Ok(Box::new(infer::native::Native))),
-    i("sf", Caps::FEATURES, "successor features over the representation's state features, z = least squares of r on phi", |p| Ok(Box::new(infer::sf::Sf::new(p.sf.clone())?))),
-    i("rl", Caps::FEATURES, "offline double DQN with a small MLP head on frozen state features", |p| Ok(Box::new(infer::rl::RlHead::new(p.rl.clone())?))),
-    i("ff", Caps::LATENT, "fast finetuning: cross-entropy search of the latent, scored by the predicted measure", |p| Ok(Box::new(infer::ff::Ff::new(p.ff.clone())?))),
-    i("gpi", Caps::POLICY_SET, "generalised policy improvement: greedy in max_i M_hat_i r over the representation's policy set", |p| Ok(Box::new(infer::gpi::Gpi::new(&p.gpi)?))),
+    i::<infer::native::Native>("native", Caps::NATIVE, "the family's own reward-based phase"),
+    i::<infer::sf::Sf>("sf", Caps::FEATURES, "successor features over the representation's state features, z = least squares of r on phi"),
+    i::<infer::rl::RlHead>("rl", Caps::FEATURES, "offline double DQN with a small MLP head on frozen state features"),
+    i::<infer::ff::Ff>("ff", Caps::LATENT, "fast finetuning: cross-entropy search of the latent, scored by the predicted measure"),
+    i::<infer::gpi::Gpi>("gpi", Caps::POLICY_SET, "generalised policy improvement: greedy in max_i M_hat_i r over the representation's policy set"),
 ];
+
+/// Profile sections outside the registry: (name, resolver).
+#[allow(clippy::type_complexity)]
+pub static OTHER_SECTIONS: &[(&str, fn(&Profile, &str) -> Result<toml::Table>)] =
+    &[("morl", resolve_params::<crate::morl::gpi_ls::MorlParams>)];
+
+/// Every section of `profile` resolved (defaults filled in), in registry order: learners,
+/// inference phases, then [`OTHER_SECTIONS`]. Fails on the first bad key or value, and on a
+/// section no entry owns.
+pub fn resolve_profile(profile: &Profile) -> Result<Vec<(&'static str, toml::Table)>> {
+    let known: Vec<&str> = LEARNERS
+        .iter()
+        .map(|e| e.name)
+        .chain(INFERENCES.iter().map(|e| e.name))
+        .chain(OTHER_SECTIONS.iter().map(|(n, _)| *n))
+        .collect();
+    if let Some(bad) = profile.section_names().find(|s| !known.contains(s)) {
+        return Err(profile.unknown_section(bad, &known));
+    }
+    let mut out = Vec::new();
+    for e in LEARNERS {
+        e.build(profile)?;
+        out.push((e.name, (e.resolve)(profile, e.name)?));
+    }
+    for e in INFERENCES {
+        e.build(profile)?;
+        out.push((e.name, (e.resolve)(profile, e.name)?));
+    }
+    for (name, resolve) in OTHER_SECTIONS {
+        out.push((*name, resolve(profile, name)?));
+    }
+    Ok(out)
+}
+
+/// Validates every section of `profile` through its owner's constructor (before anything
+/// trains).
+pub fn check_profile(profile: &Profile) -> Result<()> {
+    resolve_profile(profile).map(|_| ())
+}
+
+/// The resolved profile as TOML (what `reproduce --dry-run` prints and the fingerprint hashes).
+pub fn profile_toml(profile: &Profile) -> Result<String> {
+    Ok(profile.to_toml(&resolve_profile(profile)?))
+}
 
 pub fn learner(name: &str) -> Option<&'static LearnerEntry> {
     LEARNERS.iter().find(|e| e.name == name)

@@ -50,7 +50,8 @@ impl Fixture {
         }
     }
     fn train(&self, learner: &LearnerEntry, seed: u64) -> Box<dyn Representation> {
-        let rep = (learner.build)(&self.profile)
+        let rep = learner
+            .build(&self.profile)
             .unwrap()
             .train(&self.ctx(seed))
             .unwrap();
@@ -71,10 +72,7 @@ impl Fixture {
         seed: u64,
     ) -> Vec<Option<(f64, f64)>> {
         let ctx = self.ctx(seed);
-        let prepared = (i.build)(&self.profile)
-            .unwrap()
-            .prepare(rep, &ctx)
-            .unwrap();
+        let prepared = i.build(&self.profile).unwrap().prepare(rep, &ctx).unwrap();
         let env = &self.env;
         self.tasks
             .iter()

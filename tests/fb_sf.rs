@@ -12,6 +12,7 @@ use urlab::infer::Inference;
 use urlab::infer::sf;
 use urlab::learn::{Context, Cumulant, Learner, fb};
 use urlab::nn::gradcheck::check_gradient;
+use urlab::profile::FromParams;
 use urlab::profile::Profile;
 use urlab::score;
 use urlab::tasks;
@@ -209,7 +210,7 @@ fn sf_regression_is_exact_least_squares_for_both_cumulants() {
         steps: 1,
         hidden: 8,
         batch: 8,
-        ..profile.sf.clone()
+        ..profile.section::<urlab::infer::sf::SfParams>("sf").unwrap()
     };
     let (phi, _) = urlab::learn::pvf::laplacian_features(&data, 10).unwrap();
     let zt: Vec<f64> = (0..10).map(|k| (k as f64 - 4.5) / 3.0).collect();
@@ -391,7 +392,7 @@ fn diag_fb() {
         seed: 5,
     };
     let t0 = std::time::Instant::now();
-    let mut p = profile.fb.clone();
+    let mut p = profile.section::<urlab::learn::fb::FbParams>("fb").unwrap();
     let ev = |k: &str| std::env::var(k).ok();
     if let Some(v) = ev("FB_STEPS") {
         p.steps = v.parse().unwrap();
@@ -499,7 +500,7 @@ fn diag_sf() {
         profile: &profile,
         seed: 5,
     };
-    let mut p = profile.sf.clone();
+    let mut p = profile.section::<urlab::infer::sf::SfParams>("sf").unwrap();
     let ev = |k: &str| std::env::var(k).ok();
     if let Some(v) = ev("FB_STEPS") {
         p.steps = v.parse().unwrap();
@@ -526,12 +527,12 @@ fn diag_sf() {
         urlab::learn::Cumulant::Next,
     );
     let t0 = std::time::Instant::now();
-    let sf = urlab::infer::sf::Sf::new(p).unwrap();
+    let sf = urlab::infer::sf::Sf::new(p.clone()).unwrap();
     let prep = sf.prepare(&rep, &c).unwrap();
     println!("prepare {:?}", t0.elapsed());
     let suite = tasks::goal_suite(&env);
     {
-        let raw = urlab::infer::sf::train_sf(&rep.0, rep.1, &c, &sf.params).unwrap();
+        let raw = urlab::infer::sf::train_sf(&rep.0, rep.1, &c, &p).unwrap();
         for t in suite.tasks.iter().step_by(20) {
             let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
             let pi = raw.psi.policy(&z);
@@ -590,13 +591,13 @@ fn diag_hilp_cumulant() {
     };
     let ln = std::env::var("LEARNER").unwrap_or_else(|_| "hilp".into());
     let entry = urlab::registry::learner(&ln).unwrap();
-    let rep = (entry.build)(&profile).unwrap().train(&c).unwrap();
+    let rep = entry.build(&profile).unwrap().train(&c).unwrap();
     let suite = tasks::goal_suite(&env);
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
     for cum in [Cumulant::Next, Cumulant::Difference] {
         let p = sf::SfParams {
             cumulant: Some(cum),
-            ..profile.sf.clone()
+            ..profile.section::<urlab::infer::sf::SfParams>("sf").unwrap()
         };
         let prep = sf::Sf::new(p).unwrap().prepare(rep.as_ref(), &c).unwrap();
         for (name, ts) in [("goal", &suite.tasks), ("rni", &rni.tasks)] {
@@ -621,13 +622,13 @@ fn diag_rows() {
     let (env, data) = setup();
     let mut profile = Profile::default_profile();
     if let Ok(v) = std::env::var("FB_MIX") {
-        profile.fb.mix_ratio = v.parse().unwrap();
+        profile.set(&format!("fb.mix_ratio={}", v)).unwrap();
     }
     if let Ok(v) = std::env::var("FB_STEPS") {
-        profile.fb.steps = v.parse().unwrap();
+        profile.set(&format!("fb.steps={}", v)).unwrap();
     }
     if let Ok(v) = std::env::var("SF_MIX") {
-        profile.sf.mix_ratio = v.parse().unwrap();
+        profile.set(&format!("sf.mix_ratio={}", v)).unwrap();
     }
     let c = Context {
         env: &env,
@@ -642,13 +643,17 @@ fn diag_rows() {
     for row in rows.split(',') {
         let (ln, inf_name) = row.split_once('+').unwrap();
         let t0 = std::time::Instant::now();
-        let rep = (urlab::registry::learner(ln).unwrap().build)(&profile)
+        let rep = urlab::registry::learner(ln)
+            .unwrap()
+            .build(&profile)
             .unwrap()
             .train(&c)
             .unwrap();
         let t_train = t0.elapsed();
         let t1 = std::time::Instant::now();
-        let prep = (urlab::registry::inference(inf_name).unwrap().build)(&profile)
+        let prep = urlab::registry::inference(inf_name)
+            .unwrap()
+            .build(&profile)
             .unwrap()
             .prepare(rep.as_ref(), &c)
             .unwrap();

@@ -92,7 +92,7 @@ fn gpi_theorem_holds_with_exact_measures_on_random_tasks() {
     let env = GridWorld::four_room();
     let data = Dataset::full_coverage(&env);
     let profile = Profile::quick();
-    let gpi = (registry::inference("gpi").unwrap().build)(&profile).unwrap();
+    let gpi = registry::inference("gpi").unwrap().build(&profile).unwrap();
     let mut rng = StdRng::seed_from_u64(12);
     for (k, gamma) in [0.9, 0.99, 0.5].into_iter().enumerate() {
         let set: Vec<Policy> = (0..4)
@@ -137,18 +137,26 @@ fn gpi_over_diayn_skills_is_at_least_every_skill() {
         profile: &profile,
         seed: 3,
     };
-    let rep = (registry::learner("diayn").unwrap().build)(&profile)
+    let rep = registry::learner("diayn")
+        .unwrap()
+        .build(&profile)
         .unwrap()
         .train(&ctx)
         .unwrap();
     let set = rep.policy_set().expect("diayn declares a policy set");
-    let gpi = (registry::inference("gpi").unwrap().build)(&profile).unwrap();
+    let gpi = registry::inference("gpi").unwrap().build(&profile).unwrap();
     let prepared = gpi.prepare(rep.as_ref(), &ctx).unwrap();
     let mut rng = StdRng::seed_from_u64(5);
     for t in 0..3 {
         let task = random_task(&env, &mut rng, t);
         let members = set.members(&task, &ctx).unwrap();
-        assert_eq!(members.len(), profile.diayn.n_skills);
+        assert_eq!(
+            members.len(),
+            profile
+                .section::<urlab::learn::diayn::DiaynParams>("diayn")
+                .unwrap()
+                .n_skills
+        );
         let policies: Vec<Policy> = members.iter().map(|m| m.policy.clone()).collect();
         for m in &members {
             let exact_m = exact::successor_measure(&env, &m.policy, 0.99).unwrap();
@@ -171,7 +179,9 @@ fn latent_sets_are_the_inferred_latent_plus_one_fixed_sample() {
         profile: &profile,
         seed: 1,
     };
-    let rep = (registry::learner("psm").unwrap().build)(&profile)
+    let rep = registry::learner("psm")
+        .unwrap()
+        .build(&profile)
         .unwrap()
         .train(&ctx)
         .unwrap();
@@ -183,7 +193,13 @@ fn latent_sets_are_the_inferred_latent_plus_one_fixed_sample() {
     );
     let a = set.members(&t1, &ctx).unwrap();
     let b = set.members(&t2, &ctx).unwrap();
-    assert_eq!(a.len(), 1 + profile.gpi.sampled_latents);
+    assert_eq!(
+        a.len(),
+        1 + profile
+            .section::<urlab::infer::gpi::GpiParams>("gpi")
+            .unwrap()
+            .sampled_latents
+    );
     // Same seed: the sampled latents (members 1..) predict the same measures on every task.
     for (x, y) in a.iter().zip(&b).skip(1) {
         assert_eq!(x.measure, y.measure);

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use urlab::profile::FromParams;
 
 fn urlab() -> Command {
     Command::new(env!("CARGO_BIN_EXE_urlab"))
@@ -168,7 +169,12 @@ fn case3_psm_on_a_three_cell_corridor_does_not_panic() {
         profile: &profile,
         seed: 1,
     };
-    let learner = urlab::learn::psm::PsmLearner::new(profile.psm.clone()).unwrap();
+    let learner = urlab::learn::psm::PsmLearner::new(
+        profile
+            .section::<urlab::learn::psm::PsmParams>("psm")
+            .unwrap(),
+    )
+    .unwrap();
     // A representation or an error; the process must not abort.
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         learner.train(&ctx).map(|_| ())

@@ -17,7 +17,7 @@ fn summary(table: u8) -> Summary {
     let path = format!("results/table{table}_summary.csv");
     let mut reader = csv::Reader::from_path(&path)
         .unwrap_or_else(|e| panic!("{path}: {e} (run `urlab reproduce`)"));
-    let headers = reader.headers().unwrap().clone();
+    let headers = reader.headers().unwrap();
     let col = |name: &str| {
         headers
             .iter()

@@ -5,6 +5,7 @@ use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::learn::{Caps, Context, Learner};
 use urlab::nn::gradcheck;
+use urlab::profile::FromParams;
 use urlab::profile::Profile;
 use urlab::registry;
 use urlab::score::{TaskTruth, accuracy};
@@ -26,7 +27,12 @@ fn diayn_discriminates_its_skills_and_search_beats_uniform() {
         profile: &profile,
         seed: 7,
     };
-    let learner = urlab::learn::diayn::Diayn::new(profile.diayn.clone()).unwrap();
+    let learner = urlab::learn::diayn::Diayn::new(
+        profile
+            .section::<urlab::learn::diayn::DiaynParams>("diayn")
+            .unwrap(),
+    )
+    .unwrap();
     let rep = learner.train(&ctx).unwrap();
     let diag = rep.diagnostics();
     eprintln!("diayn diagnostics: {diag:?}");
@@ -89,7 +95,13 @@ fn spearman(x: &[f64], y: &[f64]) -> f64 {
 #[test]
 fn hilp_distances_rank_like_shortest_paths() {
     let (env, data, profile) = setup();
-    assert_eq!(profile.hilp.expectile, 0.95);
+    assert_eq!(
+        profile
+            .section::<urlab::learn::hilp::HilpParams>("hilp")
+            .unwrap()
+            .expectile,
+        0.95
+    );
     let ctx = Context {
         env: &env,
         data: &data,
@@ -97,10 +109,14 @@ fn hilp_distances_rank_like_shortest_paths() {
         profile: &profile,
         seed: 11,
     };
-    let rep = urlab::learn::hilp::Hilp::new(profile.hilp.clone())
-        .unwrap()
-        .train(&ctx)
-        .unwrap();
+    let rep = urlab::learn::hilp::Hilp::new(
+        profile
+            .section::<urlab::learn::hilp::HilpParams>("hilp")
+            .unwrap(),
+    )
+    .unwrap()
+    .train(&ctx)
+    .unwrap();
     let phi = rep.features().unwrap().phi();
     let free = env.free_states();
     let (mut learned, mut truth) = (Vec::new(), Vec::new());
@@ -137,7 +153,9 @@ fn hilp_distances_rank_like_shortest_paths() {
         }
         e / n
     };
-    let mut p05 = profile.hilp.clone();
+    let mut p05 = profile
+        .section::<urlab::learn::hilp::HilpParams>("hilp")
+        .unwrap();
     p05.expectile = 0.5;
     let rep05 = urlab::learn::hilp::Hilp::new(p05)
         .unwrap()
@@ -158,10 +176,14 @@ fn acro_inverse_model_beats_chance_at_k1() {
         profile: &profile,
         seed: 5,
     };
-    let rep = urlab::learn::acro::Acro::new(profile.acro.clone())
-        .unwrap()
-        .train(&ctx)
-        .unwrap();
+    let rep = urlab::learn::acro::Acro::new(
+        profile
+            .section::<urlab::learn::acro::AcroParams>("acro")
+            .unwrap(),
+    )
+    .unwrap()
+    .train(&ctx)
+    .unwrap();
     let diag = rep.diagnostics();
     eprintln!("acro diagnostics: {diag:?}");
     let acc = diag[0].1;
@@ -199,10 +221,14 @@ fn csf_features_are_not_collapsed() {
         profile: &profile,
         seed: 3,
     };
-    let rep = urlab::learn::csf::Csf::new(profile.csf.clone())
-        .unwrap()
-        .train(&ctx)
-        .unwrap();
+    let rep = urlab::learn::csf::Csf::new(
+        profile
+            .section::<urlab::learn::csf::CsfParams>("csf")
+            .unwrap(),
+    )
+    .unwrap()
+    .train(&ctx)
+    .unwrap();
     let phi = rep.features().unwrap().phi();
     let sv = centred_singular_values(&env, phi);
     eprintln!("csf singular values {:?}", &sv[..sv.len().min(6)]);
@@ -319,7 +345,7 @@ fn declared_caps_equal_exposed_caps() {
     };
     for name in ["diayn", "csf", "hilp", "acro"] {
         let entry = registry::learner(name).unwrap_or_else(|| panic!("{name} not registered"));
-        let rep = (entry.build)(&profile).unwrap().train(&ctx).unwrap();
+        let rep = entry.build(&profile).unwrap().train(&ctx).unwrap();
         assert_eq!(Caps::of(rep.as_ref()), entry.caps, "{name}");
         let phi = rep.features().unwrap().phi();
         assert_eq!(phi.nrows(), env.n_states(), "{name}");
@@ -331,16 +357,18 @@ fn declared_caps_equal_exposed_caps() {
 #[test]
 fn params_are_validated() {
     let p = Profile::quick();
-    let mut d = p.diayn.clone();
+    let mut d = p
+        .section::<urlab::learn::diayn::DiaynParams>("diayn")
+        .unwrap();
     d.alpha = 0.0;
     assert!(urlab::learn::diayn::Diayn::new(d).is_err());
-    let mut h = p.hilp.clone();
+    let mut h = p.section::<urlab::learn::hilp::HilpParams>("hilp").unwrap();
     h.expectile = 1.0;
     assert!(urlab::learn::hilp::Hilp::new(h).is_err());
-    let mut a = p.acro.clone();
+    let mut a = p.section::<urlab::learn::acro::AcroParams>("acro").unwrap();
     a.walk_len = a.k_max - 1;
     assert!(urlab::learn::acro::Acro::new(a).is_err());
-    let mut c = p.csf.clone();
+    let mut c = p.section::<urlab::learn::csf::CsfParams>("csf").unwrap();
     c.lambda = -1.0;
     assert!(urlab::learn::csf::Csf::new(c).is_err());
     for prof in [
@@ -348,9 +376,21 @@ fn params_are_validated() {
         Profile::default_profile(),
         Profile::paper(),
     ] {
-        prof.diayn.validate().unwrap();
-        prof.hilp.validate().unwrap();
-        prof.acro.validate().unwrap();
-        prof.csf.validate().unwrap();
+        prof.section::<urlab::learn::diayn::DiaynParams>("diayn")
+            .unwrap()
+            .validate()
+            .unwrap();
+        prof.section::<urlab::learn::hilp::HilpParams>("hilp")
+            .unwrap()
+            .validate()
+            .unwrap();
+        prof.section::<urlab::learn::acro::AcroParams>("acro")
+            .unwrap()
+            .validate()
+            .unwrap();
+        prof.section::<urlab::learn::csf::CsfParams>("csf")
+            .unwrap()
+            .validate()
+            .unwrap();
     }
 }

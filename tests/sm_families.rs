@@ -7,6 +7,7 @@ use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
 use urlab::learn::pvf;
 use urlab::policy;
+use urlab::profile::FromParams;
 use urlab::tasks;
 
 fn setup() -> (GridWorld, Dataset) {
@@ -331,7 +332,14 @@ fn fit_psm(c: &Context, codes: usize) -> &'static psm::PsmRep {
     static QUICK: OnceLock<psm::PsmRep> = OnceLock::new();
     let cell = match codes {
         32 => &SMALL,
-        k if k == Profile::quick().psm.codes => &QUICK,
+        k if k
+            == Profile::quick()
+                .section::<urlab::learn::psm::PsmParams>("psm")
+                .unwrap()
+                .codes =>
+        {
+            &QUICK
+        }
         k => panic!("fit_psm: no cache for {k} codes"),
     };
     cell.get_or_init(|| {
@@ -428,13 +436,29 @@ fn learned_psm_reconstructs_its_codebook_measures() {
         .fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(gmax < 1e-9, "loss gradient at the fit: {gmax}");
 
-    let rep = fit_psm(&c, profile.psm.codes);
+    let rep = fit_psm(
+        &c,
+        profile
+            .section::<urlab::learn::psm::PsmParams>("psm")
+            .unwrap()
+            .codes,
+    );
     let (mean, max) = codebook_error(&env, rep);
     println!(
         "K = {}: codebook measure error mean {mean:.3} max {max:.3}",
-        profile.psm.codes
+        profile
+            .section::<urlab::learn::psm::PsmParams>("psm")
+            .unwrap()
+            .codes
     );
-    assert!(mean < 0.55, "K = {}: mean error {mean}", profile.psm.codes);
+    assert!(
+        mean < 0.55,
+        "K = {}: mean error {mean}",
+        profile
+            .section::<urlab::learn::psm::PsmParams>("psm")
+            .unwrap()
+            .codes
+    );
 }
 
 /// Learned PSM's program: row generation reaches the full program's optimum, the optimum is
@@ -446,7 +470,13 @@ fn learned_psm_lp_rowgen_agrees_and_beats_every_code() {
     let c = ctx(&env, &data, &profile);
     let goal = tasks::goal_suite(&env).tasks[20].clone();
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
-    for codes in [32, profile.psm.codes] {
+    for codes in [
+        32,
+        profile
+            .section::<urlab::learn::psm::PsmParams>("psm")
+            .unwrap()
+            .codes,
+    ] {
         let rep = fit_psm(&c, codes);
         for t in [&goal, &rni] {
             let full = rep.solve(&t.reward, false).unwrap();
@@ -502,7 +532,7 @@ fn sm_learners_honour_the_contract() {
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
     for name in ["pvf", "psm-exact", "psm"] {
         let entry = registry::learner(name).unwrap();
-        let rep = (entry.build)(&profile).unwrap().train(&c).unwrap();
+        let rep = entry.build(&profile).unwrap().train(&c).unwrap();
         assert_eq!(Caps::of(rep.as_ref()), entry.caps, "{name}");
         if let Some(f) = rep.features() {
             assert_eq!(f.phi().nrows(), env.n_states(), "{name}");
@@ -578,7 +608,7 @@ fn ff_maximises_the_predicted_return_and_never_lowers_it() {
     let c = ctx(&env, &data, &profile);
     let free = env.free_states();
     let goal = tasks::goal_suite(&env).tasks[20].clone();
-    let ff = ff::Ff::new(profile.ff.clone()).unwrap();
+    let ff = ff::Ff::new(profile.section::<urlab::infer::ff::FfParams>("ff").unwrap()).unwrap();
     let mock = Scaled {
         m: exact::successor_measure(&env, &policy::uniform(&env), 0.99).unwrap(),
         n: env.n_states(),
@@ -588,7 +618,13 @@ fn ff_maximises_the_predicted_return_and_never_lowers_it() {
     let got = inferred_return(&inf, &goal, free);
     assert!(got > start * 1.2, "mock: ff {got} vs start {start}");
 
-    let rep = fit_psm(&c, profile.psm.codes);
+    let rep = fit_psm(
+        &c,
+        profile
+            .section::<urlab::learn::psm::PsmParams>("psm")
+            .unwrap()
+            .codes,
+    );
     let prepared = ff.prepare(rep, &c).unwrap();
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
     let suite = tasks::goal_suite(&env);

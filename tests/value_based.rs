@@ -47,7 +47,8 @@ impl Fixture {
     }
     fn train(&self, learner: &str, seed: u64) -> Box<dyn Representation> {
         let e = registry::learner(learner).expect("registered");
-        let rep = (e.build)(&self.profile)
+        let rep = e
+            .build(&self.profile)
             .and_then(|l| l.train(&self.ctx(seed)))
             .expect("trains");
         assert_eq!(
@@ -171,7 +172,16 @@ fn world_model_fits_every_dataset_transition() {
     assert!(worst >= 0.99, "min p(true next) {worst}");
     let phi = rep.features().unwrap().phi();
     assert_eq!(phi.nrows(), fx.env.n_states());
-    assert_eq!(phi.ncols(), fx.profile.wm.hidden.last().copied().unwrap());
+    assert_eq!(
+        phi.ncols(),
+        fx.profile
+            .section::<urlab::learn::wm::WmParams>("wm")
+            .unwrap()
+            .hidden
+            .last()
+            .copied()
+            .unwrap()
+    );
     // WM's native inference plans inside the model and solves goal tasks.
     let native = rep.native().unwrap();
     let acc = fx.mean_accuracy(&fx.goals(4), |t, c| native.infer(t, c).unwrap());
@@ -230,11 +240,16 @@ fn rl_head_on_one_hot_features_learns_goal_tasks() {
     let rep = OneHot(Mat::identity(n, n));
     let entry = registry::inference("rl").unwrap();
     assert!(entry.requires.features);
-    let phase = (entry.build)(&fx.profile).unwrap();
+    let phase = entry.build(&fx.profile).unwrap();
     let prepared = phase.prepare(&rep, &fx.ctx(0)).unwrap();
     let acc = fx.mean_accuracy(&fx.goals(6), |t, c| {
         let inf = prepared.infer(t, c).unwrap();
-        let h = fx.profile.rl.q.hidden[0];
+        let h = fx
+            .profile
+            .section::<urlab::infer::rl::RlParams>("rl")
+            .unwrap()
+            .q
+            .hidden[0];
         assert_eq!(inf.trainable_params, n * h + h + h * N_ACTIONS + N_ACTIONS);
         inf
     });
@@ -265,21 +280,27 @@ fn value_based_rows_are_deterministic_for_a_seed() {
 
 #[test]
 fn params_are_validated() {
-    let mut p = Profile::quick();
-    p.validate().unwrap();
-    p.dqn.q.tau = 0.0;
-    assert!(matches!(p.validate(), Err(urlab::Error::Param { .. })));
-    let mut p = Profile::quick();
-    p.gcrl.gamma = Some(1.0);
-    assert!(matches!(p.validate(), Err(urlab::Error::Param { .. })));
-    let mut p = Profile::quick();
-    p.wm.hidden.clear();
-    assert!(matches!(p.validate(), Err(urlab::Error::Param { .. })));
+    use urlab::registry::check_profile;
+    check_profile(&Profile::quick()).unwrap();
+    for (set, key) in [
+        ("dqn.q.tau=0.0", "[dqn] q.tau"),
+        ("gcrl.gamma=1.0", "[gcrl] gamma"),
+        ("wm.hidden=[]", "[wm] hidden"),
+    ] {
+        let mut p = Profile::quick();
+        p.set(set).unwrap();
+        let e = check_profile(&p).unwrap_err();
+        assert!(matches!(e, urlab::Error::Input(_)), "{set}: {e}");
+        assert!(e.to_string().contains(key), "{set}: {e}");
+    }
     for prof in [Profile::default_profile(), Profile::paper()] {
-        prof.validate().unwrap();
+        check_profile(&prof).unwrap();
     }
     // The paper's Q-network: 121-512-512-512-5 has 588,800 weights.
-    let q = &Profile::paper().dqn.q;
+    let q = &Profile::paper()
+        .section::<urlab::learn::dqn::DqnParams>("dqn")
+        .unwrap()
+        .q;
     let net = q.network(121, 0);
     assert_eq!(net.num_weights(), 588_800);
     assert_eq!(q.num_params(121), net.num_params());

@@ -34,7 +34,8 @@ use crate::tasks::Task;
 
 /// `ff` hyper-parameters. Defaults: `rounds = 4`, `population = 16`, `elite = 4`,
 /// `sigma = 0.3` (relative to `||z0|| / sqrt(dim)`), `min_sigma = 0.02`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FfParams {
     pub rounds: usize,
     pub population: usize,
@@ -68,11 +69,12 @@ impl FfParams {
 }
 
 pub struct Ff {
-    pub params: FfParams,
+    params: FfParams,
 }
 
-impl Ff {
-    pub fn new(params: FfParams) -> Result<Self> {
+impl crate::profile::FromParams for Ff {
+    type Params = FfParams;
+    fn new(params: FfParams) -> Result<Self> {
         params.validate()?;
         Ok(Ff { params })
     }

@@ -29,7 +29,8 @@ use crate::tasks::Task;
 use faer::Mat;
 
 /// `gpi` hyper-parameters. Default: `sampled_latents = 16` (latent families only).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GpiParams {
     /// Latents drawn from the family's prior besides the inferred one.
     pub sampled_latents: usize,
@@ -58,8 +59,9 @@ impl GpiParams {
 
 pub struct Gpi;
 
-impl Gpi {
-    pub fn new(params: &GpiParams) -> Result<Self> {
+impl crate::profile::FromParams for Gpi {
+    type Params = GpiParams;
+    fn new(params: GpiParams) -> Result<Self> {
         params.validate()?;
         Ok(Gpi)
     }

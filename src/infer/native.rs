@@ -11,6 +11,13 @@ use crate::tasks::Task;
 
 pub struct Native;
 
+impl crate::profile::FromParams for Native {
+    type Params = crate::profile::NoParams;
+    fn new(_: crate::profile::NoParams) -> Result<Self> {
+        Ok(Native)
+    }
+}
+
 struct Bound<'r>(&'r dyn NativeInference);
 
 impl Inference for Native {

@@ -28,9 +28,23 @@ use crate::tasks::Task;
 use faer::Mat;
 
 /// Params of the `rl` phase: the head's double DQN.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RlParams {
     pub q: DdqnParams,
+}
+
+/// The default profile's head: one hidden layer of 128, 1000 steps.
+impl Default for RlParams {
+    fn default() -> Self {
+        RlParams {
+            q: DdqnParams {
+                hidden: vec![128],
+                steps: 1000,
+                ..DdqnParams::default()
+            },
+        }
+    }
 }
 
 impl RlParams {
@@ -41,11 +55,12 @@ impl RlParams {
 
 /// The `rl` inference phase.
 pub struct RlHead {
-    pub params: RlParams,
+    params: RlParams,
 }
 
-impl RlHead {
-    pub fn new(params: RlParams) -> Result<Self> {
+impl crate::profile::FromParams for RlHead {
+    type Params = RlParams;
+    fn new(params: RlParams) -> Result<Self> {
         params.validate()?;
         Ok(RlHead { params })
     }

@@ -99,7 +99,8 @@ use rand::RngExt;
 /// 0.784 / 0.807; both + cosine decay to 1e-5 0.765 / 0.806; both + 3000 steps + cosine
 /// 0.823 / 0.837 (1.5x the cost; not taken). `results/ablations.md` measures the two choices on
 /// the table seeds.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SfParams {
     pub hidden: usize,
     pub layers: usize,
@@ -109,14 +110,17 @@ pub struct SfParams {
     pub tau: f64,
     pub mix_ratio: f64,
     /// Cosine decay of the learning rate from `lr` to `lr_final` (`None`: constant).
+    #[serde(with = "crate::profile::opt")]
     pub lr_final: Option<f64>,
     /// The discount of the TD phase (`None`: the lab's scoring discount).
+    #[serde(with = "crate::profile::opt")]
     pub train_gamma: Option<f64>,
     /// State-major full sweeps: `K` latents per step over every free state and all five
     /// action heads (`0`: batches of dataset transitions, one latent per row).
     pub sweep_latents: usize,
     /// Overrides the representation's declared cumulant (`None`: use
     /// `StateFeatures::cumulant`).
+    #[serde(with = "crate::profile::opt")]
     pub cumulant: Option<Cumulant>,
 }
 
@@ -164,11 +168,12 @@ impl SfParams {
 
 /// The `sf` phase.
 pub struct Sf {
-    pub params: SfParams,
+    params: SfParams,
 }
 
-impl Sf {
-    pub fn new(params: SfParams) -> Result<Self> {
+impl crate::profile::FromParams for Sf {
+    type Params = SfParams;
+    fn new(params: SfParams) -> Result<Self> {
         params.validate()?;
         Ok(Sf { params })
     }

@@ -9,7 +9,6 @@ use super::tables::TableId;
 use super::{Plan, RunSpec};
 use crate::error::Result;
 use crate::io::write_atomic;
-use crate::learn::psm::PsmCentre;
 use crate::profile::Profile;
 use std::path::Path;
 
@@ -22,7 +21,8 @@ pub struct Ablation {
     pub off: &'static str,
     /// Affected rows: (table, row label).
     pub rows: &'static [(TableId, &'static str)],
-    pub switch_off: fn(&mut Profile),
+    /// The `--set` overrides that switch it off (`urlab reproduce --set ...` reruns one).
+    pub off_sets: &'static [&'static str],
 }
 
 /// Every ablation: the four (training discount, sweeps, PSM centre, FB ortho weight).
@@ -32,34 +32,28 @@ pub static ABLATIONS: &[Ablation] = &[
         on: "TD phases of fb and sf at train_gamma 0.95",
         off: "train_gamma = the scoring discount 0.99",
         rows: &[(TableId::Three, "SF"), (TableId::Three, "PVF+SF")],
-        switch_off: |p| {
-            p.fb.train_gamma = None;
-            p.sf.train_gamma = None;
-        },
+        off_sets: &["fb.train_gamma=none", "sf.train_gamma=none"],
     },
     Ablation {
         name: "sweeps",
         on: "state-major sweeps, 5 latents x every free state x 5 actions per step",
         off: "full batches of the 340 dataset transitions, one latent per row",
         rows: &[(TableId::Three, "SF"), (TableId::Three, "PVF+SF")],
-        switch_off: |p| {
-            p.fb.sweep_latents = 0;
-            p.sf.sweep_latents = 0;
-        },
+        off_sets: &["fb.sweep_latents=0", "sf.sweep_latents=0"],
     },
     Ablation {
         name: "psm_centre",
         on: "PSM centred at the code-blind fixed point (measure of the code-averaged policy)",
         off: "PSM centred at the mean of the codes' tables",
         rows: &[(TableId::Three, "PSM")],
-        switch_off: |p| p.psm.centre = PsmCentre::CodeMean,
+        off_sets: &["psm.centre=code-mean"],
     },
     Ablation {
         name: "fb_ortho",
         on: "FB orthonormality weight 0.01",
         off: "FB orthonormality weight 1 (the reference's, unweighted cross term)",
         rows: &[(TableId::Three, "SF")],
-        switch_off: |p| p.fb.ortho_coef = 1.0,
+        off_sets: &["fb.ortho_coef=1.0"],
     },
 ];
 
@@ -145,7 +139,9 @@ pub fn run(base: &RunSpec) -> Result<std::path::PathBuf> {
                 run_rows(base, table, &[row], base.profile.clone(), &dir)?
             };
             let mut profile = base.profile.clone();
-            (ab.switch_off)(&mut profile);
+            for set in ab.off_sets {
+                profile.set(set)?;
+            }
             let dir = out.join("ablations").join(ab.name);
             let off = run_rows(base, table, &[row], profile, &dir)?;
             let (g_on, _, t_on) = cell(&on, row, "goal");
@@ -157,7 +153,7 @@ pub fn run(base: &RunSpec) -> Result<std::path::PathBuf> {
                 "| {} | {row} | {} | {} | {g_on} | {g_off} | {r_on} | {r_off} | {} / {} |\n",
                 ab.name,
                 ab.on,
-                ab.off,
+                format!("{} (`--set {}`)", ab.off, ab.off_sets.join(" --set ")),
                 t(t_on),
                 t(t_off)
             ));

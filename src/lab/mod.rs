@@ -80,7 +80,7 @@ pub struct RunSpec {
 impl RunSpec {
     pub fn validate(&self) -> Result<()> {
         crate::error::check_gamma(self.gamma)?;
-        self.profile.validate()?;
+        registry::check_profile(&self.profile)?;
         if self.tables.is_empty() {
             return Err(Error::param(
                 "reproduce",
@@ -218,7 +218,7 @@ impl Plan {
             map: provenance::map_fingerprint(&env),
             goal_tasks: provenance::suite_fingerprint(&suites[0].0, env.n_states()),
             rni_tasks: provenance::suite_fingerprint(&suites[1].0, env.n_states()),
-            profile_hash: provenance::profile_fingerprint(&spec.profile),
+            profile_hash: provenance::profile_fingerprint(&spec.profile)?,
             seeds: spec.seeds,
             version: Provenance::VERSION.to_string(),
         };
@@ -363,7 +363,9 @@ impl RepCache {
         }
         let ctx = plan.train_context(learner.name, seed);
         let t0 = Instant::now();
-        let rep = (learner.build)(&plan.spec.profile).and_then(|l| l.train(&ctx))?;
+        let rep = learner
+            .build(&plan.spec.profile)
+            .and_then(|l| l.train(&ctx))?;
         let train_s = t0.elapsed().as_secs_f64();
         let actual = Caps::of(rep.as_ref());
         if learner.caps != actual {
@@ -426,7 +428,9 @@ fn evaluate_pair(
         r.train_s = Some(trained.train_s);
         r
     };
-    let prepared = (inference.build)(profile).and_then(|inf| inf.prepare(rep, &base));
+    let prepared = inference
+        .build(profile)
+        .and_then(|inf| inf.prepare(rep, &base));
     let prepared = match prepared {
         Ok(p) => p,
         Err(e) => {

@@ -5,7 +5,8 @@
 //!
 //! A fingerprint is FNV-1a (64 bit) over a canonical text, written as 16 hex digits: the map as
 //! its rows of `#` and `.`, a suite as its CSV text (names and rewards), the profile as its
-//! `Debug` text (every field, so any changed knob changes it).
+//! resolved TOML (every key of every section, so any changed knob changes it, and a key
+//! spelled out at its default does not).
 
 use crate::env::GridWorld;
 use crate::error::{Error, Result};
@@ -39,9 +40,11 @@ pub fn suite_fingerprint(suite: &Suite, n_states: usize) -> String {
     fingerprint(tasks::to_csv(suite, n_states).as_bytes())
 }
 
-/// Fingerprint of a resolved profile.
-pub fn profile_fingerprint(profile: &Profile) -> String {
-    fingerprint(format!("{profile:?}").as_bytes())
+/// Fingerprint of a resolved profile: its resolved TOML (every key, defaults filled in).
+pub fn profile_fingerprint(profile: &Profile) -> Result<String> {
+    Ok(fingerprint(
+        crate::registry::profile_toml(profile)?.as_bytes(),
+    ))
 }
 
 /// The provenance of one run (and of each of its records).

@@ -94,13 +94,47 @@ pub static TABLE4: &[TableRow] = &[
     ONE_STEP_EXACT,
 ];
 
-/// Beyond the paper: rows the paper does not report (no paper numbers).
+/// Beyond the paper: rows the paper does not report (no paper numbers). [`beyond`] adds, for
+/// every registered learner that no paper row uses, one row per phase it can run, so a new
+/// family appears here without editing this file.
 #[rustfmt::skip]
 pub static BEYOND: &[TableRow] = &[
     TableRow { label: "FB+GPI", learner: "fb", inference: "gpi", paper: None },
     TableRow { label: "PSM+GPI", learner: "psm", inference: "gpi", paper: None },
     TableRow { label: "MISL+GPI", learner: "diayn", inference: "gpi", paper: None },
 ];
+
+/// The Beyond table: [`BEYOND`], then every valid (learner, inference) pair of a learner that
+/// no row of Tables 3 and 4 or [`BEYOND`] names, in registry order, labelled by the family
+/// (`One-step FB` for its native phase, `One-step FB+SF` for `sf`, ...).
+pub fn beyond() -> &'static [TableRow] {
+    static ROWS: std::sync::OnceLock<Vec<TableRow>> = std::sync::OnceLock::new();
+    ROWS.get_or_init(|| {
+        let named = |l: &str| {
+            [TABLE3, TABLE4, BEYOND]
+                .iter()
+                .any(|t| t.iter().any(|r| r.learner == l))
+        };
+        let mut rows = BEYOND.to_vec();
+        for (l, i) in crate::registry::valid_pairs() {
+            if named(l.name) {
+                continue;
+            }
+            let label: &'static str = if i.name == "native" {
+                l.family
+            } else {
+                Box::leak(format!("{}+{}", l.family, i.name.to_uppercase()).into_boxed_str())
+            };
+            rows.push(TableRow {
+                label,
+                learner: l.name,
+                inference: i.name,
+                paper: None,
+            });
+        }
+        rows
+    })
+}
 
 /// The rows of table `n` (3 or 4).
 pub fn table(n: u8) -> Option<&'static [TableRow]> {
@@ -154,7 +188,7 @@ impl TableId {
         match self {
             TableId::Three => TABLE3,
             TableId::Four => TABLE4,
-            TableId::Beyond => BEYOND,
+            TableId::Beyond => beyond(),
         }
     }
 }
@@ -186,7 +220,7 @@ mod tests {
 
     #[test]
     fn labels_unique_and_overall_is_mean_of_suites_in_the_paper() {
-        for t in [TABLE3, TABLE4, BEYOND] {
+        for t in [TABLE3, TABLE4, beyond()] {
             let mut labels: Vec<&str> = t.iter().map(|r| r.label).collect();
             labels.sort();
             labels.dedup();

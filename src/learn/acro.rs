@@ -51,7 +51,8 @@ use rand::RngExt;
 
 /// ACRO hyper-parameters. Defaults: `d = 32`, encoder hidden `[256, 256]`, head hidden 256,
 /// `k_max = 14`, 400 walks of 100 steps, 3000 steps of batch 512, lr 1e-3.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AcroParams {
     pub dim: usize,
     pub hidden: Vec<usize>,
@@ -103,11 +104,12 @@ impl AcroParams {
 }
 
 pub struct Acro {
-    pub params: AcroParams,
+    params: AcroParams,
 }
 
-impl Acro {
-    pub fn new(params: AcroParams) -> Result<Self> {
+impl crate::profile::FromParams for Acro {
+    type Params = AcroParams;
+    fn new(params: AcroParams) -> Result<Self> {
         params.validate()?;
         Ok(Acro { params })
     }

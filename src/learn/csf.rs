@@ -67,7 +67,8 @@ use rand::rngs::StdRng;
 
 /// CSF hyper-parameters. Defaults: `d = 16`, hidden `[256, 256]`, `lambda = 5`, 64 negatives,
 /// `k_max = 20`, 400 walks of 100 steps, 3000 steps of batch 512, lr 1e-3.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CsfParams {
     pub dim: usize,
     pub hidden: Vec<usize>,
@@ -124,11 +125,12 @@ impl CsfParams {
 }
 
 pub struct Csf {
-    pub params: CsfParams,
+    params: CsfParams,
 }
 
-impl Csf {
-    pub fn new(params: CsfParams) -> Result<Self> {
+impl crate::profile::FromParams for Csf {
+    type Params = CsfParams;
+    fn new(params: CsfParams) -> Result<Self> {
         params.validate()?;
         Ok(Csf { params })
     }

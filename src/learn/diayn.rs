@@ -74,7 +74,8 @@ use faer::prelude::Solve;
 /// DIAYN hyper-parameters. Defaults ([`DiaynParams::default`]): 10 skills, `alpha = 0.3`,
 /// 40 rounds of 100 soft-Q sweeps and 50 discriminator steps, hidden width 64, lr 3e-3,
 /// horizon 100.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DiaynParams {
     /// Number of skills `K`.
     pub n_skills: usize,
@@ -137,11 +138,12 @@ impl DiaynParams {
 /// The DIAYN learner.
 #[derive(Clone, Debug)]
 pub struct Diayn {
-    pub params: DiaynParams,
+    params: DiaynParams,
 }
 
-impl Diayn {
-    pub fn new(params: DiaynParams) -> Result<Self> {
+impl crate::profile::FromParams for Diayn {
+    type Params = DiaynParams;
+    fn new(params: DiaynParams) -> Result<Self> {
         params.validate()?;
         Ok(Diayn { params })
     }

@@ -26,9 +26,24 @@ use crate::tasks::Task;
 use faer::Mat;
 
 /// Params of RL: the per-task double DQN.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DqnParams {
     pub q: DdqnParams,
+}
+
+/// The default profile's network: hidden `[64, 64]`, 1000 steps, the other double-DQN
+/// defaults.
+impl Default for DqnParams {
+    fn default() -> Self {
+        DqnParams {
+            q: DdqnParams {
+                hidden: vec![64, 64],
+                steps: 1000,
+                ..DdqnParams::default()
+            },
+        }
+    }
 }
 
 impl DqnParams {
@@ -39,11 +54,12 @@ impl DqnParams {
 
 /// The `dqn` learner.
 pub struct DqnLearner {
-    pub params: DqnParams,
+    params: DqnParams,
 }
 
-impl DqnLearner {
-    pub fn new(params: DqnParams) -> Result<Self> {
+impl crate::profile::FromParams for DqnLearner {
+    type Params = DqnParams;
+    fn new(params: DqnParams) -> Result<Self> {
         params.validate()?;
         Ok(DqnLearner { params })
     }

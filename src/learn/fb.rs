@@ -125,7 +125,8 @@ use rand::rngs::StdRng;
 ///   the sphere samples.
 ///
 /// `results/ablations.md` measures each choice on and off on the table seeds.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FbParams {
     pub d: usize,
     pub hidden: usize,
@@ -134,11 +135,13 @@ pub struct FbParams {
     pub steps: usize,
     pub lr: f64,
     /// Cosine decay of the learning rate from `lr` to `lr_final` over `steps` (`None`: constant).
+    #[serde(with = "crate::profile::opt")]
     pub lr_final: Option<f64>,
     pub tau: f64,
     pub ortho_coef: f64,
     pub mix_ratio: f64,
     /// The discount of the TD phase (`None`: the lab's scoring discount).
+    #[serde(with = "crate::profile::opt")]
     pub train_gamma: Option<f64>,
     /// State-major full sweeps: `K` latents per step, each over every free state and all five
     /// action heads (`0`: batches of dataset transitions with one latent per row).
@@ -233,11 +236,12 @@ pub fn scheduled_lr(lr: f64, lr_final: Option<f64>, step: usize, steps: usize) -
 /// The FB learner.
 #[derive(Clone, Debug)]
 pub struct FbLearner {
-    pub params: FbParams,
+    params: FbParams,
 }
 
-impl FbLearner {
-    pub fn new(params: FbParams) -> Result<Self> {
+impl crate::profile::FromParams for FbLearner {
+    type Params = FbParams;
+    fn new(params: FbParams) -> Result<Self> {
         params.validate()?;
         Ok(FbLearner { params })
     }

@@ -76,14 +76,33 @@ use faer::Mat;
 use rand::RngExt;
 
 /// Params of GCRL. Defaults are set per profile in [`crate::profile`].
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GcrlParams {
     /// The goal-conditioned double DQN (`steps` = Adam steps, one goal block each).
     pub q: DdqnParams,
     /// Goals per training block.
     pub goals_per_block: usize,
     /// Discount of the reward-free goal-reaching value; `None` = the context's gamma.
+    #[serde(with = "crate::profile::opt")]
     pub gamma: Option<f64>,
+}
+
+/// The default profile's: hidden `[128, 128]`, 4000 steps, reward scale 0.1, 8 goals per
+/// block, goal-reaching discount 0.9.
+impl Default for GcrlParams {
+    fn default() -> Self {
+        GcrlParams {
+            q: DdqnParams {
+                hidden: vec![128, 128],
+                steps: 4000,
+                reward_scale: 0.1,
+                ..DdqnParams::default()
+            },
+            goals_per_block: 8,
+            gamma: Some(0.9),
+        }
+    }
 }
 
 impl GcrlParams {
@@ -106,11 +125,12 @@ impl GcrlParams {
 
 /// The `gcrl` learner.
 pub struct GcrlLearner {
-    pub params: GcrlParams,
+    params: GcrlParams,
 }
 
-impl GcrlLearner {
-    pub fn new(params: GcrlParams) -> Result<Self> {
+impl crate::profile::FromParams for GcrlLearner {
+    type Params = GcrlParams;
+    fn new(params: GcrlParams) -> Result<Self> {
         params.validate()?;
         Ok(GcrlLearner { params })
     }

@@ -59,7 +59,8 @@ use rand::RngExt;
 
 /// HILP hyper-parameters. Defaults: `d = 32`, hidden `[256, 256]`, expectile 0.95, 4000
 /// steps of batch 1024, lr 1e-3, Polyak 0.005, `p_next_goal = 0.2`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct HilpParams {
     pub dim: usize,
     pub hidden: Vec<usize>,
@@ -116,11 +117,12 @@ impl HilpParams {
 }
 
 pub struct Hilp {
-    pub params: HilpParams,
+    params: HilpParams,
 }
 
-impl Hilp {
-    pub fn new(params: HilpParams) -> Result<Self> {
+impl crate::profile::FromParams for Hilp {
+    type Params = HilpParams;
+    fn new(params: HilpParams) -> Result<Self> {
         params.validate()?;
         Ok(Hilp { params })
     }

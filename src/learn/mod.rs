@@ -155,7 +155,8 @@ pub trait StateFeatures: Send + Sync {
 }
 
 /// The cumulant of successor features over state features `phi`, for a transition `(s, s')`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Cumulant {
     /// `phi(s')` (FB, HILP's default).
     #[default]
@@ -212,9 +213,11 @@ pub struct SetMember {
 impl<T: LatentPolicies> PolicySet for T {
     fn members(&self, task: &Task, ctx: &Context) -> Result<Vec<SetMember>> {
         let mut rng = crate::rng::rng(ctx.seed, "gpi/latents");
-        let sampled: Vec<Vec<f64>> = (0..ctx.profile.gpi.sampled_latents)
-            .map(|_| self.sample_latent(&mut rng))
-            .collect();
+        let n = ctx
+            .profile
+            .section::<crate::infer::gpi::GpiParams>("gpi")?
+            .sampled_latents;
+        let sampled: Vec<Vec<f64>> = (0..n).map(|_| self.sample_latent(&mut rng)).collect();
         std::iter::once(self.infer_z(task, ctx)?)
             .chain(sampled)
             .map(|z| {

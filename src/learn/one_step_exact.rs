@@ -22,6 +22,13 @@ use faer::Mat;
 #[derive(Clone, Debug, Default)]
 pub struct OneStepExactLearner;
 
+impl crate::profile::FromParams for OneStepExactLearner {
+    type Params = crate::profile::NoParams;
+    fn new(_: crate::profile::NoParams) -> Result<Self> {
+        Ok(OneStepExactLearner)
+    }
+}
+
 /// The exact successor measure of the uniform policy.
 pub struct UniformMeasure {
     measure: Mat<f64>,

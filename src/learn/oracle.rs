@@ -15,6 +15,13 @@ use crate::tasks::Task;
 #[derive(Clone, Debug, Default)]
 pub struct OracleLearner;
 
+impl crate::profile::FromParams for OracleLearner {
+    type Params = crate::profile::NoParams;
+    fn new(_: crate::profile::NoParams) -> Result<Self> {
+        Ok(OracleLearner)
+    }
+}
+
 /// The exact model: native inference is value iteration on the true dynamics.
 pub struct ExactModel;
 

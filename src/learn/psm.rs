@@ -147,7 +147,8 @@ use rand::RngExt;
 /// * `codes`: codebook size `K` (random deterministic policies);
 /// * `steps`: full-batch Adam steps on the reference loss after the closed-form start;
 /// * `lr`, `tau`: Adam learning rate and Polyak rate of the target tables for those steps.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PsmParams {
     pub d: usize,
     pub codes: usize,
@@ -159,7 +160,8 @@ pub struct PsmParams {
 }
 
 /// The centre `b` of the fitted affine family.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum PsmCentre {
     /// The mean of the codes' fixed-point tables (plain affine PCA).
     CodeMean,
@@ -204,11 +206,12 @@ impl PsmParams {
 /// The learned-PSM learner.
 #[derive(Clone, Debug)]
 pub struct PsmLearner {
-    pub params: PsmParams,
+    params: PsmParams,
 }
 
-impl PsmLearner {
-    pub fn new(params: PsmParams) -> Result<Self> {
+impl crate::profile::FromParams for PsmLearner {
+    type Params = PsmParams;
+    fn new(params: PsmParams) -> Result<Self> {
         params.validate()?;
         Ok(PsmLearner { params })
     }

@@ -52,11 +52,27 @@ use crate::tasks::Task;
 use faer::Mat;
 use rayon::prelude::*;
 
-/// Exact PSM has no hyper-parameters beyond the solver choice.
-#[derive(Clone, Debug, Default)]
-pub struct PsmExactLearner {
+/// Exact PSM has no hyper-parameters beyond the solver choice. Default: the full LP.
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PsmExactParams {
     /// Use row generation instead of the full LP.
     pub row_generation: bool,
+}
+
+/// The exact-PSM learner.
+#[derive(Clone, Debug, Default)]
+pub struct PsmExactLearner {
+    row_generation: bool,
+}
+
+impl crate::profile::FromParams for PsmExactLearner {
+    type Params = PsmExactParams;
+    fn new(params: PsmExactParams) -> Result<Self> {
+        Ok(PsmExactLearner {
+            row_generation: params.row_generation,
+        })
+    }
 }
 
 /// The sparse null-space basis and the per-start particular solutions.

@@ -60,7 +60,8 @@ use faer::Mat;
 
 /// PVF hyper-parameters. Defaults: `k = 40`, `ridge = 0` (pseudoinverse), `rcond = 1e-10`,
 /// `max_iters = 1` (see the module doc's deviations: full LSPI oscillates on these features).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PvfParams {
     /// Number of Laplacian eigenvectors.
     pub k: usize,
@@ -104,11 +105,12 @@ impl PvfParams {
 /// The PVF learner.
 #[derive(Clone, Debug)]
 pub struct PvfLearner {
-    pub params: PvfParams,
+    params: PvfParams,
 }
 
-impl PvfLearner {
-    pub fn new(params: PvfParams) -> Result<Self> {
+impl crate::profile::FromParams for PvfLearner {
+    type Params = PvfParams;
+    fn new(params: PvfParams) -> Result<Self> {
         params.validate()?;
         Ok(PvfLearner { params })
     }

@@ -51,7 +51,8 @@ use faer::{Mat, MatRef};
 use rand::RngExt;
 
 /// Params of WM. Defaults are set per profile in [`crate::profile`].
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct WmParams {
     /// Encoder widths (the last one is the feature dimension).
     pub hidden: Vec<usize>,
@@ -63,6 +64,24 @@ pub struct WmParams {
     pub samples_per_pair: usize,
     /// The double DQN run inside the model.
     pub q: DdqnParams,
+}
+
+/// The default profile's model: encoder `[128, 64]`, 500 steps at lr `3e-3`, one sample per
+/// pair; the inner double DQN hidden `[64, 64]`, 1000 steps.
+impl Default for WmParams {
+    fn default() -> Self {
+        WmParams {
+            hidden: vec![128, 64],
+            steps: 500,
+            lr: 3e-3,
+            samples_per_pair: 1,
+            q: DdqnParams {
+                hidden: vec![64, 64],
+                steps: 1000,
+                ..DdqnParams::default()
+            },
+        }
+    }
 }
 
 impl WmParams {
@@ -89,11 +108,12 @@ impl WmParams {
 
 /// The `wm` learner.
 pub struct WmLearner {
-    pub params: WmParams,
+    params: WmParams,
 }
 
-impl WmLearner {
-    pub fn new(params: WmParams) -> Result<Self> {
+impl crate::profile::FromParams for WmLearner {
+    type Params = WmParams;
+    fn new(params: WmParams) -> Result<Self> {
         params.validate()?;
         Ok(WmLearner { params })
     }

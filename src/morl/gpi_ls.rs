@@ -90,7 +90,8 @@ impl Method {
 /// Learning hyper-parameters. Defaults: 40,000 steps, 1,000 per weight, evaluation every 500,
 /// `alpha = 1` (deterministic dynamics), `epsilon = 0.1`, episodes of 100 steps, 8 Dyna
 /// updates per step, 5 seeds (quick: 2 seeds, 4,000 steps).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MorlParams {
     pub seeds: usize,
     pub steps: usize,

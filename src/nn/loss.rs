@@ -8,7 +8,8 @@ use super::{Scalar, c};
 use faer::{Mat, MatRef};
 
 /// Element loss of the Q-gather TD loss.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum TdLoss {
     /// `(q - y)²`
     Mse,

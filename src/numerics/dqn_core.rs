@@ -65,7 +65,8 @@ use rand::rngs::StdRng;
 /// Defaults ([`DdqnParams::default`]): hidden `[128, 128]`, 1500 steps, Adam lr `1e-3`,
 /// `tau = 0.05`, Huber `delta = 1`, `reward_scale = 0.01` (`= 1 - gamma` for gamma 0.99),
 /// biases on, gradient clip norm 10, target clipping on. The profiles override sizes/steps.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DdqnParams {
     /// Hidden widths of the Q-network (input and output widths come from the task).
     pub hidden: Vec<usize>,
@@ -82,6 +83,7 @@ pub struct DdqnParams {
     /// Whether the Linear layers have biases (counted in the trainable parameters).
     pub bias: bool,
     /// Maximum global gradient norm (Adam clipping); `None` = no clipping.
+    #[serde(with = "crate::profile::opt")]
     pub clip_norm: Option<f64>,
     /// Clip targets to the range every return can take, `[min_t R_t, max_t R_t]` with
     /// `R_t = r_t / (1 - gamma)` (or `r_t` for `done` transitions).
