@@ -1,16 +1,12 @@
 //! The command line: output formats and clear errors on bad input.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
+use common::urlab;
 
-fn urlab() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_urlab"))
-}
+use std::path::PathBuf;
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("urlab-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    common::tmp("cli", name)
 }
 
 #[test]

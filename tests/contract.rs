@@ -5,6 +5,8 @@
 //! representation reaches the oracle. Each learner trains once per seed and is then run with
 //! every inference phase its capabilities allow.
 
+mod common;
+
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::learn::{Caps, Context, Representation};
@@ -41,13 +43,7 @@ impl Fixture {
         }
     }
     fn ctx(&self, seed: u64) -> Context<'_> {
-        Context {
-            env: &self.env,
-            data: &self.data,
-            gamma: 0.99,
-            profile: &self.profile,
-            seed,
-        }
+        common::context(&self.env, &self.data, &self.profile, common::GAMMA, seed)
     }
     fn train(&self, learner: &LearnerEntry, seed: u64) -> Box<dyn Representation> {
         let rep = (learner.build)(&self.profile)

@@ -1,34 +1,19 @@
 //! The `gpi` phase: the GPI theorem with exact measures (`V^GPI >= max_i V^{pi_i}` at every
 //! state, on random tasks), through the registry phase, and its fixed seeded latent sample.
 
+mod common;
+use common::random_policy;
+
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use urlab::data::Dataset;
-use urlab::env::{GridWorld, N_ACTIONS};
+use urlab::env::GridWorld;
 use urlab::exact;
 use urlab::learn::{Context, PolicySet, Representation, SetMember};
-use urlab::policy::{self, Policy};
+use urlab::policy::Policy;
 use urlab::profile::Profile;
 use urlab::registry;
 use urlab::tasks::Task;
-
-fn random_policy(env: &GridWorld, rng: &mut StdRng, deterministic: bool) -> Policy {
-    if deterministic {
-        let actions: Vec<usize> = (0..env.n_states())
-            .map(|_| rng.random_range(0..N_ACTIONS))
-            .collect();
-        return policy::from_actions(&actions);
-    }
-    let mut pi = Policy::zeros(env.n_states(), N_ACTIONS);
-    for s in 0..env.n_states() {
-        let w: Vec<f64> = (0..N_ACTIONS).map(|_| rng.random::<f64>() + 1e-3).collect();
-        let z: f64 = w.iter().sum();
-        for a in 0..N_ACTIONS {
-            pi[(s, a)] = w[a] / z;
-        }
-    }
-    pi
-}
 
 fn random_task(env: &GridWorld, rng: &mut StdRng, k: usize) -> Task {
     Task {
@@ -106,13 +91,7 @@ fn gpi_theorem_holds_with_exact_measures_on_random_tasks() {
                 })
                 .collect(),
         );
-        let ctx = Context {
-            env: &env,
-            data: &data,
-            gamma,
-            profile: &profile,
-            seed: k as u64,
-        };
+        let ctx = common::context(&env, &data, &profile, gamma, k as u64);
         let prepared = gpi.prepare(&rep, &ctx).unwrap();
         for t in 0..3 {
             let task = random_task(&env, &mut rng, 10 * k + t);
@@ -127,16 +106,8 @@ fn gpi_theorem_holds_with_exact_measures_on_random_tasks() {
 fn gpi_over_diayn_skills_is_at_least_every_skill() {
     // DIAYN's set carries empirical measures, equal to the exact ones on full coverage: the
     // theorem applies to the trained family itself.
-    let env = GridWorld::four_room();
-    let data = Dataset::full_coverage(&env);
-    let profile = Profile::quick();
-    let ctx = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 3,
-    };
+    let fx = common::Fixture::four_room();
+    let (env, profile, ctx) = (&fx.env, &fx.profile, fx.ctx(3));
     let rep = (registry::learner("diayn").unwrap().build)(&profile)
         .unwrap()
         .train(&ctx)
@@ -161,16 +132,8 @@ fn gpi_over_diayn_skills_is_at_least_every_skill() {
 
 #[test]
 fn latent_sets_are_the_inferred_latent_plus_one_fixed_sample() {
-    let env = GridWorld::four_room();
-    let data = Dataset::full_coverage(&env);
-    let profile = Profile::quick();
-    let ctx = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 1,
-    };
+    let fx = common::Fixture::four_room();
+    let (env, profile, ctx) = (&fx.env, &fx.profile, fx.ctx(1));
     let rep = (registry::learner("psm").unwrap().build)(&profile)
         .unwrap()
         .train(&ctx)

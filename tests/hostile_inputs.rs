@@ -1,17 +1,14 @@
 //! Issue 13: hostile and unusual inputs get a clear, located error or a correct result, never
 //! a panic, and outputs never replace what they should not. Each test names its case.
 
+mod common;
+use common::urlab;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn urlab() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_urlab"))
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("urlab-hostile-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    common::tmp("hostile", name)
 }
 
 fn run(args: &[&str]) -> Output {
@@ -157,17 +154,10 @@ fn case3_a_huge_map_is_refused_with_the_limit_before_allocating() {
 
 #[test]
 fn case3_psm_on_a_three_cell_corridor_does_not_panic() {
-    use urlab::learn::{Context, Learner};
-    let env = urlab::env::GridWorld::from_map_str("#####\n#   #\n#####").unwrap();
-    let data = urlab::data::Dataset::full_coverage(&env);
-    let profile = urlab::profile::Profile::quick();
-    let ctx = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 1,
-    };
+    use urlab::learn::Learner;
+    let fx =
+        common::Fixture::on(urlab::env::GridWorld::from_map_str("#####\n#   #\n#####").unwrap());
+    let (profile, ctx) = (&fx.profile, fx.ctx(1));
     let learner = urlab::learn::psm::PsmLearner::new(profile.psm.clone()).unwrap();
     // A representation or an error; the process must not abort.
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

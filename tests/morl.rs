@@ -1,6 +1,9 @@
 //! Multi-objective evaluation: Deep Sea Treasure's exact fronts against independent
 //! computations, OLS against exact value iteration at random weights, and the tabular learners.
 
+mod common;
+use common::urlab;
+
 use urlab::morl::ccs::{exact_ccs, pareto_front_undiscounted};
 use urlab::morl::gpi_ls::{self, Method, MorlParams, Scoring};
 use urlab::morl::{MoProblem, dot, dst, metrics};
@@ -186,14 +189,8 @@ fn learners_are_deterministic_and_bounded_by_the_ccs() {
     assert!(e.to_string().contains("alpha"), "{e}");
 }
 
-fn urlab() -> std::process::Command {
-    std::process::Command::new(env!("CARGO_BIN_EXE_urlab"))
-}
-
 fn tmp(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("urlab-morl-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    common::tmp("morl", name)
 }
 
 #[test]

@@ -1,9 +1,11 @@
 //! Skill, goal-conditioned and controllability families (DIAYN, CSF, HILP, ACRO) on the quick
 //! profile with fixed seeds. Nothing is timed.
 
+mod common;
+
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::learn::{Caps, Context, Learner};
+use urlab::learn::{Caps, Learner};
 use urlab::nn::gradcheck;
 use urlab::profile::Profile;
 use urlab::registry;
@@ -11,21 +13,14 @@ use urlab::score::{TaskTruth, accuracy};
 use urlab::tasks;
 
 fn setup() -> (GridWorld, Dataset, Profile) {
-    let env = GridWorld::four_room();
-    let data = Dataset::full_coverage(&env);
+    let (env, data) = common::setup();
     (env, data, Profile::quick())
 }
 
 #[test]
 fn diayn_discriminates_its_skills_and_search_beats_uniform() {
     let (env, data, profile) = setup();
-    let ctx = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 7,
-    };
+    let ctx = common::context(&env, &data, &profile, common::GAMMA, 7);
     let learner = urlab::learn::diayn::Diayn::new(profile.diayn.clone()).unwrap();
     let rep = learner.train(&ctx).unwrap();
     let diag = rep.diagnostics();
@@ -90,13 +85,7 @@ fn spearman(x: &[f64], y: &[f64]) -> f64 {
 fn hilp_distances_rank_like_shortest_paths() {
     let (env, data, profile) = setup();
     assert_eq!(profile.hilp.expectile, 0.95);
-    let ctx = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 11,
-    };
+    let ctx = common::context(&env, &data, &profile, common::GAMMA, 11);
     let rep = urlab::learn::hilp::Hilp::new(profile.hilp.clone())
         .unwrap()
         .train(&ctx)
@@ -151,13 +140,7 @@ fn hilp_distances_rank_like_shortest_paths() {
 #[test]
 fn acro_inverse_model_beats_chance_at_k1() {
     let (env, data, profile) = setup();
-    let ctx = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 5,
-    };
+    let ctx = common::context(&env, &data, &profile, common::GAMMA, 5);
     let rep = urlab::learn::acro::Acro::new(profile.acro.clone())
         .unwrap()
         .train(&ctx)
@@ -192,13 +175,7 @@ fn centred_singular_values(env: &GridWorld, phi: &faer::Mat<f64>) -> Vec<f64> {
 #[test]
 fn csf_features_are_not_collapsed() {
     let (env, data, profile) = setup();
-    let ctx = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 3,
-    };
+    let ctx = common::context(&env, &data, &profile, common::GAMMA, 3);
     let rep = urlab::learn::csf::Csf::new(profile.csf.clone())
         .unwrap()
         .train(&ctx)
@@ -310,13 +287,7 @@ fn hand_written_loss_gradients_pass_gradcheck() {
 #[test]
 fn declared_caps_equal_exposed_caps() {
     let (env, data, profile) = setup();
-    let ctx = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 1,
-    };
+    let ctx = common::context(&env, &data, &profile, common::GAMMA, 1);
     for name in ["diayn", "csf", "hilp", "acro"] {
         let entry = registry::learner(name).unwrap_or_else(|| panic!("{name} not registered"));
         let rep = (entry.build)(&profile).unwrap().train(&ctx).unwrap();

@@ -1,6 +1,9 @@
 //! Tests of the successor-measure families (PVF, PSM, FB) and the generic `sf` / `ff`
 //! inference phases against `exact`. Release, quick budgets.
 
+mod common;
+use common::{flat, pseudo, setup, unflat};
+
 use faer::Mat;
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
@@ -8,12 +11,6 @@ use urlab::exact;
 use urlab::learn::pvf;
 use urlab::policy;
 use urlab::tasks;
-
-fn setup() -> (GridWorld, Dataset) {
-    let env = GridWorld::four_room();
-    let data = Dataset::full_coverage(&env);
-    (env, data)
-}
 
 /// LSTDQ with one-hot state features over all 121 cells (wall columns are zero, so the LSTDQ
 /// matrix is rank deficient) equals the exact `Q^pi` on free states, and its LSTD measure
@@ -174,22 +171,6 @@ use urlab::nn::gradcheck::check_gradient;
 use urlab::profile::Profile;
 use urlab::registry;
 
-fn pseudo(n: usize, m: usize, seed: u64) -> Mat<f64> {
-    Mat::from_fn(n, m, |i, j| {
-        let x = ((i * 31 + j * 17 + seed as usize * 7) % 97) as f64 / 97.0;
-        x - 0.5
-    })
-}
-
-fn flat(m: &Mat<f64>) -> Vec<f64> {
-    (0..m.ncols())
-        .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)]))
-        .collect()
-}
-fn unflat(v: &[f64], n: usize, m: usize) -> Mat<f64> {
-    Mat::from_fn(n, m, |i, j| v[i + j * n])
-}
-
 /// Gradcheck of the FB loss (both heads and B) and of the sqrt(d) normalisation.
 #[test]
 fn fb_loss_and_normalisation_gradients_pass_gradcheck() {
@@ -314,13 +295,7 @@ fn sf_regression_recovers_z_in_span() {
 }
 
 fn ctx<'a>(env: &'a GridWorld, data: &'a Dataset, profile: &'a Profile) -> Context<'a> {
-    Context {
-        env,
-        data,
-        gamma: 0.99,
-        profile,
-        seed: 5,
-    }
+    common::context(env, data, profile, common::GAMMA, 5)
 }
 
 /// Learned PSM with `codes` codes (32 or the quick profile's), fitted once per test binary

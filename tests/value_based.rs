@@ -1,11 +1,13 @@
 //! Value-based rows: RL (`dqn`), WM (`wm`), GCRL (`gcrl`) and X+RL (`rl`), checked against the
 //! exact optimum. Budgets are fixed by the quick profile and seeds; nothing is timed.
 
+mod common;
+use common::{Fixture, rand_mat};
+
 use faer::{Mat, MatRef};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use urlab::data::Dataset;
-use urlab::env::{GridWorld, N_ACTIONS};
+use urlab::env::N_ACTIONS;
 use urlab::learn::{Context, Representation};
 use urlab::nn::TdLoss;
 use urlab::nn::gradcheck::{EPS, TOL, check_loss, check_mlp};
@@ -15,32 +17,11 @@ use urlab::registry;
 use urlab::score::{self, TaskTruth};
 use urlab::tasks::{self, Suite, Task};
 
-struct Fixture {
-    env: GridWorld,
-    data: Dataset,
-    profile: Profile,
-}
-
 fn fixture() -> Fixture {
-    let env = GridWorld::four_room();
-    let data = Dataset::full_coverage(&env);
-    Fixture {
-        env,
-        data,
-        profile: Profile::quick(),
-    }
+    Fixture::four_room()
 }
 
 impl Fixture {
-    fn ctx(&self, seed: u64) -> Context<'_> {
-        Context {
-            env: &self.env,
-            data: &self.data,
-            gamma: 0.99,
-            profile: &self.profile,
-            seed,
-        }
-    }
     /// A fixed, evenly spaced sample of goal tasks.
     fn goals(&self, n: usize) -> Suite {
         tasks::goal_suite(&self.env).subset(n)
@@ -75,10 +56,6 @@ impl Fixture {
         }
         acc / suite.tasks.len() as f64
     }
-}
-
-fn rand_mat(rng: &mut StdRng, n: usize, m: usize) -> Mat<f64> {
-    Mat::from_fn(n, m, |_, _| rng.random_range(-1.0..1.0))
 }
 
 // ---------------------------------------------------------------- gradient checks

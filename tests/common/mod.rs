@@ -1,0 +1,143 @@
+//! Fixtures shared by the integration tests (`mod common;` in each test file): the four-room
+//! env with its full-coverage dataset and the quick profile, the one place a [`Context`] is
+//! built, the CLI binary, scratch paths and small matrix helpers.
+//!
+//! Each test file compiles this module on its own, so a helper one file does not use is not
+//! dead code.
+#![allow(dead_code)]
+
+use faer::Mat;
+use rand::RngExt;
+use rand::rngs::StdRng;
+use std::path::PathBuf;
+use std::process::Command;
+use urlab::data::Dataset;
+use urlab::env::{GridWorld, N_ACTIONS};
+use urlab::learn::Context;
+use urlab::policy::Policy;
+use urlab::profile::Profile;
+
+/// The lab's default discount (DESIGN.md).
+pub const GAMMA: f64 = 0.99;
+
+/// The only construction of a [`Context`] in the test suite: every fixture and test goes
+/// through here, so a change to `Context`'s fields is one edit.
+pub fn context<'a>(
+    env: &'a GridWorld,
+    data: &'a Dataset,
+    profile: &'a Profile,
+    gamma: f64,
+    seed: u64,
+) -> Context<'a> {
+    Context {
+        env,
+        data,
+        gamma,
+        profile,
+        seed,
+    }
+}
+
+/// An env, its full-coverage dataset and a profile (the quick one unless replaced).
+pub struct Fixture {
+    pub env: GridWorld,
+    pub data: Dataset,
+    pub profile: Profile,
+}
+
+impl Fixture {
+    /// The four-room map, full coverage, the quick profile.
+    pub fn four_room() -> Self {
+        Self::on(GridWorld::four_room())
+    }
+    /// Any map, full coverage, the quick profile.
+    pub fn on(env: GridWorld) -> Self {
+        let data = Dataset::full_coverage(&env);
+        Fixture {
+            env,
+            data,
+            profile: Profile::quick(),
+        }
+    }
+    /// The same env and dataset with another profile.
+    pub fn with_profile(self, profile: Profile) -> Self {
+        Fixture { profile, ..self }
+    }
+    /// A context at the lab's gamma (0.99).
+    pub fn ctx(&self, seed: u64) -> Context<'_> {
+        self.ctx_at(GAMMA, seed)
+    }
+    /// A context at another gamma.
+    pub fn ctx_at(&self, gamma: f64, seed: u64) -> Context<'_> {
+        context(&self.env, &self.data, &self.profile, gamma, seed)
+    }
+}
+
+/// The four-room env and its full-coverage dataset.
+pub fn setup() -> (GridWorld, Dataset) {
+    let env = GridWorld::four_room();
+    let data = Dataset::full_coverage(&env);
+    (env, data)
+}
+
+/// The `urlab` binary built for the integration tests.
+pub fn urlab() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_urlab"))
+}
+
+/// A path in this process's scratch directory `urlab-<prefix>-<pid>` (created).
+pub fn tmp(prefix: &str, name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("urlab-{prefix}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// The `n x n` identity (one-hot features over all cells).
+pub fn identity(n: usize) -> Mat<f64> {
+    Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 })
+}
+
+/// A fixed, seed-dependent `n x m` matrix with entries in [-0.5, 0.5) (gradient checks).
+pub fn pseudo(n: usize, m: usize, seed: u64) -> Mat<f64> {
+    Mat::from_fn(n, m, |i, j| {
+        let x = ((i * 31 + j * 17 + seed as usize * 7) % 97) as f64 / 97.0;
+        x - 0.5
+    })
+}
+
+/// Column-major flattening of a matrix.
+pub fn flat(m: &Mat<f64>) -> Vec<f64> {
+    (0..m.ncols())
+        .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)]))
+        .collect()
+}
+
+/// The inverse of [`flat`].
+pub fn unflat(v: &[f64], n: usize, m: usize) -> Mat<f64> {
+    Mat::from_fn(n, m, |i, j| v[i + j * n])
+}
+
+/// An `n x m` matrix with entries uniform in [-1, 1).
+pub fn rand_mat(rng: &mut StdRng, n: usize, m: usize) -> Mat<f64> {
+    Mat::from_fn(n, m, |_, _| rng.random_range(-1.0..1.0))
+}
+
+/// A random policy over every state: deterministic (one uniformly drawn action per state) or
+/// stochastic (every action has probability at least about `1e-3 / 5`).
+pub fn random_policy(env: &GridWorld, rng: &mut StdRng, deterministic: bool) -> Policy {
+    if deterministic {
+        let actions: Vec<usize> = (0..env.n_states())
+            .map(|_| rng.random_range(0..N_ACTIONS))
+            .collect();
+        return urlab::policy::from_actions(&actions);
+    }
+    let mut pi = Policy::zeros(env.n_states(), N_ACTIONS);
+    for s in 0..env.n_states() {
+        let w: Vec<f64> = (0..N_ACTIONS).map(|_| rng.random::<f64>() + 1e-3).collect();
+        let z: f64 = w.iter().sum();
+        for a in 0..N_ACTIONS {
+            pi[(s, a)] = w[a] / z;
+        }
+    }
+    pi
+}
