@@ -1,15 +1,29 @@
 //! Hyper-parameter probe for the successor-measure families on a held-out seed (never one of
 //! the table seeds 0..4): trains one (learner, inference) pair of the default profile with
-//! overrides and prints goal / RNI accuracy on every committed task, and the training time.
+//! overrides and prints goal / RNI accuracy on every committed task (beside the uniform
+//! policy's), and the training time.
 //!
 //! `cargo run --release --example tune_sm -- ROW SEED [key=value ...]`, ROW one of `fb`
-//! (FB native), `pvf+sf`, `acro+sf`, `psm+sf`, `fb+ff`, `psm`, keys `fb.<field>` or
-//! `sf.<field>` for `steps`, `lr`, `lr_final`, `tau`, `ortho_coef`, `mix_ratio`,
-//! `train_gamma`, `sweep_latents`, `hidden`; `ff.sigma`, `ff.rounds`.
+//! (FB native), `pvf+sf`, `acro+sf`, `psm+sf`, `fb+ff`, `psm`, `hilp+sf` (any registered
+//! `learner+inference`), keys `fb.<field>` or `sf.<field>` for `steps`, `lr`, `lr_final`,
+//! `tau`, `ortho_coef`, `mix_ratio`, `train_gamma`, `sweep_latents`, `hidden`, `batch`, and
+//! `fb.d`, `fb.layers`, `sf.cumulant` (`next` or `difference`); `ff.sigma`, `ff.rounds`;
+//! `profile=quick` (start from the quick profile instead of the default one); `gamma=<g>`
+//! (the lab's discount, 0.99 by default).
+//!
+//! Two diagnostic ROWs print per-task measure errors instead of the tables' accuracy:
+//! * `fb-measure`: FB's predicted measure of its own policy against the exact `M^pi` on every
+//!   ninth goal task (relative error, norms, cosine, mean row sum), and the mean |cosine|
+//!   between the `B` rows and the squared norm of their mean.
+//! * `sf-onehot`: the `sf` phase over one-hot features (where `psi = M`): `psi` against the
+//!   exact `M^pi` on every twentieth goal task, with sample rows `psi/M/Q*` at the goal.
+use faer::Mat;
 use std::time::Instant;
 use urlab::data::Dataset;
-use urlab::env::GridWorld;
-use urlab::learn::Context;
+use urlab::env::{GridWorld, N_ACTIONS};
+use urlab::exact;
+use urlab::infer::Inference;
+use urlab::learn::{Context, Cumulant, Learner, Representation, StateFeatures, fb};
 use urlab::profile::Profile;
 use urlab::registry;
 use urlab::score::{self, TaskTruth};
@@ -23,6 +37,10 @@ fn main() {
         "tune on a held-out seed (>= 4), never a table seed"
     );
     let mut p = Profile::default_profile();
+    let mut gamma = 0.99;
+    if args[2..].iter().any(|kv| kv == "profile=quick") {
+        p = Profile::quick();
+    }
     for kv in &args[2..] {
         let (k, v) = kv.split_once('=').expect("key=value");
         let f = |v: &str| v.parse::<f64>().expect("number");
@@ -37,6 +55,9 @@ fn main() {
             "fb.train_gamma" => p.fb.train_gamma = o(v),
             "fb.sweep_latents" => p.fb.sweep_latents = f(v) as usize,
             "fb.hidden" => p.fb.hidden = f(v) as usize,
+            "fb.batch" => p.fb.batch = f(v) as usize,
+            "fb.d" => p.fb.d = f(v) as usize,
+            "fb.layers" => p.fb.layers = f(v) as usize,
             "sf.steps" => p.sf.steps = f(v) as usize,
             "sf.lr" => p.sf.lr = f(v),
             "sf.lr_final" => p.sf.lr_final = o(v),
@@ -45,15 +66,24 @@ fn main() {
             "sf.train_gamma" => p.sf.train_gamma = o(v),
             "sf.sweep_latents" => p.sf.sweep_latents = f(v) as usize,
             "sf.hidden" => p.sf.hidden = f(v) as usize,
+            "sf.batch" => p.sf.batch = f(v) as usize,
+            "sf.cumulant" => {
+                p.sf.cumulant = Some(match v {
+                    "next" => Cumulant::Next,
+                    "difference" => Cumulant::Difference,
+                    _ => panic!("sf.cumulant is next or difference"),
+                })
+            }
             "ff.sigma" => p.ff.sigma = f(v),
             "ff.rounds" => p.ff.rounds = f(v) as usize,
+            "profile" => assert_eq!(v, "quick", "profile=quick is the only alternative"),
+            "gamma" => gamma = f(v),
             _ => panic!("unknown key {k}"),
         }
     }
     let (learner, inference) = row.split_once('+').unwrap_or((row.as_str(), "native"));
     let env = GridWorld::four_room();
     let data = Dataset::full_coverage(&env);
-    let gamma = 0.99;
     let ctx = Context {
         env: &env,
         data: &data,
@@ -61,6 +91,11 @@ fn main() {
         profile: &p,
         seed,
     };
+    match row.as_str() {
+        "fb-measure" => return fb_measure(&ctx),
+        "sf-onehot" => return sf_onehot(&ctx),
+        _ => {}
+    }
     let t0 = Instant::now();
     let l = (registry::learner(learner).expect("learner").build)(&p).unwrap();
     let rep = l.train(&ctx).unwrap();
@@ -72,7 +107,7 @@ fn main() {
         tasks::goal_suite(&env),
         tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED),
     ] {
-        let mut acc = 0.0;
+        let (mut acc, mut acc_u) = (0.0, 0.0);
         let t1 = Instant::now();
         for t in &suite.tasks {
             let truth = TaskTruth::new(&env, t, gamma).unwrap();
@@ -80,12 +115,15 @@ fn main() {
             acc += score::score(&env, &inf.policy, t, &truth, gamma)
                 .unwrap()
                 .accuracy;
+            acc_u += score::accuracy(&env, &urlab::policy::uniform(&env), &truth);
         }
-        out.push(acc / suite.tasks.len() as f64);
+        let n = suite.tasks.len() as f64;
+        out.push(acc / n);
         eprintln!(
-            "{}: inference {:.3} s/task",
+            "{}: inference {:.3} s/task, uniform policy accuracy {:.3}",
             suite.name,
-            t1.elapsed().as_secs_f64() / suite.tasks.len() as f64
+            t1.elapsed().as_secs_f64() / n,
+            acc_u / n
         );
     }
     println!(
@@ -94,4 +132,137 @@ fn main() {
         out[0],
         out[1]
     );
+}
+
+/// FB's predicted measure of its own policy against the exact one (module doc).
+fn fb_measure(c: &Context) {
+    let (env, gamma) = (c.env, c.gamma);
+    let t0 = Instant::now();
+    println!("{:?}", c.profile.fb);
+    let rep = fb::FbLearner::new(c.profile.fb.clone())
+        .unwrap()
+        .train(c)
+        .unwrap();
+    println!("train {:?} diag {:?}", t0.elapsed(), rep.diagnostics());
+    let l = rep.latent().unwrap();
+    let b = rep.features().unwrap().phi();
+    let fr = env.free_states();
+    let (mut mc, mut cnt) = (0.0, 0.0);
+    for &i in fr {
+        for &j in fr {
+            if i < j {
+                let dot: f64 = (0..b.ncols()).map(|t| b[(i, t)] * b[(j, t)]).sum();
+                mc += (dot / b.ncols() as f64).abs();
+                cnt += 1.0;
+            }
+        }
+    }
+    let nf = fr.len() as f64;
+    let mean: Vec<f64> = (0..b.ncols())
+        .map(|t| fr.iter().map(|&s| b[(s, t)]).sum::<f64>() / nf)
+        .collect();
+    println!(
+        "B mean |cos| {:.3}  |mean B|^2/d {:.3}",
+        mc / cnt,
+        mean.iter().map(|x| x * x).sum::<f64>() / b.ncols() as f64
+    );
+    let suite = tasks::goal_suite(env);
+    let (mut acc, mut n) = (0.0, 0.0);
+    for (k, t) in suite.tasks.iter().enumerate().step_by(9) {
+        let z = l.infer_z(t, c).unwrap();
+        let pi = l.policy(&z, t);
+        let m = l.predicted_measure(&z);
+        let me = exact::successor_measure(env, &pi, gamma).unwrap();
+        let err = exact::measure_error(env, &m, &me);
+        let truth = TaskTruth::new(env, t, gamma).unwrap();
+        let a = score::accuracy(env, &pi, &truth);
+        acc += a;
+        n += 1.0;
+        let (mut pn, mut en, mut dot, mut rs) = (0.0, 0.0, 0.0, 0.0);
+        for &s in fr {
+            for a in 0..N_ACTIONS {
+                let r = s * N_ACTIONS + a;
+                for &u in fr {
+                    pn += m[(r, u)] * m[(r, u)];
+                    en += me[(r, u)] * me[(r, u)];
+                    dot += m[(r, u)] * me[(r, u)];
+                    rs += m[(r, u)];
+                }
+            }
+        }
+        println!(
+            "task {k} acc {a:.3} err {err:.3} |pred| {:.3} |exact| {:.3} cos {:.3} mean rowsum {:.2}",
+            pn.sqrt(),
+            en.sqrt(),
+            dot / (pn.sqrt() * en.sqrt()),
+            rs / (nf * N_ACTIONS as f64)
+        );
+    }
+    println!("acc mean {:.3}", acc / n);
+}
+
+/// Fixed one-hot state features (`psi = M` for the `sf` phase).
+struct OneHot(Mat<f64>);
+impl Representation for OneHot {
+    fn features(&self) -> Option<&dyn StateFeatures> {
+        Some(self)
+    }
+}
+impl StateFeatures for OneHot {
+    fn phi(&self) -> &Mat<f64> {
+        &self.0
+    }
+    fn cumulant(&self) -> Cumulant {
+        Cumulant::Next
+    }
+}
+
+/// The `sf` phase over one-hot features against the exact measure (module doc).
+fn sf_onehot(c: &Context) {
+    let (env, gamma) = (c.env, c.gamma);
+    println!("{:?}", c.profile.sf);
+    let n = env.n_states();
+    let rep = OneHot(Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 }));
+    let t0 = Instant::now();
+    let sf = urlab::infer::sf::Sf::new(c.profile.sf.clone()).unwrap();
+    let prep = sf.prepare(&rep, c).unwrap();
+    println!("prepare {:?}", t0.elapsed());
+    let suite = tasks::goal_suite(env);
+    let raw = urlab::infer::sf::train_sf(&rep.0, Cumulant::Next, c, &sf.params).unwrap();
+    for t in suite.tasks.iter().step_by(20) {
+        let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
+        let pi = raw.psi.policy(&z);
+        let psi = raw.successor_features(&z);
+        let m = exact::successor_measure(env, &pi, gamma).unwrap();
+        let err = exact::measure_error(env, &psi, &m);
+        let g = t.goal.unwrap();
+        let truth = TaskTruth::new(env, t, gamma).unwrap();
+        println!(
+            "goal {g} psi-vs-M err {err:.3} acc {:.3}",
+            score::accuracy(env, &pi, &truth)
+        );
+        for &s in env.free_states().iter().step_by(17) {
+            let row: Vec<String> = (0..N_ACTIONS)
+                .map(|a| {
+                    format!(
+                        "{:.2}/{:.2}/{:.2}",
+                        psi[(s * N_ACTIONS + a, g)],
+                        m[(s * N_ACTIONS + a, g)],
+                        truth.q_star[(s, a)]
+                    )
+                })
+                .collect();
+            println!("  s {s}: {}", row.join(" "));
+        }
+    }
+    let (mut acc, mut k) = (0.0, 0.0);
+    for (i, t) in suite.tasks.iter().enumerate().step_by(9) {
+        let inf = prep.infer(t, c).unwrap();
+        let truth = TaskTruth::new(env, t, gamma).unwrap();
+        let a = score::accuracy(env, &inf.policy, &truth);
+        acc += a;
+        k += 1.0;
+        println!("task {i} acc {a:.3}");
+    }
+    println!("acc mean {:.3}", acc / k);
 }

@@ -2,44 +2,21 @@
 //! gradchecks of the hand-written losses, FB's predicted measure against the exact `M^pi` of
 //! its own policy, `sf` over one-hot features (where successor features are exact FB:
 //! `psi = M phi`), and the least-squares `z` of both cumulants. Release, small budgets.
-//! The `diag_*` tests are `#[ignore]`d diagnostics (env-var driven) used for tuning.
+//! Tuning probes live in `examples/tune_sm.rs`.
+
+mod common;
+use common::{flat, identity, pseudo, setup, unflat};
 
 use faer::Mat;
-use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
 use urlab::infer::Inference;
 use urlab::infer::sf;
-use urlab::learn::{Context, Cumulant, Learner, fb};
+use urlab::learn::{Cumulant, Learner, fb};
 use urlab::nn::gradcheck::check_gradient;
 use urlab::profile::Profile;
 use urlab::score;
 use urlab::tasks;
-
-fn setup() -> (GridWorld, Dataset) {
-    let env = GridWorld::four_room();
-    let data = Dataset::full_coverage(&env);
-    (env, data)
-}
-
-fn identity(n: usize) -> Mat<f64> {
-    Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 })
-}
-
-fn pseudo(n: usize, m: usize, seed: u64) -> Mat<f64> {
-    Mat::from_fn(n, m, |i, j| {
-        let x = ((i * 31 + j * 17 + seed as usize * 7) % 97) as f64 / 97.0;
-        x - 0.5
-    })
-}
-fn flat(m: &Mat<f64>) -> Vec<f64> {
-    (0..m.ncols())
-        .flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)]))
-        .collect()
-}
-fn unflat(v: &[f64], n: usize, m: usize) -> Mat<f64> {
-    Mat::from_fn(n, m, |i, j| v[i + j * n])
-}
 
 /// Gradcheck of an FB-style loss of two `n x d` head matrices and the `m x d` pre-normalisation
 /// `B` outputs `y`, through the `sqrt(d)` normalisation (`loss_of` returns the loss and its
@@ -198,13 +175,7 @@ impl urlab::learn::StateFeatures for Fixed {
 fn sf_regression_is_exact_least_squares_for_both_cumulants() {
     let (env, data) = setup();
     let profile = Profile::quick();
-    let c = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 1,
-    };
+    let c = common::context(&env, &data, &profile, common::GAMMA, 1);
     let p = sf::SfParams {
         steps: 1,
         hidden: 8,
@@ -263,13 +234,7 @@ fn fb_predicts_exact_measure_of_its_own_policy() {
     let (env, data) = setup();
     let profile = Profile::quick();
     let gamma = 0.5;
-    let c = Context {
-        env: &env,
-        data: &data,
-        gamma,
-        profile: &profile,
-        seed: 5,
-    };
+    let c = common::context(&env, &data, &profile, gamma, 5);
     // Both batch layouts: state-major sweeps (the default) and transition batches; trained at
     // the context's discount (train_gamma unset) so that the measure is checked at gamma 0.5.
     for sweep_latents in [5, 0] {
@@ -328,13 +293,7 @@ fn sf_one_hot_is_exact_fb() {
     let (env, data) = setup();
     let profile = Profile::quick();
     let gamma = 0.5;
-    let c = Context {
-        env: &env,
-        data: &data,
-        gamma,
-        profile: &profile,
-        seed: 5,
-    };
+    let c = common::context(&env, &data, &profile, gamma, 5);
     for sweep_latents in [5, 0] {
         let p = sf::SfParams {
             hidden: 128,
@@ -370,304 +329,6 @@ fn sf_one_hot_is_exact_fb() {
         assert!(
             acc >= acc_u + 0.2,
             "sweeps {sweep_latents}: accuracy {acc} vs uniform {acc_u}"
-        );
-    }
-}
-
-#[test]
-#[ignore]
-fn diag_fb() {
-    let (env, data) = setup();
-    let profile = Profile::quick();
-    let gamma: f64 = std::env::var("FB_GAMMA")
-        .ok()
-        .map(|v| v.parse().unwrap())
-        .unwrap_or(0.99);
-    let c = Context {
-        env: &env,
-        data: &data,
-        gamma,
-        profile: &profile,
-        seed: 5,
-    };
-    let t0 = std::time::Instant::now();
-    let mut p = profile.fb.clone();
-    let ev = |k: &str| std::env::var(k).ok();
-    if let Some(v) = ev("FB_STEPS") {
-        p.steps = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_BATCH") {
-        p.batch = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_HIDDEN") {
-        p.hidden = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_D") {
-        p.d = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_LR") {
-        p.lr = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_TAU") {
-        p.tau = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_MIX") {
-        p.mix_ratio = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_LAYERS") {
-        p.layers = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_ORTHO") {
-        p.ortho_coef = v.parse().unwrap();
-    }
-    println!("{p:?}");
-    let rep = fb::FbLearner::new(p).unwrap().train(&c).unwrap();
-    println!("train {:?} diag {:?}", t0.elapsed(), rep.diagnostics());
-    let l = rep.latent().unwrap();
-    {
-        let b = rep.features().unwrap().phi();
-        let fr = env.free_states();
-        let mut mc = 0.0;
-        let mut cnt = 0.0;
-        for &i in fr {
-            for &j in fr {
-                if i < j {
-                    let dot: f64 = (0..b.ncols()).map(|t| b[(i, t)] * b[(j, t)]).sum();
-                    mc += (dot / b.ncols() as f64).abs();
-                    cnt += 1.0;
-                }
-            }
-        }
-        let mean: Vec<f64> = (0..b.ncols())
-            .map(|t| fr.iter().map(|&s| b[(s, t)]).sum::<f64>() / 68.0)
-            .collect();
-        println!(
-            "B mean |cos| {:.3}  |mean B|^2/d {:.3}",
-            mc / cnt,
-            mean.iter().map(|x| x * x).sum::<f64>() / b.ncols() as f64
-        );
-    }
-    let suite = tasks::goal_suite(&env);
-    let mut acc = 0.0;
-    for (k, t) in suite.tasks.iter().enumerate().step_by(9) {
-        let z = l.infer_z(t, &c).unwrap();
-        let pi = l.policy(&z, t);
-        let m = l.predicted_measure(&z);
-        let me = exact::successor_measure(&env, &pi, gamma).unwrap();
-        let err = exact::measure_error(&env, &m, &me);
-        let truth = score::TaskTruth::new(&env, t, gamma).unwrap();
-        let a = score::accuracy(&env, &pi, &truth);
-        acc += a;
-        let (mut pn, mut en, mut dot) = (0.0, 0.0, 0.0);
-        let mut rs = 0.0;
-        for &s in env.free_states() {
-            for a in 0..N_ACTIONS {
-                let r = s * N_ACTIONS + a;
-                for &u in env.free_states() {
-                    pn += m[(r, u)] * m[(r, u)];
-                    en += me[(r, u)] * me[(r, u)];
-                    dot += m[(r, u)] * me[(r, u)];
-                    rs += m[(r, u)];
-                }
-            }
-        }
-        println!(
-            "task {k} acc {a:.3} err {err:.3} |pred| {:.3} |exact| {:.3} cos {:.3} mean rowsum {:.2}",
-            pn.sqrt(),
-            en.sqrt(),
-            dot / (pn.sqrt() * en.sqrt()),
-            rs / (68.0 * 5.0)
-        );
-    }
-    let _ = Mat::<f64>::zeros(1, 1);
-    println!("acc mean {}", acc / 8.0);
-}
-
-#[test]
-#[ignore]
-fn diag_sf() {
-    let (env, data) = setup();
-    let profile = Profile::quick();
-    let gamma: f64 = std::env::var("FB_GAMMA")
-        .ok()
-        .map(|v| v.parse().unwrap())
-        .unwrap_or(0.99);
-    let c = Context {
-        env: &env,
-        data: &data,
-        gamma,
-        profile: &profile,
-        seed: 5,
-    };
-    let mut p = profile.sf.clone();
-    let ev = |k: &str| std::env::var(k).ok();
-    if let Some(v) = ev("FB_STEPS") {
-        p.steps = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_BATCH") {
-        p.batch = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_HIDDEN") {
-        p.hidden = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_LR") {
-        p.lr = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_TAU") {
-        p.tau = v.parse().unwrap();
-    }
-    if let Some(v) = ev("FB_MIX") {
-        p.mix_ratio = v.parse().unwrap();
-    }
-    println!("{p:?}");
-    let n = env.n_states();
-    let rep = Fixed(
-        Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 }),
-        urlab::learn::Cumulant::Next,
-    );
-    let t0 = std::time::Instant::now();
-    let sf = urlab::infer::sf::Sf::new(p).unwrap();
-    let prep = sf.prepare(&rep, &c).unwrap();
-    println!("prepare {:?}", t0.elapsed());
-    let suite = tasks::goal_suite(&env);
-    {
-        let raw = urlab::infer::sf::train_sf(&rep.0, rep.1, &c, &sf.params).unwrap();
-        for t in suite.tasks.iter().step_by(20) {
-            let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
-            let pi = raw.psi.policy(&z);
-            let psi = raw.successor_features(&z);
-            let m = exact::successor_measure(&env, &pi, gamma).unwrap();
-            // one-hot phi: psi == M (columns = states)
-            let err = exact::measure_error(&env, &psi, &m);
-            let g = t.goal.unwrap();
-            let truth = score::TaskTruth::new(&env, t, gamma).unwrap();
-            println!(
-                "goal {g} psi-vs-M err {err:.3} acc {:.3}",
-                score::accuracy(&env, &pi, &truth)
-            );
-            for &s in env.free_states().iter().step_by(17) {
-                let row: Vec<String> = (0..N_ACTIONS)
-                    .map(|a| {
-                        format!(
-                            "{:.2}/{:.2}/{:.2}",
-                            psi[(s * N_ACTIONS + a, g)],
-                            m[(s * N_ACTIONS + a, g)],
-                            truth.q_star[(s, a)]
-                        )
-                    })
-                    .collect();
-                println!("  s {s}: {}", row.join(" "));
-            }
-        }
-    }
-    let mut acc = 0.0;
-    for (k, t) in suite.tasks.iter().enumerate().step_by(9) {
-        let inf = prep.infer(t, &c).unwrap();
-        let truth = score::TaskTruth::new(&env, t, gamma).unwrap();
-        let a = score::accuracy(&env, &inf.policy, &truth);
-        acc += a;
-        println!("task {k} acc {a:.3}");
-    }
-    println!("acc mean {}", acc / 8.0);
-}
-
-/// HILP + sf with either cumulant on a sample of goal tasks (for choosing HILP's default).
-#[test]
-#[ignore]
-fn diag_hilp_cumulant() {
-    let (env, data) = setup();
-    let profile = if std::env::var("DEFAULT").is_ok() {
-        Profile::default_profile()
-    } else {
-        Profile::quick()
-    };
-    let c = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 5,
-    };
-    let ln = std::env::var("LEARNER").unwrap_or_else(|_| "hilp".into());
-    let entry = urlab::registry::learner(&ln).unwrap();
-    let rep = (entry.build)(&profile).unwrap().train(&c).unwrap();
-    let suite = tasks::goal_suite(&env);
-    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
-    for cum in [Cumulant::Next, Cumulant::Difference] {
-        let p = sf::SfParams {
-            cumulant: Some(cum),
-            ..profile.sf.clone()
-        };
-        let prep = sf::Sf::new(p).unwrap().prepare(rep.as_ref(), &c).unwrap();
-        for (name, ts) in [("goal", &suite.tasks), ("rni", &rni.tasks)] {
-            let mut acc = 0.0;
-            let mut n = 0.0;
-            for t in ts.iter().step_by(ts.len().div_ceil(12)) {
-                let inf = prep.infer(t, &c).unwrap();
-                let truth = score::TaskTruth::new(&env, t, 0.99).unwrap();
-                acc += score::accuracy(&env, &inf.policy, &truth);
-                n += 1.0;
-            }
-            println!("{ln} {cum:?} {name} acc {:.3}", acc / n);
-        }
-    }
-}
-
-/// Rows `learner+inference` (env ROWS, comma separated) on the default profile, one seed,
-/// the whole goal suite and the committed RNI suite: accuracy and wall times.
-#[test]
-#[ignore]
-fn diag_rows() {
-    let (env, data) = setup();
-    let mut profile = Profile::default_profile();
-    if let Ok(v) = std::env::var("FB_MIX") {
-        profile.fb.mix_ratio = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("FB_STEPS") {
-        profile.fb.steps = v.parse().unwrap();
-    }
-    if let Ok(v) = std::env::var("SF_MIX") {
-        profile.sf.mix_ratio = v.parse().unwrap();
-    }
-    let c = Context {
-        env: &env,
-        data: &data,
-        gamma: 0.99,
-        profile: &profile,
-        seed: 0,
-    };
-    let rows = std::env::var("ROWS").unwrap_or_else(|_| "fb+native".into());
-    let goal = tasks::goal_suite(&env);
-    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
-    for row in rows.split(',') {
-        let (ln, inf_name) = row.split_once('+').unwrap();
-        let t0 = std::time::Instant::now();
-        let rep = (urlab::registry::learner(ln).unwrap().build)(&profile)
-            .unwrap()
-            .train(&c)
-            .unwrap();
-        let t_train = t0.elapsed();
-        let t1 = std::time::Instant::now();
-        let prep = (urlab::registry::inference(inf_name).unwrap().build)(&profile)
-            .unwrap()
-            .prepare(rep.as_ref(), &c)
-            .unwrap();
-        let t_prep = t1.elapsed();
-        let mut out = vec![];
-        for (name, ts) in [("goal", &goal.tasks), ("rni", &rni.tasks)] {
-            let (mut acc, mut acc_u) = (0.0, 0.0);
-            for t in ts.iter() {
-                let inf = prep.infer(t, &c).unwrap();
-                let truth = score::TaskTruth::new(&env, t, 0.99).unwrap();
-                acc += score::accuracy(&env, &inf.policy, &truth);
-                acc_u += score::accuracy(&env, &urlab::policy::uniform(&env), &truth);
-            }
-            let n = ts.len() as f64;
-            out.push(format!("{name} {:.3} (uniform {:.3})", acc / n, acc_u / n));
-        }
-        println!(
-            "{row}: {} (train {t_train:?}, prepare {t_prep:?})",
-            out.join(" ")
         );
     }
 }
