@@ -247,7 +247,11 @@ enum Command {
         run: RunArgs,
     },
     /// List registered learners, inference phases and every valid (learner, inference) pair.
-    List,
+    List {
+        /// Print the README's family table (Markdown, generated from the registry) instead.
+        #[arg(long)]
+        markdown: bool,
+    },
     /// Multi-objective runs (GPI-PD, GPI-LS, OLS, random weights) scored against the exact CCS:
     /// morl.csv, morl_runs.csv, morl.md and figures/{morl_eu,ccs}_<env>.svg in the output dir.
     Morl {
@@ -482,7 +486,12 @@ fn run(cli: Cli) -> Result<()> {
             write_atomic(&out, lab::morl::ccs_csv(&problem, mo.gamma)?.as_bytes())?;
             println!("wrote {}", out.display());
         }
-        Command::List => {
+        Command::List { markdown: true } => {
+            for line in registry::markdown_table().lines() {
+                say(line);
+            }
+        }
+        Command::List { markdown: false } => {
             say("learners:");
             for l in registry::LEARNERS {
                 say(&format!(

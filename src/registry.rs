@@ -144,3 +144,63 @@ mod tests {
         }
     }
 }
+
+/// A Markdown table cell: `|` escaped, so a summary such as `||phi(s) - phi(g)||` stays in
+/// its column.
+fn md_cell(text: &str) -> String {
+    text.replace('|', "\\|")
+}
+
+/// `a`, `b` as Markdown code spans, comma separated.
+fn md_codes<'a>(names: impl IntoIterator<Item = &'a str>) -> String {
+    names
+        .into_iter()
+        .map(|n| format!("`{n}`"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The README's family table, generated from [`LEARNERS`] and [`INFERENCES`] (`urlab list
+/// --markdown`; a test fails when the README's copy between the `registry-table` markers
+/// drifts): one row per learner (registry name, paper family, capabilities, the inference
+/// phases its capabilities allow, module, summary), then one row per inference phase (name,
+/// required capabilities, the learners it runs with, module, summary). Modules follow the
+/// naming convention `src/learn/<name>.rs` and `src/infer/<name>.rs` with `-` as `_`.
+pub fn markdown_table() -> String {
+    let mut out = String::new();
+    out.push_str("| registry | paper row | capabilities | inference phases (valid pairs) | module | summary |\n");
+    out.push_str("|---|---|---|---|---|---|\n");
+    for l in LEARNERS {
+        let phases = INFERENCES
+            .iter()
+            .filter(|i| l.caps.covers(i.requires))
+            .map(|i| i.name);
+        out.push_str(&format!(
+            "| `{}` | {} | {} | {} | `src/learn/{}.rs` | {} |\n",
+            l.name,
+            md_cell(l.family),
+            l.caps.names().join(", "),
+            md_codes(phases),
+            l.name.replace('-', "_"),
+            md_cell(l.summary)
+        ));
+    }
+    out.push('\n');
+    out.push_str("| inference phase | requires | learners (valid pairs) | module | summary |\n");
+    out.push_str("|---|---|---|---|---|\n");
+    for i in INFERENCES {
+        let learners = LEARNERS
+            .iter()
+            .filter(|l| l.caps.covers(i.requires))
+            .map(|l| l.name);
+        out.push_str(&format!(
+            "| `{}` | {} | {} | `src/infer/{}.rs` | {} |\n",
+            i.name,
+            i.requires.names().join(", "),
+            md_codes(learners),
+            i.name.replace('-', "_"),
+            md_cell(i.summary)
+        ));
+    }
+    out
+}
