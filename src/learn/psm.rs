@@ -132,7 +132,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::learn::Inferred;
 use crate::nn::Adam;
-use crate::numerics::lp::{self, Program, RowGen, WBound};
+use crate::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
 use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
 use crate::tasks::Task;
@@ -242,6 +242,9 @@ pub struct PsmRep {
     pub code_w: Mat<f64>,
     /// Radius of the inference ball: the largest code norm `max_z ||w(z)||`.
     pub radius: f64,
+    /// Classes of duplicate program rows (`lp_class[i]` for row `i` of `lp_g`): equal `phi`
+    /// rows and offsets up to `1e-9`. Row generation takes one row per class and round.
+    pub lp_class: Vec<usize>,
 }
 
 /// Smallest slack of the nonnegativity constraint (keeps the program strictly feasible: the
@@ -250,12 +253,13 @@ pub const SLACK_FLOOR: f64 = 1e-6;
 
 /// Row-generation settings of the inference program.
 pub const PSM_ROWGEN: RowGen = RowGen {
-    initial: 2048,
+    initial: 512,
     batch: 256,
     tol: 1e-7,
     max_rounds: 200,
     drop_rounds: 5,
     drop_above: 0.1,
+    solver: SubSolver::Dense,
 };
 
 /// `pi_z(s)` of codebook code `z`.
@@ -633,6 +637,25 @@ impl PsmRep {
             })
             .collect();
         let lp_g = Mat::from_fn(lp_rows.len(), d, |i, c| phi[(lp_rows[i], c)]);
+        // Duplicate rows: an entry M(s, a, s+) of a fitted table depends on (s, a) only
+        // through the next state s', so every (s', s+) appears once per (s, a) leading to s'
+        // (5 times on the four-room: stay, and each side's neighbour moving in or s' bumping
+        // into a wall). Keyed on values rounded to 1e-9 (a key only steers row selection).
+        let lp_class: Vec<usize> = {
+            let mut ids = std::collections::HashMap::new();
+            lp_rows
+                .iter()
+                .enumerate()
+                .map(|(i, &r)| {
+                    let mut key: Vec<i64> = (0..d)
+                        .map(|c| (lp_g[(i, c)] * 1e9).round() as i64)
+                        .collect();
+                    key.push(((b[r] + row_slack[r]) * 1e9).round() as i64);
+                    let next = ids.len();
+                    *ids.entry(key).or_insert(next)
+                })
+                .collect()
+        };
         // State features: top-d left singular vectors of the per-s+ table.
         let width = n_rows * (d + 1);
         let x = Mat::from_fn(nf, width, |j, col| {
@@ -669,6 +692,7 @@ impl PsmRep {
             codes,
             code_w: w,
             radius,
+            lp_class,
         })
     }
 
@@ -723,7 +747,7 @@ impl PsmRep {
             },
         };
         match rg {
-            Some(rg) => lp::solve_rowgen(&prog, rg),
+            Some(rg) => lp::solve_rowgen_grouped(&prog, rg, Some(&self.lp_class)),
             None => lp::solve_full(&prog),
         }
     }
