@@ -1,6 +1,12 @@
 //! Criterion bench of learned PSM's inference program per task: the full program (every
 //! reachable row) against row generation (`psm::PSM_ROWGEN`), on the quick and default
 //! codebooks (fixed seed 1; training outside the timed closure; parameters in the id).
+//!
+//! Issue 10, item 3 (`urlab bench --rows PSM,PSM+FF,PSM+SF`, default profile, seed 0, 118
+//! tasks, both binaries in the same session at load average ~8-10 on 2 cores): median seconds
+//! per task before/after the dense round solver and duplicate grouping: PSM 0.366 / 0.0505,
+//! PSM+FF 0.405 / 0.116, PSM+SF 0.0014 / 0.0014 (unchanged; no LP). The committed
+//! `results/inference_cost.csv` (quiet machine, before) has PSM 0.160, PSM+FF 0.185.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;

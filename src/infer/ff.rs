@@ -18,9 +18,10 @@
 //! has a lower predicted return than `z0`.
 //!
 //! Cost for learned PSM (default profile, `K = 512`): one inference program for `z0` (the
-//! native LP by row generation, ~0.17 s) plus `rounds * population = 64` evaluations of
-//! `J_hat` (~1 ms each: one `phi w` product and a `605 x 121` measure): median 0.24 s per task
-//! on one core (measured on a shared machine, 18 tasks), i.e. ~2 min for 4 seeds x 118 tasks.
+//! native LP by row generation) plus `rounds * population = 64` evaluations of `J_hat` (one
+//! `phi w` product, a feasibility check over every program row and a `605 x 121` measure).
+//! Measured in one `urlab bench` session (load average ~8-10 on 2 cores, 118 tasks): PSM 0.050 s
+//! and PSM+FF 0.116 s a task, so the 64 evaluations (~65 ms) now cost more than the LP.
 
 use super::{Inference, Prepared};
 use crate::env::N_ACTIONS;

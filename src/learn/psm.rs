@@ -61,26 +61,33 @@
 //! that holds for all `w` in the ball, `R ||phi_r|| <= b_r + eps_r` (Cauchy-Schwarz; this
 //! includes `phi_r = 0`). With the code-mean centre it removed the entries no code reaches
 //! (75% at `K = 128`); with the code-blind centre it removes nothing on the four-room (all
-//! 23,120 entries stay, `examples/psm_lp_probe.rs`), and row generation keeps the solved
-//! programs small: about 7 rounds and 0.16 s a task on a quiet machine (`urlab bench`); smaller
-//! first rounds or batches were slower (256/128: 0.30 s, 1024/512: 0.24 s against 0.21 s for
-//! the committed 2048/256 in the same probe, held-out seed 7). Solved by
-//! row generation ([`crate::numerics::lp`], [`PSM_ROWGEN`]: first the 2048 rows most violated at
-//! the ball's maximiser of the objective, then up to 256 violated rows per round, and in the
-//! first 5 rounds rows with residual above 0.1 are dropped from the working set, so it stays
-//! near the few rows that bind); the full program gives the same optimum (tested).
-//! Trainable parameters: `d`.
+//! 23,120 entries stay, `examples/psm_lp_probe.rs`). Solved by row generation
+//! ([`crate::numerics::lp`], [`PSM_ROWGEN`]): first the 512 rows most violated at the ball's
+//! maximiser of the objective, then up to 256 violated rows per round, and in the first 5
+//! rounds rows with residual above 0.1 are dropped from the working set, so it stays near the
+//! few rows that bind; the full program gives the same optimum (tested).
 //!
-//! Measured with the code-mean centre (release, one core, median over 18 tasks, on a shared
-//! machine; the code-blind centre keeps more rows, about 0.4 s a task on a loaded machine):
-//! quick (`K = 128`, 5.9k rows): full 0.42 s, row generation 0.23 s (ratio 1.8);
-//! default (`K = 512`, 7.7k rows): full 0.48 s (about 19 interior-point iterations), row
-//! generation 0.17 s (4-5 rounds): ratio 2.8. Without constraint dropping, row generation was
-//! only 1.1-1.5x faster (every round re-solves the growing set from scratch: clarabel has no
-//! warm start and its cost per iteration grows with the rows). Not the issue's 10x: the full
-//! program is already small after the never-reached rows are removed, and each round is a
-//! fresh interior-point solve. The lab uses row generation (`infer_z`); `benches/psm_lp.rs`
-//! benches both per task.
+//! Cost (issue 10, item 3; measured, `examples/psm_lp_profile.rs`, held-out seed 7, release,
+//! one thread, every 6th task). With the previous settings (2048 initial rows, clarabel every
+//! round) a task took 365 ms, of which clarabel's solve was 315 ms (86%; its setup 27 ms,
+//! building the matrices 8 ms, the residual checks over all rows 14 ms), and the first round
+//! with 2048 rows alone about 110-190 ms (~7 ms per interior-point iteration). Two causes:
+//! * every row is an exact 5-fold duplicate: `M(s, a, s+)` depends on `(s, a)` only through
+//!   the next state `s'`, and each free cell is the next state of exactly 5 pairs (stay, and on
+//!   each side the neighbour moving in or `s'` bumping into the wall), so the 23,120 rows are
+//!   4,624 distinct constraints and every optimum had 250 = 5 x 50 tight rows. Row generation
+//!   now takes one row per duplicate class per round ([`PsmRep::lp_class`],
+//!   [`lp::solve_rowgen_grouped`]; the stopping rule still checks every row);
+//! * clarabel's sparse factorisation of the dense `rows x 50` block costs about 4 us per row
+//!   and iteration. Each round now goes to a dense primal-dual interior point on the `50 x 50`
+//!   normal equations ([`lp::solve_dense`], clarabel as fallback when it does not converge,
+//!   e.g. with the ball active), about 3x faster per round on the same rows.
+//!
+//! With both and 512 initial rows: median 38 ms against 365 ms for the previous settings in
+//! the same run (40 tasks, load average ~10 on 2 cores), 5.5 rounds, about 128 rows in the
+//! last program, the same optimum (largest relative difference of the value 1.4e-10). Seeding
+//! the working set with the rows nearest the origin (task-independent) was no faster: the
+//! tight rows differ between tasks (union of 3,045 rows over 21 tasks, none shared by all).
 //!
 //! State features (for `sf`/`rl`): `phi_state(s+) = U_d Sigma_d`, the top-`d` left singular
 //! vectors (scaled) of the `68 x (340 (d + 1))` matrix whose row `s+` lists `phi(., ., s+)`

@@ -20,8 +20,9 @@
 //! Cost: clarabel's time per interior-point iteration grows with the number of rows (the
 //! columns of `G` are dense), and clarabel has no warm start, so row generation pays one full
 //! solve per round; it wins only when the working set stays a small fraction of all rows.
-//! Optional constraint dropping (`drop_rounds`, `drop_above`) keeps it small: for learned PSM
-//! it turns a 1.1-1.5x gain into 1.8-2.8x (see `learn::psm`).
+//! Optional constraint dropping (`drop_rounds`, `drop_above`) keeps it small, grouping
+//! duplicate rows ([`solve_rowgen_grouped`]) keeps batches distinct, and [`SubSolver::Dense`]
+//! solves each round with [`solve_dense`] (measured for learned PSM in `learn::psm`).
 
 use crate::error::{Error, Result};
 use clarabel::algebra::CscMatrix;
