@@ -61,26 +61,33 @@
 //! that holds for all `w` in the ball, `R ||phi_r|| <= b_r + eps_r` (Cauchy-Schwarz; this
 //! includes `phi_r = 0`). With the code-mean centre it removed the entries no code reaches
 //! (75% at `K = 128`); with the code-blind centre it removes nothing on the four-room (all
-//! 23,120 entries stay, `examples/psm_lp_probe.rs`), and row generation keeps the solved
-//! programs small: about 7 rounds and 0.16 s a task on a quiet machine (`urlab bench`); smaller
-//! first rounds or batches were slower (256/128: 0.30 s, 1024/512: 0.24 s against 0.21 s for
-//! the committed 2048/256 in the same probe, held-out seed 7). Solved by
-//! row generation ([`crate::numerics::lp`], [`PSM_ROWGEN`]: first the 2048 rows most violated at
-//! the ball's maximiser of the objective, then up to 256 violated rows per round, and in the
-//! first 5 rounds rows with residual above 0.1 are dropped from the working set, so it stays
-//! near the few rows that bind); the full program gives the same optimum (tested).
-//! Trainable parameters: `d`.
+//! 23,120 entries stay, `examples/psm_lp_probe.rs`). Solved by row generation
+//! ([`crate::numerics::lp`], [`PSM_ROWGEN`]): first the 512 rows most violated at the ball's
+//! maximiser of the objective, then up to 256 violated rows per round, and in the first 5
+//! rounds rows with residual above 0.1 are dropped from the working set, so it stays near the
+//! few rows that bind; the full program gives the same optimum (tested).
 //!
-//! Measured with the code-mean centre (release, one core, median over 18 tasks, on a shared
-//! machine; the code-blind centre keeps more rows, about 0.4 s a task on a loaded machine):
-//! quick (`K = 128`, 5.9k rows): full 0.42 s, row generation 0.23 s (ratio 1.8);
-//! default (`K = 512`, 7.7k rows): full 0.48 s (about 19 interior-point iterations), row
-//! generation 0.17 s (4-5 rounds): ratio 2.8. Without constraint dropping, row generation was
-//! only 1.1-1.5x faster (every round re-solves the growing set from scratch: clarabel has no
-//! warm start and its cost per iteration grows with the rows). Not the issue's 10x: the full
-//! program is already small after the never-reached rows are removed, and each round is a
-//! fresh interior-point solve. The lab uses row generation (`infer_z`); `benches/psm_lp.rs`
-//! benches both per task.
+//! Cost (issue 10, item 3; measured, `examples/psm_lp_profile.rs`, held-out seed 7, release,
+//! one thread, every 6th task). With the previous settings (2048 initial rows, clarabel every
+//! round) a task took 365 ms, of which clarabel's solve was 315 ms (86%; its setup 27 ms,
+//! building the matrices 8 ms, the residual checks over all rows 14 ms), and the first round
+//! with 2048 rows alone about 110-190 ms (~7 ms per interior-point iteration). Two causes:
+//! * every row is an exact 5-fold duplicate: `M(s, a, s+)` depends on `(s, a)` only through
+//!   the next state `s'`, and each free cell is the next state of exactly 5 pairs (stay, and on
+//!   each side the neighbour moving in or `s'` bumping into the wall), so the 23,120 rows are
+//!   4,624 distinct constraints and every optimum had 250 = 5 x 50 tight rows. Row generation
+//!   now takes one row per duplicate class per round ([`PsmRep::lp_class`],
+//!   [`lp::solve_rowgen_grouped`]; the stopping rule still checks every row);
+//! * clarabel's sparse factorisation of the dense `rows x 50` block costs about 4 us per row
+//!   and iteration. Each round now goes to a dense primal-dual interior point on the `50 x 50`
+//!   normal equations ([`lp::solve_dense`], clarabel as fallback when it does not converge,
+//!   e.g. with the ball active), about 3x faster per round on the same rows.
+//!
+//! With both and 512 initial rows: median 38 ms against 365 ms for the previous settings in
+//! the same run (40 tasks, load average ~10 on 2 cores), 5.5 rounds, about 128 rows in the
+//! last program, the same optimum (largest relative difference of the value 1.4e-10). Seeding
+//! the working set with the rows nearest the origin (task-independent) was no faster: the
+//! tight rows differ between tasks (union of 3,045 rows over 21 tasks, none shared by all).
 //!
 //! State features (for `sf`/`rl`): `phi_state(s+) = U_d Sigma_d`, the top-`d` left singular
 //! vectors (scaled) of the `68 x (340 (d + 1))` matrix whose row `s+` lists `phi(., ., s+)`
@@ -132,7 +139,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::learn::Inferred;
 use crate::nn::Adam;
-use crate::numerics::lp::{self, Program, RowGen, WBound};
+use crate::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
 use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
 use crate::tasks::Task;
@@ -245,6 +252,9 @@ pub struct PsmRep {
     pub code_w: Mat<f64>,
     /// Radius of the inference ball: the largest code norm `max_z ||w(z)||`.
     pub radius: f64,
+    /// Classes of duplicate program rows (`lp_class[i]` for row `i` of `lp_g`): equal `phi`
+    /// rows and offsets up to `1e-9`. Row generation takes one row per class and round.
+    pub lp_class: Vec<usize>,
 }
 
 /// Smallest slack of the nonnegativity constraint (keeps the program strictly feasible: the
@@ -253,12 +263,13 @@ pub const SLACK_FLOOR: f64 = 1e-6;
 
 /// Row-generation settings of the inference program.
 pub const PSM_ROWGEN: RowGen = RowGen {
-    initial: 2048,
+    initial: 512,
     batch: 256,
     tol: 1e-7,
     max_rounds: 200,
     drop_rounds: 5,
     drop_above: 0.1,
+    solver: SubSolver::Dense,
 };
 
 /// `pi_z(s)` of codebook code `z`.
@@ -636,6 +647,25 @@ impl PsmRep {
             })
             .collect();
         let lp_g = Mat::from_fn(lp_rows.len(), d, |i, c| phi[(lp_rows[i], c)]);
+        // Duplicate rows: an entry M(s, a, s+) of a fitted table depends on (s, a) only
+        // through the next state s', so every (s', s+) appears once per (s, a) leading to s'
+        // (5 times on the four-room: stay, and each side's neighbour moving in or s' bumping
+        // into a wall). Keyed on values rounded to 1e-9 (a key only steers row selection).
+        let lp_class: Vec<usize> = {
+            let mut ids = std::collections::HashMap::new();
+            lp_rows
+                .iter()
+                .enumerate()
+                .map(|(i, &r)| {
+                    let mut key: Vec<i64> = (0..d)
+                        .map(|c| (lp_g[(i, c)] * 1e9).round() as i64)
+                        .collect();
+                    key.push(((b[r] + row_slack[r]) * 1e9).round() as i64);
+                    let next = ids.len();
+                    *ids.entry(key).or_insert(next)
+                })
+                .collect()
+        };
         // State features: top-d left singular vectors of the per-s+ table.
         let width = n_rows * (d + 1);
         let x = Mat::from_fn(nf, width, |j, col| {
@@ -672,6 +702,7 @@ impl PsmRep {
             codes,
             code_w: w,
             radius,
+            lp_class,
         })
     }
 
@@ -726,7 +757,7 @@ impl PsmRep {
             },
         };
         match rg {
-            Some(rg) => lp::solve_rowgen(&prog, rg),
+            Some(rg) => lp::solve_rowgen_grouped(&prog, rg, Some(&self.lp_class)),
             None => lp::solve_full(&prog),
         }
     }
