@@ -3,6 +3,7 @@
 //! against `PSM_ROWGEN` (dense interior point, 512 initial rows, one row per duplicate class),
 //! with the optimum's agreement. `cargo run --release --example psm_lp_profile -- SEED STEP`
 use std::time::Instant;
+use urlab::profile::FromParams;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::learn::Context;
@@ -33,7 +34,7 @@ fn main() {
         profile: &p,
         seed,
     };
-    let rep = PsmLearner::new(p.psm.clone()).unwrap().fit(&ctx).unwrap();
+    let rep = PsmLearner::new(p.section("psm").unwrap()).unwrap().fit(&ctx).unwrap();
     let old = RowGen {
         initial: 2048,
         solver: SubSolver::Clarabel,
