@@ -7,9 +7,9 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::Duration;
+use urlab::contract::Context;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::learn::Context;
 use urlab::profile::Profile;
 use urlab::{registry, tasks};
 
@@ -22,7 +22,6 @@ fn bench_inference(c: &mut Criterion) {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 0,
     };
     let goal = tasks::goal_suite(&env).tasks[20].clone();

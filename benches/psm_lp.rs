@@ -4,9 +4,10 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
+use urlab::contract::Context;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::learn::{Context, psm};
+use urlab::learn::psm;
 use urlab::profile::Profile;
 use urlab::tasks;
 
@@ -23,7 +24,6 @@ fn bench_psm_lp(c: &mut Criterion) {
             env: &env,
             data: &data,
             gamma: 0.99,
-            profile: &profile,
             seed: 1,
         };
         let rep = psm::PsmLearner::new(profile.psm.clone())

@@ -7,11 +7,11 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use faer::Mat;
 use std::hint::black_box;
 use std::time::Duration;
+use urlab::contract::{Context, Representation, StateFeatures};
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::learn::gcrl::goal_block;
 use urlab::learn::wm::ModelTrainer;
-use urlab::learn::{Context, Representation, StateFeatures};
 use urlab::numerics::dqn_core::{Block, Trainer, return_bounds};
 use urlab::profile::Profile;
 use urlab::registry;
@@ -60,7 +60,6 @@ fn training_steps(c: &mut Criterion) {
             env: &env,
             data: &data,
             gamma: 0.99,
-            profile: p,
             seed: 0,
         };
         // RL: one full-batch step over the 340 dataset transitions.
@@ -132,7 +131,6 @@ fn inference_per_task(c: &mut Criterion) {
             env: &env,
             data: &data,
             gamma: 0.99,
-            profile: p,
             seed: 0,
         };
         let native = (registry::inference("native").unwrap().build)(p).unwrap();

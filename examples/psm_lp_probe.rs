@@ -2,9 +2,9 @@
 //! optimum's agreement with the committed settings, over every 6th goal and RNI task.
 //! `cargo run --release --example psm_lp_probe -- SEED INITIAL BATCH DROP_ROUNDS`
 use std::time::Instant;
+use urlab::contract::Context;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::learn::Context;
 use urlab::learn::psm::{PSM_ROWGEN, PsmLearner};
 use urlab::numerics::lp::RowGen;
 use urlab::profile::Profile;
@@ -22,7 +22,6 @@ fn main() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &p,
         seed: a[0] as u64,
     };
     let rep = PsmLearner::new(p.psm.clone()).unwrap().fit(&ctx).unwrap();

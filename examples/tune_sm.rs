@@ -7,9 +7,9 @@
 //! `sf.<field>` for `steps`, `lr`, `lr_final`, `tau`, `ortho_coef`, `mix_ratio`,
 //! `train_gamma`, `sweep_latents`, `hidden`; `ff.sigma`, `ff.rounds`.
 use std::time::Instant;
+use urlab::contract::Context;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::learn::Context;
 use urlab::profile::Profile;
 use urlab::registry;
 use urlab::score::{self, TaskTruth};
@@ -58,7 +58,6 @@ fn main() {
         env: &env,
         data: &data,
         gamma,
-        profile: &p,
         seed,
     };
     let t0 = Instant::now();

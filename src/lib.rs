@@ -3,9 +3,11 @@
 //! `shared/seeds/001_085de9e3f32675b3.txt`).
 //!
 //! The modules mirror the paper's two phases:
-//! `env -> exact -> data -> learn (reward-free) -> infer (reward-based) -> score -> lab`.
+//! `env -> exact -> data, tasks -> contract -> learn (reward-free), infer (reward-based) -> score
+//! -> lab`, with the shared numerics (`numerics`, `nn`, `rng`) below the families and phases.
 
 pub mod ceiling;
+pub mod contract;
 pub mod data;
 pub mod env;
 pub mod error;

@@ -2,9 +2,10 @@
 //! style). Names are stable: they appear in results, the CLI and the table definitions.
 //! Valid (learner, inference) pairs follow from declared capabilities alone.
 
+use crate::contract::{Caps, Learner};
 use crate::error::Result;
 use crate::infer::{self, Inference};
-use crate::learn::{self, Caps, Learner};
+use crate::learn;
 use crate::profile::Profile;
 
 /// A reward-free learner.

@@ -5,9 +5,9 @@
 //! representation reaches the oracle. Each learner trains once per seed and is then run with
 //! every inference phase its capabilities allow.
 
+use urlab::contract::{Caps, Context, Representation};
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
-use urlab::learn::{Caps, Context, Representation};
 use urlab::profile::Profile;
 use urlab::registry::{self, InferenceEntry, LearnerEntry};
 use urlab::score::{self, TaskTruth};
@@ -45,7 +45,6 @@ impl Fixture {
             env: &self.env,
             data: &self.data,
             gamma: 0.99,
-            profile: &self.profile,
             seed,
         }
     }

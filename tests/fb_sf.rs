@@ -5,12 +5,13 @@
 //! The `diag_*` tests are `#[ignore]`d diagnostics (env-var driven) used for tuning.
 
 use faer::Mat;
+use urlab::contract::{Context, Cumulant, Learner};
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
 use urlab::infer::Inference;
 use urlab::infer::sf;
-use urlab::learn::{Context, Cumulant, Learner, fb};
+use urlab::learn::fb;
 use urlab::nn::gradcheck::check_gradient;
 use urlab::profile::Profile;
 use urlab::score;
@@ -177,12 +178,12 @@ fn train_gamma_optimal_policies_are_optimal_at_the_scoring_gamma() {
 
 /// A test representation exposing fixed features (e.g. the 121x121 identity).
 struct Fixed(Mat<f64>, Cumulant);
-impl urlab::learn::Representation for Fixed {
-    fn features(&self) -> Option<&dyn urlab::learn::StateFeatures> {
+impl urlab::contract::Representation for Fixed {
+    fn features(&self) -> Option<&dyn urlab::contract::StateFeatures> {
         Some(self)
     }
 }
-impl urlab::learn::StateFeatures for Fixed {
+impl urlab::contract::StateFeatures for Fixed {
     fn phi(&self) -> &Mat<f64> {
         &self.0
     }
@@ -202,7 +203,6 @@ fn sf_regression_is_exact_least_squares_for_both_cumulants() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 1,
     };
     let p = sf::SfParams {
@@ -261,13 +261,11 @@ fn sf_regression_is_exact_least_squares_for_both_cumulants() {
 #[test]
 fn fb_predicts_exact_measure_of_its_own_policy() {
     let (env, data) = setup();
-    let profile = Profile::quick();
     let gamma = 0.5;
     let c = Context {
         env: &env,
         data: &data,
         gamma,
-        profile: &profile,
         seed: 5,
     };
     // Both batch layouts: state-major sweeps (the default) and transition batches; trained at
@@ -326,13 +324,11 @@ fn fb_predicts_exact_measure_of_its_own_policy() {
 #[test]
 fn sf_one_hot_is_exact_fb() {
     let (env, data) = setup();
-    let profile = Profile::quick();
     let gamma = 0.5;
     let c = Context {
         env: &env,
         data: &data,
         gamma,
-        profile: &profile,
         seed: 5,
     };
     for sweep_latents in [5, 0] {
@@ -387,7 +383,6 @@ fn diag_fb() {
         env: &env,
         data: &data,
         gamma,
-        profile: &profile,
         seed: 5,
     };
     let t0 = std::time::Instant::now();
@@ -496,7 +491,6 @@ fn diag_sf() {
         env: &env,
         data: &data,
         gamma,
-        profile: &profile,
         seed: 5,
     };
     let mut p = profile.sf.clone();
@@ -523,7 +517,7 @@ fn diag_sf() {
     let n = env.n_states();
     let rep = Fixed(
         Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 }),
-        urlab::learn::Cumulant::Next,
+        urlab::contract::Cumulant::Next,
     );
     let t0 = std::time::Instant::now();
     let sf = urlab::infer::sf::Sf::new(p).unwrap();
@@ -585,7 +579,6 @@ fn diag_hilp_cumulant() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 5,
     };
     let ln = std::env::var("LEARNER").unwrap_or_else(|_| "hilp".into());
@@ -633,7 +626,6 @@ fn diag_rows() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 0,
     };
     let rows = std::env::var("ROWS").unwrap_or_else(|_| "fb+native".into());

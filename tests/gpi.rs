@@ -3,10 +3,10 @@
 
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+use urlab::contract::{Context, PolicySet, Representation, SetMember};
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
-use urlab::learn::{Context, PolicySet, Representation, SetMember};
 use urlab::policy::{self, Policy};
 use urlab::profile::Profile;
 use urlab::registry;
@@ -54,7 +54,12 @@ impl Representation for ExactSet {
     }
 }
 impl PolicySet for ExactSet {
-    fn members(&self, _task: &Task, _ctx: &Context) -> urlab::Result<Vec<SetMember>> {
+    fn members(
+        &self,
+        _task: &Task,
+        _ctx: &Context,
+        _sampled_latents: usize,
+    ) -> urlab::Result<Vec<SetMember>> {
         Ok(self
             .0
             .iter()
@@ -110,7 +115,6 @@ fn gpi_theorem_holds_with_exact_measures_on_random_tasks() {
             env: &env,
             data: &data,
             gamma,
-            profile: &profile,
             seed: k as u64,
         };
         let prepared = gpi.prepare(&rep, &ctx).unwrap();
@@ -134,7 +138,6 @@ fn gpi_over_diayn_skills_is_at_least_every_skill() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 3,
     };
     let rep = (registry::learner("diayn").unwrap().build)(&profile)
@@ -147,7 +150,9 @@ fn gpi_over_diayn_skills_is_at_least_every_skill() {
     let mut rng = StdRng::seed_from_u64(5);
     for t in 0..3 {
         let task = random_task(&env, &mut rng, t);
-        let members = set.members(&task, &ctx).unwrap();
+        let members = set
+            .members(&task, &ctx, profile.gpi.sampled_latents)
+            .unwrap();
         assert_eq!(members.len(), profile.diayn.n_skills);
         let policies: Vec<Policy> = members.iter().map(|m| m.policy.clone()).collect();
         for m in &members {
@@ -168,7 +173,6 @@ fn latent_sets_are_the_inferred_latent_plus_one_fixed_sample() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 1,
     };
     let rep = (registry::learner("psm").unwrap().build)(&profile)
@@ -181,16 +185,17 @@ fn latent_sets_are_the_inferred_latent_plus_one_fixed_sample() {
         random_task(&env, &mut rng, 1),
         random_task(&env, &mut rng, 2),
     );
-    let a = set.members(&t1, &ctx).unwrap();
-    let b = set.members(&t2, &ctx).unwrap();
-    assert_eq!(a.len(), 1 + profile.gpi.sampled_latents);
+    let n = profile.gpi.sampled_latents;
+    let a = set.members(&t1, &ctx, n).unwrap();
+    let b = set.members(&t2, &ctx, n).unwrap();
+    assert_eq!(a.len(), 1 + n);
     // Same seed: the sampled latents (members 1..) predict the same measures on every task.
     for (x, y) in a.iter().zip(&b).skip(1) {
         assert_eq!(x.measure, y.measure);
     }
     // The inferred latent depends on the task; the sample depends on the seed.
     assert_ne!(a[0].measure, b[0].measure);
-    let c = set.members(&t1, &ctx.with_seed(2)).unwrap();
+    let c = set.members(&t1, &ctx.with_seed(2), n).unwrap();
     assert_ne!(a[1].measure, c[1].measure);
 }
 

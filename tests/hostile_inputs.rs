@@ -157,7 +157,7 @@ fn case3_a_huge_map_is_refused_with_the_limit_before_allocating() {
 
 #[test]
 fn case3_psm_on_a_three_cell_corridor_does_not_panic() {
-    use urlab::learn::{Context, Learner};
+    use urlab::contract::{Context, Learner};
     let env = urlab::env::GridWorld::from_map_str("#####\n#   #\n#####").unwrap();
     let data = urlab::data::Dataset::full_coverage(&env);
     let profile = urlab::profile::Profile::quick();
@@ -165,7 +165,6 @@ fn case3_psm_on_a_three_cell_corridor_does_not_panic() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 1,
     };
     let learner = urlab::learn::psm::PsmLearner::new(profile.psm.clone()).unwrap();

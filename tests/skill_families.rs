@@ -1,9 +1,9 @@
 //! Skill, goal-conditioned and controllability families (DIAYN, CSF, HILP, ACRO) on the quick
 //! profile with fixed seeds. Nothing is timed.
 
+use urlab::contract::{Caps, Context, Learner};
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::learn::{Caps, Context, Learner};
 use urlab::nn::gradcheck;
 use urlab::profile::Profile;
 use urlab::registry;
@@ -23,7 +23,6 @@ fn diayn_discriminates_its_skills_and_search_beats_uniform() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 7,
     };
     let learner = urlab::learn::diayn::Diayn::new(profile.diayn.clone()).unwrap();
@@ -94,7 +93,6 @@ fn hilp_distances_rank_like_shortest_paths() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 11,
     };
     let rep = urlab::learn::hilp::Hilp::new(profile.hilp.clone())
@@ -155,7 +153,6 @@ fn acro_inverse_model_beats_chance_at_k1() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 5,
     };
     let rep = urlab::learn::acro::Acro::new(profile.acro.clone())
@@ -196,7 +193,6 @@ fn csf_features_are_not_collapsed() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 3,
     };
     let rep = urlab::learn::csf::Csf::new(profile.csf.clone())
@@ -314,7 +310,6 @@ fn declared_caps_equal_exposed_caps() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &profile,
         seed: 1,
     };
     for name in ["diayn", "csf", "hilp", "acro"] {

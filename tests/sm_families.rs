@@ -168,8 +168,9 @@ fn exact_psm_row_generation_agrees_with_full_lp() {
     }
 }
 
+use urlab::contract::{Caps, Context};
 use urlab::infer::sf;
-use urlab::learn::{Caps, Context, fb, psm};
+use urlab::learn::{fb, psm};
 use urlab::nn::gradcheck::check_gradient;
 use urlab::profile::Profile;
 use urlab::registry;
@@ -313,12 +314,11 @@ fn sf_regression_recovers_z_in_span() {
     }
 }
 
-fn ctx<'a>(env: &'a GridWorld, data: &'a Dataset, profile: &'a Profile) -> Context<'a> {
+fn ctx<'a>(env: &'a GridWorld, data: &'a Dataset) -> Context<'a> {
     Context {
         env,
         data,
         gamma: 0.99,
-        profile,
         seed: 5,
     }
 }
@@ -379,7 +379,7 @@ fn codebook_error(env: &GridWorld, rep: &psm::PsmRep) -> (f64, f64) {
 fn learned_psm_reconstructs_its_codebook_measures() {
     let (env, data) = setup();
     let profile = Profile::quick();
-    let c = ctx(&env, &data, &profile);
+    let c = ctx(&env, &data);
     let rep = fit_psm(&c, 32);
     let (mean, max) = codebook_error(&env, rep);
     println!("K = 32: codebook measure error mean {mean:.2e} max {max:.2e}");
@@ -443,7 +443,7 @@ fn learned_psm_reconstructs_its_codebook_measures() {
 fn learned_psm_lp_rowgen_agrees_and_beats_every_code() {
     let (env, data) = setup();
     let profile = Profile::quick();
-    let c = ctx(&env, &data, &profile);
+    let c = ctx(&env, &data);
     let goal = tasks::goal_suite(&env).tasks[20].clone();
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
     for codes in [32, profile.psm.codes] {
@@ -497,7 +497,7 @@ fn learned_psm_lp_rowgen_agrees_and_beats_every_code() {
 fn sm_learners_honour_the_contract() {
     let (env, data) = setup();
     let profile = Profile::quick();
-    let c = ctx(&env, &data, &profile);
+    let c = ctx(&env, &data);
     let goal = tasks::goal_suite(&env).tasks[20].clone();
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
     for name in ["pvf", "psm-exact", "psm"] {
@@ -524,11 +524,11 @@ fn sm_learners_honour_the_contract() {
     }
 }
 
+use urlab::contract::{LatentPolicies, Representation};
 use urlab::infer::{Inference, ff};
-use urlab::learn::{LatentPolicies, Representation};
 
 /// `J_hat` of an `Inferred` (its own policy and predicted measure).
-fn inferred_return(inf: &urlab::learn::Inferred, task: &tasks::Task, free: &[usize]) -> f64 {
+fn inferred_return(inf: &urlab::contract::Inferred, task: &tasks::Task, free: &[usize]) -> f64 {
     let q = exact::q_from_measure(inf.predicted_measure.as_ref().unwrap(), &task.reward);
     free.iter()
         .map(|&s| {
@@ -575,7 +575,7 @@ impl LatentPolicies for Scaled {
 fn ff_maximises_the_predicted_return_and_never_lowers_it() {
     let (env, data) = setup();
     let profile = Profile::quick();
-    let c = ctx(&env, &data, &profile);
+    let c = ctx(&env, &data);
     let free = env.free_states();
     let goal = tasks::goal_suite(&env).tasks[20].clone();
     let ff = ff::Ff::new(profile.ff.clone()).unwrap();
@@ -664,7 +664,7 @@ fn psm_lp_over_the_optimal_goal_span_solves_every_goal_task() {
             t0.elapsed().as_secs_f64(),
             sol.rounds
         );
-        let m = urlab::learn::LatentPolicies::predicted_measure(&rep, &sol.w);
+        let m = urlab::contract::LatentPolicies::predicted_measure(&rep, &sol.w);
         let pi = policy::greedy(&exact::q_from_measure(&m, &t.reward));
         let truth = urlab::score::TaskTruth::new(&env, t, gamma).unwrap();
         let acc = urlab::score::accuracy(&env, &pi, &truth);

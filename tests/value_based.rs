@@ -4,9 +4,9 @@
 use faer::{Mat, MatRef};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+use urlab::contract::{Context, Representation};
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
-use urlab::learn::{Context, Representation};
 use urlab::nn::TdLoss;
 use urlab::nn::gradcheck::{EPS, TOL, check_loss, check_mlp};
 use urlab::numerics::dqn_core::{self, Tr};
@@ -37,7 +37,6 @@ impl Fixture {
             env: &self.env,
             data: &self.data,
             gamma: 0.99,
-            profile: &self.profile,
             seed,
         }
     }
@@ -51,7 +50,7 @@ impl Fixture {
             .and_then(|l| l.train(&self.ctx(seed)))
             .expect("trains");
         assert_eq!(
-            urlab::learn::Caps::of(rep.as_ref()),
+            urlab::contract::Caps::of(rep.as_ref()),
             e.caps,
             "{learner} caps"
         );
@@ -61,7 +60,7 @@ impl Fixture {
     fn mean_accuracy(
         &self,
         suite: &Suite,
-        mut infer: impl FnMut(&Task, &Context) -> urlab::learn::Inferred,
+        mut infer: impl FnMut(&Task, &Context) -> urlab::contract::Inferred,
     ) -> f64 {
         let mut acc = 0.0;
         for (k, t) in suite.tasks.iter().enumerate() {
@@ -213,11 +212,11 @@ fn gcrl_solves_goal_tasks_and_refuses_rni() {
 /// A representation whose features are the identity (one-hot states).
 struct OneHot(Mat<f64>);
 impl Representation for OneHot {
-    fn features(&self) -> Option<&dyn urlab::learn::StateFeatures> {
+    fn features(&self) -> Option<&dyn urlab::contract::StateFeatures> {
         Some(self)
     }
 }
-impl urlab::learn::StateFeatures for OneHot {
+impl urlab::contract::StateFeatures for OneHot {
     fn phi(&self) -> &Mat<f64> {
         &self.0
     }

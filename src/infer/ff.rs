@@ -23,11 +23,11 @@
 //! on one core (measured on a shared machine, 18 tasks), i.e. ~2 min for 4 seeds x 118 tasks.
 
 use super::{Inference, Prepared};
+use crate::contract::Inferred;
+use crate::contract::{Context, LatentPolicies, Representation};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
-use crate::learn::Inferred;
-use crate::learn::{Context, LatentPolicies, Representation};
 use crate::rng::normal as gaussian;
 use crate::rng::rng;
 use crate::tasks::Task;

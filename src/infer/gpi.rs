@@ -18,11 +18,11 @@
 //! `Q_hat_i = psi_i w` and is what `morl::gpi_ls` does.
 
 use super::{Inference, Prepared};
+use crate::contract::Inferred;
+use crate::contract::{Context, PolicySet, Representation};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
-use crate::learn::Inferred;
-use crate::learn::{Context, PolicySet, Representation};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;
 use crate::tasks::Task;
@@ -56,12 +56,17 @@ impl GpiParams {
     }
 }
 
-pub struct Gpi;
+pub struct Gpi {
+    /// [`GpiParams::sampled_latents`], passed to [`PolicySet::members`].
+    sampled_latents: usize,
+}
 
 impl Gpi {
     pub fn new(params: &GpiParams) -> Result<Self> {
         params.validate()?;
-        Ok(Gpi)
+        Ok(Gpi {
+            sampled_latents: params.sampled_latents,
+        })
     }
 }
 
@@ -69,6 +74,7 @@ struct Bound<'r> {
     set: &'r dyn PolicySet,
     /// One seed for every task, so that sampled latents form one fixed set.
     seed: u64,
+    sampled_latents: usize,
 }
 
 impl Inference for Gpi {
@@ -83,6 +89,7 @@ impl Inference for Gpi {
         Ok(Box::new(Bound {
             set,
             seed: derive_seed(ctx.seed, "gpi"),
+            sampled_latents: self.sampled_latents,
         }))
     }
 }
@@ -102,7 +109,9 @@ pub fn gpi_policy(qs: &[Mat<f64>]) -> Result<Policy> {
 
 impl Prepared for Bound<'_> {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
-        let members = self.set.members(task, &ctx.with_seed(self.seed))?;
+        let members = self
+            .set
+            .members(task, &ctx.with_seed(self.seed), self.sampled_latents)?;
         let qs: Vec<Mat<f64>> = members
             .iter()
             .map(|m| exact::q_from_measure(&m.measure, &task.reward))

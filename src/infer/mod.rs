@@ -1,5 +1,5 @@
 //! The reward-based phase: one module per inference phase. A phase declares the capability it
-//! needs ([`crate::learn::Caps`]), may do a reward-free preparation once per representation
+//! needs ([`crate::contract::Caps`]), may do a reward-free preparation once per representation
 //! (e.g. training successor features over frozen features), and then maps each task to a
 //! policy and its cost.
 
@@ -9,8 +9,8 @@ pub mod native;
 pub mod rl;
 pub mod sf;
 
+use crate::contract::{Context, Inferred, Representation};
 use crate::error::Result;
-use crate::learn::{Context, Inferred, Representation};
 use crate::policy::Policy;
 use crate::tasks::Task;
 

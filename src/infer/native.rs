@@ -1,11 +1,11 @@
-//! `native`: each family's own reward-based phase ([`crate::learn::NativeInference`]), e.g.
+//! `native`: each family's own reward-based phase ([`crate::contract::NativeInference`]), e.g.
 //! FB's `z = E[r B]`, PSM's LP, LSPI for PVF, double DQN for RL, value iteration for the
 //! oracle. Needs the `native` capability.
 
 use super::{Inference, Prepared};
+use crate::contract::Inferred;
+use crate::contract::{Context, NativeInference, Representation};
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
-use crate::learn::{Context, NativeInference, Representation};
 use crate::policy::Policy;
 use crate::tasks::Task;
 

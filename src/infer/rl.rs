@@ -18,9 +18,9 @@
 //! double-DQN deviations listed in `dqn_core`.
 
 use super::{Inference, Prepared};
+use crate::contract::Inferred;
+use crate::contract::{Context, Representation};
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
-use crate::learn::{Context, Representation};
 use crate::numerics::dqn_core::{self, DdqnParams};
 use crate::policy;
 use crate::rng;

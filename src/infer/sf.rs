@@ -5,7 +5,7 @@
 //!
 //! Features `phi` (S x d) are rescaled by one constant so that `mean_{s in data} ||phi(s)||^2
 //! = 1` (the policies and `Q` do not depend on it). The cumulant `c(s, s')` is the one the
-//! representation declares ([`crate::learn::StateFeatures::cumulant`], overridable by
+//! representation declares ([`crate::contract::StateFeatures::cumulant`], overridable by
 //! `SfParams::cumulant`): `phi(s')` ([`Cumulant::Next`], the default: FB, HILP, PVF, PSM, ACRO,
 //! WM, DIAYN) or `phi(s') - phi(s)` ([`Cumulant::Difference`], CSF's paper). A two-headed network
 //! `psi_k(s, a, z)` (the FB forward network [`crate::learn::fb::ForwardNet`], input
@@ -69,15 +69,15 @@
 //! `results/figures/curves_sf.svg`.
 
 use super::{Inference, Prepared};
+use crate::contract::Inferred;
+use crate::contract::{Context, Cumulant, Representation};
 use crate::data::Dataset;
 use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::learn::fb::{
     ForwardNet, check_lr, check_train_gamma, scheduled_lr, sphere, sweep_rows, to_sphere,
 };
-use crate::learn::{Context, Cumulant, Representation};
 use crate::nn::{Adam, polyak};
 use crate::numerics::linalg::pinv_solve;
 use crate::policy::Policy;

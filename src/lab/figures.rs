@@ -10,10 +10,10 @@
 //!   `M^{pi_z}(s0, a0, .)` of the policy it acts with.
 
 use super::report::{Record, mean_se};
+use crate::contract::LatentPolicies;
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
 use crate::exact;
-use crate::learn::LatentPolicies;
 use crate::tasks::Task;
 use plotters::prelude::*;
 use std::path::Path;
@@ -503,7 +503,7 @@ mod tests {
 /// seed 0 of the plan (taken from `cache` when the run trained it, trained once otherwise).
 pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<std::path::PathBuf>> {
     use super::tables::TableId;
-    use crate::learn::Caps;
+    use crate::contract::Caps;
     let results_dir = &plan.spec.out_dir;
     let dir = results_dir.join("figures");
     let mut written = Vec::new();

@@ -28,12 +28,12 @@ pub mod provenance;
 pub mod report;
 pub mod tables;
 
+use crate::contract::Inferred;
+use crate::contract::{Caps, Context, Representation};
 use crate::data::Dataset;
 use crate::env::GridWorld;
 use crate::error::{Error, Result};
 use crate::exact;
-use crate::learn::Inferred;
-use crate::learn::{Caps, Context, Representation};
 use crate::profile::Profile;
 use crate::registry::{self, InferenceEntry, LearnerEntry};
 use crate::rng::derive_seed;
@@ -297,7 +297,6 @@ impl Plan {
             env: &self.env,
             data: &self.data,
             gamma: self.spec.gamma,
-            profile: &self.spec.profile,
             seed: derive_seed(seed as u64, &format!("learn/{learner}")),
         }
     }
@@ -415,7 +414,6 @@ fn evaluate_pair(
         env: &plan.env,
         data: &plan.data,
         gamma: plan.spec.gamma,
-        profile,
         seed: derive_seed(
             seed as u64,
             &format!("infer/{}+{}", row.learner, row.inference),

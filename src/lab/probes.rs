@@ -8,11 +8,11 @@
 //!   measure of any policy never exceeds `Q*`; overshoot means the relaxation is exploited);
 //! * accuracy on goal tasks by BFS distance to the goal: `<= 3`, `4-8`, `>= 9` steps.
 
+use crate::contract::Context;
+use crate::contract::Inferred;
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::exact;
 use crate::infer::Prepared;
-use crate::learn::Context;
-use crate::learn::Inferred;
 use crate::policy::Policy;
 use crate::rng::derive_seed;
 use crate::score::TaskTruth;

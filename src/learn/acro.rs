@@ -39,7 +39,7 @@
 //! * Sizes are ours (see the params).
 
 use super::diayn::{all_cells, to_f64};
-use super::{Context, Learner, Representation, StateFeatures};
+use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};

@@ -57,7 +57,7 @@
 //! * Sizes are ours (see the params).
 
 use super::diayn::{all_cells, to_f64};
-use super::{Context, Learner, Representation, StateFeatures};
+use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar};
 use crate::rng::{derive_seed, rng};
@@ -282,7 +282,7 @@ impl StateFeatures for CsfModel {
     fn phi(&self) -> &Mat<f64> {
         &self.phi
     }
-    fn cumulant(&self) -> super::Cumulant {
-        super::Cumulant::Difference
+    fn cumulant(&self) -> crate::contract::Cumulant {
+        crate::contract::Cumulant::Difference
     }
 }

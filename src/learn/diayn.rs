@@ -59,11 +59,11 @@
 //! * Inference picks one skill by estimated return (the paper's "search over skills"); the
 //!   estimate uses the empirical measure, which with full coverage equals the true one.
 
-use super::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::nn::{Adam, Mlp, MlpBuilder, loss};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;
@@ -430,7 +430,7 @@ impl Representation for DiaynModel {
     fn features(&self) -> Option<&dyn StateFeatures> {
         Some(self)
     }
-    fn policy_set(&self) -> Option<&dyn super::PolicySet> {
+    fn policy_set(&self) -> Option<&dyn crate::contract::PolicySet> {
         Some(self)
     }
     fn diagnostics(&self) -> Vec<(String, f64)> {
@@ -456,13 +456,18 @@ impl NativeInference for DiaynModel {
 }
 
 /// The skills' mode policies with their empirical measures (the set `native` searches).
-impl super::PolicySet for DiaynModel {
-    fn members(&self, _task: &Task, _ctx: &Context) -> Result<Vec<super::SetMember>> {
+impl crate::contract::PolicySet for DiaynModel {
+    fn members(
+        &self,
+        _task: &Task,
+        _ctx: &Context,
+        _sampled_latents: usize,
+    ) -> Result<Vec<crate::contract::SetMember>> {
         Ok(self
             .mode_policies
             .iter()
             .zip(&self.measures)
-            .map(|(p, m)| super::SetMember {
+            .map(|(p, m)| crate::contract::SetMember {
                 policy: p.clone(),
                 measure: m.clone(),
             })

@@ -16,9 +16,9 @@
 //! Adam, reward scaling); network sizes of the `quick`/`default` profiles are smaller than the
 //! paper's to fit one network per task into the time budget.
 
-use super::{Context, Learner, NativeInference, Representation};
+use crate::contract::Inferred;
+use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
-use crate::learn::Inferred;
 use crate::numerics::dqn_core::{self, DdqnParams};
 use crate::policy;
 use crate::rng;

@@ -92,11 +92,13 @@
 //! squares of `r(s')` on `B(s')` over the dataset ([`crate::ceiling`]). Training snapshots at
 //! ten evenly spaced steps feed the learning curves (`results/figures/curves_fb.svg`).
 
-use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::{
+    Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
+};
 use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
 use crate::policy::{self, Policy};
 use crate::rng::rng;
@@ -900,7 +902,7 @@ impl Representation for FbRep {
     fn latent(&self) -> Option<&dyn LatentPolicies> {
         Some(self)
     }
-    fn policy_set(&self) -> Option<&dyn super::PolicySet> {
+    fn policy_set(&self) -> Option<&dyn crate::contract::PolicySet> {
         Some(self)
     }
     fn diagnostics(&self) -> Vec<(String, f64)> {

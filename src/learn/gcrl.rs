@@ -63,10 +63,10 @@
 //! * Offline relabelling with every dataset state as a goal (no hindsight sampling from
 //!   trajectories), blocks of goals per step; double-DQN deviations as in `dqn_core`.
 
-use super::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::nn::Mlp;
 use crate::numerics::dqn_core::{self, Block, DdqnParams, Source, Tr};
 use crate::policy;

@@ -50,7 +50,7 @@
 //! * MLP sizes are ours (see the params); HILP uses 512x3 with LayerNorm.
 
 use super::diayn::{all_cells, to_f64};
-use super::{Context, Learner, Representation, StateFeatures};
+use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, polyak};
 use crate::rng::{derive_seed, rng};

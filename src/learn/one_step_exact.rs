@@ -10,10 +10,10 @@
 //! the distance to `g`), and a learned successor measure of the behaviour policy (PSM's centre,
 //! PVF with one LSPI step, one-step FB) can at best reach it.
 
-use super::{Context, Learner, NativeInference, Representation};
+use crate::contract::Inferred;
+use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
 use crate::exact;
-use crate::learn::Inferred;
 use crate::policy;
 use crate::tasks::Task;
 use faer::Mat;

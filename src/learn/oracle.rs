@@ -4,10 +4,10 @@
 //! Deviation from the paper: the paper's oracle is tabular Q-learning; value iteration is its
 //! exact limit, so the oracle row scores 1.0 by construction and checks the scorer end to end.
 
-use super::{Context, Learner, NativeInference, Representation};
+use crate::contract::Inferred;
+use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
 use crate::exact;
-use crate::learn::Inferred;
 use crate::policy;
 use crate::tasks::Task;
 

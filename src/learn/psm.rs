@@ -127,10 +127,12 @@
 //! * A fixed codebook of `K` codes instead of a fresh 16-bit code per sample.
 //! * The published inference is gradient descent-ascent; we solve the program exactly with
 //!   clarabel, with a norm ball of radius `max_z ||w(z)||` on `w` (a second-order cone).
-use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::{
+    Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
+};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::nn::Adam;
 use crate::numerics::lp::{self, Program, RowGen, WBound};
 use crate::policy::{self, Policy};
@@ -739,7 +741,7 @@ impl Representation for PsmRep {
     fn latent(&self) -> Option<&dyn LatentPolicies> {
         Some(self)
     }
-    fn policy_set(&self) -> Option<&dyn super::PolicySet> {
+    fn policy_set(&self) -> Option<&dyn crate::contract::PolicySet> {
         Some(self)
     }
     fn diagnostics(&self) -> Vec<(String, f64)> {

@@ -42,10 +42,10 @@
 //!   so the exact program is written over `D` and `M` is read off it.
 //! * Exact, not learned: `Phi`, `b` come from the true `P`.
 
-use super::{Context, Learner, NativeInference, Representation};
+use crate::contract::Inferred;
+use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::Result;
-use crate::learn::Inferred;
 use crate::numerics::lp::{self, Program, RowGen, WBound};
 use crate::policy;
 use crate::tasks::Task;

@@ -48,11 +48,11 @@
 //!   policy; `max_iters > 1` runs full LSPI, stopping at a fixed point or the first repeated
 //!   policy.
 
-use super::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::numerics::linalg::pinv_solve;
 use crate::policy::{self, Policy};
 use crate::tasks::Task;

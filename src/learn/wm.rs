@@ -38,10 +38,12 @@
 //!   length 1); with a deterministic, well-fit model these reproduce the dataset.
 //! * Double-DQN deviations as in `dqn_core`; network sizes of `quick`/`default` are smaller.
 
-use super::{Context, DynamicsModel, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::{
+    Context, DynamicsModel, Learner, NativeInference, Representation, StateFeatures,
+};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::nn::{Adam, Init, Layer, Linear, Mlp, MlpBuilder, Relu, Scalar, loss};
 use crate::numerics::dqn_core::{self, DdqnParams};
 use crate::policy;

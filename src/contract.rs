@@ -1,0 +1,313 @@
+//! The contract between the layers: what a reward-free learner (`learn`) hands a reward-based
+//! phase (`infer`), and what both read. It holds the phase [`Context`], the [`Learner`] trait,
+//! the [`Representation`] with its small capability traits ([`NativeInference`],
+//! [`StateFeatures`] with its [`Cumulant`], [`LatentPolicies`], [`PolicySet`] with its
+//! [`SetMember`]s, [`DynamicsModel`]), the [`Inferred`] result of inference on one task, and the
+//! static capability flags [`Caps`], declared once per representation with [`capabilities!`].
+//!
+//! Layer: above `env`, `exact`, `data`, `tasks` and the shared numerics; below `learn` and
+//! `infer`, which both import it and never each other's modules.
+
+use crate::data::Dataset;
+use crate::env::GridWorld;
+use crate::error::Result;
+use crate::policy::Policy;
+use crate::tasks::Task;
+use faer::Mat;
+
+/// Everything a phase may read: the MDP's observable parts (the env is needed for its shape,
+/// its map and, only for `exact`/oracle code, its true dynamics), the dataset, the discount and
+/// a seed. Hyper-parameters are not here: each learner and phase holds its own validated params.
+pub struct Context<'a> {
+    pub env: &'a GridWorld,
+    pub data: &'a Dataset,
+    pub gamma: f64,
+    pub seed: u64,
+}
+
+impl Context<'_> {
+    /// A context with another seed (for per-task or per-stage randomness).
+    pub fn with_seed(&self, seed: u64) -> Context<'_> {
+        Context {
+            env: self.env,
+            data: self.data,
+            gamma: self.gamma,
+            seed,
+        }
+    }
+}
+
+/// The output of inference on one task.
+pub struct Inferred {
+    /// `S x A` action probabilities.
+    pub policy: Policy,
+    /// Parameters trained during the reward-based phase (the paper's "Trainable Params").
+    pub trainable_params: usize,
+    /// The representation's predicted successor measure of the policy it acts with, in
+    /// DESIGN.md's convention, if it predicts one; scored against the exact `M^pi`.
+    pub predicted_measure: Option<Mat<f64>>,
+    /// The discount of `predicted_measure` when it is not the lab's (a family trained at its
+    /// own `train_gamma` predicts the measure at that discount and is scored against it).
+    pub measure_gamma: Option<f64>,
+    /// Named reference policies the lab scores beside the acting one (reported as
+    /// `<name>_acc` diagnostics; e.g. PSM's greedy policy on its centre `b` alone).
+    pub probe_policies: Vec<(&'static str, Policy)>,
+}
+
+impl Inferred {
+    pub fn new(policy: Policy, trainable_params: usize) -> Self {
+        Inferred {
+            policy,
+            trainable_params,
+            predicted_measure: None,
+            measure_gamma: None,
+            probe_policies: Vec::new(),
+        }
+    }
+    pub fn with_measure(mut self, m: Mat<f64>) -> Self {
+        self.predicted_measure = Some(m);
+        self
+    }
+    /// A predicted measure at discount `gamma` (`None`: the lab's).
+    pub fn with_measure_at(mut self, m: Mat<f64>, gamma: Option<f64>) -> Self {
+        self.predicted_measure = Some(m);
+        self.measure_gamma = gamma;
+        self
+    }
+}
+
+/// A reward-free learner: one required method.
+pub trait Learner: Send + Sync {
+    fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>>;
+}
+
+/// Capabilities a representation may declare. Accessors return `None` unless overridden.
+pub trait Representation: Send + Sync {
+    /// The family's own reward-based phase.
+    fn native(&self) -> Option<&dyn NativeInference> {
+        None
+    }
+    /// State features `phi` (S x d).
+    fn features(&self) -> Option<&dyn StateFeatures> {
+        None
+    }
+    /// A latent-indexed policy family with a predicted successor measure.
+    fn latent(&self) -> Option<&dyn LatentPolicies> {
+        None
+    }
+    /// A learned dynamics model.
+    fn dynamics(&self) -> Option<&dyn DynamicsModel> {
+        None
+    }
+    /// A finite or sampled policy set with predicted successor measures (for GPI).
+    fn policy_set(&self) -> Option<&dyn PolicySet> {
+        None
+    }
+    /// Reward-free diagnostics reported with the results (name, value).
+    fn diagnostics(&self) -> Vec<(String, f64)> {
+        Vec::new()
+    }
+}
+
+/// The family's own inference: a task in, a policy and its cost out.
+pub trait NativeInference: Send + Sync {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred>;
+    /// The exact ceiling of the family's own inference (see the inference phases' `Prepared::ceiling`).
+    fn ceiling(
+        &self,
+        _task: &Task,
+        _ctx: &Context,
+        _inferred: &Inferred,
+    ) -> Option<Result<Policy>> {
+        None
+    }
+    /// Snapshots of the representation during training (see
+    /// `Prepared::checkpoints` of the inference phases), each with its own native inference.
+    fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
+        Vec::new()
+    }
+}
+
+/// State features over all cells: `phi` has one row per state (walls included).
+pub trait StateFeatures: Send + Sync {
+    fn phi(&self) -> &Mat<f64>;
+    /// The successor-feature cumulant the family's own paper pairs with `phi` (used by the
+    /// generic `sf` phase). Default: [`Cumulant::Next`].
+    fn cumulant(&self) -> Cumulant {
+        Cumulant::Next
+    }
+}
+
+/// The cumulant of successor features over state features `phi`, for a transition `(s, s')`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Cumulant {
+    /// `phi(s')` (FB, HILP's default).
+    #[default]
+    Next,
+    /// `phi(s') - phi(s)` (CSF, METRA; one of HILP's options).
+    Difference,
+}
+
+/// A family of policies `pi_z` indexed by a latent `z` in `R^dim`, with a predicted successor
+/// measure in DESIGN.md's convention (`(S*A) x S`, rows summing to about `1/(1-gamma)`).
+pub trait LatentPolicies: Send + Sync {
+    fn dim(&self) -> usize;
+    /// The family's own latent for a task (e.g. FB's `z = E[r(s') B(s')]`, PSM's LP solution).
+    fn infer_z(&self, task: &Task, ctx: &Context) -> Result<Vec<f64>>;
+    /// The policy of latent `z` on `task` (most families ignore the task; PSM acts greedily on
+    /// `M_z r`).
+    fn policy(&self, z: &[f64], task: &Task) -> Policy;
+    /// Predicted `M^{pi_z}`.
+    fn predicted_measure(&self, z: &[f64]) -> Mat<f64>;
+    /// The discount of [`LatentPolicies::predicted_measure`] when the family trained at its own
+    /// `train_gamma` (`None`: the lab's).
+    fn measure_gamma(&self) -> Option<f64> {
+        None
+    }
+    /// Whether `z` lies in the family's own feasible set (PSM: `phi w + b >= 0`, the constraint
+    /// of its program); searches over latents (`ff`) only consider feasible ones. Default: all.
+    fn feasible(&self, _z: &[f64]) -> bool {
+        true
+    }
+    /// A latent drawn from the family's prior (default: uniform on the sphere of radius
+    /// `sqrt(dim)`, FB's and PSM's prior). Used for figures and fast finetuning.
+    fn sample_latent(&self, rng: &mut rand::rngs::StdRng) -> Vec<f64> {
+        crate::rng::sphere(rng, self.dim(), (self.dim() as f64).sqrt())
+    }
+}
+
+/// A finite or sampled set of policies, each with its predicted successor measure (DESIGN.md's
+/// convention), for generalised policy improvement (`infer::gpi`).
+pub trait PolicySet: Send + Sync {
+    /// The set on `task`. A finite family returns its whole set (and ignores
+    /// `sampled_latents`); a latent family its inferred latent plus `sampled_latents` latents
+    /// from its prior, drawn from `rng(ctx.seed, "gpi/latents")` (the gpi phase passes its own
+    /// `GpiParams::sampled_latents` and one seed for every task, so the sampled latents are one
+    /// fixed set).
+    fn members(&self, task: &Task, ctx: &Context, sampled_latents: usize)
+    -> Result<Vec<SetMember>>;
+}
+
+/// One policy of a [`PolicySet`] and its predicted `M^pi` (`(S*A) x S`).
+pub struct SetMember {
+    pub policy: Policy,
+    pub measure: Mat<f64>,
+}
+
+/// Every latent family is a sampled policy set: its inferred latent plus a fixed seeded sample.
+impl<T: LatentPolicies> PolicySet for T {
+    fn members(
+        &self,
+        task: &Task,
+        ctx: &Context,
+        sampled_latents: usize,
+    ) -> Result<Vec<SetMember>> {
+        let mut rng = crate::rng::rng(ctx.seed, "gpi/latents");
+        let sampled: Vec<Vec<f64>> = (0..sampled_latents)
+            .map(|_| self.sample_latent(&mut rng))
+            .collect();
+        std::iter::once(self.infer_z(task, ctx)?)
+            .chain(sampled)
+            .map(|z| {
+                Ok(SetMember {
+                    policy: self.policy(&z, task),
+                    measure: self.predicted_measure(&z),
+                })
+            })
+            .collect()
+    }
+}
+
+/// A learned dynamics model `p_hat(s' | s, a)`.
+pub trait DynamicsModel: Send + Sync {
+    /// The predicted distribution over all states.
+    fn next_distribution(&self, s: usize, a: usize) -> Vec<f64>;
+}
+
+/// Capability flags, declared statically by each registry entry so that valid
+/// (learner, inference) pairs are known before anything trains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Caps {
+    pub native: bool,
+    pub features: bool,
+    pub latent: bool,
+    pub dynamics: bool,
+    pub policy_set: bool,
+}
+
+impl Caps {
+    pub const NONE: Caps = Caps {
+        native: false,
+        features: false,
+        latent: false,
+        dynamics: false,
+        policy_set: false,
+    };
+    pub const NATIVE: Caps = Caps {
+        native: true,
+        ..Caps::NONE
+    };
+    pub const FEATURES: Caps = Caps {
+        features: true,
+        ..Caps::NONE
+    };
+    pub const LATENT: Caps = Caps {
+        latent: true,
+        ..Caps::NONE
+    };
+    pub const DYNAMICS: Caps = Caps {
+        dynamics: true,
+        ..Caps::NONE
+    };
+    pub const POLICY_SET: Caps = Caps {
+        policy_set: true,
+        ..Caps::NONE
+    };
+
+    pub const fn with(self, other: Caps) -> Caps {
+        Caps {
+            native: self.native || other.native,
+            features: self.features || other.features,
+            latent: self.latent || other.latent,
+            dynamics: self.dynamics || other.dynamics,
+            policy_set: self.policy_set || other.policy_set,
+        }
+    }
+    /// Whether `self` has every capability in `needed`.
+    pub fn covers(self, needed: Caps) -> bool {
+        (!needed.native || self.native)
+            && (!needed.features || self.features)
+            && (!needed.latent || self.latent)
+            && (!needed.dynamics || self.dynamics)
+            && (!needed.policy_set || self.policy_set)
+    }
+    /// The capabilities a trained representation actually exposes.
+    pub fn of(rep: &dyn Representation) -> Caps {
+        Caps {
+            native: rep.native().is_some(),
+            features: rep.features().is_some(),
+            latent: rep.latent().is_some(),
+            dynamics: rep.dynamics().is_some(),
+            policy_set: rep.policy_set().is_some(),
+        }
+    }
+    pub fn names(self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        if self.native {
+            v.push("native");
+        }
+        if self.features {
+            v.push("features");
+        }
+        if self.latent {
+            v.push("latent");
+        }
+        if self.dynamics {
+            v.push("dynamics");
+        }
+        if self.policy_set {
+            v.push("policy-set");
+        }
+        v
+    }
+}
