@@ -349,7 +349,7 @@ fn sf_one_hot_is_exact_fb() {
         let suite = tasks::goal_suite(&env);
         let (mut acc, mut acc_u, mut n) = (0.0, 0.0, 0.0);
         for t in suite.tasks.iter().step_by(9) {
-            let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
+            let z = urlab::numerics::forward::to_sphere(&raw.z_of(&t.reward).unwrap());
             let pi = raw.psi.policy(&z);
             let psi = raw.successor_features(&z);
             let m = exact::successor_measure(&env, &pi, gamma).unwrap();
@@ -527,7 +527,7 @@ fn diag_sf() {
     {
         let raw = urlab::infer::sf::train_sf(&rep.0, rep.1, &c, &sf.params).unwrap();
         for t in suite.tasks.iter().step_by(20) {
-            let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
+            let z = urlab::numerics::forward::to_sphere(&raw.z_of(&t.reward).unwrap());
             let pi = raw.psi.policy(&z);
             let psi = raw.successor_features(&z);
             let m = exact::successor_measure(&env, &pi, gamma).unwrap();

@@ -8,7 +8,7 @@
 //! representation declares ([`crate::contract::StateFeatures::cumulant`], overridable by
 //! `SfParams::cumulant`): `phi(s')` ([`Cumulant::Next`], the default: FB, HILP, PVF, PSM, ACRO,
 //! WM, DIAYN) or `phi(s') - phi(s)` ([`Cumulant::Difference`], CSF's paper). A two-headed network
-//! `psi_k(s, a, z)` (the FB forward network [`crate::learn::fb::ForwardNet`], input
+//! `psi_k(s, a, z)` (the FB forward network [`crate::numerics::forward::ForwardNet`], input
 //! `[onehot(s), z / sqrt(d)]`, zero-initialised output) is trained with the TD loss of
 //! successor features, in `(1 - gamma)`-normalised units, for the greedy policies
 //! `pi_z(s) = argmax_a min_k psi_k(s, a, z)^T z`:
@@ -75,13 +75,13 @@ use crate::data::Dataset;
 use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::fb::{
-    ForwardNet, check_lr, check_train_gamma, scheduled_lr, sphere, sweep_rows, to_sphere,
-};
 use crate::nn::{Adam, polyak};
+use crate::numerics::forward::{
+    ForwardNet, check_lr, check_train_gamma, curve_steps, scheduled_lr, sweep_rows, to_sphere,
+};
 use crate::numerics::linalg::pinv_solve;
 use crate::policy::Policy;
-use crate::rng::rng;
+use crate::rng::{rng, sphere_rejecting};
 use crate::tasks::Task;
 use faer::Mat;
 use rand::RngExt;
@@ -186,7 +186,7 @@ pub struct SfPrepared {
     /// The discount the successor features were trained at.
     pub gamma: f64,
     next_states: Vec<usize>,
-    /// Snapshots during training ([`crate::learn::fb::curve_steps`]), for learning curves.
+    /// Snapshots during training ([`crate::numerics::forward::curve_steps`]), for learning curves.
     pub checkpoints: Vec<(usize, SfPrepared)>,
 }
 
@@ -287,10 +287,10 @@ pub fn train_sf(
         if !goal_z.is_empty() && rng.random::<f64>() < p.mix_ratio {
             goal_z[rng.random_range(0..goal_z.len())].clone()
         } else {
-            sphere(rng, d)
+            sphere_rejecting(rng, d, (d as f64).sqrt())
         }
     };
-    let curve = crate::learn::fb::curve_steps(p.steps);
+    let curve = curve_steps(p.steps);
     let next_states: Vec<usize> = data.transitions.iter().map(|t| t.next).collect();
     let mut snapshots = Vec::new();
     for step in 0..p.steps {

@@ -38,12 +38,12 @@
 //!   datasets are logged trajectories).
 //! * Sizes are ours (see the params).
 
-use super::diayn::{all_cells, to_f64};
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, loss};
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::policy;
 use crate::rng::{derive_seed, rng};
 use faer::{Mat, MatRef};

@@ -56,14 +56,13 @@
 //! * Negatives are fresh sphere samples, as specified, rather than the other skills in the batch.
 //! * Sizes are ours (see the params).
 
-use super::diayn::{all_cells, to_f64};
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar};
-use crate::rng::{derive_seed, rng};
+use crate::numerics::cells::{all_cells, to_f64};
+use crate::rng::{derive_seed, rng, sphere_rejecting};
 use faer::{Mat, MatRef};
 use rand::RngExt;
-use rand::rngs::StdRng;
 
 /// CSF hyper-parameters. Defaults: `d = 16`, hidden `[256, 256]`, `lambda = 5`, 64 negatives,
 /// `k_max = 20`, 400 walks of 100 steps, 3000 steps of batch 512, lr 1e-3.
@@ -136,24 +135,6 @@ impl Csf {
 
 pub struct CsfModel {
     phi: Mat<f64>,
-}
-
-/// A uniform sample on the unit sphere in `R^d`.
-pub fn sphere(r: &mut StdRng, d: usize) -> Vec<f64> {
-    loop {
-        let v: Vec<f64> = (0..d)
-            .map(|_| {
-                // Box-Muller normal.
-                let u1: f64 = r.random::<f64>().max(1e-300);
-                let u2: f64 = r.random();
-                (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-            })
-            .collect();
-        let n = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if n > 1e-9 {
-            return v.into_iter().map(|x| x / n).collect();
-        }
-    }
 }
 
 /// `L = -mean_i [Delta_i^T z_i - lambda lse_j(Delta_i^T z'_j)]`, `Delta_i = phi(t_i) - phi(s_i)`;
@@ -248,14 +229,16 @@ impl Learner for Csf {
                 let zi = if nrm > 1e-6 {
                     disp.iter().map(|v| v / nrm).collect()
                 } else {
-                    sphere(&mut r, d)
+                    sphere_rejecting(&mut r, d, 1.0)
                 };
                 for j in 0..d {
                     z[(i, j)] = zi[j] as f32;
                 }
             }
             let zneg = {
-                let rows: Vec<Vec<f64>> = (0..p.negatives).map(|_| sphere(&mut r, d)).collect();
+                let rows: Vec<Vec<f64>> = (0..p.negatives)
+                    .map(|_| sphere_rejecting(&mut r, d, 1.0))
+                    .collect();
                 Mat::<f32>::from_fn(p.negatives, d, |k, j| rows[k][j] as f32)
             };
             let (l, g) =

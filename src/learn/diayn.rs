@@ -65,6 +65,7 @@ use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, loss};
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;
 use crate::tasks::Task;
@@ -191,16 +192,6 @@ pub(crate) fn empirical_measure(data: &Dataset, pi: &Policy, gamma: f64) -> Mat<
     }
     let inv = a_mat.partial_piv_lu().solve(Mat::<f64>::identity(s_n, s_n));
     &p * &inv
-}
-
-/// One-hot inputs for every cell (`S x S` identity, f32).
-pub(crate) fn all_cells(n: usize) -> Mat<f32> {
-    Mat::identity(n, n)
-}
-
-/// `f32 -> f64` copy of a matrix.
-pub(crate) fn to_f64(m: &Mat<f32>) -> Mat<f64> {
-    Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] as f64)
 }
 
 /// Occupancy `(1/H) sum_{t=1..H} mu_t` from `mu_0` uniform over dataset states, on the

@@ -49,10 +49,10 @@
 //! * `eps` inside the norm (1e-6) for a finite gradient at `phi(s) = phi(g)`.
 //! * MLP sizes are ours (see the params); HILP uses 512x3 with LayerNorm.
 
-use super::diayn::{all_cells, to_f64};
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, polyak};
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::rng::{derive_seed, rng};
 use faer::{Mat, MatRef};
 use rand::RngExt;

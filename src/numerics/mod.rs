@@ -1,8 +1,13 @@
 //! Shared numerics below the families (`learn`) and the inference phases (`infer`), one
-//! implementation each: the double-DQN core shared by every value-based learner and head, the
-//! linear/second-order-cone program helpers behind PSM's inference, and the minimum-norm
-//! least-squares solve. Nothing here imports a family or a phase.
+//! implementation each: the double-DQN core shared by every value-based learner and head
+//! ([`dqn_core`]), the latent-conditioned forward network and TD helpers shared by FB and the
+//! `sf` phase ([`forward`]), one-hot inputs and output conversions of the neural families
+//! ([`cells`]), the linear/second-order-cone program helpers behind PSM's inference ([`lp`]),
+//! and the minimum-norm least-squares solve ([`linalg`]). Nothing here imports a family or a
+//! phase; families never import each other for a shared helper, they find it here.
 
+pub mod cells;
 pub mod dqn_core;
+pub mod forward;
 pub mod linalg;
 pub mod lp;

@@ -1,0 +1,24 @@
+//! Network inputs and outputs over the grid's cells, shared by the neural families: one-hot
+//! input rows ([`onehot`], [`all_cells`]) and the `f32 -> f64` copy of a network's output
+//! ([`to_f64`]).
+
+use faer::Mat;
+
+/// One-hot input rows, one per entry of `states` (`|states| x n_states`, f32).
+pub fn onehot(states: &[usize], n_states: usize) -> Mat<f32> {
+    let mut x = Mat::zeros(states.len(), n_states);
+    for (i, &s) in states.iter().enumerate() {
+        x[(i, s)] = 1.0;
+    }
+    x
+}
+
+/// One-hot inputs for every cell (`S x S` identity, f32).
+pub fn all_cells(n: usize) -> Mat<f32> {
+    Mat::identity(n, n)
+}
+
+/// `f32 -> f64` copy of a matrix.
+pub fn to_f64(m: &Mat<f32>) -> Mat<f64> {
+    Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] as f64)
+}

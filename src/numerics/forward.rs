@@ -1,0 +1,194 @@
+//! The latent-conditioned TD machinery shared by FB (`learn::fb`) and the successor-feature
+//! phase (`infer::sf`), written once below both: the two-headed forward network
+//! [`ForwardNet`] `F(s, z)` (or `psi(s, z)`) with its "ntanh" input block [`ln_tanh_mlp`],
+//! the rescaling of latents to the sphere of radius `sqrt(d)` ([`to_sphere`]), the input rows
+//! of a state-major sweep ([`sweep_rows`]), the cosine learning-rate schedule
+//! ([`scheduled_lr`]), the learning-curve snapshot steps ([`curve_steps`]) and the checks of
+//! the parameters they share ([`check_lr`], [`check_train_gamma`]). Latent sampling lives in
+//! [`crate::rng`]. Nothing here imports a family or a phase.
+
+use crate::env::N_ACTIONS;
+use crate::error::{Error, Result};
+use crate::nn::Mlp;
+use crate::policy::{self, Policy};
+use faer::Mat;
+
+/// A two-headed forward network `F(s, z)`: FB's forward map and the `sf` phase's successor
+/// features `psi(s, z)`.
+#[derive(Clone)]
+pub struct ForwardNet {
+    pub net: Mlp<f32>,
+    pub n_states: usize,
+    pub d: usize,
+}
+
+impl ForwardNet {
+    pub fn new(n_states: usize, d: usize, hidden: usize, layers: usize, seed: u64) -> Self {
+        ForwardNet {
+            net: ln_tanh_mlp(n_states + d, hidden, layers, 2 * N_ACTIONS * d, seed),
+            n_states,
+            d,
+        }
+    }
+    /// Input rows `[onehot(s_i), z_i / sqrt(d)]` (latents on the sphere of radius `sqrt(d)`
+    /// enter with unit norm, the scale of the one-hot part).
+    pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
+        let mut x = Mat::zeros(states.len(), self.n_states + self.d);
+        let c = 1.0 / (self.d as f64).sqrt();
+        for (i, (&s, z)) in states.iter().zip(zs).enumerate() {
+            x[(i, s)] = 1.0;
+            for k in 0..self.d {
+                x[(i, self.n_states + k)] = (c * z[k]) as f32;
+            }
+        }
+        x
+    }
+    /// Column offset of head `k`, action `a` in the output.
+    pub fn col(&self, k: usize, a: usize) -> usize {
+        (k * N_ACTIONS + a) * self.d
+    }
+    /// `F_k(s, a, z)` from an output row.
+    pub fn vec_of(&self, out: &Mat<f32>, i: usize, k: usize, a: usize) -> Vec<f64> {
+        let c = self.col(k, a);
+        (0..self.d).map(|t| out[(i, c + t)] as f64).collect()
+    }
+    /// `argmax_a min_k F_k(s, a, z)^T z` for output row `i` and its `z`; returns the action and
+    /// the head attaining the min there.
+    pub fn greedy(&self, out: &Mat<f32>, i: usize, z: &[f64]) -> (usize, usize) {
+        let mut best = (0, 0, f64::NEG_INFINITY);
+        for a in 0..N_ACTIONS {
+            let (mut mk, mut mv) = (0, f64::INFINITY);
+            for k in 0..2 {
+                let c = self.col(k, a);
+                let v: f64 = (0..self.d).map(|t| out[(i, c + t)] as f64 * z[t]).sum();
+                if v < mv {
+                    mv = v;
+                    mk = k;
+                }
+            }
+            if mv > best.2 {
+                best = (a, mk, mv);
+            }
+        }
+        (best.0, best.1)
+    }
+    /// The greedy policy of `z` over all states.
+    pub fn policy(&self, z: &[f64]) -> Policy {
+        let states: Vec<usize> = (0..self.n_states).collect();
+        let zs = vec![z.to_vec(); self.n_states];
+        let out = self.net.predict(self.input(&states, &zs).as_ref());
+        let acts: Vec<usize> = (0..self.n_states)
+            .map(|s| self.greedy(&out, s, z).0)
+            .collect();
+        policy::from_actions(&acts)
+    }
+    /// `mean_k F_k(s, a, z)` for every state: `(S*A) x d`.
+    pub fn mean_heads(&self, z: &[f64]) -> Mat<f64> {
+        let states: Vec<usize> = (0..self.n_states).collect();
+        let zs = vec![z.to_vec(); self.n_states];
+        let out = self.net.predict(self.input(&states, &zs).as_ref());
+        Mat::from_fn(self.n_states * N_ACTIONS, self.d, |row, t| {
+            let (s, a) = (row / N_ACTIONS, row % N_ACTIONS);
+            0.5 * (out[(s, self.col(0, a) + t)] + out[(s, self.col(1, a) + t)]) as f64
+        })
+    }
+}
+
+/// `Linear -> LayerNorm -> Tanh -> (Linear -> ReLU) x (layers - 1) -> Linear`: the
+/// reference's "ntanh" input block (its `mlp(.., hidden, "ntanh", hidden, "relu", ..)`), which
+/// keeps the first hidden layer at unit scale for one-hot inputs.
+pub fn ln_tanh_mlp(input: usize, hidden: usize, layers: usize, out: usize, seed: u64) -> Mlp<f32> {
+    use crate::nn::{Init, Layer, LayerNorm, Linear, Relu, Tanh};
+    let mut l = vec![
+        Layer::Linear(Linear::new(input, hidden, true, Init::GlorotUniform)),
+        Layer::LayerNorm(LayerNorm::new(hidden)),
+        Layer::Tanh(Tanh),
+    ];
+    for _ in 1..layers {
+        l.push(Layer::Linear(Linear::new(
+            hidden,
+            hidden,
+            true,
+            Init::HeUniform,
+        )));
+        l.push(Layer::Relu(Relu));
+    }
+    l.push(Layer::Linear(Linear::new(
+        hidden,
+        out,
+        true,
+        Init::HeUniform,
+    )));
+    let mut net = Mlp::from_layers(input, l, seed);
+    // Zero output layer: every head starts at 0 (a random He-initialised 2*A*d-wide output
+    // starts far from the targets' scale and its first large gradients kill ReLU units).
+    let n = net.num_params();
+    net.params_mut()[n - (hidden * out + out)..].fill(0.0);
+    net
+}
+
+/// Rescales `z` to norm `sqrt(d)` (zero stays zero).
+pub fn to_sphere(z: &[f64]) -> Vec<f64> {
+    let n = z.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if n < 1e-12 {
+        return z.to_vec();
+    }
+    z.iter().map(|x| x * (z.len() as f64).sqrt() / n).collect()
+}
+
+/// The input rows of a state-major sweep: latent `k` times every state of `free`, row
+/// `k * |free| + i`.
+pub fn sweep_rows(free: &[usize], zs: &[Vec<f64>]) -> (Vec<usize>, Vec<Vec<f64>>) {
+    let states = zs.iter().flat_map(|_| free.iter().copied()).collect();
+    let zrows = zs
+        .iter()
+        .flat_map(|z| std::iter::repeat_n(z.clone(), free.len()))
+        .collect();
+    (states, zrows)
+}
+
+/// The steps at which TD learners keep a snapshot for learning curves: ten, evenly spaced.
+pub fn curve_steps(steps: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = (1..=10)
+        .map(|k| k * steps / 10)
+        .filter(|&s| s > 0)
+        .collect();
+    v.dedup();
+    v
+}
+
+/// Validates a learning rate and its optional cosine-decay end point.
+pub fn check_lr(family: &str, lr: f64, lr_final: Option<f64>) -> Result<()> {
+    if !(lr > 0.0 && lr.is_finite()) {
+        return Err(Error::param(family, "lr", "must be positive"));
+    }
+    if let Some(f) = lr_final
+        && !(f > 0.0 && f <= lr)
+    {
+        return Err(Error::param(family, "lr_final", "must lie in (0, lr]"));
+    }
+    Ok(())
+}
+
+/// Validates an optional training discount.
+pub fn check_train_gamma(family: &str, g: Option<f64>) -> Result<()> {
+    match g {
+        Some(g) if !(g > 0.0 && g < 1.0) => Err(Error::param(
+            family,
+            "train_gamma",
+            format!("{g} must lie in (0, 1)"),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The learning rate at `step` of `steps`: constant, or a cosine decay from `lr` to `lr_final`.
+pub fn scheduled_lr(lr: f64, lr_final: Option<f64>, step: usize, steps: usize) -> f64 {
+    match lr_final {
+        None => lr,
+        Some(f) => {
+            let x = step as f64 / steps.max(1) as f64;
+            f + 0.5 * (lr - f) * (1.0 + (std::f64::consts::PI * x).cos())
+        }
+    }
+}
