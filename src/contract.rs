@@ -224,8 +224,9 @@ pub trait DynamicsModel: Send + Sync {
     fn next_distribution(&self, s: usize, a: usize) -> Vec<f64>;
 }
 
-/// Capability flags, declared statically by each registry entry so that valid
-/// (learner, inference) pairs are known before anything trains.
+/// Capability flags, known statically so that valid (learner, inference) pairs are known
+/// before anything trains. Each representation declares its flags once, with
+/// [`capabilities!`], as an associated `CAPS` constant that its registry line reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Caps {
     pub native: bool,
@@ -311,3 +312,66 @@ impl Caps {
         v
     }
 }
+
+/// Declares a representation's capabilities once. For a type `T` and a list drawn from
+/// `native`, `features`, `latent`, `dynamics`, `policy_set`,
+///
+/// ```ignore
+/// capabilities! {
+///     FbRep: native, features, latent, policy_set;
+///     fn diagnostics(&self) -> Vec<(String, f64)> { .. } // optional: the rest of the impl
+/// }
+/// ```
+///
+/// writes `impl T { pub const CAPS: Caps }` (the flags of the list) and
+/// `impl Representation for T`, whose accessor of each listed capability returns `Some(self)`
+/// (so `T` must implement that capability's trait; `policy_set` comes for free with
+/// `LatentPolicies`) and whose other accessors keep their `None` default. Whatever follows the
+/// `;` goes into that impl unchanged (`diagnostics` stays overridable). The registry line of
+/// the family reads `T::CAPS`, so declared and exposed capabilities cannot disagree
+/// (`tests/contract.rs` still checks `Caps::of` against the registry).
+macro_rules! capabilities {
+    ($t:ty : $($cap:ident),+ $(; $($body:tt)*)?) => {
+        impl $t {
+            /// The capabilities this representation exposes (declared with
+            /// `contract::capabilities!`; its registry line reads this).
+            pub const CAPS: $crate::contract::Caps =
+                $crate::contract::Caps::NONE $(.with($crate::contract::capabilities!(@flag $cap)))+;
+        }
+        impl $crate::contract::Representation for $t {
+            $($crate::contract::capabilities!(@accessor $cap);)+
+            $($($body)*)?
+        }
+    };
+    (@flag native) => { $crate::contract::Caps::NATIVE };
+    (@flag features) => { $crate::contract::Caps::FEATURES };
+    (@flag latent) => { $crate::contract::Caps::LATENT };
+    (@flag dynamics) => { $crate::contract::Caps::DYNAMICS };
+    (@flag policy_set) => { $crate::contract::Caps::POLICY_SET };
+    (@accessor native) => {
+        fn native(&self) -> Option<&dyn $crate::contract::NativeInference> {
+            Some(self)
+        }
+    };
+    (@accessor features) => {
+        fn features(&self) -> Option<&dyn $crate::contract::StateFeatures> {
+            Some(self)
+        }
+    };
+    (@accessor latent) => {
+        fn latent(&self) -> Option<&dyn $crate::contract::LatentPolicies> {
+            Some(self)
+        }
+    };
+    (@accessor dynamics) => {
+        fn dynamics(&self) -> Option<&dyn $crate::contract::DynamicsModel> {
+            Some(self)
+        }
+    };
+    (@accessor policy_set) => {
+        fn policy_set(&self) -> Option<&dyn $crate::contract::PolicySet> {
+            Some(self)
+        }
+    };
+}
+pub(crate) use capabilities;

@@ -64,19 +64,19 @@ const fn i(
 /// Every learner: one line each (name, paper family, capabilities, summary, builder).
 #[rustfmt::skip]
 pub static LEARNERS: &[LearnerEntry] = &[
-    l("oracle", "Oracle", Caps::NATIVE, "value iteration on the true MDP (exact optimum)", |_| Ok(Box::new(learn::oracle::OracleLearner))),
-    l("one-step-exact", "1-step (exact)", Caps::NATIVE, "greedy on the exact Q of the uniform behaviour policy (one policy-improvement step)", |_| Ok(Box::new(learn::one_step_exact::OneStepExactLearner))),
-    l("fb", "SF", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "discrete forward-backward representation (two F heads, normalised B), z = E[r B]", |p| Ok(Box::new(learn::fb::FbLearner::new(p.fb.clone())?))),
-    l("psm", "PSM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "proto successor measures over a codebook of random policies, LP (row generation) inference", |p| Ok(Box::new(learn::psm::PsmLearner::new(p.psm.clone())?))),
-    l("psm-exact", "PSM (exact)", Caps::NATIVE, "exact proto successor measures (null space of the true Bellman flow), LP inference", |_| Ok(Box::new(learn::psm_exact::PsmExactLearner { row_generation: false }))),
-    l("pvf", "PVF", Caps::NATIVE.with(Caps::FEATURES), "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference", |p| Ok(Box::new(learn::pvf::PvfLearner::new(p.pvf.clone())?))),
-    l("dqn", "RL", Caps::NATIVE, "offline double DQN on one-hot states, one network per task", |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?))),
-    l("wm", "WM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::DYNAMICS), "single-step world model p(s'|s,a), then double DQN on model transitions", |p| Ok(Box::new(learn::wm::WmLearner::new(p.wm.clone())?))),
-    l("gcrl", "GCRL", Caps::NATIVE.with(Caps::FEATURES), "goal-conditioned double DQN Q(s,a,g), goals relabelled over dataset states", |p| Ok(Box::new(learn::gcrl::GcrlLearner::new(p.gcrl.clone())?))),
-    l("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES).with(Caps::POLICY_SET), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search", |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?))),
-    l("hilp", "GCRL+SF", Caps::FEATURES, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning", |p| Ok(Box::new(learn::hilp::Hilp::new(p.hilp.clone())?))),
-    l("acro", "CR", Caps::FEATURES, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output", |p| Ok(Box::new(learn::acro::Acro::new(p.acro.clone())?))),
-    l("csf", "MISL+SF", Caps::FEATURES, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills", |p| Ok(Box::new(learn::csf::Csf::new(p.csf.clone())?))),
+    l("oracle", "Oracle", learn::oracle::ExactModel::CAPS, "value iteration on the true MDP (exact optimum)", |_| Ok(Box::new(learn::oracle::OracleLearner))),
+    l("one-step-exact", "1-step (exact)", learn::one_step_exact::UniformMeasure::CAPS, "greedy on the exact Q of the uniform behaviour policy (one policy-improvement step)", |_| Ok(Box::new(learn::one_step_exact::OneStepExactLearner))),
+    l("fb", "SF", learn::fb::FbRep::CAPS, "discrete forward-backward representation (two F heads, normalised B), z = E[r B]", |p| Ok(Box::new(learn::fb::FbLearner::new(p.fb.clone())?))),
+    l("psm", "PSM", learn::psm::PsmRep::CAPS, "proto successor measures over a codebook of random policies, LP (row generation) inference", |p| Ok(Box::new(learn::psm::PsmLearner::new(p.psm.clone())?))),
+    l("psm-exact", "PSM (exact)", learn::psm_exact::ExactPsm::CAPS, "exact proto successor measures (null space of the true Bellman flow), LP inference", |_| Ok(Box::new(learn::psm_exact::PsmExactLearner { row_generation: false }))),
+    l("pvf", "PVF", learn::pvf::PvfRep::CAPS, "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference", |p| Ok(Box::new(learn::pvf::PvfLearner::new(p.pvf.clone())?))),
+    l("dqn", "RL", learn::dqn::DqnRecipe::CAPS, "offline double DQN on one-hot states, one network per task", |p| Ok(Box::new(learn::dqn::DqnLearner::new(p.dqn.clone())?))),
+    l("wm", "WM", learn::wm::WorldModel::CAPS, "single-step world model p(s'|s,a), then double DQN on model transitions", |p| Ok(Box::new(learn::wm::WmLearner::new(p.wm.clone())?))),
+    l("gcrl", "GCRL", learn::gcrl::GoalQ::CAPS, "goal-conditioned double DQN Q(s,a,g), goals relabelled over dataset states", |p| Ok(Box::new(learn::gcrl::GcrlLearner::new(p.gcrl.clone())?))),
+    l("diayn", "MISL", learn::diayn::DiaynModel::CAPS, "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search", |p| Ok(Box::new(learn::diayn::Diayn::new(p.diayn.clone())?))),
+    l("hilp", "GCRL+SF", learn::hilp::HilpModel::CAPS, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning", |p| Ok(Box::new(learn::hilp::Hilp::new(p.hilp.clone())?))),
+    l("acro", "CR", learn::acro::AcroModel::CAPS, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output", |p| Ok(Box::new(learn::acro::Acro::new(p.acro.clone())?))),
+    l("csf", "MISL+SF", learn::csf::CsfModel::CAPS, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills", |p| Ok(Box::new(learn::csf::Csf::new(p.csf.clone())?))),
 ];
 
 /// Every inference phase: one line each (name, required capabilities, summary, builder).

@@ -1,5 +1,7 @@
 //! One contract test run against every valid (learner, inference) pair in the registry (faer
-//! `test_all_solvers` style): declared capabilities equal exposed ones, policies are
+//! `test_all_solvers` style): declared capabilities equal exposed ones (each representation
+//! declares them once with `contract::capabilities!`, and its registry line reads the `CAPS`
+//! that macro writes; the check catches a registry line naming the wrong type), policies are
 //! distributions, accuracy lies in [0, 1] and the normalised return is at most 1, predicted
 //! measures have the right shape, a fixed seed gives the same result, and the exact
 //! representation reaches the oracle. Each learner trains once per seed and is then run with

@@ -38,6 +38,7 @@
 //!   datasets are logged trajectories).
 //! * Sizes are ours (see the params).
 
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
@@ -238,10 +239,8 @@ pub fn inverse_ceiling(data: &Dataset) -> f64 {
     pairs.len() as f64 / data.len() as f64
 }
 
-impl Representation for AcroModel {
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
+capabilities! {
+    AcroModel: features;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("inverse_accuracy_k1".into(), self.acc_k1.0),

@@ -56,6 +56,7 @@
 //! * Negatives are fresh sphere samples, as specified, rather than the other skills in the batch.
 //! * Sizes are ours (see the params).
 
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar};
@@ -255,11 +256,7 @@ impl Learner for Csf {
     }
 }
 
-impl Representation for CsfModel {
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
-}
+capabilities!(CsfModel: features);
 
 impl StateFeatures for CsfModel {
     fn phi(&self) -> &Mat<f64> {

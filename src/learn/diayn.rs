@@ -60,6 +60,7 @@
 //!   estimate uses the empirical measure, which with full coverage equals the true one.
 
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
@@ -414,16 +415,8 @@ impl DiaynModel {
     }
 }
 
-impl Representation for DiaynModel {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
-    fn policy_set(&self) -> Option<&dyn crate::contract::PolicySet> {
-        Some(self)
-    }
+capabilities! {
+    DiaynModel: native, features, policy_set;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("disc_accuracy".into(), self.disc_accuracy()),

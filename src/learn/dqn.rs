@@ -17,6 +17,7 @@
 //! paper's to fit one network per task into the time budget.
 
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
 use crate::numerics::dqn_core::{self, DdqnParams};
@@ -62,11 +63,7 @@ impl Learner for DqnLearner {
     }
 }
 
-impl Representation for DqnRecipe {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-}
+capabilities!(DqnRecipe: native);
 
 /// The dataset's transitions as `(s, a, s')`.
 pub fn dataset_triples(ctx: &Context) -> Vec<(usize, usize, usize)> {

@@ -93,6 +93,7 @@
 //! ten evenly spaced steps feed the learning curves (`results/figures/curves_fb.svg`).
 
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{
     Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
 };
@@ -689,19 +690,8 @@ impl FbRep {
     }
 }
 
-impl Representation for FbRep {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
-    fn latent(&self) -> Option<&dyn LatentPolicies> {
-        Some(self)
-    }
-    fn policy_set(&self) -> Option<&dyn crate::contract::PolicySet> {
-        Some(self)
-    }
+capabilities! {
+    FbRep: native, features, latent, policy_set;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![("fb_loss".into(), self.final_loss)]
     }

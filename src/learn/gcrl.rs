@@ -64,6 +64,7 @@
 //!   trajectories), blocks of goals per step; double-DQN deviations as in `dqn_core`.
 
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
@@ -249,13 +250,8 @@ impl GoalQ {
     }
 }
 
-impl Representation for GoalQ {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
+capabilities! {
+    GoalQ: native, features;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![("td_loss".into(), self.last_loss)]
     }

@@ -49,6 +49,7 @@
 //! * `eps` inside the norm (1e-6) for a finite gradient at `phi(s) = phi(g)`.
 //! * MLP sizes are ours (see the params); HILP uses 512x3 with LayerNorm.
 
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, polyak};
@@ -241,11 +242,7 @@ impl Learner for Hilp {
     }
 }
 
-impl Representation for HilpModel {
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
-}
+capabilities!(HilpModel: features);
 
 impl StateFeatures for HilpModel {
     fn phi(&self) -> &Mat<f64> {

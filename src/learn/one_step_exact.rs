@@ -11,6 +11,7 @@
 //! PVF with one LSPI step, one-step FB) can at best reach it.
 
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
 use crate::exact;
@@ -34,11 +35,7 @@ impl Learner for OneStepExactLearner {
     }
 }
 
-impl Representation for UniformMeasure {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-}
+capabilities!(UniformMeasure: native);
 
 impl NativeInference for UniformMeasure {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {

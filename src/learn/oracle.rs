@@ -5,6 +5,7 @@
 //! exact limit, so the oracle row scores 1.0 by construction and checks the scorer end to end.
 
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
 use crate::exact;
@@ -24,11 +25,7 @@ impl Learner for OracleLearner {
     }
 }
 
-impl Representation for ExactModel {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-}
+capabilities!(ExactModel: native);
 
 impl NativeInference for ExactModel {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {

@@ -128,6 +128,7 @@
 //! * The published inference is gradient descent-ascent; we solve the program exactly with
 //!   clarabel, with a norm ball of radius `max_z ||w(z)||` on `w` (a second-order cone).
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{
     Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
 };
@@ -731,19 +732,8 @@ impl PsmRep {
     }
 }
 
-impl Representation for PsmRep {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
-    fn latent(&self) -> Option<&dyn LatentPolicies> {
-        Some(self)
-    }
-    fn policy_set(&self) -> Option<&dyn crate::contract::PolicySet> {
-        Some(self)
-    }
+capabilities! {
+    PsmRep: native, features, latent, policy_set;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("psm_loss".into(), self.final_loss),

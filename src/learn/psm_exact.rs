@@ -43,6 +43,7 @@
 //! * Exact, not learned: `Phi`, `b` come from the true `P`.
 
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::Result;
@@ -237,11 +238,7 @@ impl Learner for PsmExactLearner {
     }
 }
 
-impl Representation for ExactPsm {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-}
+capabilities!(ExactPsm: native);
 
 impl NativeInference for ExactPsm {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {

@@ -49,6 +49,7 @@
 //!   policy.
 
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
@@ -345,13 +346,8 @@ impl Learner for PvfLearner {
     }
 }
 
-impl Representation for PvfRep {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
+capabilities! {
+    PvfRep: native, features;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("lambda_1".into(), self.eigenvalues[0]),

@@ -39,6 +39,7 @@
 //! * Double-DQN deviations as in `dqn_core`; network sizes of `quick`/`default` are smaller.
 
 use crate::contract::Inferred;
+use crate::contract::capabilities;
 use crate::contract::{
     Context, DynamicsModel, Learner, NativeInference, Representation, StateFeatures,
 };
@@ -302,16 +303,8 @@ impl Learner for WmLearner {
     }
 }
 
-impl Representation for WorldModel {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
-    fn dynamics(&self) -> Option<&dyn DynamicsModel> {
-        Some(self)
-    }
+capabilities! {
+    WorldModel: native, features, dynamics;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("model_loss".into(), self.final_loss),
