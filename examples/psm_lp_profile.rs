@@ -6,7 +6,7 @@ use std::time::Instant;
 use urlab::profile::FromParams;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::learn::Context;
+use urlab::contract::Context;
 use urlab::learn::psm::{PSM_ROWGEN, PsmLearner};
 use urlab::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
 use urlab::profile::Profile;
@@ -31,7 +31,6 @@ fn main() {
         env: &env,
         data: &data,
         gamma: 0.99,
-        profile: &p,
         seed,
     };
     let rep = PsmLearner::new(p.section("psm").unwrap()).unwrap().fit(&ctx).unwrap();

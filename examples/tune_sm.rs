@@ -22,7 +22,8 @@ use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
 use urlab::infer::Inference;
-use urlab::learn::{Context, Cumulant, Learner, Representation, StateFeatures, fb};
+use urlab::contract::{Context, Cumulant, Learner, Representation, StateFeatures};
+use urlab::learn::fb;
 use urlab::profile::{FromParams, Profile};
 use urlab::registry;
 use urlab::score::{self, TaskTruth};
@@ -54,12 +55,11 @@ fn main() {
         env: &env,
         data: &data,
         gamma,
-        profile: &p,
         seed,
     };
     match row.as_str() {
-        "fb-measure" => return fb_measure(&ctx),
-        "sf-onehot" => return sf_onehot(&ctx),
+        "fb-measure" => return fb_measure(&ctx, &p),
+        "sf-onehot" => return sf_onehot(&ctx, &p),
         _ => {}
     }
     let t0 = Instant::now();
@@ -107,11 +107,11 @@ fn main() {
 }
 
 /// FB's predicted measure of its own policy against the exact one (module doc).
-fn fb_measure(c: &Context) {
+fn fb_measure(c: &Context, profile: &Profile) {
     let (env, gamma) = (c.env, c.gamma);
     let t0 = Instant::now();
-    println!("{:?}", c.profile.section::<fb::FbParams>("fb").unwrap());
-    let rep = fb::FbLearner::new(c.profile.section::<fb::FbParams>("fb").unwrap())
+    println!("{:?}", profile.section::<fb::FbParams>("fb").unwrap());
+    let rep = fb::FbLearner::new(profile.section::<fb::FbParams>("fb").unwrap())
         .unwrap()
         .train(c)
         .unwrap();
@@ -190,9 +190,9 @@ impl StateFeatures for OneHot {
 }
 
 /// The `sf` phase over one-hot features against the exact measure (module doc).
-fn sf_onehot(c: &Context) {
+fn sf_onehot(c: &Context, profile: &Profile) {
     let (env, gamma) = (c.env, c.gamma);
-    let sfp: urlab::infer::sf::SfParams = c.profile.section("sf").unwrap();
+    let sfp: urlab::infer::sf::SfParams = profile.section("sf").unwrap();
     println!("{sfp:?}");
     let n = env.n_states();
     let rep = OneHot(Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 }));
@@ -203,7 +203,7 @@ fn sf_onehot(c: &Context) {
     let suite = tasks::goal_suite(env);
     let raw = urlab::infer::sf::train_sf(&rep.0, Cumulant::Next, c, &sfp).unwrap();
     for t in suite.tasks.iter().step_by(20) {
-        let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
+        let z = urlab::numerics::forward::to_sphere(&raw.z_of(&t.reward).unwrap());
         let pi = raw.psi.policy(&z);
         let psi = raw.successor_features(&z);
         let m = exact::successor_measure(env, &pi, gamma).unwrap();

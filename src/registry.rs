@@ -4,7 +4,8 @@
 
 use crate::error::{Error, Result};
 use crate::infer::{self, Inference};
-use crate::learn::{self, Caps, Learner};
+use crate::contract::{Caps, Learner};
+use crate::learn;
 use crate::profile::{FromParams, Profile};
 
 /// A reward-free learner.
@@ -121,19 +122,19 @@ const fn i<T: FromParams + Inference + 'static>(
 /// Every learner: one line each (type, name = profile section, paper family, capabilities, summary).
 #[rustfmt::skip]
 pub static LEARNERS: &[LearnerEntry] = &[
-    l::<learn::oracle::OracleLearner>("oracle", "Oracle", Caps::NATIVE, "value iteration on the true MDP (exact optimum)"),
-    l::<learn::one_step_exact::OneStepExactLearner>("one-step-exact", "1-step (exact)", Caps::NATIVE, "greedy on the exact Q of the uniform behaviour policy (one policy-improvement step)"),
-    l::<learn::fb::FbLearner>("fb", "SF", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "discrete forward-backward representation (two F heads, normalised B), z = E[r B]"),
-    l::<learn::psm::PsmLearner>("psm", "PSM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::LATENT).with(Caps::POLICY_SET), "proto successor measures over a codebook of random policies, LP (row generation) inference"),
-    l::<learn::psm_exact::PsmExactLearner>("psm-exact", "PSM (exact)", Caps::NATIVE, "exact proto successor measures (null space of the true Bellman flow), LP inference"),
-    l::<learn::pvf::PvfLearner>("pvf", "PVF", Caps::NATIVE.with(Caps::FEATURES), "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference"),
-    l::<learn::dqn::DqnLearner>("dqn", "RL", Caps::NATIVE, "offline double DQN on one-hot states, one network per task"),
-    l::<learn::wm::WmLearner>("wm", "WM", Caps::NATIVE.with(Caps::FEATURES).with(Caps::DYNAMICS), "single-step world model p(s'|s,a), then double DQN on model transitions"),
-    l::<learn::gcrl::GcrlLearner>("gcrl", "GCRL", Caps::NATIVE.with(Caps::FEATURES), "goal-conditioned double DQN Q(s,a,g), goals relabelled over dataset states"),
-    l::<learn::diayn::Diayn>("diayn", "MISL", Caps::NATIVE.with(Caps::FEATURES).with(Caps::POLICY_SET), "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search"),
-    l::<learn::hilp::Hilp>("hilp", "GCRL+SF", Caps::FEATURES, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning"),
-    l::<learn::acro::Acro>("acro", "CR", Caps::FEATURES, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output"),
-    l::<learn::csf::Csf>("csf", "MISL+SF", Caps::FEATURES, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills"),
+    l::<learn::oracle::OracleLearner>("oracle", "Oracle", learn::oracle::ExactModel::CAPS, "value iteration on the true MDP (exact optimum)"),
+    l::<learn::one_step_exact::OneStepExactLearner>("one-step-exact", "1-step (exact)", learn::one_step_exact::UniformMeasure::CAPS, "greedy on the exact Q of the uniform behaviour policy (one policy-improvement step)"),
+    l::<learn::fb::FbLearner>("fb", "SF", learn::fb::FbRep::CAPS, "discrete forward-backward representation (two F heads, normalised B), z = E[r B]"),
+    l::<learn::psm::PsmLearner>("psm", "PSM", learn::psm::PsmRep::CAPS, "proto successor measures over a codebook of random policies, LP (row generation) inference"),
+    l::<learn::psm_exact::PsmExactLearner>("psm-exact", "PSM (exact)", learn::psm_exact::ExactPsm::CAPS, "exact proto successor measures (null space of the true Bellman flow), LP inference"),
+    l::<learn::pvf::PvfLearner>("pvf", "PVF", learn::pvf::PvfRep::CAPS, "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference"),
+    l::<learn::dqn::DqnLearner>("dqn", "RL", learn::dqn::DqnRecipe::CAPS, "offline double DQN on one-hot states, one network per task"),
+    l::<learn::wm::WmLearner>("wm", "WM", learn::wm::WorldModel::CAPS, "single-step world model p(s'|s,a), then double DQN on model transitions"),
+    l::<learn::gcrl::GcrlLearner>("gcrl", "GCRL", learn::gcrl::GoalQ::CAPS, "goal-conditioned double DQN Q(s,a,g), goals relabelled over dataset states"),
+    l::<learn::diayn::Diayn>("diayn", "MISL", learn::diayn::DiaynModel::CAPS, "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search"),
+    l::<learn::hilp::Hilp>("hilp", "GCRL+SF", learn::hilp::HilpModel::CAPS, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning"),
+    l::<learn::acro::Acro>("acro", "CR", learn::acro::AcroModel::CAPS, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output"),
+    l::<learn::csf::Csf>("csf", "MISL+SF", learn::csf::CsfModel::CAPS, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills"),
 ];
 
 /// Every inference phase: one line each (type, name = profile section, required capabilities, summary).

@@ -9,7 +9,7 @@ mod common;
 
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
-use urlab::learn::{Caps, Context, Representation};
+use urlab::contract::{Caps, Context, Representation};
 use urlab::profile::Profile;
 use urlab::registry::{self, InferenceEntry, LearnerEntry};
 use urlab::score::{self, TaskTruth};
@@ -43,7 +43,7 @@ impl Fixture {
         }
     }
     fn ctx(&self, seed: u64) -> Context<'_> {
-        common::context(&self.env, &self.data, &self.profile, common::GAMMA, seed)
+        common::context(&self.env, &self.data, common::GAMMA, seed)
     }
     fn train(&self, learner: &LearnerEntry, seed: u64) -> Box<dyn Representation> {
         let rep = learner

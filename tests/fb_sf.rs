@@ -13,7 +13,8 @@ use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
 use urlab::infer::Inference;
 use urlab::infer::sf;
-use urlab::learn::{Cumulant, Learner, fb};
+use urlab::contract::{Cumulant, Learner};
+use urlab::learn::fb;
 use urlab::nn::gradcheck::check_gradient;
 use urlab::profile::Profile;
 use urlab::score;
@@ -155,12 +156,12 @@ fn train_gamma_optimal_policies_are_optimal_at_the_scoring_gamma() {
 
 /// A test representation exposing fixed features (e.g. the 121x121 identity).
 struct Fixed(Mat<f64>, Cumulant);
-impl urlab::learn::Representation for Fixed {
-    fn features(&self) -> Option<&dyn urlab::learn::StateFeatures> {
+impl urlab::contract::Representation for Fixed {
+    fn features(&self) -> Option<&dyn urlab::contract::StateFeatures> {
         Some(self)
     }
 }
-impl urlab::learn::StateFeatures for Fixed {
+impl urlab::contract::StateFeatures for Fixed {
     fn phi(&self) -> &Mat<f64> {
         &self.0
     }
@@ -176,7 +177,7 @@ impl urlab::learn::StateFeatures for Fixed {
 fn sf_regression_is_exact_least_squares_for_both_cumulants() {
     let (env, data) = setup();
     let profile = Profile::quick();
-    let c = common::context(&env, &data, &profile, common::GAMMA, 1);
+    let c = common::context(&env, &data, common::GAMMA, 1);
     let p = sf::SfParams {
         steps: 1,
         hidden: 8,
@@ -233,9 +234,8 @@ fn sf_regression_is_exact_least_squares_for_both_cumulants() {
 #[test]
 fn fb_predicts_exact_measure_of_its_own_policy() {
     let (env, data) = setup();
-    let profile = Profile::quick();
     let gamma = 0.5;
-    let c = common::context(&env, &data, &profile, gamma, 5);
+    let c = common::context(&env, &data, gamma, 5);
     // Both batch layouts: state-major sweeps (the default) and transition batches; trained at
     // the context's discount (train_gamma unset) so that the measure is checked at gamma 0.5.
     for sweep_latents in [5, 0] {
@@ -292,9 +292,8 @@ fn fb_predicts_exact_measure_of_its_own_policy() {
 #[test]
 fn sf_one_hot_is_exact_fb() {
     let (env, data) = setup();
-    let profile = Profile::quick();
     let gamma = 0.5;
-    let c = common::context(&env, &data, &profile, gamma, 5);
+    let c = common::context(&env, &data, gamma, 5);
     for sweep_latents in [5, 0] {
         let p = sf::SfParams {
             hidden: 128,
@@ -313,7 +312,7 @@ fn sf_one_hot_is_exact_fb() {
         let suite = tasks::goal_suite(&env);
         let (mut acc, mut acc_u, mut n) = (0.0, 0.0, 0.0);
         for t in suite.tasks.iter().step_by(9) {
-            let z = fb::to_sphere(&raw.z_of(&t.reward).unwrap());
+            let z = urlab::numerics::forward::to_sphere(&raw.z_of(&t.reward).unwrap());
             let pi = raw.psi.policy(&z);
             let psi = raw.successor_features(&z);
             let m = exact::successor_measure(&env, &pi, gamma).unwrap();

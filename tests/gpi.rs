@@ -9,7 +9,7 @@ use rand::{RngExt, SeedableRng};
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::exact;
-use urlab::learn::{Context, PolicySet, Representation, SetMember};
+use urlab::contract::{Context, PolicySet, Representation, SetMember};
 use urlab::policy::Policy;
 use urlab::profile::Profile;
 use urlab::registry;
@@ -39,7 +39,12 @@ impl Representation for ExactSet {
     }
 }
 impl PolicySet for ExactSet {
-    fn members(&self, _task: &Task, _ctx: &Context) -> urlab::Result<Vec<SetMember>> {
+    fn members(
+        &self,
+        _task: &Task,
+        _ctx: &Context,
+        _sampled_latents: usize,
+    ) -> urlab::Result<Vec<SetMember>> {
         Ok(self
             .0
             .iter()
@@ -91,7 +96,7 @@ fn gpi_theorem_holds_with_exact_measures_on_random_tasks() {
                 })
                 .collect(),
         );
-        let ctx = common::context(&env, &data, &profile, gamma, k as u64);
+        let ctx = common::context(&env, &data, gamma, k as u64);
         let prepared = gpi.prepare(&rep, &ctx).unwrap();
         for t in 0..3 {
             let task = random_task(&env, &mut rng, 10 * k + t);
@@ -120,7 +125,7 @@ fn gpi_over_diayn_skills_is_at_least_every_skill() {
     let mut rng = StdRng::seed_from_u64(5);
     for t in 0..3 {
         let task = random_task(&env, &mut rng, t);
-        let members = set.members(&task, &ctx).unwrap();
+        let members = set.members(&task, &ctx, profile.section::<urlab::infer::gpi::GpiParams>("gpi").unwrap().sampled_latents).unwrap();
         assert_eq!(
             members.len(),
             profile
@@ -154,22 +159,20 @@ fn latent_sets_are_the_inferred_latent_plus_one_fixed_sample() {
         random_task(&env, &mut rng, 1),
         random_task(&env, &mut rng, 2),
     );
-    let a = set.members(&t1, &ctx).unwrap();
-    let b = set.members(&t2, &ctx).unwrap();
-    assert_eq!(
-        a.len(),
-        1 + profile
-            .section::<urlab::infer::gpi::GpiParams>("gpi")
-            .unwrap()
-            .sampled_latents
-    );
+    let n = profile
+        .section::<urlab::infer::gpi::GpiParams>("gpi")
+        .unwrap()
+        .sampled_latents;
+    let a = set.members(&t1, &ctx, n).unwrap();
+    let b = set.members(&t2, &ctx, n).unwrap();
+    assert_eq!(a.len(), 1 + n);
     // Same seed: the sampled latents (members 1..) predict the same measures on every task.
     for (x, y) in a.iter().zip(&b).skip(1) {
         assert_eq!(x.measure, y.measure);
     }
     // The inferred latent depends on the task; the sample depends on the seed.
     assert_ne!(a[0].measure, b[0].measure);
-    let c = set.members(&t1, &ctx.with_seed(2)).unwrap();
+    let c = set.members(&t1, &ctx.with_seed(2), n).unwrap();
     assert_ne!(a[1].measure, c[1].measure);
 }
 

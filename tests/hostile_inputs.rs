@@ -155,7 +155,7 @@ fn case3_a_huge_map_is_refused_with_the_limit_before_allocating() {
 
 #[test]
 fn case3_psm_on_a_three_cell_corridor_does_not_panic() {
-    use urlab::learn::Learner;
+    use urlab::contract::Learner;
     let fx =
         common::Fixture::on(urlab::env::GridWorld::from_map_str("#####\n#   #\n#####").unwrap());
     let (profile, ctx) = (&fx.profile, fx.ctx(1));

@@ -24,11 +24,11 @@
 //! and PSM+FF 0.116 s a task, so the 64 evaluations (~65 ms) now cost more than the LP.
 
 use super::{Inference, Prepared};
+use crate::contract::Inferred;
+use crate::contract::{Context, LatentPolicies, Representation};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
-use crate::learn::Inferred;
-use crate::learn::{Context, LatentPolicies, Representation};
 use crate::rng::normal as gaussian;
 use crate::rng::rng;
 use crate::tasks::Task;

@@ -18,11 +18,11 @@
 //! `Q_hat_i = psi_i w` and is what `morl::gpi_ls` does.
 
 use super::{Inference, Prepared};
+use crate::contract::Inferred;
+use crate::contract::{Context, PolicySet, Representation};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
-use crate::learn::Inferred;
-use crate::learn::{Context, PolicySet, Representation};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;
 use crate::tasks::Task;
@@ -57,13 +57,18 @@ impl GpiParams {
     }
 }
 
-pub struct Gpi;
+pub struct Gpi {
+    /// [`GpiParams::sampled_latents`], passed to [`PolicySet::members`].
+    sampled_latents: usize,
+}
 
 impl crate::profile::FromParams for Gpi {
     type Params = GpiParams;
     fn new(params: GpiParams) -> Result<Self> {
         params.validate()?;
-        Ok(Gpi)
+        Ok(Gpi {
+            sampled_latents: params.sampled_latents,
+        })
     }
 }
 
@@ -71,6 +76,7 @@ struct Bound<'r> {
     set: &'r dyn PolicySet,
     /// One seed for every task, so that sampled latents form one fixed set.
     seed: u64,
+    sampled_latents: usize,
 }
 
 impl Inference for Gpi {
@@ -85,6 +91,7 @@ impl Inference for Gpi {
         Ok(Box::new(Bound {
             set,
             seed: derive_seed(ctx.seed, "gpi"),
+            sampled_latents: self.sampled_latents,
         }))
     }
 }
@@ -104,7 +111,9 @@ pub fn gpi_policy(qs: &[Mat<f64>]) -> Result<Policy> {
 
 impl Prepared for Bound<'_> {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
-        let members = self.set.members(task, &ctx.with_seed(self.seed))?;
+        let members = self
+            .set
+            .members(task, &ctx.with_seed(self.seed), self.sampled_latents)?;
         let qs: Vec<Mat<f64>> = members
             .iter()
             .map(|m| exact::q_from_measure(&m.measure, &task.reward))

@@ -38,12 +38,13 @@
 //!   datasets are logged trajectories).
 //! * Sizes are ours (see the params).
 
-use super::diayn::{all_cells, to_f64};
-use super::{Context, Learner, Representation, StateFeatures};
+use crate::contract::capabilities;
+use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, loss};
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::policy;
 use crate::rng::{derive_seed, rng};
 use faer::{Mat, MatRef};
@@ -240,10 +241,8 @@ pub fn inverse_ceiling(data: &Dataset) -> f64 {
     pairs.len() as f64 / data.len() as f64
 }
 
-impl Representation for AcroModel {
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
+capabilities! {
+    AcroModel: features;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("inverse_accuracy_k1".into(), self.acc_k1.0),

@@ -59,12 +59,14 @@
 //! * Inference picks one skill by estimated return (the paper's "search over skills"); the
 //!   estimate uses the empirical measure, which with full coverage equals the true one.
 
-use super::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::capabilities;
+use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::nn::{Adam, Mlp, MlpBuilder, loss};
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;
 use crate::tasks::Task;
@@ -193,16 +195,6 @@ pub(crate) fn empirical_measure(data: &Dataset, pi: &Policy, gamma: f64) -> Mat<
     }
     let inv = a_mat.partial_piv_lu().solve(Mat::<f64>::identity(s_n, s_n));
     &p * &inv
-}
-
-/// One-hot inputs for every cell (`S x S` identity, f32).
-pub(crate) fn all_cells(n: usize) -> Mat<f32> {
-    Mat::identity(n, n)
-}
-
-/// `f32 -> f64` copy of a matrix.
-pub(crate) fn to_f64(m: &Mat<f32>) -> Mat<f64> {
-    Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] as f64)
 }
 
 /// Occupancy `(1/H) sum_{t=1..H} mu_t` from `mu_0` uniform over dataset states, on the
@@ -425,16 +417,8 @@ impl DiaynModel {
     }
 }
 
-impl Representation for DiaynModel {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
-    fn policy_set(&self) -> Option<&dyn super::PolicySet> {
-        Some(self)
-    }
+capabilities! {
+    DiaynModel: native, features, policy_set;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("disc_accuracy".into(), self.disc_accuracy()),
@@ -458,13 +442,18 @@ impl NativeInference for DiaynModel {
 }
 
 /// The skills' mode policies with their empirical measures (the set `native` searches).
-impl super::PolicySet for DiaynModel {
-    fn members(&self, _task: &Task, _ctx: &Context) -> Result<Vec<super::SetMember>> {
+impl crate::contract::PolicySet for DiaynModel {
+    fn members(
+        &self,
+        _task: &Task,
+        _ctx: &Context,
+        _sampled_latents: usize,
+    ) -> Result<Vec<crate::contract::SetMember>> {
         Ok(self
             .mode_policies
             .iter()
             .zip(&self.measures)
-            .map(|(p, m)| super::SetMember {
+            .map(|(p, m)| crate::contract::SetMember {
                 policy: p.clone(),
                 measure: m.clone(),
             })

@@ -16,9 +16,10 @@
 //! Adam, reward scaling); network sizes of the `quick`/`default` profiles are smaller than the
 //! paper's to fit one network per task into the time budget.
 
-use super::{Context, Learner, NativeInference, Representation};
+use crate::contract::Inferred;
+use crate::contract::capabilities;
+use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
-use crate::learn::Inferred;
 use crate::numerics::dqn_core::{self, DdqnParams};
 use crate::policy;
 use crate::rng;
@@ -78,11 +79,7 @@ impl Learner for DqnLearner {
     }
 }
 
-impl Representation for DqnRecipe {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-}
+capabilities!(DqnRecipe: native);
 
 /// The dataset's transitions as `(s, a, s')`.
 pub fn dataset_triples(ctx: &Context) -> Vec<(usize, usize, usize)> {

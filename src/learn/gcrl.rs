@@ -63,10 +63,11 @@
 //! * Offline relabelling with every dataset state as a goal (no hindsight sampling from
 //!   trajectories), blocks of goals per step; double-DQN deviations as in `dqn_core`.
 
-use super::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::capabilities;
+use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::nn::Mlp;
 use crate::numerics::dqn_core::{self, Block, DdqnParams, Source, Tr};
 use crate::policy;
@@ -269,13 +270,8 @@ impl GoalQ {
     }
 }
 
-impl Representation for GoalQ {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
+capabilities! {
+    GoalQ: native, features;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![("td_loss".into(), self.last_loss)]
     }

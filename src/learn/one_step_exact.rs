@@ -10,10 +10,11 @@
 //! the distance to `g`), and a learned successor measure of the behaviour policy (PSM's centre,
 //! PVF with one LSPI step, one-step FB) can at best reach it.
 
-use super::{Context, Learner, NativeInference, Representation};
+use crate::contract::Inferred;
+use crate::contract::capabilities;
+use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
 use crate::exact;
-use crate::learn::Inferred;
 use crate::policy;
 use crate::tasks::Task;
 use faer::Mat;
@@ -41,11 +42,7 @@ impl Learner for OneStepExactLearner {
     }
 }
 
-impl Representation for UniformMeasure {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-}
+capabilities!(UniformMeasure: native);
 
 impl NativeInference for UniformMeasure {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {

@@ -134,10 +134,13 @@
 //! * A fixed codebook of `K` codes instead of a fresh 16-bit code per sample.
 //! * The published inference is gradient descent-ascent; we solve the program exactly with
 //!   clarabel, with a norm ball of radius `max_z ||w(z)||` on `w` (a second-order cone).
-use super::{Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::capabilities;
+use crate::contract::{
+    Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
+};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::nn::Adam;
 use crate::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
 use crate::policy::{self, Policy};
@@ -763,19 +766,8 @@ impl PsmRep {
     }
 }
 
-impl Representation for PsmRep {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
-    fn latent(&self) -> Option<&dyn LatentPolicies> {
-        Some(self)
-    }
-    fn policy_set(&self) -> Option<&dyn super::PolicySet> {
-        Some(self)
-    }
+capabilities! {
+    PsmRep: native, features, latent, policy_set;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("psm_loss".into(), self.final_loss),

@@ -42,10 +42,11 @@
 //!   so the exact program is written over `D` and `M` is read off it.
 //! * Exact, not learned: `Phi`, `b` come from the true `P`.
 
-use super::{Context, Learner, NativeInference, Representation};
+use crate::contract::Inferred;
+use crate::contract::capabilities;
+use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::Result;
-use crate::learn::Inferred;
 use crate::numerics::lp::{self, Program, RowGen, WBound};
 use crate::policy;
 use crate::tasks::Task;
@@ -253,11 +254,7 @@ impl Learner for PsmExactLearner {
     }
 }
 
-impl Representation for ExactPsm {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-}
+capabilities!(ExactPsm: native);
 
 impl NativeInference for ExactPsm {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {

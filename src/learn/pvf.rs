@@ -48,11 +48,12 @@
 //!   policy; `max_iters > 1` runs full LSPI, stopping at a fixed point or the first repeated
 //!   policy.
 
-use super::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::Inferred;
+use crate::contract::capabilities;
+use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::learn::Inferred;
 use crate::numerics::linalg::pinv_solve;
 use crate::policy::{self, Policy};
 use crate::tasks::Task;
@@ -347,13 +348,8 @@ impl Learner for PvfLearner {
     }
 }
 
-impl Representation for PvfRep {
-    fn native(&self) -> Option<&dyn NativeInference> {
-        Some(self)
-    }
-    fn features(&self) -> Option<&dyn StateFeatures> {
-        Some(self)
-    }
+capabilities! {
+    PvfRep: native, features;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("lambda_1".into(), self.eigenvalues[0]),

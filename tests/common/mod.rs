@@ -13,7 +13,7 @@ use std::path::PathBuf;
 use std::process::Command;
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
-use urlab::learn::Context;
+use urlab::contract::Context;
 use urlab::policy::Policy;
 use urlab::profile::Profile;
 
@@ -25,7 +25,6 @@ pub const GAMMA: f64 = 0.99;
 pub fn context<'a>(
     env: &'a GridWorld,
     data: &'a Dataset,
-    profile: &'a Profile,
     gamma: f64,
     seed: u64,
 ) -> Context<'a> {
@@ -33,7 +32,6 @@ pub fn context<'a>(
         env,
         data,
         gamma,
-        profile,
         seed,
     }
 }
@@ -69,7 +67,7 @@ impl Fixture {
     }
     /// A context at another gamma.
     pub fn ctx_at(&self, gamma: f64, seed: u64) -> Context<'_> {
-        context(&self.env, &self.data, &self.profile, gamma, seed)
+        context(&self.env, &self.data, gamma, seed)
     }
 }
 
