@@ -126,6 +126,14 @@ impl GridWorld {
             .map_err(|e| crate::error::Error::Input(format!("{}: {e}", path.display())))
     }
 
+    /// The map file `path`, or the built-in four-room map when there is none.
+    pub fn from_map_or_four_room(path: Option<&Path>) -> crate::error::Result<Self> {
+        match path {
+            Some(path) => Self::from_map_file(path),
+            None => Ok(Self::four_room()),
+        }
+    }
+
     /// Parses an ASCII map. Trailing blank lines are ignored; every other row must have the
     /// same length.
     pub fn from_map_str(text: &str) -> Result<Self, MapError> {

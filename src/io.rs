@@ -156,6 +156,176 @@ pub fn sweep_temp_files(dir: &Path) -> usize {
     removed
 }
 
+/// Builds a CSV file in memory and writes it atomically: the one CSV writer of urlab.
+///
+/// Fields are quoted only where CSV needs it (a comma, a quote or a line break), lines end in
+/// `\n`, and every record must have as many fields as the first. Rows come either as text
+/// fields ([`CsvWriter::record`]; numbers formatted by the caller, `{}` for the shortest
+/// round-tripping decimal) or as serde structs ([`CsvWriter::serialize`]; the header is the
+/// field names, written before the first row, and floats are formatted by the `csv` crate).
+pub struct CsvWriter {
+    inner: csv::Writer<Vec<u8>>,
+}
+
+impl Default for CsvWriter {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn csv_failed(e: impl std::fmt::Display) -> Error {
+    Error::Failed(format!("csv: {e}"))
+}
+
+impl CsvWriter {
+    pub fn new() -> Self {
+        CsvWriter {
+            inner: csv::WriterBuilder::new()
+                .terminator(csv::Terminator::Any(b'\n'))
+                .from_writer(Vec::new()),
+        }
+    }
+
+    /// Appends one record of text fields.
+    pub fn record<I, T>(&mut self, fields: I) -> Result<()>
+    where
+        I: IntoIterator<Item = T>,
+        T: AsRef<[u8]>,
+    {
+        self.inner.write_record(fields).map_err(csv_failed)
+    }
+
+    /// Appends one serde row (the header first, from the field names, before the first row).
+    pub fn serialize<T: serde::Serialize>(&mut self, row: &T) -> Result<()> {
+        self.inner.serialize(row).map_err(csv_failed)
+    }
+
+    /// The CSV bytes written so far.
+    pub fn into_bytes(self) -> Result<Vec<u8>> {
+        self.inner.into_inner().map_err(csv_failed)
+    }
+
+    /// Writes the CSV to `path` atomically ([`write_atomic`]).
+    pub fn write_to(self, path: &Path) -> Result<()> {
+        write_atomic(path, &self.into_bytes()?)
+    }
+}
+
+/// The CSV bytes of serde rows, header first (an empty slice gives an empty file).
+pub fn csv_bytes<T: serde::Serialize>(rows: &[T]) -> Result<Vec<u8>> {
+    let mut w = CsvWriter::new();
+    for r in rows {
+        w.serialize(r)?;
+    }
+    w.into_bytes()
+}
+
+/// Writes serde rows as CSV to `path` atomically.
+pub fn write_csv<T: serde::Serialize>(path: &Path, rows: &[T]) -> Result<()> {
+    write_atomic(path, &csv_bytes(rows)?)
+}
+
+/// One record read by [`CsvReader::rows`]: its fields, trimmed, and the line it starts on.
+pub struct CsvRow {
+    pub line: u64,
+    pub record: csv::StringRecord,
+}
+
+impl CsvRow {
+    pub fn fields(&self) -> Vec<&str> {
+        self.record.iter().collect()
+    }
+    pub fn len(&self) -> usize {
+        self.record.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.record.is_empty()
+    }
+}
+
+/// The one CSV reader of urlab. `origin` (a file name) starts every error, followed by the
+/// line and, where known, the field: `ORIGIN, line L, field F: what`.
+///
+/// A UTF-8 byte-order mark is dropped; quoted fields (with `""` escapes and line breaks) are
+/// read as CSV defines them.
+pub struct CsvReader<'a> {
+    origin: &'a str,
+    comment: Option<u8>,
+}
+
+impl<'a> CsvReader<'a> {
+    pub fn new(origin: &'a str) -> Self {
+        CsvReader {
+            origin,
+            comment: None,
+        }
+    }
+
+    /// Lines whose first field starts with `c` are comments ([`CsvReader::rows`] skips them).
+    pub fn comment(mut self, c: u8) -> Self {
+        self.comment = Some(c);
+        self
+    }
+
+    /// The origin, for the caller's own errors.
+    pub fn origin(&self) -> &'a str {
+        self.origin
+    }
+
+    /// An input error at `line` (and `field`, 1-based, when given) of this reader's origin.
+    pub fn error(&self, line: u64, field: Option<usize>, what: impl std::fmt::Display) -> Error {
+        match field {
+            Some(f) => Error::Input(format!("{}, line {line}, field {f}: {what}", self.origin)),
+            None => Error::Input(format!("{}, line {line}: {what}", self.origin)),
+        }
+    }
+
+    fn wrap(&self, e: &csv::Error) -> Error {
+        Error::Input(format!("{}: {}", self.origin, csv_error(e)))
+    }
+
+    /// Headerless records, any number of fields each, fields trimmed; blank lines (every
+    /// field empty) and comments are skipped. The caller interprets the fields (a header
+    /// included).
+    pub fn rows<'b>(&'b self, bytes: &'b [u8]) -> impl Iterator<Item = Result<CsvRow>> + 'b {
+        let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+        let reader = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .comment(self.comment)
+            .from_reader(bytes);
+        reader.into_records().filter_map(move |rec| {
+            let record = match rec {
+                Ok(r) => r,
+                Err(e) => return Some(Err(self.wrap(&e))),
+            };
+            if record.iter().all(str::is_empty) {
+                return None;
+            }
+            if let (Some(c), Some(first)) = (self.comment, record.get(0))
+                && first.as_bytes().first() == Some(&c)
+            {
+                return None;
+            }
+            let line = record.position().map_or(0, |p| p.line());
+            Some(Ok(CsvRow { line, record }))
+        })
+    }
+
+    /// Serde rows under a header line naming the fields (as [`CsvWriter::serialize`] writes
+    /// them). Errors name the line and the field.
+    pub fn deserialize<T: serde::de::DeserializeOwned>(&self, bytes: &[u8]) -> Result<Vec<T>> {
+        let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+        let mut reader = csv::Reader::from_reader(bytes);
+        let mut out = Vec::new();
+        for rec in reader.deserialize() {
+            out.push(rec.map_err(|e| self.wrap(&e))?);
+        }
+        Ok(out)
+    }
+}
+
 /// A csv error as "line L, field F: what".
 pub fn csv_error(e: &csv::Error) -> String {
     let line = e.position().map(|p| p.line());

@@ -3,13 +3,12 @@
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::error::{Error, Result};
-use urlab::io::write_atomic;
 use urlab::lab::tables::TableId;
 use urlab::lab::{self, Plan, RepCache, RunSpec};
+use urlab::morl::MoProblem;
 use urlab::profile::Profile;
-use urlab::{exact, policy, registry, tasks};
+use urlab::tasks;
 
 #[derive(Parser)]
 #[command(
@@ -133,19 +132,13 @@ struct MoArgs {
 }
 
 impl MoArgs {
-    fn problems(&self, all_by_default: bool) -> Result<Vec<urlab::morl::MoProblem>> {
-        use urlab::morl::MoProblem;
-        match (&self.map, &self.tasks, &self.env) {
-            (Some(map), Some(tasks), _) => Ok(vec![MoProblem::from_files(map, tasks)?]),
-            (_, _, Some(env)) => Ok(vec![MoProblem::builtin(env)?]),
-            _ if all_by_default => ["dst", "dst-concave", "four-room"]
-                .iter()
-                .map(|e| MoProblem::builtin(e))
-                .collect(),
-            _ => Err(Error::Input(
-                "give --env NAME or --map FILE --tasks MO_FILE".into(),
-            )),
-        }
+    fn problems(&self, all_by_default: bool) -> Result<Vec<MoProblem>> {
+        MoProblem::select(
+            self.map.as_deref(),
+            self.tasks.as_deref(),
+            self.env.as_deref(),
+            all_by_default,
+        )
     }
 }
 
@@ -287,14 +280,6 @@ fn say(line: &str) {
     }
 }
 
-/// The MDP: a map file, or the built-in four-room.
-fn load_env(map: Option<&std::path::Path>) -> Result<GridWorld> {
-    match map {
-        Some(path) => GridWorld::from_map_file(path),
-        None => Ok(GridWorld::four_room()),
-    }
-}
-
 fn run(cli: Cli) -> Result<()> {
     if let Some(jobs) = cli.jobs {
         if jobs == 0 {
@@ -307,16 +292,7 @@ fn run(cli: Cli) -> Result<()> {
     }
     match cli.command {
         Command::Tasks { out } => {
-            let env = GridWorld::four_room();
-            let (goal, rni) = (out.join("goal.csv"), out.join("rni.csv"));
-            urlab::io::check_output(&goal)?;
-            urlab::io::check_output(&rni)?;
-            tasks::write_csv(&tasks::goal_suite(&env), env.n_states(), &goal)?;
-            tasks::write_csv(
-                &tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED),
-                env.n_states(),
-                &rni,
-            )?;
+            let (goal, rni) = tasks::write_committed(&out)?;
             say(&format!("wrote {} and {}", goal.display(), rni.display()));
         }
         Command::Oracle {
@@ -325,31 +301,8 @@ fn run(cli: Cli) -> Result<()> {
             out,
             gamma,
         } => {
-            urlab::io::check_output(&out)?;
-            urlab::error::check_gamma(gamma)?;
-            let env = load_env(map.as_deref())?;
-            let suite = tasks::read_csv(&path, env.n_states())?;
-            let mut text = String::from("task,s,a,q_star,optimal\n");
-            for task in &suite.tasks {
-                let q = exact::optimal_q(&env, &task.reward, gamma)?;
-                let opt = exact::optimal_actions(&q);
-                for &s in env.free_states() {
-                    for a in 0..N_ACTIONS {
-                        text.push_str(&format!(
-                            "{},{s},{a},{},{}\n",
-                            tasks::csv_field(&task.name),
-                            q[(s, a)],
-                            opt[s][a] as u8
-                        ));
-                    }
-                }
-            }
-            write_atomic(&out, text.as_bytes())?;
-            say(&format!(
-                "wrote {} ({} tasks)",
-                out.display(),
-                suite.tasks.len()
-            ));
+            let n = lab::export::oracle(&path, map.as_deref(), gamma, &out)?;
+            say(&format!("wrote {} ({n} tasks)", out.display()));
         }
         Command::Measure {
             policy: which,
@@ -357,30 +310,7 @@ fn run(cli: Cli) -> Result<()> {
             gamma,
             out,
         } => {
-            urlab::io::check_output(&out)?;
-            urlab::error::check_gamma(gamma)?;
-            let env = load_env(map.as_deref())?;
-            let pi = if which == "uniform" {
-                policy::uniform(&env)
-            } else {
-                policy::read_csv(&env, &PathBuf::from(&which))?
-            };
-            let m = exact::successor_measure(&env, &pi, gamma)?;
-            let mut text = String::from("s,a");
-            for j in 0..env.n_states() {
-                text.push_str(&format!(",{j}"));
-            }
-            text.push('\n');
-            for s in 0..env.n_states() {
-                for a in 0..N_ACTIONS {
-                    text.push_str(&format!("{s},{a}"));
-                    for j in 0..env.n_states() {
-                        text.push_str(&format!(",{}", m[(s * N_ACTIONS + a, j)]));
-                    }
-                    text.push('\n');
-                }
-            }
-            write_atomic(&out, text.as_bytes())?;
+            lab::export::measure(&which, map.as_deref(), gamma, &out)?;
             say(&format!("wrote {}", out.display()));
         }
         Command::Reproduce {
@@ -436,18 +366,7 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Bench { run } => {
-            let profile = Profile::by_name(&run.profile)?;
-            let out = run.out_dir(&profile).join("inference_cost.csv");
-            urlab::io::check_output(&out)?;
-            let scratch = std::env::temp_dir().join(format!("urlab-bench-{}", std::process::id()));
-            let mut spec = run.spec(None, true, true)?;
-            spec.seeds = 1;
-            spec.out_dir = scratch.clone();
-            let measured =
-                Plan::build(spec).and_then(|plan| lab::bench::measure(&plan, &RepCache::new()));
-            let _ = std::fs::remove_dir_all(&scratch);
-            let rows = measured?;
-            lab::bench::write(&out, &rows)?;
+            let (out, rows) = lab::bench::run(run.spec(None, true, true)?)?;
             for r in &rows {
                 say(&format!(
                     "table {} {:10} median {:.6} s/task over {} tasks (paper wall {:?} s)",
@@ -479,32 +398,12 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Ccs { mo, out } => {
             let problem = mo.problems(false)?.remove(0);
-            write_atomic(&out, lab::morl::ccs_csv(&problem, mo.gamma)?.as_bytes())?;
+            lab::morl::write_ccs(&out, &problem, mo.gamma)?;
             println!("wrote {}", out.display());
         }
         Command::List => {
-            say("learners:");
-            for l in registry::LEARNERS {
-                say(&format!(
-                    "  {:8} {:8} [{}] {}",
-                    l.name,
-                    l.family,
-                    l.caps.names().join(", "),
-                    l.summary
-                ));
-            }
-            say("inference phases:");
-            for i in registry::INFERENCES {
-                say(&format!(
-                    "  {:8} needs [{}] {}",
-                    i.name,
-                    i.requires.names().join(", "),
-                    i.summary
-                ));
-            }
-            say("valid pairs:");
-            for (l, i) in registry::valid_pairs() {
-                say(&format!("  {} + {}", l.name, i.name));
+            for line in lab::describe::registries() {
+                say(&line);
             }
         }
     }
@@ -519,42 +418,13 @@ fn draw_figures(plan: &Plan, cache: &RepCache) -> Result<()> {
 }
 
 fn print_plan(plan: &Plan) {
-    say(&format!(
-        "tables {}; {} seeds (--seeds, or the profile's); gamma {}; output {}",
-        plan.tables
-            .iter()
-            .map(|t| t.id.name())
-            .collect::<Vec<_>>()
-            .join(", "),
-        plan.spec.seeds,
-        plan.spec.gamma,
-        plan.spec.out_dir.display()
-    ));
-    say(&format!("profile {:#?}", plan.spec.profile));
-    say(&format!(
-        "suites: goal {} tasks, rni {} tasks",
-        plan.suites[0].0.tasks.len(),
-        plan.suites[1].0.tasks.len()
-    ));
-    for t in &plan.tables {
-        say(&format!("{}:", t.id.title()));
-        for pr in &t.rows {
-            let status = match pr.entries {
-                None => "not implemented",
-                Some(_) if !plan.selected(pr.row.label) => "not selected",
-                Some(_) => "runs",
-            };
-            say(&format!(
-                "  {:10} {} + {}: {status}",
-                pr.row.label, pr.row.learner, pr.row.inference
-            ));
-        }
+    for line in lab::describe::plan(plan) {
+        say(&line);
     }
 }
 
 /// `reproduce --check`: the quick profile, rerun from scratch, must reproduce the committed
-/// results/quick/ tables outside measured times. The committed files are read first, and the
-/// scratch directory is removed whatever happens.
+/// results/quick/ (or --out) tables outside measured times ([`lab::check::reproduces`]).
 fn check_quick(run: &RunArgs) -> Result<()> {
     let committed = run
         .out
@@ -566,35 +436,7 @@ fn check_quick(run: &RunArgs) -> Result<()> {
         seeds: None,
         ..run.clone()
     };
-    let mut spec = quick.spec(None, true, true)?;
-    let mut expected = Vec::new();
-    for &t in &spec.tables {
-        let path = committed.join(format!("{}.csv", t.stem()));
-        let records = lab::report::read_raw(&path)?;
-        if records.is_empty() {
-            return Err(Error::Input(format!(
-                "{}: no committed quick results to check against",
-                path.display()
-            )));
-        }
-        expected.push((t, path, records));
-    }
-    let scratch = std::env::temp_dir().join(format!("urlab-check-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&scratch);
-    spec.out_dir = scratch.clone();
-    let outcome = Plan::build(spec).and_then(|plan| lab::run(&plan, &RepCache::new()));
-    let _ = std::fs::remove_dir_all(&scratch);
-    let fresh = outcome?;
-    for (t, path, records) in expected {
-        let got = fresh.records(t);
-        lab::report::compare_deterministic(&records, got, &path.display().to_string())?;
-        say(&format!(
-            "{}: reproduced ({} records)",
-            path.display(),
-            got.len()
-        ));
-    }
-    Ok(())
+    lab::check::reproduces(quick.spec(None, true, true)?, &committed, say)
 }
 
 fn main() -> ExitCode {

@@ -3,6 +3,7 @@
 
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
+use crate::io::CsvReader;
 use faer::Mat;
 use std::path::Path;
 
@@ -83,21 +84,27 @@ pub fn read_csv(env: &GridWorld, path: &Path) -> Result<Policy> {
     parse_csv(env, &text, &path.display().to_string())
 }
 
+/// The policy named on the command line: `uniform`, or the path of a policy CSV.
+pub fn load(env: &GridWorld, which: &str) -> Result<Policy> {
+    if which == "uniform" {
+        Ok(uniform(env))
+    } else {
+        read_csv(env, Path::new(which))
+    }
+}
+
 /// Parses policy-CSV text (see [`read_csv`]); `origin` names the source in errors. A
 /// byte-order mark and CRLF line ends are tolerated; more state rows than the map has
 /// states is an error.
 pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Policy> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let origin = origin.to_string();
+    let reader = CsvReader::new(origin);
     let mut pi = Mat::zeros(env.n_states(), N_ACTIONS);
     let mut next_state = 0;
-    for (i, line) in text.lines().enumerate() {
-        let line_no = i + 1;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if i == 0 && fields[0].parse::<f64>().is_err() {
+    for rec in reader.rows(text.as_bytes()) {
+        let rec = rec?;
+        let line_no = rec.line;
+        let fields = rec.fields();
+        if line_no == 1 && fields[0].parse::<f64>().is_err() {
             continue; // header
         }
         if fields.len() != N_ACTIONS + 1 {

@@ -15,7 +15,7 @@
 
 use crate::env::GridWorld;
 use crate::error::{Error, Result};
-use crate::io::write_atomic;
+use crate::io::{CsvReader, CsvWriter};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use std::path::Path;
@@ -143,36 +143,49 @@ pub const MAX_ABS_REWARD: f64 = 1e6;
 /// Most tasks a suite file may hold.
 pub const MAX_TASKS: usize = 100_000;
 
-/// One CSV field, quoted when it holds a comma, a quote, a line break or edge spaces.
-pub fn csv_field(text: &str) -> std::borrow::Cow<'_, str> {
-    let needs = text.contains([',', '"', '\n', '\r']) || text.trim() != text;
-    if needs {
-        format!("\"{}\"", text.replace('"', "\"\"")).into()
-    } else {
-        text.into()
+/// The CSV writer of a suite: header `task,0,...,S-1`, then each task's name (quoted where
+/// CSV needs it) and `r(s)` for every state.
+fn suite_writer(suite: &Suite, n_states: usize) -> Result<CsvWriter> {
+    let mut w = CsvWriter::new();
+    w.record(std::iter::once("task".to_string()).chain((0..n_states).map(|s| s.to_string())))?;
+    for t in &suite.tasks {
+        if t.reward.len() != n_states {
+            return Err(Error::Failed(format!(
+                "task {}: {} rewards for {n_states} states",
+                t.name,
+                t.reward.len()
+            )));
+        }
+        w.record(std::iter::once(t.name.clone()).chain(t.reward.iter().map(f64::to_string)))?;
     }
+    Ok(w)
 }
 
-/// CSV text of a suite (task names quoted where CSV needs it).
+/// CSV text of a suite (task names quoted where CSV needs it). Every task must have
+/// `n_states` rewards, as every suite built or read here does; panics otherwise.
 pub fn to_csv(suite: &Suite, n_states: usize) -> String {
-    let mut out = String::from("task");
-    for s in 0..n_states {
-        out.push_str(&format!(",{s}"));
-    }
-    out.push('\n');
-    for t in &suite.tasks {
-        out.push_str(&csv_field(&t.name));
-        for v in &t.reward {
-            out.push_str(&format!(",{v}"));
-        }
-        out.push('\n');
-    }
-    out
+    let bytes = suite_writer(suite, n_states)
+        .and_then(CsvWriter::into_bytes)
+        .expect("a suite's rewards have one entry per state");
+    String::from_utf8(bytes).expect("CSV of UTF-8 fields is UTF-8")
 }
 
 /// Writes a suite atomically.
 pub fn write_csv(suite: &Suite, n_states: usize, path: &Path) -> Result<()> {
-    write_atomic(path, to_csv(suite, n_states).as_bytes())
+    suite_writer(suite, n_states)?.write_to(path)
+}
+
+/// Regenerates the committed suites, `<dir>/goal.csv` and `<dir>/rni.csv`, byte for byte on
+/// the four-room map (`urlab tasks`). Returns the two paths; neither is written unless both
+/// may be.
+pub fn write_committed(dir: &Path) -> Result<(std::path::PathBuf, std::path::PathBuf)> {
+    let env = GridWorld::four_room();
+    let (goal, rni) = (dir.join("goal.csv"), dir.join("rni.csv"));
+    crate::io::check_output(&goal)?;
+    crate::io::check_output(&rni)?;
+    write_csv(&goal_suite(&env), env.n_states(), &goal)?;
+    write_csv(&rni_suite(&env, RNI_TASKS, RNI_SEED), env.n_states(), &rni)?;
+    Ok((goal, rni))
 }
 
 /// Whether a first line is a header: more than half of its cells after the first are their
@@ -217,22 +230,13 @@ fn header_kind(fields: &[&str], n_states: usize, origin: &str) -> Result<bool> {
 /// with `|r| <= MAX_ABS_REWARD`. A task whose reward is 1 on exactly one cell and 0
 /// elsewhere is recognised as a goal task.
 pub fn parse_csv(text: &str, n_states: usize, suite_name: &str, origin: &str) -> Result<Suite> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .from_reader(text.as_bytes());
+    let reader = CsvReader::new(origin);
     let mut tasks = Vec::new();
     let mut first = true;
-    for rec in reader.records() {
-        let rec =
-            rec.map_err(|e| Error::Input(format!("{origin}: {}", crate::io::csv_error(&e))))?;
-        let line_no = rec.position().map_or(0, |p| p.line());
-        let fields: Vec<&str> = rec.iter().collect();
-        if fields.iter().all(|f| f.is_empty()) {
-            continue;
-        }
+    for rec in reader.rows(text.as_bytes()) {
+        let rec = rec?;
+        let line_no = rec.line;
+        let fields = rec.fields();
         if first {
             first = false;
             if header_kind(&fields, n_states, origin)? {

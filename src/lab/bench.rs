@@ -5,11 +5,11 @@
 //! `results/inference_cost.csv`. Seconds are noisy: compare rows measured in the same run.
 
 use super::tables::TableId;
-use super::{Plan, RepCache};
+use super::{Plan, RepCache, RunSpec};
 use crate::error::Result;
-use crate::io::write_atomic;
+use crate::io::write_csv;
 use serde::Serialize;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 #[derive(Serialize, Debug)]
 pub struct CostRow {
@@ -82,13 +82,21 @@ pub fn measure(plan: &Plan, cache: &RepCache) -> Result<Vec<CostRow>> {
 }
 
 pub fn write(path: &Path, rows: &[CostRow]) -> Result<()> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for r in rows {
-        w.serialize(r)
-            .map_err(|e| crate::error::Error::Failed(format!("csv: {e}")))?;
-    }
-    let bytes = w
-        .into_inner()
-        .map_err(|e| crate::error::Error::Failed(format!("csv: {e}")))?;
-    write_atomic(path, &bytes)
+    write_csv(path, rows)
+}
+
+/// `urlab bench`: measures `spec`'s rows on one seed in a scratch directory (removed
+/// whatever happens) and writes the cost rows atomically to `inference_cost.csv` in
+/// `spec.out_dir`, checked before anything runs. Returns that path and the rows.
+pub fn run(mut spec: RunSpec) -> Result<(PathBuf, Vec<CostRow>)> {
+    let out = spec.out_dir.join("inference_cost.csv");
+    crate::io::check_output(&out)?;
+    let scratch = std::env::temp_dir().join(format!("urlab-bench-{}", std::process::id()));
+    spec.seeds = 1;
+    spec.out_dir = scratch.clone();
+    let measured = Plan::build(spec).and_then(|plan| measure(&plan, &RepCache::new()));
+    let _ = std::fs::remove_dir_all(&scratch);
+    let rows = measured?;
+    write(&out, &rows)?;
+    Ok((out, rows))
 }

@@ -21,6 +21,9 @@
 
 pub mod ablations;
 pub mod bench;
+pub mod check;
+pub mod describe;
+pub mod export;
 pub mod figures;
 pub mod morl;
 pub mod probes;
@@ -142,10 +145,7 @@ impl Plan {
             seen.push(*t);
             new
         });
-        let env = match &spec.map {
-            Some(path) => GridWorld::from_map_file(path)?,
-            None => GridWorld::four_room(),
-        };
+        let env = GridWorld::from_map_or_four_room(spec.map.as_deref())?;
         let data = Dataset::full_coverage(&env);
         let goal = match &spec.goal_csv {
             Some(p) => tasks::read_csv(p, env.n_states())?,

@@ -18,7 +18,7 @@
 use super::figures::{plot_err, register_font};
 use super::report::mean_se;
 use crate::error::{Error, Result};
-use crate::io::write_atomic;
+use crate::io::{CsvWriter, write_atomic};
 use crate::morl::ccs::{CcsPoint, exact_ccs, pareto_front_undiscounted, supported};
 use crate::morl::gpi_ls::{self, Method, MorlParams, Run, Scoring};
 use crate::morl::{MoProblem, metrics};
@@ -26,17 +26,46 @@ use plotters::prelude::*;
 use rayon::prelude::*;
 use std::path::Path;
 
-/// The CSV of `urlab ccs`: `point,<objective values>,<weight>` (module doc of `main`).
+/// The CSV of `urlab ccs`: `point,v_<objective>...,w_<objective>...`, a weight where the
+/// vector is optimal (empty for a Pareto-front point outside the CCS at `gamma = 1`).
 pub fn ccs_csv(problem: &MoProblem, gamma: f64) -> Result<String> {
+    let bytes = ccs_writer(problem, gamma)?.into_bytes()?;
+    String::from_utf8(bytes).map_err(|e| Error::Failed(format!("csv: {e}")))
+}
+
+/// Writes [`ccs_csv`] to `path` atomically (`urlab ccs`).
+pub fn write_ccs(path: &Path, problem: &MoProblem, gamma: f64) -> Result<()> {
+    crate::io::check_output(path)?;
+    ccs_writer(problem, gamma)?.write_to(path)
+}
+
+fn ccs_writer(problem: &MoProblem, gamma: f64) -> Result<CsvWriter> {
+    let mut w = CsvWriter::new();
+    let names = &problem.objectives;
+    w.record(
+        std::iter::once("point".to_string())
+            .chain(names.iter().map(|n| format!("v_{n}")))
+            .chain(names.iter().map(|n| format!("w_{n}"))),
+    )?;
+    for (i, (v, weight)) in ccs_rows(problem, gamma)?.iter().enumerate() {
+        let weight: Vec<String> = match weight {
+            Some(w) => w.iter().map(f64::to_string).collect(),
+            None => vec![String::new(); problem.m()],
+        };
+        w.record(
+            std::iter::once(i.to_string())
+                .chain(v.iter().map(f64::to_string))
+                .chain(weight),
+        )?;
+    }
+    Ok(w)
+}
+
+/// The rows of [`ccs_csv`]: each value vector and, for a CCS member, a weight where it is
+/// optimal.
+#[allow(clippy::type_complexity)]
+fn ccs_rows(problem: &MoProblem, gamma: f64) -> Result<Vec<(Vec<f64>, Option<Vec<f64>>)>> {
     let m = problem.m();
-    let mut out = String::from("point");
-    for name in &problem.objectives {
-        out.push_str(&format!(",v_{name}"));
-    }
-    for name in &problem.objectives {
-        out.push_str(&format!(",w_{name}"));
-    }
-    out.push('\n');
     let rows: Vec<(Vec<f64>, Option<Vec<f64>>)> = if gamma == 1.0 {
         // The undiscounted Pareto front; its CCS members get a weight where they are optimal.
         let front = pareto_front_undiscounted(problem)?;
@@ -71,20 +100,7 @@ pub fn ccs_csv(problem: &MoProblem, gamma: f64) -> Result<String> {
             .map(|c| (c.value, Some(c.weight)))
             .collect()
     };
-    for (i, (v, w)) in rows.iter().enumerate() {
-        out.push_str(&i.to_string());
-        for x in v {
-            out.push_str(&format!(",{x}"));
-        }
-        for k in 0..m {
-            match w {
-                Some(w) => out.push_str(&format!(",{}", w[k])),
-                None => out.push(','),
-            }
-        }
-        out.push('\n');
-    }
-    Ok(out)
+    Ok(rows)
 }
 
 /// Result of one problem.
@@ -149,15 +165,23 @@ pub fn run(
     write_outputs(&results, params, out_dir)
 }
 
+const RAW_HEADER: [&str; 8] = [
+    "env", "method", "seed", "steps", "eu", "mul", "hv", "set_size",
+];
+const SUMMARY_HEADER: [&str; 12] = [
+    "env", "method", "steps", "seeds", "eu_mean", "eu_se", "mul_mean", "mul_se", "hv_mean",
+    "hv_se", "eu_ccs", "hv_ccs",
+];
+
 fn write_outputs(
     results: &[EnvResult],
     params: &MorlParams,
     out_dir: &Path,
 ) -> Result<Vec<std::path::PathBuf>> {
-    let mut raw = String::from("env,method,seed,steps,eu,mul,hv,set_size\n");
-    let mut summary = String::from(
-        "env,method,steps,seeds,eu_mean,eu_se,mul_mean,mul_se,hv_mean,hv_se,eu_ccs,hv_ccs\n",
-    );
+    let mut raw = CsvWriter::new();
+    raw.record(RAW_HEADER)?;
+    let mut summary = CsvWriter::new();
+    summary.record(SUMMARY_HEADER)?;
     let mut md = format!(
         "# Multi-objective runs (`urlab morl`)\n\n{} seeds, {} environment steps, {} per weight, \
          Dyna {} updates per step (gpi-pd); EU and MUL over {} fixed simplex weights. \
@@ -184,15 +208,16 @@ fn write_outputs(
             let runs = &r.runs[mi];
             for (seed, run) in runs.iter().enumerate() {
                 for p in &run.curve {
-                    raw.push_str(&format!(
-                        "{name},{},{seed},{},{},{},{},{}\n",
-                        method.name(),
-                        p.steps,
-                        p.eu,
-                        p.mul,
-                        p.hv,
-                        p.set_size
-                    ));
+                    raw.record([
+                        name.to_string(),
+                        method.name().to_string(),
+                        seed.to_string(),
+                        p.steps.to_string(),
+                        p.eu.to_string(),
+                        p.mul.to_string(),
+                        p.hv.to_string(),
+                        p.set_size.to_string(),
+                    ])?;
                 }
             }
             let n_points = runs.iter().map(|r| r.curve.len()).min().unwrap_or(0);
@@ -205,11 +230,16 @@ fn write_outputs(
                 let (mul, mul_se) = mean_se(&col(|p| p.mul));
                 let (hv, hv_se) = mean_se(&col(|p| p.hv));
                 let steps = runs[0].curve[k].steps;
-                summary.push_str(&format!(
-                    "{name},{},{steps},{},{eu},{eu_se},{mul},{mul_se},{hv},{hv_se},{eu_ccs},{hv_ccs}\n",
-                    method.name(),
-                    runs.len()
-                ));
+                summary.record(
+                    [name, method.name()]
+                        .map(str::to_string)
+                        .into_iter()
+                        .chain([steps, runs.len()].map(|k| k.to_string()))
+                        .chain(
+                            [eu, eu_se, mul, mul_se, hv, hv_se, eu_ccs, hv_ccs]
+                                .map(|x| x.to_string()),
+                        ),
+                )?;
                 curve.push((steps as f64, eu, eu_se));
             }
             let last = runs
@@ -254,13 +284,13 @@ fn write_outputs(
             written.push(path);
         }
     }
-    for (file, text) in [
-        ("morl_runs.csv", &raw),
-        ("morl.csv", &summary),
-        ("morl.md", &md),
+    for (file, bytes) in [
+        ("morl_runs.csv", raw.into_bytes()?),
+        ("morl.csv", summary.into_bytes()?),
+        ("morl.md", md.into_bytes()),
     ] {
         let path = out_dir.join(file);
-        write_atomic(&path, text.as_bytes())?;
+        write_atomic(&path, &bytes)?;
         written.push(path);
     }
     Ok(written)

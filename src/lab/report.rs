@@ -4,10 +4,11 @@
 
 use super::provenance::Provenance;
 use super::tables::{TableId, TableRow};
-use super::{Plan, PlannedTable};
+use super::{Plan, PlannedRow, PlannedTable};
 use crate::error::{Error, Result};
-use crate::io::write_atomic;
+use crate::io::{CsvReader, csv_bytes, write_atomic, write_csv};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// What became of one (row, seed, suite). Written to the `status` column as `ok`,
@@ -221,28 +222,11 @@ pub fn read_raw(path: &Path) -> Result<Vec<Record>> {
 
 /// Parses raw-CSV bytes; errors name `origin`, the line and the field.
 pub fn parse_raw(bytes: &[u8], origin: &str) -> Result<Vec<Record>> {
-    let mut reader = csv::Reader::from_reader(bytes);
-    let mut out = Vec::new();
-    for rec in reader.deserialize() {
-        let rec: Record =
-            rec.map_err(|e| Error::Input(format!("{origin}: {}", crate::io::csv_error(&e))))?;
-        out.push(rec);
-    }
-    Ok(out)
-}
-
-fn to_csv_bytes<T: Serialize>(rows: &[T]) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    for r in rows {
-        w.serialize(r)
-            .map_err(|e| Error::Failed(format!("csv: {e}")))?;
-    }
-    w.into_inner()
-        .map_err(|e| Error::Failed(format!("csv: {e}")))
+    CsvReader::new(origin).deserialize(bytes)
 }
 
 pub fn write_raw(path: &Path, records: &[Record]) -> Result<()> {
-    write_atomic(path, &to_csv_bytes(records)?)
+    write_csv(path, records)
 }
 
 /// Table order, then seed, then suite order.
@@ -308,6 +292,236 @@ pub struct SummaryRow {
     pub paper_accuracy: Option<f64>,
 }
 
+/// One suite of one row, aggregated over seeds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SuiteAggregate {
+    pub suite: String,
+    /// `Ok` when every record of the suite is ok, else the first other status; `None` when
+    /// the suite has no record (a shard or `--rows` left it out).
+    pub status: Option<Status>,
+    /// Seeds with an ok accuracy.
+    pub n_seeds: usize,
+    /// Mean and standard error over the ok seeds.
+    pub accuracy: Option<(f64, f64)>,
+    pub normalised_return: Option<(f64, f64)>,
+    /// Largest over the ok seeds.
+    pub trainable_params: Option<u64>,
+    /// Sum over the ok seeds divided by their number.
+    pub inference_seconds_per_task: Option<f64>,
+    pub sm_error_mean: Option<f64>,
+    pub ceiling_mean: Option<f64>,
+    /// The paper's accuracy for this suite.
+    pub paper_accuracy: Option<f64>,
+}
+
+/// A row with results, aggregated: its suites and the values over all of them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RanRow {
+    /// One per suite of the plan, in plan order.
+    pub suites: Vec<SuiteAggregate>,
+    /// Mean and standard error, over the seeds that have every suite, of the seed's mean over
+    /// suites (a suite outside the family's task class counts 0, as in the paper).
+    pub overall: Option<(f64, f64)>,
+    /// Whether a suite is outside the family's task class.
+    pub outside: bool,
+    pub trainable_params: Option<u64>,
+    /// Means over the ok records of every suite.
+    pub inference_seconds_per_task: Option<f64>,
+    pub sm_error: Option<f64>,
+}
+
+/// What a row of a table holds.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RowOutcome {
+    /// No results, and why: `not implemented` or `not run`.
+    Absent(&'static str),
+    Ran(RanRow),
+}
+
+/// One row of a table, aggregated.
+pub struct RowAggregate<'a> {
+    pub row: &'a TableRow,
+    pub outcome: RowOutcome,
+}
+
+/// A table's records aggregated over seeds: what the summary CSV and the Markdown render.
+pub struct TableAggregate<'a> {
+    pub table: TableId,
+    /// The provenance the records carry (the run checked that they all agree with it).
+    pub provenance: Provenance,
+    /// The plan's suite names, in order.
+    pub suites: Vec<String>,
+    pub rows: Vec<RowAggregate<'a>>,
+}
+
+fn mean(xs: &[f64]) -> Option<f64> {
+    (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
+}
+
+/// Aggregates the records of one table, row by row, in table order.
+pub fn aggregate<'a>(
+    plan: &Plan,
+    planned: &'a PlannedTable,
+    records: &[Record],
+) -> TableAggregate<'a> {
+    let provenance = records
+        .first()
+        .map(Record::provenance)
+        .unwrap_or_else(|| plan.provenance.clone());
+    let suites: Vec<String> = plan.suites.iter().map(|(s, _)| s.name.clone()).collect();
+    let rows = planned
+        .rows
+        .iter()
+        .map(|pr| RowAggregate {
+            row: &pr.row,
+            outcome: aggregate_row(pr, &suites, records),
+        })
+        .collect();
+    TableAggregate {
+        table: planned.id,
+        provenance,
+        suites,
+        rows,
+    }
+}
+
+fn aggregate_row(pr: &PlannedRow, suites: &[String], records: &[Record]) -> RowOutcome {
+    let row = &pr.row;
+    let of_row: Vec<&Record> = records.iter().filter(|r| r.row == row.label).collect();
+    if pr.entries.is_none() || of_row.iter().any(|r| r.status == Status::NotImplemented) {
+        return RowOutcome::Absent("not implemented");
+    }
+    if of_row.is_empty() {
+        return RowOutcome::Absent("not run");
+    }
+    // Per seed, each suite's accuracy (0 outside the task class; None when not ok).
+    let mut per_seed: BTreeMap<usize, Vec<Option<f64>>> = BTreeMap::new();
+    let (mut seconds, mut sm) = (Vec::new(), Vec::new());
+    let mut out = Vec::new();
+    for (si, name) in suites.iter().enumerate() {
+        let recs: Vec<&Record> = of_row
+            .iter()
+            .copied()
+            .filter(|r| r.suite == *name)
+            .collect();
+        for r in &recs {
+            let cells = per_seed
+                .entry(r.seed)
+                .or_insert_with(|| vec![None; suites.len()]);
+            cells[si] = if r.is_ok() {
+                r.accuracy
+            } else if r.status.is_outside() {
+                Some(0.0)
+            } else {
+                None
+            };
+        }
+        let ok: Vec<&Record> = recs.iter().copied().filter(|r| r.is_ok()).collect();
+        seconds.extend(ok.iter().filter_map(|r| r.inference_seconds_per_task));
+        sm.extend(ok.iter().filter_map(|r| r.sm_error));
+        let paper = row.paper.map(|p| if si == 0 { p.goal } else { p.rni });
+        out.push(aggregate_suite(name, &recs, &ok, paper));
+    }
+    let overall: Vec<f64> = per_seed
+        .values()
+        .filter(|v| v.iter().all(Option::is_some))
+        .map(|v| v.iter().map(|x| x.unwrap()).sum::<f64>() / v.len() as f64)
+        .collect();
+    RowOutcome::Ran(RanRow {
+        overall: (!overall.is_empty()).then(|| mean_se(&overall)),
+        outside: out
+            .iter()
+            .any(|s| s.status.as_ref().is_some_and(Status::is_outside)),
+        trainable_params: out.iter().map(|s| s.trainable_params).max().flatten(),
+        inference_seconds_per_task: mean(&seconds),
+        sm_error: mean(&sm),
+        suites: out,
+    })
+}
+
+/// One suite of a row: `recs` its records, `ok` those that are ok.
+fn aggregate_suite(
+    suite: &str,
+    recs: &[&Record],
+    ok: &[&Record],
+    paper: Option<f64>,
+) -> SuiteAggregate {
+    let status = if ok.len() == recs.len() && !recs.is_empty() {
+        Some(Status::Ok)
+    } else {
+        recs.iter().find(|r| !r.is_ok()).map(|r| r.status.clone())
+    };
+    let values =
+        |f: fn(&Record) -> Option<f64>| -> Vec<f64> { ok.iter().filter_map(|r| f(r)).collect() };
+    let acc = values(|r| r.accuracy);
+    let ret = values(|r| r.normalised_return);
+    SuiteAggregate {
+        suite: suite.to_string(),
+        status,
+        n_seeds: acc.len(),
+        accuracy: (!acc.is_empty()).then(|| mean_se(&acc)),
+        normalised_return: (!ret.is_empty()).then(|| mean_se(&ret)),
+        trainable_params: ok.iter().filter_map(|r| r.trainable_params).max(),
+        inference_seconds_per_task: (!ok.is_empty()).then(|| {
+            values(|r| r.inference_seconds_per_task).iter().sum::<f64>() / ok.len() as f64
+        }),
+        sm_error_mean: mean(&values(|r| r.sm_error)),
+        ceiling_mean: mean(&values(|r| r.ceiling)),
+        paper_accuracy: paper,
+    }
+}
+
+/// The summary CSV's lines: one per (row, suite), in table order.
+pub fn summary_rows(agg: &TableAggregate) -> Vec<SummaryRow> {
+    let mut out = Vec::new();
+    for r in &agg.rows {
+        let line = |suite: &str, status: String| SummaryRow {
+            table: agg.table,
+            row: r.row.label.into(),
+            learner: r.row.learner.into(),
+            inference: r.row.inference.into(),
+            suite: suite.to_string(),
+            status,
+            n_seeds: 0,
+            accuracy_mean: None,
+            accuracy_se: None,
+            return_mean: None,
+            return_se: None,
+            trainable_params: None,
+            inference_seconds_per_task: None,
+            sm_error_mean: None,
+            ceiling_mean: None,
+            paper_accuracy: None,
+        };
+        match &r.outcome {
+            RowOutcome::Absent(what) => {
+                out.extend(agg.suites.iter().map(|s| line(s, what.to_string())));
+            }
+            RowOutcome::Ran(ran) => out.extend(ran.suites.iter().map(|s| {
+                SummaryRow {
+                    n_seeds: s.n_seeds,
+                    accuracy_mean: s.accuracy.map(|x| x.0),
+                    accuracy_se: s.accuracy.map(|x| x.1),
+                    return_mean: s.normalised_return.map(|x| x.0),
+                    return_se: s.normalised_return.map(|x| x.1),
+                    trainable_params: s.trainable_params,
+                    inference_seconds_per_task: s.inference_seconds_per_task,
+                    sm_error_mean: s.sm_error_mean,
+                    ceiling_mean: s.ceiling_mean,
+                    paper_accuracy: s.paper_accuracy,
+                    ..line(
+                        &s.suite,
+                        s.status
+                            .as_ref()
+                            .map_or_else(|| "missing".to_string(), Status::to_string),
+                    )
+                }
+            })),
+        }
+    }
+    out
+}
+
 fn fmt_cell(mean_se: Option<(f64, f64)>, paper: Option<f64>) -> String {
     let ours = match mean_se {
         Some((m, se)) => format!("{m:.3} ± {se:.3}"),
@@ -319,15 +533,22 @@ fn fmt_cell(mean_se: Option<(f64, f64)>, paper: Option<f64>) -> String {
     }
 }
 
-/// Writes `<stem>_summary.csv` and `<stem>.md` of one table. The header reports the
-/// provenance the records carry (the run checked that they all agree with it).
-pub fn write_summary(plan: &Plan, planned: &PlannedTable, records: &[Record]) -> Result<()> {
-    let table: TableId = planned.id;
-    let prov = records
-        .first()
-        .map(Record::provenance)
-        .unwrap_or_else(|| plan.provenance.clone());
-    let mut summary = Vec::new();
+fn fmt_or_dash(x: Option<f64>) -> String {
+    x.map(|v| format!("{v:.3}")).unwrap_or_else(|| "—".into())
+}
+
+const MD_FOOTER: &str = "\nThe paper reports wall-clock seconds of its inference phase on its own hardware; ours are seconds per \
+     task measured here (see `results/inference_cost.csv` where present). SM error: relative Frobenius error \
+     of the predicted successor measure of the acting policy against the exact one, over free states \
+     (at the discount the family trained at, where it has its own `train_gamma`). Ceiling: accuracy of the \
+     row's exact ceiling, the policy the family acts with when its own assumption is kept and its learning \
+     is exact, on the true dynamics (`src/ceiling.rs`); — where the row has none below the optimum \
+     (value-based heads and exact rows).\n";
+
+/// The Markdown table: a header with the provenance, one line per row, the notes and the
+/// footer.
+pub fn markdown(agg: &TableAggregate) -> String {
+    let prov = &agg.provenance;
     let mut md = format!(
         "# {} (profile `{}`, {} seeds, gamma {})\n\n\
          Provenance, from the records: map `{}`, goal suite `{}`, RNI suite `{}`, profile `{}` \
@@ -337,7 +558,7 @@ pub fn write_summary(plan: &Plan, planned: &PlannedTable, records: &[Record]) ->
          inference seconds per task are for the reward-based phase.\n\n\
          | Row | Pair | Goal | RNI | Overall | Ceiling (goal / rni) | Trainable params | Inference s/task (paper wall s) | Normalised return (goal / rni) | SM error |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
-        table.title(),
+        agg.table.title(),
         prov.profile,
         prov.seeds,
         prov.gamma,
@@ -348,178 +569,14 @@ pub fn write_summary(plan: &Plan, planned: &PlannedTable, records: &[Record]) ->
         prov.version,
     );
     let mut notes = Vec::new();
-    for pr in &planned.rows {
-        let row = &pr.row;
-        let pair = format!("`{}` + `{}`", row.learner, row.inference);
-        let of_row: Vec<&Record> = records.iter().filter(|r| r.row == row.label).collect();
-        let implemented =
-            pr.entries.is_some() && !of_row.iter().any(|r| r.status == Status::NotImplemented);
-        if !implemented || of_row.is_empty() {
-            let what = if implemented {
-                "not run"
-            } else {
-                "not implemented"
-            };
-            md.push_str(&format!(
-                "| {} | {pair} | {what} | {what} | {what} | — | — | — | — | — |\n",
-                row.label
-            ));
-            for (s, _) in &plan.suites {
-                summary.push(SummaryRow {
-                    table,
-                    row: row.label.into(),
-                    learner: row.learner.into(),
-                    inference: row.inference.into(),
-                    suite: s.name.clone(),
-                    status: what.into(),
-                    n_seeds: 0,
-                    accuracy_mean: None,
-                    accuracy_se: None,
-                    return_mean: None,
-                    return_se: None,
-                    trainable_params: None,
-                    inference_seconds_per_task: None,
-                    sm_error_mean: None,
-                    ceiling_mean: None,
-                    paper_accuracy: None,
-                });
-            }
-            continue;
-        }
-        let mut suite_cells = Vec::new();
-        let mut per_seed_acc: std::collections::BTreeMap<usize, Vec<Option<f64>>> =
-            std::collections::BTreeMap::new();
-        let mut outside = false;
-        let mut params = None;
-        let mut seconds = Vec::new();
-        let mut sm = Vec::new();
-        let mut returns = Vec::new();
-        let mut ceilings = Vec::new();
-        for (si, (s, _)) in plan.suites.iter().enumerate() {
-            let recs: Vec<&&Record> = of_row.iter().filter(|r| r.suite == s.name).collect();
-            let ok: Vec<&&Record> = recs.iter().copied().filter(|r| r.is_ok()).collect();
-            // None: no record of this suite (a shard or `--rows` left it out).
-            let status: Option<Status> = if ok.len() == recs.len() && !recs.is_empty() {
-                Some(Status::Ok)
-            } else {
-                recs.iter().find(|r| !r.is_ok()).map(|r| r.status.clone())
-            };
-            if status.as_ref().is_some_and(Status::is_outside) {
-                outside = true;
-            }
-            let acc: Vec<f64> = ok.iter().filter_map(|r| r.accuracy).collect();
-            let ret: Vec<f64> = ok.iter().filter_map(|r| r.normalised_return).collect();
-            let sm_vals: Vec<f64> = ok.iter().filter_map(|r| r.sm_error).collect();
-            let ceil_vals: Vec<f64> = ok.iter().filter_map(|r| r.ceiling).collect();
-            let ceiling_mean = (!ceil_vals.is_empty())
-                .then(|| ceil_vals.iter().sum::<f64>() / ceil_vals.len() as f64);
-            ceilings.push(
-                ceiling_mean
-                    .map(|c| format!("{c:.3}"))
-                    .unwrap_or_else(|| "—".into()),
-            );
-            for r in &ok {
-                params = params.max(r.trainable_params);
-                seconds.extend(r.inference_seconds_per_task);
-            }
-            sm.extend(sm_vals.iter().copied());
-            for r in recs.iter() {
-                let cells = per_seed_acc
-                    .entry(r.seed)
-                    .or_insert_with(|| vec![None; plan.suites.len()]);
-                cells[si] = if r.is_ok() {
-                    r.accuracy
-                } else if r.status.is_outside() {
-                    Some(0.0)
-                } else {
-                    None
-                };
-            }
-            let paper = row.paper.map(|p| if si == 0 { p.goal } else { p.rni });
-            let ms = (!acc.is_empty()).then(|| mean_se(&acc));
-            let rs = (!ret.is_empty()).then(|| mean_se(&ret));
-            returns.push(
-                rs.map(|(m, _)| format!("{m:.3}"))
-                    .unwrap_or_else(|| "—".into()),
-            );
-            suite_cells.push(match &status {
-                Some(Status::Ok) => fmt_cell(ms, paper),
-                Some(Status::OutsideTaskClass(_)) => format!(
-                    "outside task class ({})",
-                    paper.map(|p| format!("{p:.3}")).unwrap_or_default()
-                ),
-                Some(other) => other.to_string(),
-                None => "missing".into(),
-            });
-            let status = status.map_or_else(|| "missing".to_string(), |s| s.to_string());
-            summary.push(SummaryRow {
-                table,
-                row: row.label.into(),
-                learner: row.learner.into(),
-                inference: row.inference.into(),
-                suite: s.name.clone(),
-                status,
-                n_seeds: acc.len(),
-                accuracy_mean: ms.map(|x| x.0),
-                accuracy_se: ms.map(|x| x.1),
-                return_mean: rs.map(|x| x.0),
-                return_se: rs.map(|x| x.1),
-                trainable_params: ok.iter().filter_map(|r| r.trainable_params).max(),
-                inference_seconds_per_task: (!ok.is_empty()).then(|| {
-                    ok.iter()
-                        .filter_map(|r| r.inference_seconds_per_task)
-                        .sum::<f64>()
-                        / ok.len() as f64
-                }),
-                sm_error_mean: (!sm_vals.is_empty())
-                    .then(|| sm_vals.iter().sum::<f64>() / sm_vals.len() as f64),
-                ceiling_mean,
-                paper_accuracy: paper,
-            });
-        }
-        let overall: Vec<f64> = per_seed_acc
-            .values()
-            .filter(|v| v.iter().all(Option::is_some))
-            .map(|v| v.iter().map(|x| x.unwrap()).sum::<f64>() / v.len() as f64)
-            .collect();
-        let mut overall_cell = fmt_cell(
-            (!overall.is_empty()).then(|| mean_se(&overall)),
-            row.paper.map(|p| p.overall),
-        );
-        if outside {
-            overall_cell.push_str(" †");
+    for r in &agg.rows {
+        md.push_str(&md_line(r.row, &r.outcome));
+        if matches!(&r.outcome, RowOutcome::Ran(ran) if ran.outside) {
             notes.push(format!(
                 "† {}: a suite outside the family's task class is counted as 0 in Overall, as the paper does.",
-                row.label
+                r.row.label
             ));
         }
-        let params_cell = match (params, row.paper) {
-            (Some(p), Some(pp)) => format!("{p} ({})", pp.params),
-            (Some(p), None) => p.to_string(),
-            (None, _) => "—".into(),
-        };
-        let secs_cell = match (seconds.is_empty(), row.paper) {
-            (false, Some(pp)) => format!(
-                "{:.4} ({:.2})",
-                seconds.iter().sum::<f64>() / seconds.len() as f64,
-                pp.wall_seconds
-            ),
-            (false, None) => format!("{:.4}", seconds.iter().sum::<f64>() / seconds.len() as f64),
-            (true, _) => "—".into(),
-        };
-        let sm_cell = if sm.is_empty() {
-            "—".into()
-        } else {
-            format!("{:.3}", sm.iter().sum::<f64>() / sm.len() as f64)
-        };
-        md.push_str(&format!(
-            "| {} | {pair} | {} | {} | {overall_cell} | {} | {params_cell} | {secs_cell} | {} | {sm_cell} |\n",
-            row.label,
-            suite_cells[0],
-            suite_cells.get(1).cloned().unwrap_or_default(),
-            ceilings.join(" / "),
-            returns.join(" / ")
-        ));
     }
     if !notes.is_empty() {
         md.push('\n');
@@ -528,21 +585,84 @@ pub fn write_summary(plan: &Plan, planned: &PlannedTable, records: &[Record]) ->
             md.push('\n');
         }
     }
-    md.push_str(
-        "\nThe paper reports wall-clock seconds of its inference phase on its own hardware; ours are seconds per \
-         task measured here (see `results/inference_cost.csv` where present). SM error: relative Frobenius error \
-         of the predicted successor measure of the acting policy against the exact one, over free states \
-         (at the discount the family trained at, where it has its own `train_gamma`). Ceiling: accuracy of the \
-         row's exact ceiling, the policy the family acts with when its own assumption is kept and its learning \
-         is exact, on the true dynamics (`src/ceiling.rs`); — where the row has none below the optimum \
-         (value-based heads and exact rows).\n",
-    );
+    md.push_str(MD_FOOTER);
+    md
+}
+
+/// One line of the Markdown table.
+fn md_line(row: &TableRow, outcome: &RowOutcome) -> String {
+    let pair = format!("`{}` + `{}`", row.learner, row.inference);
+    let ran = match outcome {
+        RowOutcome::Absent(what) => {
+            return format!(
+                "| {} | {pair} | {what} | {what} | {what} | — | — | — | — | — |\n",
+                row.label
+            );
+        }
+        RowOutcome::Ran(ran) => ran,
+    };
+    let suite_cells: Vec<String> = ran.suites.iter().map(suite_cell).collect();
+    let ceilings: Vec<String> = ran
+        .suites
+        .iter()
+        .map(|s| fmt_or_dash(s.ceiling_mean))
+        .collect();
+    let returns: Vec<String> = ran
+        .suites
+        .iter()
+        .map(|s| fmt_or_dash(s.normalised_return.map(|x| x.0)))
+        .collect();
+    let mut overall_cell = fmt_cell(ran.overall, row.paper.map(|p| p.overall));
+    if ran.outside {
+        overall_cell.push_str(" †");
+    }
+    let params_cell = match (ran.trainable_params, row.paper) {
+        (Some(p), Some(pp)) => format!("{p} ({})", pp.params),
+        (Some(p), None) => p.to_string(),
+        (None, _) => "—".into(),
+    };
+    let secs_cell = match (ran.inference_seconds_per_task, row.paper) {
+        (Some(s), Some(pp)) => format!("{s:.4} ({:.2})", pp.wall_seconds),
+        (Some(s), None) => format!("{s:.4}"),
+        (None, _) => "—".into(),
+    };
+    format!(
+        "| {} | {pair} | {} | {} | {overall_cell} | {} | {params_cell} | {secs_cell} | {} | {} |\n",
+        row.label,
+        suite_cells.first().cloned().unwrap_or_default(),
+        suite_cells.get(1).cloned().unwrap_or_default(),
+        ceilings.join(" / "),
+        returns.join(" / "),
+        fmt_or_dash(ran.sm_error),
+    )
+}
+
+/// A suite's accuracy cell: ours beside the paper's, or why there is none.
+fn suite_cell(s: &SuiteAggregate) -> String {
+    match &s.status {
+        Some(Status::Ok) => fmt_cell(s.accuracy, s.paper_accuracy),
+        Some(Status::OutsideTaskClass(_)) => format!(
+            "outside task class ({})",
+            s.paper_accuracy
+                .map(|p| format!("{p:.3}"))
+                .unwrap_or_default()
+        ),
+        Some(other) => other.to_string(),
+        None => "missing".into(),
+    }
+}
+
+/// Writes `<stem>_summary.csv` and `<stem>.md` of one table: [`aggregate`], then
+/// [`summary_rows`] and [`markdown`].
+pub fn write_summary(plan: &Plan, planned: &PlannedTable, records: &[Record]) -> Result<()> {
+    let agg = aggregate(plan, planned, records);
     let dir = &plan.spec.out_dir;
-    write_atomic(
-        &dir.join(format!("{}_summary.csv", table.stem())),
-        &to_csv_bytes(&summary)?,
+    let stem = agg.table.stem();
+    write_csv(
+        &dir.join(format!("{stem}_summary.csv")),
+        &summary_rows(&agg),
     )?;
-    write_atomic(&dir.join(format!("{}.md", table.stem())), md.as_bytes())
+    write_atomic(&dir.join(format!("{stem}.md")), markdown(&agg).as_bytes())
 }
 
 /// A record with its measured-time fields blanked: what must be reproduced byte for byte.
@@ -582,8 +702,8 @@ pub fn compare_deterministic(expected: &[Record], actual: &[Record], origin: &st
             _ => e.clone(),
         })
         .collect();
-    let a = to_csv_bytes(&expected.iter().map(deterministic_part).collect::<Vec<_>>())?;
-    let b = to_csv_bytes(&actual.iter().map(deterministic_part).collect::<Vec<_>>())?;
+    let a = csv_bytes(&expected.iter().map(deterministic_part).collect::<Vec<_>>())?;
+    let b = csv_bytes(&actual.iter().map(deterministic_part).collect::<Vec<_>>())?;
     if a == b {
         return Ok(());
     }

@@ -34,6 +34,7 @@ pub mod metrics;
 use crate::env::GridWorld;
 use crate::error::{Error, Result, check_gamma};
 use crate::exact;
+use crate::io::{CsvReader, CsvWriter};
 use crate::policy::Policy;
 use std::path::Path;
 
@@ -99,10 +100,31 @@ impl MoProblem {
         }
     }
 
+    /// The problems a command names: a map with its task file, else the built-in `env`,
+    /// else (when `all_by_default`) every built-in problem.
+    pub fn select(
+        map: Option<&Path>,
+        tasks: Option<&Path>,
+        env: Option<&str>,
+        all_by_default: bool,
+    ) -> Result<Vec<Self>> {
+        match (map, tasks, env) {
+            (Some(map), Some(tasks), _) => Ok(vec![Self::from_files(map, tasks)?]),
+            (_, _, Some(env)) => Ok(vec![Self::builtin(env)?]),
+            _ if all_by_default => ["dst", "dst-concave", "four-room"]
+                .iter()
+                .map(|e| Self::builtin(e))
+                .collect(),
+            _ => Err(Error::Input(
+                "give --env NAME or --map FILE --tasks MO_FILE".into(),
+            )),
+        }
+    }
+
     /// A map file plus a multi-objective task file.
     pub fn from_files(map: &Path, tasks: &Path) -> Result<Self> {
         let env = GridWorld::from_map_file(map)?;
-        let text = std::fs::read_to_string(tasks).map_err(|e| Error::io(tasks, e))?;
+        let text = crate::io::read_text(tasks)?;
         let (objectives, rewards) = parse_mo_tasks(&text, &env, &tasks.display().to_string())?;
         let name = map
             .file_stem()
@@ -192,15 +214,13 @@ pub fn parse_mo_tasks(
     env: &GridWorld,
     origin: &str,
 ) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
+    let reader = CsvReader::new(origin).comment(b'#');
     let mut names: Option<Vec<String>> = None;
     let mut rewards: Vec<Vec<f64>> = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line_no = i + 1;
-        let trimmed = line.trim();
-        if trimmed.is_empty() || trimmed.starts_with('#') {
-            continue;
-        }
-        let fields: Vec<&str> = trimmed.split(',').map(str::trim).collect();
+    for rec in reader.rows(text.as_bytes()) {
+        let rec = rec?;
+        let line_no = rec.line;
+        let fields = rec.fields();
         let Some(names) = names.as_ref() else {
             if fields[0] != "s" || fields.len() < 2 {
                 return Err(Error::Input(format!(
@@ -296,16 +316,13 @@ pub fn parse_mo_tasks(
 }
 
 /// The text of a multi-objective task file for `problem` (inverse of [`parse_mo_tasks`]).
-pub fn to_mo_csv(problem: &MoProblem) -> String {
-    let mut out = format!("s,{}\n", problem.objectives.join(","));
+pub fn to_mo_csv(problem: &MoProblem) -> Result<String> {
+    let mut w = CsvWriter::new();
+    w.record(std::iter::once("s").chain(problem.objectives.iter().map(String::as_str)))?;
     for (s, r) in problem.rewards.iter().enumerate() {
-        out.push_str(&s.to_string());
-        for v in r {
-            out.push_str(&format!(",{v}"));
-        }
-        out.push('\n');
+        w.record(std::iter::once(s.to_string()).chain(r.iter().map(f64::to_string)))?;
     }
-    out
+    String::from_utf8(w.into_bytes()?).map_err(|e| Error::Failed(format!("csv: {e}")))
 }
 
 /// `u . w`.
@@ -320,7 +337,7 @@ mod tests {
     #[test]
     fn mo_task_files_round_trip_and_name_line_and_field() {
         let p = MoProblem::builtin("dst").unwrap();
-        let text = to_mo_csv(&p);
+        let text = to_mo_csv(&p).unwrap();
         let (names, rewards) = parse_mo_tasks(&text, &p.env, "mem").unwrap();
         assert_eq!((names, rewards), (p.objectives.clone(), p.rewards.clone()));
         let err = |t: &str| parse_mo_tasks(t, &p.env, "f.csv").unwrap_err().to_string();
