@@ -280,8 +280,12 @@ impl<'a> CsvReader<'a> {
         }
     }
 
-    fn wrap(&self, e: &csv::Error) -> Error {
-        Error::Input(format!("{}: {}", self.origin, csv_error(e)))
+    fn wrap(&self, e: &csv::Error, bytes: &[u8]) -> Error {
+        let line = e.position().map(|p| {
+            let start = usize::try_from(p.byte()).unwrap_or(usize::MAX);
+            LineCounter::default().line_of(bytes, start, self.comment)
+        });
+        Error::Input(format!("{}: {}", self.origin, describe_csv_error(e, line)))
     }
 
     /// Headerless records, any number of fields each, fields trimmed; blank lines (every
@@ -295,10 +299,11 @@ impl<'a> CsvReader<'a> {
             .trim(csv::Trim::All)
             .comment(self.comment)
             .from_reader(bytes);
+        let mut lines = LineCounter::default();
         reader.into_records().filter_map(move |rec| {
             let record = match rec {
                 Ok(r) => r,
-                Err(e) => return Some(Err(self.wrap(&e))),
+                Err(e) => return Some(Err(self.wrap(&e, bytes))),
             };
             if record.iter().all(str::is_empty) {
                 return None;
@@ -308,7 +313,8 @@ impl<'a> CsvReader<'a> {
             {
                 return None;
             }
-            let line = record.position().map_or(0, |p| p.line());
+            let start = record.position().map_or(0, |p| p.byte() as usize);
+            let line = lines.line_of(bytes, start, self.comment);
             Some(Ok(CsvRow { line, record }))
         })
     }
@@ -320,15 +326,55 @@ impl<'a> CsvReader<'a> {
         let mut reader = csv::Reader::from_reader(bytes);
         let mut out = Vec::new();
         for rec in reader.deserialize() {
-            out.push(rec.map_err(|e| self.wrap(&e))?);
+            out.push(rec.map_err(|e| self.wrap(&e, bytes))?);
         }
         Ok(out)
     }
 }
 
-/// A csv error as "line L, field F: what".
-pub fn csv_error(e: &csv::Error) -> String {
-    let line = e.position().map(|p| p.line());
+/// Line numbers from byte offsets. The `csv` crate's own line count lags behind blank lines,
+/// comment lines and CRLF line ends (a record's position is where the reader stood before
+/// skipping them), so lines are counted here: from a record's start offset, skipped line ends
+/// and comment lines are passed over, and the line is one more than the `\n` before that.
+#[derive(Default)]
+struct LineCounter {
+    /// Offset up to which `\n` have been counted, and the line number there.
+    offset: usize,
+    line: u64,
+}
+
+impl LineCounter {
+    /// The line on which the record read from `start` begins (offsets must not decrease
+    /// from one call to the next).
+    fn line_of(&mut self, bytes: &[u8], start: usize, comment: Option<u8>) -> u64 {
+        let mut i = start.min(bytes.len());
+        loop {
+            match bytes.get(i) {
+                Some(b'\r' | b'\n') => i += 1,
+                Some(&b) if Some(b) == comment => {
+                    i = bytes[i..]
+                        .iter()
+                        .position(|&b| b == b'\n')
+                        .map_or(bytes.len(), |k| i + k + 1);
+                }
+                _ => break,
+            }
+        }
+        if i < self.offset {
+            *self = LineCounter::default();
+        }
+        let newlines = bytes[self.offset..i]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
+        self.line += newlines as u64;
+        self.offset = i;
+        self.line + 1
+    }
+}
+
+/// A csv error as "line L, field F: what", with the line counted by [`LineCounter`].
+fn describe_csv_error(e: &csv::Error, line: Option<u64>) -> String {
     match (e.kind(), line) {
         (csv::ErrorKind::Deserialize { err, .. }, Some(line)) => match err.field() {
             Some(f) => format!("line {line}, field {}: {}", f + 1, err.kind()),
@@ -354,6 +400,60 @@ mod tests {
         );
         assert_eq!(read_text(&path).unwrap(), "abcdef", "the BOM is dropped");
         let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn csv_writer_quotes_only_where_needed_and_the_reader_reads_it_back() {
+        let mut w = CsvWriter::new();
+        w.record(["name", "x", "y"]).unwrap();
+        w.record(["a, \"b\"", "1", ""]).unwrap();
+        w.record(["plain", "-0.5", "2"]).unwrap();
+        let bytes = w.into_bytes().unwrap();
+        assert_eq!(
+            String::from_utf8_lossy(&bytes),
+            "name,x,y\n\"a, \"\"b\"\"\",1,\n plain,-0.5,2\n".replace("\n ", "\n")
+        );
+        let reader = CsvReader::new("mem.csv");
+        let rows: Vec<CsvRow> = reader.rows(&bytes).collect::<Result<_>>().unwrap();
+        assert_eq!(rows.len(), 3);
+        assert_eq!(rows[1].fields(), ["a, \"b\"", "1", ""]);
+        assert_eq!((rows[1].line, rows[2].line), (2, 3));
+        let mut w = CsvWriter::new();
+        w.record(["a", "b"]).unwrap();
+        assert!(
+            w.record(["only one"]).is_err(),
+            "records must have equal lengths"
+        );
+    }
+
+    #[test]
+    fn csv_reader_skips_blank_lines_bom_and_comments_and_keeps_line_numbers() {
+        let text = "\u{feff}s, a\r\n\r\n  ,  \n# note, \"x\n 1 , 2 \n";
+        let reader = CsvReader::new("f.csv").comment(b'#');
+        let rows: Vec<CsvRow> = reader.rows(text.as_bytes()).collect::<Result<_>>().unwrap();
+        let got: Vec<(u64, Vec<&str>)> = rows.iter().map(|r| (r.line, r.fields())).collect();
+        assert_eq!(got, vec![(1, vec!["s", "a"]), (5, vec!["1", "2"])]);
+        let e = reader.error(5, Some(2), "bad").to_string();
+        assert!(e.ends_with("f.csv, line 5, field 2: bad"), "{e}");
+    }
+
+    #[test]
+    fn csv_deserialize_errors_name_origin_line_and_field() {
+        #[derive(serde::Deserialize, serde::Serialize, Debug, PartialEq)]
+        struct Row {
+            a: u32,
+            b: f64,
+        }
+        let rows = vec![Row { a: 1, b: 0.5 }, Row { a: 2, b: 1.0 }];
+        let bytes = csv_bytes(&rows).unwrap();
+        assert_eq!(bytes, b"a,b\n1,0.5\n2,1.0\n");
+        let reader = CsvReader::new("r.csv");
+        assert_eq!(reader.deserialize::<Row>(&bytes).unwrap(), rows);
+        let e = reader
+            .deserialize::<Row>(b"a,b\n1,0.5\nx,1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("r.csv: line 3, field 1"), "{e}");
     }
 
     #[test]

@@ -150,6 +150,25 @@ pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Policy> {
             env.n_states()
         )));
     }
-    validate(env, &pi, &origin)?;
+    validate(env, &pi, origin)?;
     Ok(pi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_name_the_physical_line_past_blank_lines_and_crlf() {
+        let env = GridWorld::from_map_str("#####\n#   #\n#####").unwrap();
+        let mut text = String::from("s,0,1,2,3,4\r\n\r\n");
+        for s in 0..env.n_states() {
+            text.push_str(&format!("{s},0.2,0.2,0.2,0.2,0.2\r\n"));
+        }
+        assert!(parse_csv(&env, &text, "p.csv").is_ok());
+        // Line 3 holds state 0; break state 2 (line 5).
+        let bad = text.replacen("\n2,0.2,", "\n2,x,", 1);
+        let e = parse_csv(&env, &bad, "p.csv").unwrap_err().to_string();
+        assert!(e.contains("p.csv, line 5, field 2"), "{e}");
+    }
 }

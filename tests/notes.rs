@@ -6,6 +6,7 @@
 //! where the row has an exact ceiling, the ceiling it quotes is the committed one.
 
 use std::collections::BTreeMap;
+use urlab::lab::report::Status;
 use urlab::lab::tables;
 
 const FAR: f64 = 0.05;
@@ -61,15 +62,13 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
                     .unwrap_or_else(|| {
                         panic!("table {t}: row {} suite {suite} missing", row.label)
                     });
-                let value = if status.starts_with("outside task class") {
-                    0.0
-                } else {
-                    assert_eq!(
-                        status, "ok",
-                        "table {t} row {} suite {suite}: {status}",
-                        row.label
-                    );
-                    mean.unwrap()
+                let parsed: Status = status
+                    .parse()
+                    .unwrap_or_else(|e| panic!("table {t} row {} suite {suite}: {e}", row.label));
+                let value = match parsed {
+                    Status::OutsideTaskClass(_) => 0.0,
+                    Status::Ok => mean.unwrap(),
+                    other => panic!("table {t} row {} suite {suite}: {other}", row.label),
                 };
                 acc.push(value);
                 ceilings.push(*ceiling);

@@ -345,6 +345,8 @@ mod tests {
         assert!(e.contains("f.csv") && e.contains("empty"), "{e}");
         let e = err("s,a,b\n0,0,0\n1,0\n");
         assert!(e.contains("line 3") && e.contains("2 fields"), "{e}");
+        let e = err("# objectives\r\n\r\ns,a,b\r\n# state 0\r\n0,0,0\r\n\r\n1,0\r\n");
+        assert!(e.contains("line 7") && e.contains("2 fields"), "{e}");
         let e = err("s,a,b\n0,0,x\n");
         assert!(
             e.contains("line 2, field 3 (b)") && e.contains("not a number"),
