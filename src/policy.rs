@@ -3,6 +3,7 @@
 
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
+use crate::io::CsvReader;
 use faer::Mat;
 use std::path::Path;
 
@@ -83,21 +84,27 @@ pub fn read_csv(env: &GridWorld, path: &Path) -> Result<Policy> {
     parse_csv(env, &text, &path.display().to_string())
 }
 
+/// The policy named on the command line: `uniform`, or the path of a policy CSV.
+pub fn load(env: &GridWorld, which: &str) -> Result<Policy> {
+    if which == "uniform" {
+        Ok(uniform(env))
+    } else {
+        read_csv(env, Path::new(which))
+    }
+}
+
 /// Parses policy-CSV text (see [`read_csv`]); `origin` names the source in errors. A
 /// byte-order mark and CRLF line ends are tolerated; more state rows than the map has
 /// states is an error.
 pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Policy> {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let origin = origin.to_string();
+    let reader = CsvReader::new(origin);
     let mut pi = Mat::zeros(env.n_states(), N_ACTIONS);
     let mut next_state = 0;
-    for (i, line) in text.lines().enumerate() {
-        let line_no = i + 1;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if i == 0 && fields[0].parse::<f64>().is_err() {
+    for rec in reader.rows(text.as_bytes()) {
+        let rec = rec?;
+        let line_no = rec.line;
+        let fields = rec.fields();
+        if line_no == 1 && fields[0].parse::<f64>().is_err() {
             continue; // header
         }
         if fields.len() != N_ACTIONS + 1 {
@@ -143,6 +150,25 @@ pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Policy> {
             env.n_states()
         )));
     }
-    validate(env, &pi, &origin)?;
+    validate(env, &pi, origin)?;
     Ok(pi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_name_the_physical_line_past_blank_lines_and_crlf() {
+        let env = GridWorld::from_map_str("#####\n#   #\n#####").unwrap();
+        let mut text = String::from("s,0,1,2,3,4\r\n\r\n");
+        for s in 0..env.n_states() {
+            text.push_str(&format!("{s},0.2,0.2,0.2,0.2,0.2\r\n"));
+        }
+        assert!(parse_csv(&env, &text, "p.csv").is_ok());
+        // Line 3 holds state 0; break state 2 (line 5).
+        let bad = text.replacen("\n2,0.2,", "\n2,x,", 1);
+        let e = parse_csv(&env, &bad, "p.csv").unwrap_err().to_string();
+        assert!(e.contains("p.csv, line 5, field 2"), "{e}");
+    }
 }
