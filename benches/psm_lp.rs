@@ -10,9 +10,9 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
+use urlab::contract::Context;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::contract::Context;
 use urlab::learn::psm;
 use urlab::profile::FromParams;
 use urlab::profile::Profile;

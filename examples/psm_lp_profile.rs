@@ -3,12 +3,12 @@
 //! against `PSM_ROWGEN` (dense interior point, 512 initial rows, one row per duplicate class),
 //! with the optimum's agreement. `cargo run --release --example psm_lp_profile -- SEED STEP`
 use std::time::Instant;
-use urlab::profile::FromParams;
+use urlab::contract::Context;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::contract::Context;
 use urlab::learn::psm::{PSM_ROWGEN, PsmLearner};
 use urlab::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
+use urlab::profile::FromParams;
 use urlab::profile::Profile;
 use urlab::tasks;
 
@@ -33,7 +33,10 @@ fn main() {
         gamma: 0.99,
         seed,
     };
-    let rep = PsmLearner::new(p.section("psm").unwrap()).unwrap().fit(&ctx).unwrap();
+    let rep = PsmLearner::new(p.section("psm").unwrap())
+        .unwrap()
+        .fit(&ctx)
+        .unwrap();
     let old = RowGen {
         initial: 2048,
         solver: SubSolver::Clarabel,

@@ -18,11 +18,11 @@
 //!   exact `M^pi` on every twentieth goal task, with sample rows `psi/M/Q*` at the goal.
 use faer::Mat;
 use std::time::Instant;
+use urlab::contract::{Context, Cumulant, Learner, Representation, StateFeatures};
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
 use urlab::infer::Inference;
-use urlab::contract::{Context, Cumulant, Learner, Representation, StateFeatures};
 use urlab::learn::fb;
 use urlab::profile::{FromParams, Profile};
 use urlab::registry;

@@ -7,9 +7,9 @@
 
 mod common;
 
+use urlab::contract::{Caps, Context, Representation};
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
-use urlab::contract::{Caps, Context, Representation};
 use urlab::profile::Profile;
 use urlab::registry::{self, InferenceEntry, LearnerEntry};
 use urlab::score::{self, TaskTruth};

@@ -9,11 +9,11 @@ use common::{flat, identity, pseudo, setup, unflat};
 use urlab::profile::FromParams;
 
 use faer::Mat;
+use urlab::contract::{Cumulant, Learner};
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
 use urlab::infer::Inference;
 use urlab::infer::sf;
-use urlab::contract::{Cumulant, Learner};
 use urlab::learn::fb;
 use urlab::nn::gradcheck::check_gradient;
 use urlab::profile::Profile;
@@ -27,11 +27,11 @@ fn fb_gradcheck(
     f1: &Mat<f64>,
     f2: &Mat<f64>,
     y: &Mat<f64>,
-    loss_of: impl Fn(&Mat<f64>, &Mat<f64>, &Mat<f64>) -> (f64, [Mat<f64>; 2], Mat<f64>),
+    loss_of: impl Fn(&Mat<f64>, &Mat<f64>, &Mat<f64>) -> (f64, Vec<Mat<f64>>, Mat<f64>),
 ) -> urlab::nn::gradcheck::GradCheck {
     let (n, m, d) = (f1.nrows(), y.nrows(), f1.ncols());
     let (_, dfs, db) = loss_of(f1, f2, y);
-    let dy = fb::normalise_rows_backward(y, &db);
+    let dy = urlab::numerics::measure_loss::normalise_rows_backward(y, &db);
     let mut x = flat(f1);
     x.extend(flat(f2));
     x.extend(flat(y));
@@ -66,22 +66,23 @@ fn fb_weighted_loss_gradients_pass_gradcheck() {
         let y = pseudo(n, d, 3);
         let t = pseudo(n, n, 4);
         let loss_of = |f1: &Mat<f64>, f2: &Mat<f64>, y: &Mat<f64>| {
-            fb::fb_loss_weighted(
+            let (l, dfs, db) = fb::fb_loss_weighted(
                 [f1, f2],
-                &fb::normalise_rows(y),
+                &urlab::numerics::measure_loss::normalise_rows(y),
                 &t,
                 0.9,
                 0.1,
                 0.7,
                 all_pairs,
-            )
+            );
+            (l, dfs.to_vec(), db)
         };
         let rep = fb_gradcheck(&f1, &f2, &y, loss_of);
         assert!(rep.passed(), "all_pairs {all_pairs}: {rep}");
     }
 }
 
-/// Gradcheck of the state-major sweep loss `fb_sweep_loss` (cell weights `rho`, a diagonal
+/// Gradcheck of the state-major sweep loss `numerics::measure_loss::sweep_loss` (two heads) (cell weights `rho`, a diagonal
 /// weight other than 1) plus the `rho`-weighted `ortho_loss`, through the `sqrt(d)`
 /// normalisation of `B`.
 #[test]
@@ -94,9 +95,10 @@ fn fb_sweep_and_ortho_losses_pass_gradcheck() {
     let rho = [0.1, 0.2, 0.3, 0.4];
     let next = [0, 1, 2, 3, 0, 2, 1];
     let loss_of = |f1: &Mat<f64>, f2: &Mat<f64>, y: &Mat<f64>| {
-        let b = fb::normalise_rows(y);
-        let (l, dfs, db) = fb::fb_sweep_loss([f1, f2], &b, &t, &rho, &next, 0.9, 0.1);
-        let (lo, dbo) = fb::ortho_loss(&b, &rho, 0.3);
+        let b = urlab::numerics::measure_loss::normalise_rows(y);
+        let (l, dfs, db) =
+            urlab::numerics::measure_loss::sweep_loss(&[f1, f2], &b, &t, &rho, &next, 0.9, 0.1);
+        let (lo, dbo) = urlab::numerics::measure_loss::ortho_loss(&b, &rho, 0.3);
         (l + lo, dfs, db + dbo)
     };
     let rep = fb_gradcheck(&f1, &f2, &y, loss_of);
@@ -113,10 +115,17 @@ fn fb_sweep_loss_is_the_full_batch_loss_over_the_table() {
     let rows = nf * N_ACTIONS;
     let f1 = pseudo(rows, d, 5);
     let f2 = pseudo(rows, d, 6);
-    let bcells = fb::normalise_rows(&pseudo(nf, d, 7));
+    let bcells = urlab::numerics::measure_loss::normalise_rows(&pseudo(nf, d, 7));
     let t = pseudo(rows, nf, 8);
-    let (sweep, ..) =
-        fb::fb_sweep_loss([&f1, &f2], &bcells, &t, &table.rho, &table.next, 0.95, 0.05);
+    let (sweep, ..) = urlab::numerics::measure_loss::sweep_loss(
+        &[&f1, &f2],
+        &bcells,
+        &t,
+        &table.rho,
+        &table.next,
+        0.95,
+        0.05,
+    );
     // Full batch: row r = (free i, action a) is the transition to next[r]; B rows at s'_j.
     let bt = Mat::from_fn(rows, d, |j, c| bcells[(table.next[j], c)]);
     let tt = Mat::from_fn(rows, rows, |i, j| t[(i, table.next[j])]);

@@ -6,10 +6,10 @@ use common::random_policy;
 
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
+use urlab::contract::{Context, PolicySet, Representation, SetMember};
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::exact;
-use urlab::contract::{Context, PolicySet, Representation, SetMember};
 use urlab::policy::Policy;
 use urlab::profile::Profile;
 use urlab::registry;
@@ -125,7 +125,16 @@ fn gpi_over_diayn_skills_is_at_least_every_skill() {
     let mut rng = StdRng::seed_from_u64(5);
     for t in 0..3 {
         let task = random_task(&env, &mut rng, t);
-        let members = set.members(&task, &ctx, profile.section::<urlab::infer::gpi::GpiParams>("gpi").unwrap().sampled_latents).unwrap();
+        let members = set
+            .members(
+                &task,
+                &ctx,
+                profile
+                    .section::<urlab::infer::gpi::GpiParams>("gpi")
+                    .unwrap()
+                    .sampled_latents,
+            )
+            .unwrap();
         assert_eq!(
             members.len(),
             profile

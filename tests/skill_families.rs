@@ -3,9 +3,9 @@
 
 mod common;
 
+use urlab::contract::{Caps, Learner};
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
-use urlab::contract::{Caps, Learner};
 use urlab::nn::gradcheck;
 use urlab::profile::FromParams;
 use urlab::profile::Profile;

@@ -166,8 +166,8 @@ fn exact_psm_row_generation_agrees_with_full_lp() {
     }
 }
 
-use urlab::infer::sf;
 use urlab::contract::{Caps, Context};
+use urlab::infer::sf;
 use urlab::learn::{fb, psm};
 use urlab::nn::gradcheck::check_gradient;
 use urlab::profile::Profile;
@@ -530,8 +530,8 @@ fn sm_learners_honour_the_contract() {
     }
 }
 
-use urlab::infer::{Inference, ff};
 use urlab::contract::{LatentPolicies, Representation};
+use urlab::infer::{Inference, ff};
 
 /// `J_hat` of an `Inferred` (its own policy and predicted measure).
 fn inferred_return(inf: &urlab::contract::Inferred, task: &tasks::Task, free: &[usize]) -> f64 {

@@ -72,7 +72,7 @@
 //!   at 0.95 and `sm_error` compares it with the exact measure at 0.95.
 //! * State-major sweeps (`sweep_latents = K`): each step draws `K` latents and, for each,
 //!   evaluates `F` on every free state and supervises all five action heads, with the loss
-//!   [`fb_sweep_loss`] over the `(s, a)` rows of the full-coverage table (the population form
+//!   [`sweep_loss`] over the `(s, a)` rows of the full-coverage table (the population form
 //!   of the all-pairs estimator: a cell `s+` weighted by `rho(s+)`) and the orthonormality loss
 //!   [`ortho_loss`] over the free cells. A synchronous backup of all 340 pairs per latent, at
 //!   the cost of one full batch for `K = 5`; legal because the dataset covers every transition.
@@ -104,6 +104,9 @@ use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
 use crate::numerics::cells::{onehot, to_f64};
 use crate::numerics::forward::{
     ForwardNet, check_lr, check_train_gamma, curve_steps, scheduled_lr, sweep_rows, to_sphere,
+};
+use crate::numerics::measure_loss::{
+    normalise_rows, normalise_rows_backward, ortho_loss, sweep_loss,
 };
 use crate::policy::Policy;
 use crate::rng::{rng, sphere_rejecting};
@@ -216,41 +219,6 @@ impl crate::profile::FromParams for FbLearner {
         params.validate()?;
         Ok(FbLearner { params })
     }
-}
-
-/// `sqrt(d) y / ||y||` per row, and its backward `dL/dy` from `dL/db`.
-pub fn normalise_rows(y: &Mat<f64>) -> Mat<f64> {
-    let d = y.ncols();
-    let mut b = y.clone();
-    for i in 0..y.nrows() {
-        let n = (0..d)
-            .map(|t| y[(i, t)] * y[(i, t)])
-            .sum::<f64>()
-            .sqrt()
-            .max(1e-12);
-        for t in 0..d {
-            b[(i, t)] = (d as f64).sqrt() * y[(i, t)] / n;
-        }
-    }
-    b
-}
-
-/// Backward of [`normalise_rows`]: `dL/dy = sqrt(d)/||y|| (g - bhat (bhat^T g))`.
-pub fn normalise_rows_backward(y: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
-    let d = y.ncols();
-    let mut out = g.clone();
-    for i in 0..y.nrows() {
-        let n = (0..d)
-            .map(|t| y[(i, t)] * y[(i, t)])
-            .sum::<f64>()
-            .sqrt()
-            .max(1e-12);
-        let dot: f64 = (0..d).map(|t| y[(i, t)] / n * g[(i, t)]).sum();
-        for t in 0..d {
-            out[(i, t)] = (d as f64).sqrt() / n * (g[(i, t)] - y[(i, t)] / n * dot);
-        }
-    }
-    out
 }
 
 /// `L_fb + ortho_coef L_ortho` (module doc) and its gradients with respect to the two heads'
@@ -528,7 +496,7 @@ impl FbLearner {
     }
 
     /// One state-major step: `K` latents, each over every free state and every action
-    /// ([`fb_sweep_loss`], averaged over the latents), plus the `rho`-weighted
+    /// ([`sweep_loss`], averaged over the latents), plus the `rho`-weighted
     /// orthonormality loss of `B` over the free states ([`ortho_loss`]).
     fn step_sweep(
         &self,
@@ -570,8 +538,8 @@ impl FbLearner {
                     fo[(k * nf + i, fwd.col(h, a) + t)] as f64
                 })
             });
-            let (l, dfs, dbk) = fb_sweep_loss(
-                [&f_rows[0], &f_rows[1]],
+            let (l, dfs, dbk) = sweep_loss(
+                &[&f_rows[0], &f_rows[1]],
                 &bo,
                 &target,
                 &table.rho,
@@ -615,69 +583,6 @@ impl FbLearner {
         st.bnet.backward_params(gy32.as_ref());
         st.opt_b.step(&mut st.bnet);
     }
-}
-
-/// The FB loss of one latent over every `(s, a)` row of a full-coverage table (state-major
-/// sweep): with `M_k = F_k B^T` (`n x m`, columns the free cells `s+`),
-/// `L = 0.5 sum_k (1/n) sum_{i, j} rho_j (M_k[i,j] - gamma T[i,j])^2
-///      - diag_coef sum_k (1/n) sum_i M_k[i, next_i]`,
-/// the population form of the all-pairs full-batch estimator of [`fb_loss_weighted`] (a cell
-/// reached by `c` dataset transitions appears `c` times among the `s'_j` there; here it is
-/// weighted by `rho_j = c / |D|`). Returns the loss and its gradients w.r.t. both heads'
-/// `F` rows and the `B` rows.
-pub fn fb_sweep_loss(
-    f: [&Mat<f64>; 2],
-    b: &Mat<f64>,
-    t: &Mat<f64>,
-    rho: &[f64],
-    next: &[usize],
-    gamma: f64,
-    diag_coef: f64,
-) -> (f64, [Mat<f64>; 2], Mat<f64>) {
-    let (n, m) = (f[0].nrows(), b.nrows());
-    let inv_n = 1.0 / n as f64;
-    let mut loss = 0.0;
-    let mut db = Mat::<f64>::zeros(m, b.ncols());
-    let mut dfs = [
-        Mat::<f64>::zeros(n, b.ncols()),
-        Mat::<f64>::zeros(n, b.ncols()),
-    ];
-    for k in 0..2 {
-        let mk = f[k] * b.transpose();
-        let mut g = Mat::<f64>::zeros(n, m);
-        for i in 0..n {
-            for j in 0..m {
-                let r = mk[(i, j)] - gamma * t[(i, j)];
-                loss += 0.5 * inv_n * rho[j] * r * r;
-                g[(i, j)] = inv_n * rho[j] * r;
-            }
-            loss -= diag_coef * inv_n * mk[(i, next[i])];
-            g[(i, next[i])] -= diag_coef * inv_n;
-        }
-        dfs[k] = &g * b;
-        db += g.transpose() * f[k];
-    }
-    (loss, dfs, db)
-}
-
-/// The `rho`-weighted orthonormality loss of `B` over cells with marginal `rho`:
-/// `coef (sum_{i,j} rho_i rho_j (B_i^T B_j)^2 - 2 sum_i rho_i B_i^T B_i)` (the population form
-/// of `L_ortho`), and its gradient `4 coef ((rho rho^T o B B^T) B - diag(rho) B)`.
-pub fn ortho_loss(b: &Mat<f64>, rho: &[f64], coef: f64) -> (f64, Mat<f64>) {
-    let m = b.nrows();
-    let c = b * b.transpose();
-    let mut w = Mat::<f64>::zeros(m, m);
-    let mut loss = 0.0;
-    for i in 0..m {
-        loss -= 2.0 * coef * rho[i] * c[(i, i)];
-        for j in 0..m {
-            let x = rho[i] * rho[j] * c[(i, j)];
-            loss += coef * x * c[(i, j)];
-            w[(i, j)] = 4.0 * coef * x;
-        }
-        w[(i, i)] -= 4.0 * coef * rho[i];
-    }
-    (loss, &w * b)
 }
 
 impl FbRep {

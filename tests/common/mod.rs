@@ -11,9 +11,9 @@ use rand::RngExt;
 use rand::rngs::StdRng;
 use std::path::PathBuf;
 use std::process::Command;
+use urlab::contract::Context;
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
-use urlab::contract::Context;
 use urlab::policy::Policy;
 use urlab::profile::Profile;
 
@@ -22,12 +22,7 @@ pub const GAMMA: f64 = 0.99;
 
 /// The only construction of a [`Context`] in the test suite: every fixture and test goes
 /// through here, so a change to `Context`'s fields is one edit.
-pub fn context<'a>(
-    env: &'a GridWorld,
-    data: &'a Dataset,
-    gamma: f64,
-    seed: u64,
-) -> Context<'a> {
+pub fn context<'a>(env: &'a GridWorld, data: &'a Dataset, gamma: f64, seed: u64) -> Context<'a> {
     Context {
         env,
         data,

@@ -1,0 +1,104 @@
+//! The successor-measure TD losses shared by the forward-backward families (`learn::fb`,
+//! `learn::one_step_fb`): the state-major sweep loss over a full-coverage table, the
+//! `rho`-weighted orthonormality loss of `B`, and the `sqrt(d)` row normalisation of `B` with
+//! its backward. Gradients are hand-written and gradchecked in `tests/fb_sf.rs`.
+
+use faer::Mat;
+
+/// `sqrt(d) y / ||y||` per row, and its backward `dL/dy` from `dL/db`.
+pub fn normalise_rows(y: &Mat<f64>) -> Mat<f64> {
+    let d = y.ncols();
+    let mut b = y.clone();
+    for i in 0..y.nrows() {
+        let n = (0..d)
+            .map(|t| y[(i, t)] * y[(i, t)])
+            .sum::<f64>()
+            .sqrt()
+            .max(1e-12);
+        for t in 0..d {
+            b[(i, t)] = (d as f64).sqrt() * y[(i, t)] / n;
+        }
+    }
+    b
+}
+
+/// Backward of [`normalise_rows`]: `dL/dy = sqrt(d)/||y|| (g - bhat (bhat^T g))`.
+pub fn normalise_rows_backward(y: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
+    let d = y.ncols();
+    let mut out = g.clone();
+    for i in 0..y.nrows() {
+        let n = (0..d)
+            .map(|t| y[(i, t)] * y[(i, t)])
+            .sum::<f64>()
+            .sqrt()
+            .max(1e-12);
+        let dot: f64 = (0..d).map(|t| y[(i, t)] / n * g[(i, t)]).sum();
+        for t in 0..d {
+            out[(i, t)] = (d as f64).sqrt() / n * (g[(i, t)] - y[(i, t)] / n * dot);
+        }
+    }
+    out
+}
+
+/// The measure TD loss of one policy over every `(s, a)` row of a full-coverage table
+/// (state-major sweep), for any number of `F` heads: with `M_k = F_k B^T` (`n x m`, columns
+/// the free cells `s+`) and the target `T` (`n x m`, built by the caller from its target
+/// networks and its policy),
+/// `L = 0.5 sum_k (1/n) sum_{i, j} rho_j (M_k[i,j] - gamma T[i,j])^2
+///      - diag_coef sum_k (1/n) sum_i M_k[i, next_i]`,
+/// the population form of FB's all-pairs full-batch estimator (`learn::fb::fb_loss_weighted`; a cell
+/// reached by `c` dataset transitions appears `c` times among the `s'_j` there; here it is
+/// weighted by `rho_j = c / |D|`). Returns the loss and its gradients w.r.t. each head's
+/// `F` rows and the `B` rows. FB uses two heads and its greedy target, one-step FB one head
+/// and the behaviour's target.
+pub fn sweep_loss(
+    f: &[&Mat<f64>],
+    b: &Mat<f64>,
+    t: &Mat<f64>,
+    rho: &[f64],
+    next: &[usize],
+    gamma: f64,
+    diag_coef: f64,
+) -> (f64, Vec<Mat<f64>>, Mat<f64>) {
+    let (n, m) = (f[0].nrows(), b.nrows());
+    let inv_n = 1.0 / n as f64;
+    let mut loss = 0.0;
+    let mut db = Mat::<f64>::zeros(m, b.ncols());
+    let mut dfs = vec![Mat::<f64>::zeros(n, b.ncols()); f.len()];
+    for k in 0..f.len() {
+        let mk = f[k] * b.transpose();
+        let mut g = Mat::<f64>::zeros(n, m);
+        for i in 0..n {
+            for j in 0..m {
+                let r = mk[(i, j)] - gamma * t[(i, j)];
+                loss += 0.5 * inv_n * rho[j] * r * r;
+                g[(i, j)] = inv_n * rho[j] * r;
+            }
+            loss -= diag_coef * inv_n * mk[(i, next[i])];
+            g[(i, next[i])] -= diag_coef * inv_n;
+        }
+        dfs[k] = &g * b;
+        db += g.transpose() * f[k];
+    }
+    (loss, dfs, db)
+}
+
+/// The `rho`-weighted orthonormality loss of `B` over cells with marginal `rho`:
+/// `coef (sum_{i,j} rho_i rho_j (B_i^T B_j)^2 - 2 sum_i rho_i B_i^T B_i)` (the population form
+/// of `L_ortho`), and its gradient `4 coef ((rho rho^T o B B^T) B - diag(rho) B)`.
+pub fn ortho_loss(b: &Mat<f64>, rho: &[f64], coef: f64) -> (f64, Mat<f64>) {
+    let m = b.nrows();
+    let c = b * b.transpose();
+    let mut w = Mat::<f64>::zeros(m, m);
+    let mut loss = 0.0;
+    for i in 0..m {
+        loss -= 2.0 * coef * rho[i] * c[(i, i)];
+        for j in 0..m {
+            let x = rho[i] * rho[j] * c[(i, j)];
+            loss += coef * x * c[(i, j)];
+            w[(i, j)] = 4.0 * coef * x;
+        }
+        w[(i, i)] -= 4.0 * coef * rho[i];
+    }
+    (loss, &w * b)
+}
