@@ -2,9 +2,9 @@
 //! style). Names are stable: they appear in results, the CLI and the table definitions.
 //! Valid (learner, inference) pairs follow from declared capabilities alone.
 
+use crate::contract::{Caps, Learner};
 use crate::error::{Error, Result};
 use crate::infer::{self, Inference};
-use crate::contract::{Caps, Learner};
 use crate::learn;
 use crate::profile::{FromParams, Profile};
 
@@ -125,6 +125,7 @@ pub static LEARNERS: &[LearnerEntry] = &[
     l::<learn::oracle::OracleLearner>("oracle", "Oracle", learn::oracle::ExactModel::CAPS, "value iteration on the true MDP (exact optimum)"),
     l::<learn::one_step_exact::OneStepExactLearner>("one-step-exact", "1-step (exact)", learn::one_step_exact::UniformMeasure::CAPS, "greedy on the exact Q of the uniform behaviour policy (one policy-improvement step)"),
     l::<learn::fb::FbLearner>("fb", "SF", learn::fb::FbRep::CAPS, "discrete forward-backward representation (two F heads, normalised B), z = E[r B]"),
+    l::<learn::one_step_fb::OneStepFbLearner>("one-step-fb", "One-step FB", learn::one_step_fb::OneStepFbRep::CAPS, "forward-backward measure of the behaviour policy (z-free F, normalised B), then one greedy step on F^T z"),
     l::<learn::psm::PsmLearner>("psm", "PSM", learn::psm::PsmRep::CAPS, "proto successor measures over a codebook of random policies, LP (row generation) inference"),
     l::<learn::psm_exact::PsmExactLearner>("psm-exact", "PSM (exact)", learn::psm_exact::ExactPsm::CAPS, "exact proto successor measures (null space of the true Bellman flow), LP inference"),
     l::<learn::pvf::PvfLearner>("pvf", "PVF", learn::pvf::PvfRep::CAPS, "proto-value functions: normalised-Laplacian eigenvectors, LSPI inference"),

@@ -20,6 +20,7 @@ pub mod fb;
 pub mod gcrl;
 pub mod hilp;
 pub mod one_step_exact;
+pub mod one_step_fb;
 pub mod oracle;
 pub mod psm;
 pub mod psm_exact;

@@ -1,0 +1,322 @@
+//! One-step FB: the forward-backward representation of the *behaviour* policy, then one greedy
+//! improvement step (Zheng, Jayanth & Eysenbach 2026, arXiv 2602.11399). Not a row of the
+//! paper: it is FB with the policy fixed, so its Bellman operator is a `gamma`-contraction and
+//! the fit converges where FB's does not; `results/beyond.md` reports it.
+//!
+//! # Model
+//!
+//! * `F(s, a)`: an MLP over `onehot(s)` (the "ntanh" input block of `fb`, zero output layer)
+//!   with `A * d` outputs, `F(s, a) in R^d`. No latent input: one policy, one measure.
+//! * `B(s+)`: an MLP over `onehot(s+)`, rescaled to norm `sqrt(d)` (as `fb`).
+//!
+//! # Loss (state-major sweep over the full-coverage table)
+//!
+//! Rows `r = (s, a)` of the table (every free state, every action), columns the free cells
+//! `s+` with the dataset's next-state marginal `rho`, `next_r` the cell `(s, a)` leads to:
+//!
+//! `M[r, j] = F(s_r, a_r)^T B(s+_j)`,
+//! `T[r, j] = (1/A) sum_a' Fbar(next_r, a')^T Bbar(s+_j)` (target networks, the behaviour
+//! policy's next action averaged: the dataset holds every action once per state, so its
+//! behaviour is uniform),
+//!
+//! `L = 0.5 (1/n) sum_{r, j} rho_j (M - gamma T)^2 - (1 - gamma) (1/n) sum_r M[r, next_r]
+//!      + ortho_coef L_ortho(B)`,
+//!
+//! the one-head form of `fb`'s sweep loss ([`crate::numerics::measure_loss::sweep_loss`]) with the
+//! greedy target replaced by the behaviour's. Its fixed point (`fb`'s derivation with `pi` the
+//! behaviour) is `F^T B rho = (1 - gamma) M^beta`, so the predicted behaviour measure is
+//! `M_hat(s, a, s+) = rho(s+) F(s, a)^T B(s+) / (1 - gamma)` (DESIGN.md's convention, rows
+//! summing to about `1/(1 - gamma)`), checked against the exact `M^unif` in
+//! `tests/one_step_fb.rs`. Adam, Polyak targets (`tau`); the gradients are those of `fb`'s
+//! gradchecked sweep and orthonormality losses.
+//!
+//! # Inference
+//!
+//! `z = sum_s rho(s) r(s) B(s)`, `Q(s, a) = F(s, a)^T z` (`= (1 - gamma) M_hat r`, a positive
+//! multiple), the greedy policy: one policy-improvement step over the behaviour. 0 trainable
+//! parameters. The acting policy's own measure is not predicted (only the behaviour's), so no
+//! SM error is reported. `B` is exposed as state features (so `sf` and `rl` run on it).
+//!
+//! # Ceiling
+//!
+//! The same step on the exact behaviour measure: greedy on `M^unif r` at the training discount
+//! (the "1-step (exact)" row when `train_gamma` is the lab's), the limit of exact learning at
+//! unbounded rank.
+//!
+//! # Deviations from the reference
+//!
+//! * The reference trains on sampled transitions with the dataset's actions as the
+//!   behaviour's; here the behaviour's next action is averaged exactly over the uniform
+//!   behaviour, and every step is a full sweep (legal because the dataset covers every
+//!   transition).
+//! * Sizes, steps and learning rate are `fb`'s defaults (see [`OneStepFbParams`]).
+//!
+//! # Measured (held-out seed 7, every committed task, scored at 0.99)
+//!
+//! `d = 50` (the default, the paper's FB dimension): behaviour-measure error 0.081,
+//! 0.799 goal / 0.948 RNI, 6.4 s of training; `d = 68` (the rank of `M^unif`, one column per
+//! free cell): error 0.058, 0.992 / 0.951; `d = 100`: 0.057, 0.992 / 0.951 — the exact
+//! one-step ceiling (0.992 / 0.953). So at `d = 50` the gap to the ceiling is the rank limit
+//! of the representation, not the training (`--set one-step-fb.d=68` closes it). At
+//! `gamma = 0.5` the fit reaches the exact measure within 600 steps at `d = 68` (error 0.0007)
+//! and plateaus at 0.37 at `d = 50` (the rank limit; `tests/one_step_fb.rs`). `ortho_coef` 0
+//! vs 0.01 and width 256 vs 128: within 0.01 (seed 3 at 0.5; no effect on the limit).
+
+use crate::contract::{
+    Context, Inferred, Learner, NativeInference, Representation, StateFeatures, capabilities,
+};
+use crate::data::StateTable;
+use crate::env::N_ACTIONS;
+use crate::error::{Error, Result};
+use crate::exact;
+use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
+use crate::numerics::cells::{onehot, to_f64};
+use crate::numerics::forward::ln_tanh_mlp;
+use crate::numerics::measure_loss::{
+    normalise_rows, normalise_rows_backward, ortho_loss, sweep_loss,
+};
+use crate::policy::{self, Policy};
+use crate::rng::rng;
+use crate::tasks::Task;
+use faer::Mat;
+use rand::RngExt;
+
+/// One-step FB hyper-parameters. Defaults `fb`'s: `d = 50`, `hidden = 128`, `layers = 2`,
+/// `steps = 3000`, `lr = 1e-3`, `tau = 0.1`, `ortho_coef = 0.01`; `train_gamma = "none"`
+/// (the lab's discount: the one-step policy is greedy on `Q^beta` at the scoring discount).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OneStepFbParams {
+    pub d: usize,
+    pub hidden: usize,
+    pub layers: usize,
+    pub steps: usize,
+    pub lr: f64,
+    pub tau: f64,
+    pub ortho_coef: f64,
+    /// The discount of the TD phase (`None`: the lab's scoring discount).
+    #[serde(with = "crate::profile::opt")]
+    pub train_gamma: Option<f64>,
+}
+
+impl Default for OneStepFbParams {
+    fn default() -> Self {
+        OneStepFbParams {
+            d: 50,
+            hidden: 128,
+            layers: 2,
+            steps: 3000,
+            lr: 1e-3,
+            tau: 0.1,
+            ortho_coef: 0.01,
+            train_gamma: None,
+        }
+    }
+}
+
+/// The one-step FB learner, built only through [`crate::profile::FromParams::new`].
+pub struct OneStepFbLearner {
+    params: OneStepFbParams,
+}
+
+impl crate::profile::FromParams for OneStepFbLearner {
+    type Params = OneStepFbParams;
+    fn new(params: OneStepFbParams) -> Result<Self> {
+        let p = &params;
+        for (v, f) in [
+            (p.d, "d"),
+            (p.hidden, "hidden"),
+            (p.layers, "layers"),
+            (p.steps, "steps"),
+        ] {
+            if v == 0 {
+                return Err(Error::param("one-step-fb", f, "must be at least 1"));
+            }
+        }
+        if !(p.lr > 0.0 && p.lr.is_finite()) {
+            return Err(Error::param("one-step-fb", "lr", "must be positive"));
+        }
+        if !(p.tau > 0.0 && p.tau <= 1.0) {
+            return Err(Error::param("one-step-fb", "tau", "must lie in (0, 1]"));
+        }
+        if !(p.ortho_coef >= 0.0 && p.ortho_coef.is_finite()) {
+            return Err(Error::param("one-step-fb", "ortho_coef", "must be >= 0"));
+        }
+        if let Some(g) = p.train_gamma
+            && !(g > 0.0 && g < 1.0)
+        {
+            return Err(Error::param(
+                "one-step-fb",
+                "train_gamma",
+                format!("{g} must lie in (0, 1)"),
+            ));
+        }
+        Ok(OneStepFbLearner { params })
+    }
+}
+
+/// The trained representation: `F` of every (cell, action), normalised `B` of every cell.
+pub struct OneStepFbRep {
+    /// `(S * A) x d`, row `s * A + a`.
+    pub f: Mat<f64>,
+    /// `S x d`.
+    pub b: Mat<f64>,
+    /// The dataset's next-state marginal.
+    pub rho: Vec<f64>,
+    /// The discount the representation was trained with.
+    pub gamma: f64,
+    pub final_loss: f64,
+}
+
+impl OneStepFbRep {
+    /// `z = sum_s rho(s) r(s) B(s)`.
+    pub fn z_of(&self, r: &[f64]) -> Vec<f64> {
+        (0..self.b.ncols())
+            .map(|t| {
+                (0..r.len())
+                    .map(|s| self.rho[s] * r[s] * self.b[(s, t)])
+                    .sum()
+            })
+            .collect()
+    }
+    /// `Q(s, a) = F(s, a)^T z` as an `S x A` matrix.
+    pub fn q(&self, z: &[f64]) -> Mat<f64> {
+        let n = self.b.nrows();
+        Mat::from_fn(n, N_ACTIONS, |s, a| {
+            (0..z.len())
+                .map(|t| self.f[(s * N_ACTIONS + a, t)] * z[t])
+                .sum()
+        })
+    }
+    /// The predicted measure of the behaviour policy, `rho(s+) F^T B(s+) / (1 - gamma)`
+    /// (`(S*A) x S`, DESIGN.md's convention, at [`OneStepFbRep::gamma`]).
+    pub fn behaviour_measure(&self) -> Mat<f64> {
+        let fb = &self.f * self.b.transpose();
+        let c = 1.0 / (1.0 - self.gamma);
+        Mat::from_fn(fb.nrows(), fb.ncols(), |r, s| c * self.rho[s] * fb[(r, s)])
+    }
+}
+
+impl Learner for OneStepFbLearner {
+    fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
+        Ok(Box::new(self.fit(ctx)?))
+    }
+}
+
+impl OneStepFbLearner {
+    /// Trains on the full-coverage table and returns the concrete representation.
+    pub fn fit(&self, ctx: &Context) -> Result<OneStepFbRep> {
+        let p = &self.params;
+        let n_states = ctx.data.n_states;
+        let gamma = p.train_gamma.unwrap_or(ctx.gamma);
+        let table = StateTable::new(ctx.data)?;
+        let (nf, d) = (table.len(), p.d);
+        let mut rng = rng(ctx.seed, "one-step-fb/train");
+        let mut fnet = ln_tanh_mlp(n_states, p.hidden, p.layers, N_ACTIONS * d, rng.random());
+        let mut b_sizes = vec![n_states];
+        b_sizes.extend(std::iter::repeat_n(p.hidden, p.layers));
+        b_sizes.push(d);
+        let mut bnet: Mlp<f32> = MlpBuilder::new(&b_sizes).build(rng.random());
+        let (mut f_target, mut b_target) = (fnet.clone(), bnet.clone());
+        let (mut opt_f, mut opt_b) = (Adam::for_mlp(&fnet, p.lr), Adam::for_mlp(&bnet, p.lr));
+        let x = onehot(&table.free, n_states);
+        let rows = nf * N_ACTIONS;
+        let row_of = |out: &Mat<f32>| {
+            Mat::from_fn(rows, d, |r, t| {
+                out[(r / N_ACTIONS, (r % N_ACTIONS) * d + t)] as f64
+            })
+        };
+        let mut last = 0.0;
+        for _ in 0..p.steps {
+            let ft = f_target.predict(x.as_ref());
+            // The behaviour's next-action average of the target F at each row's next cell.
+            let fbar = Mat::from_fn(rows, d, |r, t| {
+                let j = table.next[r];
+                (0..N_ACTIONS)
+                    .map(|a| ft[(j, a * d + t)] as f64)
+                    .sum::<f64>()
+                    / N_ACTIONS as f64
+            });
+            let bt = normalise_rows(&to_f64(&b_target.predict(x.as_ref())));
+            let target = &fbar * bt.transpose();
+            let fo = row_of(&fnet.forward(x.as_ref()));
+            let by = to_f64(&bnet.forward(x.as_ref()));
+            let bo = normalise_rows(&by);
+            let (mut loss, dfs, mut db) = sweep_loss(
+                &[&fo],
+                &bo,
+                &target,
+                &table.rho,
+                &table.next,
+                gamma,
+                1.0 - gamma,
+            );
+            if p.ortho_coef > 0.0 {
+                let (lo, dbo) = ortho_loss(&bo, &table.rho, p.ortho_coef);
+                loss += lo;
+                db += dbo;
+            }
+            if !loss.is_finite() {
+                return Err(Error::Failed("one-step-fb: loss is not finite".into()));
+            }
+            let gf = Mat::<f32>::from_fn(nf, N_ACTIONS * d, |i, c| {
+                dfs[0][(i * N_ACTIONS + c / d, c % d)] as f32
+            });
+            let gy = normalise_rows_backward(&by, &db);
+            let gy32 = Mat::from_fn(gy.nrows(), gy.ncols(), |i, t| gy[(i, t)] as f32);
+            fnet.zero_grad();
+            fnet.backward_params(gf.as_ref());
+            opt_f.step(&mut fnet);
+            bnet.zero_grad();
+            bnet.backward_params(gy32.as_ref());
+            opt_b.step(&mut bnet);
+            polyak(&mut f_target, &fnet, p.tau);
+            polyak(&mut b_target, &bnet, p.tau);
+            last = loss;
+        }
+        let all: Vec<usize> = (0..n_states).collect();
+        let xa = onehot(&all, n_states);
+        let fo = fnet.predict(xa.as_ref());
+        let f = Mat::from_fn(n_states * N_ACTIONS, d, |r, t| {
+            fo[(r / N_ACTIONS, (r % N_ACTIONS) * d + t)] as f64
+        });
+        let b = normalise_rows(&to_f64(&bnet.predict(xa.as_ref())));
+        let mut rho = vec![0.0; n_states];
+        for (i, &s) in table.free.iter().enumerate() {
+            rho[s] = table.rho[i];
+        }
+        Ok(OneStepFbRep {
+            f,
+            b,
+            rho,
+            gamma,
+            final_loss: last,
+        })
+    }
+}
+
+capabilities! {
+    OneStepFbRep: native, features;
+    fn diagnostics(&self) -> Vec<(String, f64)> {
+        vec![("final_loss".into(), self.final_loss)]
+    }
+}
+
+impl StateFeatures for OneStepFbRep {
+    fn phi(&self) -> &Mat<f64> {
+        &self.b
+    }
+}
+
+impl NativeInference for OneStepFbRep {
+    fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
+        let q = self.q(&self.z_of(&task.reward));
+        Ok(Inferred::new(policy::greedy(&q), 0))
+    }
+    fn ceiling(&self, task: &Task, ctx: &Context, _inferred: &Inferred) -> Option<Result<Policy>> {
+        Some(
+            exact::successor_measure(ctx.env, &policy::uniform(ctx.env), self.gamma)
+                .map(|m| policy::greedy(&exact::q_from_measure(&m, &task.reward))),
+        )
+    }
+}
