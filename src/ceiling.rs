@@ -1,4 +1,4 @@
-//! Exact ceilings (DESIGN.md): the policy a family acts with when its own assumption is kept
+//! Exact ceilings (the README's Conventions): the policy a family acts with when its own assumption is kept
 //! and its learning is exact, on the true dynamics. A learned row is read against its ceiling:
 //! a gap to the ceiling is training, a gap from the ceiling to the optimum is the assumption.
 //!
@@ -13,7 +13,7 @@
 //!   dynamics ([`data_is_exact`]) the learned representation *is* the exact one.
 //!
 //! A ceiling policy is uniform over the actions that are optimal for the projected reward
-//! (DESIGN.md's tolerance), so exact ties (for example far from every rewarded cell) are not
+//! (the README's (Conventions) tolerance), so exact ties (for example far from every rewarded cell) are not
 //! broken in the family's favour or against it.
 
 use crate::data::Dataset;

@@ -7,7 +7,7 @@
 //! Touati & Ollivier (2021) is built in ([`FOUR_ROOM`]): 11x11, doors at (row, col) (2,5),
 //! (8,5), (5,2), (5,7), 68 free cells.
 //!
-//! Conventions (DESIGN.md): state index `s = row * cols + col` over *all* cells (walls are
+//! Conventions (the README's Conventions): state index `s = row * cols + col` over *all* cells (walls are
 //! states that are never visited); actions in the paper's order 0 stay, 1 up, 2 down, 3 left,
 //! 4 right; a move into a wall leaves the agent in place; dynamics are deterministic. The dense
 //! transition matrix `P` has shape `(S*A) x S` with row `s * A + a`.

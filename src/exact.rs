@@ -3,7 +3,7 @@
 //!
 //! * `P_pi(s, s') = sum_a pi(a|s) P(s'|s, a)`, the `S x S` state transition under `pi` (each
 //!   policy row is divided by its sum, so `P_pi` is exactly row-stochastic).
-//! * Successor measure (DESIGN.md, paper Section 3):
+//! * Successor measure (the README's Conventions, paper Section 3):
 //!   `M^pi(s, a, s+) = sum_{t>=0} gamma^t Pr(s_{t+1} = s+ | s_0 = s, a_0 = a, pi)`,
 //!   in matrix form `M^pi = P (I - gamma P_pi)^{-1}` (shape `(S*A) x S`); rows sum to
 //!   `1 / (1 - gamma)`.
@@ -476,7 +476,7 @@ fn certify(env: &GridWorld, r: &[f64], gamma: f64, v: &[f64], stable: bool) -> R
     Ok(())
 }
 
-/// Tolerance for "optimal" (DESIGN.md): `1e-6 (1 + |max_a Q*(s,a)|)`.
+/// Tolerance for "optimal" (the README's Conventions): `1e-6 (1 + |max_a Q*(s,a)|)`.
 pub fn optimality_tol(max_q: f64) -> f64 {
     1e-6 * (1.0 + max_q.abs())
 }

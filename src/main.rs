@@ -440,9 +440,10 @@ fn draw_figures(plan: &Plan, cache: &RepCache) -> Result<()> {
     Ok(())
 }
 
+/// The plan on stderr, so that `--dry-run`'s stdout is the resolved profile alone (TOML).
 fn print_plan(plan: &Plan) {
     for line in lab::describe::plan(plan) {
-        say(&line);
+        eprintln!("{line}");
     }
 }
 

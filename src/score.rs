@@ -1,4 +1,4 @@
-//! Scoring a policy on a task against the exact optimum (DESIGN.md):
+//! Scoring a policy on a task against the exact optimum (the README's Conventions):
 //!
 //! * accuracy = mean over free states of the probability the policy puts on optimal actions
 //!   (for a greedy policy, the fraction of free states whose action is optimal);

@@ -156,13 +156,23 @@ fn suite_writer(suite: &Suite, n_states: usize) -> Result<CsvWriter> {
                 t.reward.len()
             )));
         }
+        // The reader trims every field (quoted ones included), so such a name would not
+        // read back as written: refuse it here rather than write a file that changes it.
+        if t.name.trim() != t.name || t.name.is_empty() {
+            return Err(Error::Input(format!(
+                "task name {:?}: empty, or leading/trailing whitespace, which the task CSV \
+                 reader trims; trim the name",
+                t.name
+            )));
+        }
         w.record(std::iter::once(t.name.clone()).chain(t.reward.iter().map(f64::to_string)))?;
     }
     Ok(w)
 }
 
 /// CSV text of a suite (task names quoted where CSV needs it). Every task must have
-/// `n_states` rewards, as every suite built or read here does; panics otherwise.
+/// `n_states` rewards and a trimmed, non-empty name, as every suite built or read here does;
+/// panics otherwise ([`write_csv`] returns the error).
 pub fn to_csv(suite: &Suite, n_states: usize) -> String {
     let bytes = suite_writer(suite, n_states)
         .and_then(CsvWriter::into_bytes)

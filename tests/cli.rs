@@ -323,3 +323,70 @@ fn jobs_sets_the_thread_count_without_changing_results() {
     assert!(one.iter().any(|r| r.row == "PVF+SF" && r.is_ok()));
     urlab::lab::report::compare_deterministic(&one, &two, "--jobs 1 vs 2").unwrap();
 }
+
+/// Profiles as data: a bad `--set` or profile file exits 2 before anything runs, naming the
+/// origin (the `--set`, or the file and line), the section and the key; a user profile file
+/// resolves on top of its base; `--dry-run` prints the resolved TOML.
+#[test]
+fn profile_errors_name_the_key_and_user_profiles_resolve() {
+    let code = |args: &[&str]| {
+        let out = urlab().args(args).output().unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stdout).to_string(),
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        )
+    };
+    for (args, needle) in [
+        (
+            vec!["reproduce", "--set", "fb.steps=abc", "--dry-run"],
+            "--set fb.steps=abc: [fb] steps: invalid type",
+        ),
+        (
+            vec!["reproduce", "--set", "fb.nope=1", "--dry-run"],
+            "[fb] nope: unknown field `nope`",
+        ),
+        (
+            vec!["reproduce", "--set", "fb.steps=0", "--dry-run"],
+            "[fb] steps: must be at least 1",
+        ),
+        (
+            vec!["reproduce", "--set", "nosuch.key=1", "--dry-run"],
+            "[nosuch] is not a learner",
+        ),
+    ] {
+        let (c, _, err) = code(&args);
+        assert_eq!(c, Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err:?} lacks {needle:?}");
+    }
+    let bad = tmp("bad_profile.toml");
+    std::fs::write(&bad, "base = \"quick\"\n\n[fb]\nsteps = 10\nhiden = 3\n").unwrap();
+    let (c, _, err) = code(&["reproduce", "--profile", bad.to_str().unwrap(), "--dry-run"]);
+    assert_eq!(c, Some(2), "{err}");
+    assert!(err.contains("line 5: [fb] hiden: unknown field"), "{err}");
+    let good = tmp("my_profile.toml");
+    std::fs::write(&good, "base = \"quick\"\nseeds = 1\n\n[fb]\nsteps = 7\n").unwrap();
+    let (c, out, err) = code(&[
+        "reproduce",
+        "--profile",
+        good.to_str().unwrap(),
+        "--set",
+        "sf.train_gamma=none",
+        "--dry-run",
+    ]);
+    assert_eq!(c, Some(0), "{err}");
+    let resolved: toml::Table = out.parse().expect("dry-run prints TOML");
+    assert_eq!(resolved["seeds"].as_integer(), Some(1));
+    assert_eq!(resolved["fb"]["steps"].as_integer(), Some(7));
+    assert_eq!(
+        resolved["fb"]["hidden"].as_integer(),
+        Some(128),
+        "from quick"
+    );
+    assert_eq!(resolved["sf"]["train_gamma"].as_str(), Some("none"));
+    assert_eq!(
+        resolved["sf"]["steps"].as_integer(),
+        Some(250),
+        "from quick"
+    );
+}

@@ -3,7 +3,7 @@
 //! included: the free states form a closed class whatever the walls), random stochastic or
 //! deterministic policies, random rewards and random gamma in (0, 0.995).
 //!
-//! * rows of `M^pi` are non-negative, sum to `1/(1-gamma)` (DESIGN.md: `t >= 0` counting
+//! * rows of `M^pi` are non-negative, sum to `1/(1-gamma)` (the README's Conventions: `t >= 0` counting
 //!   `s_{t+1}`) and satisfy `M = P + gamma P Pi M`;
 //! * `Q^pi = M^pi r` equals `exact::q_pi` and a direct dense solve of the `(S*A) x (S*A)`
 //!   Bellman system `(I - gamma P Pi) Q = P r`;
@@ -13,8 +13,8 @@
 //! * optimal action sets do not change when a constant is added to the reward on arrival, and
 //!   `Q*` shifts by exactly that constant over `1 - gamma`;
 //! * task-suite CSV and policy CSV text round-trip bit for bit (task names with leading or
-//!   trailing whitespace do not: `task_names_with_edge_whitespace_round_trip`, ignored, records
-//!   that finding).
+//!   trailing whitespace, which the reader would trim, are refused on write:
+//!   `task_names_with_edge_whitespace_are_refused_on_write`).
 
 use faer::Mat;
 use faer::prelude::Solve;
@@ -273,8 +273,8 @@ proptest! {
         n_states in 1usize..60,
         raw in prop::collection::vec(
             (
-                // Edge whitespace is excluded here: see
-                // `task_names_with_edge_whitespace_round_trip` (a finding, ignored).
+                // Edge whitespace is refused on write: see
+                // `task_names_with_edge_whitespace_are_refused_on_write`.
                 "[a-zA-Z0-9_ ,\"\\-\u{e9}]{1,12}"
                     .prop_filter("no edge whitespace", |n| n.trim() == n),
                 prop::collection::vec(
@@ -343,12 +343,13 @@ proptest! {
 /// Finding (property `task_suite_csv_round_trips` with edge whitespace allowed):
 /// `tasks::to_csv` quotes a name with leading or trailing spaces to keep them, but
 /// `tasks::parse_csv` trims every field (`csv::Trim::All`), quoted ones included, so `" a"`
-/// reads back as `"a"` and a name of spaces alone is written but then refused as empty.
-/// Ignored until `src/tasks.rs` either keeps quoted whitespace or refuses such names on write.
+/// would read back as `"a"`, and a name of spaces alone would be refused as empty on read. The
+/// writer now refuses such names, and leaves no file.
 #[test]
-#[ignore = "finding: task names with edge whitespace do not round-trip through the suite CSV"]
-fn task_names_with_edge_whitespace_round_trip() {
-    for name in [" a", "a ", " a, b ", " "] {
+fn task_names_with_edge_whitespace_are_refused_on_write() {
+    let dir = std::env::temp_dir().join(format!("urlab-props-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for name in [" a", "a ", " a, b ", " ", ""] {
         let suite = tasks::Suite {
             name: "props".into(),
             tasks: vec![tasks::Task {
@@ -357,11 +358,10 @@ fn task_names_with_edge_whitespace_round_trip() {
                 goal: None,
             }],
         };
-        let back = tasks::parse_csv(&tasks::to_csv(&suite, 2), 2, "props", "props.csv");
-        assert_eq!(
-            back.map(|s| s.tasks[0].name.clone()).ok().as_deref(),
-            Some(name),
-            "task name {name:?}"
-        );
+        let path = dir.join("suite.csv");
+        let e = tasks::write_csv(&suite, 2, &path).unwrap_err().to_string();
+        assert!(e.contains("task name"), "{name:?}: {e}");
+        assert!(!path.exists(), "{name:?}: a refused suite left a file");
     }
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,4 +1,4 @@
-//! The import graph obeys the layers (DESIGN.md): `env -> exact -> data, tasks -> contract,
+//! The import graph obeys the layers (the README's Conventions): `env -> exact -> data, tasks -> contract,
 //! numerics -> learn, infer -> score -> lab`. Each rule scans the sources of a layer (every
 //! line, comments and doc links included) for paths into a layer it must not reach:
 //!

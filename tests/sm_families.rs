@@ -182,10 +182,16 @@ fn fb_loss_and_normalisation_gradients_pass_gradcheck() {
     let y = pseudo(n, d, 3);
     let t = pseudo(n, n, 4);
     let loss_of = |f1: &Mat<f64>, f2: &Mat<f64>, y: &Mat<f64>| {
-        fb::fb_loss([f1, f2], &fb::normalise_rows(y), &t, 0.9, 1.0)
+        fb::fb_loss(
+            [f1, f2],
+            &urlab::numerics::measure_loss::normalise_rows(y),
+            &t,
+            0.9,
+            1.0,
+        )
     };
     let (_, dfs, db) = loss_of(&f1, &f2, &y);
-    let dy = fb::normalise_rows_backward(&y, &db);
+    let dy = urlab::numerics::measure_loss::normalise_rows_backward(&y, &db);
     let mut x = flat(&f1);
     x.extend(flat(&f2));
     x.extend(flat(&y));
@@ -338,7 +344,7 @@ fn codebook_error(env: &GridWorld, rep: &psm::PsmRep) -> (f64, f64) {
         let m = exact::successor_measure(env, &pi, 0.99).unwrap();
         let pred = rep.predicted_measure(&rep.code_weights(k));
         errs.push(exact::measure_error(env, &pred, &m));
-        // DESIGN.md convention: rows of the predicted measure sum to 1/(1 - gamma).
+        // the README's Conventions convention: rows of the predicted measure sum to 1/(1 - gamma).
         if k == 0 {
             for &s in env.free_states() {
                 for a in 0..N_ACTIONS {
@@ -498,7 +504,7 @@ fn learned_psm_lp_rowgen_agrees_and_beats_every_code() {
 }
 
 /// Contract check for the learners of this module: declared caps == exposed caps, policies
-/// are distributions, measures have the DESIGN.md shape (FB is checked in tests/contract.rs).
+/// are distributions, measures have the the README's Conventions shape (FB is checked in tests/contract.rs).
 #[test]
 fn sm_learners_honour_the_contract() {
     let (env, data) = setup();

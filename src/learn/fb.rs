@@ -39,7 +39,7 @@
 //! `D(s,a) rho(s+) (m - gamma T) = (1-gamma) D(s,a) P(s+|s,a)`, i.e. with
 //! `T = sum_{s'} P(s'|s,a) m(s', pi(s'), s+)` (the Bellman target),
 //! `m rho = (1-gamma) P + gamma P_pi (m rho)`, so `m(s,a,s+) rho(s+) = (1-gamma) M^pi(s,a,s+)`
-//! with `M^pi = P (I - gamma P_pi)^{-1}`: DESIGN.md's measure (counts `s_{t+1}` from `t = 0`,
+//! with `M^pi = P (I - gamma P_pi)^{-1}`: the README's (Conventions) measure (counts `s_{t+1}` from `t = 0`,
 //! rows summing to `1/(1-gamma)`). The predicted measure is therefore
 //! `M_hat(s,a,s+) = rho(s+) mean_k F_k(s,a,z)^T B(s+) / (1 - gamma)`, row `s*5 + a`, column
 //! `s+` (all 121 cells). On the full-coverage four-room dataset `rho = 1/68` on free cells.
@@ -82,7 +82,7 @@
 //!   `sm_error` stays high (1.19 on the default tables, at 0.95) while the greedy policies are
 //!   already good (0.817 / 0.779); `tests/fb_sf.rs` checks the
 //!   measure itself at `gamma = 0.5`, where the budget reaches the fixed point.
-//! * Greedy target (the reference's Boltzmann option never takes effect; see REFERENCE.md).
+//! * Greedy target (the reference's Boltzmann option never takes effect; `url_benchmark/agent/discrete_fb.py`).
 //! * `mix_ratio = 0.05` instead of 0.5 and `ortho_coef = 0.01` instead of 1 (measured, see
 //!   [`FbParams`]).
 //!

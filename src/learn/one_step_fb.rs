@@ -25,7 +25,7 @@
 //! the one-head form of `fb`'s sweep loss ([`crate::numerics::measure_loss::sweep_loss`]) with the
 //! greedy target replaced by the behaviour's. Its fixed point (`fb`'s derivation with `pi` the
 //! behaviour) is `F^T B rho = (1 - gamma) M^beta`, so the predicted behaviour measure is
-//! `M_hat(s, a, s+) = rho(s+) F(s, a)^T B(s+) / (1 - gamma)` (DESIGN.md's convention, rows
+//! `M_hat(s, a, s+) = rho(s+) F(s, a)^T B(s+) / (1 - gamma)` (the README's (Conventions) convention, rows
 //! summing to about `1/(1 - gamma)`), checked against the exact `M^unif` in
 //! `tests/one_step_fb.rs`. Adam, Polyak targets (`tau`); the gradients are those of `fb`'s
 //! gradchecked sweep and orthonormality losses.
@@ -189,7 +189,7 @@ impl OneStepFbRep {
         })
     }
     /// The predicted measure of the behaviour policy, `rho(s+) F^T B(s+) / (1 - gamma)`
-    /// (`(S*A) x S`, DESIGN.md's convention, at [`OneStepFbRep::gamma`]).
+    /// (`(S*A) x S`, the README's (Conventions) convention, at [`OneStepFbRep::gamma`]).
     pub fn behaviour_measure(&self) -> Mat<f64> {
         let fb = &self.f * self.b.transpose();
         let c = 1.0 / (1.0 - self.gamma);

@@ -1,5 +1,5 @@
 //! PSM: proto successor measures, learned (Agarwal et al. 2024, arXiv 2411.19418; the
-//! discrete, url_benchmark-style agent described in REFERENCE.md).
+//! discrete, url_benchmark-style agent of `facebookresearch/controllable_agent`).
 //!
 //! # Model (tabular parameterisation — our choice for one-hot states)
 //!
@@ -46,7 +46,7 @@
 //!
 //! # Successor-measure convention
 //!
-//! The fixed point is `M_z(s, a, s+) rho(s+) = (1 - gamma) M^{pi_z}(s, a, s+)` (DESIGN.md's
+//! The fixed point is `M_z(s, a, s+) rho(s+) = (1 - gamma) M^{pi_z}(s, a, s+)` (the README's (Conventions)
 //! measure, counting `s_{t+1}` from `t = 0`), so the predicted measure is
 //! `M_hat = rho(s+) M_z / (1 - gamma)`; its rows sum to `1 / (1 - gamma)` (tested).
 //!

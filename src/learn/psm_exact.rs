@@ -30,14 +30,14 @@
 //! free `(s, a)` and `|w_k| <= 1/(1-gamma)` (implied by the flow, it only keeps every round of
 //! row generation bounded), with `rbar(s, a) = r(s')` the arrival reward. The optimum is
 //! `V*(s0)`; the 68 programs are independent (the objective "return from the free start
-//! states" is their sum). The successor measure in DESIGN.md's convention is
+//! states" is their sum). The successor measure in the README's (Conventions) convention is
 //! `M(s, a, s+) = sum_{a+} D(s'; s+, a+)` with `s'` the successor of `(s, a)` (it counts
 //! `s_{t+1}` from `t = 0`), then `Q = M r` and the policy is greedy. 0 trainable parameters
 //! (the LP variables are solved, not trained; reported as 0).
 //!
 //! # Deviations
 //!
-//! * The paper's affine set is over state-action visitation; DESIGN.md's state measure
+//! * The paper's affine set is over state-action visitation; the README's (Conventions) state measure
 //!   `M(s, a, s+)` of all policies is not an affine set (it needs the policy to combine rows),
 //!   so the exact program is written over `D` and `M` is read off it.
 //! * Exact, not learned: `Phi`, `b` come from the true `P`.
@@ -92,7 +92,7 @@ pub struct ExactPsm {
 pub struct ExactPsmSolution {
     /// Sum over free starts of the optimal value (`sum_s0 V(s0)`).
     pub value: f64,
-    /// `(S*A) x S`, DESIGN.md convention.
+    /// `(S*A) x S`, the README's Conventions convention.
     pub measure: Mat<f64>,
     /// Solver rounds summed over starts.
     pub rounds: usize,

@@ -17,7 +17,7 @@ use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::policy::Policy;
 use urlab::profile::Profile;
 
-/// The lab's default discount (DESIGN.md).
+/// The lab's default discount (the README's Conventions).
 pub const GAMMA: f64 = 0.99;
 
 /// The only construction of a [`Context`] in the test suite: every fixture and test goes
