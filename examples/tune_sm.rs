@@ -192,7 +192,10 @@ impl StateFeatures for OneHot {
 /// The `sf` phase over one-hot features against the exact measure (module doc).
 fn sf_onehot(c: &Context, profile: &Profile) {
     let (env, gamma) = (c.env, c.gamma);
-    let sfp: urlab::infer::sf::SfParams = profile.section("sf").unwrap();
+    let sfp = urlab::infer::sf::SfParams {
+        whiten: false, // psi = M phi needs the one-hot features themselves
+        ..profile.section("sf").unwrap()
+    };
     println!("{sfp:?}");
     let n = env.n_states();
     let rep = OneHot(Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 }));

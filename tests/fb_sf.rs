@@ -313,6 +313,8 @@ fn sf_one_hot_is_exact_fb() {
             mix_ratio: 0.5,
             train_gamma: None,
             sweep_latents,
+            // The features themselves (whitening would rotate them, and `psi` with them).
+            whiten: false,
             ..sf::SfParams::default()
         };
         let rep = Fixed(identity(env.n_states()), Cumulant::Next);

@@ -299,7 +299,8 @@ fn case8_dry_run_prints_the_seed_count_in_force() {
         "--dry-run",
     ]);
     assert!(out.status.success());
-    let text = String::from_utf8_lossy(&out.stdout);
+    // The plan goes to stderr; stdout is the resolved profile (TOML) alone.
+    let text = String::from_utf8_lossy(&out.stderr);
     assert!(text.contains("7 seeds"), "{text}");
 }
 

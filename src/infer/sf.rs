@@ -3,8 +3,10 @@
 //!
 //! # Reward-free preparation (once per representation)
 //!
-//! Features `phi` (S x d) are rescaled by one constant so that `mean_{s in data} ||phi(s)||^2
-//! = 1` (the policies and `Q` do not depend on it). The cumulant `c(s, s')` is the one the
+//! Features `phi` (S x d) are whitened over the dataset's states (`phi V L^{-1/2}` from
+//! `E[phi phi^T] = V L V^T`; `SfParams::whiten`, measured there) and rescaled by one constant
+//! so that `mean_{s in data} ||phi(s)||^2 = 1`. Both are invertible maps of the span, so the
+//! projected reward, the ceiling and the optimal policies do not depend on them. The cumulant `c(s, s')` is the one the
 //! representation declares ([`crate::contract::StateFeatures::cumulant`], overridable by
 //! `SfParams::cumulant`): `phi(s')` ([`Cumulant::Next`], the default: FB, HILP, PVF, PSM, ACRO,
 //! WM, DIAYN) or `phi(s') - phi(s)` ([`Cumulant::Difference`], CSF's paper). A two-headed network
@@ -36,7 +38,7 @@
 //! policy); policy `pi_z`. 0 trainable parameters. No predicted measure (successor features
 //! predict `psi`, not `M`).
 //!
-//! Measured choice for HILP (it allows either; `tests/fb_sf.rs::diag_hilp_cumulant`, 12 goal
+//! Measured choice for HILP (it allows either; measured with the then-test `diag_hilp_cumulant` (now `examples/tune_sm.rs`), 12 goal
 //! and 12 RNI tasks, seed 5): `Next` is better or equal, quick profile goal 0.30 vs 0.14, RNI
 //! 0.44 vs 0.29; default profile goal 0.23 vs 0.23, RNI 0.42 vs 0.33. HILP therefore keeps the
 //! default `Next`. For CSF the same measurement also favours `Next` (quick: goal 0.42 vs 0.21,
@@ -90,7 +92,7 @@ use rand::RngExt;
 /// dataset's 340 transitions: full batch when not sweeping), `steps = 2000`, `lr = 1e-3`,
 /// `lr_final = None`, `tau = 0.1`, `mix_ratio = 0.1` (PVF+SF default profile, seed 0: 0.5 ->
 /// goal 0.666 / RNI 0.636, 0.1 -> 0.664 / 0.669), `train_gamma = 0.95`, `sweep_latents = 5`,
-/// `cumulant = None` (the representation's).
+/// `cumulant = None` (the representation's), `whiten = true`.
 ///
 /// Measured on PVF+SF (deterministic features), held-out seed 7, every committed task,
 /// goal / RNI accuracy (`examples/tune_sm.rs`): old defaults (0.99, transition batches)
@@ -99,6 +101,15 @@ use rand::RngExt;
 /// 0.784 / 0.807; both + cosine decay to 1e-5 0.765 / 0.806; both + 3000 steps + cosine
 /// 0.823 / 0.837 (1.5x the cost; not taken). `results/ablations.md` measures the two choices on
 /// the table seeds.
+///
+/// `whiten` (held-out seeds 7 and 8, every committed task, goal / RNI, off -> on):
+/// GCRL+SF (HILP) 0.301 / 0.388 -> 0.809 / 0.790 (seed 8: 0.330 / 0.398 -> 0.825 / 0.804);
+/// CR+SF (ACRO) 0.598 / 0.891 -> 0.793 / 0.831 (seed 8: 0.659 / 0.864 -> 0.799 / 0.843);
+/// MISL+SF (CSF) 0.403 / 0.478 -> 0.549 / 0.634; WM+SF 0.507 / 0.774 -> 0.781 / 0.796;
+/// PVF+SF 0.776 / 0.829 -> 0.787 / 0.802; PSM+SF 0.799 / 0.831 -> 0.792 / 0.795. The learned
+/// features of HILP, ACRO, CSF and WM are badly conditioned (a few directions dominate
+/// `E[phi phi^T]`), so the sphere prior over `z` and the TD targets weight them unevenly;
+/// PVF's and PSM's are close to white already, and whitening only rotates them.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SfParams {
@@ -122,6 +133,11 @@ pub struct SfParams {
     /// `StateFeatures::cumulant`).
     #[serde(with = "crate::profile::opt")]
     pub cumulant: Option<Cumulant>,
+    /// Whiten the features over the dataset's states before training (`phi V L^{-1/2}` from
+    /// `E[phi phi^T] = V L V^T`, directions with `L` below `1e-10` of the largest dropped). An
+    /// invertible map of the span: the projected reward, the ceiling and the optimal policies
+    /// are unchanged; only the conditioning of the TD problem changes.
+    pub whiten: bool,
 }
 
 impl Default for SfParams {
@@ -138,6 +154,7 @@ impl Default for SfParams {
             train_gamma: Some(0.95),
             sweep_latents: 5,
             cumulant: None,
+            whiten: true,
         }
     }
 }
@@ -240,6 +257,29 @@ pub fn cumulant_rows(phi: &Mat<f64>, data: &Dataset, cumulant: Cumulant) -> Mat<
 }
 
 /// Trains successor features over `phi` with the given cumulant on the dataset.
+/// `phi W`, `W = V_k L_k^{-1/2}` from the second moment over `states`,
+/// `E[phi phi^T] = V L V^T`, `k` the directions with `L > 1e-10 max L` (so `phi W` has `k`
+/// columns), then rescaled so that the mean squared row norm over `states` is 1 (the
+/// convention of the unwhitened features). The symmetric form `V L^{-1/2} V^T` was measured
+/// too (held-out seed 7: PVF+SF 0.772 / 0.820, PSM+SF 0.816 / 0.803, GCRL+SF 0.811 / 0.747,
+/// CR+SF 0.772 / 0.793): no better on average (0.792 against 0.800 over those rows).
+fn whiten(phi: &Mat<f64>, states: &[usize]) -> Result<Mat<f64>> {
+    let (n, d) = (states.len() as f64, phi.ncols());
+    let rows = Mat::from_fn(states.len(), d, |i, t| phi[(states[i], t)]);
+    let cov = rows.transpose() * &rows * (1.0 / n);
+    let evd = cov
+        .self_adjoint_eigen(faer::Side::Lower)
+        .map_err(|e| Error::Failed(format!("sf: eigendecomposition of E[phi phi^T]: {e:?}")))?;
+    let vals = evd.S().column_vector();
+    let top = (0..d).map(|k| vals[k]).fold(0.0, f64::max);
+    let keep: Vec<usize> = (0..d).filter(|&k| vals[k] > 1e-10 * top).collect();
+    let c = 1.0 / (keep.len().max(1) as f64).sqrt();
+    let w = Mat::from_fn(d, keep.len(), |t, j| {
+        evd.U()[(t, keep[j])] * c / vals[keep[j]].sqrt()
+    });
+    Ok(phi * &w)
+}
+
 pub fn train_sf(
     phi_raw: &Mat<f64>,
     cumulant: Cumulant,
@@ -264,6 +304,12 @@ pub fn train_sf(
         / data.states.len() as f64;
     let scale = if ms > 0.0 { 1.0 / ms.sqrt() } else { 1.0 };
     let phi = Mat::from_fn(n_states, d, |s, t| phi_raw[(s, t)] * scale);
+    let phi = if p.whiten {
+        whiten(&phi, &data.states)?
+    } else {
+        phi
+    };
+    let d = phi.ncols();
     let design = cumulant_rows(&phi, data, cumulant);
     // Latents of the goal tasks r = e_g, g in the dataset (the `mix_ratio` part of the prior).
     let goal_targets = Mat::from_fn(data.len(), data.states.len(), |i, k| {
