@@ -151,7 +151,6 @@ fn shared_numerics_import_no_upper_layer() {
         "crate::infer",
         "crate::lab",
         "crate::registry",
-        "crate::profile",
         "crate::score",
     ];
     let bad = upward("src/numerics", &upper);
@@ -169,7 +168,6 @@ fn contract_imports_no_upper_layer() {
         "crate::infer",
         "crate::lab",
         "crate::registry",
-        "crate::profile",
         "crate::score",
     ];
     let bad = upward("src/contract.rs", &upper);
@@ -218,5 +216,24 @@ fn the_scans_see_real_imports() {
         "use crate::learn::psm::PsmRep;",
         "crate::learn::psm"
     ));
-    assert!(!upward("src/lab", &["crate::learn"]).is_empty());
+    assert!(!upward("src/lab", &["crate::registry"]).is_empty());
+}
+
+/// Profiles sit at the contract's level: `src/profile.rs` (the TOML sections, `FromParams`,
+/// the `Option` serde helper) imports nothing of the crate but its error type, so the
+/// families' params types, the numerics and the contract may use it.
+#[test]
+fn profiles_import_only_the_error_type() {
+    let upper = [
+        "crate::learn",
+        "crate::infer",
+        "crate::lab",
+        "crate::registry",
+        "crate::score",
+        "crate::numerics",
+        "crate::contract",
+        "crate::exact",
+    ];
+    let bad = upward("src/profile.rs", &upper);
+    assert!(bad.is_empty(), "profile imports upward:\n{}", bad.join("\n"));
 }
