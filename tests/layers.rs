@@ -235,5 +235,9 @@ fn profiles_import_only_the_error_type() {
         "crate::exact",
     ];
     let bad = upward("src/profile.rs", &upper);
-    assert!(bad.is_empty(), "profile imports upward:\n{}", bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "profile imports upward:\n{}",
+        bad.join("\n")
+    );
 }

@@ -25,7 +25,7 @@ pub struct Ablation {
     pub off_sets: &'static [&'static str],
 }
 
-/// Every ablation: the four (training discount, sweeps, PSM centre, FB ortho weight).
+/// Every ablation: training discount, sweeps, PSM centre, FB ortho weight, sf feature whitening.
 pub static ABLATIONS: &[Ablation] = &[
     Ablation {
         name: "train_gamma",
@@ -54,6 +54,20 @@ pub static ABLATIONS: &[Ablation] = &[
         off: "FB orthonormality weight 1 (the reference's, unweighted cross term)",
         rows: &[(TableId::Three, "SF")],
         off_sets: &["fb.ortho_coef=1.0"],
+    },
+    Ablation {
+        name: "sf_whiten",
+        on: "sf phase on features whitened over the dataset's states",
+        off: "sf phase on the features as the representation gives them (one global scale)",
+        rows: &[
+            (TableId::Three, "GCRL+SF"),
+            (TableId::Three, "MISL+SF"),
+            (TableId::Three, "PVF+SF"),
+            (TableId::Four, "PSM+SF"),
+            (TableId::Four, "CR+SF"),
+            (TableId::Four, "WM+SF"),
+        ],
+        off_sets: &["sf.whiten=false"],
     },
 ];
 
