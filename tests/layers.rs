@@ -144,16 +144,19 @@ fn families_never_import_each_other() {
     );
 }
 
+/// The layers above the contract and the shared numerics: the families, the phases, the
+/// registry, scoring and the lab.
+const UPPER_LAYERS: [&str; 5] = [
+    "crate::learn",
+    "crate::infer",
+    "crate::lab",
+    "crate::registry",
+    "crate::score",
+];
+
 #[test]
 fn shared_numerics_import_no_upper_layer() {
-    let upper = [
-        "crate::learn",
-        "crate::infer",
-        "crate::lab",
-        "crate::registry",
-        "crate::score",
-    ];
-    let bad = upward("src/numerics", &upper);
+    let bad = upward("src/numerics", &UPPER_LAYERS);
     assert!(
         bad.is_empty(),
         "numerics imports upward:\n{}",
@@ -163,14 +166,7 @@ fn shared_numerics_import_no_upper_layer() {
 
 #[test]
 fn contract_imports_no_upper_layer() {
-    let upper = [
-        "crate::learn",
-        "crate::infer",
-        "crate::lab",
-        "crate::registry",
-        "crate::score",
-    ];
-    let bad = upward("src/contract.rs", &upper);
+    let bad = upward("src/contract.rs", &UPPER_LAYERS);
     assert!(
         bad.is_empty(),
         "contract imports upward:\n{}",
@@ -224,16 +220,8 @@ fn the_scans_see_real_imports() {
 /// families' params types, the numerics and the contract may use it.
 #[test]
 fn profiles_import_only_the_error_type() {
-    let upper = [
-        "crate::learn",
-        "crate::infer",
-        "crate::lab",
-        "crate::registry",
-        "crate::score",
-        "crate::numerics",
-        "crate::contract",
-        "crate::exact",
-    ];
+    let mut upper = UPPER_LAYERS.to_vec();
+    upper.extend(["crate::numerics", "crate::contract", "crate::exact"]);
     let bad = upward("src/profile.rs", &upper);
     assert!(
         bad.is_empty(),

@@ -53,6 +53,10 @@
 //!
 //! # Measured (held-out seed 7, every committed task, scored at 0.99)
 //!
+//! Accuracies: `cargo run --release --example tune_sm -- one-step-fb 7 [one-step-fb.d=68]`.
+//! Behaviour-measure errors: `behaviour_measure()` against `exact::successor_measure` of the
+//! uniform policy (the comparison of `tests/one_step_fb.rs`), measured once with a probe.
+//!
 //! `d = 50` (the default, the paper's FB dimension): behaviour-measure error 0.081,
 //! 0.799 goal / 0.948 RNI, 6.4 s of training; `d = 68` (the rank of `M^unif`, one column per
 //! free cell): error 0.058, 0.992 / 0.951; `d = 100`: 0.057, 0.992 / 0.951 — the exact
@@ -71,7 +75,7 @@ use crate::error::{Error, Result};
 use crate::exact;
 use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
 use crate::numerics::cells::{onehot, to_f64};
-use crate::numerics::forward::ln_tanh_mlp;
+use crate::numerics::forward::{check_lr, check_train_gamma, ln_tanh_mlp};
 use crate::numerics::measure_loss::{
     normalise_rows, normalise_rows_backward, ortho_loss, sweep_loss,
 };
@@ -133,24 +137,14 @@ impl crate::profile::FromParams for OneStepFbLearner {
                 return Err(Error::param("one-step-fb", f, "must be at least 1"));
             }
         }
-        if !(p.lr > 0.0 && p.lr.is_finite()) {
-            return Err(Error::param("one-step-fb", "lr", "must be positive"));
-        }
+        check_lr("one-step-fb", p.lr, None)?;
         if !(p.tau > 0.0 && p.tau <= 1.0) {
             return Err(Error::param("one-step-fb", "tau", "must lie in (0, 1]"));
         }
         if !(p.ortho_coef >= 0.0 && p.ortho_coef.is_finite()) {
             return Err(Error::param("one-step-fb", "ortho_coef", "must be >= 0"));
         }
-        if let Some(g) = p.train_gamma
-            && !(g > 0.0 && g < 1.0)
-        {
-            return Err(Error::param(
-                "one-step-fb",
-                "train_gamma",
-                format!("{g} must lie in (0, 1)"),
-            ));
-        }
+        check_train_gamma("one-step-fb", p.train_gamma)?;
         Ok(OneStepFbLearner { params })
     }
 }
