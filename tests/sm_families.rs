@@ -689,3 +689,44 @@ fn psm_lp_over_the_optimal_goal_span_solves_every_goal_task() {
         assert!(acc > 1.0 - 1e-12, "{}: accuracy {acc}", t.name);
     }
 }
+
+/// PSM's learning curve is over the codebook size: each checkpoint is exactly the fit a
+/// smaller codebook gives (the first `k` codes are the codes of a `k`-code run on the same
+/// seed), and the last point is the full fit itself.
+#[test]
+fn psm_curve_checkpoints_are_the_fits_of_smaller_codebooks() {
+    let env = GridWorld::four_room();
+    let data = Dataset::full_coverage(&env);
+    let c = ctx(&env, &data);
+    let quick = Profile::quick()
+        .section::<urlab::learn::psm::PsmParams>("psm")
+        .unwrap()
+        .codes;
+    let full = fit_psm(&c, quick);
+    let sizes = psm::curve_codebook_sizes(quick, full.d);
+    assert!(!sizes.is_empty() && sizes.iter().all(|&k| k >= full.d && k < quick));
+    let points = urlab::contract::NativeInference::checkpoints(full);
+    let steps: Vec<usize> = points.iter().map(|p| p.0).collect();
+    let mut expected = sizes.clone();
+    expected.push(quick);
+    assert_eq!(steps, expected);
+    let k = sizes[0];
+    let small = psm::PsmLearner::new(psm::PsmParams {
+        codes: k,
+        ..psm::PsmParams::default()
+    })
+    .unwrap()
+    .fit(&c)
+    .unwrap();
+    let (_, snap) = full.checkpoints.iter().find(|p| p.0 == k).unwrap();
+    assert_eq!(snap.codes, small.codes);
+    assert_eq!(snap.b, small.b);
+    let diff = (0..small.phi.nrows())
+        .flat_map(|r| (0..small.d).map(move |c| (r, c)))
+        .map(|(r, c)| (snap.phi[(r, c)] - small.phi[(r, c)]).abs())
+        .fold(0.0, f64::max);
+    assert_eq!(
+        diff, 0.0,
+        "checkpoint phi differs from the {k}-code fit by {diff}"
+    );
+}

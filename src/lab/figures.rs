@@ -197,8 +197,9 @@ pub struct CurvePanel {
     pub series: Vec<(String, Vec<(f64, f64, f64)>)>,
 }
 
-/// Learning curves: panels side by side, each series a line with standard-error bars.
-pub fn curves_svg(path: &Path, title: &str, panels: &[CurvePanel]) -> Result<()> {
+/// Learning curves: panels side by side, each series a line with standard-error bars;
+/// `x_desc` names the x axis (training steps, or PSM's codebook size).
+pub fn curves_svg(path: &Path, title: &str, x_desc: &str, panels: &[CurvePanel]) -> Result<()> {
     register_font();
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -229,7 +230,7 @@ pub fn curves_svg(path: &Path, title: &str, panels: &[CurvePanel]) -> Result<()>
                 .map_err(plot_err)?;
             chart
                 .configure_mesh()
-                .x_desc("training steps")
+                .x_desc(x_desc)
                 .y_desc(panel.y_desc.as_str())
                 .label_style(("sans-serif", 11))
                 .draw()
@@ -304,7 +305,8 @@ fn curve_stats(records: &[&Record], suite: &str, sm: bool) -> Vec<(f64, f64, f64
 }
 
 /// The learning-curve figures from the raw records of both tables: `curves_fb.svg` (row SF:
-/// accuracy and measure error per suite) and `curves_sf.svg` (every X+SF row, accuracy per
+/// accuracy and measure error per suite against training steps), `curves_psm.svg` (row PSM:
+/// the same against the codebook size) and `curves_sf.svg` (every X+SF row, accuracy per
 /// suite).
 pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::PathBuf>> {
     let mut written = Vec::new();
@@ -313,31 +315,46 @@ pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::Pat
         let first = t.first().map(|r| r.table);
         t.into_iter().filter(|r| Some(r.table) == first).collect()
     };
-    let fb = rows_of("SF");
-    if fb.iter().any(|r| !r.curve.is_empty()) {
-        let panels = vec![
+    // One native row's accuracy and measure-error panels, per suite.
+    let native_panels = |recs: &[&Record], sm_title: &str| {
+        vec![
             CurvePanel {
                 title: "accuracy (curve subset of tasks)".into(),
                 y_desc: "accuracy".into(),
                 series: ["goal", "rni"]
                     .iter()
-                    .map(|s| (s.to_string(), curve_stats(&fb, s, false)))
+                    .map(|s| (s.to_string(), curve_stats(recs, s, false)))
                     .collect(),
             },
             CurvePanel {
-                title: "successor-measure error (at train_gamma)".into(),
+                title: sm_title.into(),
                 y_desc: "relative Frobenius error".into(),
                 series: ["goal", "rni"]
                     .iter()
-                    .map(|s| (s.to_string(), curve_stats(&fb, s, true)))
+                    .map(|s| (s.to_string(), curve_stats(recs, s, true)))
                     .collect(),
             },
-        ];
+        ]
+    };
+    let fb = rows_of("SF");
+    if fb.iter().any(|r| !r.curve.is_empty()) {
         let path = dir.join("curves_fb.svg");
         curves_svg(
             &path,
             "SF (FB): learning curves, mean ± s.e. over seeds",
-            &panels,
+            "training steps",
+            &native_panels(&fb, "successor-measure error (at train_gamma)"),
+        )?;
+        written.push(path);
+    }
+    let psm = rows_of("PSM");
+    if psm.iter().any(|r| !r.curve.is_empty()) {
+        let path = dir.join("curves_psm.svg");
+        curves_svg(
+            &path,
+            "PSM: accuracy against the codebook size (closed-form fits of the first K codes), mean ± s.e. over seeds",
+            "codebook size K (random policies)",
+            &native_panels(&psm, "successor-measure error"),
         )?;
         written.push(path);
     }
@@ -364,6 +381,7 @@ pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::Pat
         curves_svg(
             &path,
             "X+SF: learning curves of the sf phase, mean ± s.e. over seeds",
+            "training steps",
             &panels,
         )?;
         written.push(path);

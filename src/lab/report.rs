@@ -113,8 +113,9 @@ pub struct Record {
     pub acc_goal_near: Option<f64>,
     pub acc_goal_mid: Option<f64>,
     pub acc_goal_far: Option<f64>,
-    /// Learning curve of TD-trained rows ([`super::probes::curve`]): `step:accuracy:sm_error`
-    /// per snapshot, `|`-separated, on the suite's curve subset of tasks.
+    /// Learning curve of TD-trained rows and of PSM ([`super::probes::curve`]):
+    /// `step:accuracy:sm_error` per snapshot, `|`-separated, on the suite's curve subset of
+    /// tasks (for PSM the "step" is the codebook size of a closed-form fit).
     pub curve: String,
     pub diagnostics: String,
     /// Seconds of the (learner, seed) training these results were evaluated on; every record

@@ -126,6 +126,13 @@
 //! the affine fit), so where that table is the true dynamics the learned basis is the exact one:
 //! the row's ceiling is its own policy ([`crate::ceiling::data_is_exact`]).
 //!
+//! # Learning curve
+//!
+//! PSM has no training steps (`steps = 0`), so its curve (`results/figures/curves_psm.svg`)
+//! is over the resource it does consume, the codebook: closed-form fits from the first
+//! `K j / 8` codes (`j = 1..8`, at least `d` codes; [`curve_codebook_sizes`]), each scored on
+//! the curve subset of tasks like the TD rows' snapshots.
+//!
 //! # Deviations
 //!
 //! * Tabular `phi`, `b`, `w` instead of networks (exact for one-hot states, full batch), and
@@ -258,6 +265,9 @@ pub struct PsmRep {
     /// Classes of duplicate program rows (`lp_class[i]` for row `i` of `lp_g`): equal `phi`
     /// rows and offsets up to `1e-9`. Row generation takes one row per class and round.
     pub lp_class: Vec<usize>,
+    /// Fits from the first `k` codes of the codebook ([`curve_codebook_sizes`]), for the
+    /// learning curve over the codebook size.
+    pub checkpoints: Vec<(usize, PsmRep)>,
 }
 
 /// Smallest slack of the nonnegativity constraint (keeps the program strictly feasible: the
@@ -523,13 +533,52 @@ impl PsmLearner {
             .iter()
             .map(|nr| code_fixed_point(&next_col, nr, &rho_free, ctx.gamma))
             .collect();
-        let centre = match p.centre {
-            PsmCentre::CodeMean => None,
-            PsmCentre::CodeBlind => Some(code_blind_table(
-                &next_col, &next_row, &rho_free, ctx.gamma,
-            )?),
+        // The closed-form fit from the first `k` codes of the codebook.
+        let fit_first = |k: usize| -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+            let centre = match p.centre {
+                PsmCentre::CodeMean => None,
+                PsmCentre::CodeBlind => Some(code_blind_table(
+                    &next_col,
+                    &next_row[..k],
+                    &rho_free,
+                    ctx.gamma,
+                )?),
+            };
+            affine_pca(&tables[..k], &rho_free, d, centre)
         };
-        let (mut phi, mut b, mut w) = affine_pca(&tables, &rho_free, d, centre)?;
+        // Learning curve over the codebook size (closed-form fits only: with Adam steps the
+        // returned basis is not a closed-form fit of any prefix).
+        let mut checkpoints = Vec::new();
+        if p.steps == 0 {
+            for k in curve_codebook_sizes(p.codes, d) {
+                let (phi, b, w) = fit_first(k)?;
+                let (loss, ..) = psm_loss(
+                    &phi,
+                    &b,
+                    &w,
+                    &w,
+                    &phi,
+                    &b,
+                    &next_col,
+                    &next_row[..k],
+                    &rho_free,
+                    ctx.gamma,
+                );
+                let rep = PsmRep::assemble(
+                    free.clone(),
+                    data.n_states,
+                    phi,
+                    b,
+                    w,
+                    rho_free.clone(),
+                    ctx.gamma,
+                    codes[..k].to_vec(),
+                    loss,
+                )?;
+                checkpoints.push((k, rep));
+            }
+        }
+        let (mut phi, mut b, mut w) = fit_first(p.codes)?;
         drop(tables);
         if p.steps > 0 {
             let mut phi_t = phi.clone();
@@ -592,7 +641,7 @@ impl PsmLearner {
         let (final_loss, ..) = psm_loss(
             &phi, &b, &w, &w, &phi, &b, &next_col, &next_row, &rho_free, ctx.gamma,
         );
-        PsmRep::assemble(
+        let mut rep = PsmRep::assemble(
             free,
             data.n_states,
             phi,
@@ -602,8 +651,21 @@ impl PsmLearner {
             ctx.gamma,
             codes,
             final_loss,
-        )
+        )?;
+        rep.checkpoints = checkpoints;
+        Ok(rep)
     }
+}
+
+/// The codebook sizes of PSM's learning curve: `K j / 8` for `j = 1..7`, those of at least `d`
+/// codes (fewer cannot span `d` directions); the full codebook is the curve's last point.
+pub fn curve_codebook_sizes(codes: usize, d: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = (1..8)
+        .map(|j| j * codes / 8)
+        .filter(|&k| k >= d.max(2) && k < codes)
+        .collect();
+    v.dedup();
+    v
 }
 
 impl PsmRep {
@@ -706,6 +768,7 @@ impl PsmRep {
             code_w: w,
             radius,
             lp_class,
+            checkpoints: Vec::new(),
         })
     }
 
@@ -841,5 +904,18 @@ impl NativeInference for PsmRep {
     /// true dynamics the learned basis is the exact one and the ceiling is the row's own policy.
     fn ceiling(&self, _: &Task, ctx: &Context, inferred: &Inferred) -> Option<Result<Policy>> {
         crate::ceiling::data_is_exact(ctx.env, ctx.data).then(|| Ok(inferred.policy.clone()))
+    }
+    /// The fits from the first `k` codes, then the whole codebook: the curve's "step" is the
+    /// codebook size (PSM has no training steps; its fit is closed form).
+    fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
+        let mut v: Vec<(usize, &dyn NativeInference)> = self
+            .checkpoints
+            .iter()
+            .map(|(k, r)| (*k, r as &dyn NativeInference))
+            .collect();
+        if !v.is_empty() {
+            v.push((self.codes.len(), self as &dyn NativeInference));
+        }
+        v
     }
 }
