@@ -160,6 +160,12 @@ pub trait LatentPolicies: Send + Sync {
     fn policy(&self, z: &[f64], task: &Task) -> Policy;
     /// Predicted `M^{pi_z}`.
     fn predicted_measure(&self, z: &[f64]) -> Mat<f64>;
+    /// [`LatentPolicies::policy`] and [`LatentPolicies::predicted_measure`] of one latent
+    /// together (the same values; families whose two share a network pass override it, which
+    /// halves the cost of `ff`'s candidate evaluations).
+    fn policy_and_measure(&self, z: &[f64], task: &Task) -> (Policy, Mat<f64>) {
+        (self.policy(z, task), self.predicted_measure(z))
+    }
     /// The discount of [`LatentPolicies::predicted_measure`] when the family trained at its own
     /// `train_gamma` (`None`: the lab's).
     fn measure_gamma(&self) -> Option<f64> {
@@ -210,10 +216,8 @@ impl<T: LatentPolicies> PolicySet for T {
         std::iter::once(self.infer_z(task, ctx)?)
             .chain(sampled)
             .map(|z| {
-                Ok(SetMember {
-                    policy: self.policy(&z, task),
-                    measure: self.predicted_measure(&z),
-                })
+                let (policy, measure) = self.policy_and_measure(&z, task);
+                Ok(SetMember { policy, measure })
             })
             .collect()
     }

@@ -109,8 +109,8 @@ pub fn predicted_return(
     task: &Task,
     free: &[usize],
 ) -> f64 {
-    let pi = latent.policy(z, task);
-    let q = exact::q_from_measure(&latent.predicted_measure(z), &task.reward);
+    let (pi, m) = latent.policy_and_measure(z, task);
+    let q = exact::q_from_measure(&m, &task.reward);
     free.iter()
         .map(|&s| (0..N_ACTIONS).map(|a| pi[(s, a)] * q[(s, a)]).sum::<f64>())
         .sum::<f64>()
@@ -167,12 +167,7 @@ impl Prepared for Bound<'_> {
                 sigma[k] = v.sqrt().max(p.min_sigma * unit);
             }
         }
-        let z = best.1;
-        Ok(
-            Inferred::new(self.latent.policy(&z, task), dim).with_measure_at(
-                self.latent.predicted_measure(&z),
-                self.latent.measure_gamma(),
-            ),
-        )
+        let (pi, m) = self.latent.policy_and_measure(&best.1, task);
+        Ok(Inferred::new(pi, dim).with_measure_at(m, self.latent.measure_gamma()))
     }
 }

@@ -110,6 +110,14 @@ use rand::RngExt;
 /// features of HILP, ACRO, CSF and WM are badly conditioned (a few directions dominate
 /// `E[phi phi^T]`), so the sphere prior over `z` and the TD targets weight them unevenly;
 /// PVF's and PSM's are close to white already, and whitening only rotates them.
+///
+/// `hidden` 192 (measured with FB's width change, held-out seeds, every committed task, goal /
+/// RNI, 128 -> 192): PVF+SF (seeds 5-8) 0.791 / 0.816 -> 0.812 / 0.839; on seeds 5-6 CR+SF
+/// 0.799 / 0.795 -> 0.801 / 0.825, GCRL+SF 0.822 / 0.820 -> 0.834 / 0.833, PSM+SF 0.792 /
+/// 0.809 -> 0.831 / 0.840, WM+SF 0.752 / 0.797 -> 0.724 / 0.799, MISL+SF 0.505 / 0.595 ->
+/// 0.504 / 0.574. Not taken: mixed across feature families, about 1.25x the phase's cost, and
+/// the phase runs inside every X+SF row of the default run. `train_gamma` 0.945 on PVF+SF
+/// (seeds 5-8): 0.786 / 0.816, no change.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SfParams {

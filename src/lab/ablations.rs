@@ -25,7 +25,8 @@ pub struct Ablation {
     pub off_sets: &'static [&'static str],
 }
 
-/// Every ablation: training discount, sweeps, PSM centre, FB ortho weight, sf feature whitening.
+/// Every ablation: training discount, sweeps, PSM centre, FB ortho weight, FB width, sf feature
+/// whitening.
 pub static ABLATIONS: &[Ablation] = &[
     Ablation {
         name: "train_gamma",
@@ -54,6 +55,13 @@ pub static ABLATIONS: &[Ablation] = &[
         off: "FB orthonormality weight 1 (the reference's, unweighted cross term)",
         rows: &[(TableId::Three, "SF")],
         off_sets: &["fb.ortho_coef=1.0"],
+    },
+    Ablation {
+        name: "fb_hidden",
+        on: "FB networks 192 wide",
+        off: "FB networks 128 wide (the previous default)",
+        rows: &[(TableId::Three, "SF"), (TableId::Four, "FB+FF")],
+        off_sets: &["fb.hidden=128"],
     },
     Ablation {
         name: "sf_whiten",

@@ -115,7 +115,7 @@ use faer::Mat;
 use rand::RngExt;
 use rand::rngs::StdRng;
 
-/// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 128`,
+/// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 192`,
 /// `layers = 2`, `batch = 512` (>= the dataset's 340 transitions: full batch when not
 /// sweeping), `steps = 3000`, `lr = 1e-3` (the reference's 1e-4 with its ~1M steps; we take
 /// far fewer steps), `lr_final = None`, `tau = 0.1` (the reference's 0.01),
@@ -130,6 +130,22 @@ use rand::rngs::StdRng;
 ///   0.803 / 0.765 at 1). Under the `(1 - gamma)` weighting of the cross term, weight 1 is
 ///   about 1e4 times stronger relative to the FB term than in the unweighted reference;
 /// * a cosine decay to 1e-5 at the same 3000 steps lost: 0.738 / 0.735;
+/// * `hidden` (held-out seeds 5-8, every committed task, mean goal / RNI): 128 (the previous
+///   default) 0.829 / 0.803, 192 0.865 / 0.812, 256 0.882 / 0.793; the width buys the
+///   precision of `F^T z` that the goal tasks' far states need. 192 costs about 1.2x the
+///   training time of 128 (quiet machine, held-out seed 9, two runs each: 38.5 / 43.3 s
+///   against 46.9 / 53.7 s; seed 9 scored 0.830 / 0.773 -> 0.851 / 0.784); 256 took about
+///   1.8x on a shared machine. At 192, `train_gamma`
+///   0.945 (the smallest discount whose optimal policies keep >= 0.999 of the RNI accuracy at
+///   0.99) gave 0.859 / 0.818, within noise of 0.95; 0.93 trades goal for RNI (256: 0.858 /
+///   0.831) but its optimal policies fall below that criterion (0.99897). The trade-off along
+///   `train_gamma` at 128: 0.9 0.660 / 0.862, 0.95 0.829 / 0.803, 0.97 0.846 / 0.699;
+/// * measured and not taken (held-out seeds 5-8, 128 wide): `tau` 0.05 0.814 / 0.802; `lr`
+///   5e-4 0.785 / 0.763 (seeds 5-7); 2000 steps 0.789 / 0.764; 10 sweep latents at 1500 steps
+///   0.779 / 0.770 (seeds 5-6); acting with a moving average of the weights (rate 0.01 / 0.03)
+///   0.832 / 0.805 and 0.834 / 0.805; training latents drawn as the native latents of
+///   Gaussian rewards instead of the sphere 0.820 / 0.791 (with `mix_ratio` 0.2: 0.829 /
+///   0.772); greedy on the mean of the two heads instead of their min: the same actions;
 /// * `mix_ratio` (earlier measurement, seed 0): 0.5 -> 0.709 / 0.371, 0.2 -> 0.737 / 0.502,
 ///   0.05 -> 0.736 / 0.648, 0 -> 0.742 / 0.602: RNI latents are far from any `B(s)` and need
 ///   the sphere samples.
@@ -162,7 +178,7 @@ impl Default for FbParams {
     fn default() -> Self {
         FbParams {
             d: 50,
-            hidden: 128,
+            hidden: 192,
             layers: 2,
             batch: 512,
             steps: 3000,
@@ -626,8 +642,18 @@ impl LatentPolicies for FbRep {
         Some(self.gamma)
     }
     fn predicted_measure(&self, z: &[f64]) -> Mat<f64> {
-        let f = self.forward.mean_heads(z);
-        let m = &f * self.b.transpose();
+        self.measure_of(&self.forward.mean_heads(z))
+    }
+    fn policy_and_measure(&self, z: &[f64], _task: &Task) -> (Policy, Mat<f64>) {
+        let (pi, f) = self.forward.policy_and_mean_heads(z);
+        (pi, self.measure_of(&f))
+    }
+}
+
+impl FbRep {
+    /// `M_hat = rho(s+) F^T B(s+) / (1 - gamma)` from the mean of the heads, `(S*A) x d`.
+    fn measure_of(&self, f: &Mat<f64>) -> Mat<f64> {
+        let m = f * self.b.transpose();
         let c = 1.0 / (1.0 - self.gamma);
         Mat::from_fn(m.nrows(), m.ncols(), |i, j| c * m[(i, j)] * self.rho[j])
     }
@@ -636,17 +662,17 @@ impl LatentPolicies for FbRep {
 impl NativeInference for FbRep {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let z = self.infer_z(task, ctx)?;
-        Ok(Inferred::new(self.policy(&z, task), 0)
-            .with_measure_at(self.predicted_measure(&z), self.measure_gamma()))
+        let (pi, m) = self.policy_and_measure(&z, task);
+        Ok(Inferred::new(pi, 0).with_measure_at(m, self.measure_gamma()))
     }
-    /// X+SF's ceiling with `phi = B` (cumulant `B(s')`): the optimal policy of `B z`, `z` the
-    /// least squares of `r(s')` on `B(s')` over the dataset's transitions.
     fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
         self.checkpoints
             .iter()
             .map(|(s, r)| (*s, r as &dyn NativeInference))
             .collect()
     }
+    /// X+SF's ceiling with `phi = B` (cumulant `B(s')`): the optimal policy of `B z`, `z` the
+    /// least squares of `r(s')` on `B(s')` over the dataset's transitions.
     fn ceiling(&self, task: &Task, ctx: &Context, _: &Inferred) -> Option<Result<Policy>> {
         let arrivals: Vec<usize> = ctx.data.transitions.iter().map(|t| t.next).collect();
         let design = Mat::from_fn(arrivals.len(), self.d, |i, t| self.b[(arrivals[i], t)]);

@@ -85,7 +85,8 @@ use crate::tasks::Task;
 use faer::Mat;
 use rand::RngExt;
 
-/// One-step FB hyper-parameters. Defaults `fb`'s: `d = 50`, `hidden = 128`, `layers = 2`,
+/// One-step FB hyper-parameters. Defaults `fb`'s, except `hidden = 128` (the width `fb` had
+/// when these were measured; `fb`'s 192 was not measured here): `d = 50`, `layers = 2`,
 /// `steps = 3000`, `lr = 1e-3`, `tau = 0.1`, `ortho_coef = 0.01`; `train_gamma = "none"`
 /// (the lab's discount: the one-step policy is greedy on `Q^beta` at the scoring discount).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]

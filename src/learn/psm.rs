@@ -854,8 +854,12 @@ impl LatentPolicies for PsmRep {
         Ok(self.solve(&task.reward, true)?.w)
     }
     fn policy(&self, z: &[f64], task: &Task) -> Policy {
+        self.policy_and_measure(z, task).0
+    }
+    fn policy_and_measure(&self, z: &[f64], task: &Task) -> (Policy, Mat<f64>) {
         let m = self.predicted_measure(z);
-        policy::greedy(&crate::exact::q_from_measure(&m, &task.reward))
+        let pi = policy::greedy(&crate::exact::q_from_measure(&m, &task.reward));
+        (pi, m)
     }
     /// The program's constraint `phi w + b >= -eps` on its rows, and the ball.
     fn feasible(&self, z: &[f64]) -> bool {
@@ -889,8 +893,7 @@ impl LatentPolicies for PsmRep {
 impl NativeInference for PsmRep {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let z = self.infer_z(task, ctx)?;
-        let m = self.predicted_measure(&z);
-        let pi = policy::greedy(&crate::exact::q_from_measure(&m, &task.reward));
+        let (pi, m) = self.policy_and_measure(&z, task);
         let centre = self.predicted_measure(&vec![0.0; self.d]);
         let mut out = Inferred::new(pi, self.d).with_measure(m);
         out.probe_policies.push((

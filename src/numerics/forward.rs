@@ -72,25 +72,36 @@ impl ForwardNet {
         }
         (best.0, best.1)
     }
-    /// The greedy policy of `z` over all states.
-    pub fn policy(&self, z: &[f64]) -> Policy {
+    /// The network's output for latent `z` at every state (one row per state).
+    fn outputs(&self, z: &[f64]) -> Mat<f32> {
         let states: Vec<usize> = (0..self.n_states).collect();
         let zs = vec![z.to_vec(); self.n_states];
-        let out = self.net.predict(self.input(&states, &zs).as_ref());
+        self.net.predict(self.input(&states, &zs).as_ref())
+    }
+    fn policy_of(&self, out: &Mat<f32>, z: &[f64]) -> Policy {
         let acts: Vec<usize> = (0..self.n_states)
-            .map(|s| self.greedy(&out, s, z).0)
+            .map(|s| self.greedy(out, s, z).0)
             .collect();
         policy::from_actions(&acts)
     }
-    /// `mean_k F_k(s, a, z)` for every state: `(S*A) x d`.
-    pub fn mean_heads(&self, z: &[f64]) -> Mat<f64> {
-        let states: Vec<usize> = (0..self.n_states).collect();
-        let zs = vec![z.to_vec(); self.n_states];
-        let out = self.net.predict(self.input(&states, &zs).as_ref());
+    fn mean_heads_of(&self, out: &Mat<f32>) -> Mat<f64> {
         Mat::from_fn(self.n_states * N_ACTIONS, self.d, |row, t| {
             let (s, a) = (row / N_ACTIONS, row % N_ACTIONS);
             0.5 * (out[(s, self.col(0, a) + t)] + out[(s, self.col(1, a) + t)]) as f64
         })
+    }
+    /// The greedy policy of `z` over all states.
+    pub fn policy(&self, z: &[f64]) -> Policy {
+        self.policy_of(&self.outputs(z), z)
+    }
+    /// `mean_k F_k(s, a, z)` for every state: `(S*A) x d`.
+    pub fn mean_heads(&self, z: &[f64]) -> Mat<f64> {
+        self.mean_heads_of(&self.outputs(z))
+    }
+    /// [`ForwardNet::policy`] and [`ForwardNet::mean_heads`] from one forward pass.
+    pub fn policy_and_mean_heads(&self, z: &[f64]) -> (Policy, Mat<f64>) {
+        let out = self.outputs(z);
+        (self.policy_of(&out, z), self.mean_heads_of(&out))
     }
 }
 
