@@ -112,6 +112,15 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
             }
         }
     }
+    let todo: Vec<&str> = notes
+        .lines()
+        .filter(|l| l.starts_with("- ") && l.contains(": TODO"))
+        .collect();
+    assert!(
+        todo.is_empty(),
+        "results/NOTES.md rows without their explanation (scripts/notes_bullets.py leaves TODO):\n{}",
+        todo.join("\n")
+    );
     assert!(
         missing.is_empty(),
         "results/NOTES.md does not account for:\n{}",

@@ -76,6 +76,19 @@ fn learned_behaviour_measure_is_the_exact_one() {
     let exact_m = exact::successor_measure(&fx.env, &policy::uniform(&fx.env), gamma).unwrap();
     let err = exact::measure_error(&fx.env, &rep.behaviour_measure(), &exact_m);
     assert!(err < 0.01, "relative error of the behaviour measure {err}");
+    // The learning curve's snapshots: ten evenly spaced steps, the last one the returned
+    // representation itself, and the measure error falls along them.
+    let steps: Vec<usize> = rep.checkpoints.iter().map(|c| c.0).collect();
+    assert_eq!(steps, (1..=10).map(|k| k * 60).collect::<Vec<_>>());
+    let (_, last) = rep.checkpoints.last().unwrap();
+    assert_eq!(last.f, rep.f);
+    assert_eq!(last.b, rep.b);
+    let (_, first) = &rep.checkpoints[0];
+    let first_err = exact::measure_error(&fx.env, &first.behaviour_measure(), &exact_m);
+    assert!(
+        first_err > 10.0 * err,
+        "the first snapshot (step 60) is already as good as the end: {first_err} vs {err}"
+    );
 }
 
 /// At the lab's discount, `d = 68`, the default 3000 steps: the greedy policy on `F^T z`

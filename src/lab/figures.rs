@@ -306,8 +306,8 @@ fn curve_stats(records: &[&Record], suite: &str, sm: bool) -> Vec<(f64, f64, f64
 
 /// The learning-curve figures from the raw records of both tables: `curves_fb.svg` (row SF:
 /// accuracy and measure error per suite against training steps), `curves_psm.svg` (row PSM:
-/// the same against the codebook size) and `curves_sf.svg` (every X+SF row, accuracy per
-/// suite).
+/// the same against the codebook size), `curves_one_step_fb.svg` (Beyond's One-step FB,
+/// accuracy) and `curves_sf.svg` (every X+SF row, accuracy per suite).
 pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::PathBuf>> {
     let mut written = Vec::new();
     let rows_of = |label: &str| -> Vec<&Record> {
@@ -315,26 +315,29 @@ pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::Pat
         let first = t.first().map(|r| r.table);
         t.into_iter().filter(|r| Some(r.table) == first).collect()
     };
-    // One native row's accuracy and measure-error panels, per suite.
+    // One native row's accuracy and (where its snapshots predict a measure) measure-error
+    // panels, per suite.
     let native_panels = |recs: &[&Record], sm_title: &str| {
-        vec![
-            CurvePanel {
-                title: "accuracy (curve subset of tasks)".into(),
-                y_desc: "accuracy".into(),
-                series: ["goal", "rni"]
-                    .iter()
-                    .map(|s| (s.to_string(), curve_stats(recs, s, false)))
-                    .collect(),
-            },
-            CurvePanel {
+        let mut panels = vec![CurvePanel {
+            title: "accuracy (curve subset of tasks)".into(),
+            y_desc: "accuracy".into(),
+            series: ["goal", "rni"]
+                .iter()
+                .map(|s| (s.to_string(), curve_stats(recs, s, false)))
+                .collect(),
+        }];
+        let sm: Vec<(String, Vec<(f64, f64, f64)>)> = ["goal", "rni"]
+            .iter()
+            .map(|s| (s.to_string(), curve_stats(recs, s, true)))
+            .collect();
+        if sm.iter().any(|(_, pts)| !pts.is_empty()) {
+            panels.push(CurvePanel {
                 title: sm_title.into(),
                 y_desc: "relative Frobenius error".into(),
-                series: ["goal", "rni"]
-                    .iter()
-                    .map(|s| (s.to_string(), curve_stats(recs, s, true)))
-                    .collect(),
-            },
-        ]
+                series: sm,
+            });
+        }
+        panels
     };
     let fb = rows_of("SF");
     if fb.iter().any(|r| !r.curve.is_empty()) {
@@ -344,6 +347,17 @@ pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::Pat
             "SF (FB): learning curves, mean ± s.e. over seeds",
             "training steps",
             &native_panels(&fb, "successor-measure error (at train_gamma)"),
+        )?;
+        written.push(path);
+    }
+    let one_step = rows_of("One-step FB");
+    if one_step.iter().any(|r| !r.curve.is_empty()) {
+        let path = dir.join("curves_one_step_fb.svg");
+        curves_svg(
+            &path,
+            "One-step FB: learning curves, mean ± s.e. over seeds",
+            "training steps",
+            &native_panels(&one_step, "successor-measure error"),
         )?;
         written.push(path);
     }
@@ -545,7 +559,10 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<std:
         written.push(path);
     }
     let mut all = Vec::new();
-    for table in [TableId::Three, TableId::Four] {
+    for table in [TableId::Three, TableId::Four, TableId::Beyond] {
+        if table == TableId::Beyond && !plan.raw_path(table).exists() {
+            continue;
+        }
         all.extend(super::report::read_raw(&plan.raw_path(table))?);
     }
     written.extend(write_curves(&dir, &all)?);

@@ -79,8 +79,8 @@
 //!   Transition batches (`sweep_latents = 0`) remain available.
 //! * Even at 0.95 the measure's *values* converge much more slowly than the greedy policy (the
 //!   policy needs about 20 backups on this map, the values `ln(1/eps)/(1 - gamma)`), so
-//!   `sm_error` stays high (1.19 on the default tables, at 0.95) while the greedy policies are
-//!   already good (0.817 / 0.779); `tests/fb_sf.rs` checks the
+//!   `sm_error` stays high (1.22 on the default tables, at 0.95) while the greedy policies are
+//!   already good (0.853 / 0.792); `tests/fb_sf.rs` checks the
 //!   measure itself at `gamma = 0.5`, where the budget reaches the fixed point.
 //! * Greedy target (the reference's Boltzmann option never takes effect; `url_benchmark/agent/discrete_fb.py`).
 //! * `mix_ratio = 0.05` instead of 0.5 and `ortho_coef = 0.01` instead of 1 (measured, see

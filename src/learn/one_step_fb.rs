@@ -41,7 +41,8 @@
 //!
 //! The same step on the exact behaviour measure: greedy on `M^unif r` at the training discount
 //! (the "1-step (exact)" row when `train_gamma` is the lab's), the limit of exact learning at
-//! unbounded rank.
+//! unbounded rank. Snapshots at ten evenly spaced steps feed its learning curve
+//! (`results/figures/curves_one_step_fb.svg`, from the Beyond table's records).
 //!
 //! # Deviations from the reference
 //!
@@ -75,7 +76,7 @@ use crate::error::{Error, Result};
 use crate::exact;
 use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
 use crate::numerics::cells::{onehot, to_f64};
-use crate::numerics::forward::{check_lr, check_train_gamma, ln_tanh_mlp};
+use crate::numerics::forward::{check_lr, check_train_gamma, curve_steps, ln_tanh_mlp};
 use crate::numerics::measure_loss::{
     normalise_rows, normalise_rows_backward, ortho_loss, sweep_loss,
 };
@@ -161,6 +162,8 @@ pub struct OneStepFbRep {
     /// The discount the representation was trained with.
     pub gamma: f64,
     pub final_loss: f64,
+    /// Snapshots during training ([`curve_steps`]), for the learning curve.
+    pub checkpoints: Vec<(usize, OneStepFbRep)>,
 }
 
 impl OneStepFbRep {
@@ -222,7 +225,9 @@ impl OneStepFbLearner {
             })
         };
         let mut last = 0.0;
-        for _ in 0..p.steps {
+        let snapshots = curve_steps(p.steps);
+        let mut checkpoints = Vec::new();
+        for step in 0..p.steps {
             let ft = f_target.predict(x.as_ref());
             // The behaviour's next-action average of the target F at each row's next cell.
             let fbar = Mat::from_fn(rows, d, |r, t| {
@@ -268,25 +273,53 @@ impl OneStepFbLearner {
             polyak(&mut f_target, &fnet, p.tau);
             polyak(&mut b_target, &bnet, p.tau);
             last = loss;
+            if step + 1 < p.steps && snapshots.contains(&(step + 1)) {
+                checkpoints.push((
+                    step + 1,
+                    snapshot(&fnet, &bnet, &table, (n_states, d), gamma, last),
+                ));
+            }
         }
-        let all: Vec<usize> = (0..n_states).collect();
-        let xa = onehot(&all, n_states);
-        let fo = fnet.predict(xa.as_ref());
-        let f = Mat::from_fn(n_states * N_ACTIONS, d, |r, t| {
-            fo[(r / N_ACTIONS, (r % N_ACTIONS) * d + t)] as f64
-        });
-        let b = normalise_rows(&to_f64(&bnet.predict(xa.as_ref())));
-        let mut rho = vec![0.0; n_states];
-        for (i, &s) in table.free.iter().enumerate() {
-            rho[s] = table.rho[i];
+        let mut rep = snapshot(&fnet, &bnet, &table, (n_states, d), gamma, last);
+        if !checkpoints.is_empty() {
+            let last_step = (
+                p.steps,
+                snapshot(&fnet, &bnet, &table, (n_states, d), gamma, last),
+            );
+            checkpoints.push(last_step);
         }
-        Ok(OneStepFbRep {
-            f,
-            b,
-            rho,
-            gamma,
-            final_loss: last,
-        })
+        rep.checkpoints = checkpoints;
+        Ok(rep)
+    }
+}
+
+/// The representation the networks give now: `F` of every (cell, action), normalised `B`.
+fn snapshot(
+    fnet: &Mlp<f32>,
+    bnet: &Mlp<f32>,
+    table: &StateTable,
+    (n_states, d): (usize, usize),
+    gamma: f64,
+    final_loss: f64,
+) -> OneStepFbRep {
+    let all: Vec<usize> = (0..n_states).collect();
+    let xa = onehot(&all, n_states);
+    let fo = fnet.predict(xa.as_ref());
+    let f = Mat::from_fn(n_states * N_ACTIONS, d, |r, t| {
+        fo[(r / N_ACTIONS, (r % N_ACTIONS) * d + t)] as f64
+    });
+    let b = normalise_rows(&to_f64(&bnet.predict(xa.as_ref())));
+    let mut rho = vec![0.0; n_states];
+    for (i, &s) in table.free.iter().enumerate() {
+        rho[s] = table.rho[i];
+    }
+    OneStepFbRep {
+        f,
+        b,
+        rho,
+        gamma,
+        final_loss,
+        checkpoints: Vec::new(),
     }
 }
 
@@ -307,6 +340,12 @@ impl NativeInference for OneStepFbRep {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
         let q = self.q(&self.z_of(&task.reward));
         Ok(Inferred::new(policy::greedy(&q), 0))
+    }
+    fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
+        self.checkpoints
+            .iter()
+            .map(|(s, r)| (*s, r as &dyn NativeInference))
+            .collect()
     }
     fn ceiling(&self, task: &Task, ctx: &Context, _inferred: &Inferred) -> Option<Result<Policy>> {
         Some(
