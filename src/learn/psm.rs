@@ -131,7 +131,9 @@
 //! PSM has no training steps (`steps = 0`), so its curve (`results/figures/curves_psm.svg`)
 //! is over the resource it does consume, the codebook: closed-form fits from the first
 //! `K j / 8` codes (`j = 1..8`, at least `d` codes; [`curve_codebook_sizes`]), each scored on
-//! the curve subset of tasks like the TD rows' snapshots.
+//! the curve subset of tasks like the TD rows' snapshots. The seven extra fits run inside
+//! `train` and count in the row's `train_s` (default profile: about 6.5 s a seed, against
+//! 1.5-2.6 s before the curve existed).
 //!
 //! # Deviations
 //!
