@@ -306,6 +306,14 @@ fn ctx<'a>(env: &'a GridWorld, data: &'a Dataset) -> Context<'a> {
     common::context(env, data, common::GAMMA, 5)
 }
 
+/// The quick profile's PSM codebook size.
+fn quick_codes() -> usize {
+    Profile::quick()
+        .section::<urlab::learn::psm::PsmParams>("psm")
+        .unwrap()
+        .codes
+}
+
 /// Learned PSM with `codes` codes (32 or the quick profile's), fitted once per test binary
 /// (seed 5, deterministic) and shared by the tests.
 fn fit_psm(c: &Context, codes: usize) -> &'static psm::PsmRep {
@@ -314,14 +322,7 @@ fn fit_psm(c: &Context, codes: usize) -> &'static psm::PsmRep {
     static QUICK: OnceLock<psm::PsmRep> = OnceLock::new();
     let cell = match codes {
         32 => &SMALL,
-        k if k
-            == Profile::quick()
-                .section::<urlab::learn::psm::PsmParams>("psm")
-                .unwrap()
-                .codes =>
-        {
-            &QUICK
-        }
+        k if k == quick_codes() => &QUICK,
         k => panic!("fit_psm: no cache for {k} codes"),
     };
     cell.get_or_init(|| {
@@ -368,7 +369,6 @@ fn codebook_error(env: &GridWorld, rep: &psm::PsmRep) -> (f64, f64) {
 #[test]
 fn learned_psm_reconstructs_its_codebook_measures() {
     let (env, data) = setup();
-    let profile = Profile::quick();
     let c = ctx(&env, &data);
     let rep = fit_psm(&c, 32);
     let (mean, max) = codebook_error(&env, rep);
@@ -418,29 +418,13 @@ fn learned_psm_reconstructs_its_codebook_measures() {
         .fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(gmax < 1e-9, "loss gradient at the fit: {gmax}");
 
-    let rep = fit_psm(
-        &c,
-        profile
-            .section::<urlab::learn::psm::PsmParams>("psm")
-            .unwrap()
-            .codes,
-    );
+    let rep = fit_psm(&c, quick_codes());
     let (mean, max) = codebook_error(&env, rep);
     println!(
         "K = {}: codebook measure error mean {mean:.3} max {max:.3}",
-        profile
-            .section::<urlab::learn::psm::PsmParams>("psm")
-            .unwrap()
-            .codes
+        quick_codes()
     );
-    assert!(
-        mean < 0.55,
-        "K = {}: mean error {mean}",
-        profile
-            .section::<urlab::learn::psm::PsmParams>("psm")
-            .unwrap()
-            .codes
-    );
+    assert!(mean < 0.55, "K = {}: mean error {mean}", quick_codes());
 }
 
 /// Learned PSM's program: row generation reaches the full program's optimum, the optimum is
@@ -448,17 +432,10 @@ fn learned_psm_reconstructs_its_codebook_measures() {
 #[test]
 fn learned_psm_lp_rowgen_agrees_and_beats_every_code() {
     let (env, data) = setup();
-    let profile = Profile::quick();
     let c = ctx(&env, &data);
     let goal = tasks::goal_suite(&env).tasks[20].clone();
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
-    for codes in [
-        32,
-        profile
-            .section::<urlab::learn::psm::PsmParams>("psm")
-            .unwrap()
-            .codes,
-    ] {
+    for codes in [32, quick_codes()] {
         let rep = fit_psm(&c, codes);
         for t in [&goal, &rni] {
             let full = rep.solve(&t.reward, false).unwrap();
@@ -600,13 +577,7 @@ fn ff_maximises_the_predicted_return_and_never_lowers_it() {
     let got = inferred_return(&inf, &goal, free);
     assert!(got > start * 1.2, "mock: ff {got} vs start {start}");
 
-    let rep = fit_psm(
-        &c,
-        profile
-            .section::<urlab::learn::psm::PsmParams>("psm")
-            .unwrap()
-            .codes,
-    );
+    let rep = fit_psm(&c, quick_codes());
     let prepared = ff.prepare(rep, &c).unwrap();
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
     let suite = tasks::goal_suite(&env);
@@ -698,10 +669,7 @@ fn psm_curve_checkpoints_are_the_fits_of_smaller_codebooks() {
     let env = GridWorld::four_room();
     let data = Dataset::full_coverage(&env);
     let c = ctx(&env, &data);
-    let quick = Profile::quick()
-        .section::<urlab::learn::psm::PsmParams>("psm")
-        .unwrap()
-        .codes;
+    let quick = quick_codes();
     let full = fit_psm(&c, quick);
     let sizes = psm::curve_codebook_sizes(quick, full.d);
     assert!(!sizes.is_empty() && sizes.iter().all(|&k| k >= full.d && k < quick));

@@ -339,38 +339,37 @@ pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::Pat
         }
         panels
     };
-    let fb = rows_of("SF");
-    if fb.iter().any(|r| !r.curve.is_empty()) {
-        let path = dir.join("curves_fb.svg");
-        curves_svg(
-            &path,
+    // Native rows with a curve: (row label, file, title, x axis, measure-error panel title).
+    let native_rows = [
+        (
+            "SF",
+            "curves_fb.svg",
             "SF (FB): learning curves, mean ± s.e. over seeds",
             "training steps",
-            &native_panels(&fb, "successor-measure error (at train_gamma)"),
-        )?;
-        written.push(path);
-    }
-    let one_step = rows_of("One-step FB");
-    if one_step.iter().any(|r| !r.curve.is_empty()) {
-        let path = dir.join("curves_one_step_fb.svg");
-        curves_svg(
-            &path,
+            "successor-measure error (at train_gamma)",
+        ),
+        (
+            "One-step FB",
+            "curves_one_step_fb.svg",
             "One-step FB: learning curves, mean ± s.e. over seeds",
             "training steps",
-            &native_panels(&one_step, "successor-measure error"),
-        )?;
-        written.push(path);
-    }
-    let psm = rows_of("PSM");
-    if psm.iter().any(|r| !r.curve.is_empty()) {
-        let path = dir.join("curves_psm.svg");
-        curves_svg(
-            &path,
+            "successor-measure error",
+        ),
+        (
+            "PSM",
+            "curves_psm.svg",
             "PSM: accuracy against the codebook size (closed-form fits of the first K codes), mean ± s.e. over seeds",
             "codebook size K (random policies)",
-            &native_panels(&psm, "successor-measure error"),
-        )?;
-        written.push(path);
+            "successor-measure error",
+        ),
+    ];
+    for (label, file, title, x_desc, sm_title) in native_rows {
+        let recs = rows_of(label);
+        if recs.iter().any(|r| !r.curve.is_empty()) {
+            let path = dir.join(file);
+            curves_svg(&path, title, x_desc, &native_panels(&recs, sm_title))?;
+            written.push(path);
+        }
     }
     let mut labels: Vec<String> = records
         .iter()
