@@ -9,8 +9,25 @@
 //!
 //! Conventions (the README's Conventions): state index `s = row * cols + col` over *all* cells (walls are
 //! states that are never visited); actions in the paper's order 0 stay, 1 up, 2 down, 3 left,
-//! 4 right; a move into a wall leaves the agent in place; dynamics are deterministic. The dense
-//! transition matrix `P` has shape `(S*A) x S` with row `s * A + a`.
+//! 4 right; a move into a wall leaves the agent in place. The dense transition matrix `P` has
+//! shape `(S*A) x S` with row `s * A + a`.
+//!
+//! # Dynamics
+//!
+//! Deterministic by default ([`Slip::None`]): `(s, a)` goes to [`GridWorld::next_state`], the
+//! intended move's cell. A slip preset makes the moves stochastic: the executed move is drawn
+//! from a distribution over the four moves given the intended one, and a move that would enter
+//! a wall leaves the agent in place. Stay is always deterministic; terminal cells and walls
+//! stay absorbing. Presets (intended move / each other move):
+//!
+//! * `sps1999` (Sutton, Precup & Singh 1999): 2/3 intended, 1/9 each of the other three;
+//! * `frozenlake`: 1/3 intended, 1/3 each perpendicular move, 0 the opposite one;
+//! * `aima` (Russell & Norvig): 0.8 intended, 0.1 each perpendicular move;
+//! * a number `p` in [0, 1]: `1 - p` intended, `p / 3` each of the other three.
+//!
+//! Executed moves that land on the same cell (two moves into walls both stay) are merged into
+//! one successor; [`GridWorld::successors`] lists `(next, probability)` with `next` ascending
+//! and every probability positive.
 
 use faer::Mat;
 use std::fmt;
@@ -99,7 +116,110 @@ impl fmt::Display for MapError {
 }
 impl std::error::Error for MapError {}
 
-/// A deterministic gridworld with one-hot observations over all cells.
+/// Slip preset: how an intended move is executed (module doc). Stay is always deterministic;
+/// a move that would enter a wall leaves the agent in place.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Slip {
+    /// Deterministic moves.
+    #[default]
+    None,
+    /// Intended 2/3, each other move 1/9 (Sutton, Precup & Singh 1999).
+    Sps1999,
+    /// Intended 1/3, each perpendicular move 1/3.
+    FrozenLake,
+    /// Intended 0.8, each perpendicular move 0.1.
+    Aima,
+    /// Intended `1 - p`, each other move `p / 3`; `p` in [0, 1].
+    Uniform(f64),
+}
+
+impl Slip {
+    /// The preset names accepted by [`FromStr`](std::str::FromStr) besides a number.
+    pub const NAMES: [&'static str; 4] = ["none", "sps1999", "frozenlake", "aima"];
+
+    /// Checks that a `Uniform(p)` has `p` in [0, 1].
+    pub fn validate(self) -> Result<Self, String> {
+        match self {
+            Slip::Uniform(p) if !(p.is_finite() && (0.0..=1.0).contains(&p)) => Err(format!(
+                "slip probability must lie in [0, 1], got {p}"
+            )),
+            other => Ok(other),
+        }
+    }
+
+    /// Probability that intended move `a` (1..=4) executes as move `m` (1..=4).
+    fn move_prob(self, a: usize, m: usize) -> f64 {
+        // Perpendicular moves: up/down (1, 2) against left/right (3, 4).
+        let perpendicular = (a <= 2) != (m <= 2);
+        match self {
+            Slip::None => f64::from(u8::from(a == m)),
+            Slip::Sps1999 => {
+                if a == m {
+                    2.0 / 3.0
+                } else {
+                    1.0 / 9.0
+                }
+            }
+            Slip::FrozenLake => {
+                if a == m || perpendicular {
+                    1.0 / 3.0
+                } else {
+                    0.0
+                }
+            }
+            Slip::Aima => {
+                if a == m {
+                    0.8
+                } else if perpendicular {
+                    0.1
+                } else {
+                    0.0
+                }
+            }
+            Slip::Uniform(p) => {
+                if a == m {
+                    1.0 - p
+                } else {
+                    p / 3.0
+                }
+            }
+        }
+    }
+}
+
+impl fmt::Display for Slip {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Slip::None => write!(f, "none"),
+            Slip::Sps1999 => write!(f, "sps1999"),
+            Slip::FrozenLake => write!(f, "frozenlake"),
+            Slip::Aima => write!(f, "aima"),
+            Slip::Uniform(p) => write!(f, "{p}"),
+        }
+    }
+}
+
+impl std::str::FromStr for Slip {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, String> {
+        let t = text.trim();
+        match t.to_ascii_lowercase().as_str() {
+            "none" => Ok(Slip::None),
+            "sps1999" => Ok(Slip::Sps1999),
+            "frozenlake" => Ok(Slip::FrozenLake),
+            "aima" => Ok(Slip::Aima),
+            _ => match t.parse::<f64>() {
+                Ok(p) => Slip::Uniform(p).validate(),
+                Err(_) => Err(format!(
+                    "unknown slip preset {text:?} (use one of {}, or a probability p in [0, 1])",
+                    Slip::NAMES.join(", ")
+                )),
+            },
+        }
+    }
+}
+
+/// A gridworld with one-hot observations over all cells, deterministic or slippery.
 #[derive(Clone, Debug)]
 pub struct GridWorld {
     rows: usize,
@@ -109,8 +229,13 @@ pub struct GridWorld {
     /// Terminal (absorbing) cells.
     terminal: Vec<bool>,
     start: Option<usize>,
-    /// `next[s * A + a]`: the successor of (s, a). Walls map to themselves.
+    /// `next[s * A + a]`: the intended successor of (s, a). Walls map to themselves.
     next: Vec<usize>,
+    slip: Slip,
+    /// Successor distributions, row `s * A + a` in `succ[succ_off[row]..succ_off[row + 1]]`.
+    succ: Vec<(usize, f64)>,
+    succ_off: Vec<usize>,
+    deterministic: bool,
 }
 
 impl GridWorld {
@@ -210,7 +335,7 @@ impl GridWorld {
                 };
             }
         }
-        Ok(GridWorld {
+        let mut env = GridWorld {
             rows,
             cols,
             free,
@@ -218,7 +343,65 @@ impl GridWorld {
             terminal,
             start,
             next,
-        })
+            slip: Slip::None,
+            succ: Vec::new(),
+            succ_off: Vec::new(),
+            deterministic: true,
+        };
+        env.build_successors();
+        Ok(env)
+    }
+
+    /// The same map under slip preset `slip` (module doc); an error when a `Uniform(p)` has `p`
+    /// outside [0, 1].
+    pub fn with_slip(mut self, slip: Slip) -> crate::error::Result<Self> {
+        self.slip = slip
+            .validate()
+            .map_err(|m| crate::error::Error::param("env", "slip", m))?;
+        self.build_successors();
+        Ok(self)
+    }
+
+    /// The slip preset of the dynamics.
+    pub fn slip(&self) -> Slip {
+        self.slip
+    }
+
+    /// Whether every (state, action) has a single successor.
+    pub fn is_deterministic(&self) -> bool {
+        self.deterministic
+    }
+
+    fn build_successors(&mut self) {
+        let rows = self.n_states() * N_ACTIONS;
+        self.succ.clear();
+        self.succ_off.clear();
+        self.succ_off.reserve(rows + 1);
+        self.succ_off.push(0);
+        let mut merged: Vec<(usize, f64)> = Vec::with_capacity(N_ACTIONS);
+        for row in 0..rows {
+            let (s, a) = (row / N_ACTIONS, row % N_ACTIONS);
+            merged.clear();
+            if a == 0 || !self.free[s] || self.terminal[s] || self.slip == Slip::None {
+                merged.push((self.next[row], 1.0));
+            } else {
+                for m in 1..N_ACTIONS {
+                    let p = self.slip.move_prob(a, m);
+                    if p <= 0.0 {
+                        continue;
+                    }
+                    let t = self.next[s * N_ACTIONS + m];
+                    match merged.iter_mut().find(|e| e.0 == t) {
+                        Some(e) => e.1 += p,
+                        None => merged.push((t, p)),
+                    }
+                }
+                merged.sort_by_key(|e| e.0);
+            }
+            self.succ.extend_from_slice(&merged);
+            self.succ_off.push(self.succ.len());
+        }
+        self.deterministic = self.succ.len() == rows;
     }
 
     pub fn rows(&self) -> usize {
@@ -260,26 +443,51 @@ impl GridWorld {
     pub fn state(&self, row: usize, col: usize) -> usize {
         row * self.cols + col
     }
-    /// The (deterministic) successor of (s, a).
+    /// The intended successor of (s, a): the cell the move reaches without slipping (the
+    /// dynamics themselves when they are deterministic; see [`GridWorld::successors`]).
     pub fn next_state(&self, s: usize, a: usize) -> usize {
         self.next[s * N_ACTIONS + a]
     }
-    /// Dense transition matrix P, `(S*A) x S`, row `s * A + a`. Wall rows are self-loops so
-    /// that every row is a distribution; terminal rows are self-loops too (absorbing). Under
-    /// state rewards on arrival a terminal cell's reward recurs every step, so a reward meant
-    /// once on arrival, `R_T`, is the state reward `(1 - gamma) R_T` (its discounted sum).
+    /// Successor distribution of (s, a): `(next state, probability)`, next ascending,
+    /// probabilities positive and summing to 1.
+    pub fn successors(&self, s: usize, a: usize) -> &[(usize, f64)] {
+        let row = s * N_ACTIONS + a;
+        &self.succ[self.succ_off[row]..self.succ_off[row + 1]]
+    }
+    /// A successor of (s, a) drawn with one uniform `u` in [0, 1): the first successor whose
+    /// cumulative probability exceeds `u` (the last one when rounding leaves the sum below `u`).
+    pub fn sample_next(&self, s: usize, a: usize, u: f64) -> usize {
+        let succ = self.successors(s, a);
+        let mut cum = 0.0;
+        for &(t, p) in succ {
+            cum += p;
+            if cum > u {
+                return t;
+            }
+        }
+        succ[succ.len() - 1].0
+    }
+    /// Dense transition matrix P, `(S*A) x S`, row `s * A + a`, following the slip. Wall rows
+    /// are self-loops so that every row is a distribution; terminal rows are self-loops too
+    /// (absorbing). Under state rewards on arrival a terminal cell's reward recurs every step,
+    /// so a reward meant once on arrival, `R_T`, is the state reward `(1 - gamma) R_T` (its
+    /// discounted sum).
     pub fn transition_matrix(&self) -> Mat<f64> {
         let s_n = self.n_states();
-        Mat::from_fn(s_n * N_ACTIONS, s_n, |i, j| {
-            if self.next[i] == j { 1.0 } else { 0.0 }
-        })
+        let mut p = Mat::zeros(s_n * N_ACTIONS, s_n);
+        for row in 0..s_n * N_ACTIONS {
+            for &(t, q) in &self.succ[self.succ_off[row]..self.succ_off[row + 1]] {
+                p[(row, t)] = q;
+            }
+        }
+        p
     }
     /// One-hot observations over all cells: the `S x S` identity.
     pub fn observations(&self) -> Mat<f64> {
         Mat::identity(self.n_states(), self.n_states())
     }
-    /// Shortest-path distances (in steps) from `from` to every state (BFS); `usize::MAX` when
-    /// unreachable.
+    /// Shortest-path distances (in steps, over successors of positive probability) from `from`
+    /// to every state (BFS); `usize::MAX` when unreachable.
     pub fn bfs_distances(&self, from: usize) -> Vec<usize> {
         let mut dist = vec![usize::MAX; self.n_states()];
         let mut queue = std::collections::VecDeque::new();
@@ -287,10 +495,11 @@ impl GridWorld {
         queue.push_back(from);
         while let Some(s) = queue.pop_front() {
             for a in 1..N_ACTIONS {
-                let t = self.next_state(s, a);
-                if dist[t] == usize::MAX {
-                    dist[t] = dist[s] + 1;
-                    queue.push_back(t);
+                for &(t, _) in self.successors(s, a) {
+                    if dist[t] == usize::MAX {
+                        dist[t] = dist[s] + 1;
+                        queue.push_back(t);
+                    }
                 }
             }
         }
@@ -344,6 +553,125 @@ mod tests {
             GridWorld::from_map_str("#####\n#S S#\n#####").unwrap_err(),
             MapError::TwoStarts { row: 2, col: 4 }
         );
+    }
+
+    #[test]
+    fn slip_presets_give_the_stated_distributions() {
+        let env = GridWorld::four_room();
+        let (r, c) = (3, 3); // open cell: all four moves free
+        let s = env.state(r, c);
+        let (up, down, left, right) = (
+            env.state(r - 1, c),
+            env.state(r + 1, c),
+            env.state(r, c - 1),
+            env.state(r, c + 1),
+        );
+        let prob = |e: &GridWorld, a: usize, t: usize| {
+            e.successors(s, a)
+                .iter()
+                .find(|x| x.0 == t)
+                .map_or(0.0, |x| x.1)
+        };
+        let sps = env.clone().with_slip(Slip::Sps1999).unwrap();
+        assert!((prob(&sps, 1, up) - 2.0 / 3.0).abs() < 1e-15);
+        for t in [down, left, right] {
+            assert!((prob(&sps, 1, t) - 1.0 / 9.0).abs() < 1e-15);
+        }
+        let fl = env.clone().with_slip(Slip::FrozenLake).unwrap();
+        assert_eq!(prob(&fl, 1, down), 0.0);
+        for t in [up, left, right] {
+            assert!((prob(&fl, 1, t) - 1.0 / 3.0).abs() < 1e-15);
+        }
+        let aima = env.clone().with_slip(Slip::Aima).unwrap();
+        assert_eq!(prob(&aima, 4, right), 0.8);
+        assert_eq!(prob(&aima, 4, up), 0.1);
+        assert_eq!(prob(&aima, 4, left), 0.0);
+        let u = env.clone().with_slip(Slip::Uniform(0.3)).unwrap();
+        assert!((prob(&u, 2, down) - 0.7).abs() < 1e-15);
+        assert!((prob(&u, 2, up) - 0.1).abs() < 1e-15);
+        // Stay is deterministic under every preset.
+        assert_eq!(sps.successors(s, 0), &[(s, 1.0)]);
+        // Corner (1, 1): up and left both stay, so they merge.
+        let corner = env.state(1, 1);
+        let succ = sps.successors(corner, 1);
+        assert_eq!(
+            succ.iter().map(|x| x.0).collect::<Vec<_>>(),
+            vec![corner, env.state(1, 2), env.state(2, 1)]
+        );
+        assert!((succ[0].1 - (2.0 / 3.0 + 1.0 / 9.0)).abs() < 1e-15);
+        for e in [&sps, &fl, &aima, &u] {
+            assert!(!e.is_deterministic());
+            let p = e.transition_matrix();
+            for i in 0..p.nrows() {
+                let sum: f64 = (0..p.ncols()).map(|j| p[(i, j)]).sum();
+                assert!((sum - 1.0).abs() < 1e-15, "row {i} sums to {sum}");
+            }
+            for st in 0..e.n_states() {
+                for a in 0..N_ACTIONS {
+                    let succ = e.successors(st, a);
+                    assert!(succ.windows(2).all(|w| w[0].0 < w[1].0));
+                    assert!(succ.iter().all(|x| x.1 > 0.0));
+                    if !e.is_free(st) {
+                        assert_eq!(succ, &[(st, 1.0)]);
+                    }
+                }
+            }
+        }
+        // Terminal cells stay absorbing under slip.
+        let ep = GridWorld::from_map_str("#####\n#S T#\n#####")
+            .unwrap()
+            .with_slip(Slip::Sps1999)
+            .unwrap();
+        let t = ep.state(1, 3);
+        assert!((0..N_ACTIONS).all(|a| ep.successors(t, a) == [(t, 1.0)]));
+    }
+
+    #[test]
+    fn deterministic_and_zero_slip_match_next_state() {
+        let env = GridWorld::four_room();
+        let zero = env.clone().with_slip(Slip::Uniform(0.0)).unwrap();
+        for e in [&env, &zero] {
+            assert!(e.is_deterministic());
+            for s in 0..e.n_states() {
+                for a in 0..N_ACTIONS {
+                    assert_eq!(e.successors(s, a), &[(e.next_state(s, a), 1.0)]);
+                    assert_eq!(e.sample_next(s, a, 0.999), e.next_state(s, a));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn sample_next_follows_cumulative_probabilities() {
+        let env = GridWorld::four_room().with_slip(Slip::Aima).unwrap();
+        let s = env.state(3, 3);
+        // Successors of "right" ascending: up (0.1), right (0.8), down (0.1).
+        let succ: Vec<usize> = env.successors(s, 4).iter().map(|x| x.0).collect();
+        assert_eq!(succ, vec![env.state(2, 3), env.state(3, 4), env.state(4, 3)]);
+        assert_eq!(env.sample_next(s, 4, 0.0), env.state(2, 3));
+        assert_eq!(env.sample_next(s, 4, 0.05), env.state(2, 3));
+        assert_eq!(env.sample_next(s, 4, 0.5), env.state(3, 4));
+        assert_eq!(env.sample_next(s, 4, 0.95), env.state(4, 3));
+        assert_eq!(env.sample_next(s, 4, 1.0 - 1e-17), env.state(4, 3));
+    }
+
+    #[test]
+    fn slip_parses_and_prints() {
+        for (text, slip) in [
+            ("none", Slip::None),
+            ("sps1999", Slip::Sps1999),
+            ("FrozenLake", Slip::FrozenLake),
+            ("aima", Slip::Aima),
+            ("0.25", Slip::Uniform(0.25)),
+        ] {
+            assert_eq!(text.parse::<Slip>().unwrap(), slip);
+            assert_eq!(slip.to_string().parse::<Slip>().unwrap(), slip);
+        }
+        for bad in ["1.5", "-0.1", "nan", "inf", "slippery", ""] {
+            let e = bad.parse::<Slip>().unwrap_err();
+            assert!(e.contains("slip"), "{bad}: {e}");
+        }
+        assert!(GridWorld::four_room().with_slip(Slip::Uniform(2.0)).is_err());
     }
 
     #[test]
