@@ -62,10 +62,11 @@ pub fn projected_reward_policy(
     optimal_policy(env, &projected, gamma)
 }
 
-/// Whether the dataset's transition table is the true dynamics: every free `(s, a)` is in it,
-/// with the true successor.
+/// Whether the dataset's transition table is the true dynamics: the dynamics are
+/// deterministic and every free `(s, a)` is in it, with the true successor.
 pub fn data_is_exact(env: &GridWorld, data: &Dataset) -> bool {
-    env.free_states()
+    env.is_deterministic()
+        && env.free_states()
         .iter()
         .all(|&s| (0..N_ACTIONS).all(|a| data.next_of(s, a) == Some(env.next_state(s, a))))
 }

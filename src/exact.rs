@@ -16,11 +16,13 @@
 //!
 //! # How it is computed
 //!
-//! `P` is a 0/1 selection matrix (row `(s, a)` is `e_{next(s,a)}`), the free states form a
-//! closed class and every wall is an absorbing self-loop. So `R = (I - gamma P_pi)^{-1}` is
+//! Every successor of a free state is free (a move into a wall stays), so the free states form
+//! a closed class and every wall is an absorbing self-loop. So `R = (I - gamma P_pi)^{-1}` is
 //! block diagonal: `1/(1-gamma)` on each wall, and on the free states the inverse of the
 //! `F x F` block `A = I - gamma P_ff` (`F = 68` on the four-room map). Row `(s, a)` of `M^pi`
-//! is row `next(s, a)` of `R`: one small inverse, gathered by next state.
+//! is `sum_s' P(s'|s, a) R(s', :)`: one small inverse, gathered by next state when the
+//! dynamics are deterministic (`P` a 0/1 selection matrix), mixed over the successors of
+//! `(s, a)` under a slip preset.
 //!
 //! `A` is a row diagonally dominant M-matrix whose row sums are exactly `1 - gamma`. It is
 //! factorised `A = L U` without pivoting in the GTH style (Grassmann, Taksar & Heyman 1985;
@@ -30,16 +32,17 @@
 //! `A^{-1} = U^{-1} L^{-1}` are accurate entry by entry to a few ulps *whatever the
 //! conditioning*: the rows of `M^pi` sum to `1/(1-gamma)` within `2e-15` relative even at
 //! `gamma = 1 - 2^-53`, where a pivoted dense LU is off by 10 %. The free states
-//! are numbered row-major, so `A` is banded (bandwidth `b` = the largest index gap between
-//! neighbours, 9 on the four-room map); fill-in stays in the band and the inverse costs
-//! `O(F^2 b)`.
+//! are numbered row-major, so `A` is banded (bandwidth `b` = the largest index gap between a
+//! state and any of its successors, over every action and every slip outcome: 9 on the
+//! four-room map); fill-in stays in the band and the inverse costs `O(F^2 b)`.
 //!
 //! `Q*` is computed by policy iteration. A deterministic policy on deterministic dynamics is a
 //! functional graph (each state has one successor), so its exact evaluation is `O(S)`: on each
 //! cycle `c_0 -> ... -> c_{L-1} -> c_0`,
 //! `V(c_0) = sum_{k<L} gamma^k r(c_{k+1}) / (1 - gamma^L)` (with `1 - gamma^L` as
 //! `-expm1(L ln gamma)`), then `V(s) = r(s') + gamma V(s')` back along the cycle and the trees
-//! that feed it. A state switches action only when the gain exceeds a few ulps of the values
+//! that feed it. Under a slip preset each policy is evaluated by the banded GTH solve above
+//! (`O(F b^2)`). A state switches action only when the gain exceeds a few ulps of the values
 //! involved, so rounding alone does not make it switch. The result is then certified a
 //! posteriori:
 //! `|Q - Q*| <= B = gamma ||T V - V||_inf / (1 - gamma)` (`T` the Bellman optimality operator;
@@ -107,13 +110,25 @@ fn check_reward(env: &GridWorld, r: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// `sum_s' P(s'|s, a) f(s')`; exactly `f(next(s, a))` when (s, a) has one successor, so
+/// deterministic dynamics give bit-identical results to a plain gather.
+#[inline]
+pub fn expect(env: &GridWorld, s: usize, a: usize, f: impl Fn(usize) -> f64) -> f64 {
+    match env.successors(s, a) {
+        [(t, _)] => f(*t),
+        succ => succ.iter().map(|&(t, p)| p * f(t)).sum(),
+    }
+}
+
 /// `P_pi`, the `S x S` state transition matrix under `pi` (dense; for callers that need it).
 pub fn state_transition(env: &GridWorld, pi: &Policy) -> Mat<f64> {
     let n = env.n_states();
     let mut p_pi = Mat::zeros(n, n);
     for s in 0..n {
         for a in 0..N_ACTIONS {
-            p_pi[(s, env.next_state(s, a))] += pi[(s, a)];
+            for &(t, p) in env.successors(s, a) {
+                p_pi[(s, t)] += pi[(s, a)] * p;
+            }
         }
     }
     p_pi
@@ -137,8 +152,8 @@ impl<'a> FreeBlock<'a> {
         }
         let band = free
             .iter()
-            .flat_map(|&s| (0..N_ACTIONS).map(move |a| (s, a)))
-            .map(|(s, a)| index[s].abs_diff(index[env.next_state(s, a)]))
+            .flat_map(|&s| (0..N_ACTIONS).flat_map(move |a| env.successors(s, a)).map(move |e| (s, e.0)))
+            .map(|(s, t)| index[s].abs_diff(index[t]))
             .max()
             .unwrap_or(0);
         FreeBlock { free, index, band }
@@ -166,9 +181,11 @@ impl Resolvent {
         for (i, &s) in block.free.iter().enumerate() {
             let total: f64 = (0..N_ACTIONS).map(|a| pi[(s, a)]).sum();
             for a in 0..N_ACTIONS {
-                let j = block.index[env.next_state(s, a)];
-                if j != i {
-                    lu[i * n + j] += gamma * (pi[(s, a)] / total);
+                for &(t, p) in env.successors(s, a) {
+                    let j = block.index[t];
+                    if j != i {
+                        lu[i * n + j] += gamma * (pi[(s, a)] / total * p);
+                    }
                 }
             }
         }
@@ -265,15 +282,33 @@ pub fn successor_measure(env: &GridWorld, pi: &Policy, gamma: f64) -> Result<Mat
     let inv = Resolvent::new(env, &block, pi, gamma).inverse();
     let n = block.len();
     let rows = env.n_states() * N_ACTIONS;
-    // Free-state number of next(s, a) for every row; usize::MAX on wall rows.
-    let next_index: Vec<usize> = (0..rows)
-        .map(|row| block.index[env.next_state(row / N_ACTIONS, row % N_ACTIONS)])
-        .collect();
     let mut m = Mat::zeros(rows, env.n_states());
-    for (j, &t) in block.free.iter().enumerate() {
-        for (x, &i) in m.col_as_slice_mut(t).iter_mut().zip(&next_index) {
-            if i != usize::MAX {
-                *x = inv[i * n + j];
+    if env.is_deterministic() {
+        // Free-state number of next(s, a) for every row; usize::MAX on wall rows.
+        let next_index: Vec<usize> = (0..rows)
+            .map(|row| block.index[env.next_state(row / N_ACTIONS, row % N_ACTIONS)])
+            .collect();
+        for (j, &t) in block.free.iter().enumerate() {
+            for (x, &i) in m.col_as_slice_mut(t).iter_mut().zip(&next_index) {
+                if i != usize::MAX {
+                    *x = inv[i * n + j];
+                }
+            }
+        }
+    } else {
+        // Row (s, a) = sum_s' P(s'|s, a) R(s', :), over free s (walls below).
+        let mut row_buf = vec![0.0; n];
+        for &s in block.free {
+            for a in 0..N_ACTIONS {
+                row_buf.iter_mut().for_each(|x| *x = 0.0);
+                for &(t, p) in env.successors(s, a) {
+                    let i = block.index[t];
+                    axpy(p, &inv[i * n..(i + 1) * n], &mut row_buf);
+                }
+                let row = s * N_ACTIONS + a;
+                for (j, &t) in block.free.iter().enumerate() {
+                    m[(row, t)] = row_buf[j];
+                }
             }
         }
     }
@@ -307,7 +342,7 @@ pub fn v_pi(env: &GridWorld, pi: &Policy, gamma: f64, r: &[f64]) -> Result<Vec<f
         .map(|&s| {
             let total: f64 = (0..N_ACTIONS).map(|a| pi[(s, a)]).sum();
             (0..N_ACTIONS)
-                .map(|a| pi[(s, a)] / total * r[env.next_state(s, a)])
+                .map(|a| pi[(s, a)] / total * expect(env, s, a, |t| r[t]))
                 .sum()
         })
         .collect();
@@ -320,18 +355,41 @@ pub fn v_pi(env: &GridWorld, pi: &Policy, gamma: f64, r: &[f64]) -> Result<Vec<f
         .collect())
 }
 
-/// `Q^pi(s, a) = r(s') + gamma V^pi(s')` with `s'` the successor of (s, a).
+/// `Q^pi(s, a) = sum_s' P(s'|s, a) (r(s') + gamma V^pi(s'))`.
 pub fn q_pi(env: &GridWorld, pi: &Policy, gamma: f64, r: &[f64]) -> Result<Mat<f64>> {
     let v = v_pi(env, pi, gamma, r)?;
     Ok(q_from_values(env, r, gamma, &v))
 }
 
-/// `Q(s, a) = r(s') + gamma V(s')`, `s' = next(s, a)`.
+/// `Q(s, a) = sum_s' P(s'|s, a) (r(s') + gamma V(s'))`.
 fn q_from_values(env: &GridWorld, r: &[f64], gamma: f64, v: &[f64]) -> Mat<f64> {
     Mat::from_fn(env.n_states(), N_ACTIONS, |s, a| {
-        let t = env.next_state(s, a);
-        r[t] + gamma * v[t]
+        expect(env, s, a, |t| r[t] + gamma * v[t])
     })
+}
+
+/// Exact `V` of the deterministic policy `actions` under any dynamics: the `O(S)` functional
+/// graph walk when the dynamics are deterministic, the banded GTH solve otherwise.
+fn evaluate_actions(env: &GridWorld, actions: &[usize], r: &[f64], gamma: f64) -> Vec<f64> {
+    if env.is_deterministic() {
+        return evaluate_deterministic(env, actions, r, gamma);
+    }
+    let pi = Mat::from_fn(env.n_states(), N_ACTIONS, |s, a| {
+        f64::from(u8::from(actions[s] == a))
+    });
+    let block = FreeBlock::new(env);
+    let mut x: Vec<f64> = block
+        .free
+        .iter()
+        .map(|&s| expect(env, s, actions[s], |t| r[t]))
+        .collect();
+    Resolvent::new(env, &block, &pi, gamma).solve(&mut x);
+    (0..env.n_states())
+        .map(|s| match block.index[s] {
+            usize::MAX => r[s] / (1.0 - gamma),
+            i => x[i],
+        })
+        .collect()
 }
 
 /// Exact `V` of the deterministic policy `actions` (one action per state) on the functional
@@ -393,15 +451,13 @@ pub fn optimal_q(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
     check_reward(env, r)?;
     let n = env.n_states();
     let free = env.free_states();
-    let q_at = |v: &[f64], s: usize, a: usize| {
-        let t = env.next_state(s, a);
-        r[t] + gamma * v[t]
-    };
-    // Start from the myopic policy argmax_a r(next(s, a)).
+    let det = env.is_deterministic();
+    let q_at = |v: &[f64], s: usize, a: usize| expect(env, s, a, |t| r[t] + gamma * v[t]);
+    // Start from the myopic policy argmax_a E r(next(s, a)).
     let mut actions: Vec<usize> = (0..n)
-        .map(|s| policy::argmax((0..N_ACTIONS).map(|a| r[env.next_state(s, a)])))
+        .map(|s| policy::argmax((0..N_ACTIONS).map(|a| expect(env, s, a, |t| r[t]))))
         .collect();
-    let mut v = evaluate_deterministic(env, &actions, r, gamma);
+    let mut v = evaluate_actions(env, &actions, r, gamma);
     // Each sweep strictly improves the policy, so it stabilises in at most as many sweeps as
     // there are deterministic policies; in practice within the map's diameter.
     let max_sweeps = 10 * free.len() + 100;
@@ -410,11 +466,15 @@ pub fn optimal_q(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
         let mut changed = false;
         for &s in free {
             let best = policy::argmax((0..N_ACTIONS).map(|a| q_at(&v, s, a)));
-            let (t_best, t_now) = (env.next_state(s, best), env.next_state(s, actions[s]));
             // Switch only on a gain larger than a few ulps of the terms involved.
-            let margin = 4.0
-                * f64::EPSILON
-                * (r[t_best].abs() + v[t_best].abs() + r[t_now].abs() + v[t_now].abs());
+            let margin = if det {
+                let (t_best, t_now) = (env.next_state(s, best), env.next_state(s, actions[s]));
+                4.0 * f64::EPSILON
+                    * (r[t_best].abs() + v[t_best].abs() + r[t_now].abs() + v[t_now].abs())
+            } else {
+                let mag = |a: usize| expect(env, s, a, |t| r[t].abs() + v[t].abs());
+                8.0 * f64::EPSILON * (mag(best) + mag(actions[s]))
+            };
             if q_at(&v, s, best) > q_at(&v, s, actions[s]) + margin {
                 actions[s] = best;
                 changed = true;
@@ -424,7 +484,7 @@ pub fn optimal_q(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
             stable = true;
             break;
         }
-        v = evaluate_deterministic(env, &actions, r, gamma);
+        v = evaluate_actions(env, &actions, r, gamma);
     }
     let q = q_from_values(env, r, gamma, &v);
     certify(env, r, gamma, &v, stable)?;
@@ -441,9 +501,20 @@ fn certify(env: &GridWorld, r: &[f64], gamma: f64, v: &[f64], stable: bool) -> R
     for &s in free {
         let (mut best, mut best_err, mut upper) = (f64::NEG_INFINITY, 0.0, f64::NEG_INFINITY);
         for a in 0..N_ACTIONS {
-            let t = env.next_state(s, a);
-            let q = r[t] + gamma * v[t];
-            let err = f64::EPSILON * (r[t].abs() + v[t].abs());
+            let (q, err) = match env.successors(s, a) {
+                [(t, _)] => (r[*t] + gamma * v[*t], f64::EPSILON * (r[*t].abs() + v[*t].abs())),
+                // fl(sum_k p_k (r_k + gamma v_k)): at most (k + 2) rounding units of the
+                // magnitudes, k the number of successors.
+                succ => (
+                    succ.iter().map(|&(t, p)| p * (r[t] + gamma * v[t])).sum(),
+                    (succ.len() + 2) as f64
+                        * f64::EPSILON
+                        * succ
+                            .iter()
+                            .map(|&(t, p)| p * (r[t].abs() + v[t].abs()))
+                            .sum::<f64>(),
+                ),
+            };
             if q > best {
                 (best, best_err) = (q, err);
             }
@@ -530,14 +601,15 @@ pub fn occupancy_lp(env: &GridWorld, r: &[f64], gamma: f64) -> Result<OccupancyL
     for (i, &s) in free.iter().enumerate() {
         for a in 0..N_ACTIONS {
             let var = i * N_ACTIONS + a;
-            let t = env.next_state(s, a);
-            let j = index_of[t];
-            q[var] = -r[t]; // minimise the negated return
+            q[var] = -expect(env, s, a, |t| r[t]); // minimise the negated return
             let mut entries: Vec<(usize, f64)> = vec![(i, 1.0)];
-            if j == i {
-                entries[0].1 -= gamma;
-            } else {
-                entries.push((j, -gamma));
+            for &(t, p) in env.successors(s, a) {
+                let j = index_of[t];
+                if j == i {
+                    entries[0].1 -= gamma * p;
+                } else {
+                    entries.push((j, -gamma * p));
+                }
             }
             entries.sort_by_key(|e| e.0);
             for (row, val) in entries {

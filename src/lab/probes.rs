@@ -57,11 +57,13 @@ pub fn goal_of(task: &Task) -> Option<usize> {
 pub fn distances_to(env: &GridWorld, goal: usize) -> Vec<usize> {
     let n = env.n_states();
     let mut dist = vec![usize::MAX; n];
-    // Reverse edges: s -> next(s, a).
+    // Reverse edges: s -> s' for every successor of positive probability.
     let mut preds = vec![Vec::new(); n];
     for &s in env.free_states() {
         for a in 0..N_ACTIONS {
-            preds[env.next_state(s, a)].push(s);
+            for &(t, _) in env.successors(s, a) {
+                preds[t].push(s);
+            }
         }
     }
     dist[goal] = 0;

@@ -31,8 +31,10 @@
 //! row generation bounded), with `rbar(s, a) = r(s')` the arrival reward. The optimum is
 //! `V*(s0)`; the 68 programs are independent (the objective "return from the free start
 //! states" is their sum). The successor measure in the README's (Conventions) convention is
-//! `M(s, a, s+) = sum_{a+} D(s'; s+, a+)` with `s'` the successor of `(s, a)` (it counts
-//! `s_{t+1}` from `t = 0`), then `Q = M r` and the policy is greedy. 0 trainable parameters
+//! `M(s, a, s+) = sum_{s'} P(s'|s, a) sum_{a+} D(s'; s+, a+)` (it counts `s_{t+1}` from
+//! `t = 0`), then `Q = M r` and the policy is greedy. Under a slip preset the flow rows carry
+//! `P(s|s'', a'')` and `rbar(s, a) = sum_s' P(s'|s, a) r(s')`; stay stays deterministic, so the
+//! elimination of the stay coordinate is unchanged. 0 trainable parameters
 //! (the LP variables are solved, not trained; reported as 0).
 //!
 //! # Deviations
@@ -85,7 +87,8 @@ pub struct ExactPsm {
     /// Column of `w` for (free index, non-stay action).
     pub gamma: f64,
     pub row_generation: bool,
-    next: Vec<usize>,
+    /// Successor distribution of every row `s * A + a` (the true dynamics, slip included).
+    succ: Vec<Vec<(usize, f64)>>,
 }
 
 /// Per-task solution: `V*(s0)` per start and the measure.
@@ -106,8 +109,8 @@ impl ExactPsm {
         for (i, &s) in free.iter().enumerate() {
             index[s] = i;
         }
-        let next: Vec<usize> = (0..env.n_states() * N_ACTIONS)
-            .map(|r| env.next_state(r / N_ACTIONS, r % N_ACTIONS))
+        let succ: Vec<Vec<(usize, f64)>> = (0..env.n_states() * N_ACTIONS)
+            .map(|r| env.successors(r / N_ACTIONS, r % N_ACTIONS).to_vec())
             .collect();
         let n_w = nf * (N_ACTIONS - 1);
         let mut phi = Mat::zeros(nf * N_ACTIONS, n_w);
@@ -117,8 +120,9 @@ impl ExactPsm {
                 let col = i * (N_ACTIONS - 1) + (a - 1);
                 phi[(i * N_ACTIONS + a, col)] = 1.0;
                 phi[(i * N_ACTIONS, col)] -= inv;
-                let j = index[next[s * N_ACTIONS + a]];
-                phi[(j * N_ACTIONS, col)] += gamma * inv;
+                for &(t, p) in &succ[s * N_ACTIONS + a] {
+                    phi[(index[t] * N_ACTIONS, col)] += gamma * p * inv;
+                }
             }
         }
         ExactPsm {
@@ -126,7 +130,7 @@ impl ExactPsm {
             phi,
             gamma,
             row_generation,
-            next,
+            succ,
         }
     }
 
@@ -149,7 +153,9 @@ impl ExactPsm {
             for a in 0..N_ACTIONS {
                 let v = d[i * N_ACTIONS + a];
                 out[i] += v;
-                out[index[env.next_state(s, a)]] -= self.gamma * v;
+                for &(t, p) in env.successors(s, a) {
+                    out[index[t]] -= self.gamma * v * p;
+                }
             }
         }
         out
@@ -162,7 +168,10 @@ impl ExactPsm {
         let rbar: Vec<f64> = (0..n_rows)
             .map(|row| {
                 let (i, a) = (row / N_ACTIONS, row % N_ACTIONS);
-                r[self.next[self.free[i] * N_ACTIONS + a]]
+                match self.succ[self.free[i] * N_ACTIONS + a].as_slice() {
+                    [(t, _)] => r[*t],
+                    succ => succ.iter().map(|&(t, p)| p * r[t]).sum(),
+                }
             })
             .collect();
         let c: Vec<f64> = (0..self.phi.ncols())
@@ -229,9 +238,16 @@ impl ExactPsm {
         let mut measure = Mat::zeros(n_s * N_ACTIONS, n_s);
         for &s in &self.free {
             for a in 0..N_ACTIONS {
-                let j = index[self.next[s * N_ACTIONS + a]];
-                for (k, &t) in self.free.iter().enumerate() {
-                    measure[(s * N_ACTIONS + a, t)] = n_mat[(j, k)];
+                for &(t2, p) in &self.succ[s * N_ACTIONS + a] {
+                    let j = index[t2];
+                    for (k, &t) in self.free.iter().enumerate() {
+                        let row = s * N_ACTIONS + a;
+                        if p == 1.0 {
+                            measure[(row, t)] = n_mat[(j, k)];
+                        } else {
+                            measure[(row, t)] += p * n_mat[(j, k)];
+                        }
+                    }
                 }
             }
         }

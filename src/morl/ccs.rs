@@ -240,6 +240,13 @@ pub fn non_dominated(points: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
 /// The exact undiscounted Pareto front from the start cell (module doc).
 pub fn pareto_front_undiscounted(problem: &MoProblem) -> Result<Vec<Vec<f64>>> {
     let env = &problem.env;
+    if !env.is_deterministic() {
+        return Err(Error::Unsupported(format!(
+            "{}: the gamma = 1 Pareto front is not implemented for stochastic dynamics (slip {})",
+            problem.name,
+            env.slip()
+        )));
+    }
     let start = env.start().ok_or_else(|| {
         Error::Input(format!(
             "{}: the gamma = 1 front needs a start cell 'S' in the map",

@@ -469,6 +469,13 @@ pub fn run(
 ) -> Result<Run> {
     params.validate()?;
     crate::error::check_gamma(gamma)?;
+    if !problem.env.is_deterministic() {
+        return Err(Error::Unsupported(format!(
+            "{}: GPI-LS / GPI-PD learn a deterministic model; stochastic dynamics (slip {}) are not implemented",
+            problem.name,
+            problem.env.slip()
+        )));
+    }
     let n = problem.env.n_states();
     let m = problem.m();
     let mut agent = Agent {
