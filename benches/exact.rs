@@ -3,7 +3,8 @@
 //! free block vs a pivoted dense LU of `I - gamma P_pi`), `Q*` (policy iteration with `O(S)`
 //! evaluations vs value iteration to 1e-12 plus a dense polish), `V^pi` (banded vs dense) and
 //! the occupancy LP (clarabel). Four-room map, uniform policy, RNI task 0, fixed inputs, setup
-//! outside the timed closure, parameters in the id.
+//! outside the timed closure, parameters in the id. `large_map/`: the successor measure on
+//! `four-room:39`, deterministic and under the sps1999 slip.
 //!
 //! The numpy/scipy side, on the same machine, one thread each (numpy's dense
 //! `P @ inv(I - gamma P_pi)`, vectorised value iteration to 1e-12, scipy's HiGHS):
@@ -16,7 +17,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
-use urlab::env::GridWorld;
+use urlab::env::{GridWorld, Slip};
 use urlab::{exact, policy, tasks};
 
 #[path = "reference/dense.rs"]
@@ -54,6 +55,20 @@ fn bench_exact(c: &mut Criterion) {
             b.iter(|| exact::occupancy_lp(black_box(&env), black_box(r), gamma).unwrap())
         });
     }
+    // The largest scaled map (four-room:39, 1300 free cells, band 37), deterministic and under
+    // the sps1999 slip.
+    let mut group = c.benchmark_group("large_map");
+    group.sample_size(10);
+    let big = GridWorld::from_spec("four-room:39").unwrap();
+    let slip = big.clone().with_slip(Slip::Sps1999).unwrap();
+    for (name, env) in [("deterministic", &big), ("sps1999", &slip)] {
+        let pi = policy::uniform(env);
+        group.bench_function(
+            format!("successor_measure/banded_gth/four_room_39/{name}/uniform/gamma=0.99"),
+            |b| b.iter(|| exact::successor_measure(black_box(env), black_box(&pi), 0.99).unwrap()),
+        );
+    }
+    group.finish();
 }
 
 criterion_group!(benches, bench_exact);

@@ -7,6 +7,15 @@
 //! Touati & Ollivier (2021) is built in ([`FOUR_ROOM`]): 11x11, doors at (row, col) (2,5),
 //! (8,5), (5,2), (5,7), 68 free cells.
 //!
+//! Larger maps: `four-room:N` ([`four_room_text`], N odd, 11 <= N <= 39) is the same layout
+//! scaled: an `N x N` border, a full-height wall at column `m = (N-1)/2` and a full-width wall
+//! at row `m`, so four square rooms of side `w = (N-3)/2`; one-cell doors at the corresponding
+//! positions, offset `round(k (w-1) / 3)` into their room's side for the 11x11 offsets
+//! `k` = 1 (upper door of the vertical wall, both doors of the horizontal wall) and `k` = 2
+//! (lower door of the vertical wall). `four-room:11` is [`FOUR_ROOM`] exactly. A map spec
+//! ([`GridWorld::from_spec`], what `--map` takes) is `four-room`, `four-room:N` or the path of
+//! an ASCII map file.
+//!
 //! Conventions (the README's Conventions): state index `s = row * cols + col` over *all* cells (walls are
 //! states that are never visited); actions in the paper's order 0 stay, 1 up, 2 down, 3 left,
 //! 4 right; a move into a wall leaves the agent in place. The dense transition matrix `P` has
@@ -55,6 +64,41 @@ pub const FOUR_ROOM: &str = "\
 #         #
 #    #    #
 ###########";
+
+/// Smallest and largest side of a scaled four-room map.
+pub const FOUR_ROOM_SIDES: (usize, usize) = (11, 39);
+
+/// The ASCII text of the scaled four-room map `four-room:n` (module doc); an error unless `n`
+/// is odd and in [`FOUR_ROOM_SIDES`].
+pub fn four_room_text(n: usize) -> Result<String, String> {
+    let (lo, hi) = FOUR_ROOM_SIDES;
+    if n % 2 == 0 || !(lo..=hi).contains(&n) {
+        return Err(format!(
+            "the side {n} must be an odd number from {lo} to {hi}"
+        ));
+    }
+    let m = (n - 1) / 2;
+    let w = (n - 3) / 2;
+    let offset = |k: usize| (2 * k * (w - 1) + 3) / 6;
+    // Doors: (row, col).
+    let doors = [
+        (1 + offset(1), m),
+        (m + 1 + offset(2), m),
+        (m, 1 + offset(1)),
+        (m, m + 1 + offset(1)),
+    ];
+    let mut text = String::with_capacity(n * (n + 1));
+    for r in 0..n {
+        for c in 0..n {
+            let wall = r == 0 || c == 0 || r + 1 == n || c + 1 == n || r == m || c == m;
+            text.push(if wall && !doors.contains(&(r, c)) { '#' } else { ' ' });
+        }
+        if r + 1 < n {
+            text.push('\n');
+        }
+    }
+    Ok(text)
+}
 
 /// A malformed map: what is wrong and where (1-based row and column of the map text).
 #[derive(Debug, Clone, PartialEq)]
@@ -187,6 +231,62 @@ impl Slip {
     }
 }
 
+impl serde::Serialize for Slip {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Slip::Uniform(p) => ser.serialize_f64(*p),
+            other => ser.serialize_str(&other.to_string()),
+        }
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Slip {
+    fn deserialize<D: serde::Deserializer<'de>>(de: D) -> Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = Slip;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                write!(
+                    f,
+                    "a slip preset ({}) or a probability in [0, 1]",
+                    Slip::NAMES.join(", ")
+                )
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Slip, E> {
+                v.parse().map_err(E::custom)
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<Slip, E> {
+                Slip::Uniform(v).validate().map_err(E::custom)
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<Slip, E> {
+                self.visit_f64(v as f64)
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<Slip, E> {
+                self.visit_f64(v as f64)
+            }
+        }
+        de.deserialize_any(V)
+    }
+}
+
+/// The `[env]` profile section: the dynamics of the lab's map. At its defaults (deterministic
+/// moves) the section serialises empty, so a profile that does not set it resolves (and
+/// fingerprints) exactly as before the section existed.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvParams {
+    /// Slip preset: `none` (default), `sps1999`, `frozenlake`, `aima`, or a probability `p`.
+    #[serde(default, skip_serializing_if = "Slip::is_none")]
+    pub slip: Slip,
+}
+
+impl Slip {
+    /// Whether this is the default, deterministic preset.
+    pub fn is_none(&self) -> bool {
+        *self == Slip::None
+    }
+}
+
 impl fmt::Display for Slip {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -251,12 +351,39 @@ impl GridWorld {
             .map_err(|e| crate::error::Error::Input(format!("{}: {e}", path.display())))
     }
 
-    /// The map file `path`, or the built-in four-room map when there is none.
+    /// The map `spec` ([`GridWorld::from_spec`]), or the built-in four-room map when there is
+    /// none.
     pub fn from_map_or_four_room(path: Option<&Path>) -> crate::error::Result<Self> {
         match path {
-            Some(path) => Self::from_map_file(path),
+            Some(path) => match path.to_str() {
+                Some(spec) if spec.starts_with("four-room") && !path.is_file() => {
+                    Self::from_spec(spec)
+                }
+                _ => Self::from_map_file(path),
+            },
             None => Ok(Self::four_room()),
         }
+    }
+
+    /// A map spec, as `--map` takes it: `four-room` (the built-in map), `four-room:N` (the
+    /// scaled four-room, module doc) or the path of an ASCII map file. Errors name `--map`.
+    pub fn from_spec(spec: &str) -> crate::error::Result<Self> {
+        let bad = |m: String| crate::error::Error::Input(format!("--map {spec:?}: {m}"));
+        if spec == "four-room" {
+            return Ok(Self::four_room());
+        }
+        if let Some(side) = spec.strip_prefix("four-room:") {
+            let n: usize = side.trim().parse().map_err(|_| {
+                let (lo, hi) = FOUR_ROOM_SIDES;
+                bad(format!(
+                    "{side:?} is not a side length (use four-room:N, N odd from {lo} to {hi})"
+                ))
+            })?;
+            let text = four_room_text(n).map_err(bad)?;
+            return Self::from_map_str(&text).map_err(|e| bad(e.to_string()));
+        }
+        Self::from_map_file(Path::new(spec))
+            .map_err(|e| crate::error::Error::Input(format!("--map: {e}")))
     }
 
     /// Parses an ASCII map. Trailing blank lines are ignored; every other row must have the
@@ -482,6 +609,23 @@ impl GridWorld {
         }
         p
     }
+    /// The map as ASCII (`#` wall, ` ` free, `T` terminal, `S` start), rows joined by `\n`
+    /// with a final newline; [`GridWorld::from_map_str`] reads it back to the same map.
+    pub fn to_map_string(&self) -> String {
+        let mut text = String::with_capacity(self.rows * (self.cols + 1));
+        for s in 0..self.n_states() {
+            text.push(match (self.free[s], self.terminal[s], self.start == Some(s)) {
+                (false, _, _) => '#',
+                (true, true, _) => 'T',
+                (true, false, true) => 'S',
+                _ => ' ',
+            });
+            if (s + 1) % self.cols == 0 {
+                text.push('\n');
+            }
+        }
+        text
+    }
     /// One-hot observations over all cells: the `S x S` identity.
     pub fn observations(&self) -> Mat<f64> {
         Mat::identity(self.n_states(), self.n_states())
@@ -672,6 +816,34 @@ mod tests {
             assert!(e.contains("slip"), "{bad}: {e}");
         }
         assert!(GridWorld::four_room().with_slip(Slip::Uniform(2.0)).is_err());
+    }
+
+    #[test]
+    fn scaled_four_room_keeps_the_layout() {
+        assert_eq!(four_room_text(11).unwrap(), FOUR_ROOM);
+        assert_eq!(GridWorld::four_room().to_map_string(), format!("{FOUR_ROOM}\n"));
+        let env = GridWorld::from_spec("four-room:11").unwrap();
+        assert_eq!(env.free_mask(), GridWorld::four_room().free_mask());
+        for n in (11..=39).step_by(2) {
+            let env = GridWorld::from_spec(&format!("four-room:{n}")).unwrap();
+            assert_eq!((env.rows(), env.cols()), (n, n));
+            let w = (n - 3) / 2;
+            assert_eq!(env.free_states().len(), 4 * w * w + 4, "four-room:{n}");
+            let d = env.bfs_distances(env.state(1, 1));
+            assert!(env.free_states().iter().all(|&s| d[s] < usize::MAX), "{n}");
+        }
+        // The 39-side doors: offsets round(17/3) = 6 and round(34/3) = 11.
+        let env = GridWorld::from_spec("four-room:39").unwrap();
+        for (r, c) in [(7, 19), (31, 19), (19, 7), (19, 26)] {
+            assert!(env.is_free(env.state(r, c)), "door ({r},{c})");
+        }
+        assert!(env.n_states() <= MAX_STATES);
+        for bad in ["four-room:12", "four-room:9", "four-room:41", "four-room:x", "four-room:"] {
+            let e = GridWorld::from_spec(bad).unwrap_err().to_string();
+            assert!(e.contains("--map") && e.contains(bad), "{e}");
+        }
+        let e = GridWorld::from_spec("/nonexistent/map.txt").unwrap_err().to_string();
+        assert!(e.contains("--map") && e.contains("/nonexistent/map.txt"), "{e}");
     }
 
     #[test]

@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use urlab::env::Slip;
 use urlab::error::{Error, Result};
 use urlab::lab::tables::TableId;
 use urlab::lab::{self, Plan, RepCache, RunSpec};
@@ -56,9 +57,14 @@ struct RunArgs {
     /// default every row.
     #[arg(long, value_delimiter = ',')]
     rows: Option<Vec<String>>,
-    /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
+    /// A map: an ASCII map file ('#' wall, ' ' or '.' free) or four-room:N (N odd, 11..=39);
+    /// default the built-in four-room.
     #[arg(long)]
     map: Option<PathBuf>,
+    /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p
+    /// (the profile key `[env] slip`; default the profile's, deterministic).
+    #[arg(long, value_parser = parse_slip)]
+    slip: Option<Slip>,
 }
 
 impl RunArgs {
@@ -85,6 +91,9 @@ impl RunArgs {
         let mut profile = Profile::by_name(&self.profile)?;
         for s in &self.set {
             profile.set(s)?;
+        }
+        if let Some(slip) = self.slip {
+            profile.set(&format!("env.slip={slip}"))?;
         }
         Ok(profile)
     }
@@ -155,6 +164,10 @@ impl MoArgs {
     }
 }
 
+fn parse_slip(text: &str) -> std::result::Result<Slip, String> {
+    text.parse()
+}
+
 fn parse_shard(text: &str) -> std::result::Result<(usize, usize), String> {
     let (i, n) = text
         .split_once('/')
@@ -186,9 +199,13 @@ enum Command {
         /// A task-suite CSV (header `task,0,...,S-1`, then name and r(s) per row).
         #[arg(long)]
         tasks: PathBuf,
-        /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
+        /// A map: an ASCII map file ('#' wall, ' ' or '.' free) or four-room:N (N odd,
+        /// 11..=39); default the built-in four-room.
         #[arg(long)]
         map: Option<PathBuf>,
+        /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p.
+        #[arg(long, value_parser = parse_slip, default_value = "none")]
+        slip: Slip,
         #[arg(long)]
         out: PathBuf,
         #[arg(long, default_value_t = 0.99)]
@@ -199,11 +216,23 @@ enum Command {
         /// `uniform`, or a policy CSV (`s,0,1,2,3,4` header, then the state and 5 probabilities per row).
         #[arg(long, default_value = "uniform")]
         policy: String,
-        /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
+        /// A map: an ASCII map file ('#' wall, ' ' or '.' free) or four-room:N (N odd,
+        /// 11..=39); default the built-in four-room.
         #[arg(long)]
         map: Option<PathBuf>,
+        /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p.
+        #[arg(long, value_parser = parse_slip, default_value = "none")]
+        slip: Slip,
         #[arg(long, default_value_t = 0.99)]
         gamma: f64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write the ASCII of a map spec (four-room:N, N odd 11..=39, or a map file) to --out.
+    Map {
+        /// four-room, four-room:N or an ASCII map file.
+        #[arg(long)]
+        map: String,
         #[arg(long)]
         out: PathBuf,
     },
@@ -315,20 +344,32 @@ fn run(cli: Cli) -> Result<()> {
         Command::Oracle {
             tasks: path,
             map,
+            slip,
             out,
             gamma,
         } => {
-            let n = lab::export::oracle(&path, map.as_deref(), gamma, &out)?;
+            let n = lab::export::oracle(&path, map.as_deref(), slip, gamma, &out)?;
             say(&format!("wrote {} ({n} tasks)", out.display()));
         }
         Command::Measure {
             policy: which,
             map,
+            slip,
             gamma,
             out,
         } => {
-            lab::export::measure(&which, map.as_deref(), gamma, &out)?;
+            lab::export::measure(&which, map.as_deref(), slip, gamma, &out)?;
             say(&format!("wrote {}", out.display()));
+        }
+        Command::Map { map, out } => {
+            let env = lab::export::map(&map, &out)?;
+            say(&format!(
+                "wrote {} ({}x{}, {} free cells)",
+                out.display(),
+                env.rows(),
+                env.cols(),
+                env.free_states().len()
+            ));
         }
         Command::Reproduce {
             run,

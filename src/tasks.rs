@@ -59,6 +59,45 @@ impl Suite {
     }
 }
 
+/// Seed of the goal-task subsample on maps other than the built-in four-room.
+pub const GOAL_SAMPLE_SEED: u64 = 20_261_217;
+
+impl Suite {
+    /// A seeded sample of `n` distinct tasks, kept in suite order (all when `n == 0` or
+    /// `n >= len`).
+    pub fn sample(&self, n: usize, seed: u64) -> Suite {
+        let len = self.tasks.len();
+        if n >= len || n == 0 {
+            return self.clone();
+        }
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut idx: Vec<usize> = (0..len).collect();
+        // Partial Fisher-Yates: the first n positions are a uniform sample.
+        for i in 0..n {
+            let j = rng.random_range(i..len);
+            idx.swap(i, j);
+        }
+        let mut keep = idx[..n].to_vec();
+        keep.sort_unstable();
+        Suite {
+            name: self.name.clone(),
+            tasks: keep.into_iter().map(|i| self.tasks[i].clone()).collect(),
+        }
+    }
+}
+
+/// At most `n` goal tasks of `suite` on `env` (all when `n == 0`): on the built-in four-room
+/// layout the evenly spaced [`Suite::subset`] (what the committed quick results use); on any
+/// other map a seeded sample ([`Suite::sample`], [`GOAL_SAMPLE_SEED`]), since evenly spaced
+/// indices of row-major cells can line up with a larger map's walls and rooms.
+pub fn goal_subset_for(env: &GridWorld, suite: &Suite, n: usize) -> Suite {
+    if env.free_mask() == GridWorld::four_room().free_mask() {
+        suite.subset(n)
+    } else {
+        suite.sample(n, GOAL_SAMPLE_SEED)
+    }
+}
+
 /// The goal suite: one task per free cell.
 pub fn goal_suite(env: &GridWorld) -> Suite {
     let tasks = env

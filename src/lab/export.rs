@@ -6,9 +6,11 @@
 //! * Measure: `s,a,0,...,S-1`, one line per `(s, a)` (line `s * 5 + a` after the header): the
 //!   exact successor measure `M^pi(s, a, .)` over every state.
 //!
+//! * Map: the ASCII of a map spec (`four-room:N` or a map file), [`GridWorld::to_map_string`].
+//!
 //! Numbers are written with Rust's shortest round-tripping decimal (`{}`).
 
-use crate::env::{GridWorld, N_ACTIONS};
+use crate::env::{GridWorld, N_ACTIONS, Slip};
 use crate::error::{Result, check_gamma};
 use crate::exact;
 use crate::io::{CsvWriter, check_output};
@@ -40,10 +42,16 @@ pub fn oracle_csv(env: &GridWorld, suite: &Suite, gamma: f64) -> Result<CsvWrite
 
 /// `urlab oracle`: reads the suite `tasks` on the map (the four-room without one) and writes
 /// its oracle CSV to `out`. Returns the number of tasks.
-pub fn oracle(tasks_csv: &Path, map: Option<&Path>, gamma: f64, out: &Path) -> Result<usize> {
+pub fn oracle(
+    tasks_csv: &Path,
+    map: Option<&Path>,
+    slip: Slip,
+    gamma: f64,
+    out: &Path,
+) -> Result<usize> {
     check_output(out)?;
     check_gamma(gamma)?;
-    let env = GridWorld::from_map_or_four_room(map)?;
+    let env = GridWorld::from_map_or_four_room(map)?.with_slip(slip)?;
     let suite = tasks::read_csv(tasks_csv, env.n_states())?;
     oracle_csv(&env, &suite, gamma)?.write_to(out)?;
     Ok(suite.tasks.len())
@@ -74,10 +82,25 @@ pub fn measure_csv(env: &GridWorld, pi: &Policy, gamma: f64) -> Result<CsvWriter
 
 /// `urlab measure`: the successor measure of `which` (`uniform` or a policy CSV,
 /// [`policy::load`]) on the map (the four-room without one), written to `out`.
-pub fn measure(which: &str, map: Option<&Path>, gamma: f64, out: &Path) -> Result<()> {
+pub fn measure(
+    which: &str,
+    map: Option<&Path>,
+    slip: Slip,
+    gamma: f64,
+    out: &Path,
+) -> Result<()> {
     check_output(out)?;
     check_gamma(gamma)?;
-    let env = GridWorld::from_map_or_four_room(map)?;
+    let env = GridWorld::from_map_or_four_room(map)?.with_slip(slip)?;
     let pi = policy::load(&env, which)?;
     measure_csv(&env, &pi, gamma)?.write_to(out)
+}
+
+/// `urlab map`: the ASCII of the map `spec` ([`GridWorld::from_spec`]), written atomically to
+/// `out`. Returns the map.
+pub fn map(spec: &str, out: &Path) -> Result<GridWorld> {
+    check_output(out)?;
+    let env = GridWorld::from_spec(spec)?;
+    crate::io::write_atomic(out, env.to_map_string().as_bytes())?;
+    Ok(env)
 }

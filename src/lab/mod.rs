@@ -68,7 +68,8 @@ pub struct RunSpec {
     /// Suites to use instead of the committed/generated ones (goal, rni).
     pub goal_csv: Option<PathBuf>,
     pub rni_csv: Option<PathBuf>,
-    /// An ASCII map file instead of the built-in four-room map.
+    /// A map spec instead of the built-in four-room map: an ASCII map file or `four-room:N`
+    /// ([`GridWorld::from_spec`]). The dynamics come from the profile's `[env] slip`.
     pub map: Option<PathBuf>,
     /// Report progress on stderr: a bar with ETA on a terminal, one line per pair otherwise.
     pub show_progress: bool,
@@ -145,7 +146,8 @@ impl Plan {
             seen.push(*t);
             new
         });
-        let env = GridWorld::from_map_or_four_room(spec.map.as_deref())?;
+        let env = GridWorld::from_map_or_four_room(spec.map.as_deref())?
+            .with_slip(spec.profile.section::<crate::env::EnvParams>("env")?.slip)?;
         let data = Dataset::full_coverage(&env);
         let goal = match &spec.goal_csv {
             Some(p) => tasks::read_csv(p, env.n_states())?,
@@ -155,7 +157,7 @@ impl Plan {
             Some(p) => tasks::read_csv(p, env.n_states())?,
             None => tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED),
         };
-        let goal = goal.subset(spec.profile.goal_tasks);
+        let goal = tasks::goal_subset_for(&env, &goal, spec.profile.goal_tasks);
         let rni = rni.subset(spec.profile.rni_tasks);
         let mut suites = Vec::new();
         for (mut suite, name) in [(goal, "goal"), (rni, "rni")] {

@@ -23,7 +23,8 @@ pub fn fingerprint(bytes: &[u8]) -> String {
     format!("{h:016x}")
 }
 
-/// Fingerprint of a map: its dimensions and its free cells.
+/// Fingerprint of a map: its dimensions and its free cells, and its slip preset unless the
+/// dynamics are the default deterministic ones.
 pub fn map_fingerprint(env: &GridWorld) -> String {
     let mut text = format!("{}x{}\n", env.rows(), env.cols());
     for s in 0..env.n_states() {
@@ -31,6 +32,10 @@ pub fn map_fingerprint(env: &GridWorld) -> String {
         if (s + 1) % env.cols() == 0 {
             text.push('\n');
         }
+    }
+    // The dynamics, when not the default (so deterministic runs keep their fingerprint).
+    if env.slip() != crate::env::Slip::None {
+        text.push_str(&format!("slip {}\n", env.slip()));
     }
     fingerprint(text.as_bytes())
 }
