@@ -39,8 +39,8 @@ pub fn set_policy(sets: &[[bool; N_ACTIONS]]) -> Policy {
 /// Uniform over the optimal actions of the state reward `r` (on arrival) at `gamma`, by exact
 /// policy iteration on the true dynamics (`exact::optimal_q`).
 pub fn optimal_policy(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Policy> {
-    let q = exact::optimal_q(env, r, gamma)?;
-    Ok(set_policy(&exact::optimal_actions(&q)))
+    let (_, sets) = exact::optimal_q_and_actions(env, r, gamma)?;
+    Ok(set_policy(&sets))
 }
 
 /// The optimal policy of the projected reward `phi z`, `z` the minimum-norm least squares of

@@ -50,6 +50,17 @@
 //! `B <= CERTIFIED_FRACTION x` the optimality tolerance at every free state; otherwise it is an
 //! error.
 //!
+//! # Optimal actions
+//!
+//! [`optimal_q_and_actions`] marks `a` optimal at `s` when its computed gap
+//! `max_a' Q(s, a') - Q(s, a)` is at most `2 (B + e(s))`, `e(s)` the rounding of the computed
+//! `Q(s, .)`: the tolerance follows the certified error of `Q*`, not its magnitude, so it stays
+//! below the real action gaps as `gamma -> 1` (where `|Q*| ~ 1/(1-gamma)` and a relative
+//! tolerance would swallow them). An action inside the tolerance whose gap, recomputed as
+//! `Delta r + gamma Delta V`, is certainly non-zero is a real gap below what f64 resolves (for
+//! example every gap at `gamma = 1e-300`): the call refuses with a parameter error naming
+//! `gamma`.
+//!
 //! `optimal_q` and `occupancy_lp` refuse `gamma > GAMMA_MAX_Q_STAR` (see its doc for the
 //! measurement behind it); the successor measure and `V^pi` take any gamma in (0, 1).
 //!
@@ -447,6 +458,19 @@ fn evaluate_deterministic(env: &GridWorld, actions: &[usize], r: &[f64], gamma: 
 /// when the certified bound `B` on `|Q - Q*|` exceeds `CERTIFIED_FRACTION` of the optimality
 /// tolerance at some free state, or when the values overflow.
 pub fn optimal_q(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
+    Ok(certified_q(env, r, gamma)?.q)
+}
+
+/// `Q*` with the values it came from and its certified error bound (module doc).
+struct CertifiedQ {
+    q: Mat<f64>,
+    v: Vec<f64>,
+    /// `B`: `|Q(s, a) - Q*(s, a)| <= B` before the rounding of `Q` itself, and
+    /// `||V - V*||_inf <= B / gamma`.
+    bound: f64,
+}
+
+fn certified_q(env: &GridWorld, r: &[f64], gamma: f64) -> Result<CertifiedQ> {
     check_q_star_gamma(gamma)?;
     check_reward(env, r)?;
     let n = env.n_states();
@@ -487,15 +511,15 @@ pub fn optimal_q(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<f64>> {
         v = evaluate_actions(env, &actions, r, gamma);
     }
     let q = q_from_values(env, r, gamma, &v);
-    certify(env, r, gamma, &v, stable)?;
-    Ok(q)
+    let bound = certify(env, r, gamma, &v, stable)?;
+    Ok(CertifiedQ { q, v, bound })
 }
 
 /// Certifies `V` as `V*` (module doc): `B = gamma ||T V - V||_inf / (1 - gamma)`, where each
 /// state's residual also covers the rounding of `T V` (`|fl(r + gamma v) - (r + gamma v)| <=
 /// eps (|r| + |v|)` for every action). An error when `B` exceeds `CERTIFIED_FRACTION` of the
-/// optimality tolerance at some free state, or when the values overflow.
-fn certify(env: &GridWorld, r: &[f64], gamma: f64, v: &[f64], stable: bool) -> Result<()> {
+/// optimality tolerance at some free state, or when the values overflow. Returns `B`.
+fn certify(env: &GridWorld, r: &[f64], gamma: f64, v: &[f64], stable: bool) -> Result<f64> {
     let free = env.free_states();
     let mut residual: f64 = 0.0;
     for &s in free {
@@ -544,15 +568,91 @@ fn certify(env: &GridWorld, r: &[f64], gamma: f64, v: &[f64], stable: bool) -> R
             )));
         }
     }
-    Ok(())
+    Ok(bound)
 }
 
-/// Tolerance for "optimal" (the README's Conventions): `1e-6 (1 + |max_a Q*(s,a)|)`.
+/// The largest magnitude of `Q*` allowed by the certificate: `1e-6 (1 + |max_a Q*(s,a)|)`.
+/// `Q*` is accepted only when its certified bound is a [`CERTIFIED_FRACTION`] of it.
 pub fn optimality_tol(max_q: f64) -> f64 {
     1e-6 * (1.0 + max_q.abs())
 }
 
-/// Optimal action sets: `opt[s][a]` iff `Q*(s,a) >= max_a' Q*(s,a') - tol`.
+/// Rounding of `fl(sum_k p_k f_k)` for `f = |r| + |v|` per successor: at most `(k + 2)` units
+/// of the magnitudes (`k` successors), the same bound the certificate uses.
+fn rounding(env: &GridWorld, s: usize, a: usize, f: impl Fn(usize) -> f64) -> f64 {
+    let succ = env.successors(s, a);
+    (succ.len() + 2) as f64 * f64::EPSILON * succ.iter().map(|&(t, p)| p * f(t)).sum::<f64>()
+}
+
+/// A discount as the user would type it: plain decimals, scientific below `1e-4`.
+fn fmt_gamma(gamma: f64) -> String {
+    if gamma < 1e-4 {
+        format!("{gamma:e}")
+    } else {
+        format!("{gamma}")
+    }
+}
+
+/// `Q*` and its optimal action sets, with the tolerance that follows the certified error of
+/// `Q*` (the README's Conventions, module doc "Optimal actions").
+///
+/// With `B` the certified bound and `e(s) = max_a (k + 2) eps E_{s'|s,a}(|r(s')| + |V(s')|)`
+/// the rounding of the computed `Q(s, .)`, every computed `Q(s, a)` lies within
+/// `B + e(s)` of `Q*(s, a)`, so `a` is optimal at `s` when
+/// `max_a' Q(s, a') - Q(s, a) <= tol(s) = 2 (B + e(s))`: every truly optimal action is in the
+/// set, and every action whose computed gap exceeds `tol(s)` is certainly suboptimal. An action
+/// kept within `tol(s)` is checked once more on the gap written as
+/// `Delta r + gamma Delta V` (expected arrival reward and expected next value against the best
+/// action's, without the cancellation of `r + gamma V`): when that is certainly non-zero, a real
+/// gap lies below what `Q*` resolves in f64, and the call refuses (a parameter error naming
+/// `gamma`) instead of calling a suboptimal action optimal.
+pub fn optimal_q_and_actions(
+    env: &GridWorld,
+    r: &[f64],
+    gamma: f64,
+) -> Result<(Mat<f64>, Vec<[bool; N_ACTIONS]>)> {
+    let CertifiedQ { q, v, bound } = certified_q(env, r, gamma)?;
+    let mut sets = Vec::with_capacity(env.n_states());
+    for s in 0..env.n_states() {
+        let best = policy::argmax((0..N_ACTIONS).map(|a| q[(s, a)]));
+        let max = q[(s, best)];
+        let e = (0..N_ACTIONS)
+            .map(|a| rounding(env, s, a, |t| r[t].abs() + v[t].abs()))
+            .fold(0.0, f64::max);
+        let tol = 2.0 * (bound + e);
+        let set: [bool; N_ACTIONS] = std::array::from_fn(|a| max - q[(s, a)] <= tol);
+        if env.is_free(s) {
+            for a in (0..N_ACTIONS).filter(|&a| set[a] && a != best) {
+                let dr = expect(env, s, best, |t| r[t]) - expect(env, s, a, |t| r[t]);
+                let dv = expect(env, s, best, |t| v[t]) - expect(env, s, a, |t| v[t]);
+                let gap = dr + gamma * dv;
+                let err = 2.0 * bound
+                    + 2.0 * (rounding(env, s, best, |t| r[t].abs()) + rounding(env, s, a, |t| r[t].abs()))
+                    + 2.0 * gamma * (rounding(env, s, best, |t| v[t].abs()) + rounding(env, s, a, |t| v[t].abs()));
+                if gap.abs() > err {
+                    let (row, col) = env.coords(s);
+                    return Err(Error::param(
+                        "mdp",
+                        "gamma",
+                        format!(
+                            "at gamma {} the action gaps of Q* are below what f64 resolves: at state {s} (row {row}, col {col}) {} is {gap:e} below {}, under the resolution {tol:e} of the certified Q* (error bound {bound:e}); use a discount further from 0 and 1",
+                            fmt_gamma(gamma),
+                            crate::env::ACTION_NAMES[a],
+                            crate::env::ACTION_NAMES[best],
+                        ),
+                    ));
+                }
+            }
+        }
+        sets.push(set);
+    }
+    Ok((q, sets))
+}
+
+/// Action sets of any `Q` table by the fixed-magnitude rule `Q(s,a) >= max_a' Q(s,a') -
+/// optimality_tol(max)`, for tables without a certificate (a learned `Q`, a test's dense
+/// solve). The lab's optimal sets come from [`optimal_q_and_actions`], whose tolerance follows
+/// the certified error; the two agree on the committed suites up to gamma 0.999.
 pub fn optimal_actions(q_star: &Mat<f64>) -> Vec<[bool; N_ACTIONS]> {
     (0..q_star.nrows())
         .map(|s| {

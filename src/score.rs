@@ -24,8 +24,7 @@ pub struct TaskTruth {
 
 impl TaskTruth {
     pub fn new(env: &GridWorld, task: &Task, gamma: f64) -> Result<Self> {
-        let q_star = exact::optimal_q(env, &task.reward, gamma)?;
-        let optimal = exact::optimal_actions(&q_star);
+        let (q_star, optimal) = exact::optimal_q_and_actions(env, &task.reward, gamma)?;
         let v_star: Vec<f64> = (0..env.n_states())
             .map(|s| {
                 (0..N_ACTIONS)

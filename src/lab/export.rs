@@ -2,7 +2,7 @@
 //!
 //! * Oracle: `task,s,a,q_star,optimal`, one line per task, free state and action: `Q*(s,a)`
 //!   and whether `a` is optimal (1) or not (0) under the lab's tolerance
-//!   ([`exact::optimal_actions`]).
+//!   ([`exact::optimal_q_and_actions`]).
 //! * Measure: `s,a,0,...,S-1`, one line per `(s, a)` (line `s * 5 + a` after the header): the
 //!   exact successor measure `M^pi(s, a, .)` over every state.
 //!
@@ -23,8 +23,7 @@ pub fn oracle_csv(env: &GridWorld, suite: &Suite, gamma: f64) -> Result<CsvWrite
     let mut w = CsvWriter::new();
     w.record(["task", "s", "a", "q_star", "optimal"])?;
     for task in &suite.tasks {
-        let q = exact::optimal_q(env, &task.reward, gamma)?;
-        let opt = exact::optimal_actions(&q);
+        let (q, opt) = exact::optimal_q_and_actions(env, &task.reward, gamma)?;
         for &s in env.free_states() {
             for a in 0..N_ACTIONS {
                 w.record([
