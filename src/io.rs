@@ -92,6 +92,71 @@ pub fn check_output_dir(dir: &Path) -> Result<()> {
     }
 }
 
+/// An exclusive lock on an output directory: the file `DIR/.lock` holding the owner's process
+/// id, created with `create_new` (atomic), removed when the lock is dropped. A lock whose
+/// process no longer runs (a killed run) is taken over; one held by a running process is an
+/// error naming the directory and the process, so two runs into one directory never
+/// overwrite each other's results.
+pub struct DirLock {
+    path: std::path::PathBuf,
+}
+
+impl DirLock {
+    pub fn acquire(dir: &Path) -> Result<DirLock> {
+        check_output_dir(dir)?;
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        let path = dir.join(".lock");
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    f.write_all(format!("{}\n", std::process::id()).as_bytes())
+                        .map_err(|e| Error::io(&path, e))?;
+                    return Ok(DirLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let owner = std::fs::read_to_string(&path)
+                        .ok()
+                        .and_then(|t| t.trim().parse::<u32>().ok());
+                    let alive = match owner {
+                        Some(pid) => {
+                            pid == std::process::id()
+                                || !Path::new("/proc/self").exists()
+                                || Path::new("/proc").join(pid.to_string()).exists()
+                        }
+                        // Being written this instant, or not a lock of ours: leave it.
+                        None => true,
+                    };
+                    if alive {
+                        return Err(Error::Input(format!(
+                            "{}: another urlab run{} is writing this directory ({} exists); \
+                             wait for it to finish or choose another --out",
+                            dir.display(),
+                            owner.map(|p| format!(" (process {p})")).unwrap_or_default(),
+                            path.display()
+                        )));
+                    }
+                    let _ = std::fs::remove_file(&path);
+                }
+                Err(e) => return Err(Error::io(&path, e)),
+            }
+        }
+        Err(Error::Input(format!(
+            "{}: could not take the lock (another run took it first)",
+            path.display()
+        )))
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
 fn temp_path(path: &Path, file_name: &std::ffi::OsStr) -> std::path::PathBuf {
     path.with_file_name(format!(
         ".{}.{}.tmp",

@@ -120,6 +120,17 @@ impl RunArgs {
     }
 }
 
+/// Where `reproduce` computes by default: `runs/<profile>/` (not committed), compared at the
+/// end with the committed results of the profile ([`default_out_dir`]).
+fn run_dir(profile: &Profile) -> PathBuf {
+    PathBuf::from("runs").join(&profile.name)
+}
+
+/// Most worker threads `--jobs` accepts.
+const MAX_JOBS: usize = 256;
+
+/// The committed results of a profile (and the default output of every command but
+/// `reproduce`): results/ for the default profile, results/<profile>/ otherwise.
 fn default_out_dir(profile: &Profile) -> PathBuf {
     if profile.name == "default" {
         PathBuf::from("results")
@@ -207,8 +218,10 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Run the rows of the requested tables over seeds and write results/. Resumes from the
-    /// results on disk unless --fresh.
+    /// Run the rows of the requested tables over seeds into runs/<profile>/ (or --out), then
+    /// compare every record with the committed results (results/, results/<profile>/), writing
+    /// any differences to <out>/differences.csv. An interrupted run resumes (its journal
+    /// <out>/.journal); a finished one has nothing to do unless --fresh.
     Reproduce {
         #[command(flatten)]
         run: RunArgs,
@@ -222,7 +235,8 @@ enum Command {
         /// Run only shard i of n (e.g. 0/4) of the (learner, seed) groups; combine with `urlab merge`.
         #[arg(long, value_parser = parse_shard)]
         shard: Option<(usize, usize)>,
-        /// Ignore the results on disk and regenerate every selected row (default: resume).
+        /// Ignore the results in the output directory and recompute every selected row
+        /// (default: finish what an interrupted run left, keep what is done).
         #[arg(long)]
         fresh: bool,
     },
@@ -287,20 +301,34 @@ enum Command {
     },
 }
 
-/// Writes a line to stdout; a closed pipe (`urlab list | head -1`) ends the process quietly.
-fn say(line: &str) {
+/// Writes text to stdout; a closed pipe (`urlab list | head -1`) ends the process quietly,
+/// any other write error (a full disk) ends it with exit status 1 and a message on stderr.
+fn out(text: &str) {
     use std::io::Write;
-    if let Err(e) = writeln!(std::io::stdout().lock(), "{line}")
-        && e.kind() == std::io::ErrorKind::BrokenPipe
-    {
-        std::process::exit(0);
+    let mut stdout = std::io::stdout().lock();
+    match stdout.write_all(text.as_bytes()).and_then(|()| stdout.flush()) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
+        Err(e) => {
+            let _ = writeln!(std::io::stderr(), "urlab: writing to stdout: {e}");
+            std::process::exit(1);
+        }
     }
+}
+
+/// Writes a line to stdout ([`out`]).
+fn say(line: &str) {
+    out(&format!("{line}\n"));
 }
 
 fn run(cli: Cli) -> Result<()> {
     if let Some(jobs) = cli.jobs {
-        if jobs == 0 {
-            return Err(Error::param("urlab", "jobs", "must be at least 1"));
+        if jobs == 0 || jobs > MAX_JOBS {
+            return Err(Error::param(
+                "urlab",
+                "jobs",
+                format!("{jobs} is not in 1..={MAX_JOBS}"),
+            ));
         }
         rayon::ThreadPoolBuilder::new()
             .num_threads(jobs)
@@ -340,36 +368,23 @@ fn run(cli: Cli) -> Result<()> {
             if check {
                 return check_quick(&run);
             }
-            let spec = run.spec(shard, !dry_run, fresh)?;
+            let t0 = std::time::Instant::now();
+            let mut spec = run.spec(shard, !dry_run, fresh)?;
+            if run.out.is_none() {
+                spec.out_dir = run_dir(&spec.profile);
+            }
             let plan = Plan::build(spec)?;
+            let plan_s = t0.elapsed().as_secs_f64();
             if dry_run {
                 print_plan(&plan);
-                print!("{}", urlab::registry::profile_toml(&plan.spec.profile)?);
+                out(&urlab::registry::profile_toml(&plan.spec.profile)?);
                 return Ok(());
             }
-            let t0 = std::time::Instant::now();
-            let cache = RepCache::new();
-            lab::run(&plan, &cache)?;
-            for t in &plan.tables {
-                say(&format!(
-                    "wrote {} and its summary",
-                    plan.raw_path(t.id).display()
-                ));
-            }
-            say(&format!(
-                "{} trainings, {:.1}s",
-                cache.trainings().len(),
-                t0.elapsed().as_secs_f64()
-            ));
-            let both = [TableId::Three, TableId::Four]
-                .iter()
-                .all(|t| plan.table(*t).is_some());
-            if shard.is_none() && both {
-                draw_figures(&plan, &cache)?;
-            }
+            reproduce(&plan, plan_s, t0)?;
         }
         Command::Figures { run } => {
             let plan = Plan::build(run.spec(None, false, false)?)?;
+            lab::figures::check_results(&plan)?;
             draw_figures(&plan, &RepCache::new())?;
         }
         Command::Merge { run, shards } => {
@@ -396,7 +411,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Ablate { run } => {
             let spec = run.spec(None, true, false)?;
             let path = lab::ablations::run(&spec)?;
-            println!("wrote {}", path.display());
+            say(&format!("wrote {}", path.display()));
         }
         Command::Morl {
             mo,
@@ -411,13 +426,13 @@ fn run(cli: Cli) -> Result<()> {
             params.steps = steps.unwrap_or(params.steps);
             let out = out.unwrap_or_else(|| default_out_dir(&profile));
             for path in lab::morl::run(mo.problems(true)?, &params, mo.gamma, &out)? {
-                println!("wrote {}", path.display());
+                say(&format!("wrote {}", path.display()));
             }
         }
         Command::Ccs { mo, out } => {
             let problem = mo.problems(false)?.remove(0);
             lab::morl::write_ccs(&out, &problem, mo.gamma)?;
-            println!("wrote {}", out.display());
+            say(&format!("wrote {}", out.display()));
         }
         Command::List { markdown: true } => {
             for line in urlab::registry::markdown_table().lines() {
@@ -434,16 +449,92 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn draw_figures(plan: &Plan, cache: &RepCache) -> Result<()> {
-    for path in lab::figures::write_all(plan, cache)? {
-        say(&format!("wrote {}", path.display()));
+    for line in lab::figures::write_all(plan, cache)? {
+        say(&line);
+    }
+    Ok(())
+}
+
+/// `urlab reproduce`: runs the plan (resuming an interrupted run, or saying there is nothing
+/// to do), draws the figures, writes `cost.csv` and prints where the time went, then compares
+/// every record with the committed results of the profile.
+fn reproduce(plan: &Plan, plan_s: f64, t0: std::time::Instant) -> Result<()> {
+    let out_dir = &plan.spec.out_dir;
+    // Read before the run: the run may write into the committed directory itself.
+    let committed = lab::check::committed_for(plan, &default_out_dir(&plan.spec.profile));
+    let cache = RepCache::new();
+    let results = lab::run(plan, &cache)?;
+    if results.nothing_to_do {
+        say(&format!(
+            "{}: nothing to do, every selected record of this run is already there; --fresh recomputes them",
+            out_dir.display()
+        ));
+        return Ok(());
+    }
+    for t in &plan.tables {
+        say(&format!(
+            "wrote {} and its summary",
+            plan.raw_path(t.id).display()
+        ));
+    }
+    say(&format!(
+        "{} trainings, {:.1}s",
+        cache.trainings().len(),
+        t0.elapsed().as_secs_f64()
+    ));
+    let both = [TableId::Three, TableId::Four]
+        .iter()
+        .all(|t| plan.table(*t).is_some());
+    let t_fig = std::time::Instant::now();
+    if plan.spec.shard.is_none() && both {
+        draw_figures(plan, &cache)?;
+    }
+    let figures_s = t_fig.elapsed().as_secs_f64();
+    let mut cost = results.cost.clone();
+    cost.push(lab::cost::part("plan", plan_s));
+    cost.push(lab::cost::part("figures", figures_s));
+    cost.push(lab::cost::whole_run(t0.elapsed().as_secs_f64()));
+    lab::cost::write(out_dir, &cost)?;
+    for line in lab::cost::summary(&cost) {
+        say(&line);
+    }
+    say(&format!("wrote {}", lab::cost::path(out_dir).display()));
+    let diff_path = out_dir.join("differences.csv");
+    match committed {
+        Ok(committed) => {
+            let c = lab::check::compare_run(&committed, &results)?;
+            let origin: Vec<String> = committed
+                .iter()
+                .map(|(_, p, _)| p.display().to_string())
+                .collect();
+            if c.differences.is_empty() {
+                let _ = std::fs::remove_file(&diff_path);
+                say(&format!("{} (committed {})", c.line(), origin.join(", ")));
+            } else {
+                lab::check::write_differences(&diff_path, &c.differences)?;
+                say(&format!(
+                    "{} (committed {}); {} differences written to {}:",
+                    c.line(),
+                    origin.join(", "),
+                    c.differences.len(),
+                    diff_path.display()
+                ));
+                for line in lab::check::describe(&c.differences, 10) {
+                    say(&line);
+                }
+            }
+        }
+        Err(why) => say(&format!("not compared with committed results: {why}")),
     }
     Ok(())
 }
 
 /// The plan on stderr, so that `--dry-run`'s stdout is the resolved profile alone (TOML).
 fn print_plan(plan: &Plan) {
+    use std::io::Write;
+    let mut err = std::io::stderr().lock();
     for line in lab::describe::plan(plan) {
-        eprintln!("{line}");
+        let _ = writeln!(err, "{line}");
     }
 }
 

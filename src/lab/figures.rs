@@ -531,13 +531,16 @@ mod tests {
 /// Writes every figure into `<out>/figures/`: `fig2_pareto.svg` and `fig5_pareto.svg` from the
 /// raw results of Tables 3 and 4 found in the plan's output directory, and
 /// `measure_<learner>.svg` for every registered learner with a latent policy family, trained on
-/// seed 0 of the plan (taken from `cache` when the run trained it, trained once otherwise).
-pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<std::path::PathBuf>> {
+/// seed 0 of the plan: drawn from `cache` when the run trained it; otherwise an existing
+/// figure is kept (nothing is trained only to redraw it), and a missing one is drawn after a
+/// training announced on stderr. Returns one line per figure (`wrote PATH`, `kept PATH ...`).
+pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<String>> {
     use super::tables::TableId;
     use crate::contract::Caps;
     let results_dir = &plan.spec.out_dir;
     let dir = results_dir.join("figures");
-    let mut written = Vec::new();
+    let mut written: Vec<std::path::PathBuf> = Vec::new();
+    let mut kept: Vec<String> = Vec::new();
     for (table, fig) in [(TableId::Three, 2u8), (TableId::Four, 5)] {
         let records = super::report::read_raw(&plan.raw_path(table))?;
         let order: Vec<&str> = table.rows().iter().map(|r| r.label).collect();
@@ -579,13 +582,33 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<std:
         .iter()
         .filter(|e| e.caps.covers(Caps::LATENT))
     {
-        let trained = cache.get_or_train(plan, entry, 0)?;
+        let path = dir.join(format!("measure_{}.svg", entry.name));
+        let trained = match cache.cached(plan, entry, 0) {
+            Some(t) => t,
+            None if path.is_file() => {
+                kept.push(format!(
+                    "kept {} (this run did not train {} seed 0; delete the file to redraw it)",
+                    path.display(),
+                    entry.name
+                ));
+                continue;
+            }
+            None => {
+                use std::io::Write;
+                let _ = writeln!(
+                    std::io::stderr(),
+                    "training {} seed 0 to draw {} ...",
+                    entry.name,
+                    path.display()
+                );
+                cache.get_or_train(plan, entry, 0)?
+            }
+        };
         let Some(family) = trained.rep.latent() else {
             continue;
         };
         let mut rng = crate::rng::rng(0, &format!("figures/{}", entry.name));
         let zs: Vec<Vec<f64>> = (0..3).map(|_| family.sample_latent(&mut rng)).collect();
-        let path = dir.join(format!("measure_{}.svg", entry.name));
         measure_svg(
             &path,
             &format!(
@@ -602,5 +625,37 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<std:
         )?;
         written.push(path);
     }
-    Ok(written)
+    let mut lines: Vec<String> = written
+        .iter()
+        .map(|p| format!("wrote {}", p.display()))
+        .collect();
+    lines.extend(kept);
+    Ok(lines)
+}
+
+/// `urlab figures` draws from results on disk: Tables 3 and 4's raw CSVs must exist in the
+/// output directory and every record must carry the plan's provenance (same profile, gamma,
+/// map, suites and seeds as the arguments).
+pub fn check_results(plan: &super::Plan) -> Result<()> {
+    use super::tables::TableId;
+    for table in [TableId::Three, TableId::Four] {
+        let path = plan.raw_path(table);
+        let records = super::report::read_raw(&path)?;
+        if records.is_empty() {
+            return Err(Error::Input(format!(
+                "{}: no results to draw (run `urlab reproduce --out {}` first)",
+                path.display(),
+                plan.spec.out_dir.display()
+            )));
+        }
+        let origin = path.display().to_string();
+        for (i, r) in records.iter().enumerate() {
+            plan.provenance.check(
+                &r.provenance(),
+                &format!("{origin}, record {} (line {})", i + 1, i + 2),
+                "pass the arguments of the run that wrote them (--profile, --gamma, --seeds, ...)",
+            )?;
+        }
+    }
+    Ok(())
 }

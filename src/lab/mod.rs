@@ -22,9 +22,11 @@
 pub mod ablations;
 pub mod bench;
 pub mod check;
+pub mod cost;
 pub mod describe;
 pub mod export;
 pub mod figures;
+pub mod journal;
 pub mod morl;
 pub mod probes;
 pub mod provenance;
@@ -394,6 +396,17 @@ impl RepCache {
         Ok(trained)
     }
 
+    /// The representation of (learner, seed) if this cache holds it (no training).
+    pub fn cached(
+        &self,
+        plan: &Plan,
+        learner: &'static LearnerEntry,
+        seed: usize,
+    ) -> Option<Arc<Trained>> {
+        let key = Self::key(plan, learner, seed);
+        self.entries.lock().expect("cache lock").get(&key).cloned()
+    }
+
     /// Every training this cache ran, in order.
     pub fn trainings(&self) -> Vec<CacheKey> {
         self.trainings.lock().expect("cache lock").clone()
@@ -409,7 +422,8 @@ fn evaluate_pair(
     inference: &InferenceEntry,
     trained: &Trained,
     seed: usize,
-) -> Vec<Record> {
+) -> (Vec<Record>, cost::PairCost) {
+    let mut cost = cost::PairCost::default();
     let profile = &plan.spec.profile;
     let rep = trained.rep.as_ref();
     let base = Context {
@@ -426,17 +440,20 @@ fn evaluate_pair(
         r.train_s = Some(trained.train_s);
         r
     };
+    let t_prepare = Instant::now();
     let prepared = inference
         .build(profile)
         .and_then(|inf| inf.prepare(rep, &base));
+    cost.phase_train_s = t_prepare.elapsed().as_secs_f64();
     let prepared = match prepared {
         Ok(p) => p,
         Err(e) => {
-            return plan
+            let recs = plan
                 .suites
                 .iter()
                 .map(|(s, _)| record(&s.name, s.tasks.len(), Status::Failed(e.to_string())))
                 .collect();
+            return (recs, cost);
         }
     };
     let mut out = Vec::new();
@@ -454,6 +471,7 @@ fn evaluate_pair(
             let t0 = Instant::now();
             let inferred: Result<Inferred> = prepared.infer(task, &ctx);
             task_seconds.push(t0.elapsed().as_secs_f64());
+            cost.infer_s += t0.elapsed().as_secs_f64();
             let inferred = match inferred {
                 Ok(i) => i,
                 Err(Error::Unsupported(m)) => {
@@ -465,7 +483,10 @@ fn evaluate_pair(
                     break;
                 }
             };
-            match score::score(&plan.env, &inferred.policy, task, truth, plan.spec.gamma) {
+            let t_score = Instant::now();
+            let scored = score::score(&plan.env, &inferred.policy, task, truth, plan.spec.gamma);
+            cost.score_s += t_score.elapsed().as_secs_f64();
+            match scored {
                 Ok(s) => {
                     acc.push(s.accuracy);
                     ret.push(s.normalised_return);
@@ -475,7 +496,10 @@ fn evaluate_pair(
                     break;
                 }
             }
-            let ceiling = match prepared.ceiling(task, &ctx, &inferred) {
+            let t_ceiling = Instant::now();
+            let ceiling = prepared.ceiling(task, &ctx, &inferred);
+            cost.ceiling_s += t_ceiling.elapsed().as_secs_f64();
+            let ceiling = match ceiling {
                 Some(Ok(pi)) => Some(pi),
                 Some(Err(e)) => {
                     status = Status::Failed(format!("ceiling: {e}"));
@@ -483,11 +507,14 @@ fn evaluate_pair(
                 }
                 None => None,
             };
+            let t_probes = Instant::now();
             probes.add(&plan.env, task, truth, &inferred, ceiling.as_ref());
             for (name, pi) in &inferred.probe_policies {
                 probe_acc.push((name, score::accuracy(&plan.env, pi, truth)));
             }
+            cost.probes_s += t_probes.elapsed().as_secs_f64();
             params = params.max(inferred.trainable_params);
+            let t_sm = Instant::now();
             if let Some(m) = &inferred.predicted_measure
                 && let Ok(exact_m) = exact::successor_measure(
                     &plan.env,
@@ -497,6 +524,7 @@ fn evaluate_pair(
             {
                 sm_err.push(exact::measure_error(&plan.env, m, &exact_m));
             }
+            cost.sm_error_s += t_sm.elapsed().as_secs_f64();
         }
         let ok = status.is_ok();
         let mut r = record(&suite.name, suite.tasks.len(), status);
@@ -527,6 +555,7 @@ fn evaluate_pair(
                 diag.push_str(&format!(";{name}_acc={:.4}", v.iter().sum::<f64>() / n));
             }
             r.diagnostics = diag;
+            let t_curve = Instant::now();
             r.curve = probes::curve(
                 plan,
                 prepared.as_ref(),
@@ -535,15 +564,23 @@ fn evaluate_pair(
                 truths,
                 &base,
             );
+            cost.curve_s += t_curve.elapsed().as_secs_f64();
         }
         out.push(r);
     }
-    out
+    (out, cost)
 }
 
 /// Every record of one run, per requested table (table order, then seed, then suite).
 pub struct RunResults {
     pub tables: Vec<(TableId, Vec<Record>)>,
+    /// Every selected record was already in the output directory (no journal): nothing was
+    /// computed or written.
+    pub nothing_to_do: bool,
+    /// The journal of the interrupted run this one resumed.
+    pub resumed: Option<journal::Journal>,
+    /// The `cost.csv` lines written so far (pairs of this run and of the run it resumed).
+    pub cost: Vec<cost::CostRow>,
 }
 
 impl RunResults {
@@ -637,8 +674,24 @@ fn say(bar: &ProgressBar, line: &str) {
 /// Runs the plan, writing every table's raw CSV after each group and the summaries and
 /// Markdown at the end. Representations come from (and stay in) `cache`.
 pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
-    crate::io::check_output_dir(&plan.spec.out_dir)?;
+    let _lock = crate::io::DirLock::acquire(&plan.spec.out_dir)?;
     crate::io::sweep_temp_files(&plan.spec.out_dir);
+    let resumed = if plan.spec.fresh {
+        None
+    } else {
+        journal::read(plan)?
+    };
+    if let Some(j) = &resumed
+        && plan.spec.show_progress
+    {
+        let _ = writeln!(
+            std::io::stderr(),
+            "resuming the interrupted run in {} (tables {}, started at unix time {}; --fresh starts over)",
+            plan.spec.out_dir.display(),
+            j.tables,
+            j.started_unix
+        );
+    }
     let seeds = plan.spec.seeds;
     // Finished records on disk, per table.
     let mut kept: Vec<Vec<Record>> = Vec::new();
@@ -674,6 +727,7 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
     }
     // Fill rows from finished pairs, record unimplemented rows, and collect the groups to run.
     let mut groups: Vec<Group> = Vec::new();
+    let mut filled = 0usize;
     for seed in 0..seeds {
         for (ti, t) in plan.tables.iter().enumerate() {
             for pr in &t.rows {
@@ -703,6 +757,7 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
                 let key = (learner.name.to_string(), inference.name.to_string(), seed);
                 if let Some(recs) = finished.get(&key) {
                     kept[ti].extend(recs.iter().map(|r| r.relabelled(t.id, &pr.row)));
+                    filled += 1;
                     continue;
                 }
                 match groups
@@ -732,6 +787,57 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
         )
     });
     let total: usize = groups.iter().map(|g| g.phases.len()).sum();
+    let on_disk = plan.tables.iter().all(|t| {
+        let stem = t.id.stem();
+        ["csv", "md"].iter().all(|ext| {
+            plan.spec
+                .out_dir
+                .join(format!("{stem}.{ext}"))
+                .is_file()
+        }) && plan
+            .spec
+            .out_dir
+            .join(format!("{stem}_summary.csv"))
+            .is_file()
+    });
+    if groups.is_empty() && filled == 0 && resumed.is_none() && !plan.spec.fresh && on_disk {
+        let mut tables = Vec::new();
+        for (t, mut recs) in plan.tables.iter().zip(kept) {
+            report::sort_records(&mut recs, plan, t);
+            tables.push((t.id, recs));
+        }
+        return Ok(RunResults {
+            tables,
+            nothing_to_do: true,
+            resumed: None,
+            cost: Vec::new(),
+        });
+    }
+    journal::start(plan)?;
+    // An interrupted run's cost lines stay, but for the pairs computed again.
+    let cost_rows: Vec<cost::CostRow> = if resumed.is_some() {
+        cost::read(&plan.spec.out_dir)
+            .into_iter()
+            .filter(|c| {
+                c.part == "run"
+                    || (c.part == "pair"
+                        && !groups.iter().any(|g| {
+                            g.learner.name == c.learner
+                                && Some(g.seed) == c.seed
+                                && g.phases.iter().any(|p| p.name == c.inference)
+                        }))
+            })
+            .map(|mut c| {
+                if c.part == "run" {
+                    c.part = "run (interrupted)".into();
+                }
+                c
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let cost_shared = Mutex::new(cost_rows);
     let bar = if plan.spec.show_progress && std::io::stderr().is_terminal() {
         ProgressBar::new(total as u64)
     } else {
@@ -751,6 +857,7 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
         let trained = cache.get_or_train(plan, g.learner, g.seed);
         // The records of each phase, labelled with the first row that names the pair.
         let mut evaluated: Vec<(&'static str, Vec<Record>)> = Vec::new();
+        let mut group_cost: Vec<cost::CostRow> = Vec::new();
         for inf in &g.phases {
             let (t, row) = plan
                 .tables
@@ -758,9 +865,9 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
                 .flat_map(|t| t.rows.iter().map(move |r| (t.id, &r.row)))
                 .find(|(_, r)| r.learner == g.learner.name && r.inference == inf.name)
                 .expect("a group's phases come from table rows");
-            let recs = match &trained {
+            let (recs, pair_cost) = match &trained {
                 Ok(tr) => evaluate_pair(plan, t, row, inf, tr, g.seed),
-                Err(e) => plan
+                Err(e) => (plan
                     .suites
                     .iter()
                     .map(|(s, _)| {
@@ -775,9 +882,20 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
                         )
                     })
                     .collect(),
+                    cost::PairCost::default()),
             };
+            let labels = pair_labels(plan, g.learner.name, inf.name);
+            let first = group_cost.is_empty();
+            group_cost.push(pair_cost.row(
+                &labels,
+                g.learner.name,
+                inf.name,
+                g.seed,
+                first
+                    .then(|| trained.as_ref().ok().map(|t| t.train_s))
+                    .flatten(),
+            ));
             if plan.spec.show_progress {
-                let labels = pair_labels(plan, g.learner.name, inf.name);
                 say(&bar, &report::one_line(&labels, g.seed, &recs));
             }
             bar.inc(1);
@@ -815,9 +933,17 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
         for (t, recs) in plan.tables.iter().zip(&snapshot) {
             report::write_raw(&plan.raw_path(t.id), recs)?;
         }
+        let costs = {
+            let mut c = cost_shared.lock().expect("cost lock");
+            c.extend(group_cost);
+            c.clone()
+        };
+        cost::write(&plan.spec.out_dir, &costs)?;
         Ok(())
     })?;
     bar.finish_and_clear();
+    let cost_rows = cost_shared.into_inner().expect("cost lock");
+    cost::write(&plan.spec.out_dir, &cost_rows)?;
     let mut out = Vec::new();
     for (t, mut recs) in plan
         .tables
@@ -829,17 +955,34 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
         report::write_summary(plan, t, &recs)?;
         out.push((t.id, recs));
     }
-    Ok(RunResults { tables: out })
+    journal::finish(plan)?;
+    Ok(RunResults {
+        tables: out,
+        nothing_to_do: false,
+        resumed,
+        cost: cost_rows,
+    })
 }
 
 /// Merges shard outputs (raw CSVs of the same tables, profile and provenance) into one raw CSV,
 /// summary and Markdown per table in `plan.spec.out_dir`. Every record must carry the plan's
-/// provenance (an error names the field); a (row, seed, suite) present in two shards must agree
-/// outside measured times.
+/// provenance (an error names the field) and name a row of its table; a shard without records
+/// is refused; a (row, seed, suite) present in two shards must agree outside measured times.
+/// Nothing is written unless every table merges, and results of another run (another
+/// provenance) in the output directory are refused rather than replaced. With `--rows`, only
+/// the records of those rows are merged.
 pub fn merge(plan: &Plan, shard_dirs: &[PathBuf]) -> Result<RunResults> {
-    crate::io::check_output_dir(&plan.spec.out_dir)?;
-    let mut out = Vec::new();
+    let _lock = crate::io::DirLock::acquire(&plan.spec.out_dir)?;
+    let mut merged = Vec::new();
     for t in &plan.tables {
+        let target = plan.raw_path(t.id);
+        if let Some(r) = report::read_raw(&target)?.first() {
+            plan.provenance.check(
+                &r.provenance(),
+                &format!("{} (the output of another run)", target.display()),
+                "merge into another --out; merge does not replace another run's results",
+            )?;
+        }
         let mut records: Vec<Record> = Vec::new();
         for dir in shard_dirs {
             let path = dir.join(format!("{}.csv", t.id.stem()));
@@ -850,18 +993,39 @@ pub fn merge(plan: &Plan, shard_dirs: &[PathBuf]) -> Result<RunResults> {
                 )));
             }
             let origin = path.display().to_string();
-            for (i, r) in report::read_raw(&path)?.into_iter().enumerate() {
+            let shard = report::read_raw(&path)?;
+            if shard.is_empty() {
+                return Err(Error::Input(format!(
+                    "{origin}: holds no records; an empty shard is not a shard of this run"
+                )));
+            }
+            for (i, r) in shard.into_iter().enumerate() {
                 let at = format!("{origin}, record {} (line {})", i + 1, i + 2);
                 plan.provenance.check(
                     &r.provenance(),
                     &at,
                     "merge only shards of one run (same --gamma, --map, suites, --profile, --seeds)",
                 )?;
+                if r.table != t.id || !t.rows.iter().any(|p| p.row.label == r.row) {
+                    return Err(Error::Input(format!(
+                        "{at}: table {} row {:?} is not a row of table {}",
+                        r.table, r.row, t.id
+                    )));
+                }
+                if !plan.suites.iter().any(|(s, _)| s.name == r.suite) {
+                    return Err(Error::Input(format!(
+                        "{at}: suite {:?} is not a suite of this run",
+                        r.suite
+                    )));
+                }
                 if r.seed >= plan.spec.seeds {
                     return Err(Error::Input(format!(
                         "{at}: field seed is {} but the run has {} seeds",
                         r.seed, plan.spec.seeds
                     )));
+                }
+                if !plan.selected(&r.row) {
+                    continue;
                 }
                 match records
                     .iter()
@@ -879,9 +1043,18 @@ pub fn merge(plan: &Plan, shard_dirs: &[PathBuf]) -> Result<RunResults> {
             }
         }
         report::sort_records(&mut records, plan, t);
+        merged.push((t, records));
+    }
+    let mut out = Vec::new();
+    for (t, records) in merged {
         report::write_raw(&plan.raw_path(t.id), &records)?;
         report::write_summary(plan, t, &records)?;
         out.push((t.id, records));
     }
-    Ok(RunResults { tables: out })
+    Ok(RunResults {
+        tables: out,
+        nothing_to_do: false,
+        resumed: None,
+        cost: Vec::new(),
+    })
 }

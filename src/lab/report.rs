@@ -214,16 +214,185 @@ impl Record {
 
 /// Reads a raw CSV; a missing file is an empty list.
 pub fn read_raw(path: &Path) -> Result<Vec<Record>> {
-    if !path.exists() {
-        return Ok(Vec::new());
+    match std::fs::symlink_metadata(path) {
+        Err(_) => return Ok(Vec::new()),
+        // A FIFO or device would block or never end: results are regular files.
+        Ok(m) if !m.is_file() && !std::fs::metadata(path).is_ok_and(|m| m.is_file()) => {
+            return Err(Error::Input(format!(
+                "{}: exists and is not a regular file; results are read from regular files only \
+                 (choose another --out)",
+                path.display()
+            )));
+        }
+        Ok(_) => {}
     }
     let bytes = crate::io::read_input(path, crate::io::MAX_INPUT_BYTES)?;
     parse_raw(&bytes, &path.display().to_string())
 }
 
-/// Parses raw-CSV bytes; errors name `origin`, the line and the field.
+/// Parses raw-CSV bytes; errors name `origin`, the line and the field. The header must name
+/// every column of [`Record`] (in any order, none unknown, none twice) and the records must
+/// pass [`validate_records`].
 pub fn parse_raw(bytes: &[u8], origin: &str) -> Result<Vec<Record>> {
-    CsvReader::new(origin).deserialize(bytes)
+    check_raw_header(bytes, origin)?;
+    let records: Vec<Record> = CsvReader::new(origin).deserialize(bytes)?;
+    validate_records(&records, origin)?;
+    Ok(records)
+}
+
+/// The raw CSV's column names, in the order they are written.
+pub fn raw_columns() -> Vec<String> {
+    let row = TableRow {
+        label: "",
+        learner: "",
+        inference: "",
+        paper: None,
+    };
+    let prov = Provenance {
+        profile: String::new(),
+        gamma: 0.0,
+        map: String::new(),
+        goal_tasks: String::new(),
+        rni_tasks: String::new(),
+        profile_hash: String::new(),
+        seeds: 0,
+        version: String::new(),
+    };
+    let r = Record::empty(TableId::Three, &row, 0, "", 0, Status::Ok, &prov);
+    let bytes = csv_bytes(&[r]).unwrap_or_default();
+    let text = String::from_utf8_lossy(&bytes);
+    text.lines()
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .map(String::from)
+        .collect()
+}
+
+fn check_raw_header(bytes: &[u8], origin: &str) -> Result<()> {
+    let bytes = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+    if bytes.iter().all(u8::is_ascii_whitespace) {
+        return Ok(());
+    }
+    let mut reader = csv::ReaderBuilder::new().from_reader(bytes);
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(|e| Error::Input(format!("{origin}, line 1: {e}")))?
+        .iter()
+        .map(|h| h.trim().to_string())
+        .collect();
+    let want = raw_columns();
+    for (i, h) in header.iter().enumerate() {
+        if !want.contains(h) {
+            return Err(Error::Input(format!(
+                "{origin}, line 1, field {}: unknown column {h:?}; the raw CSV's columns are {}",
+                i + 1,
+                want.join(",")
+            )));
+        }
+        if header[..i].contains(h) {
+            return Err(Error::Input(format!(
+                "{origin}, line 1, field {}: column {h:?} appears twice",
+                i + 1
+            )));
+        }
+    }
+    if let Some(missing) = want.iter().find(|w| !header.contains(w)) {
+        return Err(Error::Input(format!(
+            "{origin}, line 1: no column {missing:?}; a raw CSV has every column of {}",
+            want.join(",")
+        )));
+    }
+    Ok(())
+}
+
+/// Values in range and keys unique: a record names a nonempty row, learner, inference and
+/// suite; `n_seeds` is at least 1 and above `seed`; each (table, row, seed, suite) appears
+/// once; an `ok` record has an accuracy; fractions (accuracy, ceiling, overshoot, the
+/// by-distance accuracies) lie in [0, 1], the other numbers are finite, and times and the SM
+/// error are not negative. Errors name `origin`, the line (header = line 1) and the column.
+pub fn validate_records(records: &[Record], origin: &str) -> Result<()> {
+    let mut seen: std::collections::HashMap<(TableId, &str, usize, &str), usize> =
+        std::collections::HashMap::new();
+    for (i, r) in records.iter().enumerate() {
+        let line = i + 2;
+        let bad = |col: &str, what: String| {
+            Error::Input(format!("{origin}, line {line}, column {col}: {what}"))
+        };
+        for (col, v) in [
+            ("row", &r.row),
+            ("learner", &r.learner),
+            ("inference", &r.inference),
+            ("suite", &r.suite),
+        ] {
+            if v.is_empty() {
+                return Err(bad(col, "is empty".into()));
+            }
+        }
+        if let Some(n) = r.n_seeds {
+            if n == 0 {
+                return Err(bad("n_seeds", "is 0".into()));
+            }
+            if r.seed >= n {
+                return Err(bad(
+                    "seed",
+                    format!("{} but the record says n_seeds {n}", r.seed),
+                ));
+            }
+        }
+        if r.is_ok() && r.accuracy.is_none() {
+            return Err(bad("accuracy", "is empty but the status is ok".into()));
+        }
+        let fractions = [
+            ("accuracy", r.accuracy),
+            ("ceiling", r.ceiling),
+            ("overshoot_frac", r.overshoot_frac),
+            ("acc_goal_near", r.acc_goal_near),
+            ("acc_goal_mid", r.acc_goal_mid),
+            ("acc_goal_far", r.acc_goal_far),
+        ];
+        for (col, v) in fractions {
+            if let Some(x) = v
+                && !(0.0..=1.0).contains(&x)
+            {
+                return Err(bad(col, format!("{x} is not in [0, 1]")));
+            }
+        }
+        let nonnegative = [
+            ("sm_error", r.sm_error),
+            ("inference_seconds_per_task", r.inference_seconds_per_task),
+            ("train_s", r.train_s),
+        ];
+        for (col, v) in nonnegative {
+            if let Some(x) = v
+                && !(x.is_finite() && x >= 0.0)
+            {
+                return Err(bad(col, format!("{x} is not a finite number >= 0")));
+            }
+        }
+        for (col, v) in [
+            ("normalised_return", r.normalised_return),
+            ("pred_return_ratio", r.pred_return_ratio),
+            ("gamma", r.gamma),
+        ] {
+            if let Some(x) = v
+                && !x.is_finite()
+            {
+                return Err(bad(col, format!("{x} is not a finite number")));
+            }
+        }
+        let key = (r.table, r.row.as_str(), r.seed, r.suite.as_str());
+        if let Some(first) = seen.insert(key, line) {
+            return Err(bad(
+                "row",
+                format!(
+                    "table {} row {} seed {} suite {} appears twice (lines {first} and {line})",
+                    r.table, r.row, r.seed, r.suite
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 pub fn write_raw(path: &Path, records: &[Record]) -> Result<()> {
@@ -682,44 +851,16 @@ pub fn deterministic_part(r: &Record) -> Record {
     r
 }
 
-/// Compares two runs byte for byte outside measured times; the error names the first difference.
-/// Records written before records carried their provenance (empty `urlab_version`) are
-/// compared on their results only.
+/// Compares two runs outside measured times ([`super::check::compare`]); the error names
+/// `origin`, the count of equal records and the first differences.
 pub fn compare_deterministic(expected: &[Record], actual: &[Record], origin: &str) -> Result<()> {
-    let expected: Vec<Record> = expected
-        .iter()
-        .enumerate()
-        .map(|(i, e)| match actual.get(i) {
-            Some(a) if e.urlab_version.is_empty() => Record {
-                gamma: a.gamma,
-                map_fingerprint: a.map_fingerprint.clone(),
-                goal_fingerprint: a.goal_fingerprint.clone(),
-                rni_fingerprint: a.rni_fingerprint.clone(),
-                profile_fingerprint: a.profile_fingerprint.clone(),
-                n_seeds: a.n_seeds,
-                urlab_version: a.urlab_version.clone(),
-                ..e.clone()
-            },
-            _ => e.clone(),
-        })
-        .collect();
-    let a = csv_bytes(&expected.iter().map(deterministic_part).collect::<Vec<_>>())?;
-    let b = csv_bytes(&actual.iter().map(deterministic_part).collect::<Vec<_>>())?;
-    if a == b {
+    let c = super::check::compare(expected, actual)?;
+    if c.differences.is_empty() {
         return Ok(());
     }
-    let (a, b) = (String::from_utf8_lossy(&a), String::from_utf8_lossy(&b));
-    for (i, (x, y)) in a.lines().zip(b.lines()).enumerate() {
-        if x != y {
-            return Err(Error::Failed(format!(
-                "{origin}, line {}: committed\n  {x}\nbut this run gives\n  {y}",
-                i + 1
-            )));
-        }
-    }
     Err(Error::Failed(format!(
-        "{origin}: committed results have {} lines, this run {}",
-        a.lines().count(),
-        b.lines().count()
+        "{origin}: {}; the first differences:\n{}",
+        c.line(),
+        super::check::describe(&c.differences, 5).join("\n")
     )))
 }
