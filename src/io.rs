@@ -17,7 +17,8 @@ use std::path::Path;
 /// Largest input file read (map, task suite, policy, raw results): 256 MiB.
 pub const MAX_INPUT_BYTES: u64 = 256 << 20;
 
-/// Reads a user-supplied file, refusing one larger than `max_bytes` before reading it.
+/// Reads a user-supplied file, refusing one larger than `max_bytes` before reading it (a
+/// regular file) or after reading `max_bytes + 1` bytes of it (a pipe or device).
 pub fn read_input(path: &Path, max_bytes: u64) -> Result<Vec<u8>> {
     let meta =
         std::fs::metadata(path).map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
@@ -34,8 +35,14 @@ pub fn read_input(path: &Path, max_bytes: u64) -> Result<Vec<u8>> {
             meta.len()
         )));
     }
-    let mut bytes =
-        std::fs::read(path).map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
+    // Special files and pipes report no size: read at most one byte past the limit.
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| {
+            use std::io::Read;
+            f.take(max_bytes.saturating_add(1)).read_to_end(&mut bytes)
+        })
+        .map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
     if bytes.len() as u64 > max_bytes {
         return Err(Error::Input(format!(
             "{}: larger than the limit of {max_bytes} bytes",

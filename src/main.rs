@@ -283,7 +283,7 @@ enum Command {
         /// Environment steps per run (default: the profile's).
         #[arg(long)]
         steps: Option<usize>,
-        /// quick | default | paper.
+        /// A built-in profile (quick | default | paper) or a profile file (its [morl] section).
         #[arg(long, default_value = "default")]
         profile: String,
         /// Output directory (default: results/ for the default profile, results/<profile>/ otherwise).
@@ -369,12 +369,13 @@ fn run(cli: Cli) -> Result<()> {
                 return check_quick(&run);
             }
             let t0 = std::time::Instant::now();
+            let plan_clock = lab::cost::Clock::start();
             let mut spec = run.spec(shard, !dry_run, fresh)?;
             if run.out.is_none() {
                 spec.out_dir = run_dir(&spec.profile);
             }
             let plan = Plan::build(spec)?;
-            let plan_s = t0.elapsed().as_secs_f64();
+            let plan_s = plan_clock.seconds();
             if dry_run {
                 print_plan(&plan);
                 out(&urlab::registry::profile_toml(&plan.spec.profile)?);
@@ -409,6 +410,13 @@ fn run(cli: Cli) -> Result<()> {
             say(&format!("wrote {}", out.display()));
         }
         Command::Ablate { run } => {
+            if run.rows.is_some() {
+                return Err(Error::param(
+                    "ablate",
+                    "rows",
+                    "ablate runs every ablation on the rows it affects; --rows is not supported",
+                ));
+            }
             let spec = run.spec(None, true, false)?;
             let path = lab::ablations::run(&spec)?;
             say(&format!("wrote {}", path.display()));
@@ -485,11 +493,11 @@ fn reproduce(plan: &Plan, plan_s: f64, t0: std::time::Instant) -> Result<()> {
     let both = [TableId::Three, TableId::Four]
         .iter()
         .all(|t| plan.table(*t).is_some());
-    let t_fig = std::time::Instant::now();
+    let t_fig = lab::cost::Clock::start();
     if plan.spec.shard.is_none() && both {
         draw_figures(plan, &cache)?;
     }
-    let figures_s = t_fig.elapsed().as_secs_f64();
+    let figures_s = t_fig.seconds();
     let mut cost = results.cost.clone();
     cost.push(lab::cost::part("plan", plan_s));
     cost.push(lab::cost::part("figures", figures_s));

@@ -125,7 +125,8 @@ impl Profile {
                 ),
             ));
         }
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        // Bounded, UTF-8 checked, a directory refused: errors name the file (exit 2).
+        let text = crate::io::read_text(path)?;
         let stem = path
             .file_stem()
             .and_then(|s| s.to_str())
@@ -149,7 +150,29 @@ impl Profile {
         })?;
         let mut profile = match doc.get("base") {
             Some(toml::Value::String(b)) => {
-                let mut p = Self::load(b, depth + 1)?;
+                // A base that is not a built-in name is a file beside this profile.
+                let base = match Path::new(file).parent() {
+                    Some(dir)
+                        if Self::builtin(b).is_none()
+                            && Path::new(b).is_relative()
+                            && !dir.as_os_str().is_empty()
+                            && Path::new(file).exists() =>
+                    {
+                        dir.join(b).display().to_string()
+                    }
+                    _ => b.clone(),
+                };
+                let line = key_lines(text).get(&(String::new(), "base".into())).copied();
+                let mut p = Self::load(&base, depth + 1).map_err(|e| match e {
+                    Error::Param { msg, .. } => Error::Input(format!(
+                        "{}: base: {msg}",
+                        Origin {
+                            file: file.into(),
+                            line
+                        }
+                    )),
+                    e => e,
+                })?;
                 p.name = name.to_string();
                 p.file = file.to_string();
                 p

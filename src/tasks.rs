@@ -198,8 +198,8 @@ pub fn write_committed(dir: &Path) -> Result<(std::path::PathBuf, std::path::Pat
     Ok((goal, rni))
 }
 
-/// Whether a first line is a header: more than half of its cells after the first are their
-/// state label (`0, 1, ..., S-1` in place). A header's labels are then checked one by one (an
+/// Whether a first line is a header: its first cell is `task`, or more than half of its cells
+/// after the first are their state label (`0, 1, ..., S-1` in place). A header's labels are then checked one by one (an
 /// error names the first wrong one), so `task`, `Task` or `name` in the first cell all work
 /// and a mislabelled header is an error rather than a bogus task.
 fn header_kind(fields: &[&str], n_states: usize, origin: &str) -> Result<bool> {
@@ -209,7 +209,9 @@ fn header_kind(fields: &[&str], n_states: usize, origin: &str) -> Result<bool> {
         .enumerate()
         .filter(|(j, l)| **l == j.to_string())
         .count();
-    if 2 * in_place <= labels.len().max(1) {
+    // A header: the name cell reads `task`, or most labels are in place.
+    let named = fields[0].eq_ignore_ascii_case("task");
+    if !named && 2 * in_place <= labels.len().max(1) {
         return Ok(false);
     }
     if labels.len() != n_states {
@@ -236,7 +238,9 @@ fn header_kind(fields: &[&str], n_states: usize, origin: &str) -> Result<bool> {
 
 /// Parses a suite CSV (see the module doc). `origin` names the source in errors. A UTF-8
 /// byte-order mark, CRLF line ends and blank lines are tolerated; task names may be quoted.
-/// The header (optional) is recognised by its cell labels `0..S-1`; rewards must be finite
+/// The header (optional) is the first line when its name cell is `task` or most labels are
+/// their state `0..S-1`; its labels must then be exactly
+/// `0..S-1`, and a header line repeated further down is an error. Rewards must be finite
 /// with `|r| <= MAX_ABS_REWARD`. A task whose reward is 1 on exactly one cell and 0
 /// elsewhere is recognised as a goal task.
 pub fn parse_csv(text: &str, n_states: usize, suite_name: &str, origin: &str) -> Result<Suite> {
@@ -252,6 +256,19 @@ pub fn parse_csv(text: &str, n_states: usize, suite_name: &str, origin: &str) ->
             if header_kind(&fields, n_states, origin)? {
                 continue;
             }
+        }
+        if fields[0].eq_ignore_ascii_case("task")
+            && fields[1..]
+                .iter()
+                .enumerate()
+                .filter(|(j, l)| **l == j.to_string())
+                .count()
+                * 2
+                > fields.len() - 1
+        {
+            return Err(Error::Input(format!(
+                "{origin}, line {line_no}: a header line again; the header is the first line only"
+            )));
         }
         if fields.len() != n_states + 1 {
             return Err(Error::Input(format!(

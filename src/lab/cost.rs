@@ -2,7 +2,8 @@
 //! output. Every value is a measured time (seconds), so `cost.csv` is never compared byte for
 //! byte.
 //!
-//! One line per part:
+//! Every part is measured in CPU-seconds of the thread doing it ([`Clock`]); the whole run
+//! also in wall time. One line per part:
 //! * `pair`: one (learner, inference, seed) this run evaluated, under the labels of every row
 //!   naming it (`rows`, `/`-separated): `train_s` the learner's training (on the first pair of
 //!   its (learner, seed) group only, since the group trains once), `phase_train_s` the
@@ -114,10 +115,44 @@ pub fn whole_run(wall_s: f64) -> CostRow {
     }
 }
 
-/// User + system CPU-seconds of this process, all threads (`/proc/self/stat` fields 14 and
-/// 15, in clock ticks of 1/100 s, the kernel's fixed `USER_HZ` for this file).
+/// A stopwatch of the calling thread's CPU time (`/proc/thread-self/stat`, 1/100 s ticks,
+/// so short intervals are sampled, and unbiased when summed); wall time where that file is
+/// not available. CPU time stays meaningful on a machine shared with other work.
+pub struct Clock {
+    wall: std::time::Instant,
+    cpu: Option<f64>,
+}
+
+impl Clock {
+    pub fn start() -> Clock {
+        Clock {
+            wall: std::time::Instant::now(),
+            cpu: thread_cpu_seconds(),
+        }
+    }
+    /// Seconds since [`Clock::start`].
+    pub fn seconds(&self) -> f64 {
+        match (self.cpu, thread_cpu_seconds()) {
+            (Some(a), Some(b)) => (b - a).max(0.0),
+            _ => self.wall.elapsed().as_secs_f64(),
+        }
+    }
+}
+
+/// User + system CPU-seconds of the calling thread.
+pub fn thread_cpu_seconds() -> Option<f64> {
+    stat_cpu_seconds("/proc/thread-self/stat")
+}
+
+/// User + system CPU-seconds of this process, all threads.
 pub fn process_cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    stat_cpu_seconds("/proc/self/stat")
+}
+
+/// User + system CPU-seconds from a `/proc` `stat` file (fields 14 and
+/// 15, in clock ticks of 1/100 s, the kernel's fixed `USER_HZ` for this file).
+fn stat_cpu_seconds(file: &str) -> Option<f64> {
+    let stat = std::fs::read_to_string(file).ok()?;
     // Fields after the command name (which may hold spaces) start at field 3.
     let rest = &stat[stat.rfind(')')? + 1..];
     let fields: Vec<&str> = rest.split_whitespace().collect();
@@ -175,7 +210,7 @@ pub fn summary(rows: &[CostRow]) -> Vec<String> {
         ("figures".into(), part("figures")),
     ];
     let total: f64 = parts.iter().map(|p| p.1).sum();
-    let mut out = vec!["where the time went (seconds of work, all threads):".to_string()];
+    let mut out = vec!["where the time went (CPU-seconds of the threads doing each part; cost.csv has every pair):".to_string()];
     for (name, s) in &parts {
         let share = if total > 0.0 { 100.0 * s / total } else { 0.0 };
         out.push(format!("  {name:<40} {s:>9.1}  {share:>5.1}%"));

@@ -440,11 +440,11 @@ fn evaluate_pair(
         r.train_s = Some(trained.train_s);
         r
     };
-    let t_prepare = Instant::now();
+    let t_prepare = cost::Clock::start();
     let prepared = inference
         .build(profile)
         .and_then(|inf| inf.prepare(rep, &base));
-    cost.phase_train_s = t_prepare.elapsed().as_secs_f64();
+    cost.phase_train_s = t_prepare.seconds();
     let prepared = match prepared {
         Ok(p) => p,
         Err(e) => {
@@ -469,9 +469,10 @@ fn evaluate_pair(
         for (k, (task, truth)) in suite.tasks.iter().zip(truths).enumerate() {
             let ctx = base.with_seed(derive_seed(base.seed, &format!("{}/{k}", suite.name)));
             let t0 = Instant::now();
+            let t_infer = cost::Clock::start();
             let inferred: Result<Inferred> = prepared.infer(task, &ctx);
             task_seconds.push(t0.elapsed().as_secs_f64());
-            cost.infer_s += t0.elapsed().as_secs_f64();
+            cost.infer_s += t_infer.seconds();
             let inferred = match inferred {
                 Ok(i) => i,
                 Err(Error::Unsupported(m)) => {
@@ -483,9 +484,9 @@ fn evaluate_pair(
                     break;
                 }
             };
-            let t_score = Instant::now();
+            let t_score = cost::Clock::start();
             let scored = score::score(&plan.env, &inferred.policy, task, truth, plan.spec.gamma);
-            cost.score_s += t_score.elapsed().as_secs_f64();
+            cost.score_s += t_score.seconds();
             match scored {
                 Ok(s) => {
                     acc.push(s.accuracy);
@@ -496,9 +497,9 @@ fn evaluate_pair(
                     break;
                 }
             }
-            let t_ceiling = Instant::now();
+            let t_ceiling = cost::Clock::start();
             let ceiling = prepared.ceiling(task, &ctx, &inferred);
-            cost.ceiling_s += t_ceiling.elapsed().as_secs_f64();
+            cost.ceiling_s += t_ceiling.seconds();
             let ceiling = match ceiling {
                 Some(Ok(pi)) => Some(pi),
                 Some(Err(e)) => {
@@ -507,14 +508,14 @@ fn evaluate_pair(
                 }
                 None => None,
             };
-            let t_probes = Instant::now();
+            let t_probes = cost::Clock::start();
             probes.add(&plan.env, task, truth, &inferred, ceiling.as_ref());
             for (name, pi) in &inferred.probe_policies {
                 probe_acc.push((name, score::accuracy(&plan.env, pi, truth)));
             }
-            cost.probes_s += t_probes.elapsed().as_secs_f64();
+            cost.probes_s += t_probes.seconds();
             params = params.max(inferred.trainable_params);
-            let t_sm = Instant::now();
+            let t_sm = cost::Clock::start();
             if let Some(m) = &inferred.predicted_measure
                 && let Ok(exact_m) = exact::successor_measure(
                     &plan.env,
@@ -524,7 +525,7 @@ fn evaluate_pair(
             {
                 sm_err.push(exact::measure_error(&plan.env, m, &exact_m));
             }
-            cost.sm_error_s += t_sm.elapsed().as_secs_f64();
+            cost.sm_error_s += t_sm.seconds();
         }
         let ok = status.is_ok();
         let mut r = record(&suite.name, suite.tasks.len(), status);
@@ -555,7 +556,7 @@ fn evaluate_pair(
                 diag.push_str(&format!(";{name}_acc={:.4}", v.iter().sum::<f64>() / n));
             }
             r.diagnostics = diag;
-            let t_curve = Instant::now();
+            let t_curve = cost::Clock::start();
             r.curve = probes::curve(
                 plan,
                 prepared.as_ref(),
@@ -564,7 +565,7 @@ fn evaluate_pair(
                 truths,
                 &base,
             );
-            cost.curve_s += t_curve.elapsed().as_secs_f64();
+            cost.curve_s += t_curve.seconds();
         }
         out.push(r);
     }
@@ -854,7 +855,9 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
     let write_lock = Mutex::new(());
     groups.par_iter().try_for_each(|g| -> Result<()> {
         bar.set_message(format!("training {} seed {}", g.learner.name, g.seed));
+        let t_train = cost::Clock::start();
         let trained = cache.get_or_train(plan, g.learner, g.seed);
+        let train_cpu = t_train.seconds();
         // The records of each phase, labelled with the first row that names the pair.
         let mut evaluated: Vec<(&'static str, Vec<Record>)> = Vec::new();
         let mut group_cost: Vec<cost::CostRow> = Vec::new();
@@ -891,9 +894,7 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
                 g.learner.name,
                 inf.name,
                 g.seed,
-                first
-                    .then(|| trained.as_ref().ok().map(|t| t.train_s))
-                    .flatten(),
+                first.then_some(train_cpu),
             ));
             if plan.spec.show_progress {
                 say(&bar, &report::one_line(&labels, g.seed, &recs));

@@ -36,7 +36,16 @@ pub fn ccs_csv(problem: &MoProblem, gamma: f64) -> Result<String> {
 /// Writes [`ccs_csv`] to `path` atomically (`urlab ccs`).
 pub fn write_ccs(path: &Path, problem: &MoProblem, gamma: f64) -> Result<()> {
     crate::io::check_output(path)?;
-    ccs_writer(problem, gamma)?.write_to(path)
+    let writer = ccs_writer(problem, gamma).map_err(|e| match e {
+        // The certificate of Q* fails at discounts too close to 1 for this map: a limit of
+        // the input, not a failure of the solver.
+        Error::Failed(m) if m.contains("cannot certify") => Error::Input(format!(
+            "{}: --gamma {gamma} is too close to 1 for this map ({m}); use a smaller discount",
+            problem.name
+        )),
+        e => e,
+    })?;
+    writer.write_to(path)
 }
 
 fn ccs_writer(problem: &MoProblem, gamma: f64) -> Result<CsvWriter> {
@@ -121,6 +130,13 @@ pub fn run(
     out_dir: &Path,
 ) -> Result<Vec<std::path::PathBuf>> {
     params.validate()?;
+    if params.seeds > super::MAX_SEEDS {
+        return Err(Error::param(
+            "morl",
+            "seeds",
+            format!("{} is not in 1..={}", params.seeds, super::MAX_SEEDS),
+        ));
+    }
     let mut results = Vec::new();
     for problem in problems {
         let ccs = exact_ccs(&problem, gamma)?;

@@ -193,6 +193,11 @@ impl Default for FbParams {
     }
 }
 
+/// Largest embedding dimension `fb.d` accepts.
+pub const MAX_D: usize = 4096;
+/// Largest hidden width `fb.hidden` accepts.
+pub const MAX_HIDDEN: usize = 8192;
+
 impl FbParams {
     pub fn validate(&self) -> Result<()> {
         let pos = |v: usize, f: &str| {
@@ -204,6 +209,15 @@ impl FbParams {
         };
         pos(self.d, "d")?;
         pos(self.hidden, "hidden")?;
+        for (v, f, max) in [(self.d, "d", MAX_D), (self.hidden, "hidden", MAX_HIDDEN)] {
+            if v > max {
+                return Err(Error::param(
+                    "fb",
+                    f,
+                    format!("{v} is above the limit of {max}"),
+                ));
+            }
+        }
         pos(self.layers, "layers")?;
         pos(self.steps, "steps")?;
         if self.batch < 2 {

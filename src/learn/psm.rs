@@ -202,6 +202,13 @@ impl Default for PsmParams {
     }
 }
 
+/// Largest codebook `psm.codes` accepts (each code keeps a fixed-point table of
+/// `5 S_free^2` values while fitting).
+pub const MAX_CODES: usize = 4096;
+
+/// Largest memory the codes' fixed-point tables may take (bytes).
+const MAX_TABLE_BYTES: f64 = 4e9;
+
 impl PsmParams {
     pub fn validate(&self) -> Result<()> {
         for (v, f) in [(self.d, "d"), (self.codes, "codes")] {
@@ -211,6 +218,20 @@ impl PsmParams {
         }
         if self.codes < 2 {
             return Err(Error::param("psm", "codes", "need at least 2 codes"));
+        }
+        if self.d > MAX_CODES {
+            return Err(Error::param(
+                "psm",
+                "d",
+                format!("{} is above the limit of {MAX_CODES}", self.d),
+            ));
+        }
+        if self.codes > MAX_CODES {
+            return Err(Error::param(
+                "psm",
+                "codes",
+                format!("{} is above the limit of {MAX_CODES} codes", self.codes),
+            ));
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return Err(Error::param("psm", "lr", "must be positive"));
@@ -531,6 +552,20 @@ impl PsmLearner {
             .collect();
         let d = p.d;
         let n_par = n_rows * nf;
+        let table_bytes = (p.codes as f64) * (n_par as f64) * 8.0;
+        if table_bytes > MAX_TABLE_BYTES {
+            return Err(Error::param(
+                "psm",
+                "codes",
+                format!(
+                    "{} codes on a map of {nf} free states need {:.1} GB of fixed-point tables, above \
+                     the limit of {:.1} GB; use fewer codes",
+                    p.codes,
+                    table_bytes / 1e9,
+                    MAX_TABLE_BYTES / 1e9
+                ),
+            ));
+        }
         let tables: Vec<Vec<f64>> = next_row
             .iter()
             .map(|nr| code_fixed_point(&next_col, nr, &rho_free, ctx.gamma))

@@ -17,8 +17,10 @@
 //!   a start cell) at `gamma = 1` over deterministic policies, by set-valued dynamic
 //!   programming: `F_0(s) = {0}` on terminals and empty elsewhere,
 //!   `F_k(s) = ND( union_a { R(s') + f : f in F_{k-1}(s') } )` with `s' = next(s, a)`, `ND` the
-//!   non-dominated filter, iterated `S` times (longer paths than `S` steps revisit a cell and are
-//!   dominated when every step costs something).
+//!   non-dominated filter, iterated to its fixed point (at most `S + 1` times: longer paths
+//!   than `S` steps revisit a cell and are dominated when every step costs something). A front
+//!   still changing after that (a rewarding cycle: unbounded returns) and a start cell that
+//!   reaches no terminal cell are errors.
 
 use super::{MoProblem, dot};
 use crate::error::{Error, Result};
@@ -262,7 +264,9 @@ pub fn pareto_front_undiscounted(problem: &MoProblem) -> Result<Vec<Vec<f64>>> {
         }
     };
     let mut front: Vec<Vec<Vec<f64>>> = (0..n).map(init).collect();
-    for _ in 0..n {
+    let mut settled = false;
+    // Simple paths have fewer than `n` steps: one more iteration confirms the fixed point.
+    for _ in 0..=n {
         let next: Vec<Vec<Vec<f64>>> = (0..n)
             .map(|s| {
                 if env.is_terminal(s) || !env.is_free(s) {
@@ -279,9 +283,24 @@ pub fn pareto_front_undiscounted(problem: &MoProblem) -> Result<Vec<Vec<f64>>> {
             })
             .collect();
         if next == front {
+            settled = true;
             break;
         }
         front = next;
+    }
+    if !settled {
+        return Err(Error::Input(format!(
+            "{}: the gamma = 1 front does not settle: a cycle that never reaches a terminal cell \
+             earns reward, so undiscounted returns are unbounded; use --gamma below 1",
+            problem.name
+        )));
+    }
+    if front[start].is_empty() {
+        return Err(Error::Input(format!(
+            "{}: no terminal cell 'T' is reachable from the start cell 'S', so no episode ends \
+             and the gamma = 1 front is empty; use --gamma below 1",
+            problem.name
+        )));
     }
     Ok(front[start].clone())
 }
