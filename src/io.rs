@@ -3,7 +3,8 @@
 //! * Output is atomic: every result file is written to a temporary file `.NAME.PID.tmp` beside
 //!   its target and renamed into place, so an interrupted run never leaves a half-written file.
 //!   The temporary file is removed when writing fails; one left by a killed process is swept
-//!   by the next run in that directory ([`sweep_temp_files`]).
+//!   by the next run in that directory ([`sweep_temp_files`]) and by the next write of the same
+//!   target.
 //! * An output path that exists and is not a regular file (a directory, FIFO, device node or
 //!   symlink) is refused: renaming over it would replace it.
 //! * Input files are read whole, after checking their size against a limit named in the error;
@@ -182,6 +183,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .file_name()
         .ok_or_else(|| Error::Input(format!("{}: not a file path", path.display())))?;
     let tmp = temp_path(path, file_name);
+    // Temp files of this target left by a killed process go with this write.
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    sweep_temps(dir, Some(&file_name.to_string_lossy()));
     let result = (|| -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -206,6 +213,11 @@ fn temp_owner(file_name: &str) -> Option<u32> {
 /// Returns how many were removed. Where process liveness cannot be checked (no `/proc`),
 /// nothing is removed: a concurrent run's temp file must survive.
 pub fn sweep_temp_files(dir: &Path) -> usize {
+    sweep_temps(dir, None)
+}
+
+/// [`sweep_temp_files`] for the temp files of one target name only.
+fn sweep_temps(dir: &Path, target: Option<&str>) -> usize {
     let proc_dir = Path::new("/proc");
     if !proc_dir.join("self").exists() {
         return 0;
@@ -219,6 +231,11 @@ pub fn sweep_temp_files(dir: &Path) -> usize {
         let Some(pid) = temp_owner(&name) else {
             continue;
         };
+        if let Some(t) = target
+            && !name.starts_with(&format!(".{t}."))
+        {
+            continue;
+        }
         let alive = pid == std::process::id() || proc_dir.join(pid.to_string()).exists();
         let regular = entry.file_type().is_ok_and(|t| t.is_file());
         if !alive && regular && std::fs::remove_file(entry.path()).is_ok() {

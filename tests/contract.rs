@@ -15,6 +15,29 @@ use urlab::registry::{self, InferenceEntry, LearnerEntry};
 use urlab::score::{self, TaskTruth};
 use urlab::tasks;
 
+/// The quick profile with every training shortened: the contract (capabilities, distributions,
+/// shapes, bounds, determinism) holds at any length of training, so short runs test it.
+fn contract_profile() -> Profile {
+    let mut p = Profile::quick();
+    for set in [
+        "fb.steps=60",
+        "one-step-fb.steps=60",
+        "sf.steps=50",
+        "dqn.q.steps=150",
+        "wm.q.steps=150",
+        "gcrl.q.steps=300",
+        "rl.q.steps=150",
+        "hilp.steps=200",
+        "acro.steps=150",
+        "csf.steps=150",
+        "diayn.rounds=4",
+        "psm.codes=64",
+    ] {
+        p.set(set).unwrap();
+    }
+    p
+}
+
 struct Fixture {
     env: GridWorld,
     data: Dataset,
@@ -37,7 +60,7 @@ impl Fixture {
         Fixture {
             env,
             data,
-            profile: Profile::quick(),
+            profile: contract_profile(),
             tasks,
             truths,
         }
@@ -121,40 +144,75 @@ impl Fixture {
     }
 }
 
-#[test]
-fn every_valid_pair_honours_the_contract_and_is_deterministic() {
+/// Every inference phase of `learner`: trained twice on one seed, each phase honours the
+/// contract and gives the same result on both trainings.
+fn honours_the_contract_and_is_deterministic(learner: &str) {
     let fx = Fixture::new();
-    let pairs = registry::valid_pairs();
-    assert!(!pairs.is_empty());
-    for learner in registry::LEARNERS {
-        let phases: Vec<&InferenceEntry> = pairs
-            .iter()
-            .filter(|(l, _)| l.name == learner.name)
-            .map(|(_, i)| *i)
-            .collect();
+    let learner = registry::learner(learner).expect("a registered learner");
+    let phases: Vec<&InferenceEntry> = registry::valid_pairs()
+        .iter()
+        .filter(|(l, _)| l.name == learner.name)
+        .map(|(_, i)| *i)
+        .collect();
+    assert!(
+        !phases.is_empty(),
+        "{} supports no inference phase",
+        learner.name
+    );
+    let first = fx.train(learner, 7);
+    let again = fx.train(learner, 7);
+    for inference in phases {
+        let a = fx.scores(first.as_ref(), learner, inference, 7);
         assert!(
-            !phases.is_empty(),
-            "{} supports no inference phase",
-            learner.name
+            a.iter().any(Option::is_some),
+            "{} + {} supports none of the sample tasks",
+            learner.name,
+            inference.name
         );
-        let first = fx.train(learner, 7);
-        let again = fx.train(learner, 7);
-        for inference in phases {
-            let a = fx.scores(first.as_ref(), learner, inference, 7);
-            assert!(
-                a.iter().any(Option::is_some),
-                "{} + {} supports none of the sample tasks",
-                learner.name,
-                inference.name
-            );
-            let b = fx.scores(again.as_ref(), learner, inference, 7);
-            assert_eq!(
-                a, b,
-                "{} + {}: same seed, different result",
-                learner.name, inference.name
-            );
-        }
+        let b = fx.scores(again.as_ref(), learner, inference, 7);
+        assert_eq!(
+            a, b,
+            "{} + {}: same seed, different result",
+            learner.name, inference.name
+        );
     }
+}
+
+/// One test per registered learner (they run in parallel), and a test that every registered
+/// learner has one.
+macro_rules! contract_tests {
+    ($($test:ident => $learner:literal),* $(,)?) => {
+        $(
+            #[test]
+            fn $test() {
+                honours_the_contract_and_is_deterministic($learner);
+            }
+        )*
+        #[test]
+        fn every_registered_learner_has_a_contract_test() {
+            let listed = [$($learner),*];
+            for l in registry::LEARNERS {
+                assert!(listed.contains(&l.name), "no contract test for learner {}", l.name);
+            }
+        }
+    };
+}
+
+contract_tests! {
+    contract_oracle => "oracle",
+    contract_one_step_exact => "one-step-exact",
+    contract_fb => "fb",
+    contract_one_step_fb => "one-step-fb",
+    contract_psm => "psm",
+    contract_psm_exact => "psm-exact",
+    contract_pvf => "pvf",
+    contract_dqn => "dqn",
+    contract_wm => "wm",
+    contract_gcrl => "gcrl",
+    contract_diayn => "diayn",
+    contract_hilp => "hilp",
+    contract_acro => "acro",
+    contract_csf => "csf",
 }
 
 #[test]

@@ -240,14 +240,24 @@ fn sf_regression_is_exact_least_squares_for_both_cumulants() {
 /// the fixed point: at `gamma = 0.99` the one-step TD needs far more target iterations (module
 /// doc). This pins the measure conversion (`rho / (1-gamma)`), the row index `s*5+a` and the
 /// counting of `s_{t+1}`: a wrong factor, index or an off-by-one in `t` fails it.
+// Both batch layouts, one test each (they run in parallel): state-major sweeps (the default)
+// and transition batches; trained at the context's discount (train_gamma unset) so that the
+// measure is checked at gamma 0.5.
 #[test]
-fn fb_predicts_exact_measure_of_its_own_policy() {
+fn fb_predicts_exact_measure_of_its_own_policy_with_sweeps() {
+    fb_predicts_exact_measure_of_its_own_policy(5);
+}
+
+#[test]
+fn fb_predicts_exact_measure_of_its_own_policy_with_transition_batches() {
+    fb_predicts_exact_measure_of_its_own_policy(0);
+}
+
+fn fb_predicts_exact_measure_of_its_own_policy(sweep_latents: usize) {
     let (env, data) = setup();
     let gamma = 0.5;
     let c = common::context(&env, &data, gamma, 5);
-    // Both batch layouts: state-major sweeps (the default) and transition batches; trained at
-    // the context's discount (train_gamma unset) so that the measure is checked at gamma 0.5.
-    for sweep_latents in [5, 0] {
+    {
         let p = fb::FbParams {
             d: 68,
             hidden: 128,
@@ -299,11 +309,20 @@ fn fb_predicts_exact_measure_of_its_own_policy() {
 /// its own greedy policy (measured 0.47-0.48 at this budget, bound 0.6), and on a fixed sample of
 /// goal tasks the policies beat the uniform policy's accuracy by a wide margin.
 #[test]
-fn sf_one_hot_is_exact_fb() {
+fn sf_one_hot_is_exact_fb_with_sweeps() {
+    sf_one_hot_is_exact_fb(5);
+}
+
+#[test]
+fn sf_one_hot_is_exact_fb_with_transition_batches() {
+    sf_one_hot_is_exact_fb(0);
+}
+
+fn sf_one_hot_is_exact_fb(sweep_latents: usize) {
     let (env, data) = setup();
     let gamma = 0.5;
     let c = common::context(&env, &data, gamma, 5);
-    for sweep_latents in [5, 0] {
+    {
         let p = sf::SfParams {
             hidden: 128,
             batch: 512,

@@ -9,12 +9,22 @@ use urlab::lab::tables::TableId;
 use urlab::lab::{self, Plan, RepCache, RunSpec, report};
 use urlab::profile::Profile;
 
+/// The quick profile with shorter trainings: these tests check the runner's plumbing (one
+/// training per learner, shards, resume, determinism), which holds at any training length.
+fn lab_profile() -> Profile {
+    let mut p = Profile::quick();
+    for set in ["sf.steps=40", "psm.codes=60", "diayn.rounds=3"] {
+        p.set(set).unwrap();
+    }
+    p
+}
+
 /// Cheap rows of both tables; `PVF+SF` is in both, `pvf` serves three rows, `psm` one.
 fn spec(out: PathBuf, shard: Option<(usize, usize)>) -> RunSpec {
     RunSpec {
         tables: vec![TableId::Three, TableId::Four],
         seeds: 2,
-        profile: Profile::quick(),
+        profile: lab_profile(),
         gamma: 0.99,
         out_dir: out,
         goal_csv: None,
