@@ -43,6 +43,8 @@ pub const FOUR_ROOM: &str = "\
 #[derive(Debug, Clone, PartialEq)]
 pub enum MapError {
     Empty,
+    /// The text starts with a blank line (a map starts with its first row).
+    LeadingBlank,
     Ragged {
         row: usize,
         len: usize,
@@ -72,6 +74,10 @@ impl fmt::Display for MapError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             MapError::Empty => write!(f, "map is empty"),
+            MapError::LeadingBlank => write!(
+                f,
+                "map row 1 is blank: a map starts with its first row of walls (remove the leading blank lines)"
+            ),
             MapError::Ragged { row, len, expected } => write!(
                 f,
                 "map row {row} has {len} characters, expected {expected} (rows must all have the same length)"
@@ -144,6 +150,9 @@ impl GridWorld {
             .collect();
         if lines.is_empty() || lines.iter().all(|l| l.is_empty()) {
             return Err(MapError::Empty);
+        }
+        if lines[0].trim().is_empty() {
+            return Err(MapError::LeadingBlank);
         }
         let cols = lines[0].chars().count();
         let rows = lines.len();

@@ -497,3 +497,22 @@ fn finding17_profiles_figures_and_read_only_outputs() {
         "no results to draw",
     );
 }
+
+#[test]
+fn finding17_leading_blank_map_lines_and_duplicate_objective_names() {
+    let map = tmp("blank-first.map");
+    std::fs::write(&map, "\n#####\n#   #\n#####\n").unwrap();
+    expect_error(
+        &["measure", "--map", s(&map), "--out", s(&tmp("b.csv"))],
+        2,
+        "map row 1 is blank",
+    );
+    let (map, tasks) = mo_files("dup", "#S.T#", |c| if c == 'T' { (1.0, 1.0) } else { (0.0, 0.0) });
+    let text = std::fs::read_to_string(&tasks).unwrap().replacen("s,a,b", "s,a,a", 1);
+    std::fs::write(&tasks, text).unwrap();
+    expect_error(
+        &["ccs", "--map", s(&map), "--tasks", s(&tasks), "--out", s(&tmp("d.csv"))],
+        2,
+        "named twice",
+    );
+}

@@ -968,13 +968,15 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
 /// Merges shard outputs (raw CSVs of the same tables, profile and provenance) into one raw CSV,
 /// summary and Markdown per table in `plan.spec.out_dir`. Every record must carry the plan's
 /// provenance (an error names the field) and name a row of its table; a shard without records
-/// is refused; a (row, seed, suite) present in two shards must agree outside measured times.
+/// in any of the tables is refused; a (row, seed, suite) present in two shards must agree outside measured times.
 /// Nothing is written unless every table merges, and results of another run (another
 /// provenance) in the output directory are refused rather than replaced. With `--rows`, only
 /// the records of those rows are merged.
 pub fn merge(plan: &Plan, shard_dirs: &[PathBuf]) -> Result<RunResults> {
     let _lock = crate::io::DirLock::acquire(&plan.spec.out_dir)?;
     let mut merged = Vec::new();
+    // Records per shard directory, over every table: a shard may hold none of one table.
+    let mut shard_records: Vec<(&PathBuf, usize)> = shard_dirs.iter().map(|d| (d, 0)).collect();
     for t in &plan.tables {
         let target = plan.raw_path(t.id);
         if let Some(r) = report::read_raw(&target)?.first() {
@@ -995,10 +997,8 @@ pub fn merge(plan: &Plan, shard_dirs: &[PathBuf]) -> Result<RunResults> {
             }
             let origin = path.display().to_string();
             let shard = report::read_raw(&path)?;
-            if shard.is_empty() {
-                return Err(Error::Input(format!(
-                    "{origin}: holds no records; an empty shard is not a shard of this run"
-                )));
+            if let Some(n) = shard_records.iter_mut().find(|(d, _)| *d == dir) {
+                n.1 += shard.len();
             }
             for (i, r) in shard.into_iter().enumerate() {
                 let at = format!("{origin}, record {} (line {})", i + 1, i + 2);
@@ -1045,6 +1045,17 @@ pub fn merge(plan: &Plan, shard_dirs: &[PathBuf]) -> Result<RunResults> {
         }
         report::sort_records(&mut records, plan, t);
         merged.push((t, records));
+    }
+    if let Some((dir, _)) = shard_records.iter().find(|(_, n)| *n == 0) {
+        return Err(Error::Input(format!(
+            "{}: holds no records of tables {}; an empty shard is not a shard of this run",
+            dir.display(),
+            plan.tables
+                .iter()
+                .map(|t| t.id.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
     }
     let mut out = Vec::new();
     for (t, records) in merged {

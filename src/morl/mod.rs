@@ -66,6 +66,13 @@ impl MoProblem {
                 "{name}: {m} objectives, expected 1 to {MAX_OBJECTIVES}"
             )));
         }
+        if let Some(k) = (1..m).find(|&k| objectives[..k].contains(&objectives[k])) {
+            return Err(Error::Input(format!(
+                "{name}: objective {:?} is named twice (objective {} and an earlier one)",
+                objectives[k],
+                k + 1
+            )));
+        }
         if rewards.len() != env.n_states() || rewards.iter().any(|r| r.len() != m) {
             return Err(Error::Input(format!(
                 "{name}: need {} reward vectors of length {m}",
