@@ -3,7 +3,8 @@
 //! * Output is atomic: every result file is written to a temporary file `.NAME.PID.tmp` beside
 //!   its target and renamed into place, so an interrupted run never leaves a half-written file.
 //!   The temporary file is removed when writing fails; one left by a killed process is swept
-//!   by the next run in that directory ([`sweep_temp_files`]).
+//!   by the next run in that directory ([`sweep_temp_files`]) and by the next write of the same
+//!   target.
 //! * An output path that exists and is not a regular file (a directory, FIFO, device node or
 //!   symlink) is refused: renaming over it would replace it.
 //! * Input files are read whole, after checking their size against a limit named in the error;
@@ -17,7 +18,8 @@ use std::path::Path;
 /// Largest input file read (map, task suite, policy, raw results): 256 MiB.
 pub const MAX_INPUT_BYTES: u64 = 256 << 20;
 
-/// Reads a user-supplied file, refusing one larger than `max_bytes` before reading it.
+/// Reads a user-supplied file, refusing one larger than `max_bytes` before reading it (a
+/// regular file) or after reading `max_bytes + 1` bytes of it (a pipe or device).
 pub fn read_input(path: &Path, max_bytes: u64) -> Result<Vec<u8>> {
     let meta =
         std::fs::metadata(path).map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
@@ -34,8 +36,14 @@ pub fn read_input(path: &Path, max_bytes: u64) -> Result<Vec<u8>> {
             meta.len()
         )));
     }
-    let mut bytes =
-        std::fs::read(path).map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
+    // Special files and pipes report no size: read at most one byte past the limit.
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| {
+            use std::io::Read;
+            f.take(max_bytes.saturating_add(1)).read_to_end(&mut bytes)
+        })
+        .map_err(|e| Error::Input(format!("{}: {e}", path.display())))?;
     if bytes.len() as u64 > max_bytes {
         return Err(Error::Input(format!(
             "{}: larger than the limit of {max_bytes} bytes",
@@ -92,6 +100,71 @@ pub fn check_output_dir(dir: &Path) -> Result<()> {
     }
 }
 
+/// An exclusive lock on an output directory: the file `DIR/.lock` holding the owner's process
+/// id, created with `create_new` (atomic), removed when the lock is dropped. A lock whose
+/// process no longer runs (a killed run) is taken over; one held by a running process is an
+/// error naming the directory and the process, so two runs into one directory never
+/// overwrite each other's results.
+pub struct DirLock {
+    path: std::path::PathBuf,
+}
+
+impl DirLock {
+    pub fn acquire(dir: &Path) -> Result<DirLock> {
+        check_output_dir(dir)?;
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        let path = dir.join(".lock");
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    f.write_all(format!("{}\n", std::process::id()).as_bytes())
+                        .map_err(|e| Error::io(&path, e))?;
+                    return Ok(DirLock { path });
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let owner = std::fs::read_to_string(&path)
+                        .ok()
+                        .and_then(|t| t.trim().parse::<u32>().ok());
+                    let alive = match owner {
+                        Some(pid) => {
+                            pid == std::process::id()
+                                || !Path::new("/proc/self").exists()
+                                || Path::new("/proc").join(pid.to_string()).exists()
+                        }
+                        // Being written this instant, or not a lock of ours: leave it.
+                        None => true,
+                    };
+                    if alive {
+                        return Err(Error::Input(format!(
+                            "{}: another urlab run{} is writing this directory ({} exists); \
+                             wait for it to finish or choose another --out",
+                            dir.display(),
+                            owner.map(|p| format!(" (process {p})")).unwrap_or_default(),
+                            path.display()
+                        )));
+                    }
+                    let _ = std::fs::remove_file(&path);
+                }
+                Err(e) => return Err(Error::io(&path, e)),
+            }
+        }
+        Err(Error::Input(format!(
+            "{}: could not take the lock (another run took it first)",
+            path.display()
+        )))
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
 fn temp_path(path: &Path, file_name: &std::ffi::OsStr) -> std::path::PathBuf {
     path.with_file_name(format!(
         ".{}.{}.tmp",
@@ -110,6 +183,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .file_name()
         .ok_or_else(|| Error::Input(format!("{}: not a file path", path.display())))?;
     let tmp = temp_path(path, file_name);
+    // Temp files of this target left by a killed process go with this write.
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    sweep_temps(dir, Some(&file_name.to_string_lossy()));
     let result = (|| -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -134,6 +213,11 @@ fn temp_owner(file_name: &str) -> Option<u32> {
 /// Returns how many were removed. Where process liveness cannot be checked (no `/proc`),
 /// nothing is removed: a concurrent run's temp file must survive.
 pub fn sweep_temp_files(dir: &Path) -> usize {
+    sweep_temps(dir, None)
+}
+
+/// [`sweep_temp_files`] for the temp files of one target name only.
+fn sweep_temps(dir: &Path, target: Option<&str>) -> usize {
     let proc_dir = Path::new("/proc");
     if !proc_dir.join("self").exists() {
         return 0;
@@ -147,6 +231,11 @@ pub fn sweep_temp_files(dir: &Path) -> usize {
         let Some(pid) = temp_owner(&name) else {
             continue;
         };
+        if let Some(t) = target
+            && !name.starts_with(&format!(".{t}."))
+        {
+            continue;
+        }
         let alive = pid == std::process::id() || proc_dir.join(pid.to_string()).exists();
         let regular = entry.file_type().is_ok_and(|t| t.is_file());
         if !alive && regular && std::fs::remove_file(entry.path()).is_ok() {
