@@ -18,6 +18,7 @@ pub mod lab;
 pub mod learn;
 pub mod morl;
 pub mod nn;
+pub mod npy;
 pub mod numerics;
 pub mod policy;
 pub mod profile;

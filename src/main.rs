@@ -193,10 +193,15 @@ enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = 0.99)]
         gamma: f64,
+        /// csv, or npy: Q* of shape (T, S, 5) in OUT and the optimal-action mask (0/1, same
+        /// shape) in OUT with .npy replaced by .optimal.npy.
+        #[arg(long, default_value = "csv")]
+        format: String,
     },
     /// The exact successor measure M^pi as CSV (header `s,a,0,...,S-1`; rows s*5 + a).
     Measure {
-        /// `uniform`, or a policy CSV (`s,0,1,2,3,4` header, then the state and 5 probabilities per row).
+        /// `uniform`, a policy NPY file (`.npy`, shape (S, 5)) or a policy CSV (`s,0,1,2,3,4`
+        /// header, then the state and 5 probabilities per row).
         #[arg(long, default_value = "uniform")]
         policy: String,
         /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
@@ -206,6 +211,50 @@ enum Command {
         gamma: f64,
         #[arg(long)]
         out: PathBuf,
+        /// csv, or npy: M^pi of shape (S*5, S), row s*5 + a.
+        #[arg(long, default_value = "csv")]
+        format: String,
+    },
+    /// Bring your own learner: score a policy array (NPY, shape (T, S, 5), one policy per task
+    /// of the suite, or (S, 5) for every task) with the lab's exact scorer into a record of
+    /// <out>/<table>.csv, with the provenance of the profile's rows.
+    Score {
+        /// The policy array (.npy).
+        #[arg(long)]
+        policies: PathBuf,
+        /// Row name (also the learner column; the inference column is `byo`).
+        #[arg(long)]
+        name: String,
+        /// goal or rni (the profile's subset of it).
+        #[arg(long, default_value = "goal")]
+        suite: String,
+        /// 3, 4 or beyond.
+        #[arg(long, default_value = "beyond")]
+        table: String,
+        /// The seed column of the record.
+        #[arg(long, default_value_t = 0)]
+        seed: usize,
+        /// A built-in profile (quick | default | paper) or a profile file.
+        #[arg(long, default_value = "default")]
+        profile: String,
+        #[arg(long, default_value_t = 0.99)]
+        gamma: f64,
+        /// The fingerprint of the suite the policies were computed for (e.g. Python's
+        /// `urlab.tasks.goal().fingerprint`); it must match the suite's.
+        #[arg(long)]
+        fingerprint: Option<String>,
+        /// Output directory of the table.
+        #[arg(long, default_value = "results/byo")]
+        out: PathBuf,
+        /// An ASCII map file; default the built-in four-room.
+        #[arg(long)]
+        map: Option<PathBuf>,
+        /// Use this goal suite CSV instead of the built-in one.
+        #[arg(long)]
+        goal_tasks: Option<PathBuf>,
+        /// Use this RNI suite CSV instead of the committed one.
+        #[arg(long)]
+        rni_tasks: Option<PathBuf>,
     },
     /// Run the rows of the requested tables over seeds and write results/. Resumes from the
     /// results on disk unless --fresh.
@@ -317,8 +366,10 @@ fn run(cli: Cli) -> Result<()> {
             map,
             out,
             gamma,
+            format,
         } => {
-            let n = lab::export::oracle(&path, map.as_deref(), gamma, &out)?;
+            let format = lab::export::Format::parse(&format)?;
+            let n = lab::export::oracle(&path, map.as_deref(), gamma, &out, format)?;
             say(&format!("wrote {} ({n} tasks)", out.display()));
         }
         Command::Measure {
@@ -326,9 +377,57 @@ fn run(cli: Cli) -> Result<()> {
             map,
             gamma,
             out,
+            format,
         } => {
-            lab::export::measure(&which, map.as_deref(), gamma, &out)?;
+            let format = lab::export::Format::parse(&format)?;
+            lab::export::measure(&which, map.as_deref(), gamma, &out, format)?;
             say(&format!("wrote {}", out.display()));
+        }
+        Command::Score {
+            policies,
+            name,
+            suite,
+            table,
+            seed,
+            profile,
+            gamma,
+            fingerprint,
+            out,
+            map,
+            goal_tasks,
+            rni_tasks,
+        } => {
+            let table = TableId::parse(&table).ok_or_else(|| {
+                Error::param(
+                    "score",
+                    "table",
+                    format!("{table:?} is not a table; use 3, 4 or beyond"),
+                )
+            })?;
+            let spec = lab::byo::ByoSpec {
+                name,
+                suite,
+                table,
+                profile: Profile::by_name(&profile)?,
+                gamma,
+                seed,
+                out_dir: out,
+                map,
+                goal_csv: goal_tasks,
+                rni_csv: rni_tasks,
+                fingerprint,
+            };
+            let (path, r, _) = lab::byo::run(&spec, &policies)?;
+            say(&format!(
+                "{} seed {} on {} ({} tasks): accuracy {:.4}, normalised return {:.4}; wrote {}",
+                r.row,
+                r.seed,
+                r.suite,
+                r.n_tasks,
+                r.accuracy.unwrap_or(f64::NAN),
+                r.normalised_return.unwrap_or(f64::NAN),
+                path.display()
+            ));
         }
         Command::Reproduce {
             run,

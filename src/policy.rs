@@ -1,5 +1,6 @@
 //! Policies over a tabular MDP: an `S x A` matrix of action probabilities (rows are
-//! distributions). Helpers to build uniform and greedy policies and to read a policy CSV.
+//! distributions). Helpers to build uniform and greedy policies and to read a policy file: a
+//! CSV (see [`read_csv`]) or an NPY array of shape `(S, 5)` (see [`read_npy`]).
 
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
@@ -84,13 +85,38 @@ pub fn read_csv(env: &GridWorld, path: &Path) -> Result<Policy> {
     parse_csv(env, &text, &path.display().to_string())
 }
 
-/// The policy named on the command line: `uniform`, or the path of a policy CSV.
+/// The policy named on the command line: `uniform`, the path of a policy NPY file (name
+/// ending in `.npy`, [`read_npy`]) or of a policy CSV ([`read_csv`]).
 pub fn load(env: &GridWorld, which: &str) -> Result<Policy> {
     if which == "uniform" {
         Ok(uniform(env))
+    } else if which.to_ascii_lowercase().ends_with(".npy") {
+        read_npy(env, Path::new(which))
     } else {
         read_csv(env, Path::new(which))
     }
+}
+
+/// Reads a policy NPY file: an array of shape `(S, 5)`, row `s` the action probabilities of
+/// state `s` (any dtype [`crate::npy`] reads). Errors name the file.
+pub fn read_npy(env: &GridWorld, path: &Path) -> Result<Policy> {
+    let array = crate::npy::read(path)?;
+    let origin = path.display().to_string();
+    if array.shape != [env.n_states(), N_ACTIONS] {
+        return Err(Error::Input(format!(
+            "{origin}: policy array has shape {}, expected ({}, {N_ACTIONS}) (one row per state, one column per action)",
+            array.shape_text(),
+            env.n_states()
+        )));
+    }
+    let pi = from_rows(env.n_states(), &array.data);
+    validate(env, &pi, &origin)?;
+    Ok(pi)
+}
+
+/// The `n x A` policy whose row `s` is `data[s * A..(s + 1) * A]` (C order); not validated.
+pub fn from_rows(n: usize, data: &[f64]) -> Policy {
+    Mat::from_fn(n, N_ACTIONS, |s, a| data[s * N_ACTIONS + a])
 }
 
 /// Parses policy-CSV text (see [`read_csv`]); `origin` names the source in errors. A

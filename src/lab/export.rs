@@ -7,11 +7,19 @@
 //!   exact successor measure `M^pi(s, a, .)` over every state.
 //!
 //! Numbers are written with Rust's shortest round-tripping decimal (`{}`).
+//!
+//! With `--format npy` ([`Format::Npy`], little-endian `f64`, read by `numpy.load`):
+//!
+//! * Oracle: `OUT` holds `Q*` of shape `(T, S, 5)` (task, state, action; every state, walls
+//!   included) and `OUT` with `.npy` replaced by `.optimal.npy` holds the optimal-action
+//!   mask of the same shape as 0.0 / 1.0.
+//! * Measure: `OUT` holds `M^pi` of shape `(S * 5, S)`, row `s * 5 + a`.
 
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Result, check_gamma};
 use crate::exact;
 use crate::io::{CsvWriter, check_output};
+use crate::npy::{self, NpyArray};
 use crate::policy::{self, Policy};
 use crate::tasks::{self, Suite};
 use std::path::Path;
@@ -38,14 +46,81 @@ pub fn oracle_csv(env: &GridWorld, suite: &Suite, gamma: f64) -> Result<CsvWrite
     Ok(w)
 }
 
+/// An export's file format.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    Csv,
+    Npy,
+}
+
+impl Format {
+    /// `csv` or `npy`.
+    pub fn parse(text: &str) -> Result<Format> {
+        match text {
+            "csv" => Ok(Format::Csv),
+            "npy" => Ok(Format::Npy),
+            other => Err(crate::error::Error::param(
+                "export",
+                "format",
+                format!("{other:?} is not a format; use csv or npy"),
+            )),
+        }
+    }
+}
+
+/// The path of the optimal-action mask beside an oracle NPY file `out`.
+pub fn optimal_mask_path(out: &Path) -> std::path::PathBuf {
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let stem = name.strip_suffix(".npy").unwrap_or(&name);
+    out.with_file_name(format!("{stem}.optimal.npy"))
+}
+
+/// The oracle arrays of `suite`: `Q*` and the optimal-action mask, each `(T, S, 5)`.
+pub fn oracle_arrays(env: &GridWorld, suite: &Suite, gamma: f64) -> Result<(NpyArray, NpyArray)> {
+    let (mut q_all, mut opt_all) = (Vec::new(), Vec::new());
+    for task in &suite.tasks {
+        let q = exact::optimal_q(env, &task.reward, gamma)?;
+        let opt = exact::optimal_actions(&q);
+        for s in 0..env.n_states() {
+            for a in 0..N_ACTIONS {
+                q_all.push(q[(s, a)]);
+                opt_all.push(if opt[s][a] { 1.0 } else { 0.0 });
+            }
+        }
+    }
+    let shape = vec![suite.tasks.len(), env.n_states(), N_ACTIONS];
+    Ok((
+        NpyArray::new(shape.clone(), q_all)?,
+        NpyArray::new(shape, opt_all)?,
+    ))
+}
+
 /// `urlab oracle`: reads the suite `tasks` on the map (the four-room without one) and writes
-/// its oracle CSV to `out`. Returns the number of tasks.
-pub fn oracle(tasks_csv: &Path, map: Option<&Path>, gamma: f64, out: &Path) -> Result<usize> {
+/// its oracle CSV (or NPY pair, module doc) to `out`. Returns the number of tasks.
+pub fn oracle(
+    tasks_csv: &Path,
+    map: Option<&Path>,
+    gamma: f64,
+    out: &Path,
+    format: Format,
+) -> Result<usize> {
     check_output(out)?;
     check_gamma(gamma)?;
     let env = GridWorld::from_map_or_four_room(map)?;
     let suite = tasks::read_csv(tasks_csv, env.n_states())?;
-    oracle_csv(&env, &suite, gamma)?.write_to(out)?;
+    match format {
+        Format::Csv => oracle_csv(&env, &suite, gamma)?.write_to(out)?,
+        Format::Npy => {
+            let mask_path = optimal_mask_path(out);
+            check_output(&mask_path)?;
+            let (q, opt) = oracle_arrays(&env, &suite, gamma)?;
+            npy::write(out, &q)?;
+            npy::write(&mask_path, &opt)?;
+        }
+    }
     Ok(suite.tasks.len())
 }
 
@@ -74,10 +149,26 @@ pub fn measure_csv(env: &GridWorld, pi: &Policy, gamma: f64) -> Result<CsvWriter
 
 /// `urlab measure`: the successor measure of `which` (`uniform` or a policy CSV,
 /// [`policy::load`]) on the map (the four-room without one), written to `out`.
-pub fn measure(which: &str, map: Option<&Path>, gamma: f64, out: &Path) -> Result<()> {
+pub fn measure(
+    which: &str,
+    map: Option<&Path>,
+    gamma: f64,
+    out: &Path,
+    format: Format,
+) -> Result<()> {
     check_output(out)?;
     check_gamma(gamma)?;
     let env = GridWorld::from_map_or_four_room(map)?;
     let pi = policy::load(&env, which)?;
-    measure_csv(&env, &pi, gamma)?.write_to(out)
+    match format {
+        Format::Csv => measure_csv(&env, &pi, gamma)?.write_to(out),
+        Format::Npy => {
+            let m = exact::successor_measure(&env, &pi, gamma)?;
+            let data: Vec<f64> = (0..m.nrows())
+                .flat_map(|i| (0..m.ncols()).map(move |j| (i, j)))
+                .map(|(i, j)| m[(i, j)])
+                .collect();
+            npy::write(out, &NpyArray::new(vec![m.nrows(), m.ncols()], data)?)
+        }
+    }
 }

@@ -21,6 +21,7 @@
 
 pub mod ablations;
 pub mod bench;
+pub mod byo;
 pub mod check;
 pub mod describe;
 pub mod export;
