@@ -47,9 +47,11 @@ fn shape_text(shape: &[usize]) -> String {
 /// The entries of `a` in C order, with its shape.
 fn flat(a: &PyReadonlyArrayDyn<'_, f64>) -> (Vec<usize>, Vec<f64>) {
     let shape = a.shape().to_vec();
-    let data = match a.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => a.as_array().iter().copied().collect(),
+    let view = a.as_array();
+    // `as_slice` of the ndarray view is the memory only in standard (C) order.
+    let data = match view.as_slice() {
+        Some(s) => s.to_vec(),
+        None => view.iter().copied().collect(),
     };
     (shape, data)
 }
@@ -93,15 +95,18 @@ fn any_to_numpy<'py, T: numpy::Element>(py: Python<'py>, shape: Vec<usize>, data
         .into_pyarray(py)
 }
 
+/// A faer matrix as a numpy array in Fortran (column-major) order: one contiguous copy per
+/// column, no transpose.
 fn mat_to_numpy<'py>(py: Python<'py>, m: &Mat<f64>) -> Bound<'py, PyArrayDyn<f64>> {
+    use numpy::ndarray::ShapeBuilder;
     let (r, c) = (m.nrows(), m.ncols());
-    let mut data = vec![0.0; r * c];
+    let mut data = Vec::with_capacity(r * c);
     for j in 0..c {
-        for (i, &x) in m.col_as_slice(j).iter().enumerate() {
-            data[i * c + j] = x;
-        }
+        data.extend_from_slice(m.col_as_slice(j));
     }
-    to_numpy(py, vec![r, c], data)
+    ArrayD::from_shape_vec(IxDyn(&[r, c]).f(), data)
+        .expect("shape matches data")
+        .into_pyarray(py)
 }
 
 /// A gridworld MDP (see `urlab.Env` in `urlab/__init__.pyi`).

@@ -24,13 +24,13 @@ def test_full_dataset_is_every_free_pair_in_state_major_order():
     assert np.array_equal(oh["observations"].argmax(axis=1), d["observations"])
 
 
-def test_dataset_matches_the_rust_side(cli, tmp_path):
-    """The CLI's world fingerprint covers the dataset; here: the dataset a BYO record is scored
-    with comes from the same Rust Dataset (same transitions as the state-major definition)."""
+def test_dataset_on_a_map_with_terminal_cells():
     env = urlab.Env.from_map("#####\n#S T#\n#   #\n#####")
     d = urlab.data.collect(env)
-    assert np.array_equal(d["next_observations"], env.next_states[d["observations"], d["actions"]])
     assert len(d["observations"]) == env.free.sum() * 5
+    assert np.array_equal(d["next_observations"], env.next_states[d["observations"], d["actions"]])
+    t = int(np.flatnonzero(env.terminal)[0])
+    assert np.all(d["next_observations"][d["observations"] == t] == t)  # absorbing
 
 
 def test_check_env_passes():

@@ -169,21 +169,7 @@ pub fn record(plan: &Plan, spec: &ByoSpec, policies: &[Policy]) -> Result<(Recor
                 format!("{:?} is not a suite; use goal or rni", spec.suite),
             )
         })?;
-    let expected = match suite.name.as_str() {
-        "goal" => &plan.provenance.goal_tasks,
-        _ => &plan.provenance.rni_tasks,
-    };
-    if let Some(fp) = &spec.fingerprint
-        && fp != expected
-    {
-        return Err(Error::Input(format!(
-            "the policies were computed for a suite with fingerprint {fp}, but suite {} of profile {} \
-             ({} tasks) has fingerprint {expected}: compute them on this suite",
-            suite.name,
-            plan.spec.profile.name,
-            suite.tasks.len()
-        )));
-    }
+    check_fingerprint(plan, spec)?;
     if policies.len() != suite.tasks.len() {
         return Err(Error::Input(format!(
             "{} policies but suite {} has {} tasks",
@@ -219,6 +205,25 @@ pub fn record(plan: &Plan, spec: &ByoSpec, policies: &[Policy]) -> Result<(Recor
     r.normalised_return = Some(scores.iter().map(|s| s.normalised_return).sum::<f64>() / n);
     [r.acc_goal_near, r.acc_goal_mid, r.acc_goal_far] = probes.means().acc_goal;
     Ok((r, scores))
+}
+
+/// Ok unless the spec states a suite fingerprint that differs from the plan's suite.
+fn check_fingerprint(plan: &Plan, spec: &ByoSpec) -> Result<()> {
+    let Some(fp) = &spec.fingerprint else {
+        return Ok(());
+    };
+    let (expected, n) = match spec.suite.as_str() {
+        "goal" => (&plan.provenance.goal_tasks, plan.suites[0].0.tasks.len()),
+        _ => (&plan.provenance.rni_tasks, plan.suites[1].0.tasks.len()),
+    };
+    if fp != expected {
+        return Err(Error::Input(format!(
+            "the policies were computed for a suite with fingerprint {fp}, but suite {} of profile {} \
+             ({n} tasks) has fingerprint {expected}: compute them on this suite",
+            spec.suite, plan.spec.profile.name
+        )));
+    }
+    Ok(())
 }
 
 /// Puts `record` into `<out>/<table>.csv` (see the module doc). Returns the path.
@@ -273,6 +278,7 @@ pub fn run_array(
                 format!("{:?} is not a suite; use goal or rni", spec.suite),
             )
         })?;
+    check_fingerprint(&plan, spec)?;
     let policies = policies_from_array(&plan.env, shape, data, n_tasks, &spec.suite, origin)?;
     let (record, scores) = record(&plan, spec, &policies)?;
     let path = write_record(&plan, &record)?;
