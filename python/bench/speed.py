@@ -51,6 +51,17 @@ def main():
     t_numpy = median_time(lambda: P @ np.linalg.inv(eye - gamma * P_pi), args.repeat)
     err = np.abs(urlab.exact.successor_measure(env, pi, gamma) - P @ np.linalg.inv(eye - gamma * P_pi)).max()
 
+    # A larger map: a 30 x 30 room (900 states, 784 free), where numpy's dense solve is O(S^3).
+    big = urlab.Env.from_map("\n".join(["#" * 30] + ["#" + " " * 28 + "#"] * 28 + ["#" * 30]))
+    pb = rng.random((big.n_states, A))
+    pb /= pb.sum(axis=1, keepdims=True)
+    Pb = big.P
+    Pb_pi = np.einsum("sa,sat->st", pb, Pb.reshape(big.n_states, A, big.n_states))
+    eye_b = np.eye(big.n_states)
+    rep_b = max(3, args.repeat // 30)
+    tb_urlab = median_time(lambda: urlab.exact.successor_measure(big, pb, gamma), rep_b)
+    tb_numpy = median_time(lambda: Pb @ np.linalg.inv(eye_b - gamma * Pb_pi), rep_b)
+
     goal, rni = urlab.tasks.goal(), urlab.tasks.rni()
     pols = {}
     for suite in (goal, rni):
@@ -75,6 +86,8 @@ def main():
     print(f"successor_measure (four-room, S=121, gamma={gamma}): urlab {t_urlab * 1e6:.0f} us, "
           f"numpy P @ inv(I - gamma P_pi) {t_numpy * 1e6:.0f} us, ratio {t_numpy / t_urlab:.1f}x "
           f"(max abs difference {err:.1e})")
+    print(f"successor_measure (30x30 room, S=900): urlab {tb_urlab * 1e3:.1f} ms, numpy "
+          f"{tb_numpy * 1e3:.1f} ms, ratio {tb_numpy / tb_urlab:.1f}x")
     print(f"score, one policy per task, 118 tasks: {t_score * 1e3:.2f} ms warm (truth cached), "
           f"{t_cold * 1e3:.2f} ms cold (truth computed)")
 
