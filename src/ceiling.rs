@@ -67,7 +67,7 @@ pub fn projected_reward_policy(
 pub fn data_is_exact(env: &GridWorld, data: &Dataset) -> bool {
     env.free_states()
         .iter()
-        .all(|&s| (0..N_ACTIONS).all(|a| data.next_of(s, a) == Some(env.next_state(s, a))))
+        .all(|&s| (0..N_ACTIONS).all(|a| data.sole_next(s, a) == Some(env.next_state(s, a))))
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 
 pub mod ceiling;
 pub mod contract;
+pub mod coverage;
 pub mod data;
 pub mod env;
 pub mod error;

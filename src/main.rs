@@ -207,6 +207,26 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Collect the dataset of a profile's [data] section for one seed, write it as CSV
+    /// (`s,a,next,episode`) and print its coverage measures (CSV, goal and RNI suites).
+    Data {
+        /// A built-in profile (quick | default | paper) or a profile file.
+        #[arg(long, default_value = "default")]
+        profile: String,
+        /// Override one profile key, e.g. `--set data.kind=random-walk` (repeatable).
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        set: Vec<String>,
+        /// The run seed whose dataset to collect.
+        #[arg(long, default_value_t = 0)]
+        seed: usize,
+        /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
+        #[arg(long)]
+        map: Option<PathBuf>,
+        #[arg(long, default_value_t = 0.99)]
+        gamma: f64,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Run the rows of the requested tables over seeds and write results/. Resumes from the
     /// results on disk unless --fresh.
     Reproduce {
@@ -328,6 +348,22 @@ fn run(cli: Cli) -> Result<()> {
             out,
         } => {
             lab::export::measure(&which, map.as_deref(), gamma, &out)?;
+            say(&format!("wrote {}", out.display()));
+        }
+        Command::Data {
+            profile,
+            set,
+            seed,
+            map,
+            gamma,
+            out,
+        } => {
+            let mut p = Profile::by_name(&profile)?;
+            for s in &set {
+                p.set(s)?;
+            }
+            let text = lab::data_cmd::run(&p, map.as_deref(), seed, gamma, &out)?;
+            print!("{text}");
             say(&format!("wrote {}", out.display()));
         }
         Command::Reproduce {

@@ -150,8 +150,21 @@ pub static INFERENCES: &[InferenceEntry] = &[
 
 /// Profile sections outside the registry: (name, resolver).
 #[allow(clippy::type_complexity)]
-pub static OTHER_SECTIONS: &[(&str, fn(&Profile, &str) -> Result<toml::Table>)] =
-    &[("morl", resolve_params::<crate::morl::gpi_ls::MorlParams>)];
+pub static OTHER_SECTIONS: &[(&str, fn(&Profile, &str) -> Result<toml::Table>)] = &[
+    ("morl", resolve_params::<crate::morl::gpi_ls::MorlParams>),
+    ("data", resolve_data),
+];
+
+/// The `[data]` section, validated; empty (so left out of the resolved profile and its
+/// fingerprint) when it is the default dataset and regime.
+fn resolve_data(p: &Profile, section: &str) -> Result<toml::Table> {
+    let params: crate::data::DataParams = p.section(section)?;
+    params.validate().map_err(|e| at_key(p, section, e))?;
+    if params.is_default() {
+        return Ok(toml::Table::new());
+    }
+    p.resolved_table::<crate::data::DataParams>(section)
+}
 
 /// Every section of `profile` resolved (defaults filled in), in registry order: learners,
 /// inference phases, then [`OTHER_SECTIONS`]. Fails on the first bad key or value, and on a

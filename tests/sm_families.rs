@@ -384,7 +384,7 @@ fn learned_psm_reconstructs_its_codebook_measures() {
     let next_col: Vec<usize> = (0..nf * N_ACTIONS)
         .map(|i| {
             index[data
-                .next_of(rep.free[i / N_ACTIONS], i % N_ACTIONS)
+                .sole_next(rep.free[i / N_ACTIONS], i % N_ACTIONS)
                 .unwrap()]
         })
         .collect();

@@ -136,6 +136,7 @@ impl Prepared for Bound {
             self.encoding.as_ref(),
             &triples,
             &task.reward,
+            ctx.data.minibatch,
             rng::derive_seed(ctx.seed, "rl/init"),
             &mut r,
         )?;

@@ -337,8 +337,8 @@ pub fn train_sf(
     let mut target = psi.net.clone();
     let mut opt = Adam::for_mlp(&psi.net, p.lr);
     let g = p.train_gamma.unwrap_or(ctx.gamma);
-    let table = if p.sweep_latents > 0 {
-        Some(StateTable::new(data)?)
+    let table = if p.sweep_latents > 0 && data.minibatch.is_none() {
+        StateTable::try_new(data)
     } else {
         None
     };
@@ -357,8 +357,12 @@ pub fn train_sf(
         // Rows (state, action, cumulant row, latent) and their TD targets y (module doc).
         let (input, acts, y) = match &table {
             None => {
-                let full = p.batch >= data.len();
-                let n = if full { data.len() } else { p.batch };
+                let full = data.minibatch.is_none() && p.batch >= data.len();
+                let n = if full {
+                    data.len()
+                } else {
+                    data.minibatch.unwrap_or(p.batch)
+                };
                 let idx: Vec<usize> = if full {
                     (0..n).collect()
                 } else {

@@ -22,6 +22,7 @@
 pub mod ablations;
 pub mod bench;
 pub mod check;
+pub mod data_cmd;
 pub mod describe;
 pub mod export;
 pub mod figures;
@@ -33,7 +34,8 @@ pub mod tables;
 
 use crate::contract::Inferred;
 use crate::contract::{Caps, Context, Representation};
-use crate::data::Dataset;
+use crate::coverage;
+use crate::data::{DataParams, Dataset};
 use crate::env::GridWorld;
 use crate::error::{Error, Result};
 use crate::exact;
@@ -127,13 +129,16 @@ pub struct PlannedTable {
 pub struct Plan {
     pub spec: RunSpec,
     pub env: GridWorld,
-    pub data: Dataset,
+    /// The dataset of each seed (`[data]`; one per seed, shared by every family of the seed).
+    pub datasets: Vec<Dataset>,
+    /// Whether `[data]` is the default section (full dataset, full batch).
+    pub default_data: bool,
     pub suites: Vec<(Suite, Vec<TaskTruth>)>,
     pub tables: Vec<PlannedTable>,
     /// What every record of this run carries (and what resume and merge check).
     pub provenance: Provenance,
-    /// Fingerprint of the map and the dataset (part of the representation cache key).
-    pub world: String,
+    /// Fingerprint of the map and each seed's dataset (part of the representation cache key).
+    pub worlds: Vec<String>,
 }
 
 impl Plan {
@@ -146,7 +151,15 @@ impl Plan {
             new
         });
         let env = GridWorld::from_map_or_four_room(spec.map.as_deref())?;
-        let data = Dataset::full_coverage(&env);
+        let data_params: DataParams = spec.profile.section("data")?;
+        let default_data = data_params.is_default();
+        let datasets = if default_data {
+            vec![Dataset::full_coverage(&env); spec.seeds]
+        } else {
+            (0..spec.seeds)
+                .map(|seed| coverage::collect(&env, &data_params, seed as u64, spec.gamma))
+                .collect::<Result<Vec<_>>>()?
+        };
         let goal = match &spec.goal_csv {
             Some(p) => tasks::read_csv(p, env.n_states())?,
             None => tasks::goal_suite(&env),
@@ -222,27 +235,32 @@ impl Plan {
             seeds: spec.seeds,
             version: Provenance::VERSION.to_string(),
         };
-        let dataset_text: String = data
-            .transitions
+        let worlds = datasets
             .iter()
-            .map(|t| format!("{},{},{};", t.s, t.a, t.next))
+            .map(|data| {
+                let mut text: String = data
+                    .transitions
+                    .iter()
+                    .map(|t| format!("{},{},{};", t.s, t.a, t.next))
+                    .collect();
+                if !default_data {
+                    text.push_str(&format!("{:?}", data_params));
+                }
+                provenance::fingerprint(
+                    format!("{}|{}", provenance.map, provenance::fingerprint(text.as_bytes()))
+                        .as_bytes(),
+                )
+            })
             .collect();
-        let world = provenance::fingerprint(
-            format!(
-                "{}|{}",
-                provenance.map,
-                provenance::fingerprint(dataset_text.as_bytes())
-            )
-            .as_bytes(),
-        );
         Ok(Plan {
             spec,
             env,
-            data,
+            datasets,
+            default_data,
             suites,
             tables,
             provenance,
-            world,
+            worlds,
         })
     }
 
@@ -295,7 +313,7 @@ impl Plan {
     pub fn train_context(&self, learner: &str, seed: usize) -> Context<'_> {
         Context {
             env: &self.env,
-            data: &self.data,
+            data: &self.datasets[seed],
             gamma: self.spec.gamma,
             seed: derive_seed(seed as u64, &format!("learn/{learner}")),
         }
@@ -344,7 +362,7 @@ impl RepCache {
             params: plan.provenance.profile_hash.clone(),
             seed: plan.train_context(learner.name, seed).seed,
             gamma_bits: plan.spec.gamma.to_bits(),
-            world: plan.world.clone(),
+            world: plan.worlds[seed].clone(),
         }
     }
 
@@ -414,7 +432,7 @@ fn evaluate_pair(
     let rep = trained.rep.as_ref();
     let base = Context {
         env: &plan.env,
-        data: &plan.data,
+        data: &plan.datasets[seed],
         gamma: plan.spec.gamma,
         seed: derive_seed(
             seed as u64,
@@ -639,6 +657,9 @@ fn say(bar: &ProgressBar, line: &str) {
 pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
     crate::io::check_output_dir(&plan.spec.out_dir)?;
     crate::io::sweep_temp_files(&plan.spec.out_dir);
+    if !plan.default_data {
+        data_cmd::write_run_coverage(plan)?;
+    }
     let seeds = plan.spec.seeds;
     // Finished records on disk, per table.
     let mut kept: Vec<Vec<Record>> = Vec::new();

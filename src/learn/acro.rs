@@ -5,9 +5,10 @@
 //!
 //! # Loss
 //!
-//! On random-walk trajectories stitched from the dataset's empirical transition table
-//! ([`crate::data::Dataset::random_walks`]), sample `(s_t, a_t, s_{t+k})` with `k` uniform in
-//! `1..=k_max` (`k_max = 14`) and minimise the cross-entropy over the 5 actions
+//! On the dataset's trajectories ([`crate::data::Dataset::trajectories`]: its own episodes
+//! when it has them, else random walks stitched from its seen pairs, which end early at a
+//! state without seen actions), sample `(s_t, a_t, s_{t+k})` with `k` uniform in
+//! `1..=min(k_max, len)` (`k_max = 14`, `len` the trajectory's length) and minimise the cross-entropy over the 5 actions
 //!
 //! `L(phi, f) = mean_i -log softmax(f([phi(s_t); phi(s_{t+k})]))[a_t]`,
 //!
@@ -176,14 +177,23 @@ impl Learner for Acro {
         let mut opt_e = Adam::for_mlp(&enc, p.lr);
         let mut opt_h = Adam::for_mlp(&head, p.lr);
         let mut r = rng(ctx.seed, "acro/walks");
-        let walks = data.random_walks(&mut r, p.walks, p.walk_len);
+        let walks: Vec<_> = data
+            .trajectories(&mut r, p.walks, p.walk_len)
+            .into_iter()
+            .filter(|w| !w.is_empty())
+            .collect();
+        if walks.is_empty() {
+            return Err(Error::Failed(
+                "acro: the dataset gives no trajectory of one step or more".into(),
+            ));
+        }
         let x = all_cells(s_n);
         let (mut s, mut t, mut a) = (vec![0; p.batch], vec![0; p.batch], vec![0; p.batch]);
         for _ in 0..p.steps {
             for i in 0..p.batch {
                 let w = &walks[r.random_range(0..walks.len())];
-                let k = r.random_range(1..=p.k_max);
-                let t0 = r.random_range(0..=p.walk_len - k);
+                let k = r.random_range(1..=p.k_max.min(w.len()));
+                let t0 = r.random_range(0..=w.len() - k);
                 s[i] = w.states[t0];
                 a[i] = w.actions[t0];
                 t[i] = w.states[t0 + k];

@@ -20,9 +20,10 @@
 //!
 //! Online, `z` is the skill whose policy produced the transition. Offline there is no skill, and
 //! a `z` drawn independently of the transition makes the positive term vanish in expectation
-//! (then nothing but the contrastive term acts and `phi` shrinks). We cut random walks stitched
-//! from the dataset's transition table into segments `s_{t0}, ..., s_{t0+k}` (`k` uniform in
-//! `1..=k_max`), label the whole segment with the direction it travelled in `phi`-space,
+//! (then nothing but the contrastive term acts and `phi` shrinks). We cut the dataset's
+//! trajectories ([`crate::data::Dataset::trajectories`]: its own episodes when it has them,
+//! else random walks stitched from its seen pairs, ending early at a state without seen
+//! actions) into segments `s_{t0}, ..., s_{t0+k}` (`k` uniform in `1..=min(k_max, len)`), label the whole segment with the direction it travelled in `phi`-space,
 //! `z = (phi(s_{t0+k}) - phi(s_{t0})) / ||phi(s_{t0+k}) - phi(s_{t0})||` (no gradient through
 //! `z`; a fresh sphere sample when that displacement is numerically zero), and train on one
 //! transition `(s_t, s_{t+1})`, `t` uniform in `t0..t0+k`, of the segment. Averaged over `t` the
@@ -206,15 +207,24 @@ impl Learner for Csf {
         let mut net: Mlp<f32> = MlpBuilder::new(&sizes).build(derive_seed(ctx.seed, "csf/phi"));
         let mut opt = Adam::for_mlp(&net, p.lr);
         let mut r = rng(ctx.seed, "csf/walks");
-        let walks = data.random_walks(&mut r, p.walks, p.walk_len);
+        let walks: Vec<_> = data
+            .trajectories(&mut r, p.walks, p.walk_len)
+            .into_iter()
+            .filter(|w| !w.is_empty())
+            .collect();
+        if walks.is_empty() {
+            return Err(Error::Failed(
+                "csf: the dataset gives no trajectory of one step or more".into(),
+            ));
+        }
         let x = all_cells(s_n);
         let (mut s, mut t) = (vec![0; p.batch], vec![0; p.batch]);
         let (mut start, mut far) = (vec![0; p.batch], vec![0; p.batch]);
         for _ in 0..p.steps {
             for i in 0..p.batch {
                 let w = &walks[r.random_range(0..walks.len())];
-                let k = r.random_range(1..=p.k_max);
-                let t0 = r.random_range(0..=p.walk_len - k);
+                let k = r.random_range(1..=p.k_max.min(w.len()));
+                let t0 = r.random_range(0..=w.len() - k);
                 let tt = t0 + r.random_range(0..k);
                 s[i] = w.states[tt];
                 t[i] = w.states[tt + 1];

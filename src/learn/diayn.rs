@@ -25,8 +25,8 @@
 //! A discriminator trained on dataset states with random skill labels sees the same state
 //! distribution for every label and collapses to the prior. Here the states come from each
 //! skill's own occupancy, computed exactly on the *empirical* transition table
-//! ([`Dataset::next_of`], never the true `P`): `mu_0` uniform over dataset states,
-//! `mu_{t+1}(s') = sum_{s,a} mu_t(s) pi_z(a|s) 1[next(s,a) = s']`, and
+//! (the counts `p_hat` of [`Dataset::p_hat`], never the true `P`): `mu_0` uniform over
+//! dataset states, `mu_{t+1}(s') = sum_{s,a} mu_t(s) pi_z(a|s) p_hat(s'|s,a)`, and
 //! `d_z = (1/H) sum_{t=1..H} mu_t` with `H = horizon` (the paper's episode length, 100). The
 //! loss uses these weights directly (an exact expectation instead of sampled rollouts).
 //!
@@ -56,6 +56,10 @@
 //!   empirical transition table instead of environment rollouts, as an exact expectation.
 //! * Tabular soft Q iteration per skill instead of SAC networks; the discriminator is a small
 //!   MLP trained full-batch.
+//! * Unseen pairs: the soft policies put no mass on them (a state with no seen action keeps the
+//!   uniform row and its occupancy stops there: `p_hat` has no row for it), `Q_z` is the
+//!   expectation over `p_hat` of each seen pair, and the empirical measures carry zero rows
+//!   for unseen pairs. DIAYN needs no episodes: its occupancies are exact on `p_hat`.
 //! * Inference picks one skill by estimated return (the paper's "search over skills"); the
 //!   estimate uses the empirical measure, which with full coverage equals the true one.
 
@@ -173,8 +177,8 @@ pub(crate) fn empirical_p(data: &Dataset) -> Mat<f64> {
     let mut p = Mat::zeros(s_n * N_ACTIONS, s_n);
     for s in 0..s_n {
         for a in 0..N_ACTIONS {
-            if let Some(t) = data.next_of(s, a) {
-                p[(s * N_ACTIONS + a, t)] = 1.0;
+            for (t, q) in data.p_hat(s, a) {
+                p[(s * N_ACTIONS + a, t)] = q;
             }
         }
     }
@@ -188,8 +192,8 @@ pub(crate) fn empirical_measure(data: &Dataset, pi: &Policy, gamma: f64) -> Mat<
     let mut a_mat = Mat::<f64>::identity(s_n, s_n);
     for s in 0..s_n {
         for a in 0..N_ACTIONS {
-            if let Some(t) = data.next_of(s, a) {
-                a_mat[(s, t)] -= gamma * pi[(s, a)];
+            for (t, q) in data.p_hat(s, a) {
+                a_mat[(s, t)] -= gamma * pi[(s, a)] * q;
             }
         }
     }
@@ -213,8 +217,8 @@ fn occupancy(data: &Dataset, pi: &Policy, horizon: usize) -> Vec<f64> {
                 continue;
             }
             for a in 0..N_ACTIONS {
-                if let Some(t) = data.next_of(s, a) {
-                    next[t] += mu[s] * pi[(s, a)];
+                for (t, q) in data.p_hat(s, a) {
+                    next[t] += mu[s] * pi[(s, a)] * q;
                 }
             }
         }
@@ -234,15 +238,25 @@ fn soft_q(data: &Dataset, q: &mut Mat<f64>, reward: &[f64], alpha: f64, gamma: f
         for &s in &data.states {
             v[s] = soft_value(data, q, s, alpha);
         }
-        for tr in &data.transitions {
-            q[(tr.s, tr.a)] = reward[tr.next] + gamma * v[tr.next];
+        for &s in &data.states {
+            for a in 0..N_ACTIONS {
+                q[(s, a)] = match data.sole_next(s, a) {
+                    Some(t) => reward[t] + gamma * v[t],
+                    None if data.seen(s, a) => data
+                        .p_hat(s, a)
+                        .iter()
+                        .map(|&(t, p)| p * (reward[t] + gamma * v[t]))
+                        .sum(),
+                    None => continue,
+                };
+            }
         }
     }
 }
 
 fn soft_value(data: &Dataset, q: &Mat<f64>, s: usize, alpha: f64) -> f64 {
     let acts: Vec<usize> = (0..N_ACTIONS)
-        .filter(|&a| data.next_of(s, a).is_some())
+        .filter(|&a| data.seen(s, a))
         .collect();
     if acts.is_empty() {
         return 0.0;
@@ -259,7 +273,7 @@ fn soft_policy(data: &Dataset, q: &Mat<f64>, alpha: f64) -> Policy {
     for &s in &data.states {
         let v = soft_value(data, q, s, alpha);
         for a in 0..N_ACTIONS {
-            pi[(s, a)] = if data.next_of(s, a).is_some() {
+            pi[(s, a)] = if data.seen(s, a) {
                 ((q[(s, a)] - v) / alpha).exp()
             } else {
                 0.0
@@ -345,7 +359,7 @@ impl Learner for Diayn {
             occ.push(occupancy(data, &pi, p.horizon));
             pis.push(pi);
             let masked = Mat::from_fn(s_n, N_ACTIONS, |s, a| {
-                if data.next_of(s, a).is_some() {
+                if data.seen(s, a) {
                     q[(s, a)]
                 } else {
                     f64::NEG_INFINITY

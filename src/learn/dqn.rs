@@ -101,6 +101,7 @@ impl NativeInference for DqnRecipe {
             eye.as_ref(),
             &dataset_triples(ctx),
             &task.reward,
+            ctx.data.minibatch,
             rng::derive_seed(ctx.seed, "dqn/init"),
             &mut r,
         )?;

@@ -390,8 +390,8 @@ impl FbLearner {
             bnet,
             rng,
         };
-        let table = if p.sweep_latents > 0 {
-            Some(StateTable::new(ctx.data)?)
+        let table = if p.sweep_latents > 0 && ctx.data.minibatch.is_none() {
+            StateTable::try_new(ctx.data)
         } else {
             None
         };
@@ -456,8 +456,12 @@ impl FbLearner {
     fn step_transitions(&self, st: &mut FbState, ctx: &Context, gamma: f64) -> Result<f64> {
         let p = &self.params;
         let (d, n_states) = (p.d, ctx.data.n_states);
-        let full = p.batch >= ctx.data.len();
-        let n = if full { ctx.data.len() } else { p.batch };
+        let full = ctx.data.minibatch.is_none() && p.batch >= ctx.data.len();
+        let n = if full {
+                    ctx.data.len()
+                } else {
+                    ctx.data.minibatch.unwrap_or(p.batch)
+                };
         let idx: Vec<usize> = if full {
             (0..n).collect()
         } else {

@@ -180,7 +180,7 @@ pub fn goal_block(ctx: &Context, goals: &[usize], gamma: f64) -> Block {
     let mut transitions = Vec::with_capacity(ctx.data.len() * goals.len());
     for (gk, &g) in goals.iter().enumerate() {
         // The closed-form return needs a way to stay at g that the dataset shows.
-        let absorbing = (0..N_ACTIONS).any(|a| ctx.data.next_of(g, a) == Some(g));
+        let absorbing = (0..N_ACTIONS).any(|a| ctx.data.sole_next(g, a) == Some(g));
         for t in &ctx.data.transitions {
             let reached = t.next == g;
             transitions.push(Tr {
@@ -232,6 +232,7 @@ impl Learner for GcrlLearner {
             &self.params.q,
             gamma,
             Source::Blocks(&blocks),
+            ctx.data.minibatch,
             rng::derive_seed(ctx.seed, "gcrl/init"),
             &mut r,
         )?;

@@ -9,15 +9,17 @@
 //!   with `A * d` outputs, `F(s, a) in R^d`. No latent input: one policy, one measure.
 //! * `B(s+)`: an MLP over `onehot(s+)`, rescaled to norm `sqrt(d)` (as `fb`).
 //!
-//! # Loss (state-major sweep over the full-coverage table)
+//! # Loss (a sweep over the dataset's rows)
 //!
-//! Rows `r = (s, a)` of the table (every free state, every action), columns the free cells
-//! `s+` with the dataset's next-state marginal `rho`, `next_r` the cell `(s, a)` leads to:
+//! Rows `r = (s, a)` of the table (every dataset state, every action, when the dataset is
+//! state-complete: [`crate::data::Dataset::is_state_complete`]; else one row per dataset
+//! transition, duplicates kept), columns the cells `s+` that occur with the dataset's
+//! next-state marginal `rho`, `next_r` the cell row `r` leads to:
 //!
 //! `M[r, j] = F(s_r, a_r)^T B(s+_j)`,
-//! `T[r, j] = (1/A) sum_a' Fbar(next_r, a')^T Bbar(s+_j)` (target networks, the behaviour
-//! policy's next action averaged: the dataset holds every action once per state, so its
-//! behaviour is uniform),
+//! `T[r, j] = sum_a' beta(a' | next_r) Fbar(next_r, a')^T Bbar(s+_j)` (target networks, the
+//! behaviour policy's next action averaged: `beta` the dataset's action counts at the cell,
+//! uniform at a cell without seen actions; on the full dataset every action once, uniform),
 //!
 //! `L = 0.5 (1/n) sum_{r, j} rho_j (M - gamma T)^2 - (1 - gamma) (1/n) sum_r M[r, next_r]
 //!      + ortho_coef L_ortho(B)`,
@@ -47,9 +49,12 @@
 //! # Deviations from the reference
 //!
 //! * The reference trains on sampled transitions with the dataset's actions as the
-//!   behaviour's; here the behaviour's next action is averaged exactly over the uniform
-//!   behaviour, and every step is a full sweep (legal because the dataset covers every
-//!   transition).
+//!   behaviour's; here the behaviour's next action is averaged exactly over the dataset's
+//!   action counts, and every step is a full sweep over the rows (the `[data] batch` regime
+//!   does not apply).
+//! * Unseen pairs: no row; `F` there is the network's extrapolation, and the greedy step may
+//!   pick an unseen action (overestimation is a finding, not corrected). A cell reached but
+//!   never left is followed by the uniform behaviour on the extrapolated `F`.
 //! * Sizes, steps and learning rate are `fb`'s defaults (see [`OneStepFbParams`]).
 //!
 //! # Measured (held-out seed 7, every committed task, scored at 0.99)
@@ -207,7 +212,8 @@ impl OneStepFbLearner {
         let p = &self.params;
         let n_states = ctx.data.n_states;
         let gamma = p.train_gamma.unwrap_or(ctx.gamma);
-        let table = StateTable::new(ctx.data)?;
+        let rows = Rows::new(ctx.data);
+        let table = &rows.table;
         let (nf, d) = (table.len(), p.d);
         let mut rng = rng(ctx.seed, "one-step-fb/train");
         let mut fnet = ln_tanh_mlp(n_states, p.hidden, p.layers, N_ACTIONS * d, rng.random());
@@ -218,10 +224,11 @@ impl OneStepFbLearner {
         let (mut f_target, mut b_target) = (fnet.clone(), bnet.clone());
         let (mut opt_f, mut opt_b) = (Adam::for_mlp(&fnet, p.lr), Adam::for_mlp(&bnet, p.lr));
         let x = onehot(&table.free, n_states);
-        let rows = nf * N_ACTIONS;
+        let n_rows = rows.len();
         let row_of = |out: &Mat<f32>| {
-            Mat::from_fn(rows, d, |r, t| {
-                out[(r / N_ACTIONS, (r % N_ACTIONS) * d + t)] as f64
+            Mat::from_fn(n_rows, d, |r, t| {
+                let (i, a) = rows.at(r);
+                out[(i, a * d + t)] as f64
             })
         };
         let mut last = 0.0;
@@ -230,12 +237,19 @@ impl OneStepFbLearner {
         for step in 0..p.steps {
             let ft = f_target.predict(x.as_ref());
             // The behaviour's next-action average of the target F at each row's next cell.
-            let fbar = Mat::from_fn(rows, d, |r, t| {
+            let fbar = Mat::from_fn(n_rows, d, |r, t| {
                 let j = table.next[r];
-                (0..N_ACTIONS)
-                    .map(|a| ft[(j, a * d + t)] as f64)
-                    .sum::<f64>()
-                    / N_ACTIONS as f64
+                match &rows.behaviour[j] {
+                    None => {
+                        (0..N_ACTIONS)
+                            .map(|a| ft[(j, a * d + t)] as f64)
+                            .sum::<f64>()
+                            / N_ACTIONS as f64
+                    }
+                    Some(w) => (0..N_ACTIONS)
+                        .map(|a| w[a] * ft[(j, a * d + t)] as f64)
+                        .sum::<f64>(),
+                }
             });
             let bt = normalise_rows(&to_f64(&b_target.predict(x.as_ref())));
             let target = &fbar * bt.transpose();
@@ -259,9 +273,7 @@ impl OneStepFbLearner {
             if !loss.is_finite() {
                 return Err(Error::Failed("one-step-fb: loss is not finite".into()));
             }
-            let gf = Mat::<f32>::from_fn(nf, N_ACTIONS * d, |i, c| {
-                dfs[0][(i * N_ACTIONS + c / d, c % d)] as f32
-            });
+            let gf = rows.scatter(&dfs[0], nf, d);
             let gy = normalise_rows_backward(&by, &db);
             let gy32 = Mat::from_fn(gy.nrows(), gy.ncols(), |i, t| gy[(i, t)] as f32);
             fnet.zero_grad();
@@ -276,20 +288,101 @@ impl OneStepFbLearner {
             if step + 1 < p.steps && snapshots.contains(&(step + 1)) {
                 checkpoints.push((
                     step + 1,
-                    snapshot(&fnet, &bnet, &table, (n_states, d), gamma, last),
+                    snapshot(&fnet, &bnet, table, (n_states, d), gamma, last),
                 ));
             }
         }
-        let mut rep = snapshot(&fnet, &bnet, &table, (n_states, d), gamma, last);
+        let mut rep = snapshot(&fnet, &bnet, table, (n_states, d), gamma, last);
         if !checkpoints.is_empty() {
             let last_step = (
                 p.steps,
-                snapshot(&fnet, &bnet, &table, (n_states, d), gamma, last),
+                snapshot(&fnet, &bnet, table, (n_states, d), gamma, last),
             );
             checkpoints.push(last_step);
         }
         rep.checkpoints = checkpoints;
         Ok(rep)
+    }
+}
+
+/// The rows of the sweep: the state-major table of a state-complete dataset (row
+/// `r = i * A + a`), else one row per dataset transition (duplicates kept), with `table.free`
+/// the cells that occur (sources and successors), `table.next[r]` the index of row `r`'s
+/// successor and `table.rho` the next-state marginal. `behaviour[j]` is the behaviour's action
+/// distribution at cell `j` when it is not uniform over every action (the dataset's action
+/// counts at a cell with seen actions; uniform at a cell without).
+struct Rows {
+    table: StateTable,
+    /// Per row, (cell index, action); empty for the state-major table.
+    pairs: Vec<(usize, usize)>,
+    behaviour: Vec<Option<[f64; N_ACTIONS]>>,
+}
+
+impl Rows {
+    fn new(data: &crate::data::Dataset) -> Rows {
+        let behaviour_at = |s: usize| {
+            let n: [usize; N_ACTIONS] = std::array::from_fn(|a| data.n(s, a));
+            let tot: usize = n.iter().sum();
+            (tot > 0 && n.iter().any(|&c| c != n[0]))
+                .then(|| std::array::from_fn(|a| n[a] as f64 / tot as f64))
+        };
+        if let Some(table) = StateTable::try_new(data) {
+            let behaviour = table.free.iter().map(|&s| behaviour_at(s)).collect();
+            return Rows {
+                table,
+                pairs: Vec::new(),
+                behaviour,
+            };
+        }
+        let mut free: Vec<usize> = data
+            .transitions
+            .iter()
+            .flat_map(|t| [t.s, t.next])
+            .collect();
+        free.sort_unstable();
+        free.dedup();
+        let mut index = vec![usize::MAX; data.n_states];
+        for (i, &s) in free.iter().enumerate() {
+            index[s] = i;
+        }
+        let pairs = data.transitions.iter().map(|t| (index[t.s], t.a)).collect();
+        let next = data.transitions.iter().map(|t| index[t.next]).collect();
+        let mut rho = vec![0.0; free.len()];
+        for t in &data.transitions {
+            rho[index[t.next]] += 1.0 / data.len() as f64;
+        }
+        let behaviour = free.iter().map(|&s| behaviour_at(s)).collect();
+        Rows {
+            table: StateTable { free, next, rho },
+            pairs,
+            behaviour,
+        }
+    }
+    fn len(&self) -> usize {
+        self.table.next.len()
+    }
+    /// (cell index, action) of row `r`.
+    fn at(&self, r: usize) -> (usize, usize) {
+        if self.pairs.is_empty() {
+            (r / N_ACTIONS, r % N_ACTIONS)
+        } else {
+            self.pairs[r]
+        }
+    }
+    /// The gradient of the F network's output (`cells x A d`) from the per-row gradient.
+    fn scatter(&self, df: &Mat<f64>, nf: usize, d: usize) -> Mat<f32> {
+        if self.pairs.is_empty() {
+            return Mat::<f32>::from_fn(nf, N_ACTIONS * d, |i, c| {
+                df[(i * N_ACTIONS + c / d, c % d)] as f32
+            });
+        }
+        let mut g = Mat::<f32>::zeros(nf, N_ACTIONS * d);
+        for (r, &(i, a)) in self.pairs.iter().enumerate() {
+            for t in 0..d {
+                g[(i, a * d + t)] += df[(r, t)] as f32;
+            }
+        }
+        g
     }
 }
 

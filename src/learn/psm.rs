@@ -503,8 +503,12 @@ impl PsmLearner {
         let mut next_col = vec![0; n_rows];
         for (i, &s) in free.iter().enumerate() {
             for a in 0..N_ACTIONS {
-                let t = data.next_of(s, a).ok_or_else(|| {
-                    Error::Failed("psm: needs a full-coverage dataset (every free (s, a))".into())
+                let t = data.sole_next(s, a).filter(|&t| index[t] != usize::MAX).ok_or_else(|| {
+                    Error::Failed(format!(
+                        "psm: not implemented on this dataset: its table needs every action of \
+                         every dataset state seen, with one successor among the dataset's states \
+                         ((state {s}, action {a}) is not)"
+                    ))
                 })?;
                 next_col[i * N_ACTIONS + a] = index[t];
             }

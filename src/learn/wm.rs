@@ -383,6 +383,7 @@ impl NativeInference for WorldModel {
             eye.as_ref(),
             &trs,
             &task.reward,
+            ctx.data.minibatch,
             rng::derive_seed(ctx.seed, "wm/q-init"),
             &mut r,
         )?;

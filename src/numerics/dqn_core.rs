@@ -364,6 +364,12 @@ impl Trainer {
 
     /// One Adam step on `block` followed by the Polyak target update; returns the loss.
     pub fn step(&mut self, block: &Block) -> Result<f64> {
+        self.step_on(block, &block.transitions)
+    }
+
+    /// One Adam step on the transitions `trs` between rows of `block` (a minibatch of its
+    /// transitions), then the Polyak target update; returns the loss.
+    pub fn step_on(&mut self, block: &Block, trs: &[Tr]) -> Result<f64> {
         let qt = match &block.hot {
             Some(hot) => self.target.predict_one_hot(hot),
             None => self.target.predict(block.x.as_ref()),
@@ -376,7 +382,7 @@ impl Trainer {
         let (loss, grad) = td_loss(
             out,
             qt.as_ref(),
-            &block.transitions,
+            trs,
             self.gamma,
             self.params.reward_scale,
             self.params.loss,
@@ -396,11 +402,14 @@ impl Trainer {
 }
 
 /// Trains a double DQN for `params.steps` steps; `seed` initialises the network and `rng`
-/// draws the blocks.
+/// draws the blocks. With `minibatch = Some(b)` (the dataset's minibatch regime) each step
+/// uses `b` transitions of its block drawn uniformly with replacement from `rng`, else the
+/// whole block.
 pub fn train(
     params: &DdqnParams,
     gamma: f64,
     source: Source<'_>,
+    minibatch: Option<usize>,
     seed: u64,
     rng: &mut StdRng,
 ) -> Result<Fit> {
@@ -425,7 +434,16 @@ pub fn train(
         } else {
             &blocks[rng.random_range(0..blocks.len())]
         };
-        last_loss = t.step(block)?;
+        last_loss = match minibatch {
+            None => t.step(block)?,
+            Some(b) => {
+                let n = block.transitions.len();
+                let trs: Vec<Tr> = (0..b)
+                    .map(|_| block.transitions[rng.random_range(0..n)])
+                    .collect();
+                t.step_on(block, &trs)?
+            }
+        };
     }
     Ok(Fit { q: t.q, last_loss })
 }
@@ -446,11 +464,12 @@ pub fn fit_state_q(
     encoding: MatRef<'_, f64>,
     transitions: &[(usize, usize, usize)],
     reward: &[f64],
+    minibatch: Option<usize>,
     seed: u64,
     rng: &mut StdRng,
 ) -> Result<(Mat<f64>, usize)> {
     let block = Block::over_states(encoding, transitions, reward);
-    let fit = train(params, gamma, Source::Full(&block), seed, rng)?;
+    let fit = train(params, gamma, Source::Full(&block), minibatch, seed, rng)?;
     let x = Mat::from_fn(encoding.nrows(), encoding.ncols(), |r, c| {
         encoding[(r, c)] as f32
     });
