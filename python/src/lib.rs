@@ -137,40 +137,74 @@ fn map_text(env: &GridWorld) -> String {
     t
 }
 
+/// A slip given as a preset name or a number, as text.
+fn slip_text(slip: Option<&Bound<'_, PyAny>>) -> PyResult<Option<String>> {
+    slip.map(|o| o.str().map(|t| t.to_string())).transpose()
+}
+
+impl Env {
+    fn new(inner: GridWorld, slip: Option<&str>) -> urlab::Result<Self> {
+        let inner = match slip {
+            None => inner,
+            Some(text) => {
+                let slip: urlab::env::Slip = text
+                    .parse()
+                    .map_err(|m: String| Error::param("env", "slip", m))?;
+                inner.with_slip(slip)?
+            }
+        };
+        Ok(Env {
+            text: map_text(&inner),
+            inner,
+        })
+    }
+}
+
 #[pymethods]
 impl Env {
     /// The built-in 11x11 four-room map (Touati & Ollivier 2021): 121 states, 68 free cells.
     #[staticmethod]
-    fn four_room() -> Self {
-        let inner = GridWorld::four_room();
-        Env {
-            text: map_text(&inner),
-            inner,
-        }
+    #[pyo3(signature = (slip=None))]
+    fn four_room(slip: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let slip = slip_text(slip)?;
+        guarded(|| Env::new(GridWorld::four_room(), slip.as_deref()))
     }
 
     /// A map from ASCII text: '#' wall, ' ' or '.' free, 'T' terminal (absorbing), 'S' start.
     #[staticmethod]
-    fn from_map(text: &str) -> PyResult<Self> {
-        guarded(|| {
-            let inner = GridWorld::from_map_str(text).map_err(Error::from)?;
-            Ok(Env {
-                text: map_text(&inner),
-                inner,
-            })
-        })
+    #[pyo3(signature = (text, slip=None))]
+    fn from_map(text: &str, slip: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let slip = slip_text(slip)?;
+        guarded(|| Env::new(GridWorld::from_map_str(text).map_err(Error::from)?, slip.as_deref()))
     }
 
     /// A map file.
     #[staticmethod]
-    fn from_map_file(path: PathBuf) -> PyResult<Self> {
-        guarded(|| {
-            let inner = GridWorld::from_map_file(&path)?;
-            Ok(Env {
-                text: map_text(&inner),
-                inner,
-            })
-        })
+    #[pyo3(signature = (path, slip=None))]
+    fn from_map_file(path: PathBuf, slip: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let slip = slip_text(slip)?;
+        guarded(|| Env::new(GridWorld::from_map_file(&path)?, slip.as_deref()))
+    }
+
+    /// The slip preset: "none", "sps1999", "frozenlake", "aima" or a probability p.
+    #[getter]
+    fn slip(&self) -> String {
+        self.inner.slip().to_string()
+    }
+    /// Whether every (state, action) has one successor.
+    #[getter]
+    fn deterministic(&self) -> bool {
+        self.inner.is_deterministic()
+    }
+    /// The successor distribution of (s, a): [(next state, probability)], next ascending.
+    fn successors(&self, s: usize, a: usize) -> PyResult<Vec<(usize, f64)>> {
+        if s >= self.inner.n_states() || a >= N_ACTIONS {
+            return Err(PyValueError::new_err(format!(
+                "invalid input: (state {s}, action {a}) is outside 0..{} x 0..{N_ACTIONS}",
+                self.inner.n_states()
+            )));
+        }
+        Ok(self.inner.successors(s, a).to_vec())
     }
 
     #[getter]
@@ -210,11 +244,13 @@ impl Env {
         let (n, rows) = (self.inner.n_states(), self.inner.n_states() * N_ACTIONS);
         let mut data = vec![0.0; rows * n];
         for i in 0..rows {
-            data[i * n + self.inner.next_state(i / N_ACTIONS, i % N_ACTIONS)] = 1.0;
+            for &(t, p) in self.inner.successors(i / N_ACTIONS, i % N_ACTIONS) {
+                data[i * n + t] += p;
+            }
         }
         to_numpy(py, vec![rows, n], data)
     }
-    /// Successor table `next[s, a]`, shape (S, A), int64.
+    /// Intended successor table `next[s, a]` (the successor without slip), shape (S, A), int64.
     #[getter]
     fn next_states<'py>(&self, py: Python<'py>) -> Bound<'py, PyArrayDyn<i64>> {
         let n = self.inner.n_states();
@@ -244,11 +280,16 @@ impl Env {
 
     fn __repr__(&self) -> String {
         format!(
-            "Env({}x{}, {} states, {} free)",
+            "Env({}x{}, {} states, {} free{})",
             self.inner.rows(),
             self.inner.cols(),
             self.inner.n_states(),
-            self.inner.free_states().len()
+            self.inner.free_states().len(),
+            if self.inner.is_deterministic() {
+                String::new()
+            } else {
+                format!(", slip {}", self.inner.slip())
+            }
         )
     }
 }
@@ -522,33 +563,53 @@ impl Scorer {
     }
 }
 
-/// The offline dataset of a kind: `(observations, actions, next_observations)` as float64
-/// state and action indices.
+/// `(s, a, s', episode end)` of the dataset of `seed` under `profile`'s `[data]` section after
+/// the `sets` (`data.KEY=VALUE`, as `--set` on the command line), on `env`: the dataset the Rust
+/// learners of that profile and seed train on.
 #[pyfunction]
-#[pyo3(signature = (env, kind, seed))]
+#[pyo3(signature = (env, seed, gamma, profile=None, sets=Vec::new()))]
 fn dataset<'py>(
     py: Python<'py>,
     env: &Env,
-    kind: &str,
     seed: u64,
-) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
-    let _ = seed;
-    let data = guarded(|| match kind {
-        "full" => Ok(urlab::data::Dataset::full_coverage(&env.inner)),
-        other => Err(Error::param(
-            "data",
-            "kind",
-            format!("dataset kind {other} is not implemented (kinds: full)"),
-        )),
+    gamma: f64,
+    profile: Option<&str>,
+    sets: Vec<String>,
+) -> PyResult<(
+    Bound<'py, PyArrayDyn<i64>>,
+    Bound<'py, PyArrayDyn<i64>>,
+    Bound<'py, PyArrayDyn<i64>>,
+    Bound<'py, PyArrayDyn<bool>>,
+)> {
+    let data = guarded(|| {
+        check_gamma(gamma)?;
+        let mut p = urlab::profile::Profile::by_name(profile.unwrap_or("default"))?;
+        for set in &sets {
+            p.set(set)?;
+        }
+        let params: urlab::data::DataParams = p.section("data")?;
+        if params.is_default() {
+            // What the lab's plan uses for the default section.
+            Ok(urlab::data::Dataset::full_coverage(&env.inner))
+        } else {
+            urlab::coverage::collect(&env.inner, &params, seed, gamma)
+        }
     })?;
     let n = data.len();
-    let col = |f: &dyn Fn(&urlab::data::Transition) -> usize| -> Vec<f64> {
-        data.transitions.iter().map(|t| f(t) as f64).collect()
+    let col = |f: &dyn Fn(&urlab::data::Transition) -> usize| -> Vec<i64> {
+        data.transitions.iter().map(|t| f(t) as i64).collect()
     };
+    let mut ends = vec![false; n];
+    for e in &data.episodes {
+        if e.end > e.start {
+            ends[e.end - 1] = true;
+        }
+    }
     Ok((
-        to_numpy(py, vec![n], col(&|t| t.s)),
-        to_numpy(py, vec![n], col(&|t| t.a)),
-        to_numpy(py, vec![n], col(&|t| t.next)),
+        any_to_numpy(py, vec![n], col(&|t| t.s)),
+        any_to_numpy(py, vec![n], col(&|t| t.a)),
+        any_to_numpy(py, vec![n], col(&|t| t.next)),
+        any_to_numpy(py, vec![n], ends),
     ))
 }
 

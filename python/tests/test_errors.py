@@ -68,6 +68,8 @@ def test_bad_scoring_input(env):
         urlab.score(env, np.full((121, 5), 0.2), goal.rewards[:, :-1])
     with pytest.raises(ValueError, match="dataset kind bogus is not implemented"):
         urlab.data.collect(env, kind="bogus")
+    with pytest.raises(ValueError, match="data.size"):
+        urlab.data.collect(env, kind="random-walk", size=0)
 
 
 def test_messages_equal_the_cli(cli, tmp_path):

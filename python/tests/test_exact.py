@@ -25,6 +25,9 @@ def envs():
     out = [urlab.Env.four_room()]
     for k in range(6):
         out.append(urlab.Env.from_map(random_map(rng, 5 + k, 7 + 2 * k, terminal=k % 2 == 1)))
+    # Slip presets (stochastic P).
+    out.append(urlab.Env.four_room(slip="aima"))
+    out.append(urlab.Env.from_map(random_map(rng, 7, 9), slip=0.3))
     return out
 
 
@@ -40,7 +43,7 @@ def test_successor_measure_matches_numpy(env, gamma):
         np.testing.assert_allclose(M.sum(axis=1), 1 / (1 - gamma), rtol=1e-13)
 
 
-@pytest.mark.parametrize("env", envs()[:4], ids=repr)
+@pytest.mark.parametrize("env", envs()[:4] + envs()[-2:], ids=repr)
 def test_values_match_numpy(env):
     rng = np.random.default_rng(1)
     gamma = 0.95
@@ -54,7 +57,7 @@ def test_values_match_numpy(env):
     np.testing.assert_allclose(urlab.exact.state_transition(env, pi), P_pi, atol=1e-15)
 
 
-@pytest.mark.parametrize("env", envs()[:4], ids=repr)
+@pytest.mark.parametrize("env", envs()[:4] + envs()[-2:], ids=repr)
 def test_q_star_matches_value_iteration_and_the_lp(env):
     rng = np.random.default_rng(2)
     gamma = 0.9
@@ -85,3 +88,22 @@ def test_env_shapes_and_conventions():
     nxt = env.next_states[s]
     assert list(nxt) == [s, s, s + 11, s, s + 1]  # stay, up, down, left, right
     assert np.array_equal(P.argmax(axis=1).reshape(121, 5), env.next_states)
+
+
+def test_slip_presets_follow_the_definition():
+    det, slip = urlab.Env.four_room(), urlab.Env.four_room(slip="aima")
+    assert slip.slip == "aima" and not slip.deterministic and det.deterministic
+    assert np.allclose(slip.P.sum(axis=1), 1.0)
+    s = 5 * 11 + 5  # the centre (5, 5) of ... a wall; take a free cell with free neighbours
+    s = 2 * 11 + 2
+    row = slip.P[s * 5 + 1]  # intended up: 0.8 up, 0.1 left, 0.1 right
+    nxt = det.next_states[s]
+    expect = np.zeros(121)
+    for a, p in [(1, 0.8), (3, 0.1), (4, 0.1)]:
+        expect[nxt[a]] += p
+    np.testing.assert_allclose(row, expect, atol=1e-15)
+    assert sum(p for _, p in slip.successors(s, 1)) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="invalid parameter env.slip"):
+        urlab.Env.four_room(slip="bogus")
+    with pytest.raises(ValueError, match=r"must lie in \[0, 1\]"):
+        urlab.Env.four_room(slip=1.5)

@@ -6,7 +6,7 @@ arrival; ``M^pi = P (I - gamma P_pi)^{-1}`` with rows summing to ``1/(1-gamma)``
 error raises ``ValueError`` with the command line's message; a panic raises ``RuntimeError``.
 """
 
-from typing import List, Optional, Tuple
+from typing import List, Optional, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -23,16 +23,26 @@ class Env:
     """A deterministic gridworld MDP with one state per cell (walls included, never visited)."""
 
     @staticmethod
-    def four_room() -> "Env":
-        """The 11x11 four-room map of Touati & Ollivier (2021): 121 states, 68 free cells."""
+    def four_room(slip: Optional[Union[str, float]] = None) -> "Env":
+        """The 11x11 four-room map of Touati & Ollivier (2021): 121 states, 68 free cells.
+        ``slip``: "none" (default), "sps1999" (intended 2/3, each other move 1/9), "frozenlake"
+        (intended and each perpendicular 1/3), "aima" (intended 0.8, perpendicular 0.1 each) or
+        a probability p as text (intended 1 - p, each other move p/3); stay is deterministic."""
     @staticmethod
-    def from_map(text: str) -> "Env":
+    def from_map(text: str, slip: Optional[Union[str, float]] = None) -> "Env":
         """An ASCII map: '#' wall, ' ' or '.' free, 'T' terminal (absorbing), 'S' start (at most
         one); rows of equal length, enclosed by walls, at most 1600 cells. ValueError names
         the row and column of a fault."""
     @staticmethod
-    def from_map_file(path: str) -> "Env":
+    def from_map_file(path: str, slip: Optional[Union[str, float]] = None) -> "Env":
         """A map file (errors name the file)."""
+    @property
+    def slip(self) -> str:
+        """The slip preset ("none", "sps1999", "frozenlake", "aima" or p)."""
+    @property
+    def deterministic(self) -> bool: ...
+    def successors(self, s: int, a: int) -> List[Tuple[int, float]]:
+        """The successor distribution of (s, a): [(next state, probability)]."""
     @property
     def n_states(self) -> int:
         """S, every cell of the map (121 on the four-room map)."""
@@ -58,7 +68,7 @@ class Env:
         rows are self-loops)."""
     @property
     def next_states(self) -> npt.NDArray[np.int64]:
-        """next[s, a], the successor of (s, a), shape (S, A)."""
+        """next[s, a], the intended successor of (s, a) (without slip), shape (S, A)."""
     @property
     def free(self) -> npt.NDArray[np.bool_]:
         """Free-cell mask, shape (S,)."""
@@ -101,8 +111,10 @@ def goal_suite(env: Env, profile: Optional[str] = None) -> Tuple[str, List[str],
 def rni_suite(env: Env, profile: Optional[str] = None) -> Tuple[str, List[str], F64, str]:
     """(suite name, task names, rewards (T, S), fingerprint)."""
 def read_suite(env: Env, path: str, name: str) -> Tuple[str, List[str], F64, str]: ...
-def dataset(env: Env, kind: str, seed: int) -> Tuple[F64, F64, F64]:
-    """(s, a, s') of every transition, as float64 indices."""
+def dataset(
+    env: Env, seed: int, gamma: float, profile: Optional[str] = None, sets: List[str] = ...
+) -> Tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.bool_]]:
+    """(s, a, s', episode end) of every transition of the profile's [data] dataset."""
 def score_into_table(
     policies: F64,
     name: str,

@@ -2,7 +2,8 @@
 
 * Observation space ``Discrete(S)``: the state index ``s = row * cols + col`` over all cells
   (walls are never visited); action space ``Discrete(5)``: 0 stay, 1 up, 2 down, 3 left,
-  4 right. Transitions follow ``env.P`` exactly (deterministic; a move into a wall stays).
+  4 right. Transitions follow ``env.P`` exactly (a move into a wall stays; under a slip
+  preset the successor is drawn from ``P[s*5 + a]`` with the seeded ``np_random``).
 * ``reset``: the map's start cell 'S' if it has one, else a uniformly random free cell (from
   the seeded ``np_random``).
 * Reward: the state reward ``reward[s']`` on arrival (default all zeros: reward-free; pass a
@@ -34,6 +35,7 @@ class GridEnv(gymnasium.Env):
         n = self.urlab_env.n_states
         self.P = self.urlab_env.P
         self._next = self.urlab_env.next_states
+        self._deterministic = self.urlab_env.deterministic
         self._free = self.urlab_env.free_states
         self._terminal = self.urlab_env.terminal
         if reward is None:
@@ -52,9 +54,10 @@ class GridEnv(gymnasium.Env):
         self._steps = 0
 
     @classmethod
-    def from_map(cls, text, **kwargs):
-        """A Gymnasium environment over the map ``text`` ('#' wall, ' ' free, 'T', 'S')."""
-        return cls(_core.Env.from_map(text), **kwargs)
+    def from_map(cls, text, slip=None, **kwargs):
+        """A Gymnasium environment over the map ``text`` ('#' wall, ' ' free, 'T', 'S'), under
+        the slip preset ``slip`` (default deterministic)."""
+        return cls(_core.Env.from_map(text, slip), **kwargs)
 
     def _info(self):
         r, c = divmod(int(self._state), self.urlab_env.cols)
@@ -74,7 +77,11 @@ class GridEnv(gymnasium.Env):
             raise RuntimeError("call reset() before step()")
         if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in Discrete(5)")
-        nxt = int(self._next[self._state, int(action)])
+        if self._deterministic:
+            nxt = int(self._next[self._state, int(action)])
+        else:
+            row = self.P[self._state * _core.N_ACTIONS + int(action)]
+            nxt = int(self.np_random.choice(len(row), p=row))
         self._state = nxt
         self._steps += 1
         terminated = bool(self._terminal[nxt])
@@ -93,5 +100,5 @@ class GridEnv(gymnasium.Env):
 class FourRoomEnv(GridEnv):
     """The four-room map (11x11, 68 free cells) as a Gymnasium environment."""
 
-    def __init__(self, reward=None, max_episode_steps=200, render_mode=None):
-        super().__init__(_core.Env.four_room(), reward, max_episode_steps, render_mode)
+    def __init__(self, reward=None, max_episode_steps=200, render_mode=None, slip=None):
+        super().__init__(_core.Env.four_room(slip), reward, max_episode_steps, render_mode)
