@@ -8,6 +8,7 @@
 
 pub mod ceiling;
 pub mod contract;
+pub mod coverage;
 pub mod data;
 pub mod env;
 pub mod error;
@@ -18,6 +19,7 @@ pub mod lab;
 pub mod learn;
 pub mod morl;
 pub mod nn;
+pub mod npy;
 pub mod numerics;
 pub mod policy;
 pub mod profile;
