@@ -285,6 +285,27 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The settings sweep: every cell of a grid file (sweeps/settings.toml) run as its own
+    /// lab run into <out>/<cell>/, then IQM [95% CI] statistics and figures against each axis
+    /// (<out>/summary.csv, settings.md, figures/). Finished cells are skipped unless --fresh.
+    Sweep {
+        /// The grid file.
+        grid: PathBuf,
+        /// Run only these cells (comma-separated names); the report covers every finished cell.
+        #[arg(long, value_delimiter = ',')]
+        cells: Option<Vec<String>>,
+        /// Output directory.
+        #[arg(long, default_value = "results/settings")]
+        out: PathBuf,
+        /// Rerun the selected cells even when they have finished.
+        #[arg(long)]
+        fresh: bool,
+        /// Only write the report from the finished cells; run nothing.
+        #[arg(long)]
+        report: bool,
+        #[arg(long, default_value_t = 0.99)]
+        gamma: f64,
+    },
 }
 
 /// Writes a line to stdout; a closed pipe (`urlab list | head -1`) ends the process quietly.
@@ -320,6 +341,26 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let n = lab::export::oracle(&path, map.as_deref(), gamma, &out)?;
             say(&format!("wrote {} ({n} tasks)", out.display()));
+        }
+        Command::Sweep {
+            grid,
+            cells,
+            out,
+            fresh,
+            report,
+            gamma,
+        } => {
+            let g = lab::sweep::Grid::load(&grid)?;
+            let selected = g.select(cells.as_deref())?;
+            if !report {
+                let t0 = std::time::Instant::now();
+                lab::sweep::run(&g, &selected, &out, gamma, fresh, true, say)?;
+                say(&format!("sweep: {:.1}s", t0.elapsed().as_secs_f64()));
+            }
+            let title = format!("Settings sweep ({})", grid.display());
+            for f in lab::sweep::report(&g, &out, &title)? {
+                say(&format!("wrote {}", f.display()));
+            }
         }
         Command::Measure {
             policy: which,

@@ -29,6 +29,8 @@ pub mod morl;
 pub mod probes;
 pub mod provenance;
 pub mod report;
+pub mod stats;
+pub mod sweep;
 pub mod tables;
 
 use crate::contract::Inferred;
@@ -507,6 +509,8 @@ fn evaluate_pair(
             r.trainable_params = Some(params as u64);
             r.inference_seconds_per_task = Some(task_seconds.iter().sum::<f64>() / n);
             r.task_seconds = task_seconds;
+            r.task_accuracy = acc;
+            r.task_return = ret;
             r.sm_error =
                 (!sm_err.is_empty()).then(|| sm_err.iter().sum::<f64>() / sm_err.len() as f64);
             let pm = probes.means();

@@ -139,6 +139,12 @@ pub struct Record {
     /// Inference seconds of each task (kept in memory for `urlab bench`, not written).
     #[serde(skip)]
     pub task_seconds: Vec<f64>,
+    /// Accuracy and normalised return of each task, in suite order (kept in memory for
+    /// `urlab sweep`'s per-task statistics, not written to the tables).
+    #[serde(skip)]
+    pub task_accuracy: Vec<f64>,
+    #[serde(skip)]
+    pub task_return: Vec<f64>,
 }
 
 impl Record {
@@ -184,6 +190,8 @@ impl Record {
             n_seeds: Some(prov.seeds),
             urlab_version: prov.version.clone(),
             task_seconds: Vec::new(),
+            task_accuracy: Vec::new(),
+            task_return: Vec::new(),
         }
     }
     pub fn is_ok(&self) -> bool {
@@ -671,6 +679,9 @@ pub fn deterministic_part(r: &Record) -> Record {
     let mut r = r.clone();
     r.inference_seconds_per_task = None;
     r.task_seconds.clear();
+    // Per-task scores live in memory only (the raw CSV holds their means).
+    r.task_accuracy.clear();
+    r.task_return.clear();
     r.train_s = None;
     // Records written before `train_s` had its own column kept it in the diagnostics.
     r.diagnostics = r
