@@ -140,9 +140,9 @@ impl Slip {
     /// Checks that a `Uniform(p)` has `p` in [0, 1].
     pub fn validate(self) -> Result<Self, String> {
         match self {
-            Slip::Uniform(p) if !(p.is_finite() && (0.0..=1.0).contains(&p)) => Err(format!(
-                "slip probability must lie in [0, 1], got {p}"
-            )),
+            Slip::Uniform(p) if !(p.is_finite() && (0.0..=1.0).contains(&p)) => {
+                Err(format!("slip probability must lie in [0, 1], got {p}"))
+            }
             other => Ok(other),
         }
     }
@@ -647,7 +647,10 @@ mod tests {
         let s = env.state(3, 3);
         // Successors of "right" ascending: up (0.1), right (0.8), down (0.1).
         let succ: Vec<usize> = env.successors(s, 4).iter().map(|x| x.0).collect();
-        assert_eq!(succ, vec![env.state(2, 3), env.state(3, 4), env.state(4, 3)]);
+        assert_eq!(
+            succ,
+            vec![env.state(2, 3), env.state(3, 4), env.state(4, 3)]
+        );
         assert_eq!(env.sample_next(s, 4, 0.0), env.state(2, 3));
         assert_eq!(env.sample_next(s, 4, 0.05), env.state(2, 3));
         assert_eq!(env.sample_next(s, 4, 0.5), env.state(3, 4));
@@ -671,7 +674,11 @@ mod tests {
             let e = bad.parse::<Slip>().unwrap_err();
             assert!(e.contains("slip"), "{bad}: {e}");
         }
-        assert!(GridWorld::four_room().with_slip(Slip::Uniform(2.0)).is_err());
+        assert!(
+            GridWorld::four_room()
+                .with_slip(Slip::Uniform(2.0))
+                .is_err()
+        );
     }
 
     #[test]

@@ -358,7 +358,7 @@ fn run(cli: Cli) -> Result<()> {
                 say(&format!("sweep: {:.1}s", t0.elapsed().as_secs_f64()));
             }
             let title = format!("Settings sweep ({})", grid.display());
-            for f in lab::sweep::report(&g, &out, &title)? {
+            for f in lab::sweep::report(&g, &out, &title, gamma)? {
                 say(&format!("wrote {}", f.display()));
             }
         }

@@ -32,6 +32,7 @@ pub mod report;
 pub mod stats;
 pub mod sweep;
 pub mod tables;
+pub mod temporal;
 
 use crate::contract::Inferred;
 use crate::contract::{Caps, Context, Representation};

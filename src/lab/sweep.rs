@@ -458,7 +458,7 @@ pub fn bands(
 }
 
 /// Writes `summary.csv`, `settings.md` and the per-axis figures from every finished cell.
-pub fn report(grid: &Grid, out: &Path, title: &str) -> Result<Vec<PathBuf>> {
+pub fn report(grid: &Grid, out: &Path, title: &str, gamma: f64) -> Result<Vec<PathBuf>> {
     let lines = summarise(grid, out)?;
     let mut written = Vec::new();
     let summary = out.join("summary.csv");
@@ -467,6 +467,9 @@ pub fn report(grid: &Grid, out: &Path, title: &str) -> Result<Vec<PathBuf>> {
     let md = out.join("settings.md");
     crate::io::write_atomic(&md, markdown(grid, &lines, title).as_bytes())?;
     written.push(md);
+    let temporal = out.join("temporal_distances.csv");
+    crate::io::write_csv(&temporal, &temporal_distances(gamma)?)?;
+    written.push(temporal);
     let mut suites: Vec<&str> = lines.iter().map(|l| l.suite.as_str()).collect();
     suites.sort_unstable();
     suites.dedup();
@@ -595,6 +598,22 @@ fn bands_svg(
     crate::io::write_atomic(path, svg.as_bytes())
 }
 
+/// The exact temporal-distance statistics ([`super::temporal`]) of the four-room map under
+/// every slip preset: the mechanism behind HILP's (GCRL's) response to stochastic dynamics.
+pub fn temporal_distances(gamma: f64) -> Result<Vec<super::temporal::DistanceStats>> {
+    use crate::env::{GridWorld, Slip};
+    let mut out = Vec::new();
+    for slip in [Slip::None, Slip::Sps1999, Slip::FrozenLake, Slip::Aima] {
+        let env = GridWorld::four_room().with_slip(slip)?;
+        out.extend(super::temporal::distance_stats(
+            &env,
+            gamma,
+            &slip.to_string(),
+        )?);
+    }
+    Ok(out)
+}
+
 /// An axis whose positions span more than a factor 20 (dataset sizes) is drawn on log10.
 fn axis_is_log(grid: &Grid, axis: &str) -> bool {
     let xs: Vec<f64> = grid
@@ -698,7 +717,7 @@ size = 20.0
         })
         .unwrap();
         assert!(said.iter().all(|l| l.contains("finished")), "{said:?}");
-        let files = report(&g, &out, "test").unwrap();
+        let files = report(&g, &out, "test", 0.99).unwrap();
         assert!(files.iter().all(|f| f.exists()));
         let _ = std::fs::remove_dir_all(&out);
     }
