@@ -303,6 +303,10 @@ enum Command {
         /// Only write the report from the finished cells; run nothing.
         #[arg(long)]
         report: bool,
+        /// A notes template whose `{{cell|row|suite|metric|field}}` placeholders are filled from
+        /// the summary, rendered into <out>/NOTES.md.
+        #[arg(long)]
+        notes: Option<PathBuf>,
         #[arg(long, default_value_t = 0.99)]
         gamma: f64,
     },
@@ -348,6 +352,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             fresh,
             report,
+            notes,
             gamma,
         } => {
             let g = lab::sweep::Grid::load(&grid)?;
@@ -358,7 +363,7 @@ fn run(cli: Cli) -> Result<()> {
                 say(&format!("sweep: {:.1}s", t0.elapsed().as_secs_f64()));
             }
             let title = format!("Settings sweep ({})", grid.display());
-            for f in lab::sweep::report(&g, &out, &title, gamma)? {
+            for f in lab::sweep::report(&g, &out, &title, gamma, notes.as_deref())? {
                 say(&format!("wrote {}", f.display()));
             }
         }

@@ -458,7 +458,14 @@ pub fn bands(
 }
 
 /// Writes `summary.csv`, `settings.md` and the per-axis figures from every finished cell.
-pub fn report(grid: &Grid, out: &Path, title: &str, gamma: f64) -> Result<Vec<PathBuf>> {
+/// `notes_template`, when given, is rendered into `<out>/NOTES.md` ([`render_notes`]).
+pub fn report(
+    grid: &Grid,
+    out: &Path,
+    title: &str,
+    gamma: f64,
+    notes_template: Option<&Path>,
+) -> Result<Vec<PathBuf>> {
     let lines = summarise(grid, out)?;
     let mut written = Vec::new();
     let summary = out.join("summary.csv");
@@ -467,9 +474,16 @@ pub fn report(grid: &Grid, out: &Path, title: &str, gamma: f64) -> Result<Vec<Pa
     let md = out.join("settings.md");
     crate::io::write_atomic(&md, markdown(grid, &lines, title).as_bytes())?;
     written.push(md);
-    let temporal = out.join("temporal_distances.csv");
-    crate::io::write_csv(&temporal, &temporal_distances(gamma)?)?;
-    written.push(temporal);
+    let temporal_path = out.join("temporal_distances.csv");
+    let temporal = temporal_distances(gamma)?;
+    crate::io::write_csv(&temporal_path, &temporal)?;
+    written.push(temporal_path);
+    if let Some(template) = notes_template {
+        let text = crate::io::read_text(template)?;
+        let notes = out.join("NOTES.md");
+        crate::io::write_atomic(&notes, render_notes(&text, &lines, &temporal)?.as_bytes())?;
+        written.push(notes);
+    }
     let mut suites: Vec<&str> = lines.iter().map(|l| l.suite.as_str()).collect();
     suites.sort_unstable();
     suites.dedup();
@@ -598,6 +612,83 @@ fn bands_svg(
     crate::io::write_atomic(path, svg.as_bytes())
 }
 
+/// Renders a notes template: every `{{cell|row|suite|metric|field}}` becomes that summary
+/// line's field (`iqm`, `ci_lo`, `ci_hi`, `mean`, `se`) and every
+/// `{{temporal|dynamics|distance|field}}` a field of [`temporal_distances`], printed with three
+/// decimals; any other text is kept. A placeholder that names nothing is an error naming it,
+/// so every number the notes quote comes from the CSVs.
+pub fn render_notes(
+    template: &str,
+    lines: &[SummaryLine],
+    temporal: &[super::temporal::DistanceStats],
+) -> Result<String> {
+    let mut out = String::with_capacity(template.len());
+    let mut rest = template;
+    while let Some(start) = rest.find("{{") {
+        out.push_str(&rest[..start]);
+        let after = &rest[start + 2..];
+        let end = after.find("}}").ok_or_else(|| {
+            Error::Input(format!(
+                "notes template: unclosed {{{{ at {:?}",
+                &after[..after.len().min(40)]
+            ))
+        })?;
+        let key = &after[..end];
+        out.push_str(&format!("{:.3}", lookup(key, lines, temporal)?));
+        rest = &after[end + 2..];
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
+fn lookup(
+    key: &str,
+    lines: &[SummaryLine],
+    temporal: &[super::temporal::DistanceStats],
+) -> Result<f64> {
+    let parts: Vec<&str> = key.split('|').map(str::trim).collect();
+    let missing = || {
+        Error::Input(format!(
+            "notes template: {{{{{key}}}}} names no committed value"
+        ))
+    };
+    match parts.as_slice() {
+        ["temporal", dynamics, distance, field] => {
+            let t = temporal
+                .iter()
+                .find(|t| t.dynamics == *dynamics && t.distance == *distance)
+                .ok_or_else(missing)?;
+            match *field {
+                "triangle_violation_frac" => Some(t.triangle_violation_frac),
+                "triangle_max_excess" => Some(t.triangle_max_excess),
+                "asymmetry_mean" => Some(t.asymmetry_mean),
+                "asymmetry_max" => Some(t.asymmetry_max),
+                "mean_distance" => Some(t.mean_distance),
+                "optimism" => t.optimism,
+                _ => None,
+            }
+            .ok_or_else(missing)
+        }
+        [cell, row, suite, metric, field] => {
+            let l = lines
+                .iter()
+                .find(|l| {
+                    l.cell == *cell && l.row == *row && l.suite == *suite && l.metric == *metric
+                })
+                .ok_or_else(missing)?;
+            match *field {
+                "iqm" => Ok(l.iqm),
+                "ci_lo" => Ok(l.ci_lo),
+                "ci_hi" => Ok(l.ci_hi),
+                "mean" => Ok(l.mean),
+                "se" => Ok(l.se),
+                _ => Err(missing()),
+            }
+        }
+        _ => Err(missing()),
+    }
+}
+
 /// The exact temporal-distance statistics ([`super::temporal`]) of the four-room map under
 /// every slip preset: the mechanism behind HILP's (GCRL's) response to stochastic dynamics.
 pub fn temporal_distances(gamma: f64) -> Result<Vec<super::temporal::DistanceStats>> {
@@ -717,7 +808,13 @@ size = 20.0
         })
         .unwrap();
         assert!(said.iter().all(|l| l.contains("finished")), "{said:?}");
-        let files = report(&g, &out, "test", 0.99).unwrap();
+        let files = report(&g, &out, "test", 0.99, None).unwrap();
+        let lines = summarise(&g, &out).unwrap();
+        let t = temporal_distances(0.99).unwrap();
+        let txt = render_notes("Oracle {{g095|Oracle|goal|accuracy|iqm}}, slip {{temporal|sps1999|support_path|optimism}}.", &lines, &t).unwrap();
+        assert!(txt.starts_with("Oracle 1.000, slip 0."), "{txt}");
+        assert!(render_notes("{{g095|Nope|goal|accuracy|iqm}}", &lines, &t).is_err());
+        assert!(render_notes("{{g095|Oracle|goal", &lines, &t).is_err());
         assert!(files.iter().all(|f| f.exists()));
         let _ = std::fs::remove_dir_all(&out);
     }
