@@ -5,7 +5,8 @@
 //! reads a user profile and `--set section.key=value` (repeatable) overrides one key. A
 //! profile holds three top-level keys (`goal_tasks`, `rni_tasks`, `seeds`), an optional
 //! `base = "NAME|FILE"` whose keys it overrides, and one table per registry name (a learner or
-//! an inference phase, e.g. `[fb]`, `[sf]`, `[dqn.q]`), plus `[morl]` for `urlab morl`.
+//! an inference phase, e.g. `[fb]`, `[sf]`, `[dqn.q]`), plus `[morl]` for `urlab morl` and
+//! `[env]` for the dynamics (`slip`, [`crate::env::EnvParams`]; omitted when at its default).
 //!
 //! A section is owned by its family's params type: every key the section does not give takes
 //! the type's `Default` (the defaults live in the type, next to their measured justification),
@@ -336,7 +337,7 @@ impl Profile {
             .map(|(_, o)| o.to_string())
             .unwrap_or_else(|| self.file.clone());
         Error::Input(format!(
-            "{origin}: [{section}] is not a learner, an inference phase or [morl]; known sections: {}",
+            "{origin}: [{section}] is not a learner, an inference phase, [morl] or [env]; known sections: {}",
             known.join(", ")
         ))
     }
