@@ -52,6 +52,9 @@ pub struct Inferred {
     /// Named reference policies the lab scores beside the acting one (reported as
     /// `<name>_acc` diagnostics; e.g. PSM's greedy policy on its centre `b` alone).
     pub probe_policies: Vec<(&'static str, Policy)>,
+    /// The learned `Q_hat` (`S x A`, task units) of a value head, for the lab's exact
+    /// overestimation at unseen pairs (`coverage::unseen_overestimation`).
+    pub q_values: Option<Mat<f64>>,
 }
 
 impl Inferred {
@@ -62,7 +65,13 @@ impl Inferred {
             predicted_measure: None,
             measure_gamma: None,
             probe_policies: Vec::new(),
+            q_values: None,
         }
+    }
+    /// The value head's learned `Q_hat`.
+    pub fn with_q(mut self, q: Mat<f64>) -> Self {
+        self.q_values = Some(q);
+        self
     }
     pub fn with_measure(mut self, m: Mat<f64>) -> Self {
         self.predicted_measure = Some(m);

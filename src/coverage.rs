@@ -12,6 +12,11 @@
 //!   infinite when `pi*` visits an unseen pair (`d > 1e-12` where `mu = 0`). Per suite, the
 //!   median of `C` over its tasks and the fraction of tasks with `C` finite.
 //!
+//! * The exact overestimation of a value head at unseen free pairs,
+//!   `max_{(s,a) unseen} (Q_hat(s, a) - Q*(s, a))` ([`unseen_overestimation`]); the lab
+//!   reports its mean over a suite's tasks as the diagnostic `unseen_overestimation` of the
+//!   value heads (`dqn`, `wm`, `rl`) on datasets with unseen pairs only.
+//!
 //! Also here, one level above the dataset: the resolution of the `[data]` section into the
 //! dataset of a seed ([`collect`]), since the `expert` kind names a goal task.
 

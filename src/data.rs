@@ -56,13 +56,13 @@ pub struct Transition {
 
 /// The successor of `(s, a)` under the map's dynamics for the uniform draw `u` in `[0, 1)`:
 /// the one place a collector reads the dynamics.
-pub fn step(env: &GridWorld, s: usize, a: usize, _u: f64) -> usize {
-    env.next_state(s, a)
+pub fn step(env: &GridWorld, s: usize, a: usize, u: f64) -> usize {
+    env.sample_next(s, a, u)
 }
 
 /// The successors the map's dynamics allow from `(s, a)`, with their probabilities.
-pub fn successors(env: &GridWorld, s: usize, a: usize) -> Vec<(usize, f64)> {
-    vec![(env.next_state(s, a), 1.0)]
+pub fn successors(env: &GridWorld, s: usize, a: usize) -> &[(usize, f64)] {
+    env.successors(s, a)
 }
 
 /// Reward-free offline dataset with its empirical (counted) transition table.
@@ -84,17 +84,27 @@ pub struct Dataset {
 impl Dataset {
     /// Full coverage: every action from every free state, once (under a uniform behaviour
     /// policy every pair is equally likely, so one copy of each is the expected dataset).
+    /// Under stochastic dynamics each pair's successor is drawn from the fixed stream
+    /// `data/full` (seed 0); [`DataParams::collect`] draws it from the run seed's stream.
     pub fn full_coverage(env: &GridWorld) -> Self {
-        let transitions: Vec<Transition> = env
-            .free_states()
-            .iter()
-            .flat_map(|&s| (0..N_ACTIONS).map(move |a| (s, a)))
-            .map(|(s, a)| Transition {
-                s,
-                a,
-                next: step(env, s, a, 0.0),
-            })
-            .collect();
+        Self::full_drawn(env, &mut crate::rng::rng(0, "data/full"))
+    }
+
+    /// Every free pair once, successors drawn from `rng` (no draw under deterministic
+    /// dynamics).
+    pub fn full_drawn(env: &GridWorld, rng: &mut StdRng) -> Self {
+        let det = env.is_deterministic();
+        let mut transitions = Vec::with_capacity(env.free_states().len() * N_ACTIONS);
+        for &s in env.free_states() {
+            for a in 0..N_ACTIONS {
+                let next = if det {
+                    env.next_state(s, a)
+                } else {
+                    step(env, s, a, rng.random::<f64>())
+                };
+                transitions.push(Transition { s, a, next });
+            }
+        }
         Self::from_transitions(env.n_states(), transitions)
     }
 
@@ -481,7 +491,7 @@ impl DataParams {
         let mut rng = crate::rng::rng(seed, "data/collect");
         let mut data = match (self.kind, self.base) {
             (DataKind::Full, _) | (DataKind::DropAction, BaseKind::Full) => {
-                Dataset::full_coverage(env)
+                Dataset::full_drawn(env, &mut rng)
             }
             (DataKind::RandomWalk, _) | (DataKind::DropAction, BaseKind::RandomWalk) => {
                 let uniform = |_: usize, rng: &mut StdRng| rng.random_range(0..N_ACTIONS);

@@ -135,6 +135,7 @@ pub static LEARNERS: &[LearnerEntry] = &[
     l::<learn::diayn::Diayn>("diayn", "MISL", learn::diayn::DiaynModel::CAPS, "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search"),
     l::<learn::hilp::Hilp>("hilp", "GCRL+SF", learn::hilp::HilpModel::CAPS, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning"),
     l::<learn::acro::Acro>("acro", "CR", learn::acro::AcroModel::CAPS, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output"),
+    l::<learn::cfb::Cfb>("cfb", "VC-FB", crate::numerics::fb_core::FbRep::CAPS, "value-conservative FB: FB plus a log-sum-exp penalty on F^T z over actions against the dataset's action"),
     l::<learn::csf::Csf>("csf", "MISL+SF", learn::csf::CsfModel::CAPS, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills"),
 ];
 
@@ -155,14 +156,11 @@ pub static OTHER_SECTIONS: &[(&str, fn(&Profile, &str) -> Result<toml::Table>)] 
     ("data", resolve_data),
 ];
 
-/// The `[data]` section, validated; empty (so left out of the resolved profile and its
-/// fingerprint) when it is the default dataset and regime.
+/// The `[data]` section, validated (left out of the resolved profile at its defaults:
+/// [`OMITTED_AT_DEFAULT`]).
 fn resolve_data(p: &Profile, section: &str) -> Result<toml::Table> {
     let params: crate::data::DataParams = p.section(section)?;
     params.validate().map_err(|e| at_key(p, section, e))?;
-    if params.is_default() {
-        return Ok(toml::Table::new());
-    }
     p.resolved_table::<crate::data::DataParams>(section)
 }
 
@@ -182,16 +180,37 @@ pub fn resolve_profile(profile: &Profile) -> Result<Vec<(&'static str, toml::Tab
     let mut out = Vec::new();
     for e in LEARNERS {
         e.build(profile)?;
-        out.push((e.name, (e.resolve)(profile, e.name)?));
+        out.push((e.name, omit_default(profile, e.name, e.resolve)?));
     }
     for e in INFERENCES {
         e.build(profile)?;
         out.push((e.name, (e.resolve)(profile, e.name)?));
     }
     for (name, resolve) in OTHER_SECTIONS {
-        out.push((*name, resolve(profile, name)?));
+        out.push((*name, omit_default(profile, name, *resolve)?));
     }
     Ok(out)
+}
+
+/// Sections added after results were committed: left out of the resolved profile (an empty
+/// table, which [`Profile::to_toml`] skips) while they equal their defaults, so the default
+/// profiles' fingerprints, and every committed record, do not change; any non-default key
+/// puts the whole section in.
+pub const OMITTED_AT_DEFAULT: [&str; 2] = ["data", "cfb"];
+
+fn omit_default(
+    profile: &Profile,
+    name: &str,
+    resolve: fn(&Profile, &str) -> Result<toml::Table>,
+) -> Result<toml::Table> {
+    let table = resolve(profile, name)?;
+    if OMITTED_AT_DEFAULT.contains(&name) {
+        let empty = Profile::parse("", "defaults", "defaults", 0)?;
+        if table == resolve(&empty, name)? {
+            return Ok(toml::Table::new());
+        }
+    }
+    Ok(table)
 }
 
 /// Validates every section of `profile` through its owner's constructor (before anything

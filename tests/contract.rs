@@ -8,7 +8,7 @@
 mod common;
 
 use urlab::contract::{Caps, Context, Representation};
-use urlab::data::Dataset;
+use urlab::data::{DataKind, DataParams, Dataset};
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::profile::Profile;
 use urlab::registry::{self, InferenceEntry, LearnerEntry};
@@ -27,6 +27,21 @@ impl Fixture {
     fn new() -> Self {
         let env = GridWorld::four_room();
         let data = Dataset::full_coverage(&env);
+        Self::with_data(env, data, Profile::quick())
+    }
+    /// A 100-transition random-walk dataset (seed 4) and the light profile.
+    fn partial() -> Self {
+        let env = GridWorld::four_room();
+        let p = DataParams {
+            kind: DataKind::RandomWalk,
+            size: 100,
+            episode_len: 25,
+            ..DataParams::default()
+        };
+        let data = p.collect(&env, 4, common::GAMMA, None).unwrap();
+        Self::with_data(env, data, common::light_profile())
+    }
+    fn with_data(env: GridWorld, data: Dataset, profile: Profile) -> Self {
         let goal = tasks::goal_suite(&env).subset(2);
         let rni = tasks::rni_suite(&env, 2, tasks::RNI_SEED);
         let tasks: Vec<tasks::Task> = goal.tasks.into_iter().chain(rni.tasks).collect();
@@ -37,7 +52,7 @@ impl Fixture {
         Fixture {
             env,
             data,
-            profile: Profile::quick(),
+            profile,
             tasks,
             truths,
         }
@@ -152,6 +167,35 @@ fn every_valid_pair_honours_the_contract_and_is_deterministic() {
                 a, b,
                 "{} + {}: same seed, different result",
                 learner.name, inference.name
+            );
+        }
+    }
+}
+
+#[test]
+fn every_valid_pair_honours_the_contract_on_a_partial_dataset() {
+    let fx = Fixture::partial();
+    assert!(!fx.data.is_state_complete());
+    let pairs = registry::valid_pairs();
+    for learner in registry::LEARNERS {
+        let trained = learner.build(&fx.profile).unwrap().train(&fx.ctx(3));
+        let rep = match trained {
+            Ok(rep) => rep,
+            // PSM's table is not implemented on datasets that are not state-complete.
+            Err(e) if learner.name == "psm" => {
+                assert!(e.to_string().contains("not implemented"), "{e}");
+                continue;
+            }
+            Err(e) => panic!("{} on a partial dataset: {e}", learner.name),
+        };
+        assert_eq!(Caps::of(rep.as_ref()), learner.caps, "{}", learner.name);
+        for (_, inference) in pairs.iter().filter(|(l, _)| l.name == learner.name) {
+            let a = fx.scores(rep.as_ref(), learner, inference, 3);
+            assert!(
+                a.iter().any(Option::is_some),
+                "{} + {} supports none of the sample tasks",
+                learner.name,
+                inference.name
             );
         }
     }

@@ -1,6 +1,7 @@
 //! Datasets as data: the `[data]` kinds, their determinism, the counted table, the file kind's
 //! located errors, the coverage measures on hand-made cases, and every family training on
-//! partial datasets (a 100-transition random walk; a dataset where a whole room is unseen).
+//! a dataset where a whole room is unseen (the 100-transition random walk is the contract
+//! test's partial dataset, `tests/contract.rs`).
 
 mod common;
 
@@ -224,28 +225,6 @@ fn unseen_overestimation_is_reported_only_on_partial_data() {
     assert_eq!(coverage::unseen_overestimation(&env, &no_left, &q_hat, &q), Some(2.5));
 }
 
-/// The quick profile with fewer steps: the partial-data tests check that training runs and
-/// gives valid policies, not how well.
-pub fn light() -> Profile {
-    let mut p = Profile::quick();
-    for s in [
-        "fb.steps=40",
-        "one-step-fb.steps=40",
-        "sf.steps=40",
-        "hilp.steps=150",
-        "acro.steps=100",
-        "csf.steps=100",
-        "dqn.q.steps=150",
-        "wm.q.steps=150",
-        "gcrl.q.steps=300",
-        "rl.q.steps=150",
-        "diayn.rounds=3",
-    ] {
-        p.set(s).unwrap();
-    }
-    p
-}
-
 /// A dataset where a whole room (every cell with row and column below 5) is never seen.
 fn without_a_room(env: &GridWorld) -> Dataset {
     let full = Dataset::full_coverage(env);
@@ -265,7 +244,7 @@ fn without_a_room(env: &GridWorld) -> Dataset {
 /// Every learner trains on `data` and each of its phases infers a valid policy on a few
 /// tasks, except PSM, whose table is not implemented on such datasets (a located error).
 fn every_family_trains_on(data: &Dataset, env: &GridWorld) {
-    let profile = light();
+    let profile = common::light_profile();
     let goal = tasks::goal_suite(env).subset(2);
     let rni = tasks::rni_suite(env, 1, tasks::RNI_SEED);
     let tasks: Vec<tasks::Task> = goal.tasks.into_iter().chain(rni.tasks).collect();
@@ -298,13 +277,6 @@ fn every_family_trains_on(data: &Dataset, env: &GridWorld) {
             }
         }
     }
-}
-
-#[test]
-fn every_family_trains_on_a_100_transition_random_walk() {
-    let env = GridWorld::four_room();
-    let data = walk(100).collect(&env, 0, 0.99, None).unwrap();
-    every_family_trains_on(&data, &env);
 }
 
 #[test]

@@ -140,6 +140,6 @@ impl Prepared for Bound {
             rng::derive_seed(ctx.seed, "rl/init"),
             &mut r,
         )?;
-        Ok(Inferred::new(policy::greedy(&q), params))
+        Ok(Inferred::new(policy::greedy(&q), params).with_q(q))
     }
 }

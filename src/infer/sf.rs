@@ -63,6 +63,13 @@
 //! * The values of `psi` converge more slowly than its greedy policy (`O(1/(1-gamma))` target
 //!   iterations over every `(s, a, z)`); `tests/fb_sf.rs` checks `psi = M phi` at `gamma = 0.5`.
 //!
+//! # Unseen pairs and the training regime
+//!
+//! As FB: sweeps only on a state-complete dataset under the full-batch regime, else batches
+//! of dataset transitions (the regime's minibatch size when set); the least squares of `z`
+//! and the TD rows use the dataset's transitions only, and the greedy bootstrap ranges over
+//! every action.
+//!
 //! # Ceiling and curves
 //!
 //! The ceiling ([`crate::ceiling::projected_reward_policy`]) is the optimal policy of the

@@ -153,7 +153,7 @@ impl Plan {
         let env = GridWorld::from_map_or_four_room(spec.map.as_deref())?;
         let data_params: DataParams = spec.profile.section("data")?;
         let default_data = data_params.is_default();
-        let datasets = if default_data {
+        let datasets = if default_data && env.is_deterministic() {
             vec![Dataset::full_coverage(&env); spec.seeds]
         } else {
             (0..spec.seeds)
@@ -467,6 +467,7 @@ fn evaluate_pair(
         let mut probes = probes::Probes::default();
         let mut probe_acc: Vec<(&'static str, f64)> = Vec::new();
         let mut status = Status::Ok;
+        let mut overestimation = Vec::new();
         for (k, (task, truth)) in suite.tasks.iter().zip(truths).enumerate() {
             let ctx = base.with_seed(derive_seed(base.seed, &format!("{}/{k}", suite.name)));
             let t0 = Instant::now();
@@ -504,6 +505,14 @@ fn evaluate_pair(
             probes.add(&plan.env, task, truth, &inferred, ceiling.as_ref());
             for (name, pi) in &inferred.probe_policies {
                 probe_acc.push((name, score::accuracy(&plan.env, pi, truth)));
+            }
+            if let Some(q) = &inferred.q_values {
+                overestimation.extend(coverage::unseen_overestimation(
+                    &plan.env,
+                    base.data,
+                    q,
+                    &truth.q_star,
+                ));
             }
             params = params.max(inferred.trainable_params);
             if let Some(m) = &inferred.predicted_measure
@@ -543,6 +552,10 @@ fn evaluate_pair(
                     .map(|p| p.1)
                     .collect();
                 diag.push_str(&format!(";{name}_acc={:.4}", v.iter().sum::<f64>() / n));
+            }
+            if !overestimation.is_empty() {
+                let m = overestimation.iter().sum::<f64>() / overestimation.len() as f64;
+                diag.push_str(&format!(";unseen_overestimation={m:.4}"));
             }
             r.diagnostics = diag;
             r.curve = probes::curve(

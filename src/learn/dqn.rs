@@ -12,6 +12,7 @@
 //! (`DdqnParams::num_params`). The paper's 588,800 counts the weights of 121-512-512-512-5
 //! only; the `paper` profile builds that network, which with biases has 590,341 scalars.
 //!
+//! Unseen pairs and the minibatch regime: those of `dqn_core` (bootstrap over every action).
 //! Deviations from the paper: those of `dqn_core` (full-batch offline steps, Polyak target,
 //! Adam, reward scaling); network sizes of the `quick`/`default` profiles are smaller than the
 //! paper's to fit one network per task into the time budget.
@@ -105,6 +106,6 @@ impl NativeInference for DqnRecipe {
             rng::derive_seed(ctx.seed, "dqn/init"),
             &mut r,
         )?;
-        Ok(Inferred::new(policy::greedy(&q), params))
+        Ok(Inferred::new(policy::greedy(&q), params).with_q(q))
     }
 }

@@ -54,6 +54,13 @@
 //! than 1% at 0.99). Set it to `None` to train with the context's gamma. The profiles set
 //! `q.reward_scale = 1 - gamma` so that scaled values lie in `[0, 1]`.
 //!
+//! # Unseen pairs
+//!
+//! Goals are relabelled over the dataset's states and the rows are the dataset's transitions,
+//! so only seen pairs are fitted; unseen actions bootstrap as in `dqn_core` (possible
+//! overestimation). The closed-form goal return needs a stay at the goal that every sample
+//! shows ([`crate::data::Dataset::sole_next`]).
+//!
 //! # Deviations from the paper
 //! * The paper does not give GCRL's network; `quick`/`default` use small MLPs.
 //! * Goal-reaching discount 0.9 in the profiles (see above: same optimal actions here) and

@@ -42,6 +42,12 @@
 //! States are one-hot, so each step evaluates the networks on all `S` cells once and gathers
 //! rows for the batch; the scattered gradient is identical to a per-sample forward pass.
 //!
+//! # Unseen pairs
+//!
+//! The expectile fit samples dataset transitions and goals among dataset states only: the
+//! temporal distance is learned from seen pairs; states never seen keep the network's
+//! extrapolated features.
+//!
 //! # Deviations from the paper
 //!
 //! * Goals are uniform dataset states (plus `s'`) instead of HILP's mixture of trajectory

@@ -13,6 +13,7 @@
 //! required capability the learner declares pick it up.
 
 pub mod acro;
+pub mod cfb;
 pub mod csf;
 pub mod diayn;
 pub mod dqn;

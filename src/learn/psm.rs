@@ -120,6 +120,13 @@
 //! (`psm_centre_acc` in the diagnostics). The LP and read-out are guarded by a test: over the
 //! affine span of the 68 exact optimal goal measures (`d = 50`) the same program scores 1.0.
 //!
+//! # Unseen pairs
+//!
+//! Not implemented: the state-major table (every action of every dataset state, one
+//! successor each, among the dataset's states) is required, and training on any other dataset
+//! fails with a "not implemented" error naming the first pair that breaks it. Fits and LP
+//! constraints restricted to the seen pairs of a partial, counted table are future work.
+//!
 //! # Ceiling
 //!
 //! The fit is closed form on the dataset's transition table (each code's exact fixed point, then

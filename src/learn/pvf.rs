@@ -39,6 +39,10 @@
 //! * The paper says only "PVF with a linear Q over the features"; the Laplacian type, self-loop
 //!   treatment and the LSPI stopping rule are our choices (above).
 //! * LSPI is run exactly on the whole dataset (no sampling), which is possible with full coverage.
+//! * Unseen pairs: the Laplacian's graph has only the dataset's transitions (its states are the
+//!   dataset's source states; `k` is cut to their number when the dataset has fewer), LSTDQ
+//!   fits only on seen pairs (one row per transition, duplicates weighted by their counts), and
+//!   the fitted `Q` at an unseen pair is the extrapolation of the shared features.
 //! * **Truncated LSPI by default (`max_iters = 1`)**: with 40 PVFs and `gamma = 0.99`, LSTDQ of
 //!   a deterministic greedy policy is badly off-policy and LSPI oscillates without converging
 //!   (measured on the goal suite: the first improvement of the uniform policy reaches about
@@ -339,7 +343,9 @@ pub fn lspi(
 
 impl Learner for PvfLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
-        let (phi, eigenvalues) = laplacian_features(ctx.data, self.params.k)?;
+        // A dataset with fewer states than `k` gives one feature per dataset state.
+        let k = self.params.k.min(ctx.data.states.len());
+        let (phi, eigenvalues) = laplacian_features(ctx.data, k)?;
         Ok(Box::new(PvfRep {
             phi,
             eigenvalues,

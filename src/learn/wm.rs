@@ -31,6 +31,13 @@
 //!
 //! Successor-measure convention: no measure is predicted; `Q = M r` with the README's (Conventions) `M`.
 //!
+//! # Unseen pairs
+//!
+//! The model is fitted on the seen pairs only (one cross-entropy term per transition, so
+//! counts weight it) and predicts a distribution at every pair; the double DQN then trains on
+//! model transitions sampled from the dataset's pairs only, so an unseen pair's value is the
+//! network's extrapolation (`dqn_core`'s bootstrap).
+//!
 //! # Deviations from the paper
 //! * The model conditions on the action through five output heads on a state encoder (so
 //!   that `phi(s)` is a state feature), not through an `(s, a)` input.
@@ -387,6 +394,6 @@ impl NativeInference for WorldModel {
             rng::derive_seed(ctx.seed, "wm/q-init"),
             &mut r,
         )?;
-        Ok(Inferred::new(policy::greedy(&q), params))
+        Ok(Inferred::new(policy::greedy(&q), params).with_q(q))
     }
 }

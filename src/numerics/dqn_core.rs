@@ -48,6 +48,14 @@
 //! * Adam instead of RMSProp; rewards scaled by `reward_scale` (see above).
 //! * Targets clipped to the return range (see above).
 //!
+//! # Unseen pairs and the training regime
+//!
+//! The heads bootstrap as usual: `max_b Q(s', b)` ranges over every action, seen or not, so
+//! an unseen action's extrapolated value can be overestimated and picked (measured as a
+//! finding, `coverage::unseen_overestimation`, never corrected here). Under the dataset's
+//! minibatch regime ([`crate::data::DataParams`]) each step uses `b` transitions of its block
+//! drawn with replacement ([`train`]).
+//!
 //! # API
 //! [`Trainer`] holds one fit (online/target nets, Adam) and takes one [`Trainer::step`] per
 //! batch; [`train`] runs `steps` of them over a [`Source`]; [`fit_state_q`] is the common

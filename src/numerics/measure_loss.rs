@@ -102,3 +102,30 @@ pub fn ortho_loss(b: &Mat<f64>, rho: &[f64], coef: f64) -> (f64, Mat<f64>) {
     }
     (loss, &w * b)
 }
+
+/// The value-conservative penalty of VC-FB over discrete actions: with `q[k]` (`n x A`) the
+/// values `Q_k(s_i, a, z_i) = F_k(s_i, a, z_i)^T z_i` of head `k` at every action and `a[i]`
+/// the dataset action of row `i`,
+/// `P = sum_k (1/n) sum_i [log sum_a exp Q_k(s_i, a, z_i) - Q_k(s_i, a_i, z_i)]`,
+/// and `dP/dQ_k[i, a] = (softmax_a Q_k(s_i, ., z_i) - 1[a = a_i]) / n`. Returns `P` and the
+/// gradients. Gradchecked in `tests/cfb.rs`.
+pub fn value_conservative_penalty(q: &[Mat<f64>], a: &[usize]) -> (f64, Vec<Mat<f64>>) {
+    let mut pen = 0.0;
+    let mut grads = Vec::with_capacity(q.len());
+    for qk in q {
+        let (n, na) = (qk.nrows(), qk.ncols());
+        let inv = 1.0 / n as f64;
+        let mut g = Mat::<f64>::zeros(n, na);
+        for i in 0..n {
+            let m = (0..na).map(|b| qk[(i, b)]).fold(f64::NEG_INFINITY, f64::max);
+            let z: f64 = (0..na).map(|b| (qk[(i, b)] - m).exp()).sum();
+            pen += inv * (m + z.ln() - qk[(i, a[i])]);
+            for b in 0..na {
+                g[(i, b)] = inv * (qk[(i, b)] - m).exp() / z;
+            }
+            g[(i, a[i])] -= inv;
+        }
+        grads.push(g);
+    }
+    (pen, grads)
+}

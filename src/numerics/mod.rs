@@ -9,6 +9,7 @@
 
 pub mod cells;
 pub mod dqn_core;
+pub mod fb_core;
 pub mod forward;
 pub mod linalg;
 pub mod lp;

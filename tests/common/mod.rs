@@ -134,3 +134,26 @@ pub fn random_policy(env: &GridWorld, rng: &mut StdRng, deterministic: bool) -> 
     }
     pi
 }
+
+/// The quick profile with fewer steps: the partial-data tests check that training runs and
+/// gives valid policies, not how well.
+pub fn light_profile() -> Profile {
+    let mut p = Profile::quick();
+    for s in [
+        "fb.steps=40",
+        "one-step-fb.steps=40",
+        "sf.steps=40",
+        "hilp.steps=150",
+        "acro.steps=100",
+        "csf.steps=100",
+        "dqn.q.steps=150",
+        "wm.q.steps=150",
+        "gcrl.q.steps=300",
+        "rl.q.steps=150",
+        "diayn.rounds=3",
+    ] {
+        p.set(s).unwrap();
+    }
+    p
+}
+
