@@ -72,6 +72,16 @@ fn resolve_params<T: serde::Serialize + serde::de::DeserializeOwned + Default>(
     p.resolved_table::<T>(section)
 }
 
+/// VC-FB from its `[cfb]` section and FB's `[fb]` (a parameter error of FB's is placed in `[fb]`).
+fn make_cfb(p: &Profile, section: &str) -> Result<Box<dyn Learner>> {
+    let fb: learn::fb::FbParams = p.section("fb")?;
+    let c = learn::cfb::Cfb::with_fb(p.section(section)?, fb).map_err(|e| match e {
+        Error::Param { ref owner, .. } if owner == "fb" => at_key(p, "fb", e),
+        other => other,
+    })?;
+    Ok(Box::new(c))
+}
+
 /// A parameter error of a constructor, placed at its key in the profile (file and line, or
 /// the `--set` that gave it). A nested owner (`dqn.q`) names the nested table.
 fn at_key(profile: &Profile, section: &str, e: Error) -> Error {
@@ -135,7 +145,7 @@ pub static LEARNERS: &[LearnerEntry] = &[
     l::<learn::diayn::Diayn>("diayn", "MISL", learn::diayn::DiaynModel::CAPS, "DIAYN: 10 skills, discriminator on skill occupancies, soft-Q skills, skill search"),
     l::<learn::hilp::Hilp>("hilp", "GCRL+SF", learn::hilp::HilpModel::CAPS, "HILP: temporal-distance phi, -||phi(s)-phi(g)|| fit by expectile value learning"),
     l::<learn::acro::Acro>("acro", "CR", learn::acro::AcroModel::CAPS, "ACRO: multi-step inverse-dynamics encoder (k = 1..14), LayerNorm + tanh output"),
-    l::<learn::cfb::Cfb>("cfb", "VC-FB", crate::numerics::fb_core::FbRep::CAPS, "value-conservative FB: FB plus a log-sum-exp penalty on F^T z over actions against the dataset's action"),
+    LearnerEntry { name: "cfb", family: "VC-FB", caps: crate::numerics::fb_core::FbRep::CAPS, summary: "value-conservative FB: FB ([fb]'s params) plus a log-sum-exp penalty on F^T z over actions against the dataset's action", make: make_cfb, resolve: resolve::<learn::cfb::Cfb> },
     l::<learn::csf::Csf>("csf", "MISL+SF", learn::csf::CsfModel::CAPS, "CSF: contrastive phi, (phi(s')-phi(s))^T z - 5 lse_z' with hindsight skills"),
 ];
 
@@ -153,6 +163,7 @@ pub static INFERENCES: &[InferenceEntry] = &[
 #[allow(clippy::type_complexity)]
 pub static OTHER_SECTIONS: &[(&str, fn(&Profile, &str) -> Result<toml::Table>)] = &[
     ("morl", resolve_params::<crate::morl::gpi_ls::MorlParams>),
+    ("env", resolve_params::<crate::env::EnvParams>),
     ("data", resolve_data),
 ];
 

@@ -56,21 +56,18 @@ fn cfb_trains_on_a_100_transition_random_walk() {
     };
     let data = p.collect(&env, 2, 0.99, None).unwrap();
     let c = common::context(&env, &data, common::GAMMA, 1);
-    let params = CfbParams {
-        fb: FbParams {
-            steps: 60,
-            hidden: 64,
-            ..CfbParams::default().fb
-        },
-        ..CfbParams::default()
+    let fb = FbParams {
+        steps: 60,
+        hidden: 64,
+        ..FbParams::default()
     };
-    let rep = Cfb::new(params).unwrap().train(&c).unwrap();
+    let rep = Cfb::with_fb(CfbParams::default(), fb).unwrap().train(&c).unwrap();
     let l = rep.latent().unwrap();
     let t = &tasks::goal_suite(&env).tasks[3];
     let z = l.infer_z(t, &c).unwrap();
     let pi = l.policy(&z, t);
     assert!(pi.col_iter().all(|c| c.iter().all(|x| x.is_finite())));
-    assert!(Cfb::new(CfbParams { alpha: 0.0, ..CfbParams::default() }).is_err());
+    assert!(Cfb::new(CfbParams { alpha: 0.0 }).is_err());
 }
 
 #[test]
@@ -78,20 +75,17 @@ fn cfb_predicts_the_exact_measure_of_its_own_policy_on_full_data() {
     let (env, data) = common::setup();
     let gamma = 0.5;
     let c = common::context(&env, &data, gamma, 5);
-    let params = CfbParams {
-        alpha: 0.01,
-        fb: FbParams {
-            d: 68,
-            hidden: 128,
-            batch: 512,
-            steps: 600,
-            tau: 0.2,
-            mix_ratio: 0.5,
-            train_gamma: None,
-            ..CfbParams::default().fb
-        },
+    let fb = FbParams {
+        d: 68,
+        hidden: 128,
+        batch: 512,
+        steps: 600,
+        tau: 0.2,
+        mix_ratio: 0.5,
+        train_gamma: None,
+        ..FbParams::default()
     };
-    let rep = Cfb::new(params).unwrap().train(&c).unwrap();
+    let rep = Cfb::with_fb(CfbParams { alpha: 0.01 }, fb).unwrap().train(&c).unwrap();
     let l = rep.latent().unwrap();
     let suite = tasks::goal_suite(&env);
     for k in [0, 27, 54] {

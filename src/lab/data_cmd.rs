@@ -59,7 +59,8 @@ pub fn run(
     out: &Path,
 ) -> Result<String> {
     registry::check_profile(profile)?;
-    let env = GridWorld::from_map_or_four_room(map)?;
+    let env = GridWorld::from_map_or_four_room(map)?
+        .with_slip(profile.section::<crate::env::EnvParams>("env")?.slip)?;
     let params: DataParams = profile.section("data")?;
     let data = coverage::collect(&env, &params, seed as u64, gamma)?;
     crate::io::check_output(out)?;

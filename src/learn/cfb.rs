@@ -33,30 +33,25 @@
 //!   default 0.1 is not tuned.
 //! * Always transition batches (`fb.sweep_latents` is ignored: the state-major sweep has no
 //!   dataset action per row); no gradient clipping.
-//! * FB's training choices otherwise (`[cfb.fb]`, FB's params with `sweep_latents = 0`).
+//! * FB's training choices otherwise: the profile's `[fb]` section (so VC-FB against FB is the
+//!   penalty alone, on transition batches); `[cfb]` holds `alpha` only.
 
 use crate::contract::{Context, Learner, Representation};
 use crate::error::{Error, Result};
 use crate::numerics::fb_core::{FbCore, FbParams};
 use crate::numerics::forward::curve_steps;
 
-/// VC-FB hyper-parameters: the penalty weight `alpha` and FB's params (`[cfb.fb]`).
+/// VC-FB's own hyper-parameter, the penalty weight `alpha`; FB's params are the profile's
+/// `[fb]` section ([`Cfb::with_fb`], `sweep_latents` ignored).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CfbParams {
     pub alpha: f64,
-    pub fb: FbParams,
 }
 
 impl Default for CfbParams {
     fn default() -> Self {
-        CfbParams {
-            alpha: 0.1,
-            fb: FbParams {
-                sweep_latents: 0,
-                ..FbParams::default()
-            },
-        }
+        CfbParams { alpha: 0.1 }
     }
 }
 
@@ -66,22 +61,30 @@ pub struct Cfb {
     core: FbCore,
 }
 
-impl crate::profile::FromParams for Cfb {
-    type Params = CfbParams;
-    fn new(params: CfbParams) -> Result<Self> {
+impl Cfb {
+    /// VC-FB with FB's params `fb` (transition batches: `sweep_latents` is ignored).
+    pub fn with_fb(params: CfbParams, fb: FbParams) -> Result<Self> {
         if !(params.alpha > 0.0 && params.alpha.is_finite()) {
             return Err(Error::param("cfb", "alpha", "must be > 0 (alpha = 0 is FB)"));
         }
-        params.fb.validate().map_err(|e| match e {
-            Error::Param { field, msg, .. } => Error::param("cfb.fb", &field, msg),
-            other => other,
-        })?;
+        fb.validate()?;
         Ok(Cfb {
             core: FbCore {
-                params: params.fb,
+                params: FbParams {
+                    sweep_latents: 0,
+                    ..fb
+                },
                 conservative: params.alpha,
             },
         })
+    }
+}
+
+impl crate::profile::FromParams for Cfb {
+    type Params = CfbParams;
+    /// VC-FB on FB's default params.
+    fn new(params: CfbParams) -> Result<Self> {
+        Cfb::with_fb(params, FbParams::default())
     }
 }
 
