@@ -30,7 +30,11 @@
 //!
 //! Collection is seeded by the run seed alone (stream `data/collect`): every family of one seed
 //! sees the same dataset, and each seed its own. Successors are drawn through one function,
-//! [`step`], the map's dynamics.
+//! [`step`], the map's dynamics. The default section is left out of the resolved profile and
+//! its fingerprint (`registry::OMITTED_AT_DEFAULT`), so results of the default dataset keep
+//! their provenance; any other section enters the fingerprint and the representation cache key.
+//! The lab writes `coverage.csv` (per seed and suite, [`crate::coverage`]) beside the tables of
+//! a run whose `[data]` is not the default.
 //!
 //! # Training regime (`batch`)
 //!
