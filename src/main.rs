@@ -305,6 +305,10 @@ enum Command {
         map: Option<PathBuf>,
         #[arg(long, default_value_t = 0.99)]
         gamma: f64,
+        /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p
+        /// (the profile key `[env] slip`; default the profile's, deterministic).
+        #[arg(long, value_parser = parse_slip)]
+        slip: Option<Slip>,
         #[arg(long)]
         out: PathBuf,
     },
@@ -560,11 +564,15 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             map,
             gamma,
+            slip,
             out,
         } => {
             let mut p = Profile::by_name(&profile)?;
             for s in &set {
                 p.set(s)?;
+            }
+            if let Some(slip) = slip {
+                p.set(&format!("env.slip={slip}"))?;
             }
             let text = lab::data_cmd::run(&p, map.as_deref(), seed, gamma, &out)?;
             print!("{text}");
