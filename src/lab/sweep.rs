@@ -273,7 +273,7 @@ pub fn read_cell(out: &Path, cell: &Cell) -> Result<Option<Vec<TaskScore>>> {
 }
 
 /// One line of the summary: a statistic of (cell, row, suite, metric).
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, Deserialize)]
 pub struct SummaryLine {
     pub cell: String,
     pub row: String,
@@ -610,6 +610,20 @@ fn bands_svg(
         svg
     };
     crate::io::write_atomic(path, svg.as_bytes())
+}
+
+/// Renders `template` from the committed `<out>/summary.csv` and `<out>/temporal_distances.csv`
+/// (what a test compares with the committed `<out>/NOTES.md`).
+pub fn render_committed(out: &Path, template: &Path) -> Result<String> {
+    let read = |name: &str| -> Result<Vec<u8>> {
+        crate::io::read_input(&out.join(name), crate::io::MAX_INPUT_BYTES)
+    };
+    let origin = out.join("summary.csv").display().to_string();
+    let lines: Vec<SummaryLine> = crate::io::CsvReader::new(&origin).deserialize(&read("summary.csv")?)?;
+    let origin = out.join("temporal_distances.csv").display().to_string();
+    let temporal: Vec<super::temporal::DistanceStats> =
+        crate::io::CsvReader::new(&origin).deserialize(&read("temporal_distances.csv")?)?;
+    render_notes(&crate::io::read_text(template)?, &lines, &temporal)
 }
 
 /// Renders a notes template: every `{{cell|row|suite|metric|field}}` becomes that summary

@@ -23,7 +23,7 @@ use faer::Mat;
 use faer::linalg::solvers::Solve;
 
 /// The statistics of one distance under one dynamics.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct DistanceStats {
     pub dynamics: String,
     pub distance: String,
