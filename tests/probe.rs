@@ -306,6 +306,12 @@ fn finding6_sizes_are_bounded_at_validation_naming_the_key() {
         expect_error(&["reproduce", "--set", set, "--dry-run"], 2, key);
     }
     expect_error(&["--jobs", "100000", "list"], 2, "jobs");
+    // Finding 17: the key that was set is the one blamed.
+    expect_error(
+        &["reproduce", "--set", "ff.population=1", "--dry-run"],
+        2,
+        "[ff] population",
+    );
 }
 
 #[test]

@@ -59,8 +59,21 @@ impl Default for FfParams {
 
 impl FfParams {
     pub fn validate(&self) -> Result<()> {
-        if self.population == 0 || self.elite == 0 || self.elite > self.population {
-            return Err(Error::param("ff", "elite", "need 1 <= elite <= population"));
+        if self.population == 0 {
+            return Err(Error::param("ff", "population", "must be at least 1"));
+        }
+        if self.elite == 0 {
+            return Err(Error::param("ff", "elite", "must be at least 1"));
+        }
+        if self.elite > self.population {
+            return Err(Error::param(
+                "ff",
+                "population",
+                format!(
+                    "{} is below ff.elite = {} (need 1 <= elite <= population)",
+                    self.population, self.elite
+                ),
+            ));
         }
         if !(self.sigma > 0.0 && self.min_sigma >= 0.0) {
             return Err(Error::param("ff", "sigma", "must be positive"));
