@@ -2,8 +2,8 @@
 //!
 //! * `M^pi` equals `P (I - gamma P_pi)^{-1}` from a dense pivoted LU of the whole `S x S`
 //!   system (faer), to `1e-9` relative, at gamma 0.9 and 0.99, under every preset;
-//! * `Q*` equals plain value iteration on the dense `P` to `1e-9` relative, and its greedy
-//!   policy attains it;
+//! * `Q*` equals plain value iteration on the dense `P` to `1e-9` relative, its greedy policy
+//!   attains it, and its optimal sets hold an action value iteration calls optimal and no clearly worse one;
 //! * the occupancy LP optimum equals `(1 - gamma) mu^T V*`;
 //! * rows of `P` sum to 1 and `P` is what the preset says;
 //! * property tests: the same on random small maps (terminal cells included) x presets x
@@ -122,6 +122,23 @@ fn check_core(env: &GridWorld, pi: &Policy, r: &[f64], gamma: f64, label: &str) 
     let q_vi = value_iteration(env, r, gamma);
     let e = rel_err_free_rows(env, &q_star, &q_vi, 1);
     assert!(e < 1e-9, "{label} gamma {gamma}: Q* vs value iteration {e:e}");
+    // Optimal sets (certified tolerance): every action value iteration calls optimal is in,
+    // every action clearly below the best is out.
+    let (_, sets) = exact::optimal_q_and_actions(env, r, gamma).unwrap();
+    let q_scale = 1.0 + max_abs(&q_vi);
+    for &s in env.free_states() {
+        let best = (0..N_ACTIONS).map(|a| q_vi[(s, a)]).fold(f64::NEG_INFINITY, f64::max);
+        for a in 0..N_ACTIONS {
+            let gap = best - q_vi[(s, a)];
+            if gap > 1e-8 * q_scale {
+                assert!(!sets[s][a], "{label} gamma {gamma}: ({s}, {a}) gap {gap:e} marked optimal");
+            }
+        }
+        assert!(
+            (0..N_ACTIONS).any(|a| sets[s][a] && best - q_vi[(s, a)] <= 1e-9 * q_scale),
+            "{label} gamma {gamma}: no optimal action of value iteration's at {s}"
+        );
+    }
     // The greedy policy of Q* attains it.
     let greedy = policy::greedy(&q_star);
     let v = exact::v_pi(env, &greedy, gamma, r).unwrap();
