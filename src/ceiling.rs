@@ -66,9 +66,10 @@ pub fn projected_reward_policy(
 /// deterministic and every free `(s, a)` is in it, with the true successor.
 pub fn data_is_exact(env: &GridWorld, data: &Dataset) -> bool {
     env.is_deterministic()
-        && env.free_states()
-        .iter()
-        .all(|&s| (0..N_ACTIONS).all(|a| data.next_of(s, a) == Some(env.next_state(s, a))))
+        && env
+            .free_states()
+            .iter()
+            .all(|&s| (0..N_ACTIONS).all(|a| data.next_of(s, a) == Some(env.next_state(s, a))))
 }
 
 #[cfg(test)]

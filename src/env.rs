@@ -91,7 +91,11 @@ pub fn four_room_text(n: usize) -> Result<String, String> {
     for r in 0..n {
         for c in 0..n {
             let wall = r == 0 || c == 0 || r + 1 == n || c + 1 == n || r == m || c == m;
-            text.push(if wall && !doors.contains(&(r, c)) { '#' } else { ' ' });
+            text.push(if wall && !doors.contains(&(r, c)) {
+                '#'
+            } else {
+                ' '
+            });
         }
         if r + 1 < n {
             text.push('\n');
@@ -184,9 +188,9 @@ impl Slip {
     /// Checks that a `Uniform(p)` has `p` in [0, 1].
     pub fn validate(self) -> Result<Self, String> {
         match self {
-            Slip::Uniform(p) if !(p.is_finite() && (0.0..=1.0).contains(&p)) => Err(format!(
-                "slip probability must lie in [0, 1], got {p}"
-            )),
+            Slip::Uniform(p) if !(p.is_finite() && (0.0..=1.0).contains(&p)) => {
+                Err(format!("slip probability must lie in [0, 1], got {p}"))
+            }
             other => Ok(other),
         }
     }
@@ -614,12 +618,14 @@ impl GridWorld {
     pub fn to_map_string(&self) -> String {
         let mut text = String::with_capacity(self.rows * (self.cols + 1));
         for s in 0..self.n_states() {
-            text.push(match (self.free[s], self.terminal[s], self.start == Some(s)) {
-                (false, _, _) => '#',
-                (true, true, _) => 'T',
-                (true, false, true) => 'S',
-                _ => ' ',
-            });
+            text.push(
+                match (self.free[s], self.terminal[s], self.start == Some(s)) {
+                    (false, _, _) => '#',
+                    (true, true, _) => 'T',
+                    (true, false, true) => 'S',
+                    _ => ' ',
+                },
+            );
             if (s + 1) % self.cols == 0 {
                 text.push('\n');
             }
@@ -791,7 +797,10 @@ mod tests {
         let s = env.state(3, 3);
         // Successors of "right" ascending: up (0.1), right (0.8), down (0.1).
         let succ: Vec<usize> = env.successors(s, 4).iter().map(|x| x.0).collect();
-        assert_eq!(succ, vec![env.state(2, 3), env.state(3, 4), env.state(4, 3)]);
+        assert_eq!(
+            succ,
+            vec![env.state(2, 3), env.state(3, 4), env.state(4, 3)]
+        );
         assert_eq!(env.sample_next(s, 4, 0.0), env.state(2, 3));
         assert_eq!(env.sample_next(s, 4, 0.05), env.state(2, 3));
         assert_eq!(env.sample_next(s, 4, 0.5), env.state(3, 4));
@@ -815,13 +824,20 @@ mod tests {
             let e = bad.parse::<Slip>().unwrap_err();
             assert!(e.contains("slip"), "{bad}: {e}");
         }
-        assert!(GridWorld::four_room().with_slip(Slip::Uniform(2.0)).is_err());
+        assert!(
+            GridWorld::four_room()
+                .with_slip(Slip::Uniform(2.0))
+                .is_err()
+        );
     }
 
     #[test]
     fn scaled_four_room_keeps_the_layout() {
         assert_eq!(four_room_text(11).unwrap(), FOUR_ROOM);
-        assert_eq!(GridWorld::four_room().to_map_string(), format!("{FOUR_ROOM}\n"));
+        assert_eq!(
+            GridWorld::four_room().to_map_string(),
+            format!("{FOUR_ROOM}\n")
+        );
         let env = GridWorld::from_spec("four-room:11").unwrap();
         assert_eq!(env.free_mask(), GridWorld::four_room().free_mask());
         for n in (11..=39).step_by(2) {
@@ -838,12 +854,23 @@ mod tests {
             assert!(env.is_free(env.state(r, c)), "door ({r},{c})");
         }
         assert!(env.n_states() <= MAX_STATES);
-        for bad in ["four-room:12", "four-room:9", "four-room:41", "four-room:x", "four-room:"] {
+        for bad in [
+            "four-room:12",
+            "four-room:9",
+            "four-room:41",
+            "four-room:x",
+            "four-room:",
+        ] {
             let e = GridWorld::from_spec(bad).unwrap_err().to_string();
             assert!(e.contains("--map") && e.contains(bad), "{e}");
         }
-        let e = GridWorld::from_spec("/nonexistent/map.txt").unwrap_err().to_string();
-        assert!(e.contains("--map") && e.contains("/nonexistent/map.txt"), "{e}");
+        let e = GridWorld::from_spec("/nonexistent/map.txt")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--map") && e.contains("/nonexistent/map.txt"),
+            "{e}"
+        );
     }
 
     #[test]

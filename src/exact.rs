@@ -163,7 +163,11 @@ impl<'a> FreeBlock<'a> {
         }
         let band = free
             .iter()
-            .flat_map(|&s| (0..N_ACTIONS).flat_map(move |a| env.successors(s, a)).map(move |e| (s, e.0)))
+            .flat_map(|&s| {
+                (0..N_ACTIONS)
+                    .flat_map(move |a| env.successors(s, a))
+                    .map(move |e| (s, e.0))
+            })
             .map(|(s, t)| index[s].abs_diff(index[t]))
             .max()
             .unwrap_or(0);
@@ -526,7 +530,10 @@ fn certify(env: &GridWorld, r: &[f64], gamma: f64, v: &[f64], stable: bool) -> R
         let (mut best, mut best_err, mut upper) = (f64::NEG_INFINITY, 0.0, f64::NEG_INFINITY);
         for a in 0..N_ACTIONS {
             let (q, err) = match env.successors(s, a) {
-                [(t, _)] => (r[*t] + gamma * v[*t], f64::EPSILON * (r[*t].abs() + v[*t].abs())),
+                [(t, _)] => (
+                    r[*t] + gamma * v[*t],
+                    f64::EPSILON * (r[*t].abs() + v[*t].abs()),
+                ),
                 // fl(sum_k p_k (r_k + gamma v_k)): at most (k + 2) rounding units of the
                 // magnitudes, k the number of successors.
                 succ => (
@@ -627,8 +634,13 @@ pub fn optimal_q_and_actions(
                 let dv = expect(env, s, best, |t| v[t]) - expect(env, s, a, |t| v[t]);
                 let gap = dr + gamma * dv;
                 let err = 2.0 * bound
-                    + 2.0 * (rounding(env, s, best, |t| r[t].abs()) + rounding(env, s, a, |t| r[t].abs()))
-                    + 2.0 * gamma * (rounding(env, s, best, |t| v[t].abs()) + rounding(env, s, a, |t| v[t].abs()));
+                    + 2.0
+                        * (rounding(env, s, best, |t| r[t].abs())
+                            + rounding(env, s, a, |t| r[t].abs()))
+                    + 2.0
+                        * gamma
+                        * (rounding(env, s, best, |t| v[t].abs())
+                            + rounding(env, s, a, |t| v[t].abs()));
                 if gap.abs() > err {
                     let (row, col) = env.coords(s);
                     return Err(Error::param(

@@ -150,11 +150,10 @@ pub static INFERENCES: &[InferenceEntry] = &[
 
 /// Profile sections outside the registry: (name, resolver).
 #[allow(clippy::type_complexity)]
-pub static OTHER_SECTIONS: &[(&str, fn(&Profile, &str) -> Result<toml::Table>)] =
-    &[
-        ("morl", resolve_params::<crate::morl::gpi_ls::MorlParams>),
-        ("env", resolve_params::<crate::env::EnvParams>),
-    ];
+pub static OTHER_SECTIONS: &[(&str, fn(&Profile, &str) -> Result<toml::Table>)] = &[
+    ("morl", resolve_params::<crate::morl::gpi_ls::MorlParams>),
+    ("env", resolve_params::<crate::env::EnvParams>),
+];
 
 /// Every section of `profile` resolved (defaults filled in), in registry order: learners,
 /// inference phases, then [`OTHER_SECTIONS`]. Fails on the first bad key or value, and on a

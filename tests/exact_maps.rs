@@ -37,7 +37,9 @@ fn big_four_rooms_build_and_the_exact_core_runs_on_39() {
         // V^pi of the greedy policy equals max Q* (Q* certified and attained).
         let v = exact::v_pi(&env, &policy::greedy(&q), gamma, &goal.reward).unwrap();
         for &s in env.free_states().iter().step_by(17) {
-            let best = (0..N_ACTIONS).map(|a| q[(s, a)]).fold(f64::NEG_INFINITY, f64::max);
+            let best = (0..N_ACTIONS)
+                .map(|a| q[(s, a)])
+                .fold(f64::NEG_INFINITY, f64::max);
             assert!((v[s] - best).abs() < 1e-9 * (1.0 + best.abs()));
         }
     }
@@ -65,7 +67,10 @@ fn goal_and_rni_suites_on_big_maps() {
     }
     assert!(rooms.iter().all(|&n| n > 0), "{rooms:?}");
     // The built-in four-room (and four-room:11, the same map) keep the evenly spaced subset.
-    for env in [GridWorld::four_room(), GridWorld::from_spec("four-room:11").unwrap()] {
+    for env in [
+        GridWorld::four_room(),
+        GridWorld::from_spec("four-room:11").unwrap(),
+    ] {
         let g = tasks::goal_suite(&env);
         assert_eq!(tasks::goal_subset_for(&env, &g, 8), g.subset(8));
     }
@@ -87,7 +92,10 @@ fn default_profile_resolves_without_env_and_slip_enters_the_provenance() {
     let mut p = Profile::quick();
     p.set("env.slip=sps1999").unwrap();
     let toml = registry::profile_toml(&p).unwrap();
-    assert!(toml.contains("[env]") && toml.contains("slip = \"sps1999\""), "{toml}");
+    assert!(
+        toml.contains("[env]") && toml.contains("slip = \"sps1999\""),
+        "{toml}"
+    );
     let mut none = Profile::quick();
     none.set("env.slip=none").unwrap();
     assert_eq!(

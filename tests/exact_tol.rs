@@ -35,7 +35,12 @@ fn certified_sets_equal_the_magnitude_rule_at_ordinary_discounts() {
     for gamma in [0.9, 0.99, 0.999] {
         for t in suites() {
             let (q, sets) = exact::optimal_q_and_actions(&env, &t.reward, gamma).unwrap();
-            assert_eq!(sets, exact::optimal_actions(&q), "{} at gamma {gamma}", t.name);
+            assert_eq!(
+                sets,
+                exact::optimal_actions(&q),
+                "{} at gamma {gamma}",
+                t.name
+            );
             assert!(q == exact::optimal_q(&env, &t.reward, gamma).unwrap());
         }
     }
@@ -47,7 +52,12 @@ fn extreme_gamma_resolves_the_gaps_or_refuses() {
     let goal = tasks::read_csv(Path::new("tasks/goal.csv"), 121).unwrap();
     let (mut base, mut near_one, mut magnitude) = (0, 0, 0);
     for t in &goal.tasks {
-        base += count(&exact::optimal_q_and_actions(&env, &t.reward, 0.99).unwrap().1, &env);
+        base += count(
+            &exact::optimal_q_and_actions(&env, &t.reward, 0.99)
+                .unwrap()
+                .1,
+            &env,
+        );
         let (q, sets) = exact::optimal_q_and_actions(&env, &t.reward, 0.9999999).unwrap();
         near_one += count(&sets, &env);
         magnitude += count(&exact::optimal_actions(&q), &env);
@@ -58,10 +68,16 @@ fn extreme_gamma_resolves_the_gaps_or_refuses() {
     // ... the certified one keeps the real gaps (ties between equally short paths only grow
     // in number as the discount stops separating path lengths far from the goal).
     assert!(near_one < all / 2, "{near_one} of {all}");
-    assert!(near_one >= base && near_one <= base + base / 50, "{near_one} vs {base} at 0.99");
+    assert!(
+        near_one >= base && near_one <= base + base / 50,
+        "{near_one} vs {base} at 0.99"
+    );
     let e = exact::optimal_q_and_actions(&env, &goal.tasks[3].reward, 1e-300).unwrap_err();
     assert!(matches!(e, Error::Param { .. }), "{e}");
-    assert!(e.to_string().contains("gamma 1e-300") && e.to_string().contains("resolve"), "{e}");
+    assert!(
+        e.to_string().contains("gamma 1e-300") && e.to_string().contains("resolve"),
+        "{e}"
+    );
     // At gamma 1e-10 the gaps one step further (1e-10 x a reward difference) hide below the
     // rounding of Q ~ 1 on some RNI tasks: those refuse, the others resolve.
     let all_tasks = suites();
@@ -76,7 +92,14 @@ fn extreme_gamma_resolves_the_gaps_or_refuses() {
 fn oracle_refuses_unresolvable_gamma_with_exit_2() {
     let out = common::tmp("exact_tol", "o.csv");
     let o = urlab()
-        .args(["oracle", "--tasks", "tasks/goal.csv", "--gamma", "1e-300", "--out"])
+        .args([
+            "oracle",
+            "--tasks",
+            "tasks/goal.csv",
+            "--gamma",
+            "1e-300",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
@@ -96,7 +119,10 @@ fn map_slip_and_big_map_flags() {
         .unwrap();
     assert!(st.success());
     let env = GridWorld::from_map_file(&map).unwrap();
-    assert_eq!(env.free_mask(), GridWorld::from_spec("four-room:21").unwrap().free_mask());
+    assert_eq!(
+        env.free_mask(),
+        GridWorld::from_spec("four-room:21").unwrap().free_mask()
+    );
     let o = urlab()
         .args(["map", "--map", "four-room:20", "--out"])
         .arg(common::tmp("exact_tol", "bad.txt"))
@@ -109,14 +135,28 @@ fn map_slip_and_big_map_flags() {
     let read = |slip: &str| {
         let out = common::tmp("exact_tol", &format!("m_{slip}.csv"));
         let st = urlab()
-            .args(["measure", "--map", "four-room:11", "--gamma", "0.9", "--slip", slip, "--out"])
+            .args([
+                "measure",
+                "--map",
+                "four-room:11",
+                "--gamma",
+                "0.9",
+                "--slip",
+                slip,
+                "--out",
+            ])
             .arg(&out)
             .status()
             .unwrap();
         assert!(st.success());
         let text = std::fs::read_to_string(&out).unwrap();
-        let row: Vec<f64> = text.lines().nth(1 + 12 * 5 + 4).unwrap().split(',')
-            .map(|f| f.parse().unwrap()).collect();
+        let row: Vec<f64> = text
+            .lines()
+            .nth(1 + 12 * 5 + 4)
+            .unwrap()
+            .split(',')
+            .map(|f| f.parse().unwrap())
+            .collect();
         row
     };
     let (det, slip) = (read("none"), read("sps1999"));
@@ -126,7 +166,14 @@ fn map_slip_and_big_map_flags() {
     }
     assert!(det != slip);
     let o = urlab()
-        .args(["oracle", "--tasks", "tasks/goal.csv", "--slip", "2", "--out"])
+        .args([
+            "oracle",
+            "--tasks",
+            "tasks/goal.csv",
+            "--slip",
+            "2",
+            "--out",
+        ])
         .arg(common::tmp("exact_tol", "o2.csv"))
         .output()
         .unwrap();

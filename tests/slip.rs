@@ -46,12 +46,21 @@ fn value_iteration(env: &GridWorld, r: &[f64], gamma: f64) -> Mat<f64> {
     let p = env.transition_matrix();
     // The non-zeros of each dense row, read off the matrix.
     let nz: Vec<Vec<(usize, f64)>> = (0..n * N_ACTIONS)
-        .map(|i| (0..n).filter(|&t| p[(i, t)] != 0.0).map(|t| (t, p[(i, t)])).collect())
+        .map(|i| {
+            (0..n)
+                .filter(|&t| p[(i, t)] != 0.0)
+                .map(|t| (t, p[(i, t)]))
+                .collect()
+        })
         .collect();
     let mut q = Mat::<f64>::zeros(n, N_ACTIONS);
     for _ in 0..100_000 {
         let v: Vec<f64> = (0..n)
-            .map(|s| (0..N_ACTIONS).map(|a| q[(s, a)]).fold(f64::NEG_INFINITY, f64::max))
+            .map(|s| {
+                (0..N_ACTIONS)
+                    .map(|a| q[(s, a)])
+                    .fold(f64::NEG_INFINITY, f64::max)
+            })
             .collect();
         let next = Mat::from_fn(n, N_ACTIONS, |s, a| {
             nz[s * N_ACTIONS + a]
@@ -121,17 +130,25 @@ fn check_core(env: &GridWorld, pi: &Policy, r: &[f64], gamma: f64, label: &str) 
     let q_star = exact::optimal_q(env, r, gamma).unwrap();
     let q_vi = value_iteration(env, r, gamma);
     let e = rel_err_free_rows(env, &q_star, &q_vi, 1);
-    assert!(e < 1e-9, "{label} gamma {gamma}: Q* vs value iteration {e:e}");
+    assert!(
+        e < 1e-9,
+        "{label} gamma {gamma}: Q* vs value iteration {e:e}"
+    );
     // Optimal sets (certified tolerance): every action value iteration calls optimal is in,
     // every action clearly below the best is out.
     let (_, sets) = exact::optimal_q_and_actions(env, r, gamma).unwrap();
     let q_scale = 1.0 + max_abs(&q_vi);
     for &s in env.free_states() {
-        let best = (0..N_ACTIONS).map(|a| q_vi[(s, a)]).fold(f64::NEG_INFINITY, f64::max);
+        let best = (0..N_ACTIONS)
+            .map(|a| q_vi[(s, a)])
+            .fold(f64::NEG_INFINITY, f64::max);
         for a in 0..N_ACTIONS {
             let gap = best - q_vi[(s, a)];
             if gap > 1e-8 * q_scale {
-                assert!(!sets[s][a], "{label} gamma {gamma}: ({s}, {a}) gap {gap:e} marked optimal");
+                assert!(
+                    !sets[s][a],
+                    "{label} gamma {gamma}: ({s}, {a}) gap {gap:e} marked optimal"
+                );
             }
         }
         assert!(
@@ -147,7 +164,10 @@ fn check_core(env: &GridWorld, pi: &Policy, r: &[f64], gamma: f64, label: &str) 
         let best = (0..N_ACTIONS)
             .map(|a| q_star[(s, a)])
             .fold(f64::NEG_INFINITY, f64::max);
-        assert!((v[s] - best).abs() < 1e-9 * scale, "{label}: greedy V at {s}");
+        assert!(
+            (v[s] - best).abs() < 1e-9 * scale,
+            "{label}: greedy V at {s}"
+        );
     }
     // Occupancy LP optimum = (1 - gamma) mu^T V*.
     let lp = exact::occupancy_lp(env, r, gamma).unwrap();
@@ -254,9 +274,17 @@ fn exact_psm_reaches_v_star_under_slip() {
     let q_star = exact::optimal_q(&env, &r, gamma).unwrap();
     let v_sum: f64 = free
         .iter()
-        .map(|&s| (0..N_ACTIONS).map(|a| q_star[(s, a)]).fold(f64::NEG_INFINITY, f64::max))
+        .map(|&s| {
+            (0..N_ACTIONS)
+                .map(|a| q_star[(s, a)])
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
         .sum();
-    assert!((sol.value - v_sum).abs() < 1e-6 * (1.0 + v_sum.abs()), "{} vs {v_sum}", sol.value);
+    assert!(
+        (sol.value - v_sum).abs() < 1e-6 * (1.0 + v_sum.abs()),
+        "{} vs {v_sum}",
+        sol.value
+    );
 }
 
 /// A random map text: `rows x cols` (4..=6 each) with a wall border; interior cells are walls

@@ -81,13 +81,7 @@ pub fn measure_csv(env: &GridWorld, pi: &Policy, gamma: f64) -> Result<CsvWriter
 
 /// `urlab measure`: the successor measure of `which` (`uniform` or a policy CSV,
 /// [`policy::load`]) on the map (the four-room without one), written to `out`.
-pub fn measure(
-    which: &str,
-    map: Option<&Path>,
-    slip: Slip,
-    gamma: f64,
-    out: &Path,
-) -> Result<()> {
+pub fn measure(which: &str, map: Option<&Path>, slip: Slip, gamma: f64, out: &Path) -> Result<()> {
     check_output(out)?;
     check_gamma(gamma)?;
     let env = GridWorld::from_map_or_four_room(map)?.with_slip(slip)?;
