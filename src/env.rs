@@ -72,7 +72,7 @@ pub const FOUR_ROOM_SIDES: (usize, usize) = (11, 39);
 /// is odd and in [`FOUR_ROOM_SIDES`].
 pub fn four_room_text(n: usize) -> Result<String, String> {
     let (lo, hi) = FOUR_ROOM_SIDES;
-    if n % 2 == 0 || !(lo..=hi).contains(&n) {
+    if n.is_multiple_of(2) || !(lo..=hi).contains(&n) {
         return Err(format!(
             "the side {n} must be an odd number from {lo} to {hi}"
         ));
