@@ -72,7 +72,7 @@ pub const FOUR_ROOM_SIDES: (usize, usize) = (11, 39);
 /// is odd and in [`FOUR_ROOM_SIDES`].
 pub fn four_room_text(n: usize) -> Result<String, String> {
     let (lo, hi) = FOUR_ROOM_SIDES;
-    if n % 2 == 0 || !(lo..=hi).contains(&n) {
+    if n.is_multiple_of(2) || !(lo..=hi).contains(&n) {
         return Err(format!(
             "the side {n} must be an odd number from {lo} to {hi}"
         ));
@@ -91,7 +91,11 @@ pub fn four_room_text(n: usize) -> Result<String, String> {
     for r in 0..n {
         for c in 0..n {
             let wall = r == 0 || c == 0 || r + 1 == n || c + 1 == n || r == m || c == m;
-            text.push(if wall && !doors.contains(&(r, c)) { '#' } else { ' ' });
+            text.push(if wall && !doors.contains(&(r, c)) {
+                '#'
+            } else {
+                ' '
+            });
         }
         if r + 1 < n {
             text.push('\n');
@@ -623,12 +627,14 @@ impl GridWorld {
     pub fn to_map_string(&self) -> String {
         let mut text = String::with_capacity(self.rows * (self.cols + 1));
         for s in 0..self.n_states() {
-            text.push(match (self.free[s], self.terminal[s], self.start == Some(s)) {
-                (false, _, _) => '#',
-                (true, true, _) => 'T',
-                (true, false, true) => 'S',
-                _ => ' ',
-            });
+            text.push(
+                match (self.free[s], self.terminal[s], self.start == Some(s)) {
+                    (false, _, _) => '#',
+                    (true, true, _) => 'T',
+                    (true, false, true) => 'S',
+                    _ => ' ',
+                },
+            );
             if (s + 1) % self.cols == 0 {
                 text.push('\n');
             }
@@ -837,7 +843,10 @@ mod tests {
     #[test]
     fn scaled_four_room_keeps_the_layout() {
         assert_eq!(four_room_text(11).unwrap(), FOUR_ROOM);
-        assert_eq!(GridWorld::four_room().to_map_string(), format!("{FOUR_ROOM}\n"));
+        assert_eq!(
+            GridWorld::four_room().to_map_string(),
+            format!("{FOUR_ROOM}\n")
+        );
         let env = GridWorld::from_spec("four-room:11").unwrap();
         assert_eq!(env.free_mask(), GridWorld::four_room().free_mask());
         for n in (11..=39).step_by(2) {
@@ -854,12 +863,23 @@ mod tests {
             assert!(env.is_free(env.state(r, c)), "door ({r},{c})");
         }
         assert!(env.n_states() <= MAX_STATES);
-        for bad in ["four-room:12", "four-room:9", "four-room:41", "four-room:x", "four-room:"] {
+        for bad in [
+            "four-room:12",
+            "four-room:9",
+            "four-room:41",
+            "four-room:x",
+            "four-room:",
+        ] {
             let e = GridWorld::from_spec(bad).unwrap_err().to_string();
             assert!(e.contains("--map") && e.contains(bad), "{e}");
         }
-        let e = GridWorld::from_spec("/nonexistent/map.txt").unwrap_err().to_string();
-        assert!(e.contains("--map") && e.contains("/nonexistent/map.txt"), "{e}");
+        let e = GridWorld::from_spec("/nonexistent/map.txt")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--map") && e.contains("/nonexistent/map.txt"),
+            "{e}"
+        );
     }
 
     #[test]

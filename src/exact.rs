@@ -634,8 +634,13 @@ pub fn optimal_q_and_actions(
                 let dv = expect(env, s, best, |t| v[t]) - expect(env, s, a, |t| v[t]);
                 let gap = dr + gamma * dv;
                 let err = 2.0 * bound
-                    + 2.0 * (rounding(env, s, best, |t| r[t].abs()) + rounding(env, s, a, |t| r[t].abs()))
-                    + 2.0 * gamma * (rounding(env, s, best, |t| v[t].abs()) + rounding(env, s, a, |t| v[t].abs()));
+                    + 2.0
+                        * (rounding(env, s, best, |t| r[t].abs())
+                            + rounding(env, s, a, |t| r[t].abs()))
+                    + 2.0
+                        * gamma
+                        * (rounding(env, s, best, |t| v[t].abs())
+                            + rounding(env, s, a, |t| v[t].abs()));
                 if gap.abs() > err {
                     let (row, col) = env.coords(s);
                     return Err(Error::param(

@@ -83,8 +83,7 @@ pub fn optimal_mask_path(out: &Path) -> std::path::PathBuf {
 pub fn oracle_arrays(env: &GridWorld, suite: &Suite, gamma: f64) -> Result<(NpyArray, NpyArray)> {
     let (mut q_all, mut opt_all) = (Vec::new(), Vec::new());
     for task in &suite.tasks {
-        let q = exact::optimal_q(env, &task.reward, gamma)?;
-        let opt = exact::optimal_actions(&q);
+        let (q, opt) = exact::optimal_q_and_actions(env, &task.reward, gamma)?;
         for s in 0..env.n_states() {
             for a in 0..N_ACTIONS {
                 q_all.push(q[(s, a)]);
