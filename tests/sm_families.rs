@@ -698,3 +698,108 @@ fn psm_curve_checkpoints_are_the_fits_of_smaller_codebooks() {
         "checkpoint phi differs from the {k}-code fit by {diff}"
     );
 }
+
+// --- PSM on partial, counted, stochastic datasets (module doc, "Unseen pairs") ---
+
+use urlab::data::{DataKind, DataParams};
+use urlab::env::Slip;
+
+/// The quick profile's PSM parameters with `codes` codes.
+fn psm_params(codes: usize) -> psm::PsmParams {
+    psm::PsmParams {
+        codes,
+        ..Profile::quick().section::<psm::PsmParams>("psm").unwrap()
+    }
+}
+
+fn random_walk(env: &GridWorld, size: usize, seed: u64) -> Dataset {
+    DataParams {
+        kind: DataKind::RandomWalk,
+        size,
+        episode_len: 20,
+        ..DataParams::default()
+    }
+    .collect(env, seed, common::GAMMA, None)
+    .unwrap()
+}
+
+/// On a state-complete dataset the counted model's fit is the state-major fit: the same
+/// centre and the same code reconstructions `phi w(z) + b` (up to rounding; the fits differ
+/// only in floating-point order), so the generalisation reduces to the published path.
+#[test]
+fn psm_counted_fit_equals_the_state_major_fit_on_full_data() {
+    let env = GridWorld::four_room();
+    let data = Dataset::full_coverage(&env);
+    let c = ctx(&env, &data);
+    let learner = psm::PsmLearner::new(psm_params(64)).unwrap();
+    let a = learner.fit(&c).unwrap();
+    let b = learner.fit_counted(&c).unwrap();
+    assert_eq!(a.free, b.free);
+    assert!(b.unseen.is_empty());
+    let db = a.b.iter().zip(&b.b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(db < 1e-9, "centre differs by {db}");
+    for k in [0, 17, 63] {
+        let ma = LatentPolicies::predicted_measure(&a, &a.code_weights(k));
+        let mb = LatentPolicies::predicted_measure(&b, &b.code_weights(k));
+        let e = exact::measure_error(&env, &mb, &ma);
+        assert!(e < 1e-8, "code {k}: relative difference {e}");
+    }
+    assert!((a.final_loss - b.final_loss).abs() < 1e-9 * a.final_loss.abs().max(1.0));
+}
+
+/// PSM trains on a 100-transition random walk and on the full dataset without the left
+/// action: its policies are distributions that never take an unseen action where a seen one
+/// exists, and unseen pairs are never rows of the inference program.
+#[test]
+fn psm_trains_on_a_short_random_walk_and_without_the_left_action() {
+    let env = GridWorld::four_room();
+    let walk = random_walk(&env, 100, 3);
+    let no_left = Dataset::full_coverage(&env).without_action(3);
+    let goals = tasks::goal_suite(&env).subset(3);
+    for data in [&walk, &no_left] {
+        assert!(!data.is_state_complete());
+        let c = ctx(&env, data);
+        let rep = psm::PsmLearner::new(psm_params(64)).unwrap().fit(&c).unwrap();
+        assert!(rep.final_loss.is_finite());
+        assert!(!rep.unseen.is_empty());
+        let nf = rep.free.len();
+        for &r in &rep.lp_rows {
+            let (s, a) = (rep.free[r / nf / N_ACTIONS], (r / nf) % N_ACTIONS);
+            assert!(data.seen(s, a), "unseen pair ({s}, {a}) is a program row");
+        }
+        for t in &goals.tasks {
+            let inferred = urlab::contract::NativeInference::infer(&rep, t, &c).unwrap();
+            policy::validate(&env, &inferred.policy, "psm").unwrap();
+            for &(s, a) in &rep.unseen {
+                assert_eq!(inferred.policy[(s, a)], 0.0, "takes unseen ({s}, {a})");
+            }
+        }
+    }
+}
+
+/// Under sps1999 slip with a large random walk (20,000 transitions, stochastic rows), PSM's
+/// predicted measure has a finite error against the exact measure of its policy and its goal
+/// accuracy is far above the uniform policy's.
+#[test]
+fn psm_on_a_stochastic_random_walk_beats_the_uniform_policy() {
+    let env = GridWorld::four_room().with_slip(Slip::Sps1999).unwrap();
+    let data = random_walk(&env, 20_000, 1);
+    assert!(!data.is_state_complete());
+    let c = ctx(&env, &data);
+    let rep = psm::PsmLearner::new(psm_params(64)).unwrap().fit(&c).unwrap();
+    let goals = tasks::goal_suite(&env).subset(4);
+    let uniform = policy::uniform(&env);
+    let (mut acc, mut acc_u) = (0.0, 0.0);
+    for t in &goals.tasks {
+        let inferred = urlab::contract::NativeInference::infer(&rep, t, &c).unwrap();
+        let truth = urlab::score::TaskTruth::new(&env, t, common::GAMMA).unwrap();
+        let m = exact::successor_measure(&env, &inferred.policy, common::GAMMA).unwrap();
+        let e = exact::measure_error(&env, inferred.predicted_measure.as_ref().unwrap(), &m);
+        assert!(e.is_finite(), "{}: measure error {e}", t.name);
+        acc += urlab::score::accuracy(&env, &inferred.policy, &truth);
+        acc_u += urlab::score::accuracy(&env, &uniform, &truth);
+    }
+    let n = goals.tasks.len() as f64;
+    println!("sps1999 walk 20000: psm accuracy {:.3}, uniform {:.3}", acc / n, acc_u / n);
+    assert!(acc / n > acc_u / n + 0.3, "psm {} vs uniform {}", acc / n, acc_u / n);
+}

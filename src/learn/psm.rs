@@ -120,12 +120,38 @@
 //! (`psm_centre_acc` in the diagnostics). The LP and read-out are guarded by a test: over the
 //! affine span of the 68 exact optimal goal measures (`d = 50`) the same program scores 1.0.
 //!
-//! # Unseen pairs
+//! # Unseen pairs (partial, counted, possibly stochastic datasets)
 //!
-//! Not implemented: the state-major table (every action of every dataset state, one
-//! successor each, among the dataset's states) is required, and training on any other dataset
-//! fails with a "not implemented" error naming the first pair that breaks it. Fits and LP
-//! constraints restricted to the seen pairs of a partial, counted table are future work.
+//! On a state-complete dataset ([`crate::data::Dataset::is_state_complete`]: every action of
+//! every dataset state seen, one successor each, inside the dataset's states) the fit is the
+//! one above. On any other dataset PSM uses the dataset's empirical model and nothing else:
+//! * States: `S_D`, every state that is a source or a successor of some transition (the
+//!   tables' rows are `S_D x A`, their columns `S_D`); `A(s)` the seen actions of `s`.
+//! * Model: `p_hat(s' | s, a) = c(s, a, s') / n(s, a)` on seen pairs; an unseen pair has no
+//!   successor row.
+//! * Codes act only among seen actions: `pi_z(s) = A(s)[h(z, s) mod |A(s)|]` with
+//!   `h = derive_seed(z, "psm/<s>")` (equal to `pi_z(s)` above when `A(s)` is every action). A
+//!   state with `A(s)` empty (reached only as a successor) has no outgoing row: the model is
+//!   sub-stochastic and the measure stops there.
+//! * Each code's table is its exact fixed point on that model, `P_z(s, t) = p_hat(t | s,
+//!   pi_z(s))` (zero row where `A(s)` is empty):
+//!   `Y_z(s, a, j) = (1 - gamma) / rho(j) sum_{s'} p_hat(s' | s, a) [(I - gamma P_z)^{-1}](s', j)`
+//!   on seen pairs, `Y_z(s, a, .) = 0` on unseen ones, and `Y = 0` on columns with
+//!   `rho(j) = 0` (no transition reaches `j`, so no measure does). With one successor per pair
+//!   this is the doubling fixed point above.
+//! * The code-blind centre is the same formula with `P_pibar = mean_z P_z`.
+//! * The affine fit weights entry `(s, a, j)` by `n(s, a) rho(j)` (the squared term of the loss
+//!   over the dataset's transitions at a fixed target: a pair seen `n` times counts `n` times),
+//!   so an unseen pair has weight 0, `phi = 0` and `b = 0`: it is never a row of the inference
+//!   program (the presolve drops `phi_r = 0`) and its predicted measure is 0.
+//! * Read-out: `Q(s, a) = M_hat_w(s, a) r` on seen pairs; the greedy policy of a state with a
+//!   seen action chooses among `A(s)` only (unseen actions get `Q = -inf` before the argmax);
+//!   a state without seen actions (not in the data, or reached only as a successor) keeps its
+//!   zero row and takes action 0 (the argmax of a zero row).
+//! * The reported loss is the loss above as a mean over the dataset's transitions (each
+//!   `(s, a, s')` with its count), the target of a successor without seen actions being 0.
+//! * `steps > 0` (Adam on the loss) is not implemented on these datasets (the gradient path
+//!   reads the state-major table): training fails with a "not implemented" error.
 //!
 //! # Ceiling
 //!
@@ -156,6 +182,7 @@ use crate::contract::{
     Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
 };
 use crate::env::N_ACTIONS;
+use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::nn::Adam;
 use crate::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
@@ -277,6 +304,9 @@ pub struct PsmRep {
     /// Fits from the first `k` codes of the codebook ([`curve_codebook_sizes`]), for the
     /// learning curve over the codebook size.
     pub checkpoints: Vec<(usize, PsmRep)>,
+    /// The unseen `(state, action)` pairs of the states with a seen action: the read-out's
+    /// greedy policy never takes them (empty on a state-complete dataset).
+    pub unseen: Vec<(usize, usize)>,
 }
 
 /// Smallest slack of the nonnegativity constraint (keeps the program strictly feasible: the
@@ -406,10 +436,26 @@ pub fn affine_pca(
     d: usize,
     centre: Option<Vec<f64>>,
 ) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+    affine_pca_weighted(y, rho_free, d, centre, None)
+}
+
+/// [`affine_pca`] with entry `(row, j)` weighted by `row_w[row] rho(j)` instead of `rho(j)`
+/// (`None`: every row weight 1, the same arithmetic as [`affine_pca`]). An entry of weight 0
+/// gets `phi = 0` (no direction is fitted there; its offset is the centre's).
+pub fn affine_pca_weighted(
+    y: &[Vec<f64>],
+    rho_free: &[f64],
+    d: usize,
+    centre: Option<Vec<f64>>,
+    row_w: Option<&[f64]>,
+) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
     let k = y.len();
     let n_par = y[0].len();
     let nf = rho_free.len();
-    let sq = |idx: usize| rho_free[idx % nf].sqrt();
+    let sq = |idx: usize| match row_w {
+        None => rho_free[idx % nf].sqrt(),
+        Some(w) => (w[idx / nf] * rho_free[idx % nf]).sqrt(),
+    };
     let mu: Vec<f64> = centre.unwrap_or_else(|| {
         (0..n_par)
             .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
@@ -424,7 +470,7 @@ pub fn affine_pca(
     let r = d.min(k).min(sv.nrows());
     let kf = k as f64;
     let phi = Mat::from_fn(n_par, d, |idx, c| {
-        if c < r {
+        if c < r && sq(idx) > 0.0 {
             svd.U()[(idx, c)] * sv[c] / (kf.sqrt() * sq(idx))
         } else {
             0.0
@@ -488,6 +534,249 @@ pub fn code_blind_table(
     Ok(y)
 }
 
+/// `pi_z(s)` restricted to the seen actions `seen` of `s` (ascending): the
+/// `(derive_seed(z, "psm/<s>") mod |seen|)`-th of them, `None` when `seen` is empty. With every
+/// action seen it is [`code_action`].
+pub fn code_action_among(z: u64, s: usize, seen: &[usize]) -> Option<usize> {
+    if seen.is_empty() {
+        return None;
+    }
+    Some(seen[(derive_seed(z, &format!("psm/{s}")) % seen.len() as u64) as usize])
+}
+
+/// The dataset's empirical model over `S_D`, every source or successor state (module doc,
+/// "Unseen pairs"). Rows `i * A + a` and columns are indices of `free`.
+struct CountedModel {
+    free: Vec<usize>,
+    /// The seen actions of each state of `free`.
+    seen: Vec<Vec<usize>>,
+    /// `p_hat(. | s, a)` per row (empty: unseen).
+    p: Vec<Vec<(usize, f64)>>,
+    /// `c(s, a, s')` per row.
+    counts: Vec<Vec<(usize, f64)>>,
+    /// `n(s, a)` per row.
+    n: Vec<f64>,
+    /// The dataset's next-state marginal.
+    rho: Vec<f64>,
+    /// Number of transitions.
+    total: f64,
+}
+
+impl CountedModel {
+    fn new(data: &Dataset) -> Result<CountedModel> {
+        if data.is_empty() {
+            return Err(Error::Failed("psm: the dataset holds no transition".into()));
+        }
+        let mut on = vec![false; data.n_states];
+        for t in &data.transitions {
+            on[t.s] = true;
+            on[t.next] = true;
+        }
+        let free: Vec<usize> = (0..data.n_states).filter(|&s| on[s]).collect();
+        let mut index = vec![usize::MAX; data.n_states];
+        for (i, &s) in free.iter().enumerate() {
+            index[s] = i;
+        }
+        let nf = free.len();
+        let (mut p, mut counts, mut n) = (
+            Vec::with_capacity(nf * N_ACTIONS),
+            Vec::with_capacity(nf * N_ACTIONS),
+            Vec::with_capacity(nf * N_ACTIONS),
+        );
+        for &s in &free {
+            for a in 0..N_ACTIONS {
+                p.push(data.p_hat(s, a).into_iter().map(|(t, q)| (index[t], q)).collect());
+                counts.push(
+                    data.counts(s, a)
+                        .iter()
+                        .map(|&(t, c)| (index[t], c as f64))
+                        .collect(),
+                );
+                n.push(data.n(s, a) as f64);
+            }
+        }
+        let seen = free.iter().map(|&s| data.seen_actions(s)).collect();
+        let mut rho = vec![0.0; nf];
+        for t in &data.transitions {
+            rho[index[t.next]] += 1.0 / data.len() as f64;
+        }
+        Ok(CountedModel {
+            free,
+            seen,
+            p,
+            counts,
+            n,
+            rho,
+            total: data.len() as f64,
+        })
+    }
+
+    /// Adds `scale P_z` to `into`, `P_z(s, t) = p_hat(t | s, acts[s])` (zero row where
+    /// `acts[s]` is `None`).
+    fn add_transition(&self, acts: &[Option<usize>], scale: f64, into: &mut Mat<f64>) {
+        for (i, a) in acts.iter().enumerate() {
+            if let Some(a) = a {
+                for &(t, q) in &self.p[i * N_ACTIONS + a] {
+                    into[(i, t)] += scale * q;
+                }
+            }
+        }
+    }
+
+    /// The table `Y(s, a, j) = (1 - gamma) / rho(j) sum_{s'} p_hat(s' | s, a)
+    /// [(I - gamma P)^{-1}](s', j)` (0 on unseen pairs and on columns with `rho(j) = 0`).
+    fn table(&self, p: &Mat<f64>, gamma: f64) -> Result<Vec<f64>> {
+        let nf = self.free.len();
+        let sys = Mat::from_fn(nf, nf, |i, j| {
+            (if i == j { 1.0 } else { 0.0 }) - gamma * p[(i, j)]
+        });
+        let inv = sys
+            .partial_piv_lu()
+            .solve(Mat::<f64>::identity(nf, nf).as_ref());
+        if !(0..nf).all(|i| (0..nf).all(|j| inv[(i, j)].is_finite())) {
+            return Err(Error::Failed(
+                "psm: a policy's measure on the dataset's model is singular".into(),
+            ));
+        }
+        let mut y = vec![0.0; nf * N_ACTIONS * nf];
+        for (r, succ) in self.p.iter().enumerate() {
+            for &(t, q) in succ {
+                for j in 0..nf {
+                    y[r * nf + j] += q * inv[(t, j)];
+                }
+            }
+            for j in 0..nf {
+                y[r * nf + j] = if self.rho[j] > 0.0 {
+                    (1.0 - gamma) * y[r * nf + j] / self.rho[j]
+                } else {
+                    0.0
+                };
+            }
+        }
+        Ok(y)
+    }
+
+    /// The loss (module doc) as a mean over the dataset's transitions, each distinct
+    /// `(s, a, s')` weighted by its count; the target of a successor without seen actions is 0.
+    fn loss(
+        &self,
+        phi: &Mat<f64>,
+        b: &[f64],
+        w: &Mat<f64>,
+        acts: &[Vec<Option<usize>>],
+        gamma: f64,
+    ) -> f64 {
+        let nf = self.free.len();
+        let k = w.nrows();
+        let m = phi * w.transpose();
+        let val = |row: usize, j: usize, z: usize| m[(row * nf + j, z)] + b[row * nf + j];
+        let mut loss = 0.0;
+        for (z, acts_z) in acts.iter().enumerate() {
+            for (row, succ) in self.counts.iter().enumerate() {
+                for &(t, c) in succ {
+                    let target = acts_z[t].map(|a| t * N_ACTIONS + a);
+                    let mut sq = 0.0;
+                    for j in 0..nf {
+                        let tv = target.map_or(0.0, |tr| val(tr, j, z));
+                        let r = val(row, j, z) - gamma * tv;
+                        sq += self.rho[j] * r * r;
+                    }
+                    loss += c / (self.total * k as f64) * (0.5 * sq - (1.0 - gamma) * val(row, t, z));
+                }
+            }
+        }
+        loss
+    }
+
+    /// The unseen actions of the states with a seen action, as `(state, action)`.
+    fn unseen_pairs(&self) -> Vec<(usize, usize)> {
+        let mut v = Vec::new();
+        for (&s, seen) in self.free.iter().zip(&self.seen) {
+            if !seen.is_empty() {
+                v.extend((0..N_ACTIONS).filter(|a| !seen.contains(a)).map(|a| (s, a)));
+            }
+        }
+        v
+    }
+}
+
+impl PsmLearner {
+    /// The fit on the dataset's counted model (module doc, "Unseen pairs"): what [`PsmLearner::fit`]
+    /// runs on a dataset that is not state-complete (public so it can be compared with the
+    /// state-major fit on one that is).
+    pub fn fit_counted(&self, ctx: &Context) -> Result<PsmRep> {
+        let p = &self.params;
+        if p.steps > 0 {
+            return Err(Error::Failed(
+                "psm: not implemented on this dataset: steps > 0 (Adam on the loss) needs the \
+                 state-major table (every action of every dataset state seen, one successor \
+                 each); use psm.steps = 0"
+                    .into(),
+            ));
+        }
+        let model = CountedModel::new(ctx.data)?;
+        let nf = model.free.len();
+        let mut rng = rng(ctx.seed, "psm/train");
+        let codes: Vec<u64> = (0..p.codes)
+            .map(|_| rng.random_range(0..65536u64))
+            .collect();
+        let acts: Vec<Vec<Option<usize>>> = codes
+            .iter()
+            .map(|&z| {
+                model
+                    .free
+                    .iter()
+                    .zip(&model.seen)
+                    .map(|(&s, seen)| code_action_among(z, s, seen))
+                    .collect()
+            })
+            .collect();
+        let tables: Vec<Vec<f64>> = acts
+            .iter()
+            .map(|a| {
+                let mut pz = Mat::<f64>::zeros(nf, nf);
+                model.add_transition(a, 1.0, &mut pz);
+                model.table(&pz, ctx.gamma)
+            })
+            .collect::<Result<_>>()?;
+        let fit_first = |k: usize| -> Result<PsmRep> {
+            let centre = match p.centre {
+                PsmCentre::CodeMean => None,
+                PsmCentre::CodeBlind => {
+                    let mut pbar = Mat::<f64>::zeros(nf, nf);
+                    for a in &acts[..k] {
+                        model.add_transition(a, 1.0 / k as f64, &mut pbar);
+                    }
+                    Some(model.table(&pbar, ctx.gamma)?)
+                }
+            };
+            let (phi, b, w) =
+                affine_pca_weighted(&tables[..k], &model.rho, p.d, centre, Some(&model.n))?;
+            let loss = model.loss(&phi, &b, &w, &acts[..k], ctx.gamma);
+            let mut rep = PsmRep::assemble(
+                model.free.clone(),
+                ctx.data.n_states,
+                phi,
+                b,
+                w,
+                model.rho.clone(),
+                ctx.gamma,
+                codes[..k].to_vec(),
+                loss,
+            )?;
+            rep.unseen = model.unseen_pairs();
+            Ok(rep)
+        };
+        let checkpoints = curve_codebook_sizes(p.codes, p.d)
+            .into_iter()
+            .map(|k| Ok((k, fit_first(k)?)))
+            .collect::<Result<Vec<_>>>()?;
+        let mut rep = fit_first(p.codes)?;
+        rep.checkpoints = checkpoints;
+        Ok(rep)
+    }
+}
+
 impl Learner for PsmLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
         Ok(Box::new(self.fit(ctx)?))
@@ -499,6 +788,9 @@ impl PsmLearner {
     pub fn fit(&self, ctx: &Context) -> Result<PsmRep> {
         let p = &self.params;
         let data = ctx.data;
+        if !data.is_state_complete() {
+            return self.fit_counted(ctx);
+        }
         let free = data.states.clone();
         let nf = free.len();
         let mut index = vec![usize::MAX; data.n_states];
@@ -782,11 +1074,21 @@ impl PsmRep {
             radius,
             lp_class,
             checkpoints: Vec::new(),
+            unseen: Vec::new(),
         })
     }
 
     fn nf(&self) -> usize {
         self.free.len()
+    }
+    /// The greedy policy of `Q = m r` among the seen actions of each state (module doc,
+    /// "Unseen pairs"; every action on a state-complete dataset).
+    fn greedy_seen(&self, m: &Mat<f64>, r: &[f64]) -> Policy {
+        let mut q = crate::exact::q_from_measure(m, r);
+        for &(s, a) in &self.unseen {
+            q[(s, a)] = f64::NEG_INFINITY;
+        }
+        policy::greedy(&q)
     }
     /// Raw `M_w = phi w + b` over (free row, free column) index `row * 68 + j`.
     fn raw(&self, w: &[f64]) -> Vec<f64> {
@@ -871,7 +1173,7 @@ impl LatentPolicies for PsmRep {
     }
     fn policy_and_measure(&self, z: &[f64], task: &Task) -> (Policy, Mat<f64>) {
         let m = self.predicted_measure(z);
-        let pi = policy::greedy(&crate::exact::q_from_measure(&m, &task.reward));
+        let pi = self.greedy_seen(&m, &task.reward);
         (pi, m)
     }
     /// The program's constraint `phi w + b >= -eps` on its rows, and the ball.
@@ -911,7 +1213,7 @@ impl NativeInference for PsmRep {
         let mut out = Inferred::new(pi, self.d).with_measure(m);
         out.probe_policies.push((
             "psm_centre",
-            policy::greedy(&crate::exact::q_from_measure(&centre, &task.reward)),
+            self.greedy_seen(&centre, &task.reward),
         ));
         Ok(out)
     }
