@@ -52,6 +52,9 @@ pub struct Inferred {
     /// Named reference policies the lab scores beside the acting one (reported as
     /// `<name>_acc` diagnostics; e.g. PSM's greedy policy on its centre `b` alone).
     pub probe_policies: Vec<(&'static str, Policy)>,
+    /// Named per-task numbers the lab averages over a suite's tasks (reported as `<name>`
+    /// diagnostics; e.g. GPI's share of states won by a member other than the inferred one).
+    pub task_diagnostics: Vec<(&'static str, f64)>,
 }
 
 impl Inferred {
@@ -62,6 +65,7 @@ impl Inferred {
             predicted_measure: None,
             measure_gamma: None,
             probe_policies: Vec::new(),
+            task_diagnostics: Vec::new(),
         }
     }
     pub fn with_measure(mut self, m: Mat<f64>) -> Self {
@@ -181,6 +185,25 @@ pub trait LatentPolicies: Send + Sync {
     fn sample_latent(&self, rng: &mut rand::rngs::StdRng) -> Vec<f64> {
         crate::rng::sphere(rng, self.dim(), (self.dim() as f64).sqrt())
     }
+    /// The `n` members a policy set adds beside the inferred latent (`infer::gpi`): by default
+    /// `n` latents from [`LatentPolicies::sample_latent`] with their policies and predicted
+    /// measures. A family whose prior latents do not predict the measures of their own policies
+    /// overrides it (PSM: its codebook's policies with their fitted measures).
+    fn prior_members(
+        &self,
+        task: &Task,
+        rng: &mut rand::rngs::StdRng,
+        n: usize,
+    ) -> Vec<SetMember> {
+        let sampled: Vec<Vec<f64>> = (0..n).map(|_| self.sample_latent(rng)).collect();
+        sampled
+            .iter()
+            .map(|z| {
+                let (policy, measure) = self.policy_and_measure(z, task);
+                SetMember { policy, measure }
+            })
+            .collect()
+    }
 }
 
 /// A finite or sampled set of policies, each with its predicted successor measure (the README's (Conventions)
@@ -201,7 +224,8 @@ pub struct SetMember {
     pub measure: Mat<f64>,
 }
 
-/// Every latent family is a sampled policy set: its inferred latent plus a fixed seeded sample.
+/// Every latent family is a sampled policy set: its inferred latent (first) plus a fixed seeded
+/// sample ([`LatentPolicies::prior_members`]).
 impl<T: LatentPolicies> PolicySet for T {
     fn members(
         &self,
@@ -210,16 +234,11 @@ impl<T: LatentPolicies> PolicySet for T {
         sampled_latents: usize,
     ) -> Result<Vec<SetMember>> {
         let mut rng = crate::rng::rng(ctx.seed, "gpi/latents");
-        let sampled: Vec<Vec<f64>> = (0..sampled_latents)
-            .map(|_| self.sample_latent(&mut rng))
-            .collect();
-        std::iter::once(self.infer_z(task, ctx)?)
-            .chain(sampled)
-            .map(|z| {
-                let (policy, measure) = self.policy_and_measure(&z, task);
-                Ok(SetMember { policy, measure })
-            })
-            .collect()
+        let prior = self.prior_members(task, &mut rng, sampled_latents);
+        let (policy, measure) = self.policy_and_measure(&self.infer_z(task, ctx)?, task);
+        Ok(std::iter::once(SetMember { policy, measure })
+            .chain(prior)
+            .collect())
     }
 }
 

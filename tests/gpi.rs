@@ -195,3 +195,50 @@ fn beyond_the_paper_gpi_rows_name_compatible_registered_entries() {
         assert!(l.caps.covers(i.requires), "{label}");
     }
 }
+
+/// PSM's policy set beside its inferred latent is drawn from its codebook: each member is a
+/// code's own deterministic policy with that code's fitted measure (not a prior-sphere latent
+/// far outside the feasible set, whose greedy policy is not the policy its measure predicts).
+#[test]
+fn psm_members_are_codebook_policies_with_their_fitted_measures() {
+    use urlab::contract::LatentPolicies;
+    use urlab::learn::psm;
+    use urlab::profile::FromParams;
+    let fx = common::Fixture::four_room();
+    let ctx = fx.ctx(1);
+    let rep = psm::PsmLearner::new(psm::PsmParams {
+        codes: 32,
+        ..psm::PsmParams::default()
+    })
+    .unwrap()
+    .fit(&ctx)
+    .unwrap();
+    let mut rng = StdRng::seed_from_u64(3);
+    let task = random_task(&fx.env, &mut rng, 1);
+    let members = PolicySet::members(&rep, &task, &ctx, 8).unwrap();
+    assert_eq!(members.len(), 9);
+    let mut used = Vec::new();
+    for m in &members[1..] {
+        let k = (0..rep.codes.len())
+            .find(|&k| psm::code_policy(rep.codes[k], fx.env.n_states(), &rep.free) == m.policy)
+            .expect("a member that is no codebook policy");
+        assert!(!used.contains(&k), "code {k} drawn twice");
+        used.push(k);
+        assert_eq!(m.measure, rep.predicted_measure(&rep.code_weights(k)));
+    }
+}
+
+/// `other_member_wins`: the share of states where the first member loses the envelope.
+#[test]
+fn other_member_wins_counts_states_won_by_later_members() {
+    use faer::Mat;
+    use urlab::env::N_ACTIONS;
+    use urlab::infer::gpi::{gpi_policy, other_member_wins};
+    let q0 = Mat::from_fn(4, N_ACTIONS, |s, a| if a == 0 { 1.0 + s as f64 } else { 0.0 });
+    // The second member is better at states 2 and 3 only.
+    let q1 = Mat::from_fn(4, N_ACTIONS, |s, a| if a == 1 && s >= 2 { 10.0 } else { 0.0 });
+    let qs = [q0.clone(), q1];
+    let pi = gpi_policy(&qs).unwrap();
+    assert_eq!(other_member_wins(&qs, &pi, &[0, 1, 2, 3]), 0.5);
+    assert_eq!(other_member_wins(&qs[..1], &gpi_policy(&[q0]).unwrap(), &[0, 1]), 0.0);
+}

@@ -8,8 +8,8 @@
 //! * a family never imports another family (`crate::learn::<other>`, `super::<other>`):
 //!   shared helpers live in a lower layer;
 //! * the contract (`src/contract.rs`) and the shared numerics (`src/numerics/`) import neither
-//!   the families, nor the phases, nor the profile (which holds the families' params), nor the
-//!   registry, the scores or the lab;
+//!   the families, nor the phases, nor the registry, the scores or the lab (they may use the
+//!   profile's serde helpers: `src/profile.rs` itself imports only the error type);
 //! * nothing below the lab (every source outside `src/lab/` and `src/main.rs`) imports the lab.
 
 use std::path::{Path, PathBuf};

@@ -1,12 +1,15 @@
 //! The committed default-profile results are complete and accounted for: every row of Tables 3
 //! and 4 ran on every seed (no "not implemented", no failure), and `results/NOTES.md` has a
 //! line `**<row> <Goal|RNI|Overall>**` for every cell more than 0.05 from the paper. That line
-//! states our committed number (`ours X.XXX`) and says which kind of gap it is: "assumption
-//! (ceiling ...)", "training (ceiling ..., learned ...)" or "the paper is below our ceiling";
-//! where the row has an exact ceiling, the ceiling it quotes is the committed one.
+//! states our committed number (`ours X.XXX`) and says which kind of gap it is ("assumption (",
+//! "training (", "training or assumption (", "the paper is below our learner (") against the
+//! reference of the row's kind: its exact-learning limit or bound (the committed ceiling), the
+//! tabular limit of a value-based head, or "no limit known" (`lab::report::value_based`,
+//! `lab::report::ceiling_kind`).
 
 use std::collections::BTreeMap;
-use urlab::lab::report::Status;
+use urlab::ceiling::CeilingKind;
+use urlab::lab::report::{self, Status};
 use urlab::lab::tables;
 
 const FAR: f64 = 0.05;
@@ -92,22 +95,32 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
                     wrong.push(format!("{key}: the committed value is {ours:.3}: {line}"));
                 }
                 let kinds = [
-                    "assumption (ceiling",
-                    "training (ceiling",
-                    "the paper is below our ceiling",
+                    "assumption (",
+                    "training (",
+                    "training or assumption (",
+                    "the paper is below our learner (",
                 ];
                 if !kinds.iter().any(|k| line.contains(k)) {
-                    wrong.push(format!("{key}: says neither {kinds:?}: {line}"));
+                    wrong.push(format!("{key}: says none of {kinds:?}: {line}"));
                 }
                 let ceiling = match cell {
                     "Goal" => ceilings[0],
                     "RNI" => ceilings[1],
                     _ => ceilings[0].zip(ceilings[1]).map(|(g, r)| (g + r) / 2.0),
                 };
-                if let Some(c) = ceiling
-                    && !line.contains(&format!("ceiling {c:.3}"))
-                {
-                    wrong.push(format!("{key}: the committed ceiling is {c:.3}: {line}"));
+                // The reference it is read against, by kind (scripts/notes_bullets.py).
+                let reference = match ceiling {
+                    Some(c) => match report::ceiling_kind(row.learner, row.inference) {
+                        CeilingKind::Bound => format!("bound {c:.3}"),
+                        CeilingKind::Limit => format!("exact-learning limit {c:.3}"),
+                    },
+                    None if report::value_based(row.learner, row.inference) => {
+                        "value-based: the tabular limit is 1.000".to_string()
+                    }
+                    None => "no limit known".to_string(),
+                };
+                if !line.contains(&reference) {
+                    wrong.push(format!("{key}: the committed reference is {reference:?}: {line}"));
                 }
             }
         }

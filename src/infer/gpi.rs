@@ -1,9 +1,12 @@
 //! `gpi`: generalised policy improvement over a representation's policy set (Barreto et al.
 //! 2017; the GPI of the second seed, Alegre et al.). Needs `Caps::POLICY_SET`.
 //!
-//! For a task `r` and the set `{pi_i}` with predicted measures `M_hat_i` (FB and PSM: the
-//! inferred latent plus a fixed seeded sample of `sampled_latents` prior latents; DIAYN: its
-//! skills), `Q_hat_i = M_hat_i r` and the GPI policy is greedy in their upper envelope:
+//! For a task `r` and the set `{pi_i}` with predicted measures `M_hat_i` (FB: the inferred
+//! latent plus a fixed seeded sample of `sampled_latents` prior latents; PSM: the inferred
+//! latent plus `sampled_latents` policies of its codebook with their fitted measures, members
+//! whose measure is fitted to their own policy, unlike its prior sphere whose latents fall
+//! outside its feasible set; DIAYN: its skills), `Q_hat_i = M_hat_i r` and the GPI policy is
+//! greedy in their upper envelope:
 //!
 //! `pi_GPI(s) = argmax_a max_i Q_hat_i(s, a)` (lowest action index on ties).
 //!
@@ -12,6 +15,8 @@
 //! and random policy sets). With predicted measures the guarantee degrades by the prediction
 //! error (Barreto et al., Theorem 2). Trainable parameters: 0 (the set is reward-free; only the
 //! envelope is computed). Predicted measure: none (the GPI policy is not a member of the set).
+//! Diagnostic `gpi_other_wins`: the share of free states where a member other than the first
+//! (the inferred latent; DIAYN's first skill) wins the envelope ([`other_member_wins`]).
 //!
 //! Deviation: only predicted successor *measures* are used (every family with the capability
 //! predicts one); GPI over successor features `psi_i . w` is the same envelope with
@@ -109,6 +114,24 @@ pub fn gpi_policy(qs: &[Mat<f64>]) -> Result<Policy> {
     Ok(policy::greedy(&envelope))
 }
 
+/// The share of `states` at which a member other than the first (the inferred one, for a latent
+/// family) wins the envelope: at the GPI policy's action, the first member's `Q` is below the
+/// envelope by more than the lab's optimality tolerance (`exact::optimality_tol`).
+pub fn other_member_wins(qs: &[Mat<f64>], pi: &Policy, states: &[usize]) -> f64 {
+    if qs.len() < 2 || states.is_empty() {
+        return 0.0;
+    }
+    let won = states
+        .iter()
+        .filter(|&&s| {
+            let a = policy::argmax((0..N_ACTIONS).map(|a| pi[(s, a)]));
+            let top = qs.iter().map(|q| q[(s, a)]).fold(f64::NEG_INFINITY, f64::max);
+            qs[0][(s, a)] < top - exact::optimality_tol(top)
+        })
+        .count();
+    won as f64 / states.len() as f64
+}
+
 impl Prepared for Bound<'_> {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let members = self
@@ -118,6 +141,10 @@ impl Prepared for Bound<'_> {
             .iter()
             .map(|m| exact::q_from_measure(&m.measure, &task.reward))
             .collect();
-        Ok(Inferred::new(gpi_policy(&qs)?, 0))
+        let pi = gpi_policy(&qs)?;
+        let wins = other_member_wins(&qs, &pi, ctx.env.free_states());
+        let mut out = Inferred::new(pi, 0);
+        out.task_diagnostics.push(("gpi_other_wins", wins));
+        Ok(out)
     }
 }

@@ -66,8 +66,9 @@
 //! # Ceiling and curves
 //!
 //! The ceiling ([`crate::ceiling::projected_reward_policy`]) is the optimal policy of the
-//! projected reward `phi z` at the lab's discount: what this phase acts with once its TD
-//! fixed point is reached. Snapshots at ten evenly spaced steps feed
+//! projected reward `phi z` at the discount the phase trains at (`train_gamma`): what this
+//! phase acts with once its TD fixed point is reached; scored at the lab's discount. An
+//! exact-learning limit, not a bound (accuracy is not monotone in the fit). Snapshots at ten evenly spaced steps feed
 //! `results/figures/curves_sf.svg`.
 
 use super::{Inference, Prepared};
@@ -221,7 +222,7 @@ pub struct SfPrepared {
 }
 
 /// The TD loss (module doc) and its gradient with respect to both heads' `psi` rows, given
-/// the regression targets `y_i = phi(s'_i) + gamma psibar_i`.
+/// the regression targets `y_i = (1 - gamma) c(s_i, s'_i) + gamma psibar_i` (module doc).
 pub fn sf_td_loss(psi: [&Mat<f64>; 2], y: &Mat<f64>) -> (f64, [Mat<f64>; 2]) {
     let n = y.nrows() as f64;
     let mut loss = 0.0;
@@ -509,7 +510,8 @@ impl Prepared for SfPrepared {
             .map(|(s, p)| (*s, Box::new(p.clone()) as Box<dyn Prepared>))
             .collect()
     }
-    /// The optimal policy of the projected reward `phi z` at the lab's discount.
+    /// The optimal policy of the projected reward `phi z` at the discount the successor
+    /// features trained at (`train_gamma`; an exact-learning limit).
     fn ceiling(&self, task: &Task, ctx: &Context, _: &Inferred) -> Option<Result<Policy>> {
         Some(crate::ceiling::projected_reward_policy(
             ctx.env,
@@ -517,7 +519,7 @@ impl Prepared for SfPrepared {
             &self.design,
             &self.next_states,
             &task.reward,
-            ctx.gamma,
+            self.gamma,
         ))
     }
 }

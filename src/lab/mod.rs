@@ -448,6 +448,7 @@ fn evaluate_pair(
         let mut task_seconds = Vec::new();
         let mut probes = probes::Probes::default();
         let mut probe_acc: Vec<(&'static str, f64)> = Vec::new();
+        let mut task_diag: Vec<(&'static str, f64)> = Vec::new();
         let mut status = Status::Ok;
         for (k, (task, truth)) in suite.tasks.iter().zip(truths).enumerate() {
             let ctx = base.with_seed(derive_seed(base.seed, &format!("{}/{k}", suite.name)));
@@ -487,6 +488,7 @@ fn evaluate_pair(
             for (name, pi) in &inferred.probe_policies {
                 probe_acc.push((name, score::accuracy(&plan.env, pi, truth)));
             }
+            task_diag.extend(inferred.task_diagnostics.iter().copied());
             params = params.max(inferred.trainable_params);
             if let Some(m) = &inferred.predicted_measure
                 && let Ok(exact_m) = exact::successor_measure(
@@ -525,6 +527,17 @@ fn evaluate_pair(
                     .map(|p| p.1)
                     .collect();
                 diag.push_str(&format!(";{name}_acc={:.4}", v.iter().sum::<f64>() / n));
+            }
+            let mut names: Vec<&str> = task_diag.iter().map(|p| p.0).collect();
+            names.sort_unstable();
+            names.dedup();
+            for name in names {
+                let v: Vec<f64> = task_diag
+                    .iter()
+                    .filter(|p| p.0 == name)
+                    .map(|p| p.1)
+                    .collect();
+                diag.push_str(&format!(";{name}={:.4}", v.iter().sum::<f64>() / n));
             }
             r.diagnostics = diag;
             r.curve = probes::curve(

@@ -542,9 +542,28 @@ const MD_FOOTER: &str = "\nThe paper reports wall-clock seconds of its inference
      task measured here (see `results/inference_cost.csv` where present). SM error: relative Frobenius error \
      of the predicted successor measure of the acting policy against the exact one, over free states \
      (at the discount the family trained at, where it has its own `train_gamma`). Ceiling: accuracy of the \
-     row's exact ceiling, the policy the family acts with when its own assumption is kept and its learning \
-     is exact, on the true dynamics (`src/ceiling.rs`); — where the row has none below the optimum \
-     (value-based heads and exact rows).\n";
+     row's exact-learning limit, the policy the family acts with when its own assumption is kept and its \
+     learning is exact, on the true dynamics, computed by its own procedure (`src/ceiling.rs`; solved at the \
+     family's training discount, scored at the lab's). It is not an upper bound on the row (accuracy is not \
+     monotone in approximation quality), except where marked \"(bound)\": PVF's, the better of greedy on \
+     the projection of Q* onto its span and the best LSPI iterate, is at least every iterate its row can \
+     select (tested). PSM's is the best valid occupancy inside its learned span; its span-free limit is the \
+     `psm-exact` row. — where the row has none below the optimum (value-based heads and exact rows).\n";
+
+/// Whether a row's head is value-based (a Q-learning head on features, or a family that is one):
+/// its limit is the tabular optimum (accuracy 1.0), so it has no ceiling below it.
+pub fn value_based(learner: &str, inference: &str) -> bool {
+    inference == "rl" || (inference == "native" && matches!(learner, "wm" | "dqn" | "gcrl"))
+}
+
+/// Whether a row's ceiling is an upper bound on its accuracy ([`crate::ceiling::CeilingKind`]):
+/// only PVF's native row (its ceiling takes the best of the LSPI iterates the row can select).
+pub fn ceiling_kind(learner: &str, inference: &str) -> crate::ceiling::CeilingKind {
+    match (learner, inference) {
+        ("pvf", "native") => crate::ceiling::CeilingKind::Bound,
+        _ => crate::ceiling::CeilingKind::Limit,
+    }
+}
 
 /// The Markdown table: a header with the provenance, one line per row, the notes and the
 /// footer.
@@ -603,11 +622,17 @@ fn md_line(row: &TableRow, outcome: &RowOutcome) -> String {
         RowOutcome::Ran(ran) => ran,
     };
     let suite_cells: Vec<String> = ran.suites.iter().map(suite_cell).collect();
-    let ceilings: Vec<String> = ran
+    let mut ceilings: Vec<String> = ran
         .suites
         .iter()
         .map(|s| fmt_or_dash(s.ceiling_mean))
         .collect();
+    if ceiling_kind(row.learner, row.inference) == crate::ceiling::CeilingKind::Bound
+        && ran.suites.iter().any(|s| s.ceiling_mean.is_some())
+        && let Some(last) = ceilings.last_mut()
+    {
+        last.push_str(" (bound)");
+    }
     let returns: Vec<String> = ran
         .suites
         .iter()

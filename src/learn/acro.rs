@@ -85,8 +85,14 @@ impl Default for AcroParams {
 impl AcroParams {
     pub fn validate(&self) -> Result<()> {
         let e = |f: &str, m: &str| Err(Error::param("acro", f, m));
-        if self.dim == 0 || self.head_hidden == 0 || self.hidden.contains(&0) {
-            return e("dim", "dim and every hidden width must be >= 1");
+        if self.dim == 0 {
+            return e("dim", "must be >= 1");
+        }
+        if self.hidden.contains(&0) {
+            return e("hidden", "every width must be >= 1");
+        }
+        if self.head_hidden == 0 {
+            return e("head_hidden", "must be >= 1");
         }
         if self.k_max == 0 {
             return e("k_max", "must be >= 1");
@@ -94,8 +100,11 @@ impl AcroParams {
         if self.walks == 0 || self.walk_len < self.k_max {
             return e("walk_len", "need walks >= 1 and walk_len >= k_max");
         }
-        if self.steps == 0 || self.batch == 0 {
-            return e("steps", "steps and batch must be >= 1");
+        if self.steps == 0 {
+            return e("steps", "must be >= 1");
+        }
+        if self.batch == 0 {
+            return e("batch", "must be >= 1");
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return e("lr", "must be finite and > 0");

@@ -102,8 +102,11 @@ impl Default for CsfParams {
 impl CsfParams {
     pub fn validate(&self) -> Result<()> {
         let e = |f: &str, m: &str| Err(Error::param("csf", f, m));
-        if self.dim < 2 || self.hidden.contains(&0) {
-            return e("dim", "dim must be >= 2 and hidden widths >= 1");
+        if self.dim < 2 {
+            return e("dim", "must be >= 2");
+        }
+        if self.hidden.contains(&0) {
+            return e("hidden", "every width must be >= 1");
         }
         if !(self.lambda.is_finite() && self.lambda > 0.0) {
             return e("lambda", "must be finite and > 0");
@@ -114,8 +117,11 @@ impl CsfParams {
         if self.k_max == 0 || self.walks == 0 || self.walk_len < self.k_max {
             return e("walk_len", "need k_max >= 1, walks >= 1, walk_len >= k_max");
         }
-        if self.steps == 0 || self.batch == 0 {
-            return e("steps", "steps and batch must be >= 1");
+        if self.steps == 0 {
+            return e("steps", "must be >= 1");
+        }
+        if self.batch == 0 {
+            return e("batch", "must be >= 1");
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return e("lr", "must be finite and > 0");

@@ -18,7 +18,7 @@
 //! the head attaining the min there),
 //!
 //! `L_fb = 0.5 sum_k mean_{(i,j)} (M_k[i,j] - gamma T[i,j])^2 - (1 - gamma) sum_k mean_i M_k[i,i]`,
-//! `L_ortho = mean_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef = 1`; with
+//! `L_ortho = mean_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef`, default 0.01; with
 //! `||B_i||^2 = d` fixed, its diagonal part is a constant).
 //!
 //! `mean_{(i,j)}` is over `i != j` for a sampled batch (as the reference) and over all pairs
@@ -88,8 +88,9 @@
 //!
 //! # Ceiling
 //!
-//! X+SF's with `phi = B`: the optimal policy of the projected reward `B z`, `z` the least
-//! squares of `r(s')` on `B(s')` over the dataset ([`crate::ceiling`]). Training snapshots at
+//! X+SF's with `phi = B`: the optimal policy of the projected reward `B z` at the training
+//! discount (`train_gamma`), `z` the least squares of `r(s')` on `B(s')` over the dataset
+//! ([`crate::ceiling`]); an exact-learning limit, scored at the lab's discount. Training snapshots at
 //! ten evenly spaced steps feed the learning curves (`results/figures/curves_fb.svg`).
 
 use crate::contract::Inferred;
@@ -671,8 +672,9 @@ impl NativeInference for FbRep {
             .map(|(s, r)| (*s, r as &dyn NativeInference))
             .collect()
     }
-    /// X+SF's ceiling with `phi = B` (cumulant `B(s')`): the optimal policy of `B z`, `z` the
-    /// least squares of `r(s')` on `B(s')` over the dataset's transitions.
+    /// X+SF's ceiling with `phi = B` (cumulant `B(s')`): the optimal policy of `B z` at the
+    /// training discount, `z` the least squares of `r(s')` on `B(s')` over the dataset's
+    /// transitions (an exact-learning limit).
     fn ceiling(&self, task: &Task, ctx: &Context, _: &Inferred) -> Option<Result<Policy>> {
         let arrivals: Vec<usize> = ctx.data.transitions.iter().map(|t| t.next).collect();
         let design = Mat::from_fn(arrivals.len(), self.d, |i, t| self.b[(arrivals[i], t)]);
@@ -682,7 +684,7 @@ impl NativeInference for FbRep {
             &design,
             &arrivals,
             &task.reward,
-            ctx.gamma,
+            self.gamma,
         ))
     }
 }

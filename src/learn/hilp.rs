@@ -101,8 +101,11 @@ impl HilpParams {
         if !(self.expectile > 0.0 && self.expectile < 1.0) {
             return e("expectile", "must lie in (0, 1)");
         }
-        if self.steps == 0 || self.batch == 0 {
-            return e("steps", "steps and batch must be >= 1");
+        if self.steps == 0 {
+            return e("steps", "must be >= 1");
+        }
+        if self.batch == 0 {
+            return e("batch", "must be >= 1");
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return e("lr", "must be finite and > 0");

@@ -37,11 +37,13 @@
 //! parameters. The acting policy's own measure is not predicted (only the behaviour's), so no
 //! SM error is reported. `B` is exposed as state features (so `sf` and `rl` run on it).
 //!
-//! # Ceiling
+//! # Ceiling (an exact-learning limit)
 //!
-//! The same step on the exact behaviour measure: greedy on `M^unif r` at the training discount
-//! (the "1-step (exact)" row when `train_gamma` is the lab's), the limit of exact learning at
-//! unbounded rank. Snapshots at ten evenly spaced steps feed its learning curve
+//! The same step on the best rank-`d` approximation of the exact behaviour measure `M^unif` at
+//! the training discount, in the norm the loss weights by `rho`
+//! ([`crate::ceiling::rank_limited_measure`]): what a converged fit of this representation acts
+//! with. The limit at unbounded rank is the "1-step (exact)" row (greedy on `M^unif r`).
+//! Snapshots at ten evenly spaced steps feed its learning curve
 //! (`results/figures/curves_one_step_fb.svg`, from the Beyond table's records).
 //!
 //! # Deviations from the reference
@@ -50,7 +52,8 @@
 //!   behaviour's; here the behaviour's next action is averaged exactly over the uniform
 //!   behaviour, and every step is a full sweep (legal because the dataset covers every
 //!   transition).
-//! * Sizes, steps and learning rate are `fb`'s defaults (see [`OneStepFbParams`]).
+//! * Steps and learning rate are `fb`'s defaults; the width is 128, not `fb`'s 192 (see
+//!   [`OneStepFbParams`]).
 //!
 //! # Measured (held-out seed 7, every committed task, scored at 0.99)
 //!
@@ -347,10 +350,16 @@ impl NativeInference for OneStepFbRep {
             .map(|(s, r)| (*s, r as &dyn NativeInference))
             .collect()
     }
+    /// Greedy (uniform over ties) on `Q = M_d r`, `M_d` the best rank-`d` approximation of the
+    /// exact behaviour measure at the training discount in the loss's `rho`-weighted norm
+    /// ([`crate::ceiling::rank_limited_measure`]).
     fn ceiling(&self, task: &Task, ctx: &Context, _inferred: &Inferred) -> Option<Result<Policy>> {
         Some(
             exact::successor_measure(ctx.env, &policy::uniform(ctx.env), self.gamma)
-                .map(|m| policy::greedy(&exact::q_from_measure(&m, &task.reward))),
+                .and_then(|m| {
+                    crate::ceiling::rank_limited_measure(ctx.env, &m, &self.rho, self.b.ncols())
+                })
+                .map(|m| crate::ceiling::q_set_policy(&exact::q_from_measure(&m, &task.reward))),
         )
     }
 }

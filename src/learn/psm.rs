@@ -120,11 +120,18 @@
 //! (`psm_centre_acc` in the diagnostics). The LP and read-out are guarded by a test: over the
 //! affine span of the 68 exact optimal goal measures (`d = 50`) the same program scores 1.0.
 //!
-//! # Ceiling
+//! # Ceiling (an exact-learning limit)
 //!
-//! The fit is closed form on the dataset's transition table (each code's exact fixed point, then
-//! the affine fit), so where that table is the true dynamics the learned basis is the exact one:
-//! the row's ceiling is its own policy ([`crate::ceiling::data_is_exact`]).
+//! The best valid occupancy inside the learned affine span, on the true dynamics
+//! ([`crate::ceiling::span_occupancy_policy`]): PSM's program with the learned constraints
+//! `phi w + b >= -eps` (and the ball) replaced by the true ones, the flow equations with
+//! `D >= 0` for every start, `N_w(s0, .)` read from the stay rows of the span
+//! ([`PsmRep::ceiling_span`]). The centre (`w = 0`, the code-averaged policy's measure) is
+//! feasible, so on the full-coverage table the program is never empty. It is not an upper bound
+//! on the row (accuracy is not monotone in the objective). The span-free limit is the
+//! `psm-exact` row (the optimum). The program has about 23,000 occupancy variables and takes
+//! seconds a task, so the tables report no PSM ceiling (—); `examples/psm_ceiling_probe.rs`
+//! measures it and `tests/ceilings.rs` checks it against the row on a sample of tasks.
 //!
 //! # Learning curve
 //!
@@ -141,8 +148,10 @@
 //!   the loss minimised in closed form (fixed-point targets + weighted affine PCA) instead of
 //!   by SGD; `w(z)` whitened, not on the sphere of radius `sqrt(d)`.
 //! * A fixed codebook of `K` codes instead of a fresh 16-bit code per sample.
-//! * The published inference is gradient descent-ascent; we solve the program exactly with
-//!   clarabel, with a norm ball of radius `max_z ||w(z)||` on `w` (a second-order cone).
+//! * The published inference is gradient descent-ascent; we solve the program exactly by row
+//!   generation, each round first with the dense interior point ([`lp::solve_dense`]) and with
+//!   clarabel where that does not converge, with a norm ball of radius `max_z ||w(z)||` on `w`
+//!   (a second-order cone).
 use crate::contract::Inferred;
 use crate::contract::capabilities;
 use crate::contract::{
@@ -787,6 +796,21 @@ impl PsmRep {
     pub fn code_weights(&self, k: usize) -> Vec<f64> {
         (0..self.d).map(|c| self.code_w[(k, c)]).collect()
     }
+    /// The learned family as state measures over free cells, read from the stay rows
+    /// (`M_w(s0, stay, s+) = N_w(s0, s+)`: staying keeps `s0`):
+    /// `N_w(s0, s+) = (b + phi w)(s0, stay, s+) rho(s+) / (1 - gamma)` (the ceiling's span).
+    pub fn ceiling_span(&self) -> crate::ceiling::MeasureSpan {
+        let nf = self.nf();
+        let scale = |j: usize| self.rho[j] / (1.0 - self.gamma);
+        let entry = |i0: usize, j: usize| (i0 * N_ACTIONS) * nf + j;
+        crate::ceiling::MeasureSpan {
+            centre: Mat::from_fn(nf, nf, |i0, j| self.b[entry(i0, j)] * scale(j)),
+            dirs: Mat::from_fn(nf * nf, self.d, |rw, c| {
+                let (i0, j) = (rw / nf, rw % nf);
+                self.phi[(entry(i0, j), c)] * scale(j)
+            }),
+        }
+    }
     /// The inference program for reward `r` (module doc): objective `c`, constraint offset `h`.
     pub fn program_parts(&self, r: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let nf = self.nf();
@@ -863,6 +887,30 @@ impl LatentPolicies for PsmRep {
         let pi = policy::greedy(&crate::exact::q_from_measure(&m, &task.reward));
         (pi, m)
     }
+    /// GPI's members beside the inferred latent: `n` distinct codebook codes (a seeded draw),
+    /// each with its own deterministic policy `pi_z` and its fitted measure `phi w(z) + b` (the
+    /// prior sphere of radius `sqrt(d)` lies far outside the feasible set, and a latent's greedy
+    /// policy is not the policy whose measure it predicts).
+    fn prior_members(
+        &self,
+        _task: &Task,
+        rng: &mut rand::rngs::StdRng,
+        n: usize,
+    ) -> Vec<crate::contract::SetMember> {
+        let mut order: Vec<usize> = (0..self.codes.len()).collect();
+        let n = n.min(order.len());
+        for i in 0..n {
+            let j = rng.random_range(i..order.len());
+            order.swap(i, j);
+        }
+        order[..n]
+            .iter()
+            .map(|&k| crate::contract::SetMember {
+                policy: code_policy(self.codes[k], self.n_states, &self.free),
+                measure: self.predicted_measure(&self.code_weights(k)),
+            })
+            .collect()
+    }
     /// The program's constraint `phi w + b >= -eps` on its rows, and the ball.
     fn feasible(&self, z: &[f64]) -> bool {
         let w = faer::Col::from_fn(self.d, |c| z[c]);
@@ -904,11 +952,10 @@ impl NativeInference for PsmRep {
         ));
         Ok(out)
     }
-    /// The same LP over the exact measures of the codes: the fit is closed form (each code's
-    /// exact fixed point on the dataset's table, then the affine fit), so where the table is the
-    /// true dynamics the learned basis is the exact one and the ceiling is the row's own policy.
-    fn ceiling(&self, _: &Task, ctx: &Context, inferred: &Inferred) -> Option<Result<Policy>> {
-        crate::ceiling::data_is_exact(ctx.env, ctx.data).then(|| Ok(inferred.policy.clone()))
+    /// No ceiling in the tables: the exact-learning limit (module doc, Ceiling) costs seconds a
+    /// task; it is measured outside the lab. (The row's own policy is no ceiling.)
+    fn ceiling(&self, _: &Task, _: &Context, _: &Inferred) -> Option<Result<Policy>> {
+        None
     }
     /// The fits from the first `k` codes, then the whole codebook: the curve's "step" is the
     /// codebook size (PSM has no training steps; its fit is closed form).

@@ -34,6 +34,15 @@
 //! `t = 0` (the README's (Conventions) convention, rows sum to about `1/(1-gamma)`), and `Q = M_hat r` equals
 //! the LSTDQ estimate. It fills `Inferred::predicted_measure`.
 //!
+//! # Ceiling (a bound on the LSPI iterates)
+//!
+//! The better, by accuracy on the true dynamics, of greedy on the projection of `Q*` onto the
+//! span of `f(s, a)` ([`crate::ceiling::projected_q_policy`]: what a linear `Q` over these
+//! features can express at best) and the best of the first [`CEILING_LSPI_ITERS`] (or
+//! `max_iters`) LSPI iterates run with exact expectations ([`PvfRep::ceiling_candidates`]).
+//! Since the row acts with one of those iterates, the ceiling is at least the row's accuracy
+//! (tested); the projection is not a bound on linear-`Q` policies in general.
+//!
 //! # Deviations from the paper
 //!
 //! * The paper says only "PVF with a linear Q over the features"; the Laplacian type, self-loop
@@ -373,10 +382,73 @@ impl NativeInference for PvfRep {
         }
         Ok(out)
     }
-    /// LSPI with exact expectations: LSTDQ on a full-coverage table weights every `(s, a)` once
-    /// with its true successor, so where the dataset's table is the true dynamics the row's own
-    /// policy is the ceiling.
-    fn ceiling(&self, _: &Task, ctx: &Context, inferred: &Inferred) -> Option<Result<Policy>> {
-        crate::ceiling::data_is_exact(ctx.env, ctx.data).then(|| Ok(inferred.policy.clone()))
+    /// The better (by accuracy on the true dynamics, at the lab's discount) of
+    /// [`crate::ceiling::projected_q_policy`] over the features and the best LSPI iterate
+    /// ([`ceiling_candidates`]).
+    fn ceiling(&self, task: &Task, ctx: &Context, _: &Inferred) -> Option<Result<Policy>> {
+        Some(self.ceiling_candidates(task, ctx).map(|c| c.best().1))
+    }
+}
+
+/// How many LSPI iterates the ceiling examines (at least the row's `max_iters`).
+pub const CEILING_LSPI_ITERS: usize = 10;
+
+/// PVF's ceiling candidates with their accuracies.
+pub struct PvfCeiling {
+    /// Greedy (uniform over ties) on the projection of `Q*` onto the features' span.
+    pub projected: (f64, Policy),
+    /// The LSPI iterate (1-based) with the highest accuracy, its accuracy and policy.
+    pub lspi: (usize, f64, Policy),
+}
+
+impl PvfCeiling {
+    /// `("projected-q*" | "lspi", policy)`, the higher-scoring (projected on ties).
+    pub fn best(self) -> (&'static str, Policy) {
+        if self.projected.0 >= self.lspi.1 {
+            ("projected-q*", self.projected.1)
+        } else {
+            ("lspi", self.lspi.2)
+        }
+    }
+}
+
+impl PvfRep {
+    /// The ceiling's two candidates (module doc, Ceiling): LSPI runs on the true dynamics
+    /// (the full-coverage table of `ctx.env`, exact expectations) for
+    /// `max(max_iters, CEILING_LSPI_ITERS)` improvements, stopping at a repeated policy; every
+    /// iterate is scored, so the result bounds every iterate the row can select.
+    pub fn ceiling_candidates(&self, task: &Task, ctx: &Context) -> Result<PvfCeiling> {
+        let optimal = crate::exact::optimal_actions(&crate::exact::optimal_q(
+            ctx.env,
+            &task.reward,
+            ctx.gamma,
+        )?);
+        let acc = |pi: &Policy| crate::ceiling::accuracy_on(ctx.env, pi, &optimal);
+        let projected = crate::ceiling::projected_q_policy(ctx.env, &self.phi, &task.reward, ctx.gamma)?;
+        let truth = Dataset::full_coverage(ctx.env);
+        let n_s = self.phi.nrows();
+        let mut pi = Mat::from_fn(n_s, N_ACTIONS, |_, _| 1.0 / N_ACTIONS as f64);
+        let mut seen: Vec<Vec<usize>> = Vec::new();
+        let mut best: Option<(usize, f64, Policy)> = None;
+        for it in 1..=self.params.max_iters.max(CEILING_LSPI_ITERS) {
+            let ev = lstdq(&truth, &self.phi, &pi, &task.reward, ctx.gamma, self.params.ridge, self.params.rcond, false)?;
+            let next = policy::greedy(&ev.q);
+            let a = acc(&next);
+            if best.as_ref().is_none_or(|b| a > b.1) {
+                best = Some((it, a, next.clone()));
+            }
+            let acts: Vec<usize> = (0..n_s)
+                .map(|s| policy::argmax((0..N_ACTIONS).map(|a| next[(s, a)])))
+                .collect();
+            if seen.contains(&acts) {
+                break;
+            }
+            seen.push(acts);
+            pi = next;
+        }
+        Ok(PvfCeiling {
+            projected: (acc(&projected), projected),
+            lspi: best.expect("at least one iterate"),
+        })
     }
 }
