@@ -1,7 +1,11 @@
 //! Hyper-parameter probe for the successor-measure families on a held-out seed (never one of
-//! the table seeds 0..4): trains one (learner, inference) pair of the default profile with
-//! overrides and prints goal / RNI accuracy on every committed task (beside the uniform
-//! policy's), and the training time.
+//! the table seeds 0..4) and on the tuning suites, which share no task with the tables
+//! (`tasks/tuning/`, written by `urlab tasks --tuning`: goal tasks on the three-rooms map, RNI
+//! tasks from a disjoint seed range): trains one (learner, inference) pair of the default
+//! profile with overrides on each suite's map and prints goal / RNI accuracy (beside the
+//! uniform policy's), and the training time. `suites=DIR` reads other suites (`DIR/goal.csv`,
+//! `DIR/rni.csv`, optional `DIR/three_rooms.txt`); a table suite is refused by its fingerprint.
+//! `log=FILE` appends the run (with its command) as a line of `results/tuning.md`'s table.
 //!
 //! `cargo run --release --example tune_sm -- ROW SEED [section.key=value ...]`, ROW one of `fb`
 //! (FB native), `pvf+sf`, `acro+sf`, `psm+sf`, `fb+ff`, `psm`, `hilp+sf` (any registered
@@ -27,6 +31,7 @@ use urlab::learn::fb;
 use urlab::profile::{FromParams, Profile};
 use urlab::registry;
 use urlab::score::{self, TaskTruth};
+use urlab::lab::tuning;
 use urlab::tasks;
 
 fn main() {
@@ -45,6 +50,7 @@ fn main() {
         match kv.split_once('=') {
             Some(("profile", v)) => assert_eq!(v, "quick", "profile=quick is the only alternative"),
             Some(("gamma", v)) => gamma = v.parse().expect("gamma"),
+            Some(("suites" | "log", _)) => {}
             _ => p.set(kv).unwrap_or_else(|e| panic!("{e}")),
         }
     }
@@ -62,23 +68,39 @@ fn main() {
         "sf-onehot" => return sf_onehot(&ctx, &p),
         _ => {}
     }
+    let dir = args[2..]
+        .iter()
+        .find_map(|kv| kv.strip_prefix("suites="))
+        .unwrap_or("tasks/tuning");
+    let suites = tuning::tuning_suites(std::path::Path::new(dir)).unwrap_or_else(|e| {
+        eprintln!("tune_sm: {e}");
+        std::process::exit(2)
+    });
     let t0 = Instant::now();
-    let l = registry::learner(learner)
-        .expect("learner")
-        .build(&p)
-        .unwrap();
-    let rep = l.train(&ctx).unwrap();
-    let i = registry::inference(inference)
-        .expect("inference")
-        .build(&p)
-        .unwrap();
-    let prep = i.prepare(rep.as_ref(), &ctx).unwrap();
-    let train_s = t0.elapsed().as_secs_f64();
     let mut out = Vec::new();
-    for suite in [
-        tasks::goal_suite(&env),
-        tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED),
-    ] {
+    let mut train_s = 0.0;
+    for (map, suite) in &suites {
+        // Each suite is scored on its own map, with the pair trained there.
+        let env = map.clone();
+        let data = Dataset::full_coverage(&env);
+        let ctx = Context {
+            env: &env,
+            data: &data,
+            gamma,
+            seed,
+        };
+        let t_train = Instant::now();
+        let l = registry::learner(learner)
+            .expect("learner")
+            .build(&p)
+            .unwrap();
+        let rep = l.train(&ctx).unwrap();
+        let i = registry::inference(inference)
+            .expect("inference")
+            .build(&p)
+            .unwrap();
+        let prep = i.prepare(rep.as_ref(), &ctx).unwrap();
+        train_s += t_train.elapsed().as_secs_f64();
         let (mut acc, mut acc_u) = (0.0, 0.0);
         let t1 = Instant::now();
         for t in &suite.tasks {
@@ -98,12 +120,39 @@ fn main() {
             acc_u / n
         );
     }
+    let overrides: Vec<&str> = args[2..]
+        .iter()
+        .map(String::as_str)
+        .filter(|kv| !kv.starts_with("suites=") && !kv.starts_with("log="))
+        .collect();
     println!(
-        "{row} seed {seed} {}: goal {:.3} rni {:.3} (train+prepare {train_s:.1} s)",
-        args[2..].join(" "),
+        "{row} seed {seed} {}: goal {:.3} rni {:.3} (train+prepare {train_s:.1} s, total {:.1} s)",
+        overrides.join(" "),
         out[0],
-        out[1]
+        out[1],
+        t0.elapsed().as_secs_f64()
     );
+    // `log=FILE`: append the run as a table line (results/tuning.md is built from these).
+    if let Some(log) = args[2..].iter().find_map(|kv| kv.strip_prefix("log=")) {
+        use std::io::Write;
+        let cmd = std::iter::once("cargo run --release --example tune_sm --".to_string())
+            .chain(std::env::args().skip(1).filter(|a| !a.starts_with("log=")))
+            .collect::<Vec<_>>()
+            .join(" ");
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(log)
+            .unwrap_or_else(|e| panic!("{log}: {e}"));
+        writeln!(
+            f,
+            "| `{row}` | {seed} | {} | {:.3} | {:.3} | `{cmd}` |",
+            if overrides.is_empty() { "(defaults)".to_string() } else { overrides.join(" ") },
+            out[0],
+            out[1]
+        )
+        .unwrap();
+    }
 }
 
 /// FB's predicted measure of its own policy against the exact one (module doc).

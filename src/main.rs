@@ -175,11 +175,16 @@ fn parse_shard(text: &str) -> std::result::Result<(usize, usize), String> {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Regenerate the committed task suites (tasks/goal.csv, tasks/rni.csv) byte for byte.
+    /// Regenerate the committed task suites (tasks/goal.csv, tasks/rni.csv) byte for byte;
+    /// with --tuning the tuning suites instead (tasks/tuning/: three_rooms.txt, goal.csv on that
+    /// map, rni.csv from a disjoint seed range), which share no task with the tables.
     Tasks {
-        /// Output directory.
-        #[arg(long, default_value = "tasks")]
-        out: PathBuf,
+        /// Output directory (default `tasks`, or `tasks/tuning` with --tuning).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Write the tuning suites.
+        #[arg(long)]
+        tuning: bool,
     },
     /// Exact optimal values: per task, free state and action, Q* and whether the action is optimal.
     Oracle {
@@ -308,9 +313,17 @@ fn run(cli: Cli) -> Result<()> {
             .map_err(|e| Error::Failed(format!("thread pool: {e}")))?;
     }
     match cli.command {
-        Command::Tasks { out } => {
-            let (goal, rni) = tasks::write_committed(&out)?;
+        Command::Tasks { out, tuning: false } => {
+            let (goal, rni) = tasks::write_committed(&out.unwrap_or_else(|| "tasks".into()))?;
             say(&format!("wrote {} and {}", goal.display(), rni.display()));
+        }
+        Command::Tasks { out, tuning: true } => {
+            let dir = out.unwrap_or_else(|| PathBuf::from("tasks").join("tuning"));
+            std::fs::create_dir_all(&dir)
+                .map_err(|e| Error::Input(format!("{}: {e}", dir.display())))?;
+            let paths = tasks::write_tuning(&dir)?;
+            let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+            say(&format!("wrote {}", names.join(", ")));
         }
         Command::Oracle {
             tasks: path,

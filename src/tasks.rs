@@ -12,6 +12,12 @@
 //! Suites are CSV files: a header `task,0,1,...,S-1`, then one row per task, its name and
 //! `r(s)` for every cell. `urlab tasks` regenerates `tasks/goal.csv` and `tasks/rni.csv` byte
 //! for byte from [`RNI_SEED`].
+//!
+//! Tuning suites (`urlab tasks --tuning`, `tasks/tuning/`), which share no task with the
+//! tables: the RNI suite of [`TUNING_RNI_TASKS`] tasks from [`TUNING_RNI_SEED`] on the
+//! four-room (task `i` is seeded `seed + i`, and the two seed ranges are [`MAX_TASKS`] apart,
+//! so no suite of at most `MAX_TASKS` tasks from [`RNI_SEED`] reaches it), and the goal suite on
+//! the three-rooms map [`THREE_ROOMS`] (every four-room goal task is a table task).
 
 use crate::env::GridWorld;
 use crate::error::{Error, Result};
@@ -24,6 +30,26 @@ use std::path::Path;
 pub const RNI_SEED: u64 = 20_250_403;
 /// Number of tasks in the committed RNI suite.
 pub const RNI_TASKS: usize = 50;
+/// Seed of the tuning RNI suite: `RNI_SEED + MAX_TASKS`, so that its seed range
+/// `[TUNING_RNI_SEED, TUNING_RNI_SEED + TUNING_RNI_TASKS)` cannot overlap any suite of at most
+/// [`MAX_TASKS`] tasks generated from [`RNI_SEED`].
+pub const TUNING_RNI_SEED: u64 = RNI_SEED + MAX_TASKS as u64;
+/// Number of tasks in the tuning RNI suite.
+pub const TUNING_RNI_TASKS: usize = 50;
+/// The 11x11 three-rooms map of the tuning goal suite (three rooms in a row, one door each
+/// between neighbours in the open row 3; 65 free cells).
+pub const THREE_ROOMS: &str = "\
+###########
+#  #   #  #
+#  #   #  #
+#         #
+#  #   #  #
+#  #   #  #
+#  #   #  #
+#  #   #  #
+#  #   #  #
+#  #   #  #
+###########";
 /// Fraction of free cells rewarded +1 (and, separately, -1) in an RNI task.
 pub const RNI_FRACTION: f64 = 0.2;
 
@@ -196,6 +222,29 @@ pub fn write_committed(dir: &Path) -> Result<(std::path::PathBuf, std::path::Pat
     write_csv(&goal_suite(&env), env.n_states(), &goal)?;
     write_csv(&rni_suite(&env, RNI_TASKS, RNI_SEED), env.n_states(), &rni)?;
     Ok((goal, rni))
+}
+
+/// Writes the tuning suites (module doc) under `dir`: `three_rooms.txt` (the map),
+/// `goal.csv` (one goal task per free cell of that map) and `rni.csv` (four-room, from
+/// [`TUNING_RNI_SEED`]). Returns the three paths; none is written unless all may be.
+pub fn write_tuning(dir: &Path) -> Result<[std::path::PathBuf; 3]> {
+    let map = dir.join("three_rooms.txt");
+    let (goal, rni) = (dir.join("goal.csv"), dir.join("rni.csv"));
+    for p in [&map, &goal, &rni] {
+        crate::io::check_output(p)?;
+    }
+    let three = GridWorld::from_map_str(THREE_ROOMS)
+        .map_err(|e| Error::Failed(format!("three-rooms map: {e:?}")))?;
+    let four = GridWorld::four_room();
+    std::fs::write(&map, format!("{THREE_ROOMS}\n"))
+        .map_err(|e| Error::Input(format!("{}: {e}", map.display())))?;
+    write_csv(&goal_suite(&three), three.n_states(), &goal)?;
+    write_csv(
+        &rni_suite(&four, TUNING_RNI_TASKS, TUNING_RNI_SEED),
+        four.n_states(),
+        &rni,
+    )?;
+    Ok([map, goal, rni])
 }
 
 /// Whether a first line is a header: more than half of its cells after the first are their

@@ -136,18 +136,15 @@ fn fb_sweep_loss_is_the_full_batch_loss_over_the_table() {
     );
 }
 
-/// The documented training discount: on both committed suites, the policies optimal at
-/// `train_gamma = 0.95` (uniform over their optimal actions) are optimal at the scoring
-/// discount 0.99 on at least 99.9% of (task, state) pairs.
+/// The documented training discount, checked on the tuning suites (`tasks/tuning/`, which
+/// share no task with the tables): the policies optimal at `train_gamma = 0.95` (uniform over
+/// their optimal actions) are optimal at the scoring discount 0.99 on at least 99.9% of
+/// (task, state) pairs, on each suite's own map.
 #[test]
 fn train_gamma_optimal_policies_are_optimal_at_the_scoring_gamma() {
-    let env = GridWorld::four_room();
     let tg = fb::FbParams::default().train_gamma.unwrap();
     assert_eq!(Some(tg), sf::SfParams::default().train_gamma);
-    for suite in [
-        tasks::read_csv(std::path::Path::new("tasks/goal.csv"), env.n_states()).unwrap(),
-        tasks::read_csv(std::path::Path::new("tasks/rni.csv"), env.n_states()).unwrap(),
-    ] {
+    for (env, suite) in urlab::lab::tuning::tuning_suites(std::path::Path::new("tasks/tuning")).unwrap() {
         let mut acc = 0.0;
         for t in &suite.tasks {
             let pi = urlab::ceiling::optimal_policy(&env, &t.reward, tg).unwrap();

@@ -30,6 +30,7 @@ pub mod probes;
 pub mod provenance;
 pub mod report;
 pub mod tables;
+pub mod tuning;
 
 use crate::contract::Inferred;
 use crate::contract::{Caps, Context, Representation};
