@@ -145,3 +145,51 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
         wrong.join("\n")
     );
 }
+
+/// The mean over the committed records of one table of a `;`-separated diagnostics key.
+fn diagnostic_mean(table: u8, row: &str, suite: &str, key: &str) -> Option<f64> {
+    let path = format!("results/table{table}.csv");
+    let mut reader = csv::Reader::from_path(&path).unwrap();
+    let headers = reader.headers().unwrap().clone();
+    let col = |n: &str| headers.iter().position(|h| h == n).unwrap();
+    let (r_row, r_suite, r_diag) = (col("row"), col("suite"), col("diagnostics"));
+    let v: Vec<f64> = reader
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|r| &r[r_row] == row && &r[r_suite] == suite)
+        .filter_map(|r| {
+            r[r_diag]
+                .split(';')
+                .find_map(|kv| kv.strip_prefix(&format!("{key}=")).map(|v| v.parse::<f64>().unwrap()))
+        })
+        .collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Hand-written NOTES numbers that quote the committed tables are held to them: PSM's centre
+/// (`psm_centre_acc`) and the 1-step (exact) row's accuracies.
+#[test]
+fn hand_written_numbers_follow_the_committed_tables() {
+    let notes = std::fs::read_to_string("results/NOTES.md").unwrap();
+    let mut wrong = Vec::new();
+    if let (Some(g), Some(r)) = (
+        diagnostic_mean(3, "PSM", "goal", "psm_centre_acc"),
+        diagnostic_mean(3, "PSM", "rni", "psm_centre_acc"),
+    ) {
+        let phrase = format!("greedy on the centre alone scores {g:.3} goal / {r:.3} RNI");
+        if !notes.contains(&phrase) {
+            wrong.push(phrase);
+        }
+    }
+    let s = summary(3);
+    if let (Some((_, Some(g), _)), Some((_, Some(r), _))) = (
+        s.get(&("1-step (exact)".to_string(), "goal".to_string())),
+        s.get(&("1-step (exact)".to_string(), "rni".to_string())),
+    ) {
+        let phrase = format!("{g:.3} goal / {r:.3} RNI) is the baseline");
+        if !notes.contains(&phrase) {
+            wrong.push(phrase);
+        }
+    }
+    assert!(wrong.is_empty(), "results/NOTES.md does not say (from the CSVs): {wrong:?}");
+}

@@ -64,8 +64,10 @@
 //! `d = 50` (the default, the paper's FB dimension): behaviour-measure error 0.081,
 //! 0.799 goal / 0.948 RNI, 6.4 s of training; `d = 68` (the rank of `M^unif`, one column per
 //! free cell): error 0.058, 0.992 / 0.951; `d = 100`: 0.057, 0.992 / 0.951 — the exact
-//! one-step ceiling (0.992 / 0.953). So at `d = 50` the gap to the ceiling is the rank limit
-//! of the representation, not the training (`--set one-step-fb.d=68` closes it). At
+//! one-step limit at unbounded rank (0.992 / 0.953). Greedy on the best rank-50
+//! approximation of `M^unif` (the ceiling) scores 0.971 / 0.953 on the committed suites
+//! (`examples/ceiling_probe.rs`), so at `d = 50` rank explains at most 0.02 of the goal gap:
+//! the rest is the training of the rank-50 fit (`--set one-step-fb.d=68` closes it). At
 //! `gamma = 0.5` the fit reaches the exact measure within 600 steps at `d = 68` (error 0.0007)
 //! and plateaus at 0.37 at `d = 50` (the rank limit; `tests/one_step_fb.rs`). `ortho_coef` 0
 //! vs 0.01 and width 256 vs 128: within 0.01 (seed 3 at 0.5; no effect on the limit).
