@@ -547,8 +547,9 @@ const MD_FOOTER: &str = "\nThe paper reports wall-clock seconds of its inference
      family's training discount, scored at the lab's). It is not an upper bound on the row (accuracy is not \
      monotone in approximation quality), except where marked \"(bound)\": PVF's, the better of greedy on \
      the projection of Q* onto its span and the best LSPI iterate, is at least every iterate its row can \
-     select (tested). PSM's is the best valid occupancy inside its learned span; its span-free limit is the \
-     `psm-exact` row. — where the row has none below the optimum (value-based heads and exact rows).\n";
+     select (tested). PSM's limit, the best valid occupancy inside its learned span (an LP costing seconds a \
+     task), is not computed in the tables (—); its span-free limit is the `psm-exact` row. — also where the \
+     row has none below the optimum (value-based heads and exact rows).\n";
 
 /// Whether a row's head is value-based (a Q-learning head on features, or a family that is one):
 /// its limit is the tabular optimum (accuracy 1.0), so it has no ceiling below it.
