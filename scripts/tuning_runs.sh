@@ -31,3 +31,13 @@ for seed in 7 8; do
   run pvf+sf "$seed"
   run pvf+sf "$seed" sf.train_gamma=none sf.sweep_latents=0 sf.whiten=false
 done
+cat >> "$out" <<'FOOT'
+
+Scope of this re-check: each family's tuned defaults against its defaults before tuning, all
+choices of a family switched together — PSM's centre (code-blind vs code-mean), PVF's
+`max_iters` (1 vs full LSPI up to 20 iterations), FB's TD choices (`train_gamma` 0.95,
+state-major sweeps, `ortho_coef` 0.01, `mix_ratio` 0.05 vs none, transition batches, 1, 0.5) and
+the sf phase's (`train_gamma`, sweeps, whitening) on PVF features. Not re-checked here: choices
+one at a time, FB's width (192 vs 128), HILP's cumulant, the sf phase on the other families'
+features, and anything at the default profile's budgets. No default was changed on this basis.
+FOOT
