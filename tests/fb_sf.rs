@@ -10,7 +10,7 @@ use urlab::profile::FromParams;
 
 use faer::Mat;
 use urlab::contract::{Cumulant, Learner};
-use urlab::env::{GridWorld, N_ACTIONS};
+use urlab::env::N_ACTIONS;
 use urlab::exact;
 use urlab::infer::Inference;
 use urlab::infer::sf;
