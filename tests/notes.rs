@@ -1,12 +1,15 @@
 //! The committed default-profile results are complete and accounted for: every row of Tables 3
 //! and 4 ran on every seed (no "not implemented", no failure), and `results/NOTES.md` has a
 //! line `**<row> <Goal|RNI|Overall>**` for every cell more than 0.05 from the paper. That line
-//! states our committed number (`ours X.XXX`) and says which kind of gap it is: "assumption
-//! (ceiling ...)", "training (ceiling ..., learned ...)" or "the paper is below our ceiling";
-//! where the row has an exact ceiling, the ceiling it quotes is the committed one.
+//! states our committed number (`ours X.XXX`) and says which kind of gap it is ("assumption (",
+//! "training (", "training or assumption (", "the paper is below our learner (") against the
+//! reference of the row's kind: its exact-learning limit or bound (the committed ceiling), the
+//! tabular limit of a value-based head, or "no limit known" (`lab::report::value_based`,
+//! `lab::report::ceiling_kind`).
 
 use std::collections::BTreeMap;
-use urlab::lab::report::Status;
+use urlab::ceiling::CeilingKind;
+use urlab::lab::report::{self, Status};
 use urlab::lab::tables;
 
 const FAR: f64 = 0.05;
@@ -92,22 +95,32 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
                     wrong.push(format!("{key}: the committed value is {ours:.3}: {line}"));
                 }
                 let kinds = [
-                    "assumption (ceiling",
-                    "training (ceiling",
-                    "the paper is below our ceiling",
+                    "assumption (",
+                    "training (",
+                    "training or assumption (",
+                    "the paper is below our learner (",
                 ];
                 if !kinds.iter().any(|k| line.contains(k)) {
-                    wrong.push(format!("{key}: says neither {kinds:?}: {line}"));
+                    wrong.push(format!("{key}: says none of {kinds:?}: {line}"));
                 }
                 let ceiling = match cell {
                     "Goal" => ceilings[0],
                     "RNI" => ceilings[1],
                     _ => ceilings[0].zip(ceilings[1]).map(|(g, r)| (g + r) / 2.0),
                 };
-                if let Some(c) = ceiling
-                    && !line.contains(&format!("ceiling {c:.3}"))
-                {
-                    wrong.push(format!("{key}: the committed ceiling is {c:.3}: {line}"));
+                // The reference it is read against, by kind (scripts/notes_bullets.py).
+                let reference = match ceiling {
+                    Some(c) => match report::ceiling_kind(row.learner, row.inference) {
+                        CeilingKind::Bound => format!("bound {c:.3}"),
+                        CeilingKind::Limit => format!("exact-learning limit {c:.3}"),
+                    },
+                    None if report::value_based(row.learner, row.inference) => {
+                        "value-based: the tabular limit is 1.000".to_string()
+                    }
+                    None => "no limit known".to_string(),
+                };
+                if !line.contains(&reference) {
+                    wrong.push(format!("{key}: the committed reference is {reference:?}: {line}"));
                 }
             }
         }
@@ -131,4 +144,52 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
         "results/NOTES.md lines do not hold to the committed results:\n{}",
         wrong.join("\n")
     );
+}
+
+/// The mean over the committed records of one table of a `;`-separated diagnostics key.
+fn diagnostic_mean(table: u8, row: &str, suite: &str, key: &str) -> Option<f64> {
+    let path = format!("results/table{table}.csv");
+    let mut reader = csv::Reader::from_path(&path).unwrap();
+    let headers = reader.headers().unwrap().clone();
+    let col = |n: &str| headers.iter().position(|h| h == n).unwrap();
+    let (r_row, r_suite, r_diag) = (col("row"), col("suite"), col("diagnostics"));
+    let v: Vec<f64> = reader
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|r| &r[r_row] == row && &r[r_suite] == suite)
+        .filter_map(|r| {
+            r[r_diag]
+                .split(';')
+                .find_map(|kv| kv.strip_prefix(&format!("{key}=")).map(|v| v.parse::<f64>().unwrap()))
+        })
+        .collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Hand-written NOTES numbers that quote the committed tables are held to them: PSM's centre
+/// (`psm_centre_acc`) and the 1-step (exact) row's accuracies.
+#[test]
+fn hand_written_numbers_follow_the_committed_tables() {
+    let notes = std::fs::read_to_string("results/NOTES.md").unwrap();
+    let mut wrong = Vec::new();
+    if let (Some(g), Some(r)) = (
+        diagnostic_mean(3, "PSM", "goal", "psm_centre_acc"),
+        diagnostic_mean(3, "PSM", "rni", "psm_centre_acc"),
+    ) {
+        let phrase = format!("greedy on the centre alone scores {g:.3} goal / {r:.3} RNI");
+        if !notes.contains(&phrase) {
+            wrong.push(phrase);
+        }
+    }
+    let s = summary(3);
+    if let (Some((_, Some(g), _)), Some((_, Some(r), _))) = (
+        s.get(&("1-step (exact)".to_string(), "goal".to_string())),
+        s.get(&("1-step (exact)".to_string(), "rni".to_string())),
+    ) {
+        let phrase = format!("{g:.3} goal / {r:.3} RNI) is the baseline");
+        if !notes.contains(&phrase) {
+            wrong.push(phrase);
+        }
+    }
+    assert!(wrong.is_empty(), "results/NOTES.md does not say (from the CSVs): {wrong:?}");
 }

@@ -37,6 +37,7 @@ pub mod stats;
 pub mod sweep;
 pub mod tables;
 pub mod temporal;
+pub mod tuning;
 
 use crate::contract::Inferred;
 use crate::contract::{Caps, Context, Representation};
@@ -489,6 +490,7 @@ fn evaluate_pair(
         let mut task_seconds = Vec::new();
         let mut probes = probes::Probes::default();
         let mut probe_acc: Vec<(&'static str, f64)> = Vec::new();
+        let mut task_diag: Vec<(&'static str, f64)> = Vec::new();
         let mut status = Status::Ok;
         let mut overestimation = Vec::new();
         for (k, (task, truth)) in suite.tasks.iter().zip(truths).enumerate() {
@@ -547,6 +549,7 @@ fn evaluate_pair(
                     &truth.q_star,
                 ));
             }
+            task_diag.extend(inferred.task_diagnostics.iter().copied());
             params = params.max(inferred.trainable_params);
             let t_sm = cost::Clock::start();
             if let Some(m) = &inferred.predicted_measure
@@ -593,6 +596,17 @@ fn evaluate_pair(
             if !overestimation.is_empty() {
                 let m = overestimation.iter().sum::<f64>() / overestimation.len() as f64;
                 diag.push_str(&format!(";unseen_overestimation={m:.4}"));
+            }
+            let mut names: Vec<&str> = task_diag.iter().map(|p| p.0).collect();
+            names.sort_unstable();
+            names.dedup();
+            for name in names {
+                let v: Vec<f64> = task_diag
+                    .iter()
+                    .filter(|p| p.0 == name)
+                    .map(|p| p.1)
+                    .collect();
+                diag.push_str(&format!(";{name}={:.4}", v.iter().sum::<f64>() / n));
             }
             r.diagnostics = diag;
             let t_curve = cost::Clock::start();

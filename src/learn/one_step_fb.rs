@@ -39,11 +39,13 @@
 //! parameters. The acting policy's own measure is not predicted (only the behaviour's), so no
 //! SM error is reported. `B` is exposed as state features (so `sf` and `rl` run on it).
 //!
-//! # Ceiling
+//! # Ceiling (an exact-learning limit)
 //!
-//! The same step on the exact behaviour measure: greedy on `M^unif r` at the training discount
-//! (the "1-step (exact)" row when `train_gamma` is the lab's), the limit of exact learning at
-//! unbounded rank. Snapshots at ten evenly spaced steps feed its learning curve
+//! The same step on the best rank-`d` approximation of the exact behaviour measure `M^unif` at
+//! the training discount, in the norm the loss weights by `rho`
+//! ([`crate::ceiling::rank_limited_measure`]): what a converged fit of this representation acts
+//! with. The limit at unbounded rank is the "1-step (exact)" row (greedy on `M^unif r`).
+//! Snapshots at ten evenly spaced steps feed its learning curve
 //! (`results/figures/curves_one_step_fb.svg`, from the Beyond table's records).
 //!
 //! # Deviations from the reference
@@ -55,7 +57,8 @@
 //! * Unseen pairs: no row; `F` there is the network's extrapolation, and the greedy step may
 //!   pick an unseen action (overestimation is a finding, not corrected). A cell reached but
 //!   never left is followed by the uniform behaviour on the extrapolated `F`.
-//! * Sizes, steps and learning rate are `fb`'s defaults (see [`OneStepFbParams`]).
+//! * Steps and learning rate are `fb`'s defaults; the width is 128, not `fb`'s 192 (see
+//!   [`OneStepFbParams`]).
 //!
 //! # Measured (held-out seed 7, every committed task, scored at 0.99)
 //!
@@ -66,8 +69,10 @@
 //! `d = 50` (the default, the paper's FB dimension): behaviour-measure error 0.081,
 //! 0.799 goal / 0.948 RNI, 6.4 s of training; `d = 68` (the rank of `M^unif`, one column per
 //! free cell): error 0.058, 0.992 / 0.951; `d = 100`: 0.057, 0.992 / 0.951 — the exact
-//! one-step ceiling (0.992 / 0.953). So at `d = 50` the gap to the ceiling is the rank limit
-//! of the representation, not the training (`--set one-step-fb.d=68` closes it). At
+//! one-step limit at unbounded rank (0.992 / 0.953). Greedy on the best rank-50
+//! approximation of `M^unif` (the ceiling) scores 0.971 / 0.953 on the committed suites
+//! (`examples/ceiling_probe.rs`), so at `d = 50` rank explains at most 0.02 of the goal gap:
+//! the rest is the training of the rank-50 fit (`--set one-step-fb.d=68` closes it). At
 //! `gamma = 0.5` the fit reaches the exact measure within 600 steps at `d = 68` (error 0.0007)
 //! and plateaus at 0.37 at `d = 50` (the rank limit; `tests/one_step_fb.rs`). `ortho_coef` 0
 //! vs 0.01 and width 256 vs 128: within 0.01 (seed 3 at 0.5; no effect on the limit).
@@ -440,10 +445,16 @@ impl NativeInference for OneStepFbRep {
             .map(|(s, r)| (*s, r as &dyn NativeInference))
             .collect()
     }
+    /// Greedy (uniform over ties) on `Q = M_d r`, `M_d` the best rank-`d` approximation of the
+    /// exact behaviour measure at the training discount in the loss's `rho`-weighted norm
+    /// ([`crate::ceiling::rank_limited_measure`]).
     fn ceiling(&self, task: &Task, ctx: &Context, _inferred: &Inferred) -> Option<Result<Policy>> {
         Some(
             exact::successor_measure(ctx.env, &policy::uniform(ctx.env), self.gamma)
-                .map(|m| policy::greedy(&exact::q_from_measure(&m, &task.reward))),
+                .and_then(|m| {
+                    crate::ceiling::rank_limited_measure(ctx.env, &m, &self.rho, self.b.ncols())
+                })
+                .map(|m| crate::ceiling::q_set_policy(&exact::q_from_measure(&m, &task.reward))),
         )
     }
 }
