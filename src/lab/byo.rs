@@ -284,3 +284,54 @@ pub fn run_array(
     let path = write_record(&plan, &record)?;
     Ok((path, record, scores))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(out: &Path) -> ByoSpec {
+        ByoSpec {
+            name: "mine".into(),
+            suite: "goal".into(),
+            table: TableId::Beyond,
+            profile: Profile::by_name("quick").unwrap(),
+            gamma: 0.99,
+            seed: 0,
+            out_dir: out.to_path_buf(),
+            map: None,
+            goal_csv: None,
+            rni_csv: None,
+            fingerprint: None,
+        }
+    }
+
+    #[test]
+    fn optimal_policies_score_one_with_the_plans_provenance() {
+        let dir = std::env::temp_dir().join(format!("urlab-byo-{}", std::process::id()));
+        let spec = spec(&dir);
+        let plan = spec.plan().unwrap();
+        let (suite, truths) = &plan.suites[0];
+        let n = plan.env.n_states();
+        let mut data = Vec::new();
+        for t in truths {
+            let pi = policy::greedy(&t.q_star);
+            data.extend((0..n * N_ACTIONS).map(|i| pi[(i / N_ACTIONS, i % N_ACTIONS)]));
+        }
+        let shape = [suite.tasks.len(), n, N_ACTIONS];
+        let (path, r, scores) = run_array(&spec, &shape, &data, "mem").unwrap();
+        assert_eq!(r.accuracy, Some(1.0));
+        assert!((r.normalised_return.unwrap() - 1.0).abs() < 1e-9);
+        assert_eq!(scores.len(), suite.tasks.len());
+        assert_eq!(r.provenance(), plan.provenance);
+        assert_eq!((r.row.as_str(), r.inference.as_str()), ("mine", INFERENCE));
+        assert_eq!(report::read_raw(&path).unwrap(), vec![r]);
+        // Too few tasks, and a stated fingerprint that is not the suite's, are errors.
+        let e = run_array(&spec, &[2, n, N_ACTIONS], &data[..2 * n * N_ACTIONS], "mem");
+        assert!(e.unwrap_err().to_string().contains("has 2 tasks"));
+        let mut wrong = spec.clone();
+        wrong.fingerprint = Some("0000000000000000".into());
+        let e = run_array(&wrong, &shape, &data, "mem").unwrap_err().to_string();
+        assert!(e.contains("fingerprint 0000000000000000"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
