@@ -116,9 +116,11 @@ def score_into_table(
     provenance as the lab's own rows. ``suite`` is ``"goal"``, ``"rni"`` or a ``Suite`` (then
     its fingerprint must match the profile's suite). ``map`` is a map file (default four-room).
     """
-    fingerprint = None
+    from . import tasks as _tasks
+
+    fingerprint, names = None, None
     if isinstance(suite, Suite):
-        fingerprint = suite.fingerprint or None
+        fingerprint, names = suite.fingerprint or None, list(suite.names)
         suite = suite.name
     path, fields, acc, ret = _core.score_into_table(
         f64(policies, "policies"),
@@ -132,11 +134,6 @@ def score_into_table(
         fingerprint,
         None if map is None else str(map),
     )
-    record = dict(fields)
-    prof = record.get("profile", profile)
-    names = (
-        __import__("urlab").tasks.goal(profile=prof).names
-        if suite == "goal" and map is None
-        else (__import__("urlab").tasks.rni(profile=prof).names if map is None else [])
-    )
-    return Scores(names=names, accuracy=acc, normalised_return=ret, path=path, record=record)
+    if names is None and map is None and suite in ("goal", "rni"):
+        names = getattr(_tasks, suite)(profile=profile).names
+    return Scores(names=names or [], accuracy=acc, normalised_return=ret, path=path, record=dict(fields))
