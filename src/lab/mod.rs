@@ -71,7 +71,8 @@ pub struct RunSpec {
     /// Suites to use instead of the committed/generated ones (goal, rni).
     pub goal_csv: Option<PathBuf>,
     pub rni_csv: Option<PathBuf>,
-    /// An ASCII map file instead of the built-in four-room map.
+    /// A map spec instead of the built-in four-room map: an ASCII map file or `four-room:N`
+    /// ([`GridWorld::from_spec`]). The dynamics come from the profile's `[env] slip`.
     pub map: Option<PathBuf>,
     /// Report progress on stderr: a bar with ETA on a terminal, one line per pair otherwise.
     pub show_progress: bool,
@@ -151,10 +152,11 @@ impl Plan {
             seen.push(*t);
             new
         });
-        let env = GridWorld::from_map_or_four_room(spec.map.as_deref())?;
+        let env = GridWorld::from_map_or_four_room(spec.map.as_deref())?
+            .with_slip(spec.profile.section::<crate::env::EnvParams>("env")?.slip)?;
         let data_params: DataParams = spec.profile.section("data")?;
         let default_data = data_params.is_default();
-        let datasets = if default_data {
+        let datasets = if default_data && env.is_deterministic() {
             vec![Dataset::full_coverage(&env); spec.seeds]
         } else {
             (0..spec.seeds)
@@ -169,7 +171,7 @@ impl Plan {
             Some(p) => tasks::read_csv(p, env.n_states())?,
             None => tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED),
         };
-        let goal = goal.subset(spec.profile.goal_tasks);
+        let goal = tasks::goal_subset_for(&env, &goal, spec.profile.goal_tasks);
         let rni = rni.subset(spec.profile.rni_tasks);
         let mut suites = Vec::new();
         for (mut suite, name) in [(goal, "goal"), (rni, "rni")] {
@@ -468,6 +470,7 @@ fn evaluate_pair(
         let mut probes = probes::Probes::default();
         let mut probe_acc: Vec<(&'static str, f64)> = Vec::new();
         let mut status = Status::Ok;
+        let mut overestimation = Vec::new();
         for (k, (task, truth)) in suite.tasks.iter().zip(truths).enumerate() {
             let ctx = base.with_seed(derive_seed(base.seed, &format!("{}/{k}", suite.name)));
             let t0 = Instant::now();
@@ -505,6 +508,14 @@ fn evaluate_pair(
             probes.add(&plan.env, task, truth, &inferred, ceiling.as_ref());
             for (name, pi) in &inferred.probe_policies {
                 probe_acc.push((name, score::accuracy(&plan.env, pi, truth)));
+            }
+            if let Some(q) = &inferred.q_values {
+                overestimation.extend(coverage::unseen_overestimation(
+                    &plan.env,
+                    base.data,
+                    q,
+                    &truth.q_star,
+                ));
             }
             params = params.max(inferred.trainable_params);
             if let Some(m) = &inferred.predicted_measure
@@ -544,6 +555,10 @@ fn evaluate_pair(
                     .map(|p| p.1)
                     .collect();
                 diag.push_str(&format!(";{name}_acc={:.4}", v.iter().sum::<f64>() / n));
+            }
+            if !overestimation.is_empty() {
+                let m = overestimation.iter().sum::<f64>() / overestimation.len() as f64;
+                diag.push_str(&format!(";unseen_overestimation={m:.4}"));
             }
             r.diagnostics = diag;
             r.curve = probes::curve(
