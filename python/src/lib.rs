@@ -178,6 +178,15 @@ impl Env {
         guarded(|| Env::new(GridWorld::from_map_str(text).map_err(Error::from)?, slip.as_deref()))
     }
 
+    /// A map spec, as `--map` takes it: `four-room`, `four-room:N` (the layout scaled to N x N)
+    /// or the path of a map file.
+    #[staticmethod]
+    #[pyo3(signature = (spec, slip=None))]
+    fn from_spec(spec: &str, slip: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let slip = slip_text(slip)?;
+        guarded(|| Env::new(GridWorld::from_spec(spec)?, slip.as_deref()))
+    }
+
     /// A map file.
     #[staticmethod]
     #[pyo3(signature = (path, slip=None))]
@@ -381,6 +390,21 @@ fn optimal_actions<'py>(
         .flat_map(|row| row.iter().map(|&b| b as u8 as f64))
         .collect();
     Ok(to_numpy(py, vec![opt.len(), N_ACTIONS], flat))
+}
+
+/// `(Q*, optimal-action mask)`: the lab's optimal sets, whose tolerance follows the certified
+/// error of `Q*`.
+#[pyfunction]
+fn optimal_q_and_actions<'py>(
+    py: Python<'py>,
+    env: &Env,
+    r: PyReadonlyArrayDyn<'py, f64>,
+    gamma: f64,
+) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<bool>>)> {
+    let (q, opt) =
+        guarded(|| urlab::exact::optimal_q_and_actions(&env.inner, &reward_of(&r)?, gamma))?;
+    let mask: Vec<bool> = opt.iter().flat_map(|row| row.iter().copied()).collect();
+    Ok((mat_to_numpy(py, &q), any_to_numpy(py, vec![opt.len(), N_ACTIONS], mask)))
 }
 
 #[pyfunction]
@@ -699,6 +723,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(q_star, m)?)?;
     m.add_function(wrap_pyfunction!(optimal_actions, m)?)?;
     m.add_function(wrap_pyfunction!(occupancy_lp, m)?)?;
+    m.add_function(wrap_pyfunction!(optimal_q_and_actions, m)?)?;
     m.add_function(wrap_pyfunction!(optimality_tol, m)?)?;
     m.add_function(wrap_pyfunction!(goal_suite, m)?)?;
     m.add_function(wrap_pyfunction!(rni_suite, m)?)?;

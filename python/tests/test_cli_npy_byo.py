@@ -47,7 +47,7 @@ def test_oracle_npy_loads_in_numpy(cli, repo, tmp_path):
     for k in [0, 31]:
         qk = urlab.exact.q_star(env, suite.rewards[k])
         assert np.array_equal(q[k], qk)
-        assert np.array_equal(opt[k].astype(bool), urlab.exact.optimal_actions(qk))
+        assert np.array_equal(opt[k].astype(bool), urlab.exact.optimal_actions(env, suite.rewards[k]))
 
 
 def test_cli_and_python_byo_records_agree(cli, tmp_path):

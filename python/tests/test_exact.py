@@ -70,9 +70,11 @@ def test_q_star_matches_value_iteration_and_the_lp(env):
     q = urlab.exact.q_star(env, r, gamma)
     free = env.free
     np.testing.assert_allclose(q[free], q_vi[free], rtol=0, atol=1e-10)
-    opt = urlab.exact.optimal_actions(q)
+    opt = urlab.exact.optimal_actions_of(q)
     tol = 1e-6 * (1 + np.abs(q.max(axis=1, keepdims=True)))
     assert opt.dtype == bool and np.array_equal(opt, q >= q.max(axis=1, keepdims=True) - tol)
+    # The lab's certified sets agree with the magnitude rule here.
+    assert np.array_equal(urlab.exact.optimal_actions(env, r, gamma)[free], opt[free])
     value, d = urlab.exact.occupancy_lp(env, r, gamma)
     assert d.shape == (env.n_states, 5)
     assert abs(value - (1 - gamma) * v[free].mean()) <= 1e-6 * (1 + abs(value))

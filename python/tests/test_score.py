@@ -70,7 +70,7 @@ def test_definitions_hold_on_a_stochastic_policy():
     for k in [0, 17, 49]:
         r = suite.rewards[k]
         q = urlab.exact.q_star(env, r)
-        opt = urlab.exact.optimal_actions(q)
+        opt = urlab.exact.optimal_actions(env, r)
         acc = (pi * opt)[free].sum(axis=1).mean()
         j = lambda p: urlab.exact.v_pi(env, p, r)[free].mean()  # noqa: E731
         j_star = q.max(axis=1)[free].mean()

@@ -10,7 +10,9 @@ Conventions (the README's Conventions section; the same as the Rust crate and CL
 * Rewards are state rewards ``r(s')`` received on arrival.
 * Successor measure ``M^pi = P (I - gamma P_pi)^{-1}``, shape ``(S*A, S)``; every row sums to
   ``1/(1-gamma)``; ``Q^pi = M^pi r``.
-* Optimal actions: ``Q*(s,a) >= max_a' Q*(s,a') - tol`` with ``tol = 1e-6 (1 + |max_a' Q*(s,a')|)``.
+* Optimal actions: ``Q*(s,a) >= max_a' Q*(s,a') - tol``; the lab's ``tol`` follows the certified
+  error of ``Q*`` (``urlab.exact.optimal_actions``), equal on the committed suites up to gamma
+  0.999 to the fixed ``1e-6 (1 + |max_a' Q*(s,a')|)`` (``urlab.exact.optimal_actions_of``).
 * Accuracy: the mean over free states of the probability the policy puts on optimal actions.
 * Normalised return: ``(J(pi) - J(unif)) / (J(pi*) - J(unif))``, ``J`` the mean over free start
   states of ``V``, computed exactly; 1 when every policy is optimal.

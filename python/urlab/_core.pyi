@@ -34,6 +34,9 @@ class Env:
         one); rows of equal length, enclosed by walls, at most 1600 cells. ValueError names
         the row and column of a fault."""
     @staticmethod
+    def from_spec(spec: str, slip: Optional[Union[str, float]] = None) -> "Env":
+        """A map spec as --map takes it: "four-room", "four-room:N" or a map file path."""
+    @staticmethod
     def from_map_file(path: str, slip: Optional[Union[str, float]] = None) -> "Env":
         """A map file (errors name the file)."""
     @property
@@ -102,6 +105,8 @@ def q_star(env: Env, r: F64, gamma: float) -> F64:
     """Q*, shape (S, A), certified."""
 def optimal_actions(q: F64) -> F64:
     """1.0 where Q*(s,a) >= max_a' Q*(s,a') - 1e-6 (1 + |max|), else 0.0; shape (S, A)."""
+def optimal_q_and_actions(env: Env, r: F64, gamma: float) -> Tuple[F64, npt.NDArray[np.bool_]]:
+    """(Q*, the lab's optimal-action mask): tolerance 2 (B + rounding), B the certified bound."""
 def occupancy_lp(env: Env, r: F64, gamma: float) -> Tuple[float, F64]:
     """(value, occupancy (S, A)) of the occupancy LP; value = (1 - gamma) mu^T V*."""
 def optimality_tol(max_q: float) -> float:

@@ -7,7 +7,12 @@
 * ``q_pi = M^pi r`` as ``(S, A)``; ``v_pi`` solves ``(I - gamma P_pi) V = P_pi r``.
 * ``q_star``: ``Q*(s, a) = sum_s' P(s'|s, a) (r(s') + gamma V*(s'))``, by policy iteration with
   exact evaluations, certified a posteriori (refused for ``gamma > GAMMA_MAX_Q_STAR``).
-* ``optimal_actions``: ``Q*(s,a) >= max_a' Q*(s,a') - 1e-6 (1 + |max_a' Q*(s,a')|)``.
+* ``optimal_actions(env, r, gamma)``: the lab's optimal sets (what the scorer uses): ``a`` is
+  optimal at ``s`` when ``max_a' Q(s,a') - Q(s,a) <= 2 (B + e(s))``, ``B`` the certified error
+  bound of ``Q*`` and ``e(s)`` the rounding of ``Q(s, .)``; ValueError where a real gap lies below
+  that resolution. ``optimal_actions_of(q)``: the fixed-magnitude rule ``Q(s,a) >= max_a' Q(s,a')
+  - 1e-6 (1 + |max_a' Q(s,a')|)`` for any table (the two agree on the committed suites up to
+  gamma 0.999).
 * ``occupancy_lp``: ``max_d sum_{s,a} d(s,a) rbar(s,a)`` subject to ``sum_a d(s',a) = (1-gamma)
   mu(s') + gamma sum_{s,a} P(s'|s,a) d(s,a)`` for every free ``s'``, ``d >= 0``, with ``rbar(s,a)
   = sum_s' P(s'|s,a) r(s')`` and ``mu`` uniform over free cells; optimum ``(1-gamma) mu^T V*``.
@@ -45,8 +50,13 @@ def q_star(env, r, gamma=0.99):
     return _core.q_star(env, f64(r, "reward"), gamma_of(gamma))
 
 
-def optimal_actions(q):
-    """Boolean ``(S, A)`` mask of optimal actions of a ``Q*`` table (tolerance above)."""
+def optimal_actions(env, r, gamma=0.99):
+    """Boolean ``(S, A)`` mask of the optimal actions of task ``r`` (the lab's sets, above)."""
+    return _core.optimal_q_and_actions(env, f64(r, "reward"), gamma_of(gamma))[1]
+
+
+def optimal_actions_of(q):
+    """Boolean ``(S, A)`` mask of a ``Q`` table by the fixed-magnitude rule (above)."""
     return _core.optimal_actions(f64(q, "Q")).astype(bool)
 
 
