@@ -9,7 +9,9 @@ use urlab::lab::sweep;
 #[test]
 fn settings_notes_are_their_template_rendered_from_the_committed_csvs() {
     let out = Path::new("results/settings");
-    let rendered = sweep::render_committed(out, Path::new("sweeps/settings_notes.md")).unwrap();
+    let grid = sweep::Grid::load(Path::new("sweeps/settings.toml")).unwrap();
+    let rendered =
+        sweep::render_committed(&grid, out, Path::new("sweeps/settings_notes.md")).unwrap();
     let committed = std::fs::read_to_string(out.join("NOTES.md")).expect("results/settings/NOTES.md");
     assert_eq!(
         committed, rendered,
@@ -19,13 +21,16 @@ fn settings_notes_are_their_template_rendered_from_the_committed_csvs() {
 }
 
 #[test]
-fn every_committed_cell_finished_with_every_row_and_seed() {
+fn every_finished_cell_has_every_row_on_every_seed() {
     let grid = sweep::Grid::load(Path::new("sweeps/settings.toml")).unwrap();
     let out = Path::new("results/settings");
-    for cell in &grid.cells {
-        let scores = sweep::read_cell(out, cell)
-            .unwrap()
-            .unwrap_or_else(|| panic!("cell {} has no per_task.csv", cell.name));
+    let pending = sweep::pending_cells(&grid, out);
+    assert!(
+        !pending.iter().any(|c| c == "default"),
+        "the default cell, every axis's origin, has not run"
+    );
+    for cell in grid.cells.iter().filter(|c| !pending.contains(&c.name)) {
+        let scores = sweep::read_cell(out, cell).unwrap().unwrap();
         for row in &grid.rows {
             let seeds: std::collections::BTreeSet<usize> =
                 scores.iter().filter(|s| &s.row == row).map(|s| s.seed).collect();

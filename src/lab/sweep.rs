@@ -227,8 +227,13 @@ pub fn run(
         let plan = Plan::build(grid.spec(cell, out, gamma, show_progress)?)?;
         let results = super::run(&plan, &RepCache::new())?;
         let mut scores = Vec::new();
+        // A row named by several tables (Oracle, GCRL+SF, ...) is one pair: its scores once.
+        let mut seen = std::collections::HashSet::new();
         for (_, records) in &results.tables {
-            for r in records.iter().filter(|r| r.is_ok()) {
+            for r in records
+                .iter()
+                .filter(|r| r.is_ok() && seen.insert((r.row.clone(), r.seed, r.suite.clone())))
+            {
                 let suite = plan
                     .suites
                     .iter()
@@ -267,9 +272,44 @@ pub fn read_cell(out: &Path, cell: &Cell) -> Result<Option<Vec<TaskScore>>> {
     }
     let bytes = crate::io::read_input(&path, crate::io::MAX_INPUT_BYTES)?;
     let origin = path.display().to_string();
-    crate::io::CsvReader::new(&origin)
-        .deserialize(&bytes)
-        .map(Some)
+    let scores: Vec<TaskScore> = crate::io::CsvReader::new(&origin).deserialize(&bytes)?;
+    // One score per (row, seed, suite, task): a line repeated for a row that two tables name
+    // is the same pair's score, kept once.
+    let mut seen = std::collections::HashSet::new();
+    Ok(Some(
+        scores
+            .into_iter()
+            .filter(|s| seen.insert((s.row.clone(), s.seed, s.suite.clone(), s.task)))
+            .collect(),
+    ))
+}
+
+/// One line of a cell's `coverage.csv` (written by the lab for a non-default dataset).
+#[derive(Clone, Debug, Deserialize)]
+pub struct CoverageLine {
+    pub seed: usize,
+    pub suite: String,
+    pub transitions: f64,
+    pub state_coverage: f64,
+    pub state_action_coverage: f64,
+    pub concentrability_median: f64,
+    pub concentrability_finite: f64,
+}
+
+/// Every finished cell's coverage lines, by cell name (a default-dataset cell has none).
+pub fn read_coverage(grid: &Grid, out: &Path) -> Result<Vec<(String, CoverageLine)>> {
+    let mut all = Vec::new();
+    for cell in &grid.cells {
+        let path = out.join(&cell.name).join("coverage.csv");
+        if !path.exists() {
+            continue;
+        }
+        let bytes = crate::io::read_input(&path, crate::io::MAX_INPUT_BYTES)?;
+        let origin = path.display().to_string();
+        let lines: Vec<CoverageLine> = crate::io::CsvReader::new(&origin).deserialize(&bytes)?;
+        all.extend(lines.into_iter().map(|l| (cell.name.clone(), l)));
+    }
+    Ok(all)
 }
 
 /// One line of the summary: a statistic of (cell, row, suite, metric).
@@ -481,7 +521,10 @@ pub fn report(
     if let Some(template) = notes_template {
         let text = crate::io::read_text(template)?;
         let notes = out.join("NOTES.md");
-        crate::io::write_atomic(&notes, render_notes(&text, &lines, &temporal)?.as_bytes())?;
+        let coverage = read_coverage(grid, out)?;
+        let pending = pending_cells(grid, out);
+        let text = render_notes(&text, &lines, &temporal, &coverage, &pending)?;
+        crate::io::write_atomic(&notes, text.as_bytes())?;
         written.push(notes);
     }
     let mut suites: Vec<&str> = lines.iter().map(|l| l.suite.as_str()).collect();
@@ -614,7 +657,7 @@ fn bands_svg(
 
 /// Renders `template` from the committed `<out>/summary.csv` and `<out>/temporal_distances.csv`
 /// (what a test compares with the committed `<out>/NOTES.md`).
-pub fn render_committed(out: &Path, template: &Path) -> Result<String> {
+pub fn render_committed(grid: &Grid, out: &Path, template: &Path) -> Result<String> {
     let read = |name: &str| -> Result<Vec<u8>> {
         crate::io::read_input(&out.join(name), crate::io::MAX_INPUT_BYTES)
     };
@@ -623,18 +666,33 @@ pub fn render_committed(out: &Path, template: &Path) -> Result<String> {
     let origin = out.join("temporal_distances.csv").display().to_string();
     let temporal: Vec<super::temporal::DistanceStats> =
         crate::io::CsvReader::new(&origin).deserialize(&read("temporal_distances.csv")?)?;
-    render_notes(&crate::io::read_text(template)?, &lines, &temporal)
+    let coverage = read_coverage(grid, out)?;
+    let pending = pending_cells(grid, out);
+    render_notes(&crate::io::read_text(template)?, &lines, &temporal, &coverage, &pending)
+}
+
+/// The grid's cells that have not finished (no `per_task.csv` in `out`).
+pub fn pending_cells(grid: &Grid, out: &Path) -> Vec<String> {
+    grid.cells
+        .iter()
+        .filter(|c| !per_task_path(out, c).exists())
+        .map(|c| c.name.clone())
+        .collect()
 }
 
 /// Renders a notes template: every `{{cell|row|suite|metric|field}}` becomes that summary
-/// line's field (`iqm`, `ci_lo`, `ci_hi`, `mean`, `se`) and every
-/// `{{temporal|dynamics|distance|field}}` a field of [`temporal_distances`], printed with three
-/// decimals; any other text is kept. A placeholder that names nothing is an error naming it,
+/// line's field (`iqm`, `ci_lo`, `ci_hi`, `mean`, `se`), every
+/// `{{temporal|dynamics|distance|field}}` a field of [`temporal_distances`] and every
+/// `{{coverage|cell|suite|field}}` the mean over seeds of a field of the cell's `coverage.csv`,
+/// printed with three decimals (`inf` for an infinite value); a placeholder of a cell in
+/// `pending` (a grid cell that has not finished) renders as `not run`; any other text is kept. A placeholder that names nothing is an error naming it,
 /// so every number the notes quote comes from the CSVs.
 pub fn render_notes(
     template: &str,
     lines: &[SummaryLine],
     temporal: &[super::temporal::DistanceStats],
+    coverage: &[(String, CoverageLine)],
+    pending: &[String],
 ) -> Result<String> {
     let mut out = String::with_capacity(template.len());
     let mut rest = template;
@@ -648,7 +706,23 @@ pub fn render_notes(
             ))
         })?;
         let key = &after[..end];
-        out.push_str(&format!("{:.3}", lookup(key, lines, temporal)?));
+        let parts: Vec<&str> = key.split('|').map(str::trim).collect();
+        let cell = match parts.as_slice() {
+            ["coverage", cell, ..] => Some(*cell),
+            [cell, _, _, _, _] => Some(*cell),
+            _ => None,
+        };
+        if cell.is_some_and(|c| pending.iter().any(|p| p == c)) {
+            out.push_str("not run");
+            rest = &after[end + 2..];
+            continue;
+        }
+        let v = lookup(key, lines, temporal, coverage)?;
+        if v.is_infinite() {
+            out.push_str("inf");
+        } else {
+            out.push_str(&format!("{v:.3}"));
+        }
         rest = &after[end + 2..];
     }
     out.push_str(rest);
@@ -659,6 +733,7 @@ fn lookup(
     key: &str,
     lines: &[SummaryLine],
     temporal: &[super::temporal::DistanceStats],
+    coverage: &[(String, CoverageLine)],
 ) -> Result<f64> {
     let parts: Vec<&str> = key.split('|').map(str::trim).collect();
     let missing = || {
@@ -682,6 +757,25 @@ fn lookup(
                 _ => None,
             }
             .ok_or_else(missing)
+        }
+        ["coverage", cell, suite, field] => {
+            let v: Vec<f64> = coverage
+                .iter()
+                .filter(|(c, l)| c == cell && l.suite == *suite)
+                .map(|(_, l)| match *field {
+                    "transitions" => Some(l.transitions),
+                    "state_coverage" => Some(l.state_coverage),
+                    "state_action_coverage" => Some(l.state_action_coverage),
+                    "concentrability_median" => Some(l.concentrability_median),
+                    "concentrability_finite" => Some(l.concentrability_finite),
+                    _ => None,
+                })
+                .collect::<Option<Vec<f64>>>()
+                .ok_or_else(missing)?;
+            if v.is_empty() {
+                return Err(missing());
+            }
+            Ok(v.iter().sum::<f64>() / v.len() as f64)
         }
         [cell, row, suite, metric, field] => {
             let l = lines
@@ -825,10 +919,10 @@ size = 20.0
         let files = report(&g, &out, "test", 0.99, None).unwrap();
         let lines = summarise(&g, &out).unwrap();
         let t = temporal_distances(0.99).unwrap();
-        let txt = render_notes("Oracle {{g095|Oracle|goal|accuracy|iqm}}, slip {{temporal|sps1999|support_path|optimism}}.", &lines, &t).unwrap();
+        let txt = render_notes("Oracle {{g095|Oracle|goal|accuracy|iqm}}, slip {{temporal|sps1999|support_path|optimism}}.", &lines, &t, &[], &[]).unwrap();
         assert!(txt.starts_with("Oracle 1.000, slip 0."), "{txt}");
-        assert!(render_notes("{{g095|Nope|goal|accuracy|iqm}}", &lines, &t).is_err());
-        assert!(render_notes("{{g095|Oracle|goal", &lines, &t).is_err());
+        assert!(render_notes("{{g095|Nope|goal|accuracy|iqm}}", &lines, &t, &[], &[]).is_err());
+        assert!(render_notes("{{g095|Oracle|goal", &lines, &t, &[], &[]).is_err());
         assert!(files.iter().all(|f| f.exists()));
         let _ = std::fs::remove_dir_all(&out);
     }
