@@ -307,6 +307,8 @@ fn resume_keeps_a_finished_table_when_the_other_was_interrupted() {
             .filter(|r| r.table == TableId::Three && r.status != Status::NotImplemented)
             .map(|r| Record {
                 task_seconds: Vec::new(),
+                task_accuracy: Vec::new(),
+                task_return: Vec::new(),
                 ..r.clone()
             })
             .collect()
