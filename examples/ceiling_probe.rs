@@ -10,14 +10,22 @@ use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::exact;
 use urlab::policy;
-use urlab::score::{accuracy, TaskTruth};
+use urlab::score::{TaskTruth, accuracy};
 use urlab::{ceiling, tasks};
 fn main() {
-    let ds: Vec<usize> = std::env::args().skip(1).map(|s| s.parse().expect("d")).collect();
+    let ds: Vec<usize> = std::env::args()
+        .skip(1)
+        .map(|s| s.parse().expect("d"))
+        .collect();
     let ds = if ds.is_empty() { vec![50, 68] } else { ds };
     let env = GridWorld::four_room();
     let data = Dataset::full_coverage(&env);
-    let ctx = Context { env: &env, data: &data, gamma: 0.99, seed: 0 };
+    let ctx = Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        seed: 0,
+    };
     let mut rho = vec![0.0; env.n_states()];
     for t in &data.transitions {
         rho[t.next] += 1.0 / data.len() as f64;
@@ -31,17 +39,30 @@ fn main() {
         let md = ceiling::rank_limited_measure(&env, &m, &rho, d).unwrap();
         let mut line = format!("one-step-fb rank {d}:");
         for s in &suites {
-            let a: f64 = s.tasks.iter().map(|t| {
-                let truth = TaskTruth::new(&env, t, 0.99).unwrap();
-                accuracy(&env, &ceiling::q_set_policy(&exact::q_from_measure(&md, &t.reward)), &truth)
-            }).sum::<f64>() / s.tasks.len() as f64;
+            let a: f64 = s
+                .tasks
+                .iter()
+                .map(|t| {
+                    let truth = TaskTruth::new(&env, t, 0.99).unwrap();
+                    accuracy(
+                        &env,
+                        &ceiling::q_set_policy(&exact::q_from_measure(&md, &t.reward)),
+                        &truth,
+                    )
+                })
+                .sum::<f64>()
+                / s.tasks.len() as f64;
             line.push_str(&format!(" {} {a:.3}", s.name));
         }
         println!("{line}");
     }
     let params = urlab::learn::pvf::PvfParams::default();
     let (phi, eigenvalues) = urlab::learn::pvf::laplacian_features(&data, params.k).unwrap();
-    let rep = urlab::learn::pvf::PvfRep { phi, eigenvalues, params };
+    let rep = urlab::learn::pvf::PvfRep {
+        phi,
+        eigenvalues,
+        params,
+    };
     for s in &suites {
         let (mut row, mut proj, mut lspi, mut best, mut proj_wins) = (0.0, 0.0, 0.0, 0.0, 0);
         for t in &s.tasks {
@@ -59,7 +80,12 @@ fn main() {
         let n = s.tasks.len() as f64;
         println!(
             "pvf {}: row {:.3}, projected Q* {:.3}, best LSPI iterate {:.3}, ceiling {:.3}; projected wins {proj_wins}/{}",
-            s.name, row / n, proj / n, lspi / n, best / n, s.tasks.len()
+            s.name,
+            row / n,
+            proj / n,
+            lspi / n,
+            best / n,
+            s.tasks.len()
         );
     }
 }

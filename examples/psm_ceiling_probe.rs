@@ -10,7 +10,7 @@ use urlab::contract::{LatentPolicies, NativeInference};
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::profile::{FromParams, Profile};
-use urlab::score::{accuracy, TaskTruth};
+use urlab::score::{TaskTruth, accuracy};
 use urlab::tasks;
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -18,11 +18,25 @@ fn main() {
     let every: usize = args.get(2).map(|s| s.parse().expect("every")).unwrap_or(9);
     let env = GridWorld::four_room();
     let data = Dataset::full_coverage(&env);
-    let ctx = urlab::contract::Context { env: &env, data: &data, gamma: 0.99, seed };
-    let p = Profile::quick().section::<urlab::learn::psm::PsmParams>("psm").unwrap();
-    let rep = urlab::learn::psm::PsmLearner::new(p).unwrap().fit(&ctx).unwrap();
+    let ctx = urlab::contract::Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        seed,
+    };
+    let p = Profile::quick()
+        .section::<urlab::learn::psm::PsmParams>("psm")
+        .unwrap();
+    let rep = urlab::learn::psm::PsmLearner::new(p)
+        .unwrap()
+        .fit(&ctx)
+        .unwrap();
     let span = rep.ceiling_span();
-    let goal: Vec<_> = tasks::goal_suite(&env).tasks.into_iter().step_by(every).collect();
+    let goal: Vec<_> = tasks::goal_suite(&env)
+        .tasks
+        .into_iter()
+        .step_by(every)
+        .collect();
     let rni = tasks::rni_suite(&env, goal.len(), tasks::RNI_SEED).tasks;
     for (name, suite) in [("goal", goal), ("rni", rni)] {
         let (mut row, mut lim, mut centre, mut secs) = (0.0, 0.0, 0.0, 0.0);
@@ -40,7 +54,11 @@ fn main() {
         let n = suite.len() as f64;
         println!(
             "seed {seed}, {name} ({} tasks): row {:.3}, span limit {:.3}, centre {:.3}; {:.1} s a task",
-            suite.len(), row / n, lim / n, centre / n, secs / n
+            suite.len(),
+            row / n,
+            lim / n,
+            centre / n,
+            secs / n
         );
     }
 }

@@ -27,11 +27,11 @@ use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
 use urlab::infer::Inference;
+use urlab::lab::tuning;
 use urlab::learn::fb;
 use urlab::profile::{FromParams, Profile};
 use urlab::registry;
 use urlab::score::{self, TaskTruth};
-use urlab::lab::tuning;
 use urlab::tasks;
 
 fn main() {
@@ -147,7 +147,11 @@ fn main() {
         writeln!(
             f,
             "| `{row}` | {seed} | {} | {:.3} | {:.3} | `{cmd}` |",
-            if overrides.is_empty() { "(defaults)".to_string() } else { overrides.join(" ") },
+            if overrides.is_empty() {
+                "(defaults)".to_string()
+            } else {
+                overrides.join(" ")
+            },
             out[0],
             out[1]
         )

@@ -58,7 +58,12 @@ pub fn accuracy_on(env: &GridWorld, pi: &Policy, optimal: &[[bool; N_ACTIONS]]) 
     let free = env.free_states();
     let total: f64 = free
         .iter()
-        .map(|&s| (0..N_ACTIONS).filter(|&a| optimal[s][a]).map(|a| pi[(s, a)]).sum::<f64>())
+        .map(|&s| {
+            (0..N_ACTIONS)
+                .filter(|&a| optimal[s][a])
+                .map(|a| pi[(s, a)])
+                .sum::<f64>()
+        })
         .sum();
     total / free.len() as f64
 }
@@ -110,9 +115,10 @@ pub fn projected_reward_policy(
 /// deterministic and every free `(s, a)` is in it, with the true successor.
 pub fn data_is_exact(env: &GridWorld, data: &Dataset) -> bool {
     env.is_deterministic()
-        && env.free_states()
-        .iter()
-        .all(|&s| (0..N_ACTIONS).all(|a| data.sole_next(s, a) == Some(env.next_state(s, a))))
+        && env
+            .free_states()
+            .iter()
+            .all(|&s| (0..N_ACTIONS).all(|a| data.sole_next(s, a) == Some(env.next_state(s, a))))
 }
 
 /// An affine family of state measures over free cells: `N_w(s0, s+) = centre(s0, s+) +
@@ -295,7 +301,12 @@ pub fn span_occupancy_policy(
 /// `Q*` of `r` at `gamma` projected onto the span of the state-action features
 /// `f(s, a) = e_a (x) phi(s)` (least squares over free `(s, a)`, minimum norm), and the policy
 /// uniform over its optimal actions.
-pub fn projected_q_policy(env: &GridWorld, phi: &Mat<f64>, r: &[f64], gamma: f64) -> Result<Policy> {
+pub fn projected_q_policy(
+    env: &GridWorld,
+    phi: &Mat<f64>,
+    r: &[f64],
+    gamma: f64,
+) -> Result<Policy> {
     let q_star = exact::optimal_q(env, r, gamma)?;
     let free = env.free_states();
     let k = phi.ncols();
@@ -304,7 +315,9 @@ pub fn projected_q_policy(env: &GridWorld, phi: &Mat<f64>, r: &[f64], gamma: f64
         let (s, a) = (free[row / N_ACTIONS], row % N_ACTIONS);
         if col / k == a { phi[(s, col % k)] } else { 0.0 }
     });
-    let target = Mat::from_fn(n, 1, |row, _| q_star[(free[row / N_ACTIONS], row % N_ACTIONS)]);
+    let target = Mat::from_fn(n, 1, |row, _| {
+        q_star[(free[row / N_ACTIONS], row % N_ACTIONS)]
+    });
     let w = pinv_solve(&design, &target, 1e-10)?;
     let mut q = Mat::zeros(env.n_states(), N_ACTIONS);
     for (row, val) in (&design * &w).col(0).iter().enumerate() {
@@ -317,7 +330,12 @@ pub fn projected_q_policy(env: &GridWorld, phi: &Mat<f64>, r: &[f64], gamma: f64
 /// norm a measure loss weighted by `rho(s+)` minimises (`sum rho (M / rho)^2`, i.e. the
 /// Frobenius norm of `M diag(rho)^{-1/2}`): truncated SVD of the rescaled matrix, rescaled back.
 /// Columns with `rho = 0` are dropped (zero in the result).
-pub fn rank_limited_measure(env: &GridWorld, m: &Mat<f64>, rho: &[f64], d: usize) -> Result<Mat<f64>> {
+pub fn rank_limited_measure(
+    env: &GridWorld,
+    m: &Mat<f64>,
+    rho: &[f64],
+    d: usize,
+) -> Result<Mat<f64>> {
     use crate::error::Error;
     let free = env.free_states();
     let cols: Vec<usize> = free.iter().copied().filter(|&t| rho[t] > 0.0).collect();
@@ -325,7 +343,9 @@ pub fn rank_limited_measure(env: &GridWorld, m: &Mat<f64>, rho: &[f64], d: usize
         .iter()
         .flat_map(|&s| (0..N_ACTIONS).map(move |a| s * N_ACTIONS + a))
         .collect();
-    let x = Mat::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])] / rho[cols[j]].sqrt());
+    let x = Mat::from_fn(rows.len(), cols.len(), |i, j| {
+        m[(rows[i], cols[j])] / rho[cols[j]].sqrt()
+    });
     let svd = x
         .thin_svd()
         .map_err(|e| Error::Failed(format!("rank-limited measure: svd: {e:?}")))?;

@@ -198,12 +198,7 @@ pub trait LatentPolicies: Send + Sync {
     /// `n` latents from [`LatentPolicies::sample_latent`] with their policies and predicted
     /// measures. A family whose prior latents do not predict the measures of their own policies
     /// overrides it (PSM: its codebook's policies with their fitted measures).
-    fn prior_members(
-        &self,
-        task: &Task,
-        rng: &mut rand::rngs::StdRng,
-        n: usize,
-    ) -> Vec<SetMember> {
+    fn prior_members(&self, task: &Task, rng: &mut rand::rngs::StdRng, n: usize) -> Vec<SetMember> {
         let sampled: Vec<Vec<f64>> = (0..n).map(|_| self.sample_latent(rng)).collect();
         sampled
             .iter()

@@ -64,7 +64,9 @@ pub fn occupancy(env: &GridWorld, pi: &Mat<f64>, gamma: f64) -> Result<Mat<f64>>
     }
     let x = a.partial_piv_lu().solve(&b);
     if (0..n).any(|s| !x[(s, 0)].is_finite()) {
-        return Err(Error::Failed("coverage: occupancy solve is not finite".into()));
+        return Err(Error::Failed(
+            "coverage: occupancy solve is not finite".into(),
+        ));
     }
     Ok(Mat::from_fn(n, N_ACTIONS, |s, a| x[(s, 0)] * pi[(s, a)]))
 }
@@ -117,7 +119,14 @@ impl SuiteCoverage {
         let concentrability = suite
             .tasks
             .iter()
-            .map(|t| concentrability(env, data, &optimal_set_policy(env, &t.reward, gamma)?, gamma))
+            .map(|t| {
+                concentrability(
+                    env,
+                    data,
+                    &optimal_set_policy(env, &t.reward, gamma)?,
+                    gamma,
+                )
+            })
             .collect::<Result<Vec<_>>>()?;
         Ok(SuiteCoverage {
             state,
@@ -132,7 +141,11 @@ impl SuiteCoverage {
     /// Fraction of tasks with finite concentrability.
     pub fn finite(&self) -> f64 {
         let n = self.concentrability.len().max(1) as f64;
-        self.concentrability.iter().filter(|c| c.is_finite()).count() as f64 / n
+        self.concentrability
+            .iter()
+            .filter(|c| c.is_finite())
+            .count() as f64
+            / n
     }
     /// The CSV header of [`SuiteCoverage::csv_fields`].
     pub const HEADER: &'static str =

@@ -45,8 +45,8 @@
 
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
-use rand::rngs::StdRng;
 use rand::RngExt;
+use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
@@ -458,10 +458,16 @@ impl DataParams {
             return e("epsilon", "must be in [0, 1]");
         }
         if self.kind == DataKind::Expert && self.goal.trim().is_empty() {
-            return e("goal", "kind = \"expert\" needs a goal (a free cell index or a task name)");
+            return e(
+                "goal",
+                "kind = \"expert\" needs a goal (a free cell index or a task name)",
+            );
         }
         if self.action >= N_ACTIONS {
-            return e("action", "must be an action index 0..=4 (stay, up, down, left, right)");
+            return e(
+                "action",
+                "must be an action index 0..=4 (stay, up, down, left, right)",
+            );
         }
         if self.kind == DataKind::File && self.path.trim().is_empty() {
             return e("path", "kind = \"file\" needs the path of a CSV s,a,next");
@@ -523,7 +529,11 @@ impl DataParams {
             data = data.without_action(self.action);
         }
         if data.is_empty() {
-            return Err(Error::param("data", "kind", "the dataset holds no transition"));
+            return Err(Error::param(
+                "data",
+                "kind",
+                "the dataset holds no transition",
+            ));
         }
         data.minibatch = self.minibatch();
         Ok(data)
@@ -579,7 +589,12 @@ impl Dataset {
             }
         }
         if self.episodes.is_empty() {
-            transitions = self.transitions.iter().filter(|t| t.a != a).copied().collect();
+            transitions = self
+                .transitions
+                .iter()
+                .filter(|t| t.a != a)
+                .copied()
+                .collect();
         }
         let mut d = Dataset::with_episodes(self.n_states, transitions, eps);
         d.minibatch = self.minibatch;
@@ -616,7 +631,10 @@ pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Dataset> {
     let bad = |line: usize, field: &str, msg: String| {
         Error::Input(format!("{origin} line {line}: field {field}: {msg}"))
     };
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let (_, header) = lines
         .next()
         .ok_or_else(|| Error::Input(format!("{origin}: empty file; expected a header s,a,next")))?;
@@ -658,13 +676,24 @@ pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Dataset> {
             }
             if !env.is_free(v) {
                 let (r, c) = env.coords(v);
-                return Err(bad(ln, name, format!("state {v} (row {r}, col {c}) is a wall")));
+                return Err(bad(
+                    ln,
+                    name,
+                    format!("state {v} (row {r}, col {c}) is a wall"),
+                ));
             }
         }
         if a >= N_ACTIONS {
-            return Err(bad(ln, "a", format!("action {a} is not in 0..={}", N_ACTIONS - 1)));
+            return Err(bad(
+                ln,
+                "a",
+                format!("action {a} is not in 0..={}", N_ACTIONS - 1),
+            ));
         }
-        if !successors(env, s, a).iter().any(|&(t, p)| t == next && p > 0.0) {
+        if !successors(env, s, a)
+            .iter()
+            .any(|&(t, p)| t == next && p > 0.0)
+        {
             return Err(bad(
                 ln,
                 "next",
@@ -689,7 +718,9 @@ pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Dataset> {
         }
     }
     if transitions.is_empty() {
-        return Err(Error::Input(format!("{origin}: no transition after the header")));
+        return Err(Error::Input(format!(
+            "{origin}: no transition after the header"
+        )));
     }
     Ok(Dataset::with_episodes(env.n_states(), transitions, eps))
 }

@@ -113,9 +113,13 @@ pub fn parse(bytes: &[u8], origin: &str) -> Result<NpyArray> {
     let end = start
         .checked_add(header_len)
         .filter(|&e| e <= bytes.len())
-        .ok_or_else(|| bad(format!("header of {header_len} bytes runs past the end of the file")))?;
-    let header = std::str::from_utf8(&bytes[start..end])
-        .map_err(|_| bad("header is not text".into()))?;
+        .ok_or_else(|| {
+            bad(format!(
+                "header of {header_len} bytes runs past the end of the file"
+            ))
+        })?;
+    let header =
+        std::str::from_utf8(&bytes[start..end]).map_err(|_| bad("header is not text".into()))?;
     let descr = header_value(header, "descr").ok_or_else(|| bad("header has no 'descr'".into()))?;
     let descr = descr
         .strip_prefix('\'')
@@ -143,7 +147,11 @@ pub fn parse(bytes: &[u8], origin: &str) -> Result<NpyArray> {
     let inner = shape_field
         .strip_prefix('(')
         .and_then(|s| s.split(')').next())
-        .ok_or_else(|| bad(format!("header field 'shape' is {shape_field:?}, expected a tuple")))?;
+        .ok_or_else(|| {
+            bad(format!(
+                "header field 'shape' is {shape_field:?}, expected a tuple"
+            ))
+        })?;
     let shape = inner
         .split(',')
         .map(str::trim)
@@ -248,17 +256,26 @@ mod tests {
         let e = parse(b"not numpy at all", "p.npy").unwrap_err().to_string();
         assert!(e.contains("p.npy") && e.contains("magic"), "{e}");
         let good = to_bytes(&[2, 2], &[1.0; 4]);
-        let e = parse(&good[..good.len() - 8], "p.npy").unwrap_err().to_string();
+        let e = parse(&good[..good.len() - 8], "p.npy")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("needs 32 data bytes, the file has 24"), "{e}");
         let swap = |from: &str, to: &str| {
             let mut b = good.clone();
-            let at = b.windows(from.len()).position(|w| w == from.as_bytes()).unwrap();
+            let at = b
+                .windows(from.len())
+                .position(|w| w == from.as_bytes())
+                .unwrap();
             b[at..at + from.len()].copy_from_slice(to.as_bytes());
             b
         };
-        let e = parse(&swap("'<f8'", "'>f8'"), "p.npy").unwrap_err().to_string();
+        let e = parse(&swap("'<f8'", "'>f8'"), "p.npy")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("'descr' is '>f8'"), "{e}");
-        let e = parse(&swap("False", "True "), "p.npy").unwrap_err().to_string();
+        let e = parse(&swap("False", "True "), "p.npy")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("fortran_order"), "{e}");
     }
 }

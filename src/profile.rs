@@ -163,7 +163,9 @@ impl Profile {
                     }
                     _ => b.clone(),
                 };
-                let line = key_lines(text).get(&(String::new(), "base".into())).copied();
+                let line = key_lines(text)
+                    .get(&(String::new(), "base".into()))
+                    .copied();
                 let mut p = Self::load(&base, depth + 1).map_err(|e| match e {
                     Error::Param { msg, .. } => Error::Input(format!(
                         "{}: base: {msg}",

@@ -22,7 +22,11 @@ use urlab::tasks::{self, Task};
 
 /// A sample of tasks: every 9th goal task and 8 RNI tasks of the committed generator.
 fn sample(env: &GridWorld) -> (Vec<Task>, Vec<Task>) {
-    let goal = tasks::goal_suite(env).tasks.into_iter().step_by(9).collect();
+    let goal = tasks::goal_suite(env)
+        .tasks
+        .into_iter()
+        .step_by(9)
+        .collect();
     let rni = tasks::rni_suite(env, 8, tasks::RNI_SEED).tasks;
     (goal, rni)
 }
@@ -60,7 +64,9 @@ fn acc(env: &GridWorld, pi: &Policy, task: &Task) -> f64 {
 fn state_measure(env: &GridWorld, pi: &Policy, gamma: f64) -> Mat<f64> {
     let m = exact::successor_measure(env, pi, gamma).unwrap();
     let free = env.free_states();
-    Mat::from_fn(free.len(), free.len(), |i, j| m[(free[i] * N_ACTIONS, free[j])])
+    Mat::from_fn(free.len(), free.len(), |i, j| {
+        m[(free[i] * N_ACTIONS, free[j])]
+    })
 }
 
 /// With an empty span the only member is the centre: the program returns it, and for the
@@ -140,23 +146,42 @@ fn psm_limit_is_a_valid_member_of_its_span() {
         let mut centre_value = 0.0;
         for &s in free {
             for a in 0..N_ACTIONS {
-                let j = free.iter().position(|&x| x == fx.env.next_state(s, a)).unwrap();
-                centre_value += (0..nf).map(|k| span.centre[(j, k)] * t.reward[free[k]]).sum::<f64>();
+                let j = free
+                    .iter()
+                    .position(|&x| x == fx.env.next_state(s, a))
+                    .unwrap();
+                centre_value += (0..nf)
+                    .map(|k| span.centre[(j, k)] * t.reward[free[k]])
+                    .sum::<f64>();
             }
         }
         centre_value /= (nf * N_ACTIONS) as f64;
-        assert!(sol.value >= centre_value - 1e-6, "{}: {} < centre {centre_value}", t.name, sol.value);
+        assert!(
+            sol.value >= centre_value - 1e-6,
+            "{}: {} < centre {centre_value}",
+            t.name,
+            sol.value
+        );
         let mut err: f64 = 0.0;
         for i in 0..nf {
             let row: f64 = (0..nf).map(|k| sol.measure[(i, k)]).sum();
-            assert!((row - 1.0 / (1.0 - common::GAMMA)).abs() < 1e-4, "row sum {row}");
+            assert!(
+                (row - 1.0 / (1.0 - common::GAMMA)).abs() < 1e-4,
+                "row sum {row}"
+            );
             for k in 0..nf {
                 let member = span.centre[(i, k)]
-                    + (0..sol.w.len()).map(|q| span.dirs[(i * nf + k, q)] * sol.w[q]).sum::<f64>();
+                    + (0..sol.w.len())
+                        .map(|q| span.dirs[(i * nf + k, q)] * sol.w[q])
+                        .sum::<f64>();
                 err = err.max((member - sol.measure[(i, k)]).abs());
             }
         }
-        assert!(err < 1e-4, "{}: the measure leaves the span by {err}", t.name);
+        assert!(
+            err < 1e-4,
+            "{}: the measure leaves the span by {err}",
+            t.name
+        );
         println!(
             "{}: row {:.3}, limit {:.3}",
             t.name,
@@ -204,7 +229,10 @@ fn one_step_fb_ceiling_is_the_rank_limited_step() {
             steps: 5,
             ..one_step_fb::OneStepFbParams::default()
         };
-        let rep = one_step_fb::OneStepFbLearner::new(p).unwrap().train(&c).unwrap();
+        let rep = one_step_fb::OneStepFbLearner::new(p)
+            .unwrap()
+            .train(&c)
+            .unwrap();
         let n = rep.native().unwrap();
         let m = exact::successor_measure(&fx.env, &policy::uniform(&fx.env), 0.99).unwrap();
         for t in tasks::goal_suite(&fx.env).tasks.iter().step_by(23) {
@@ -249,10 +277,18 @@ fn fb_and_sf_ceilings_are_at_the_training_discount() {
             ceiling::projected_reward_policy(&fx.env, &phi, &design, &arrivals, &t.reward, g)
                 .unwrap()
         };
-        assert!(max_diff(&pi, &at(0.95)) < 1e-12, "{}: fb not at 0.95", t.name);
+        assert!(
+            max_diff(&pi, &at(0.95)) < 1e-12,
+            "{}: fb not at 0.95",
+            t.name
+        );
         let inf = prep.infer(t, &c).unwrap();
         let own = prep.ceiling(t, &c, &inf).unwrap().unwrap();
         let blind = prep.ceiling(t, &c, &uniform).unwrap().unwrap();
-        assert!(max_diff(&own, &blind) < 1e-12, "{}: sf reads the row", t.name);
+        assert!(
+            max_diff(&own, &blind) < 1e-12,
+            "{}: sf reads the row",
+            t.name
+        );
     }
 }

@@ -32,7 +32,10 @@ fn the_penalty_gradient_matches_finite_differences() {
     let check = check_gradient(
         |v| {
             value_conservative_penalty(
-                &[common::unflat(&v[..k], n, na), common::unflat(&v[k..], n, na)],
+                &[
+                    common::unflat(&v[..k], n, na),
+                    common::unflat(&v[k..], n, na),
+                ],
                 &acts,
             )
             .0
@@ -61,7 +64,10 @@ fn cfb_trains_on_a_100_transition_random_walk() {
         hidden: 64,
         ..FbParams::default()
     };
-    let rep = Cfb::with_fb(CfbParams::default(), fb).unwrap().train(&c).unwrap();
+    let rep = Cfb::with_fb(CfbParams::default(), fb)
+        .unwrap()
+        .train(&c)
+        .unwrap();
     let l = rep.latent().unwrap();
     let t = &tasks::goal_suite(&env).tasks[3];
     let z = l.infer_z(t, &c).unwrap();
@@ -85,7 +91,10 @@ fn cfb_predicts_the_exact_measure_of_its_own_policy_on_full_data() {
         train_gamma: None,
         ..FbParams::default()
     };
-    let rep = Cfb::with_fb(CfbParams { alpha: 0.01 }, fb).unwrap().train(&c).unwrap();
+    let rep = Cfb::with_fb(CfbParams { alpha: 0.01 }, fb)
+        .unwrap()
+        .train(&c)
+        .unwrap();
     let l = rep.latent().unwrap();
     let suite = tasks::goal_suite(&env);
     for k in [0, 27, 54] {

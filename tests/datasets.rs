@@ -133,7 +133,10 @@ fn epsilon_zero_expert_takes_only_optimal_actions() {
     let sets = urlab::exact::optimal_actions(&urlab::exact::optimal_q(&env, &r, 0.99).unwrap());
     assert!(d.transitions.iter().all(|t| sets[t.s][t.a]));
     assert!(coverage::goal_reward(&env, "nowhere").is_err());
-    assert!(coverage::goal_reward(&env, "0").is_err(), "cell 0 is a wall");
+    assert!(
+        coverage::goal_reward(&env, "0").is_err(),
+        "cell 0 is a wall"
+    );
 }
 
 #[test]
@@ -145,18 +148,31 @@ fn file_kind_round_trips_and_locates_errors() {
     assert_eq!(back.episodes, d.episodes);
     let s = env.free_states()[0];
     let good = env.next_state(s, 4);
-    let wrong = env.free_states().iter().copied().find(|&t| t != good && t != s).unwrap();
+    let wrong = env
+        .free_states()
+        .iter()
+        .copied()
+        .find(|&t| t != good && t != s)
+        .unwrap();
     let cases = [
         ("s,a\n".to_string(), "line 1"),
-        (format!("s,a,next\n{s},4,{good}\n{s},x,{good}\n"), "line 3: field a"),
+        (
+            format!("s,a,next\n{s},4,{good}\n{s},x,{good}\n"),
+            "line 3: field a",
+        ),
         (format!("s,a,next\n{s},9,{good}\n"), "line 2: field a"),
         (format!("s,a,next\n999,0,{good}\n"), "line 2: field s"),
         (format!("s,a,next\n0,0,0\n"), "is a wall"),
-        (format!("s,a,next\n{s},4,{good}\n{s},4,{wrong}\n"), "line 3: field next"),
+        (
+            format!("s,a,next\n{s},4,{good}\n{s},4,{wrong}\n"),
+            "line 3: field next",
+        ),
         ("s,a,next\n".to_string(), "no transition"),
     ];
     for (text, want) in cases {
-        let e = data::parse_csv(&env, &text, "d.csv").unwrap_err().to_string();
+        let e = data::parse_csv(&env, &text, "d.csv")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("d.csv") && e.contains(want), "{text:?}: {e}");
     }
 }
@@ -168,7 +184,11 @@ fn profile_data_section_is_checked_and_left_out_of_the_default_fingerprint() {
     assert!(!base.contains("[data]"));
     let mut p = Profile::quick();
     p.set("data.kind=full").unwrap();
-    assert_eq!(registry::profile_toml(&p).unwrap(), base, "explicit default = default");
+    assert_eq!(
+        registry::profile_toml(&p).unwrap(),
+        base,
+        "explicit default = default"
+    );
     p.set("data.kind=random-walk").unwrap();
     let t = registry::profile_toml(&p).unwrap();
     assert!(t.contains("[data]") && t.contains("random-walk"));
@@ -197,15 +217,25 @@ fn concentrability_on_hand_made_datasets() {
     // The occupancy of a policy is a distribution over free pairs.
     let pi = coverage::optimal_set_policy(&env, &goal.tasks[0].reward, gamma).unwrap();
     let d = coverage::occupancy(&env, &pi, gamma).unwrap();
-    let total: f64 = (0..env.n_states()).flat_map(|s| (0..N_ACTIONS).map(move |a| (s, a))).map(|(s, a)| d[(s, a)]).sum();
+    let total: f64 = (0..env.n_states())
+        .flat_map(|s| (0..N_ACTIONS).map(move |a| (s, a)))
+        .map(|(s, a)| d[(s, a)])
+        .sum();
     assert!((total - 1.0).abs() < 1e-9, "{total}");
     // Without "left" (3): a goal in the top-left corner needs left from the cells to its
     // right, so its C is infinite; a goal reached by no left move from anywhere is rare.
     let no_left = full.without_action(3);
     let r = coverage::goal_reward(&env, "goal_r1_c1").unwrap();
     let pi = coverage::optimal_set_policy(&env, &r, gamma).unwrap();
-    assert_eq!(coverage::concentrability(&env, &no_left, &pi, gamma).unwrap(), f64::INFINITY);
-    assert!(coverage::concentrability(&env, &full, &pi, gamma).unwrap().is_finite());
+    assert_eq!(
+        coverage::concentrability(&env, &no_left, &pi, gamma).unwrap(),
+        f64::INFINITY
+    );
+    assert!(
+        coverage::concentrability(&env, &full, &pi, gamma)
+            .unwrap()
+            .is_finite()
+    );
     let (s, sa) = coverage::coverage(&env, &no_left);
     assert_eq!(s, 1.0);
     assert!((sa - 0.8).abs() < 1e-12);
@@ -222,7 +252,10 @@ fn unseen_overestimation_is_reported_only_on_partial_data() {
     let s = env.free_states()[3];
     q_hat[(s, 3)] = 2.5;
     q_hat[(s, 4)] = 9.0; // a seen pair: not counted
-    assert_eq!(coverage::unseen_overestimation(&env, &no_left, &q_hat, &q), Some(2.5));
+    assert_eq!(
+        coverage::unseen_overestimation(&env, &no_left, &q_hat, &q),
+        Some(2.5)
+    );
 }
 
 /// A dataset where a whole room (every cell with row and column below 5) is never seen.
@@ -305,7 +338,11 @@ fn the_minibatch_regime_reaches_the_families() {
     let run = |data: &Dataset| {
         let ctx = common::context(&env, data, common::GAMMA, 3);
         let rep = dqn.build(&profile).unwrap().train(&ctx).unwrap();
-        let prepared = native.build(&profile).unwrap().prepare(rep.as_ref(), &ctx).unwrap();
+        let prepared = native
+            .build(&profile)
+            .unwrap()
+            .prepare(rep.as_ref(), &ctx)
+            .unwrap();
         prepared.infer(task, &ctx).unwrap().policy
     };
     assert_ne!(run(&mb), run(&full), "the regime changes what DQN computes");

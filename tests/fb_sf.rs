@@ -144,7 +144,9 @@ fn fb_sweep_loss_is_the_full_batch_loss_over_the_table() {
 fn train_gamma_optimal_policies_are_optimal_at_the_scoring_gamma() {
     let tg = fb::FbParams::default().train_gamma.unwrap();
     assert_eq!(Some(tg), sf::SfParams::default().train_gamma);
-    for (env, suite) in urlab::lab::tuning::tuning_suites(std::path::Path::new("tasks/tuning")).unwrap() {
+    for (env, suite) in
+        urlab::lab::tuning::tuning_suites(std::path::Path::new("tasks/tuning")).unwrap()
+    {
         let mut acc = 0.0;
         for t in &suite.tasks {
             let pi = urlab::ceiling::optimal_policy(&env, &t.reward, tg).unwrap();

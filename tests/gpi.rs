@@ -234,11 +234,22 @@ fn other_member_wins_counts_states_won_by_later_members() {
     use faer::Mat;
     use urlab::env::N_ACTIONS;
     use urlab::infer::gpi::{gpi_policy, other_member_wins};
-    let q0 = Mat::from_fn(4, N_ACTIONS, |s, a| if a == 0 { 1.0 + s as f64 } else { 0.0 });
+    let q0 = Mat::from_fn(
+        4,
+        N_ACTIONS,
+        |s, a| if a == 0 { 1.0 + s as f64 } else { 0.0 },
+    );
     // The second member is better at states 2 and 3 only.
-    let q1 = Mat::from_fn(4, N_ACTIONS, |s, a| if a == 1 && s >= 2 { 10.0 } else { 0.0 });
+    let q1 = Mat::from_fn(
+        4,
+        N_ACTIONS,
+        |s, a| if a == 1 && s >= 2 { 10.0 } else { 0.0 },
+    );
     let qs = [q0.clone(), q1];
     let pi = gpi_policy(&qs).unwrap();
     assert_eq!(other_member_wins(&qs, &pi, &[0, 1, 2, 3]), 0.5);
-    assert_eq!(other_member_wins(&qs[..1], &gpi_policy(&[q0]).unwrap(), &[0, 1]), 0.0);
+    assert_eq!(
+        other_member_wins(&qs[..1], &gpi_policy(&[q0]).unwrap(), &[0, 1]),
+        0.0
+    );
 }

@@ -120,7 +120,9 @@ fn committed_results_fill_every_row_and_notes_explain_every_far_cell() {
                     None => "no limit known".to_string(),
                 };
                 if !line.contains(&reference) {
-                    wrong.push(format!("{key}: the committed reference is {reference:?}: {line}"));
+                    wrong.push(format!(
+                        "{key}: the committed reference is {reference:?}: {line}"
+                    ));
                 }
             }
         }
@@ -158,9 +160,10 @@ fn diagnostic_mean(table: u8, row: &str, suite: &str, key: &str) -> Option<f64> 
         .map(|r| r.unwrap())
         .filter(|r| &r[r_row] == row && &r[r_suite] == suite)
         .filter_map(|r| {
-            r[r_diag]
-                .split(';')
-                .find_map(|kv| kv.strip_prefix(&format!("{key}=")).map(|v| v.parse::<f64>().unwrap()))
+            r[r_diag].split(';').find_map(|kv| {
+                kv.strip_prefix(&format!("{key}="))
+                    .map(|v| v.parse::<f64>().unwrap())
+            })
         })
         .collect();
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
@@ -191,5 +194,8 @@ fn hand_written_numbers_follow_the_committed_tables() {
             wrong.push(phrase);
         }
     }
-    assert!(wrong.is_empty(), "results/NOTES.md does not say (from the CSVs): {wrong:?}");
+    assert!(
+        wrong.is_empty(),
+        "results/NOTES.md does not say (from the CSVs): {wrong:?}"
+    );
 }

@@ -78,12 +78,17 @@ fn reproduce_compares_with_the_committed_results_then_has_nothing_to_do() {
     let first = run_oracle(&dir);
     let text = stdout(&first);
     assert!(
-        text.contains("4 of 4 records equal outside measured times (committed results/quick/table3.csv)"),
+        text.contains(
+            "4 of 4 records equal outside measured times (committed results/quick/table3.csv)"
+        ),
         "{text}"
     );
     assert!(text.contains("where the time went"), "{text}");
     let cost = std::fs::read_to_string(dir.join("cost.csv")).unwrap();
-    assert!(cost.starts_with("part,rows,learner,inference,seed,train_s"), "{cost}");
+    assert!(
+        cost.starts_with("part,rows,learner,inference,seed,train_s"),
+        "{cost}"
+    );
     assert!(cost.contains("\npair,Oracle,oracle,native,1,"), "{cost}");
     assert!(cost.contains("\nrun,"), "{cost}");
     assert!(!dir.join(".journal").exists() && !dir.join(".lock").exists());
@@ -94,7 +99,10 @@ fn reproduce_compares_with_the_committed_results_then_has_nothing_to_do() {
     let line = stdout(&again);
     assert!(t0.elapsed() < Duration::from_secs(5), "{:?}", t0.elapsed());
     assert_eq!(line.lines().count(), 1, "{line}");
-    assert!(line.contains("nothing to do") && line.contains("--fresh"), "{line}");
+    assert!(
+        line.contains("nothing to do") && line.contains("--fresh"),
+        "{line}"
+    );
     assert_eq!(before, std::fs::read(dir.join("table3.csv")).unwrap());
     // A changed record is reported (and written to differences.csv), exit 0.
     let mut recs = report::read_raw(&dir.join("table3.csv")).unwrap();
@@ -139,8 +147,16 @@ fn an_interrupted_run_leaves_a_journal_and_the_next_run_resumes_it() {
     gone.wait().unwrap();
     std::fs::write(dir.join(".lock"), format!("{pid}\n")).unwrap();
     let o = run_oracle(&dir);
-    assert!(stderr(&o).contains("resuming the interrupted run"), "{}", stderr(&o));
-    assert!(stdout(&o).contains("4 of 4 records equal"), "{}", stdout(&o));
+    assert!(
+        stderr(&o).contains("resuming the interrupted run"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        stdout(&o).contains("4 of 4 records equal"),
+        "{}",
+        stdout(&o)
+    );
     assert!(!dir.join(".journal").exists() && !dir.join(".lock").exists());
     // A journal of another run (another gamma) is refused, naming the field and --fresh.
     std::fs::write(
@@ -167,7 +183,10 @@ fn finding2_a_second_run_into_a_locked_directory_is_refused() {
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     let err = expect_error(&args, 2, "another urlab run");
     assert!(err.contains(&alive.id().to_string()), "{err}");
-    assert!(!dir.join("table3.csv").exists(), "the refused run wrote results");
+    assert!(
+        !dir.join("table3.csv").exists(),
+        "the refused run wrote results"
+    );
     alive.kill().unwrap();
     alive.wait().unwrap();
     // Its process gone, the lock is stale and taken over.
@@ -189,7 +208,11 @@ fn finding3_edited_raw_csvs_are_refused_naming_line_and_column() {
     };
     assert_eq!(parse(&text), "", "the file itself parses");
     let renamed = text.replacen(",accuracy,", ",acc,", 1);
-    assert!(parse(&renamed).contains("unknown column \"acc\""), "{}", parse(&renamed));
+    assert!(
+        parse(&renamed).contains("unknown column \"acc\""),
+        "{}",
+        parse(&renamed)
+    );
     let lines: Vec<&str> = text.lines().collect();
     let deleted: String = lines
         .iter()
@@ -199,10 +222,18 @@ fn finding3_edited_raw_csvs_are_refused_naming_line_and_column() {
             f.join(",") + "\n"
         })
         .collect();
-    assert!(parse(&deleted).contains("no column \"accuracy\""), "{}", parse(&deleted));
+    assert!(
+        parse(&deleted).contains("no column \"accuracy\""),
+        "{}",
+        parse(&deleted)
+    );
     let oracle_line = lines.iter().find(|l| l.contains(",Oracle,")).unwrap();
     let duplicated = format!("{text}{oracle_line}\n");
-    assert!(parse(&duplicated).contains("appears twice"), "{}", parse(&duplicated));
+    assert!(
+        parse(&duplicated).contains("appears twice"),
+        "{}",
+        parse(&duplicated)
+    );
     let acc_of = |l: &str| l.split(',').nth(9).unwrap().to_string();
     for bad in ["NaN", "1.7", "-3", ""] {
         let line = oracle_line.replacen(
@@ -226,11 +257,9 @@ fn finding3_and_11_merge_refuses_unknown_rows_empty_shards_and_another_runs_resu
     let shard = fresh_dir("m-shard");
     run_oracle(&shard);
     let merge = |out: &Path, shards: &[&Path]| -> Vec<String> {
-        let mut a: Vec<String> = [
-            "merge", "--profile", "quick", "--table", "3", "--out",
-        ]
-        .map(String::from)
-        .to_vec();
+        let mut a: Vec<String> = ["merge", "--profile", "quick", "--table", "3", "--out"]
+            .map(String::from)
+            .to_vec();
         a.push(s(out).into());
         a.extend(shards.iter().map(|p| s(p).to_string()));
         a
@@ -261,7 +290,10 @@ fn finding3_and_11_merge_refuses_unknown_rows_empty_shards_and_another_runs_resu
     both[4] = "3,4".into();
     let a: Vec<&str> = both.iter().map(String::as_str).collect();
     expect_error(&a, 2, "table4.csv: no such shard output");
-    assert!(!out.join("table3.csv").exists(), "a failed merge wrote table 3");
+    assert!(
+        !out.join("table3.csv").exists(),
+        "a failed merge wrote table 3"
+    );
     // Onto another run's results (another gamma): refused, left alone.
     let other = fresh_dir("m-other");
     let mut o = oracle_args(&other);
@@ -353,9 +385,21 @@ fn mo_files(name: &str, row: &str, reward: impl Fn(char) -> (f64, f64)) -> (Path
 fn finding8_ccs_at_gamma_1_refuses_unreachable_terminals_and_unbounded_returns() {
     let out = tmp("front.csv");
     let _ = std::fs::remove_file(&out);
-    let (map, tasks) = mo_files("cut", "#S#.T#", |c| if c == 'T' { (1.0, 0.0) } else { (0.0, 0.0) });
+    let (map, tasks) = mo_files("cut", "#S#.T#", |c| {
+        if c == 'T' { (1.0, 0.0) } else { (0.0, 0.0) }
+    });
     expect_error(
-        &["ccs", "--map", s(&map), "--tasks", s(&tasks), "--gamma", "1", "--out", s(&out)],
+        &[
+            "ccs",
+            "--map",
+            s(&map),
+            "--tasks",
+            s(&tasks),
+            "--gamma",
+            "1",
+            "--out",
+            s(&out),
+        ],
         2,
         "no terminal cell 'T' is reachable",
     );
@@ -366,7 +410,17 @@ fn finding8_ccs_at_gamma_1_refuses_unreachable_terminals_and_unbounded_returns()
         _ => (0.0, 0.0),
     });
     expect_error(
-        &["ccs", "--map", s(&map), "--tasks", s(&tasks), "--gamma", "1", "--out", s(&out)],
+        &[
+            "ccs",
+            "--map",
+            s(&map),
+            "--tasks",
+            s(&tasks),
+            "--gamma",
+            "1",
+            "--out",
+            s(&out),
+        ],
         2,
         "does not settle",
     );
@@ -383,7 +437,10 @@ fn finding10_task_headers_named_task_are_headers() {
     };
     let out = tmp("o10.csv");
     for (what, header) in [
-        ("shifted", (1..=n).map(|j| j.to_string()).collect::<Vec<_>>()),
+        (
+            "shifted",
+            (1..=n).map(|j| j.to_string()).collect::<Vec<_>>(),
+        ),
         ("reversed", (0..n).rev().map(|j| j.to_string()).collect()),
     ] {
         let path = tmp(&format!("h10-{what}.csv"));
@@ -408,7 +465,15 @@ fn finding10_task_headers_named_task_are_headers() {
 #[test]
 fn finding12_and_13_morl_seed_limit_and_flags_that_would_be_ignored() {
     expect_error(
-        &["morl", "--seeds", "1000000", "--env", "dst", "--out", s(&tmp("m12"))],
+        &[
+            "morl",
+            "--seeds",
+            "1000000",
+            "--env",
+            "dst",
+            "--out",
+            s(&tmp("m12")),
+        ],
         2,
         "morl.seeds",
     );
@@ -470,14 +535,24 @@ fn finding17_profiles_figures_and_read_only_outputs() {
     std::fs::write(dir.join("base.toml"), "base = \"quick\"\n").unwrap();
     std::fs::write(dir.join("child.toml"), "base = \"base.toml\"\n").unwrap();
     let o = urlab()
-        .args(["reproduce", "--profile", s(&dir.join("child.toml")), "--dry-run"])
+        .args([
+            "reproduce",
+            "--profile",
+            s(&dir.join("child.toml")),
+            "--dry-run",
+        ])
         .current_dir(std::env::temp_dir())
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     std::fs::write(dir.join("lost.toml"), "\n\nbase = \"nowhere.toml\"\n").unwrap();
     let e = expect_error(
-        &["reproduce", "--profile", s(&dir.join("lost.toml")), "--dry-run"],
+        &[
+            "reproduce",
+            "--profile",
+            s(&dir.join("lost.toml")),
+            "--dry-run",
+        ],
         2,
         "line 3",
     );
@@ -485,7 +560,12 @@ fn finding17_profiles_figures_and_read_only_outputs() {
     // A non-UTF-8 profile and a directory: exit 2 naming the file.
     std::fs::write(dir.join("bin.toml"), b"seeds = \xff\n").unwrap();
     expect_error(
-        &["reproduce", "--profile", s(&dir.join("bin.toml")), "--dry-run"],
+        &[
+            "reproduce",
+            "--profile",
+            s(&dir.join("bin.toml")),
+            "--dry-run",
+        ],
         2,
         "not UTF-8",
     );
@@ -513,11 +593,23 @@ fn finding17_leading_blank_map_lines_and_duplicate_objective_names() {
         2,
         "map row 1 is blank",
     );
-    let (map, tasks) = mo_files("dup", "#S.T#", |c| if c == 'T' { (1.0, 1.0) } else { (0.0, 0.0) });
-    let text = std::fs::read_to_string(&tasks).unwrap().replacen("s,a,b", "s,a,a", 1);
+    let (map, tasks) = mo_files("dup", "#S.T#", |c| {
+        if c == 'T' { (1.0, 1.0) } else { (0.0, 0.0) }
+    });
+    let text = std::fs::read_to_string(&tasks)
+        .unwrap()
+        .replacen("s,a,b", "s,a,a", 1);
     std::fs::write(&tasks, text).unwrap();
     expect_error(
-        &["ccs", "--map", s(&map), "--tasks", s(&tasks), "--out", s(&tmp("d.csv"))],
+        &[
+            "ccs",
+            "--map",
+            s(&map),
+            "--tasks",
+            s(&tasks),
+            "--out",
+            s(&tmp("d.csv")),
+        ],
         2,
         "named twice",
     );

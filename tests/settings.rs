@@ -12,7 +12,8 @@ fn settings_notes_are_their_template_rendered_from_the_committed_csvs() {
     let grid = sweep::Grid::load(Path::new("sweeps/settings.toml")).unwrap();
     let rendered =
         sweep::render_committed(&grid, out, Path::new("sweeps/settings_notes.md")).unwrap();
-    let committed = std::fs::read_to_string(out.join("NOTES.md")).expect("results/settings/NOTES.md");
+    let committed =
+        std::fs::read_to_string(out.join("NOTES.md")).expect("results/settings/NOTES.md");
     assert_eq!(
         committed, rendered,
         "results/settings/NOTES.md differs from its template rendered from the CSVs: run \
@@ -32,8 +33,11 @@ fn every_finished_cell_has_every_row_on_every_seed() {
     for cell in grid.cells.iter().filter(|c| !pending.contains(&c.name)) {
         let scores = sweep::read_cell(out, cell).unwrap().unwrap();
         for row in &grid.rows {
-            let seeds: std::collections::BTreeSet<usize> =
-                scores.iter().filter(|s| &s.row == row).map(|s| s.seed).collect();
+            let seeds: std::collections::BTreeSet<usize> = scores
+                .iter()
+                .filter(|s| &s.row == row)
+                .map(|s| s.seed)
+                .collect();
             // A row outside the cell's reach (e.g. GCRL on RNI tasks) still has its goal tasks.
             assert_eq!(
                 seeds.len(),

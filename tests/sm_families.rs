@@ -736,7 +736,11 @@ fn psm_counted_fit_equals_the_state_major_fit_on_full_data() {
     let b = learner.fit_counted(&c).unwrap();
     assert_eq!(a.free, b.free);
     assert!(b.unseen.is_empty());
-    let db = a.b.iter().zip(&b.b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let db =
+        a.b.iter()
+            .zip(&b.b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
     assert!(db < 1e-9, "centre differs by {db}");
     for k in [0, 17, 63] {
         let ma = LatentPolicies::predicted_measure(&a, &a.code_weights(k));
@@ -759,7 +763,10 @@ fn psm_trains_on_a_short_random_walk_and_without_the_left_action() {
     for data in [&walk, &no_left] {
         assert!(!data.is_state_complete());
         let c = ctx(&env, data);
-        let rep = psm::PsmLearner::new(psm_params(64)).unwrap().fit(&c).unwrap();
+        let rep = psm::PsmLearner::new(psm_params(64))
+            .unwrap()
+            .fit(&c)
+            .unwrap();
         assert!(rep.final_loss.is_finite());
         assert!(!rep.unseen.is_empty());
         let nf = rep.free.len();
@@ -786,7 +793,10 @@ fn psm_on_a_stochastic_random_walk_beats_the_uniform_policy() {
     let data = random_walk(&env, 20_000, 1);
     assert!(!data.is_state_complete());
     let c = ctx(&env, &data);
-    let rep = psm::PsmLearner::new(psm_params(64)).unwrap().fit(&c).unwrap();
+    let rep = psm::PsmLearner::new(psm_params(64))
+        .unwrap()
+        .fit(&c)
+        .unwrap();
     let goals = tasks::goal_suite(&env).subset(4);
     let uniform = policy::uniform(&env);
     let (mut acc, mut acc_u) = (0.0, 0.0);
@@ -800,6 +810,15 @@ fn psm_on_a_stochastic_random_walk_beats_the_uniform_policy() {
         acc_u += urlab::score::accuracy(&env, &uniform, &truth);
     }
     let n = goals.tasks.len() as f64;
-    println!("sps1999 walk 20000: psm accuracy {:.3}, uniform {:.3}", acc / n, acc_u / n);
-    assert!(acc / n > acc_u / n + 0.3, "psm {} vs uniform {}", acc / n, acc_u / n);
+    println!(
+        "sps1999 walk 20000: psm accuracy {:.3}, uniform {:.3}",
+        acc / n,
+        acc_u / n
+    );
+    assert!(
+        acc / n > acc_u / n + 0.3,
+        "psm {} vs uniform {}",
+        acc / n,
+        acc_u / n
+    );
 }

@@ -39,7 +39,11 @@ fn tuning_suites_share_no_task_with_the_tables() {
     assert_eq!(goal.tasks.len(), goal_map.free_states().len());
     for t in &rni.tasks {
         for u in table_rni.tasks.iter().chain(&table_goal.tasks) {
-            assert_ne!(t.reward, u.reward, "{} equals table task {}", t.name, u.name);
+            assert_ne!(
+                t.reward, u.reward,
+                "{} equals table task {}",
+                t.name, u.name
+            );
         }
     }
 }
@@ -54,6 +58,8 @@ fn the_tuning_loader_refuses_the_table_suites() {
         assert!(msg.contains(file) && msg.contains("table suite"), "{msg}");
     }
     // The table directory itself (tasks/goal.csv, tasks/rni.csv) is refused as a suite dir.
-    let e = tuning::tuning_suites(Path::new("tasks")).unwrap_err().to_string();
+    let e = tuning::tuning_suites(Path::new("tasks"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("table suite"), "{e}");
 }

@@ -20,8 +20,8 @@
 //! Cost for learned PSM (default profile, `K = 512`): one inference program for `z0` (the
 //! native LP by row generation) plus `rounds * population = 64` evaluations of `J_hat` (one
 //! `phi w` product, a feasibility check over every program row and a `605 x 121` measure).
-//! Measured in one `urlab bench` session (load average ~8-10 on 2 cores, 118 tasks): PSM 0.050 s
-//! and PSM+FF 0.116 s a task, so the 64 evaluations (~65 ms) now cost more than the LP.
+//! Its measured cost per task beside the native LP's is in `results/inference_cost.csv`
+//! (`urlab bench`).
 
 use super::{Inference, Prepared};
 use crate::contract::Inferred;

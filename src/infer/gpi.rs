@@ -125,7 +125,10 @@ pub fn other_member_wins(qs: &[Mat<f64>], pi: &Policy, states: &[usize]) -> f64 
         .iter()
         .filter(|&&s| {
             let a = policy::argmax((0..N_ACTIONS).map(|a| pi[(s, a)]));
-            let top = qs.iter().map(|q| q[(s, a)]).fold(f64::NEG_INFINITY, f64::max);
+            let top = qs
+                .iter()
+                .map(|q| q[(s, a)])
+                .fold(f64::NEG_INFINITY, f64::max);
             qs[0][(s, a)] < top - exact::optimality_tol(top)
         })
         .count();

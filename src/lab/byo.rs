@@ -93,7 +93,9 @@ fn check_name(name: &str) -> Result<()> {
         return Err(Error::param(
             "score",
             "name",
-            format!("{name:?}: a row name must be non-empty, on one line, without surrounding spaces"),
+            format!(
+                "{name:?}: a row name must be non-empty, on one line, without surrounding spaces"
+            ),
         ));
     }
     Ok(())
@@ -157,7 +159,11 @@ pub fn score_tasks(
 }
 
 /// The record of `policies` (one per task of `spec.suite`, validated) under `plan`.
-pub fn record(plan: &Plan, spec: &ByoSpec, policies: &[Policy]) -> Result<(Record, Vec<TaskScore>)> {
+pub fn record(
+    plan: &Plan,
+    spec: &ByoSpec,
+    policies: &[Policy],
+) -> Result<(Record, Vec<TaskScore>)> {
     let (suite, truths) = plan
         .suites
         .iter()
@@ -255,7 +261,12 @@ pub fn write_record(plan: &Plan, record: &Record) -> Result<PathBuf> {
 /// table's path, the record and the per-task scores.
 pub fn run(spec: &ByoSpec, policies_npy: &Path) -> Result<(PathBuf, Record, Vec<TaskScore>)> {
     let array = crate::npy::read(policies_npy)?;
-    run_array(spec, &array.shape, &array.data, &policies_npy.display().to_string())
+    run_array(
+        spec,
+        &array.shape,
+        &array.data,
+        &policies_npy.display().to_string(),
+    )
 }
 
 /// As [`run`], from an array in memory (`origin` names it in errors).
@@ -330,7 +341,9 @@ mod tests {
         assert!(e.unwrap_err().to_string().contains("has 2 tasks"));
         let mut wrong = spec.clone();
         wrong.fingerprint = Some("0000000000000000".into());
-        let e = run_array(&wrong, &shape, &data, "mem").unwrap_err().to_string();
+        let e = run_array(&wrong, &shape, &data, "mem")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("fingerprint 0000000000000000"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }

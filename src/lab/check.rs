@@ -137,7 +137,10 @@ pub fn compare(expected: &[Record], actual: &[Record]) -> Result<Comparison> {
                 } else {
                     e.clone()
                 };
-                pairs.push((report::deterministic_part(&e), report::deterministic_part(a)));
+                pairs.push((
+                    report::deterministic_part(&e),
+                    report::deterministic_part(a),
+                ));
             }
             (Some(_), None) => out.differences.push(diff("present", "absent")),
             (None, Some(_)) => out.differences.push(diff("absent", "present")),
@@ -172,7 +175,15 @@ pub fn compare(expected: &[Record], actual: &[Record]) -> Result<Comparison> {
 /// Writes the differences as CSV (`table,row,seed,suite,field,committed,this_run`).
 pub fn write_differences(path: &Path, differences: &[Difference]) -> Result<()> {
     let mut w = CsvWriter::new();
-    w.record(["table", "row", "seed", "suite", "field", "committed", "this_run"])?;
+    w.record([
+        "table",
+        "row",
+        "seed",
+        "suite",
+        "field",
+        "committed",
+        "this_run",
+    ])?;
     for d in differences {
         w.record([
             d.table.to_string(),

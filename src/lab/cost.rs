@@ -198,8 +198,14 @@ pub fn summary(rows: &[CostRow]) -> Vec<String> {
     };
     let trainings = rows.iter().filter(|r| r.train_s.is_some()).count();
     let parts: Vec<(String, f64)> = vec![
-        (format!("learner training ({trainings} trainings)"), sum(|r| r.train_s)),
-        ("inference phases' own training".into(), sum(|r| r.phase_train_s)),
+        (
+            format!("learner training ({trainings} trainings)"),
+            sum(|r| r.train_s),
+        ),
+        (
+            "inference phases' own training".into(),
+            sum(|r| r.phase_train_s),
+        ),
         ("inference per task".into(), sum(|r| r.infer_s)),
         ("scoring against the exact truth".into(), sum(|r| r.score_s)),
         ("ceilings".into(), sum(|r| r.ceiling_s)),
@@ -216,7 +222,11 @@ pub fn summary(rows: &[CostRow]) -> Vec<String> {
         out.push(format!("  {name:<40} {s:>9.1}  {share:>5.1}%"));
     }
     let mut pairs: Vec<&CostRow> = rows.iter().filter(|r| r.part == "pair").collect();
-    pairs.sort_by(|a, b| b.total_s.unwrap_or(0.0).total_cmp(&a.total_s.unwrap_or(0.0)));
+    pairs.sort_by(|a, b| {
+        b.total_s
+            .unwrap_or(0.0)
+            .total_cmp(&a.total_s.unwrap_or(0.0))
+    });
     if !pairs.is_empty() {
         let top: Vec<String> = pairs
             .iter()

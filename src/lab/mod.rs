@@ -256,8 +256,12 @@ impl Plan {
                     text.push_str(&format!("{:?}", data_params));
                 }
                 provenance::fingerprint(
-                    format!("{}|{}", provenance.map, provenance::fingerprint(text.as_bytes()))
-                        .as_bytes(),
+                    format!(
+                        "{}|{}",
+                        provenance.map,
+                        provenance::fingerprint(text.as_bytes())
+                    )
+                    .as_bytes(),
                 )
             })
             .collect();
@@ -846,16 +850,14 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
     let total: usize = groups.iter().map(|g| g.phases.len()).sum();
     let on_disk = plan.tables.iter().all(|t| {
         let stem = t.id.stem();
-        ["csv", "md"].iter().all(|ext| {
-            plan.spec
+        ["csv", "md"]
+            .iter()
+            .all(|ext| plan.spec.out_dir.join(format!("{stem}.{ext}")).is_file())
+            && plan
+                .spec
                 .out_dir
-                .join(format!("{stem}.{ext}"))
+                .join(format!("{stem}_summary.csv"))
                 .is_file()
-        }) && plan
-            .spec
-            .out_dir
-            .join(format!("{stem}_summary.csv"))
-            .is_file()
     });
     if groups.is_empty() && filled == 0 && resumed.is_none() && !plan.spec.fresh && on_disk {
         let mut tables = Vec::new();
@@ -926,22 +928,23 @@ pub fn run(plan: &Plan, cache: &RepCache) -> Result<RunResults> {
                 .expect("a group's phases come from table rows");
             let (recs, pair_cost) = match &trained {
                 Ok(tr) => evaluate_pair(plan, t, row, inf, tr, g.seed),
-                Err(e) => (plan
-                    .suites
-                    .iter()
-                    .map(|(s, _)| {
-                        Record::empty(
-                            t,
-                            row,
-                            g.seed,
-                            &s.name,
-                            s.tasks.len(),
-                            Status::Failed(format!("training {}: {e}", g.learner.name)),
-                            &plan.provenance,
-                        )
-                    })
-                    .collect(),
-                    cost::PairCost::default()),
+                Err(e) => (
+                    plan.suites
+                        .iter()
+                        .map(|(s, _)| {
+                            Record::empty(
+                                t,
+                                row,
+                                g.seed,
+                                &s.name,
+                                s.tasks.len(),
+                                Status::Failed(format!("training {}: {e}", g.learner.name)),
+                                &plan.provenance,
+                            )
+                        })
+                        .collect(),
+                    cost::PairCost::default(),
+                ),
             };
             let labels = pair_labels(plan, g.learner.name, inf.name);
             let first = group_cost.is_empty();

@@ -662,13 +662,20 @@ pub fn render_committed(grid: &Grid, out: &Path, template: &Path) -> Result<Stri
         crate::io::read_input(&out.join(name), crate::io::MAX_INPUT_BYTES)
     };
     let origin = out.join("summary.csv").display().to_string();
-    let lines: Vec<SummaryLine> = crate::io::CsvReader::new(&origin).deserialize(&read("summary.csv")?)?;
+    let lines: Vec<SummaryLine> =
+        crate::io::CsvReader::new(&origin).deserialize(&read("summary.csv")?)?;
     let origin = out.join("temporal_distances.csv").display().to_string();
     let temporal: Vec<super::temporal::DistanceStats> =
         crate::io::CsvReader::new(&origin).deserialize(&read("temporal_distances.csv")?)?;
     let coverage = read_coverage(grid, out)?;
     let pending = pending_cells(grid, out);
-    render_notes(&crate::io::read_text(template)?, &lines, &temporal, &coverage, &pending)
+    render_notes(
+        &crate::io::read_text(template)?,
+        &lines,
+        &temporal,
+        &coverage,
+        &pending,
+    )
 }
 
 /// The grid's cells that have not finished (no `per_task.csv` in `out`).

@@ -65,7 +65,11 @@ impl Cfb {
     /// VC-FB with FB's params `fb` (transition batches: `sweep_latents` is ignored).
     pub fn with_fb(params: CfbParams, fb: FbParams) -> Result<Self> {
         if !(params.alpha > 0.0 && params.alpha.is_finite()) {
-            return Err(Error::param("cfb", "alpha", "must be > 0 (alpha = 0 is FB)"));
+            return Err(Error::param(
+                "cfb",
+                "alpha",
+                "must be > 0 (alpha = 0 is FB)",
+            ));
         }
         fb.validate()?;
         Ok(Cfb {
@@ -91,9 +95,11 @@ impl crate::profile::FromParams for Cfb {
 impl Learner for Cfb {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
         let mut snapshots = Vec::new();
-        let mut rep = self.core.fit(ctx, &curve_steps(self.core.params.steps), &mut |s, r| {
-            snapshots.push((s, r.clone()))
-        })?;
+        let mut rep = self
+            .core
+            .fit(ctx, &curve_steps(self.core.params.steps), &mut |s, r| {
+                snapshots.push((s, r.clone()))
+            })?;
         rep.checkpoints = snapshots;
         Ok(Box::new(rep))
     }

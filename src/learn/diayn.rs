@@ -255,9 +255,7 @@ fn soft_q(data: &Dataset, q: &mut Mat<f64>, reward: &[f64], alpha: f64, gamma: f
 }
 
 fn soft_value(data: &Dataset, q: &Mat<f64>, s: usize, alpha: f64) -> f64 {
-    let acts: Vec<usize> = (0..N_ACTIONS)
-        .filter(|&a| data.seen(s, a))
-        .collect();
+    let acts: Vec<usize> = (0..N_ACTIONS).filter(|&a| data.seen(s, a)).collect();
     if acts.is_empty() {
         return 0.0;
     }

@@ -113,7 +113,6 @@ use crate::policy::Policy;
 use crate::tasks::Task;
 use faer::Mat;
 
-
 /// The FB learner.
 #[derive(Clone, Debug)]
 pub struct FbLearner {
@@ -127,7 +126,6 @@ impl crate::profile::FromParams for FbLearner {
         Ok(FbLearner { params })
     }
 }
-
 
 pub use crate::numerics::fb_core::{
     FbCore, FbParams, FbRep, fb_loss, fb_loss_weighted, next_state_marginal,
@@ -160,7 +158,6 @@ impl Learner for FbLearner {
         Ok(Box::new(rep))
     }
 }
-
 
 impl FbRep {
     /// `z = sum_s' rho(s') r(s') B(s')`, rescaled to norm `sqrt(d)`.

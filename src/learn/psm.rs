@@ -36,7 +36,7 @@
 //! the best rank-`d` fit (quick `K = 128`: mean codebook error 0.47; default `K = 512`: 0.62).
 //! `steps > 0` adds full-batch Adam steps on [`psm_loss`] with Polyak targets (`tau`) from
 //! there (default 0: the targets of step 1 are already the loss's fixed point per code).
-//! Cost: quick 0.7 s, default 2-4 s per seed on one core.
+//! Its training cost per seed is in each run's `cost.csv`.
 //!
 //! The previous version trained from a random start with 200/2000 Adam steps and `tau = 0.01`:
 //! a target network that moves 1% per step performs only ~20 Bellman backups in 2000 steps
@@ -67,27 +67,15 @@
 //! rounds rows with residual above 0.1 are dropped from the working set, so it stays near the
 //! few rows that bind; the full program gives the same optimum (tested).
 //!
-//! Cost (issue 10, item 3; measured, `examples/psm_lp_profile.rs`, held-out seed 7, release,
-//! one thread, every 6th task). With the previous settings (2048 initial rows, clarabel every
-//! round) a task took 365 ms, of which clarabel's solve was 315 ms (86%; its setup 27 ms,
-//! building the matrices 8 ms, the residual checks over all rows 14 ms), and the first round
-//! with 2048 rows alone about 110-190 ms (~7 ms per interior-point iteration). Two causes:
-//! * every row is an exact 5-fold duplicate: `M(s, a, s+)` depends on `(s, a)` only through
-//!   the next state `s'`, and each free cell is the next state of exactly 5 pairs (stay, and on
-//!   each side the neighbour moving in or `s'` bumping into the wall), so the 23,120 rows are
-//!   4,624 distinct constraints and every optimum had 250 = 5 x 50 tight rows. Row generation
-//!   now takes one row per duplicate class per round ([`PsmRep::lp_class`],
-//!   [`lp::solve_rowgen_grouped`]; the stopping rule still checks every row);
-//! * clarabel's sparse factorisation of the dense `rows x 50` block costs about 4 us per row
-//!   and iteration. Each round now goes to a dense primal-dual interior point on the `50 x 50`
-//!   normal equations ([`lp::solve_dense`], clarabel as fallback when it does not converge,
-//!   e.g. with the ball active), about 3x faster per round on the same rows.
-//!
-//! With both and 512 initial rows: median 38 ms against 365 ms for the previous settings in
-//! the same run (40 tasks, load average ~10 on 2 cores), 5.5 rounds, about 128 rows in the
-//! last program, the same optimum (largest relative difference of the value 1.4e-10). Seeding
-//! the working set with the rows nearest the origin (task-independent) was no faster: the
-//! tight rows differ between tasks (union of 3,045 rows over 21 tasks, none shared by all).
+//! Two facts keep the program small: every row is an exact 5-fold duplicate (`M(s, a, s+)`
+//! depends on `(s, a)` only through the next state `s'`, and each free cell is the next state
+//! of exactly 5 pairs), so row generation takes one row per duplicate class per round
+//! ([`PsmRep::lp_class`], [`lp::solve_rowgen_grouped`]; the stopping rule still checks every
+//! row); and each round goes to a dense primal-dual interior point on the `50 x 50` normal
+//! equations ([`lp::solve_dense`]), clarabel being the fallback when it does not converge (e.g.
+//! with the ball active). The full program gives the same optimum (tested). The cost of the
+//! previous and the present settings is measured side by side by `examples/psm_lp_profile.rs`
+//! and, per task, in `results/inference_cost.csv`.
 //!
 //! State features (for `sf`/`rl`): `phi_state(s+) = U_d Sigma_d`, the top-`d` left singular
 //! vectors (scaled) of the `68 x (340 (d + 1))` matrix whose row `s+` lists `phi(., ., s+)`
@@ -162,8 +150,8 @@
 //! ([`PsmRep::ceiling_span`]). The centre (`w = 0`, the code-averaged policy's measure) is
 //! feasible, so on the full-coverage table the program is never empty. It is not an upper bound
 //! on the row (accuracy is not monotone in the objective). The span-free limit is the
-//! `psm-exact` row (the optimum). The program has about 23,000 occupancy variables and takes
-//! seconds a task, so the tables report no PSM ceiling (—); `examples/psm_ceiling_probe.rs`
+//! `psm-exact` row (the optimum). The program has about 23,000 occupancy variables, too slow to
+//! solve for every task of a run, so the tables report no PSM ceiling (—); `examples/psm_ceiling_probe.rs`
 //! measures it and `tests/ceilings.rs` checks it against the row on a sample of tasks.
 //!
 //! # Learning curve
@@ -172,8 +160,7 @@
 //! is over the resource it does consume, the codebook: closed-form fits from the first
 //! `K j / 8` codes (`j = 1..8`, at least `d` codes; [`curve_codebook_sizes`]), each scored on
 //! the curve subset of tasks like the TD rows' snapshots. The seven extra fits run inside
-//! `train` and count in the row's `train_s` (default profile: about 6.5 s a seed, against
-//! 1.5-2.6 s before the curve existed).
+//! `train` and count in the row's `train_s`.
 //!
 //! # Deviations
 //!
@@ -190,8 +177,8 @@ use crate::contract::capabilities;
 use crate::contract::{
     Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
 };
-use crate::env::N_ACTIONS;
 use crate::data::Dataset;
+use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Adam;
 use crate::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
@@ -615,7 +602,12 @@ impl CountedModel {
         );
         for &s in &free {
             for a in 0..N_ACTIONS {
-                p.push(data.p_hat(s, a).into_iter().map(|(t, q)| (index[t], q)).collect());
+                p.push(
+                    data.p_hat(s, a)
+                        .into_iter()
+                        .map(|(t, q)| (index[t], q))
+                        .collect(),
+                );
                 counts.push(
                     data.counts(s, a)
                         .iter()
@@ -711,7 +703,8 @@ impl CountedModel {
                         let r = val(row, j, z) - gamma * tv;
                         sq += self.rho[j] * r * r;
                     }
-                    loss += c / (self.total * k as f64) * (0.5 * sq - (1.0 - gamma) * val(row, t, z));
+                    loss +=
+                        c / (self.total * k as f64) * (0.5 * sq - (1.0 - gamma) * val(row, t, z));
                 }
             }
         }
@@ -832,13 +825,16 @@ impl PsmLearner {
         let mut next_col = vec![0; n_rows];
         for (i, &s) in free.iter().enumerate() {
             for a in 0..N_ACTIONS {
-                let t = data.sole_next(s, a).filter(|&t| index[t] != usize::MAX).ok_or_else(|| {
-                    Error::Failed(format!(
-                        "psm: not implemented on this dataset: its table needs every action of \
+                let t = data
+                    .sole_next(s, a)
+                    .filter(|&t| index[t] != usize::MAX)
+                    .ok_or_else(|| {
+                        Error::Failed(format!(
+                            "psm: not implemented on this dataset: its table needs every action of \
                          every dataset state seen, with one successor among the dataset's states \
                          ((state {s}, action {a}) is not)"
-                    ))
-                })?;
+                        ))
+                    })?;
                 next_col[i * N_ACTIONS + a] = index[t];
             }
         }
@@ -1294,10 +1290,8 @@ impl NativeInference for PsmRep {
         let (pi, m) = self.policy_and_measure(&z, task);
         let centre = self.predicted_measure(&vec![0.0; self.d]);
         let mut out = Inferred::new(pi, self.d).with_measure(m);
-        out.probe_policies.push((
-            "psm_centre",
-            self.greedy_seen(&centre, &task.reward),
-        ));
+        out.probe_policies
+            .push(("psm_centre", self.greedy_seen(&centre, &task.reward)));
         Ok(out)
     }
     /// No ceiling in the tables: the exact-learning limit (module doc, Ceiling) costs seconds a

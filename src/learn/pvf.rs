@@ -430,14 +430,24 @@ impl PvfRep {
             ctx.gamma,
         )?);
         let acc = |pi: &Policy| crate::ceiling::accuracy_on(ctx.env, pi, &optimal);
-        let projected = crate::ceiling::projected_q_policy(ctx.env, &self.phi, &task.reward, ctx.gamma)?;
+        let projected =
+            crate::ceiling::projected_q_policy(ctx.env, &self.phi, &task.reward, ctx.gamma)?;
         let truth = Dataset::full_coverage(ctx.env);
         let n_s = self.phi.nrows();
         let mut pi = Mat::from_fn(n_s, N_ACTIONS, |_, _| 1.0 / N_ACTIONS as f64);
         let mut seen: Vec<Vec<usize>> = Vec::new();
         let mut best: Option<(usize, f64, Policy)> = None;
         for it in 1..=self.params.max_iters.max(CEILING_LSPI_ITERS) {
-            let ev = lstdq(&truth, &self.phi, &pi, &task.reward, ctx.gamma, self.params.ridge, self.params.rcond, false)?;
+            let ev = lstdq(
+                &truth,
+                &self.phi,
+                &pi,
+                &task.reward,
+                ctx.gamma,
+                self.params.ridge,
+                self.params.rcond,
+                false,
+            )?;
             let next = policy::greedy(&ev.q);
             let a = acc(&next);
             if best.as_ref().is_none_or(|b| a > b.1) {

@@ -10,9 +10,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
 use crate::numerics::cells::{onehot, to_f64};
-use crate::numerics::forward::{
-    ForwardNet, check_lr, check_train_gamma, scheduled_lr, sweep_rows,
-};
+use crate::numerics::forward::{ForwardNet, check_lr, check_train_gamma, scheduled_lr, sweep_rows};
 use crate::numerics::measure_loss::{
     normalise_rows, normalise_rows_backward, ortho_loss, sweep_loss, value_conservative_penalty,
 };
@@ -38,10 +36,8 @@ use rand::rngs::StdRng;
 /// * a cosine decay to 1e-5 at the same 3000 steps lost: 0.738 / 0.735;
 /// * `hidden` (held-out seeds 5-8, every committed task, mean goal / RNI): 128 (the previous
 ///   default) 0.829 / 0.803, 192 0.865 / 0.812, 256 0.882 / 0.793; the width buys the
-///   precision of `F^T z` that the goal tasks' far states need. 192 costs about 1.2x the
-///   training time of 128 (quiet machine, held-out seed 9, two runs each: 38.5 / 43.3 s
-///   against 46.9 / 53.7 s; seed 9 scored 0.830 / 0.773 -> 0.851 / 0.784); 256 took about
-///   1.8x on a shared machine. At 192, `train_gamma`
+///   precision of `F^T z` that the goal tasks' far states need. 192's training cost against 128
+///   is measured by `urlab bench` and `cost.csv`, not stated here. At 192, `train_gamma`
 ///   0.945 (the smallest discount whose optimal policies keep >= 0.999 of the RNI accuracy at
 ///   0.99) gave 0.859 / 0.818, within noise of 0.95; 0.93 trades goal for RNI (256: 0.858 /
 ///   0.831) but its optimal policies fall below that criterion (0.99897). The trade-off along
@@ -293,11 +289,12 @@ impl FbCore {
             bnet,
             rng,
         };
-        let table = if p.sweep_latents > 0 && ctx.data.minibatch.is_none() && self.conservative == 0.0 {
-            StateTable::try_new(ctx.data)
-        } else {
-            None
-        };
+        let table =
+            if p.sweep_latents > 0 && ctx.data.minibatch.is_none() && self.conservative == 0.0 {
+                StateTable::try_new(ctx.data)
+            } else {
+                None
+            };
         let rho = next_state_marginal(ctx.data);
         let mut last = 0.0;
         for step in 0..p.steps {
@@ -361,10 +358,10 @@ impl FbCore {
         let (d, n_states) = (p.d, ctx.data.n_states);
         let full = ctx.data.minibatch.is_none() && p.batch >= ctx.data.len();
         let n = if full {
-                    ctx.data.len()
-                } else {
-                    ctx.data.minibatch.unwrap_or(p.batch)
-                };
+            ctx.data.len()
+        } else {
+            ctx.data.minibatch.unwrap_or(p.batch)
+        };
         let idx: Vec<usize> = if full {
             (0..n).collect()
         } else {

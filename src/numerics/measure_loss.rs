@@ -117,7 +117,9 @@ pub fn value_conservative_penalty(q: &[Mat<f64>], a: &[usize]) -> (f64, Vec<Mat<
         let inv = 1.0 / n as f64;
         let mut g = Mat::<f64>::zeros(n, na);
         for i in 0..n {
-            let m = (0..na).map(|b| qk[(i, b)]).fold(f64::NEG_INFINITY, f64::max);
+            let m = (0..na)
+                .map(|b| qk[(i, b)])
+                .fold(f64::NEG_INFINITY, f64::max);
             let z: f64 = (0..na).map(|b| (qk[(i, b)] - m).exp()).sum();
             pen += inv * (m + z.ln() - qk[(i, a[i])]);
             for b in 0..na {

@@ -156,4 +156,3 @@ pub fn light_profile() -> Profile {
     }
     p
 }
-
