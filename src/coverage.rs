@@ -12,6 +12,10 @@
 //!   infinite when `pi*` visits an unseen pair (`d > 1e-12` where `mu = 0`). Per suite, the
 //!   median of `C` over its tasks and the fraction of tasks with `C` finite.
 //!
+//!   The same ratio for the optimal policy kept inside the data ([`seen_optimal_policy`]:
+//!   uniform over the *seen* optimal actions where a state has one) is finite more often; the
+//!   settings sweep plots regret against it.
+//!
 //! * The exact overestimation of a value head at unseen free pairs,
 //!   `max_{(s,a) unseen} (Q_hat(s, a) - Q*(s, a))` ([`unseen_overestimation`]); the lab
 //!   reports its mean over a suite's tasks as the diagnostic `unseen_overestimation` of the
@@ -82,6 +86,30 @@ pub fn optimal_set_policy(env: &GridWorld, r: &[f64], gamma: f64) -> Result<Mat<
             _ => 0.0,
         }
     }))
+}
+
+/// An optimal policy kept inside the data where it can be: at each state uniform over the
+/// optimal actions in `optimal` that the dataset has seen, or over the whole optimal set where
+/// it has seen none of them. Every mixture of optimal actions is optimal, so this is an optimal
+/// policy; its concentrability is finite exactly when, along its own occupancy, every state has
+/// a seen optimal action (the single-policy coverage of offline RL theory, for this policy).
+pub fn seen_optimal_policy(
+    env: &GridWorld,
+    data: &Dataset,
+    optimal: &[[bool; N_ACTIONS]],
+) -> Mat<f64> {
+    Mat::from_fn(env.n_states(), N_ACTIONS, |s, a| {
+        let seen = (0..N_ACTIONS)
+            .filter(|&b| optimal[s][b] && data.seen(s, b))
+            .count();
+        let all = optimal[s].iter().filter(|&&b| b).count();
+        match (seen, all) {
+            (_, 0) => 1.0 / N_ACTIONS as f64,
+            (0, k) if optimal[s][a] => 1.0 / k as f64,
+            (k, _) if k > 0 && optimal[s][a] && data.seen(s, a) => 1.0 / k as f64,
+            _ => 0.0,
+        }
+    })
 }
 
 /// `C = max d^pi(s, a) / mu(s, a)` (infinite when `pi` visits an unseen pair).

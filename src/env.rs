@@ -572,6 +572,18 @@ impl GridWorld {
     pub fn is_terminal(&self, s: usize) -> bool {
         self.terminal[s]
     }
+    /// The state reward that delivers `r` on arrival at `s`: `r` itself, except on a terminal
+    /// cell, whose reward is received once, on arrival (the episode ends there; the same
+    /// meaning for task suites and multi-objective problems). Over the terminal cell's
+    /// absorbing self-loop a state reward recurs every step, so the reward received once is
+    /// the state reward `(1 - gamma) r`, whose discounted sum is exactly `r`.
+    pub fn arrival_reward(&self, s: usize, r: f64, gamma: f64) -> f64 {
+        if self.terminal[s] {
+            (1.0 - gamma) * r
+        } else {
+            r
+        }
+    }
     /// The start cell `S`, if the map has one.
     pub fn start(&self) -> Option<usize> {
         self.start
@@ -609,9 +621,8 @@ impl GridWorld {
     }
     /// Dense transition matrix P, `(S*A) x S`, row `s * A + a`, following the slip. Wall rows
     /// are self-loops so that every row is a distribution; terminal rows are self-loops too
-    /// (absorbing). Under state rewards on arrival a terminal cell's reward recurs every step,
-    /// so a reward meant once on arrival, `R_T`, is the state reward `(1 - gamma) R_T` (its
-    /// discounted sum).
+    /// (absorbing). Under state rewards on arrival a terminal cell's reward would recur every
+    /// step; the lab receives it once ([`GridWorld::arrival_reward`]).
     pub fn transition_matrix(&self) -> Mat<f64> {
         let s_n = self.n_states();
         let mut p = Mat::zeros(s_n * N_ACTIONS, s_n);

@@ -9,6 +9,11 @@
 //!   the 20% where it is lowest, 0 elsewhere (the empirical-quantile thresholds that the paper's
 //!   expectile/quantile regression estimates). With 68 free cells that is 14 cells each way.
 //!
+//! On a map with terminal cells `T` a task's reward on `T` is received once, on arrival (the
+//! episode ends there), as in the multi-objective problems: [`Suite::on_map`] turns it into
+//! the state reward `(1 - gamma) r(T)` ([`GridWorld::arrival_reward`]) before any consumer
+//! reads it (the lab's plan, `urlab oracle`); on maps without `T` it changes nothing.
+//!
 //! Suites are CSV files: a header `task,0,1,...,S-1`, then one row per task, its name and
 //! `r(s)` for every cell. `urlab tasks` regenerates `tasks/goal.csv` and `tasks/rni.csv` byte
 //! for byte from [`RNI_SEED`].
@@ -82,6 +87,19 @@ impl Suite {
             name: self.name.clone(),
             tasks,
         }
+    }
+}
+
+impl Suite {
+    /// The suite's rewards as state rewards on `env` at `gamma`: a reward on a terminal cell is
+    /// received once, on arrival ([`GridWorld::arrival_reward`]); other cells unchanged.
+    pub fn on_map(mut self, env: &GridWorld, gamma: f64) -> Suite {
+        for t in &mut self.tasks {
+            for (s, r) in t.reward.iter_mut().enumerate() {
+                *r = env.arrival_reward(s, *r, gamma);
+            }
+        }
+        self
     }
 }
 

@@ -427,6 +427,75 @@ fn finding8_ccs_at_gamma_1_refuses_unreachable_terminals_and_unbounded_returns()
     assert!(!out.exists(), "a refused front was written");
 }
 
+/// Finding 9: a reward on a terminal cell means the same everywhere, received once on arrival:
+/// on `#S.T#` with reward 1 on `T`, `oracle`'s Q*(S, right) and `ccs`'s V(S) are both gamma
+/// (two steps to `T`, the reward on the second), not gamma / (1 - gamma).
+#[test]
+fn finding9_a_terminal_reward_is_received_once_by_oracle_and_ccs_alike() {
+    let (map, mo_tasks) = mo_files("terminal", "#S.T#", |c| {
+        if c == 'T' { (1.0, 0.0) } else { (0.0, 0.0) }
+    });
+    let n = 15;
+    let t = 5 + 3;
+    let mut suite = format!(
+        "task,{}\nt,",
+        (0..n).map(|i| i.to_string()).collect::<Vec<_>>().join(",")
+    );
+    suite.push_str(
+        &(0..n)
+            .map(|i| if i == t { "1" } else { "0" })
+            .collect::<Vec<_>>()
+            .join(","),
+    );
+    suite.push('\n');
+    let tasks = tmp("terminal_task.csv");
+    std::fs::write(&tasks, suite).unwrap();
+    let oracle = tmp("terminal_oracle.csv");
+    let out = run(&[
+        "oracle",
+        "--map",
+        s(&map),
+        "--tasks",
+        s(&tasks),
+        "--out",
+        s(&oracle),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&oracle).unwrap();
+    // S is cell 6 (row 1, col 1); right is action 4.
+    let q: f64 = text
+        .lines()
+        .find(|l| l.starts_with("t,6,4,"))
+        .and_then(|l| l.split(',').nth(3))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((q - 0.99).abs() < 1e-9, "oracle Q*(S, right) = {q}");
+    let front = tmp("terminal_ccs.csv");
+    let out = run(&[
+        "ccs",
+        "--map",
+        s(&map),
+        "--tasks",
+        s(&mo_tasks),
+        "--out",
+        s(&front),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = std::fs::read_to_string(&front).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "v_a").unwrap();
+    let v = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(col).unwrap().parse::<f64>().unwrap())
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(
+        (v - q).abs() < 1e-9,
+        "ccs V(S) = {v}, oracle Q*(S, right) = {q}"
+    );
+}
+
 #[test]
 fn finding10_task_headers_named_task_are_headers() {
     let n = 121;

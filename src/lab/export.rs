@@ -111,7 +111,7 @@ pub fn oracle(
     check_output(out)?;
     check_gamma(gamma)?;
     let env = GridWorld::from_map_or_four_room(map)?.with_slip(slip)?;
-    let suite = tasks::read_csv(tasks_csv, env.n_states())?;
+    let suite = tasks::read_csv(tasks_csv, env.n_states())?.on_map(&env, gamma);
     match format {
         Format::Csv => oracle_csv(&env, &suite, gamma)?.write_to(out)?,
         Format::Npy => {

@@ -32,6 +32,7 @@ pub mod journal;
 pub mod morl;
 pub mod probes;
 pub mod provenance;
+pub mod regret;
 pub mod report;
 pub mod stats;
 pub mod sweep;
@@ -180,7 +181,8 @@ impl Plan {
         let goal = tasks::goal_subset_for(&env, &goal, spec.profile.goal_tasks);
         let rni = rni.subset(spec.profile.rni_tasks);
         let mut suites = Vec::new();
-        for (mut suite, name) in [(goal, "goal"), (rni, "rni")] {
+        for (suite, name) in [(goal, "goal"), (rni, "rni")] {
+            let mut suite = suite.on_map(&env, spec.gamma);
             suite.name = name.into();
             let truths = suite
                 .tasks

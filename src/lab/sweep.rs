@@ -23,7 +23,8 @@
 //! the cell has finished: a cell with a `per_task.csv` is done and is skipped unless `--fresh`;
 //! `--cells a,b` runs only those cells (any cell can be rerun alone, and cells can be spread over
 //! machines into one output folder). `report` reads every finished cell and writes
-//! `<out>/summary.csv`, `<out>/settings.md` and `<out>/figures/settings_<axis>.svg`.
+//! `<out>/summary.csv`, `<out>/settings.md` and `<out>/figures/settings_<axis>.svg`, and, for a
+//! grid with a `coverage` axis, the regret-against-concentrability scatter ([`super::regret`]).
 //!
 //! Statistics ([`super::stats`]): per (cell, row, suite) the interquartile mean over the
 //! (seed, task) scores with its 95 % stratified-bootstrap interval, beside the mean ± s.e. over
@@ -549,6 +550,10 @@ pub fn report(
             )?;
             written.push(path);
         }
+    }
+    // Regret against concentrability, for a grid that varies the dataset's coverage.
+    if axes(grid).iter().any(|a| a == "coverage") {
+        written.extend(super::regret::write(grid, out, gamma)?);
     }
     Ok(written)
 }

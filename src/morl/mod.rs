@@ -7,8 +7,9 @@
 //! A [`MoProblem`] is a map plus `m` objectives: one reward vector `R(s+) in R^m` per cell,
 //! received on arrival at `s+` (the lab's state-reward convention). On a terminal cell `T`
 //! (absorbing, `env`) the vector is received once, on arrival; under the lab's state-reward
-//! convention this is the state reward `(1 - gamma) R(T)` ([`MoProblem::state_rewards`]), whose
-//! discounted sum over the absorbing self-loop is exactly `R(T)`. The value vector of a policy is
+//! convention this is the state reward `(1 - gamma) R(T)` ([`crate::env::GridWorld::arrival_reward`],
+//! the meaning task suites share), whose discounted sum over the absorbing self-loop is exactly
+//! `R(T)`. The value vector of a policy is
 //! `v^pi = sum_s mu(s) V^pi(s)` per objective, with `mu` the map's start cell `S` (one-hot) or,
 //! without one, uniform over free non-terminal cells (the lab's `J`). For a weight `w` on the
 //! simplex, `v_w^pi = v^pi . w`.
@@ -172,14 +173,7 @@ impl MoProblem {
         (0..self.m())
             .map(|k| {
                 (0..self.env.n_states())
-                    .map(|s| {
-                        let r = self.rewards[s][k];
-                        if self.env.is_terminal(s) {
-                            (1.0 - gamma) * r
-                        } else {
-                            r
-                        }
-                    })
+                    .map(|s| self.env.arrival_reward(s, self.rewards[s][k], gamma))
                     .collect()
             })
             .collect()
