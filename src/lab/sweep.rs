@@ -458,6 +458,34 @@ pub fn markdown(grid: &Grid, lines: &[SummaryLine], title: &str) -> String {
     md
 }
 
+/// The compute each finished cell took: the CPU-seconds of its (learner, inference, seed)
+/// pairs, summed from the cell's `cost.csv` (training, inference phases, evaluation, ceilings,
+/// curves; the threads' own CPU time, so meaningful on a shared machine), and the total.
+fn cost_markdown(grid: &Grid, out: &Path) -> String {
+    let mut md = String::from(
+        "\n## Compute per cell\n\nCPU-seconds of the cell's (learner, inference, seed) pairs, \
+         summed from its `cost.csv` (the pairs run on every core, so the wall time on `n` cores \
+         is at least the sum over `n`). A cell not run yet shows `—`.\n\n| cell | CPU-s |\n|---|---|\n",
+    );
+    let mut total = 0.0;
+    for c in &grid.cells {
+        let rows = super::cost::read(&out.join(&c.name));
+        let cpu: f64 = rows
+            .iter()
+            .filter(|r| r.part == "pair")
+            .filter_map(|r| r.total_s)
+            .sum();
+        if per_task_path(out, c).exists() && !rows.is_empty() {
+            total += cpu;
+            md.push_str(&format!("| {} | {cpu:.0} |\n", c.name));
+        } else {
+            md.push_str(&format!("| {} | — |\n", c.name));
+        }
+    }
+    md.push_str(&format!("| all finished cells | {total:.0} |\n"));
+    md
+}
+
 /// One figure series: a row's IQM with its interval at each x of an axis.
 pub type Band = (String, Vec<(f64, f64, f64, f64)>);
 
@@ -513,7 +541,9 @@ pub fn report(
     crate::io::write_csv(&summary, &lines)?;
     written.push(summary);
     let md = out.join("settings.md");
-    crate::io::write_atomic(&md, markdown(grid, &lines, title).as_bytes())?;
+    let mut text = markdown(grid, &lines, title);
+    text.push_str(&cost_markdown(grid, out));
+    crate::io::write_atomic(&md, text.as_bytes())?;
     written.push(md);
     let temporal_path = out.join("temporal_distances.csv");
     let temporal = temporal_distances(gamma)?;
@@ -696,6 +726,7 @@ pub fn pending_cells(grid: &Grid, out: &Path) -> Vec<String> {
 /// line's field (`iqm`, `ci_lo`, `ci_hi`, `mean`, `se`), every
 /// `{{temporal|dynamics|distance|field}}` a field of [`temporal_distances`] and every
 /// `{{coverage|cell|suite|field}}` the mean over seeds of a field of the cell's `coverage.csv`,
+/// every `{{paper|row|suite}}` the paper's value of a Table 3/4 row (`goal`, `rni`, `overall`),
 /// printed with three decimals (`inf` for an infinite value); a placeholder of a cell in
 /// `pending` (a grid cell that has not finished) renders as `not run`; any other text is kept. A placeholder that names nothing is an error naming it,
 /// so every number the notes quote comes from the CSVs.
@@ -754,6 +785,20 @@ fn lookup(
         ))
     };
     match parts.as_slice() {
+        ["paper", row, suite] => {
+            let cell = [TableId::Three, TableId::Four]
+                .iter()
+                .flat_map(|t| t.rows())
+                .find(|r| r.label == *row)
+                .and_then(|r| r.paper)
+                .ok_or_else(missing)?;
+            match *suite {
+                "goal" => Ok(cell.goal),
+                "rni" => Ok(cell.rni),
+                "overall" => Ok(cell.overall),
+                _ => Err(missing()),
+            }
+        }
         ["temporal", dynamics, distance, field] => {
             let t = temporal
                 .iter()
