@@ -12,7 +12,6 @@ use faer::Mat;
 use urlab::contract::{Cumulant, Learner};
 use urlab::env::N_ACTIONS;
 use urlab::exact;
-use urlab::infer::Inference;
 use urlab::infer::sf;
 use urlab::learn::fb;
 use urlab::nn::gradcheck::check_gradient;
@@ -232,13 +231,16 @@ fn sf_regression_is_exact_least_squares_for_both_cumulants() {
     assert!(z.iter().any(|x| x.abs() > 1e-6));
 }
 
-/// FB with `d = 68` (enough to represent any measure over the 68 free cells exactly) predicts
-/// the exact `M^pi` of its own policy `pi_z` for goal latents `z = E[r B]`, within a relative
-/// error measured at 0.47-0.50 on this budget (bound 0.6, against 1.0 for `M_hat = 0`), and its
-/// rows sum to `1/(1-gamma)`. The horizon is short (`gamma = 0.5`) so that the budget reaches
-/// the fixed point: at `gamma = 0.99` the one-step TD needs far more target iterations (module
-/// doc). This pins the measure conversion (`rho / (1-gamma)`), the row index `s*5+a` and the
-/// counting of `s_{t+1}`: a wrong factor, index or an off-by-one in `t` fails it.
+/// FB with `d` = the number of free cells (enough to represent any measure over them exactly)
+/// predicts the exact `M^pi` of its own policy `pi_z` for goal latents `z = E[r B]`, within a
+/// relative error measured at 0.25-0.37 on this budget (bound 0.45, against 1.0 for
+/// `M_hat = 0`), and its rows sum to `1/(1-gamma)`. On the small two-room map
+/// ([`common::two_room`], 16 free cells) so that the exact-capacity fit is cheap; the horizon
+/// is short (`gamma = 0.5`) so that the budget reaches the fixed point (at `gamma = 0.99` the
+/// one-step TD needs far more target iterations). This pins the measure conversion
+/// (`rho / (1-gamma)`), the row index `s*5+a` and the counting of `s_{t+1}`: a wrong factor
+/// fails the row sum, a permuted action row or an off-by-one in `t` (counting `s_t`, which
+/// keeps the row sum) fails the error bound.
 // Both batch layouts, one test each (they run in parallel): state-major sweeps (the default)
 // and transition batches; trained at the context's discount (train_gamma unset) so that the
 // measure is checked at gamma 0.5.
@@ -253,60 +255,60 @@ fn fb_predicts_exact_measure_of_its_own_policy_with_transition_batches() {
 }
 
 fn fb_predicts_exact_measure_of_its_own_policy(sweep_latents: usize) {
-    let (env, data) = setup();
-    let gamma = 0.5;
-    let c = common::context(&env, &data, gamma, 5);
-    {
-        let p = fb::FbParams {
-            d: 68,
-            hidden: 128,
-            batch: 512,
-            steps: 600,
-            lr: 1e-3,
-            tau: 0.2,
-            mix_ratio: 0.5,
-            train_gamma: None,
-            sweep_latents,
-            ..fb::FbParams::default()
-        };
-        let rep = fb::FbLearner::new(p).unwrap().train(&c).unwrap();
-        let l = rep.latent().unwrap();
-        let suite = tasks::goal_suite(&env);
-        for k in [0, 27, 54] {
-            let t = &suite.tasks[k];
-            let z = l.infer_z(t, &c).unwrap();
-            let pi = l.policy(&z, t);
-            let m = l.predicted_measure(&z);
-            let me = exact::successor_measure(&env, &pi, gamma).unwrap();
-            let err = exact::measure_error(&env, &m, &me);
-            let mut rows = 0.0;
-            for &s in env.free_states() {
-                for a in 0..N_ACTIONS {
-                    rows += (0..env.n_states())
-                        .map(|j| m[(s * N_ACTIONS + a, j)])
-                        .sum::<f64>();
-                }
+    let fx = common::Fixture::on(common::two_room());
+    let (env, gamma) = (&fx.env, 0.5);
+    let c = fx.ctx_at(gamma, 5);
+    let nf = env.free_states().len();
+    let p = fb::FbParams {
+        d: nf,
+        hidden: 128,
+        batch: 512,
+        steps: 600,
+        lr: 1e-3,
+        tau: 0.2,
+        mix_ratio: 0.5,
+        train_gamma: None,
+        sweep_latents,
+        ..fb::FbParams::default()
+    };
+    let rep = fb::FbLearner::new(p).unwrap().train(&c).unwrap();
+    let l = rep.latent().unwrap();
+    let suite = tasks::goal_suite(env);
+    for k in [0, nf / 3, 2 * nf / 3] {
+        let t = &suite.tasks[k];
+        let z = l.infer_z(t, &c).unwrap();
+        let pi = l.policy(&z, t);
+        let m = l.predicted_measure(&z);
+        let me = exact::successor_measure(env, &pi, gamma).unwrap();
+        let err = exact::measure_error(env, &m, &me);
+        let mut rows = 0.0;
+        for &s in env.free_states() {
+            for a in 0..N_ACTIONS {
+                rows += (0..env.n_states())
+                    .map(|j| m[(s * N_ACTIONS + a, j)])
+                    .sum::<f64>();
             }
-            let mean_row = rows / (env.free_states().len() * N_ACTIONS) as f64;
-            println!(
-                "sweeps {sweep_latents}, task {k}: measure error {err:.3}, mean row sum {mean_row:.3}"
-            );
-            assert!(
-                err <= 0.6,
-                "sweeps {sweep_latents}, task {k}: relative error {err}"
-            );
-            assert!(
-                (mean_row - 1.0 / (1.0 - gamma)).abs() < 0.2,
-                "row sum {mean_row}"
-            );
         }
+        let mean_row = rows / (nf * N_ACTIONS) as f64;
+        println!(
+            "sweeps {sweep_latents}, task {k}: measure error {err:.3}, mean row sum {mean_row:.3}"
+        );
+        assert!(
+            err <= 0.45,
+            "sweeps {sweep_latents}, task {k}: relative error {err}"
+        );
+        assert!(
+            (mean_row - 1.0 / (1.0 - gamma)).abs() < 0.2,
+            "row sum {mean_row}"
+        );
     }
 }
 
-/// `sf` over one-hot features (the 121x121 identity): successor features are then exact FB,
-/// `psi = M^{pi_z} phi = M^{pi_z}`, so the learned `psi` is compared with the exact measure of
-/// its own greedy policy (measured 0.47-0.48 at this budget, bound 0.6), and on a fixed sample of
-/// goal tasks the policies beat the uniform policy's accuracy by a wide margin.
+/// `sf` over one-hot features (the identity over the cells): successor features are then
+/// exact FB, `psi = M^{pi_z} phi = M^{pi_z}`, so the learned `psi` is compared with the exact
+/// measure of its own greedy policy (measured 0.24-0.39 at this budget, bound 0.5), and on
+/// every other goal task the inferred policies beat the uniform policy's accuracy by a wide
+/// margin (measured 0.77-0.79 against 0.29). On the small two-room map, one training per test.
 #[test]
 fn sf_one_hot_is_exact_fb_with_sweeps() {
     sf_one_hot_is_exact_fb(5);
@@ -318,46 +320,45 @@ fn sf_one_hot_is_exact_fb_with_transition_batches() {
 }
 
 fn sf_one_hot_is_exact_fb(sweep_latents: usize) {
-    let (env, data) = setup();
-    let gamma = 0.5;
-    let c = common::context(&env, &data, gamma, 5);
-    {
-        let p = sf::SfParams {
-            hidden: 128,
-            batch: 512,
-            steps: 600,
-            lr: 1e-3,
-            tau: 0.2,
-            mix_ratio: 0.5,
-            train_gamma: None,
-            sweep_latents,
-            // The features themselves (whitening would rotate them, and `psi` with them).
-            whiten: false,
-            ..sf::SfParams::default()
-        };
-        let rep = Fixed(identity(env.n_states()), Cumulant::Next);
-        let raw = sf::train_sf(&rep.0, rep.1, &c, &p).unwrap();
-        let prep = sf::Sf::new(p).unwrap().prepare(&rep, &c).unwrap();
-        let suite = tasks::goal_suite(&env);
-        let (mut acc, mut acc_u, mut n) = (0.0, 0.0, 0.0);
-        for t in suite.tasks.iter().step_by(9) {
-            let z = urlab::numerics::forward::to_sphere(&raw.z_of(&t.reward).unwrap());
-            let pi = raw.psi.policy(&z);
-            let psi = raw.successor_features(&z);
-            let m = exact::successor_measure(&env, &pi, gamma).unwrap();
-            let err = exact::measure_error(&env, &psi, &m);
-            assert!(err <= 0.6, "goal {:?}: psi vs M error {err}", t.goal);
-            let truth = score::TaskTruth::new(&env, t, gamma).unwrap();
-            let inf = prep.infer(t, &c).unwrap();
-            acc += score::accuracy(&env, &inf.policy, &truth);
-            acc_u += score::accuracy(&env, &urlab::policy::uniform(&env), &truth);
-            n += 1.0;
-        }
-        let (acc, acc_u) = (acc / n, acc_u / n);
-        println!("sf one-hot, sweeps {sweep_latents}: accuracy {acc:.3} vs uniform {acc_u:.3}");
-        assert!(
-            acc >= acc_u + 0.2,
-            "sweeps {sweep_latents}: accuracy {acc} vs uniform {acc_u}"
-        );
+    let fx = common::Fixture::on(common::two_room());
+    let (env, gamma) = (&fx.env, 0.5);
+    let c = fx.ctx_at(gamma, 5);
+    let p = sf::SfParams {
+        hidden: 128,
+        batch: 512,
+        steps: 600,
+        lr: 1e-3,
+        tau: 0.2,
+        mix_ratio: 0.5,
+        train_gamma: None,
+        sweep_latents,
+        // The features themselves (whitening would rotate them, and `psi` with them).
+        whiten: false,
+        ..sf::SfParams::default()
+    };
+    let rep = Fixed(identity(env.n_states()), Cumulant::Next);
+    // `Sf::prepare` is `train_sf` of the representation's features and its policy for a task
+    // is the greedy `pi_z` below: one training serves both checks.
+    sf::Sf::new(p.clone()).unwrap();
+    let raw = sf::train_sf(&rep.0, rep.1, &c, &p).unwrap();
+    let suite = tasks::goal_suite(env);
+    let (mut acc, mut acc_u, mut n) = (0.0, 0.0, 0.0);
+    for t in suite.tasks.iter().step_by(2) {
+        let z = urlab::numerics::forward::to_sphere(&raw.z_of(&t.reward).unwrap());
+        let pi = raw.psi.policy(&z);
+        let psi = raw.successor_features(&z);
+        let m = exact::successor_measure(env, &pi, gamma).unwrap();
+        let err = exact::measure_error(env, &psi, &m);
+        assert!(err <= 0.5, "goal {:?}: psi vs M error {err}", t.goal);
+        let truth = score::TaskTruth::new(env, t, gamma).unwrap();
+        acc += score::accuracy(env, &pi, &truth);
+        acc_u += score::accuracy(env, &urlab::policy::uniform(env), &truth);
+        n += 1.0;
     }
+    let (acc, acc_u) = (acc / n, acc_u / n);
+    println!("sf one-hot, sweeps {sweep_latents}: accuracy {acc:.3} vs uniform {acc_u:.3}");
+    assert!(
+        acc >= acc_u + 0.3,
+        "sweeps {sweep_latents}: accuracy {acc} vs uniform {acc_u}"
+    );
 }

@@ -66,6 +66,19 @@ impl Fixture {
     }
 }
 
+/// A small two-room map (16 free cells, one wide door; 5 x 8 cells) for the tests whose
+/// training cost grows with the number of cells and whose property holds on any map.
+pub fn two_room() -> GridWorld {
+    GridWorld::from_map_str(
+        "########\n\
+         #   #  #\n\
+         #      #\n\
+         #   #  #\n\
+         ########",
+    )
+    .unwrap()
+}
+
 /// The four-room env and its full-coverage dataset.
 pub fn setup() -> (GridWorld, Dataset) {
     let env = GridWorld::four_room();
