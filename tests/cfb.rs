@@ -1,6 +1,6 @@
 //! VC-FB (`learn::cfb`): gradcheck of the value-conservative penalty, training on a
 //! 100-transition random walk, and its predicted measure against the exact `M^pi` of its own
-//! policy on the full dataset (at `gamma = 0.5`, as FB's test in `tests/fb_sf.rs`).
+//! policy on the full dataset of a small map (at `gamma = 0.5`, as FB's test in `tests/fb_sf.rs`).
 
 mod common;
 
@@ -76,13 +76,17 @@ fn cfb_trains_on_a_100_transition_random_walk() {
     assert!(Cfb::new(CfbParams { alpha: 0.0 }).is_err());
 }
 
+/// VC-FB with `d` = the number of free cells on the small two-room map ([`common::two_room`],
+/// as FB's test in `tests/fb_sf.rs`) predicts the exact measure of its own policy at
+/// `gamma = 0.5`: relative error measured 0.36-0.40 (bound 0.5, against 1.0 for `M_hat = 0`).
 #[test]
 fn cfb_predicts_the_exact_measure_of_its_own_policy_on_full_data() {
-    let (env, data) = common::setup();
-    let gamma = 0.5;
-    let c = common::context(&env, &data, gamma, 5);
+    let fx = common::Fixture::on(common::two_room());
+    let (env, gamma) = (&fx.env, 0.5);
+    let c = fx.ctx_at(gamma, 5);
+    let nf = env.free_states().len();
     let fb = FbParams {
-        d: 68,
+        d: nf,
         hidden: 128,
         batch: 512,
         steps: 600,
@@ -96,15 +100,15 @@ fn cfb_predicts_the_exact_measure_of_its_own_policy_on_full_data() {
         .train(&c)
         .unwrap();
     let l = rep.latent().unwrap();
-    let suite = tasks::goal_suite(&env);
-    for k in [0, 27, 54] {
+    let suite = tasks::goal_suite(env);
+    for k in [0, nf / 3, 2 * nf / 3] {
         let t = &suite.tasks[k];
         let z = l.infer_z(t, &c).unwrap();
         let pi = l.policy(&z, t);
         let m = l.predicted_measure(&z);
-        let me = exact::successor_measure(&env, &pi, gamma).unwrap();
-        let err = exact::measure_error(&env, &m, &me);
+        let me = exact::successor_measure(env, &pi, gamma).unwrap();
+        let err = exact::measure_error(env, &m, &me);
         println!("task {k}: measure error {err:.3}");
-        assert!(err <= 0.6, "task {k}: relative error {err}");
+        assert!(err <= 0.5, "task {k}: relative error {err}");
     }
 }

@@ -54,6 +54,13 @@ fn run(spec: RunSpec) -> (Vec<Record>, RepCache) {
     (out.all(), cache)
 }
 
+/// The unsharded run of [`spec`], computed once per test binary and shared by the tests that
+/// inspect it (deterministic for the spec, so sharing changes no assertion).
+fn whole_run() -> &'static (Vec<Record>, RepCache) {
+    static WHOLE: std::sync::OnceLock<(Vec<Record>, RepCache)> = std::sync::OnceLock::new();
+    WHOLE.get_or_init(|| run(spec(scratch("whole"), None)))
+}
+
 /// (learner, seed) -> the distinct train_s values its records carry.
 fn trainings(records: &[Record]) -> BTreeMap<(String, usize), BTreeSet<u64>> {
     let mut m: BTreeMap<(String, usize), BTreeSet<u64>> = BTreeMap::new();
@@ -72,7 +79,7 @@ fn trainings(records: &[Record]) -> BTreeMap<(String, usize), BTreeSet<u64>> {
 
 #[test]
 fn one_plan_trains_each_learner_once_and_evaluates_each_pair_once() {
-    let (records, cache) = run(spec(scratch("once"), None));
+    let (records, cache) = whole_run();
     // Each (learner, seed) trained exactly once: pvf serves PVF, PVF+SF (twice), diayn MISL...
     let keys = cache.trainings();
     let distinct: BTreeSet<String> = keys.iter().map(|k| format!("{k:?}")).collect();
@@ -89,7 +96,7 @@ fn one_plan_trains_each_learner_once_and_evaluates_each_pair_once() {
     );
     assert_eq!(keys.len(), 4 * 2, "4 learners x 2 seeds");
     // Every (learner, seed) carries one train_s value over both tables.
-    for (k, v) in trainings(&records) {
+    for (k, v) in trainings(records) {
         assert_eq!(v.len(), 1, "{k:?} has {} train_s values", v.len());
     }
     // PVF+SF is in both tables and was evaluated once: even its measured times agree.
@@ -111,7 +118,7 @@ fn one_plan_trains_each_learner_once_and_evaluates_each_pair_once() {
 
 #[test]
 fn two_shards_merged_equal_one_unsharded_run_and_a_learner_trains_in_one_shard() {
-    let (whole, _) = run(spec(scratch("whole"), None));
+    let whole = &whole_run().0;
     let mut trained_in: BTreeMap<String, usize> = BTreeMap::new();
     let dirs: Vec<PathBuf> = (0..2)
         .map(|i| {
@@ -130,7 +137,7 @@ fn two_shards_merged_equal_one_unsharded_run_and_a_learner_trains_in_one_shard()
     assert_eq!(trained_in.len(), 4 * 2);
     let merged_plan = Plan::build(spec(scratch("merged"), None)).unwrap();
     let merged = lab::merge(&merged_plan, &dirs).unwrap().all();
-    report::compare_deterministic(&whole, &merged, "merged shards").unwrap();
+    report::compare_deterministic(whole, &merged, "merged shards").unwrap();
 }
 
 #[test]
