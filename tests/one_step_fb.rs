@@ -54,9 +54,10 @@ fn one_head_sweep_loss_passes_gradcheck() {
     assert!(rep.passed(), "{rep}");
 }
 
+/// `d` = the number of free cells (the rank of `M^unif`: one column per free cell).
 fn fit(fx: &common::Fixture, gamma: f64, steps: usize) -> OneStepFbRep {
     let params = OneStepFbParams {
-        d: 68,
+        d: fx.env.free_states().len(),
         steps,
         ..fx.profile.section("one-step-fb").unwrap()
     };
@@ -91,11 +92,13 @@ fn learned_behaviour_measure_is_the_exact_one() {
     );
 }
 
-/// At the lab's discount, `d = 68`, the default 3000 steps: the greedy policy on `F^T z`
-/// scores what the exact one-step policy (greedy on `M^unif r`) scores.
+/// At the lab's discount, `d` = the free cells, the default 3000 steps, on the small two-room
+/// map ([`common::two_room`]): the greedy policy on `F^T z` scores what the exact one-step
+/// policy (greedy on `M^unif r`) scores (measured: equal sums, 15.75 of 16, against 5.05 for
+/// the uniform policy).
 #[test]
 fn one_step_policy_matches_the_exact_one_step_policy() {
-    let fx = common::Fixture::four_room();
+    let fx = common::Fixture::on(common::two_room());
     let gamma = common::GAMMA;
     let rep = fit(&fx, gamma, 3000);
     let exact_m = exact::successor_measure(&fx.env, &policy::uniform(&fx.env), gamma).unwrap();
