@@ -7,7 +7,7 @@
 
 mod common;
 
-use urlab::contract::{Caps, Context, Representation};
+use urlab::contract::{Context, Representation};
 use urlab::data::{DataKind, DataParams, Dataset};
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::profile::Profile;
@@ -84,17 +84,21 @@ impl Fixture {
         common::context(&self.env, &self.data, common::GAMMA, seed)
     }
     fn train(&self, learner: &LearnerEntry, seed: u64) -> Box<dyn Representation> {
-        let rep = learner
-            .build(&self.profile)
-            .unwrap()
-            .train(&self.ctx(seed))
-            .unwrap();
-        assert_eq!(
-            Caps::of(rep.as_ref()),
-            learner.caps,
-            "{}: declared caps differ from exposed caps",
-            learner.name
-        );
+        let rep = common::try_train(learner, &self.profile, &self.ctx(seed))
+            .unwrap_or_else(|e| panic!("{}: {e}", learner.name));
+        // A latent family's policies: one latent of its dimension per task, distributions.
+        if let Some(l) = rep.latent() {
+            let ctx = self.ctx(seed);
+            for t in &self.tasks {
+                let z = match l.infer_z(t, &ctx) {
+                    Ok(z) => z,
+                    Err(urlab::Error::Unsupported(_)) => continue,
+                    Err(e) => panic!("{} on {}: {e}", learner.name, t.name),
+                };
+                assert_eq!(z.len(), l.dim(), "{}: latent dimension", learner.name);
+                urlab::policy::validate(&self.env, &l.policy(&z, t), learner.name).unwrap();
+            }
+        }
         rep
     }
     /// (accuracy, normalised return) per task, or None for tasks outside the family's class.
@@ -237,17 +241,9 @@ fn every_valid_pair_honours_the_contract_on_a_partial_dataset() {
     assert!(!fx.data.is_state_complete());
     let pairs = registry::valid_pairs();
     for learner in registry::LEARNERS {
-        let trained = learner.build(&fx.profile).unwrap().train(&fx.ctx(3));
-        let rep = match trained {
-            Ok(rep) => rep,
-            // PSM's table is not implemented on datasets that are not state-complete.
-            Err(e) if learner.name == "psm" => {
-                assert!(e.to_string().contains("not implemented"), "{e}");
-                continue;
-            }
-            Err(e) => panic!("{} on a partial dataset: {e}", learner.name),
+        let Some(rep) = common::train_on_partial(learner, &fx.profile, &fx.ctx(3)) else {
+            continue;
         };
-        assert_eq!(Caps::of(rep.as_ref()), learner.caps, "{}", learner.name);
         for (_, inference) in pairs.iter().filter(|(l, _)| l.name == learner.name) {
             let a = fx.scores(rep.as_ref(), learner, inference, 3);
             assert!(

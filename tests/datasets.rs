@@ -5,7 +5,6 @@
 
 mod common;
 
-use urlab::contract::Caps;
 use urlab::coverage::{self, SuiteCoverage};
 use urlab::data::{self, BaseKind, BatchKind, DataKind, DataParams, Dataset, Transition};
 use urlab::env::{GridWorld, N_ACTIONS};
@@ -284,15 +283,9 @@ fn every_family_trains_on(data: &Dataset, env: &GridWorld) {
     let pairs = registry::valid_pairs();
     for l in registry::LEARNERS {
         let ctx = common::context(env, data, common::GAMMA, 11);
-        let rep = match l.build(&profile).unwrap().train(&ctx) {
-            Ok(r) => r,
-            Err(e) if l.name == "psm" => {
-                assert!(e.to_string().contains("not implemented"), "{e}");
-                continue;
-            }
-            Err(e) => panic!("{} on a partial dataset: {e}", l.name),
+        let Some(rep) = common::train_on_partial(l, &profile, &ctx) else {
+            continue;
         };
-        assert_eq!(Caps::of(rep.as_ref()), l.caps, "{}", l.name);
         for (_, i) in pairs.iter().filter(|(pl, _)| pl.name == l.name) {
             let prepared = match i.build(&profile).unwrap().prepare(rep.as_ref(), &ctx) {
                 Ok(p) => p,
@@ -332,12 +325,11 @@ fn the_minibatch_regime_reaches_the_families() {
     assert_eq!(mb.minibatch, Some(32));
     let full = Dataset::full_coverage(&env);
     let profile = Profile::quick();
-    let dqn = registry::learner("dqn").unwrap();
     let native = registry::inference("native").unwrap();
     let task = &tasks::goal_suite(&env).tasks[5];
     let run = |data: &Dataset| {
         let ctx = common::context(&env, data, common::GAMMA, 3);
-        let rep = dqn.build(&profile).unwrap().train(&ctx).unwrap();
+        let rep = common::train("dqn", &profile, &ctx);
         let prepared = native
             .build(&profile)
             .unwrap()

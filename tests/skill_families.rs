@@ -3,13 +3,12 @@
 
 mod common;
 
-use urlab::contract::{Caps, Learner};
+use urlab::contract::Learner;
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::nn::gradcheck;
 use urlab::profile::FromParams;
 use urlab::profile::Profile;
-use urlab::registry;
 use urlab::score::{TaskTruth, accuracy};
 use urlab::tasks;
 
@@ -308,21 +307,6 @@ fn hand_written_loss_gradients_pass_gradcheck() {
     );
     eprintln!("diayn disc_loss {rep}");
     assert!(rep.passed(), "diayn {rep}");
-}
-
-#[test]
-fn declared_caps_equal_exposed_caps() {
-    let (env, data, profile) = setup();
-    let ctx = common::context(&env, &data, common::GAMMA, 1);
-    for name in ["diayn", "csf", "hilp", "acro"] {
-        let entry = registry::learner(name).unwrap_or_else(|| panic!("{name} not registered"));
-        let rep = entry.build(&profile).unwrap().train(&ctx).unwrap();
-        assert_eq!(Caps::of(rep.as_ref()), entry.caps, "{name}");
-        let phi = rep.features().unwrap().phi();
-        assert_eq!(phi.nrows(), env.n_states(), "{name}");
-        assert!(phi.ncols() >= 1);
-        assert!((0..phi.nrows()).all(|i| (0..phi.ncols()).all(|j| phi[(i, j)].is_finite())));
-    }
 }
 
 #[test]

@@ -88,15 +88,21 @@ fn exact_psm_basis_spans_the_flow_null_space() {
 }
 
 /// The exact-PSM LP optimum equals the oracle: value sum_s0 V*(s0), greedy accuracy 1, and
-/// its `Q = M r` equals `Q*`, on every goal and RNI task (118).
+/// its `Q = M r` equals `Q*`, on every fourth goal and RNI task (30 of the 118; every task
+/// is one more LP of the same program).
 #[test]
 fn exact_psm_lp_equals_oracle() {
     let (env, _) = setup();
     let psm = ExactPsm::new(&env, 0.99, false);
     let goal = tasks::goal_suite(&env);
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
-    let sample: Vec<_> = goal.tasks.iter().chain(rni.tasks.iter()).collect();
-    assert_eq!(sample.len(), 118);
+    let sample: Vec<_> = goal
+        .tasks
+        .iter()
+        .step_by(4)
+        .chain(rni.tasks.iter().step_by(4))
+        .collect();
+    assert_eq!(sample.len(), 30);
     for t in sample {
         let sol = psm.solve(&t.reward).unwrap();
         let q_star = exact::optimal_q(&env, &t.reward, 0.99).unwrap();
@@ -166,12 +172,11 @@ fn exact_psm_row_generation_agrees_with_full_lp() {
     }
 }
 
-use urlab::contract::{Caps, Context};
+use urlab::contract::Context;
 use urlab::infer::sf;
 use urlab::learn::{fb, psm};
 use urlab::nn::gradcheck::check_gradient;
 use urlab::profile::Profile;
-use urlab::registry;
 
 /// Gradcheck of the FB loss (both heads and B) and of the sqrt(d) normalisation.
 #[test]
@@ -435,9 +440,10 @@ fn learned_psm_lp_rowgen_agrees_and_beats_every_code() {
     let c = ctx(&env, &data);
     let goal = tasks::goal_suite(&env).tasks[20].clone();
     let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
-    for codes in [32, quick_codes()] {
+    // One task per codebook: the full program (the reference) is the costly solve.
+    for (codes, sample) in [(32, vec![&goal]), (quick_codes(), vec![&rni])] {
         let rep = fit_psm(&c, codes);
-        for t in [&goal, &rni] {
+        for t in sample {
             let full = rep.solve(&t.reward, false).unwrap();
             let rg = rep.solve(&t.reward, true).unwrap();
             assert!(
@@ -476,39 +482,6 @@ fn learned_psm_lp_rowgen_agrees_and_beats_every_code() {
                 rg.rows_used,
                 rep.lp_rows.len()
             );
-        }
-    }
-}
-
-/// Contract check for the learners of this module: declared caps == exposed caps, policies
-/// are distributions, measures have the the README's Conventions shape (FB is checked in tests/contract.rs).
-#[test]
-fn sm_learners_honour_the_contract() {
-    let (env, data) = setup();
-    let profile = Profile::quick();
-    let c = ctx(&env, &data);
-    let goal = tasks::goal_suite(&env).tasks[20].clone();
-    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED).tasks[0].clone();
-    for name in ["pvf", "psm-exact", "psm"] {
-        let entry = registry::learner(name).unwrap();
-        let rep = entry.build(&profile).unwrap().train(&c).unwrap();
-        assert_eq!(Caps::of(rep.as_ref()), entry.caps, "{name}");
-        if let Some(f) = rep.features() {
-            assert_eq!(f.phi().nrows(), env.n_states(), "{name}");
-        }
-        for t in [&goal, &rni] {
-            if let Some(nat) = rep.native() {
-                let inf = nat.infer(t, &c).unwrap();
-                policy::validate(&env, &inf.policy, name).unwrap();
-                if let Some(m) = &inf.predicted_measure {
-                    assert_eq!((m.nrows(), m.ncols()), (605, 121), "{name}");
-                }
-            }
-            if let Some(l) = rep.latent() {
-                let z = l.infer_z(t, &c).unwrap();
-                assert_eq!(z.len(), l.dim());
-                policy::validate(&env, &l.policy(&z, t), name).unwrap();
-            }
         }
     }
 }

@@ -27,17 +27,7 @@ impl Fixture {
         tasks::goal_suite(&self.env).subset(n)
     }
     fn train(&self, learner: &str, seed: u64) -> Box<dyn Representation> {
-        let e = registry::learner(learner).expect("registered");
-        let rep = e
-            .build(&self.profile)
-            .and_then(|l| l.train(&self.ctx(seed)))
-            .expect("trains");
-        assert_eq!(
-            urlab::contract::Caps::of(rep.as_ref()),
-            e.caps,
-            "{learner} caps"
-        );
-        rep
+        common::train(learner, &self.profile, &self.ctx(seed))
     }
     /// Mean accuracy of `infer` over `tasks`, checked against the exact optimum.
     fn mean_accuracy(

@@ -11,11 +11,12 @@ use rand::RngExt;
 use rand::rngs::StdRng;
 use std::path::PathBuf;
 use std::process::Command;
-use urlab::contract::Context;
+use urlab::contract::{Caps, Context, Representation};
 use urlab::data::Dataset;
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::policy::Policy;
 use urlab::profile::Profile;
+use urlab::registry::{self, LearnerEntry};
 
 /// The lab's default discount (the README's Conventions).
 pub const GAMMA: f64 = 0.99;
@@ -84,6 +85,58 @@ pub fn setup() -> (GridWorld, Dataset) {
     let env = GridWorld::four_room();
     let data = Dataset::full_coverage(&env);
     (env, data)
+}
+
+/// The one "build from the registry, train, check the capabilities" of the test suite: builds
+/// `learner` from its profile section, trains it on `ctx` and checks that the capabilities it
+/// exposes are the ones it declares and that its state features, if any, are finite with one
+/// row per state. Training errors are returned (a family may refuse a dataset).
+pub fn try_train(
+    learner: &LearnerEntry,
+    profile: &Profile,
+    ctx: &Context,
+) -> urlab::Result<Box<dyn Representation>> {
+    let rep = learner.build(profile)?.train(ctx)?;
+    assert_eq!(
+        Caps::of(rep.as_ref()),
+        learner.caps,
+        "{}: declared caps differ from exposed caps",
+        learner.name
+    );
+    if let Some(f) = rep.features() {
+        let phi = f.phi();
+        assert_eq!(phi.nrows(), ctx.env.n_states(), "{}: feature rows", learner.name);
+        assert!(phi.ncols() >= 1, "{}: no feature columns", learner.name);
+        assert!(
+            phi.col_iter().all(|c| c.iter().all(|x| x.is_finite())),
+            "{}: non-finite features",
+            learner.name
+        );
+    }
+    Ok(rep)
+}
+
+/// [`try_train`] of the registered learner `name`, which must train.
+pub fn train(name: &str, profile: &Profile, ctx: &Context) -> Box<dyn Representation> {
+    let learner = registry::learner(name).unwrap_or_else(|| panic!("{name} is not registered"));
+    try_train(learner, profile, ctx).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// [`try_train`] on a dataset that is not state-complete: every learner trains except PSM,
+/// whose table is not implemented there (a "not implemented" error, then `None`).
+pub fn train_on_partial(
+    learner: &LearnerEntry,
+    profile: &Profile,
+    ctx: &Context,
+) -> Option<Box<dyn Representation>> {
+    match try_train(learner, profile, ctx) {
+        Ok(rep) => Some(rep),
+        Err(e) if learner.name == "psm" => {
+            assert!(e.to_string().contains("not implemented"), "{e}");
+            None
+        }
+        Err(e) => panic!("{} on a partial dataset: {e}", learner.name),
+    }
 }
 
 /// The `urlab` binary built for the integration tests.
