@@ -313,7 +313,14 @@ fn jobs_sets_the_thread_count_without_changing_results() {
             // Short trainings (the sf phase, and FB, VC-FB and PSM, which train only to draw
             // the measure figures): the parallel split (groups, seeds, tasks) does not depend
             // on the training length.
-            .args(["--set", "sf.steps=50", "--set", "fb.steps=20", "--set", "psm.codes=32"])
+            .args([
+                "--set",
+                "sf.steps=50",
+                "--set",
+                "fb.steps=20",
+                "--set",
+                "psm.codes=32",
+            ])
             .args(["--rows", "Oracle,PVF+SF", "--out"])
             .arg(&dir)
             .status()

@@ -105,7 +105,12 @@ pub fn try_train(
     );
     if let Some(f) = rep.features() {
         let phi = f.phi();
-        assert_eq!(phi.nrows(), ctx.env.n_states(), "{}: feature rows", learner.name);
+        assert_eq!(
+            phi.nrows(),
+            ctx.env.n_states(),
+            "{}: feature rows",
+            learner.name
+        );
         assert!(phi.ncols() >= 1, "{}: no feature columns", learner.name);
         assert!(
             phi.col_iter().all(|c| c.iter().all(|x| x.is_finite())),
