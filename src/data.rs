@@ -45,6 +45,7 @@
 
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
+use crate::params::{self as check, ParamError, ParamGuard};
 use rand::RngExt;
 use rand::rngs::StdRng;
 use serde::{Deserialize, Serialize};
@@ -442,21 +443,17 @@ impl Default for DataParams {
     }
 }
 
-impl DataParams {
-    /// Checks every key (errors name the `[data]` key at fault).
-    pub fn validate(&self) -> Result<()> {
-        let e = |field: &str, msg: &str| Err(Error::param("data", field, msg));
+/// Checks every key of the `[data]` section.
+impl ParamGuard for DataParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        let e = |field: &str, msg: &str| Err(ParamError::invalid(field, msg));
         let walks = matches!(self.kind, DataKind::RandomWalk | DataKind::Expert)
             || (self.kind == DataKind::DropAction && self.base == BaseKind::RandomWalk);
-        if walks && self.size == 0 {
-            return e("size", "must be at least 1");
+        if walks {
+            check::count("size", self.size)?;
+            check::count("episode_len", self.episode_len)?;
         }
-        if walks && self.episode_len == 0 {
-            return e("episode_len", "must be at least 1");
-        }
-        if !(0.0..=1.0).contains(&self.epsilon) {
-            return e("epsilon", "must be in [0, 1]");
-        }
+        check::unit_interval("epsilon", self.epsilon)?;
         if self.kind == DataKind::Expert && self.goal.trim().is_empty() {
             return e(
                 "goal",
@@ -472,12 +469,14 @@ impl DataParams {
         if self.kind == DataKind::File && self.path.trim().is_empty() {
             return e("path", "kind = \"file\" needs the path of a CSV s,a,next");
         }
-        if self.batch == BatchKind::Minibatch && self.batch_size == 0 {
-            return e("batch_size", "must be at least 1");
+        if self.batch == BatchKind::Minibatch {
+            check::count("batch_size", self.batch_size)?;
         }
         Ok(())
     }
+}
 
+impl DataParams {
     /// Whether the section is the default one (today's dataset and regime).
     pub fn is_default(&self) -> bool {
         *self == DataParams::default()
@@ -497,7 +496,7 @@ impl DataParams {
         gamma: f64,
         goal_reward: Option<&[f64]>,
     ) -> Result<Dataset> {
-        self.validate()?;
+        self.validate().map_err(|e| e.in_section("data"))?;
         let mut rng = crate::rng::rng(seed, "data/collect");
         let mut data = match (self.kind, self.base) {
             (DataKind::Full, _) | (DataKind::DropAction, BaseKind::Full) => {

@@ -104,71 +104,7 @@ pub fn four_room_text(n: usize) -> Result<String, String> {
     Ok(text)
 }
 
-/// A malformed map: what is wrong and where (1-based row and column of the map text).
-#[derive(Debug, Clone, PartialEq)]
-pub enum MapError {
-    Empty,
-    /// The text starts with a blank line (a map starts with its first row).
-    LeadingBlank,
-    Ragged {
-        row: usize,
-        len: usize,
-        expected: usize,
-    },
-    UnknownChar {
-        row: usize,
-        col: usize,
-        ch: char,
-    },
-    NoFreeCell,
-    TooLarge {
-        rows: usize,
-        cols: usize,
-    },
-    TwoStarts {
-        row: usize,
-        col: usize,
-    },
-    FreeOnBorder {
-        row: usize,
-        col: usize,
-    },
-}
-
-impl fmt::Display for MapError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            MapError::Empty => write!(f, "map is empty"),
-            MapError::LeadingBlank => write!(
-                f,
-                "map row 1 is blank: a map starts with its first row of walls (remove the leading blank lines)"
-            ),
-            MapError::Ragged { row, len, expected } => write!(
-                f,
-                "map row {row} has {len} characters, expected {expected} (rows must all have the same length)"
-            ),
-            MapError::UnknownChar { row, col, ch } => write!(
-                f,
-                "map row {row}, column {col}: unknown character {ch:?} (use '#' for a wall, ' ' or '.' for a free cell, 'T' for a terminal cell, 'S' for the start)"
-            ),
-            MapError::TwoStarts { row, col } => write!(
-                f,
-                "map row {row}, column {col}: a second start cell 'S' (at most one)"
-            ),
-            MapError::NoFreeCell => write!(f, "map has no free cell"),
-            MapError::TooLarge { rows, cols } => write!(
-                f,
-                "map is {rows}x{cols} = {} cells, more than the limit of {MAX_STATES} cells",
-                rows.saturating_mul(*cols)
-            ),
-            MapError::FreeOnBorder { row, col } => write!(
-                f,
-                "map row {row}, column {col}: free cell on the border (the map must be enclosed by walls)"
-            ),
-        }
-    }
-}
-impl std::error::Error for MapError {}
+pub use crate::error::MapError;
 
 /// Slip preset: how an intended move is executed (module doc). Stay is always deterministic;
 /// a move that would enter a wall leaves the agent in place.
@@ -357,8 +293,7 @@ impl GridWorld {
     /// Reads a map file; errors name the file (and the row and column where the map is wrong).
     pub fn from_map_file(path: &Path) -> crate::error::Result<Self> {
         let text = crate::io::read_text(path)?;
-        Self::from_map_str(&text)
-            .map_err(|e| crate::error::Error::Input(format!("{}: {e}", path.display())))
+        Self::from_map_str(&text).map_err(|e| e.at(path.display().to_string()))
     }
 
     /// The map `spec` ([`GridWorld::from_spec`]), or the built-in four-room map when there is
@@ -390,10 +325,12 @@ impl GridWorld {
                 ))
             })?;
             let text = four_room_text(n).map_err(bad)?;
-            return Self::from_map_str(&text).map_err(|e| bad(e.to_string()));
+            return Self::from_map_str(&text).map_err(|e| e.at(format!("--map {spec:?}")));
         }
-        Self::from_map_file(Path::new(spec))
-            .map_err(|e| crate::error::Error::Input(format!("--map: {e}")))
+        Self::from_map_file(Path::new(spec)).map_err(|e| match e {
+            crate::error::Error::Map { origin, error } => error.at(format!("--map {origin}")),
+            e => crate::error::Error::Input(format!("--map: {e}")),
+        })
     }
 
     /// Parses an ASCII map. Trailing blank lines are ignored; every other row must have the
@@ -413,7 +350,11 @@ impl GridWorld {
         let cols = lines[0].chars().count();
         let rows = lines.len();
         if rows.saturating_mul(cols) > MAX_STATES {
-            return Err(MapError::TooLarge { rows, cols });
+            return Err(MapError::TooLarge {
+                rows,
+                cols,
+                limit: MAX_STATES,
+            });
         }
         let mut free = Vec::with_capacity(rows * cols);
         let mut terminal = vec![false; rows * cols];

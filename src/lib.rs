@@ -21,6 +21,7 @@ pub mod morl;
 pub mod nn;
 pub mod npy;
 pub mod numerics;
+pub mod params;
 pub mod policy;
 pub mod profile;
 pub mod registry;

@@ -815,9 +815,10 @@ fn main() -> ExitCode {
         Err(e) => {
             use std::io::Write;
             let _ = writeln!(std::io::stderr(), "urlab: {e}");
-            match e {
-                Error::Input(_) | Error::Param { .. } => ExitCode::from(2),
-                _ => ExitCode::FAILURE,
+            if e.is_bad_input() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
             }
         }
     }

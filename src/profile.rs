@@ -10,8 +10,10 @@
 //!
 //! A section is owned by its family's params type: every key the section does not give takes
 //! the type's `Default` (the defaults live in the type, next to their measured justification),
-//! then the merged table is deserialised with `deny_unknown_fields` and handed to the family's
-//! validating constructor ([`FromParams::new`]), the only way to build a learner or a phase.
+//! then the merged table is deserialised with `deny_unknown_fields`, checked by the type's
+//! [`ParamGuard`] and handed to the family's constructor ([`FromParams::new`], which checks
+//! again), the only way to build a learner or a phase. A [`ParamError`] names only its field;
+//! [`Profile::param_error`] places it at the section and key.
 //! The registry resolves and validates every section before anything trains
 //! (`registry::check_profile`); an unknown section or key, a value of the wrong type or a bad
 //! value is an error naming the file, line, section and key. `urlab reproduce --dry-run`
@@ -21,22 +23,37 @@
 //! `"none"`, through [`opt`], so every resolved key is explicit.
 
 use crate::error::{Error, Result};
+use crate::params::{ParamError, ParamGuard};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
 use std::path::Path;
 
 /// A learner or an inference phase built from its profile section: `Params` is the section's
-/// type (defaults in its `Default`), `new` the validating constructor.
+/// type (defaults in its `Default`, rules in its [`ParamGuard`]), `new` the validating
+/// constructor. Every family builds the same way: `from_checked` is called only on params
+/// that passed [`ParamGuard::validate`].
 pub trait FromParams: Sized {
-    type Params: Serialize + DeserializeOwned + Default;
-    fn new(params: Self::Params) -> Result<Self>;
+    type Params: ParamGuard + Serialize + DeserializeOwned + Default;
+    /// Builds from params that passed their check.
+    fn from_checked(params: Self::Params) -> Self;
+    /// Checks `params`, then builds.
+    fn new(params: Self::Params) -> std::result::Result<Self, ParamError> {
+        params.validate()?;
+        Ok(Self::from_checked(params))
+    }
 }
 
 /// The params of a family without knobs: its section must be empty.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NoParams {}
+
+impl ParamGuard for NoParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        Ok(())
+    }
+}
 
 /// Where a key of a profile came from: a file and line, or a `--set` override.
 #[derive(Clone, Debug, PartialEq)]
@@ -167,8 +184,8 @@ impl Profile {
                     .get(&(String::new(), "base".into()))
                     .copied();
                 let mut p = Self::load(&base, depth + 1).map_err(|e| match e {
-                    Error::Param { msg, .. } => Error::Input(format!(
-                        "{}: base: {msg}",
+                    Error::Param { kind, .. } => Error::Input(format!(
+                        "{}: base: {kind}",
                         Origin {
                             file: file.into(),
                             line
@@ -298,6 +315,24 @@ impl Profile {
         self.deserialize(name, table)
     }
 
+    /// The section `name` resolved ([`Profile::section`]) and checked by its [`ParamGuard`]; a
+    /// fault is placed at its key ([`Profile::param_error`]).
+    pub fn checked<T: ParamGuard + Serialize + DeserializeOwned + Default>(
+        &self,
+        name: &str,
+    ) -> Result<T> {
+        let params: T = self.section(name)?;
+        params.validate().map_err(|e| self.param_error(name, e))?;
+        Ok(params)
+    }
+
+    /// A parameter fault of section `section`, placed at its key: file and line, or the `--set`
+    /// that gave it (a nested field `q.steps` is found at the key `q`).
+    pub fn param_error(&self, section: &str, e: ParamError) -> Error {
+        let origin = self.origin_of(section, &e.field);
+        e.at(origin, section)
+    }
+
     /// The section `name` with every key resolved (for `--dry-run` and the fingerprint).
     pub fn resolved_table<T: Serialize + DeserializeOwned + Default>(
         &self,
@@ -338,13 +373,19 @@ impl Profile {
         })
     }
 
+    /// Where `[section] key` was given: its file and line, or its `--set`; the profile's file
+    /// when the key was not given (a nested key `q.steps` is found at `q`).
+    fn origin_of(&self, section: &str, key: &str) -> String {
+        let top = key.split('.').next().unwrap_or(key);
+        self.origins
+            .get(&(section.to_string(), top.to_string()))
+            .map(|o| o.to_string())
+            .unwrap_or_else(|| self.file.clone())
+    }
+
     /// An error about `[section] key`, at the key's origin (file and line, or `--set`).
     pub fn key_error(&self, section: &str, key: &str, msg: impl Into<String>) -> Error {
-        let origin = self
-            .origins
-            .get(&(section.to_string(), key.to_string()))
-            .map(|o| o.to_string())
-            .unwrap_or_else(|| self.file.clone());
+        let origin = self.origin_of(section, key);
         let what = if key.is_empty() {
             format!("[{section}]")
         } else {

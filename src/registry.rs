@@ -1,9 +1,11 @@
 //! The single source of truth for learners and inference phases (ripgrep `flags/defs.rs`
 //! style). Names are stable: they appear in results, the CLI and the table definitions.
-//! Valid (learner, inference) pairs follow from declared capabilities alone.
+//! Valid (learner, inference) pairs follow from declared capabilities alone. The registry
+//! supplies each params type its section: a [`crate::params::ParamError`] of a family is placed
+//! at the family's section and key here (file and line, or the `--set`), never by the family.
 
 use crate::contract::{Caps, Learner};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::infer::{self, Inference};
 use crate::learn;
 use crate::profile::{FromParams, Profile};
@@ -36,14 +38,14 @@ pub struct InferenceEntry {
 impl LearnerEntry {
     /// The learner, built by its validating constructor from its profile section.
     pub fn build(&self, profile: &Profile) -> Result<Box<dyn Learner>> {
-        (self.make)(profile, self.name).map_err(|e| at_key(profile, self.name, e))
+        (self.make)(profile, self.name)
     }
 }
 
 impl InferenceEntry {
     /// The phase, built by its validating constructor from its profile section.
     pub fn build(&self, profile: &Profile) -> Result<Box<dyn Inference>> {
-        (self.make)(profile, self.name).map_err(|e| at_key(profile, self.name, e))
+        (self.make)(profile, self.name)
     }
 }
 
@@ -51,14 +53,38 @@ fn make_learner<T: FromParams + Learner + 'static>(
     p: &Profile,
     section: &str,
 ) -> Result<Box<dyn Learner>> {
-    Ok(Box::new(T::new(p.section(section)?)?))
+    Ok(Box::new(Placed {
+        section: section.to_string(),
+        inner: built::<T>(p, section)?,
+    }))
+}
+
+/// A learner whose parameter faults found only while training (they depend on the data: more
+/// features than dataset states, a table too large for the map) are placed in its section.
+struct Placed<T> {
+    section: String,
+    inner: T,
+}
+
+impl<T: Learner> Learner for Placed<T> {
+    fn train(
+        &self,
+        ctx: &crate::contract::Context,
+    ) -> Result<Box<dyn crate::contract::Representation>> {
+        self.inner.train(ctx).map_err(|e| e.placed(&self.section))
+    }
+}
+
+/// `T` from section `section`: resolved, checked (faults placed at their key), built.
+fn built<T: FromParams>(p: &Profile, section: &str) -> Result<T> {
+    T::new(p.section(section)?).map_err(|e| p.param_error(section, e))
 }
 
 fn make_inference<T: FromParams + Inference + 'static>(
     p: &Profile,
     section: &str,
 ) -> Result<Box<dyn Inference>> {
-    Ok(Box::new(T::new(p.section(section)?)?))
+    Ok(Box::new(built::<T>(p, section)?))
 }
 
 fn resolve<T: FromParams>(p: &Profile, section: &str) -> Result<toml::Table> {
@@ -72,29 +98,12 @@ fn resolve_params<T: serde::Serialize + serde::de::DeserializeOwned + Default>(
     p.resolved_table::<T>(section)
 }
 
-/// VC-FB from its `[cfb]` section and FB's `[fb]` (a parameter error of FB's is placed in `[fb]`).
+/// VC-FB from its `[cfb]` section and FB's `[fb]` (a fault of FB's params is placed in `[fb]`).
 fn make_cfb(p: &Profile, section: &str) -> Result<Box<dyn Learner>> {
-    let fb: learn::fb::FbParams = p.section("fb")?;
-    let c = learn::cfb::Cfb::with_fb(p.section(section)?, fb).map_err(|e| match e {
-        Error::Param { ref owner, .. } if owner == "fb" => at_key(p, "fb", e),
-        other => other,
-    })?;
+    let fb: learn::fb::FbParams = p.checked("fb")?;
+    let c =
+        learn::cfb::Cfb::with_fb(p.section(section)?, fb).map_err(|e| p.param_error(section, e))?;
     Ok(Box::new(c))
-}
-
-/// A parameter error of a constructor, placed at its key in the profile (file and line, or
-/// the `--set` that gave it). A nested owner (`dqn.q`) names the nested table.
-fn at_key(profile: &Profile, section: &str, e: Error) -> Error {
-    match e {
-        Error::Param { owner, field, msg } => {
-            let key = match owner.split_once('.') {
-                Some((_, sub)) => format!("{sub}.{field}"),
-                None => field,
-            };
-            profile.key_error(section, &key, msg)
-        }
-        other => other,
-    }
 }
 
 /// A learner whose params are `T::Params`, section `name`.
@@ -170,8 +179,7 @@ pub static OTHER_SECTIONS: &[(&str, fn(&Profile, &str) -> Result<toml::Table>)] 
 /// The `[data]` section, validated (left out of the resolved profile at its defaults:
 /// [`OMITTED_AT_DEFAULT`]).
 fn resolve_data(p: &Profile, section: &str) -> Result<toml::Table> {
-    let params: crate::data::DataParams = p.section(section)?;
-    params.validate().map_err(|e| at_key(p, section, e))?;
+    p.checked::<crate::data::DataParams>(section)?;
     p.resolved_table::<crate::data::DataParams>(section)
 }
 

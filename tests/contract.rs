@@ -114,7 +114,7 @@ impl Fixture {
             .map(|(task, truth)| {
                 let inferred = match prepared.infer(task, &ctx) {
                     Ok(x) => x,
-                    Err(urlab::Error::Unsupported(_)) => return None,
+                    Err(urlab::Error::OutsideTaskClass(_)) => return None,
                     Err(e) => panic!("{} + {} on {}: {e}", l.name, i.name, task.name),
                 };
                 let pi = &inferred.policy;

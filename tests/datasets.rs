@@ -301,7 +301,7 @@ fn every_family_trains_on(data: &Dataset, env: &GridWorld) {
             for task in &tasks {
                 let inferred = match prepared.infer(task, &ctx) {
                     Ok(x) => x,
-                    Err(urlab::Error::Unsupported(_)) => continue,
+                    Err(urlab::Error::OutsideTaskClass(_)) => continue,
                     Err(e) => panic!("{} + {} on {}: {e}", l.name, i.name, task.name),
                 };
                 let truth = TaskTruth::new(env, task, common::GAMMA).unwrap();

@@ -7,6 +7,7 @@ use urlab::contract::{Caps, Learner};
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::nn::gradcheck;
+use urlab::params::ParamGuard;
 use urlab::profile::FromParams;
 use urlab::profile::Profile;
 use urlab::registry;

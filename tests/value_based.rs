@@ -187,8 +187,8 @@ fn gcrl_solves_goal_tasks_and_refuses_rni() {
     assert!(acc >= 0.95, "gcrl goal accuracy {acc}");
     let rni = tasks::rni_suite(&fx.env, 2, tasks::RNI_SEED);
     match native.infer(&rni.tasks[0], &fx.ctx(0)) {
-        Err(urlab::Error::Unsupported(m)) => assert!(m.contains("RNI")),
-        other => panic!("expected Unsupported, got ok={}", other.is_ok()),
+        Err(urlab::Error::OutsideTaskClass(m)) => assert!(m.contains("RNI")),
+        other => panic!("expected OutsideTaskClass, got ok={}", other.is_ok()),
     }
     let phi = rep.features().unwrap().phi();
     assert_eq!(phi.nrows(), fx.env.n_states());

@@ -29,6 +29,7 @@ use crate::contract::{Context, LatentPolicies, Representation};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::normal as gaussian;
 use crate::rng::rng;
 use crate::tasks::Task;
@@ -57,28 +58,12 @@ impl Default for FfParams {
     }
 }
 
-impl FfParams {
-    pub fn validate(&self) -> Result<()> {
-        if self.population == 0 {
-            return Err(Error::param("ff", "population", "must be at least 1"));
-        }
-        if self.elite == 0 {
-            return Err(Error::param("ff", "elite", "must be at least 1"));
-        }
-        if self.elite > self.population {
-            return Err(Error::param(
-                "ff",
-                "population",
-                format!(
-                    "{} is below ff.elite = {} (need 1 <= elite <= population)",
-                    self.population, self.elite
-                ),
-            ));
-        }
-        if !(self.sigma > 0.0 && self.min_sigma >= 0.0) {
-            return Err(Error::param("ff", "sigma", "must be positive"));
-        }
-        Ok(())
+impl ParamGuard for FfParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::count("population", self.population)?;
+        check::size("elite", self.elite, 1, self.population)?;
+        check::positive("sigma", self.sigma)?;
+        check::non_negative("min_sigma", self.min_sigma)
     }
 }
 
@@ -88,9 +73,8 @@ pub struct Ff {
 
 impl crate::profile::FromParams for Ff {
     type Params = FfParams;
-    fn new(params: FfParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Ff { params })
+    fn from_checked(params: FfParams) -> Self {
+        Ff { params }
     }
 }
 

@@ -28,6 +28,7 @@ use crate::contract::{Context, PolicySet, Representation};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;
 use crate::tasks::Task;
@@ -49,16 +50,9 @@ impl Default for GpiParams {
     }
 }
 
-impl GpiParams {
-    pub fn validate(&self) -> Result<()> {
-        if self.sampled_latents > 4096 {
-            return Err(Error::param(
-                "gpi",
-                "sampled_latents",
-                format!("at most 4096, got {}", self.sampled_latents),
-            ));
-        }
-        Ok(())
+impl ParamGuard for GpiParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::size("sampled_latents", self.sampled_latents, 0, 4096)
     }
 }
 
@@ -69,11 +63,10 @@ pub struct Gpi {
 
 impl crate::profile::FromParams for Gpi {
     type Params = GpiParams;
-    fn new(params: GpiParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Gpi {
+    fn from_checked(params: GpiParams) -> Self {
+        Gpi {
             sampled_latents: params.sampled_latents,
-        })
+        }
     }
 }
 

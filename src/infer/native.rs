@@ -13,8 +13,8 @@ pub struct Native;
 
 impl crate::profile::FromParams for Native {
     type Params = crate::profile::NoParams;
-    fn new(_: crate::profile::NoParams) -> Result<Self> {
-        Ok(Native)
+    fn from_checked(_: crate::profile::NoParams) -> Self {
+        Native
     }
 }
 

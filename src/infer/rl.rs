@@ -22,6 +22,7 @@ use crate::contract::Inferred;
 use crate::contract::{Context, Representation};
 use crate::error::{Error, Result};
 use crate::numerics::dqn_core::{self, DdqnParams};
+use crate::params::{ParamError, ParamGuard};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;
@@ -47,9 +48,9 @@ impl Default for RlParams {
     }
 }
 
-impl RlParams {
-    pub fn validate(&self) -> Result<()> {
-        self.q.validate("rl.q")
+impl ParamGuard for RlParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        self.q.validate().map_err(|e| e.within("q"))
     }
 }
 
@@ -60,9 +61,8 @@ pub struct RlHead {
 
 impl crate::profile::FromParams for RlHead {
     type Params = RlParams;
-    fn new(params: RlParams) -> Result<Self> {
-        params.validate()?;
-        Ok(RlHead { params })
+    fn from_checked(params: RlParams) -> Self {
+        RlHead { params }
     }
 }
 

@@ -86,10 +86,9 @@ use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, polyak};
-use crate::numerics::forward::{
-    ForwardNet, check_lr, check_train_gamma, curve_steps, scheduled_lr, sweep_rows, to_sphere,
-};
+use crate::numerics::forward::{ForwardNet, curve_steps, scheduled_lr, sweep_rows, to_sphere};
 use crate::numerics::linalg::pinv_solve;
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::Policy;
 use crate::rng::{rng, sphere_rejecting};
 use crate::tasks::Task;
@@ -175,27 +174,16 @@ impl Default for SfParams {
     }
 }
 
-impl SfParams {
-    pub fn validate(&self) -> Result<()> {
-        for (v, f) in [
-            (self.hidden, "hidden"),
-            (self.layers, "layers"),
-            (self.batch, "batch"),
-            (self.steps, "steps"),
-        ] {
-            if v == 0 {
-                return Err(Error::param("sf", f, "must be at least 1"));
-            }
-        }
-        check_lr("sf", self.lr, self.lr_final)?;
-        check_train_gamma("sf", self.train_gamma)?;
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return Err(Error::param("sf", "tau", "must lie in (0, 1]"));
-        }
-        if !(0.0..=1.0).contains(&self.mix_ratio) {
-            return Err(Error::param("sf", "mix_ratio", "must lie in [0, 1]"));
-        }
-        Ok(())
+impl ParamGuard for SfParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::count("hidden", self.hidden)?;
+        check::count("layers", self.layers)?;
+        check::count("batch", self.batch)?;
+        check::count("steps", self.steps)?;
+        check::lr(self.lr, self.lr_final)?;
+        check::train_gamma(self.train_gamma)?;
+        check::step("tau", self.tau)?;
+        check::unit_interval("mix_ratio", self.mix_ratio)
     }
 }
 
@@ -206,9 +194,8 @@ pub struct Sf {
 
 impl crate::profile::FromParams for Sf {
     type Params = SfParams;
-    fn new(params: SfParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Sf { params })
+    fn from_checked(params: SfParams) -> Self {
+        Sf { params }
     }
 }
 

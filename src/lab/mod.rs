@@ -506,7 +506,7 @@ fn evaluate_pair(
             cost.infer_s += t_infer.seconds();
             let inferred = match inferred {
                 Ok(i) => i,
-                Err(Error::Unsupported(m)) => {
+                Err(Error::OutsideTaskClass(m)) => {
                     status = Status::OutsideTaskClass(m);
                     break;
                 }

@@ -22,6 +22,7 @@ use crate::io::{CsvWriter, write_atomic};
 use crate::morl::ccs::{CcsPoint, exact_ccs, pareto_front_undiscounted, supported};
 use crate::morl::gpi_ls::{self, Method, MorlParams, Run, Scoring};
 use crate::morl::{MoProblem, metrics};
+use crate::params::ParamGuard;
 use plotters::prelude::*;
 use rayon::prelude::*;
 use std::path::Path;
@@ -129,7 +130,7 @@ pub fn run(
     gamma: f64,
     out_dir: &Path,
 ) -> Result<Vec<std::path::PathBuf>> {
-    params.validate()?;
+    params.validate().map_err(|e| e.in_section("morl"))?;
     if params.seeds > super::MAX_SEEDS {
         return Err(Error::param(
             "morl",

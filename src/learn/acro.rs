@@ -46,6 +46,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, loss};
 use crate::numerics::cells::{all_cells, to_f64};
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy;
 use crate::rng::{derive_seed, rng};
 use faer::{Mat, MatRef};
@@ -83,34 +84,17 @@ impl Default for AcroParams {
     }
 }
 
-impl AcroParams {
-    pub fn validate(&self) -> Result<()> {
-        let e = |f: &str, m: &str| Err(Error::param("acro", f, m));
-        if self.dim == 0 {
-            return e("dim", "must be >= 1");
-        }
-        if self.hidden.contains(&0) {
-            return e("hidden", "every width must be >= 1");
-        }
-        if self.head_hidden == 0 {
-            return e("head_hidden", "must be >= 1");
-        }
-        if self.k_max == 0 {
-            return e("k_max", "must be >= 1");
-        }
-        if self.walks == 0 || self.walk_len < self.k_max {
-            return e("walk_len", "need walks >= 1 and walk_len >= k_max");
-        }
-        if self.steps == 0 {
-            return e("steps", "must be >= 1");
-        }
-        if self.batch == 0 {
-            return e("batch", "must be >= 1");
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return e("lr", "must be finite and > 0");
-        }
-        Ok(())
+impl ParamGuard for AcroParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::count("dim", self.dim)?;
+        check::widths("hidden", &self.hidden)?;
+        check::count("head_hidden", self.head_hidden)?;
+        check::count("k_max", self.k_max)?;
+        check::count("walks", self.walks)?;
+        check::at_least("walk_len", self.walk_len, self.k_max)?;
+        check::count("steps", self.steps)?;
+        check::count("batch", self.batch)?;
+        check::positive("lr", self.lr)
     }
 }
 
@@ -120,9 +104,8 @@ pub struct Acro {
 
 impl crate::profile::FromParams for Acro {
     type Params = AcroParams;
-    fn new(params: AcroParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Acro { params })
+    fn from_checked(params: AcroParams) -> Self {
+        Acro { params }
     }
 }
 

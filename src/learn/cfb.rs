@@ -37,9 +37,10 @@
 //!   penalty alone, on transition batches); `[cfb]` holds `alpha` only.
 
 use crate::contract::{Context, Learner, Representation};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::numerics::fb_core::{FbCore, FbParams};
 use crate::numerics::forward::curve_steps;
+use crate::params::{self as check, ParamError, ParamGuard};
 
 /// VC-FB's own hyper-parameter, the penalty weight `alpha`; FB's params are the profile's
 /// `[fb]` section ([`Cfb::with_fb`], `sweep_latents` ignored).
@@ -63,14 +64,10 @@ pub struct Cfb {
 
 impl Cfb {
     /// VC-FB with FB's params `fb` (transition batches: `sweep_latents` is ignored).
-    pub fn with_fb(params: CfbParams, fb: FbParams) -> Result<Self> {
-        if !(params.alpha > 0.0 && params.alpha.is_finite()) {
-            return Err(Error::param(
-                "cfb",
-                "alpha",
-                "must be > 0 (alpha = 0 is FB)",
-            ));
-        }
+    /// A fault of either params is reported by field; the caller knows which section it read
+    /// each from (the registry checks `fb` on its own first).
+    pub fn with_fb(params: CfbParams, fb: FbParams) -> std::result::Result<Self, ParamError> {
+        params.validate()?;
         fb.validate()?;
         Ok(Cfb {
             core: FbCore {
@@ -84,11 +81,18 @@ impl Cfb {
     }
 }
 
+/// `alpha > 0` (`alpha = 0` is FB).
+impl ParamGuard for CfbParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::positive("alpha", self.alpha)
+    }
+}
+
 impl crate::profile::FromParams for Cfb {
     type Params = CfbParams;
     /// VC-FB on FB's default params.
-    fn new(params: CfbParams) -> Result<Self> {
-        Cfb::with_fb(params, FbParams::default())
+    fn from_checked(params: CfbParams) -> Self {
+        Cfb::with_fb(params, FbParams::default()).expect("checked params and FB's defaults")
     }
 }
 

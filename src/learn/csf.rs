@@ -62,6 +62,7 @@ use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar};
 use crate::numerics::cells::{all_cells, to_f64};
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::{derive_seed, rng, sphere_rejecting};
 use faer::{Mat, MatRef};
 use rand::RngExt;
@@ -100,34 +101,18 @@ impl Default for CsfParams {
     }
 }
 
-impl CsfParams {
-    pub fn validate(&self) -> Result<()> {
-        let e = |f: &str, m: &str| Err(Error::param("csf", f, m));
-        if self.dim < 2 {
-            return e("dim", "must be >= 2");
-        }
-        if self.hidden.contains(&0) {
-            return e("hidden", "every width must be >= 1");
-        }
-        if !(self.lambda.is_finite() && self.lambda > 0.0) {
-            return e("lambda", "must be finite and > 0");
-        }
-        if self.negatives == 0 {
-            return e("negatives", "must be >= 1");
-        }
-        if self.k_max == 0 || self.walks == 0 || self.walk_len < self.k_max {
-            return e("walk_len", "need k_max >= 1, walks >= 1, walk_len >= k_max");
-        }
-        if self.steps == 0 {
-            return e("steps", "must be >= 1");
-        }
-        if self.batch == 0 {
-            return e("batch", "must be >= 1");
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return e("lr", "must be finite and > 0");
-        }
-        Ok(())
+impl ParamGuard for CsfParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::at_least("dim", self.dim, 2)?;
+        check::widths("hidden", &self.hidden)?;
+        check::positive("lambda", self.lambda)?;
+        check::count("negatives", self.negatives)?;
+        check::count("k_max", self.k_max)?;
+        check::count("walks", self.walks)?;
+        check::at_least("walk_len", self.walk_len, self.k_max)?;
+        check::count("steps", self.steps)?;
+        check::count("batch", self.batch)?;
+        check::positive("lr", self.lr)
     }
 }
 
@@ -137,9 +122,8 @@ pub struct Csf {
 
 impl crate::profile::FromParams for Csf {
     type Params = CsfParams;
-    fn new(params: CsfParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Csf { params })
+    fn from_checked(params: CsfParams) -> Self {
+        Csf { params }
     }
 }
 

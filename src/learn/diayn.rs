@@ -71,6 +71,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, loss};
 use crate::numerics::cells::{all_cells, to_f64};
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;
 use crate::tasks::Task;
@@ -116,28 +117,16 @@ impl Default for DiaynParams {
     }
 }
 
-impl DiaynParams {
-    pub fn validate(&self) -> Result<()> {
-        let e = |f: &str, m: &str| Err(Error::param("diayn", f, m));
-        if self.n_skills < 2 {
-            return e("n_skills", "need at least 2 skills");
-        }
-        if !(self.alpha.is_finite() && self.alpha > 0.0) {
-            return e("alpha", "must be finite and > 0");
-        }
-        if self.rounds == 0 || self.sweeps == 0 || self.disc_steps == 0 {
-            return e("rounds", "rounds, sweeps and disc_steps must be >= 1");
-        }
-        if self.hidden == 0 {
-            return e("hidden", "must be >= 1");
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return e("lr", "must be finite and > 0");
-        }
-        if self.horizon == 0 {
-            return e("horizon", "must be >= 1");
-        }
-        Ok(())
+impl ParamGuard for DiaynParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::at_least("n_skills", self.n_skills, 2)?;
+        check::positive("alpha", self.alpha)?;
+        check::count("rounds", self.rounds)?;
+        check::count("sweeps", self.sweeps)?;
+        check::count("disc_steps", self.disc_steps)?;
+        check::count("hidden", self.hidden)?;
+        check::positive("lr", self.lr)?;
+        check::count("horizon", self.horizon)
     }
 }
 
@@ -149,9 +138,8 @@ pub struct Diayn {
 
 impl crate::profile::FromParams for Diayn {
     type Params = DiaynParams;
-    fn new(params: DiaynParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Diayn { params })
+    fn from_checked(params: DiaynParams) -> Self {
+        Diayn { params }
     }
 }
 

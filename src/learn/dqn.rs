@@ -22,6 +22,7 @@ use crate::contract::capabilities;
 use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
 use crate::numerics::dqn_core::{self, DdqnParams};
+use crate::params::{ParamError, ParamGuard};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;
@@ -48,9 +49,9 @@ impl Default for DqnParams {
     }
 }
 
-impl DqnParams {
-    pub fn validate(&self) -> Result<()> {
-        self.q.validate("dqn.q")
+impl ParamGuard for DqnParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        self.q.validate().map_err(|e| e.within("q"))
     }
 }
 
@@ -61,9 +62,8 @@ pub struct DqnLearner {
 
 impl crate::profile::FromParams for DqnLearner {
     type Params = DqnParams;
-    fn new(params: DqnParams) -> Result<Self> {
-        params.validate()?;
-        Ok(DqnLearner { params })
+    fn from_checked(params: DqnParams) -> Self {
+        DqnLearner { params }
     }
 }
 

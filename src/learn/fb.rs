@@ -121,9 +121,8 @@ pub struct FbLearner {
 
 impl crate::profile::FromParams for FbLearner {
     type Params = FbParams;
-    fn new(params: FbParams) -> Result<Self> {
-        params.validate()?;
-        Ok(FbLearner { params })
+    fn from_checked(params: FbParams) -> Self {
+        FbLearner { params }
     }
 }
 

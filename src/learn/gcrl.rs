@@ -21,7 +21,7 @@
 //!
 //! For a goal task, `pi(s) = argmax_a Q(s, a, task.goal)`: nothing is trained (0 trainable
 //! parameters). RNI tasks have no goal and are outside GCRL's task class:
-//! `Err(Error::Unsupported(..))`.
+//! `Err(Error::OutsideTaskClass(..))`.
 //!
 //! # Features (for GCRL+RL)
 //!
@@ -77,6 +77,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Mlp;
 use crate::numerics::dqn_core::{self, Block, DdqnParams, Source, Tr};
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;
@@ -113,21 +114,13 @@ impl Default for GcrlParams {
     }
 }
 
-impl GcrlParams {
-    pub fn validate(&self) -> Result<()> {
-        if self.goals_per_block == 0 {
-            return Err(Error::param(
-                "gcrl",
-                "goals_per_block",
-                "must be at least 1",
-            ));
-        }
+impl ParamGuard for GcrlParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::count("goals_per_block", self.goals_per_block)?;
         if let Some(g) = self.gamma {
-            crate::error::check_gamma(g).map_err(|_| {
-                Error::param("gcrl", "gamma", format!("must lie in (0, 1), got {g}"))
-            })?;
+            check::discount("gamma", g)?;
         }
-        self.q.validate("gcrl.q")
+        self.q.validate().map_err(|e| e.within("q"))
     }
 }
 
@@ -138,9 +131,8 @@ pub struct GcrlLearner {
 
 impl crate::profile::FromParams for GcrlLearner {
     type Params = GcrlParams;
-    fn new(params: GcrlParams) -> Result<Self> {
-        params.validate()?;
-        Ok(GcrlLearner { params })
+    fn from_checked(params: GcrlParams) -> Self {
+        GcrlLearner { params }
     }
 }
 
@@ -293,9 +285,9 @@ impl StateFeatures for GoalQ {
 
 impl NativeInference for GoalQ {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
-        let g = task
-            .goal
-            .ok_or_else(|| Error::Unsupported("RNI tasks are outside GCRL's task class".into()))?;
+        let g = task.goal.ok_or_else(|| {
+            Error::OutsideTaskClass("RNI tasks are outside GCRL's task class".into())
+        })?;
         if g >= self.n_states {
             return Err(Error::Input(format!("goal {g} is not a state")));
         }

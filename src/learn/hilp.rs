@@ -60,6 +60,7 @@ use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, polyak};
 use crate::numerics::cells::{all_cells, to_f64};
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::{derive_seed, rng};
 use faer::{Mat, MatRef};
 use rand::RngExt;
@@ -95,34 +96,16 @@ impl Default for HilpParams {
     }
 }
 
-impl HilpParams {
-    pub fn validate(&self) -> Result<()> {
-        let e = |f: &str, m: &str| Err(Error::param("hilp", f, m));
-        if self.dim == 0 {
-            return e("dim", "must be >= 1");
-        }
-        if self.hidden.contains(&0) {
-            return e("hidden", "widths must be >= 1");
-        }
-        if !(self.expectile > 0.0 && self.expectile < 1.0) {
-            return e("expectile", "must lie in (0, 1)");
-        }
-        if self.steps == 0 {
-            return e("steps", "must be >= 1");
-        }
-        if self.batch == 0 {
-            return e("batch", "must be >= 1");
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return e("lr", "must be finite and > 0");
-        }
-        if !(self.polyak > 0.0 && self.polyak <= 1.0) {
-            return e("polyak", "must lie in (0, 1]");
-        }
-        if !(0.0..=1.0).contains(&self.p_next_goal) {
-            return e("p_next_goal", "must lie in [0, 1]");
-        }
-        Ok(())
+impl ParamGuard for HilpParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::count("dim", self.dim)?;
+        check::widths("hidden", &self.hidden)?;
+        check::in_range("expectile", self.expectile, check::Range::OPEN_UNIT)?;
+        check::count("steps", self.steps)?;
+        check::count("batch", self.batch)?;
+        check::positive("lr", self.lr)?;
+        check::step("polyak", self.polyak)?;
+        check::unit_interval("p_next_goal", self.p_next_goal)
     }
 }
 
@@ -132,9 +115,8 @@ pub struct Hilp {
 
 impl crate::profile::FromParams for Hilp {
     type Params = HilpParams;
-    fn new(params: HilpParams) -> Result<Self> {
-        params.validate()?;
-        Ok(Hilp { params })
+    fn from_checked(params: HilpParams) -> Self {
+        Hilp { params }
     }
 }
 

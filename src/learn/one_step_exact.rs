@@ -25,8 +25,8 @@ pub struct OneStepExactLearner;
 
 impl crate::profile::FromParams for OneStepExactLearner {
     type Params = crate::profile::NoParams;
-    fn new(_: crate::profile::NoParams) -> Result<Self> {
-        Ok(OneStepExactLearner)
+    fn from_checked(_: crate::profile::NoParams) -> Self {
+        OneStepExactLearner
     }
 }
 

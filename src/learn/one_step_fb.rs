@@ -86,10 +86,11 @@ use crate::error::{Error, Result};
 use crate::exact;
 use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
 use crate::numerics::cells::{onehot, to_f64};
-use crate::numerics::forward::{check_lr, check_train_gamma, curve_steps, ln_tanh_mlp};
+use crate::numerics::forward::{curve_steps, ln_tanh_mlp};
 use crate::numerics::measure_loss::{
     normalise_rows, normalise_rows_backward, ortho_loss, sweep_loss,
 };
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::rng::rng;
 use crate::tasks::Task;
@@ -137,27 +138,21 @@ pub struct OneStepFbLearner {
 
 impl crate::profile::FromParams for OneStepFbLearner {
     type Params = OneStepFbParams;
-    fn new(params: OneStepFbParams) -> Result<Self> {
-        let p = &params;
-        for (v, f) in [
-            (p.d, "d"),
-            (p.hidden, "hidden"),
-            (p.layers, "layers"),
-            (p.steps, "steps"),
-        ] {
-            if v == 0 {
-                return Err(Error::param("one-step-fb", f, "must be at least 1"));
-            }
-        }
-        check_lr("one-step-fb", p.lr, None)?;
-        if !(p.tau > 0.0 && p.tau <= 1.0) {
-            return Err(Error::param("one-step-fb", "tau", "must lie in (0, 1]"));
-        }
-        if !(p.ortho_coef >= 0.0 && p.ortho_coef.is_finite()) {
-            return Err(Error::param("one-step-fb", "ortho_coef", "must be >= 0"));
-        }
-        check_train_gamma("one-step-fb", p.train_gamma)?;
-        Ok(OneStepFbLearner { params })
+    fn from_checked(params: OneStepFbParams) -> Self {
+        OneStepFbLearner { params }
+    }
+}
+
+impl ParamGuard for OneStepFbParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::count("d", self.d)?;
+        check::count("hidden", self.hidden)?;
+        check::count("layers", self.layers)?;
+        check::count("steps", self.steps)?;
+        check::lr(self.lr, None)?;
+        check::step("tau", self.tau)?;
+        check::non_negative("ortho_coef", self.ortho_coef)?;
+        check::train_gamma(self.train_gamma)
     }
 }
 

@@ -18,8 +18,8 @@ pub struct OracleLearner;
 
 impl crate::profile::FromParams for OracleLearner {
     type Params = crate::profile::NoParams;
-    fn new(_: crate::profile::NoParams) -> Result<Self> {
-        Ok(OracleLearner)
+    fn from_checked(_: crate::profile::NoParams) -> Self {
+        OracleLearner
     }
 }
 

@@ -182,6 +182,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Adam;
 use crate::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
 use crate::tasks::Task;
@@ -239,37 +240,12 @@ pub const MAX_CODES: usize = 4096;
 /// Largest memory the codes' fixed-point tables may take (bytes).
 const MAX_TABLE_BYTES: f64 = 4e9;
 
-impl PsmParams {
-    pub fn validate(&self) -> Result<()> {
-        for (v, f) in [(self.d, "d"), (self.codes, "codes")] {
-            if v == 0 {
-                return Err(Error::param("psm", f, "must be at least 1"));
-            }
-        }
-        if self.codes < 2 {
-            return Err(Error::param("psm", "codes", "need at least 2 codes"));
-        }
-        if self.d > MAX_CODES {
-            return Err(Error::param(
-                "psm",
-                "d",
-                format!("{} is above the limit of {MAX_CODES}", self.d),
-            ));
-        }
-        if self.codes > MAX_CODES {
-            return Err(Error::param(
-                "psm",
-                "codes",
-                format!("{} is above the limit of {MAX_CODES} codes", self.codes),
-            ));
-        }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return Err(Error::param("psm", "lr", "must be positive"));
-        }
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return Err(Error::param("psm", "tau", "must lie in (0, 1]"));
-        }
-        Ok(())
+impl ParamGuard for PsmParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::size("d", self.d, 1, MAX_CODES)?;
+        check::size("codes", self.codes, 2, MAX_CODES)?;
+        check::positive("lr", self.lr)?;
+        check::step("tau", self.tau)
     }
 }
 
@@ -281,9 +257,8 @@ pub struct PsmLearner {
 
 impl crate::profile::FromParams for PsmLearner {
     type Params = PsmParams;
-    fn new(params: PsmParams) -> Result<Self> {
-        params.validate()?;
-        Ok(PsmLearner { params })
+    fn from_checked(params: PsmParams) -> Self {
+        PsmLearner { params }
     }
 }
 
@@ -862,8 +837,7 @@ impl PsmLearner {
         let n_par = n_rows * nf;
         let table_bytes = (p.codes as f64) * (n_par as f64) * 8.0;
         if table_bytes > MAX_TABLE_BYTES {
-            return Err(Error::param(
-                "psm",
+            return Err(ParamError::invalid(
                 "codes",
                 format!(
                     "{} codes on a map of {nf} free states need {:.1} GB of fixed-point tables, above \
@@ -872,7 +846,7 @@ impl PsmLearner {
                     table_bytes / 1e9,
                     MAX_TABLE_BYTES / 1e9
                 ),
-            ));
+            ).into());
         }
         let tables: Vec<Vec<f64>> = next_row
             .iter()

@@ -69,12 +69,18 @@ pub struct PsmExactLearner {
     row_generation: bool,
 }
 
+impl crate::params::ParamGuard for PsmExactParams {
+    fn validate(&self) -> std::result::Result<(), crate::params::ParamError> {
+        Ok(())
+    }
+}
+
 impl crate::profile::FromParams for PsmExactLearner {
     type Params = PsmExactParams;
-    fn new(params: PsmExactParams) -> Result<Self> {
-        Ok(PsmExactLearner {
+    fn from_checked(params: PsmExactParams) -> Self {
+        PsmExactLearner {
             row_generation: params.row_generation,
-        })
+        }
     }
 }
 

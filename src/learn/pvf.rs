@@ -68,6 +68,7 @@ use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::numerics::linalg::pinv_solve;
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::tasks::Task;
 use faer::Mat;
@@ -98,21 +99,12 @@ impl Default for PvfParams {
     }
 }
 
-impl PvfParams {
-    pub fn validate(&self) -> Result<()> {
-        if self.k == 0 {
-            return Err(Error::param("pvf", "k", "must be at least 1"));
-        }
-        if !(self.ridge.is_finite() && self.ridge >= 0.0) {
-            return Err(Error::param("pvf", "ridge", "must be finite and >= 0"));
-        }
-        if !(self.rcond.is_finite() && self.rcond > 0.0 && self.rcond < 1.0) {
-            return Err(Error::param("pvf", "rcond", "must lie in (0, 1)"));
-        }
-        if self.max_iters == 0 {
-            return Err(Error::param("pvf", "max_iters", "must be at least 1"));
-        }
-        Ok(())
+impl ParamGuard for PvfParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::count("k", self.k)?;
+        check::non_negative("ridge", self.ridge)?;
+        check::in_range("rcond", self.rcond, check::Range::OPEN_UNIT)?;
+        check::count("max_iters", self.max_iters)
     }
 }
 
@@ -124,9 +116,8 @@ pub struct PvfLearner {
 
 impl crate::profile::FromParams for PvfLearner {
     type Params = PvfParams;
-    fn new(params: PvfParams) -> Result<Self> {
-        params.validate()?;
-        Ok(PvfLearner { params })
+    fn from_checked(params: PvfParams) -> Self {
+        PvfLearner { params }
     }
 }
 
@@ -145,11 +136,11 @@ pub fn laplacian_features(data: &Dataset, k: usize) -> Result<(Mat<f64>, Vec<f64
     let states = &data.states;
     let n = states.len();
     if k > n {
-        return Err(Error::param(
-            "pvf",
+        return Err(ParamError::invalid(
             "k",
             format!("{k} features but the dataset has only {n} states"),
-        ));
+        )
+        .into());
     }
     let mut index = vec![usize::MAX; data.n_states];
     for (i, &s) in states.iter().enumerate() {

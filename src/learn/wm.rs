@@ -54,6 +54,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Init, Layer, Linear, Mlp, MlpBuilder, Relu, Scalar, loss};
 use crate::numerics::dqn_core::{self, DdqnParams};
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;
@@ -94,25 +95,16 @@ impl Default for WmParams {
     }
 }
 
-impl WmParams {
-    pub fn validate(&self) -> Result<()> {
-        if self.hidden.is_empty() || self.hidden.iter().any(|&h| h == 0) {
-            return Err(Error::param(
-                "wm",
-                "hidden",
-                "need at least one positive width",
-            ));
+impl ParamGuard for WmParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        if self.hidden.is_empty() {
+            return Err(ParamError::invalid("hidden", "needs at least one width"));
         }
-        if self.steps == 0 {
-            return Err(Error::param("wm", "steps", "must be at least 1"));
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(Error::param("wm", "lr", "must be > 0"));
-        }
-        if self.samples_per_pair == 0 {
-            return Err(Error::param("wm", "samples_per_pair", "must be at least 1"));
-        }
-        self.q.validate("wm.q")
+        check::widths("hidden", &self.hidden)?;
+        check::count("steps", self.steps)?;
+        check::positive("lr", self.lr)?;
+        check::count("samples_per_pair", self.samples_per_pair)?;
+        self.q.validate().map_err(|e| e.within("q"))
     }
 }
 
@@ -123,9 +115,8 @@ pub struct WmLearner {
 
 impl crate::profile::FromParams for WmLearner {
     type Params = WmParams;
-    fn new(params: WmParams) -> Result<Self> {
-        params.validate()?;
-        Ok(WmLearner { params })
+    fn from_checked(params: WmParams) -> Self {
+        WmLearner { params }
     }
 }
 

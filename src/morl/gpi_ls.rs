@@ -59,6 +59,7 @@ use super::ccs::{corner_weights, extrema, same_weight};
 use super::{MoProblem, dot, metrics};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy;
 use rand::RngExt;
 use rand::rngs::StdRng;
@@ -118,27 +119,15 @@ impl Default for MorlParams {
     }
 }
 
-impl MorlParams {
-    pub fn validate(&self) -> Result<()> {
-        let positive = [
-            ("seeds", self.seeds),
-            ("steps", self.steps),
-            ("steps_per_weight", self.steps_per_weight),
-            ("eval_every", self.eval_every),
-            ("episode_len", self.episode_len),
-        ];
-        for (field, v) in positive {
-            if v == 0 {
-                return Err(Error::param("morl", field, "must be at least 1"));
-            }
-        }
-        if !(self.alpha > 0.0 && self.alpha <= 1.0) {
-            return Err(Error::param("morl", "alpha", "must lie in (0, 1]"));
-        }
-        if !(0.0..=1.0).contains(&self.epsilon) {
-            return Err(Error::param("morl", "epsilon", "must lie in [0, 1]"));
-        }
-        Ok(())
+impl ParamGuard for MorlParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::count("seeds", self.seeds)?;
+        check::count("steps", self.steps)?;
+        check::count("steps_per_weight", self.steps_per_weight)?;
+        check::count("eval_every", self.eval_every)?;
+        check::count("episode_len", self.episode_len)?;
+        check::step("alpha", self.alpha)?;
+        check::unit_interval("epsilon", self.epsilon)
     }
 }
 
@@ -467,7 +456,7 @@ pub fn run(
     seed: u64,
     scoring: &Scoring,
 ) -> Result<Run> {
-    params.validate()?;
+    params.validate().map_err(|e| e.in_section("morl"))?;
     crate::error::check_gamma(gamma)?;
     if !problem.env.is_deterministic() {
         return Err(Error::Unsupported(format!(

@@ -64,6 +64,7 @@
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, TdLoss, polyak};
+use crate::params::{self as check, ParamError, ParamGuard};
 use faer::{Mat, MatRef};
 use rand::RngExt;
 use rand::rngs::StdRng;
@@ -114,45 +115,27 @@ impl Default for DdqnParams {
     }
 }
 
-impl DdqnParams {
-    /// Checks every field; `owner` names the family in the error (e.g. `"dqn"`, `"wm.q"`).
-    pub fn validate(&self, owner: &str) -> Result<()> {
-        if self.hidden.iter().any(|&h| h == 0) {
-            return Err(Error::param(owner, "hidden", "widths must be positive"));
+/// The Q-network's table of a family (`[dqn.q]`, `[wm.q]`, ...): the family reports a fault
+/// under its key with [`ParamError::within`].
+impl ParamGuard for DdqnParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::widths("hidden", &self.hidden)?;
+        check::count("steps", self.steps)?;
+        check::positive("lr", self.lr)?;
+        check::step("tau", self.tau)?;
+        if let TdLoss::Huber { delta } = self.loss {
+            check::positive("loss", delta)
+                .map_err(|e| ParamError::invalid("loss", format!("Huber delta {}", e.kind)))?;
         }
-        if self.steps == 0 {
-            return Err(Error::param(owner, "steps", "must be at least 1"));
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(Error::param(
-                owner,
-                "lr",
-                format!("must be > 0, got {}", self.lr),
-            ));
-        }
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return Err(Error::param(
-                owner,
-                "tau",
-                format!("must lie in (0, 1], got {}", self.tau),
-            ));
-        }
-        if let TdLoss::Huber { delta } = self.loss
-            && !(delta.is_finite() && delta > 0.0)
-        {
-            return Err(Error::param(owner, "loss", "Huber delta must be > 0"));
-        }
-        if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
-            return Err(Error::param(owner, "reward_scale", "must be > 0"));
-        }
-        if let Some(c) = self.clip_norm
-            && !(c.is_finite() && c > 0.0)
-        {
-            return Err(Error::param(owner, "clip_norm", "must be > 0"));
+        check::positive("reward_scale", self.reward_scale)?;
+        if let Some(c) = self.clip_norm {
+            check::positive("clip_norm", c)?;
         }
         Ok(())
     }
+}
 
+impl DdqnParams {
     /// Layer sizes `[d_in, hidden.., n_out]`.
     pub fn sizes(&self, d_in: usize, n_out: usize) -> Vec<usize> {
         let mut s = vec![d_in];

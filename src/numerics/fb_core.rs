@@ -10,10 +10,11 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
 use crate::numerics::cells::{onehot, to_f64};
-use crate::numerics::forward::{ForwardNet, check_lr, check_train_gamma, scheduled_lr, sweep_rows};
+use crate::numerics::forward::{ForwardNet, scheduled_lr, sweep_rows};
 use crate::numerics::measure_loss::{
     normalise_rows, normalise_rows_backward, ortho_loss, sweep_loss, value_conservative_penalty,
 };
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::{rng, sphere_rejecting};
 use faer::Mat;
 use rand::RngExt;
@@ -100,42 +101,18 @@ pub const MAX_D: usize = 4096;
 /// Largest hidden width `fb.hidden` accepts.
 pub const MAX_HIDDEN: usize = 8192;
 
-impl FbParams {
-    pub fn validate(&self) -> Result<()> {
-        let pos = |v: usize, f: &str| {
-            if v == 0 {
-                Err(Error::param("fb", f, "must be at least 1"))
-            } else {
-                Ok(())
-            }
-        };
-        pos(self.d, "d")?;
-        pos(self.hidden, "hidden")?;
-        for (v, f, max) in [(self.d, "d", MAX_D), (self.hidden, "hidden", MAX_HIDDEN)] {
-            if v > max {
-                return Err(Error::param(
-                    "fb",
-                    f,
-                    format!("{v} is above the limit of {max}"),
-                ));
-            }
-        }
-        pos(self.layers, "layers")?;
-        pos(self.steps, "steps")?;
-        if self.batch < 2 {
-            return Err(Error::param("fb", "batch", "must be at least 2"));
-        }
-        check_lr("fb", self.lr, self.lr_final)?;
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return Err(Error::param("fb", "tau", "must lie in (0, 1]"));
-        }
-        if !(self.ortho_coef >= 0.0 && self.ortho_coef.is_finite()) {
-            return Err(Error::param("fb", "ortho_coef", "must be >= 0"));
-        }
-        if !(0.0..=1.0).contains(&self.mix_ratio) {
-            return Err(Error::param("fb", "mix_ratio", "must lie in [0, 1]"));
-        }
-        check_train_gamma("fb", self.train_gamma)
+impl ParamGuard for FbParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::size("d", self.d, 1, MAX_D)?;
+        check::size("hidden", self.hidden, 1, MAX_HIDDEN)?;
+        check::count("layers", self.layers)?;
+        check::count("steps", self.steps)?;
+        check::at_least("batch", self.batch, 2)?;
+        check::lr(self.lr, self.lr_final)?;
+        check::step("tau", self.tau)?;
+        check::non_negative("ortho_coef", self.ortho_coef)?;
+        check::unit_interval("mix_ratio", self.mix_ratio)?;
+        check::train_gamma(self.train_gamma)
     }
 }
 

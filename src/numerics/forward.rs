@@ -3,12 +3,11 @@
 //! [`ForwardNet`] `F(s, z)` (or `psi(s, z)`) with its "ntanh" input block [`ln_tanh_mlp`],
 //! the rescaling of latents to the sphere of radius `sqrt(d)` ([`to_sphere`]), the input rows
 //! of a state-major sweep ([`sweep_rows`]), the cosine learning-rate schedule
-//! ([`scheduled_lr`]), the learning-curve snapshot steps ([`curve_steps`]) and the checks of
-//! the parameters they share ([`check_lr`], [`check_train_gamma`]). Latent sampling lives in
-//! [`crate::rng`]. Nothing here imports a family or a phase.
+//! ([`scheduled_lr`]) and the learning-curve snapshot steps ([`curve_steps`]); the checks of
+//! the parameters they share are [`crate::params::lr`] and [`crate::params::train_gamma`].
+//! Latent sampling lives in [`crate::rng`]. Nothing here imports a family or a phase.
 
 use crate::env::N_ACTIONS;
-use crate::error::{Error, Result};
 use crate::nn::Mlp;
 use crate::policy::{self, Policy};
 use faer::Mat;
@@ -166,31 +165,6 @@ pub fn curve_steps(steps: usize) -> Vec<usize> {
         .collect();
     v.dedup();
     v
-}
-
-/// Validates a learning rate and its optional cosine-decay end point.
-pub fn check_lr(family: &str, lr: f64, lr_final: Option<f64>) -> Result<()> {
-    if !(lr > 0.0 && lr.is_finite()) {
-        return Err(Error::param(family, "lr", "must be positive"));
-    }
-    if let Some(f) = lr_final
-        && !(f > 0.0 && f <= lr)
-    {
-        return Err(Error::param(family, "lr_final", "must lie in (0, lr]"));
-    }
-    Ok(())
-}
-
-/// Validates an optional training discount.
-pub fn check_train_gamma(family: &str, g: Option<f64>) -> Result<()> {
-    match g {
-        Some(g) if !(g > 0.0 && g < 1.0) => Err(Error::param(
-            family,
-            "train_gamma",
-            format!("{g} must lie in (0, 1)"),
-        )),
-        _ => Ok(()),
-    }
 }
 
 /// The learning rate at `step` of `steps`: constant, or a cosine decay from `lr` to `lr_final`.
