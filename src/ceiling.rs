@@ -27,7 +27,7 @@
 //!   step. Limit.
 //!
 //! A ceiling policy is uniform over the actions that are optimal for its own `Q`
-//! (the README's (Conventions) tolerance), so exact ties (for example far from every rewarded cell) are not
+//! (the [optimality tolerance](crate::exact#optimal-actions)), so exact ties (for example far from every rewarded cell) are not
 //! broken in the family's favour or against it.
 
 use crate::data::Dataset;
@@ -122,7 +122,7 @@ pub fn data_is_exact(env: &GridWorld, data: &Dataset) -> bool {
 }
 
 /// An affine family of state measures over free cells: `N_w(s0, s+) = centre(s0, s+) +
-/// sum_c dirs((s0 * nf + s+), c) w_c` (free indices, the README's (Conventions) units: `N(s0, .)`
+/// sum_c dirs((s0 * nf + s+), c) w_c` (free indices, the units of the [measure convention](crate::exact#measure-convention): `N(s0, .)`
 /// counts `s_t = s+` from `t = 0` at `s0`, so `M(s, a, s+) = N(s', s+)` for the successor `s'`).
 pub struct MeasureSpan {
     /// `nf x nf`.

@@ -44,7 +44,7 @@ pub struct Inferred {
     /// Parameters trained during the reward-based phase (the paper's "Trainable Params").
     pub trainable_params: usize,
     /// The representation's predicted successor measure of the policy it acts with, in
-    /// the README's (Conventions) convention, if it predicts one; scored against the exact `M^pi`.
+    /// the [measure convention](crate::exact#measure-convention), if it predicts one; scored against the exact `M^pi`.
     pub predicted_measure: Option<Mat<f64>>,
     /// The discount of `predicted_measure` when it is not the lab's (a family trained at its
     /// own `train_gamma` predicts the measure at that discount and is scored against it).
@@ -163,7 +163,7 @@ pub enum Cumulant {
 }
 
 /// A family of policies `pi_z` indexed by a latent `z` in `R^dim`, with a predicted successor
-/// measure in the README's (Conventions) convention (`(S*A) x S`, rows summing to about `1/(1-gamma)`).
+/// measure in the [measure convention](crate::exact#measure-convention) (`(S*A) x S`, rows summing to about `1/(1-gamma)`).
 pub trait LatentPolicies: Send + Sync {
     fn dim(&self) -> usize;
     /// The family's own latent for a task (e.g. FB's `z = E[r(s') B(s')]`, PSM's LP solution).
@@ -210,8 +210,8 @@ pub trait LatentPolicies: Send + Sync {
     }
 }
 
-/// A finite or sampled set of policies, each with its predicted successor measure (the README's (Conventions)
-/// convention), for generalised policy improvement (`infer::gpi`).
+/// A finite or sampled set of policies, each with its predicted successor measure (the
+/// [measure convention](crate::exact#measure-convention)), for generalised policy improvement (`infer::gpi`).
 pub trait PolicySet: Send + Sync {
     /// The set on `task`. A finite family returns its whole set (and ignores
     /// `sampled_latents`); a latent family its inferred latent plus `sampled_latents` latents

@@ -3,16 +3,28 @@
 //!
 //! * `P_pi(s, s') = sum_a pi(a|s) P(s'|s, a)`, the `S x S` state transition under `pi` (each
 //!   policy row is divided by its sum, so `P_pi` is exactly row-stochastic).
-//! * Successor measure (the README's Conventions, paper Section 3):
-//!   `M^pi(s, a, s+) = sum_{t>=0} gamma^t Pr(s_{t+1} = s+ | s_0 = s, a_0 = a, pi)`,
-//!   in matrix form `M^pi = P (I - gamma P_pi)^{-1}` (shape `(S*A) x S`); rows sum to
-//!   `1 / (1 - gamma)`.
+//! * Successor measure: [below](#measure-convention).
 //! * Rewards are state rewards received on arrival: `Q^pi = M^pi r`,
 //!   `Q*(s, a) = sum_s' P(s'|s, a) (r(s') + gamma V*(s'))`.
 //! * Occupancy LP: `max_d sum_{s,a} d(s,a) rbar(s,a)` subject to
 //!   `sum_a d(s',a) = (1-gamma) mu(s') + gamma sum_{s,a} P(s'|s,a) d(s,a)` for every free `s'`
 //!   and `d >= 0`, with `rbar(s,a) = sum_s' P(s'|s,a) r(s')` and `mu` uniform over free cells.
 //!   Its optimum is `(1 - gamma) mu^T V*`.
+//!
+//! # Measure convention
+//!
+//! Every successor measure in the crate, predicted or exact, is stated in one convention
+//! (paper, Section 3):
+//!
+//! `M^pi(s, a, s+) = sum_{t>=0} gamma^t Pr(s_{t+1} = s+ | s_0 = s, a_0 = a, pi)`,
+//!
+//! in matrix form `M^pi = P (I - gamma P_pi)^{-1}`, shape `(S*A) x S` (row `s * A + a`, one
+//! column per cell, walls included). It counts `s_{t+1}` from `t = 0`, so its rows sum to
+//! `1 / (1 - gamma)`, and with state rewards received on arrival `Q^pi = M^pi r`. A family
+//! whose own objective uses another convention (the `(1 - gamma)`-normalised measure, a
+//! density against the dataset's marginal `rho`, counting from `s_t`) converts at its
+//! boundary, and its module doc states the conversion. A measure predicted at a family's own
+//! training discount is in this convention at that discount.
 //!
 //! # How it is computed
 //!

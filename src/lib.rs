@@ -1,6 +1,6 @@
 //! urlab: a lab for comparing unsupervised RL algorithms through the one object they all
-//! approximate, the successor measure (see README.md and the paper in
-//! `shared/seeds/001_085de9e3f32675b3.txt`).
+//! approximate, the successor measure (see README.md and the paper it follows, "A Unifying
+//! Perspective on Unsupervised RL Algorithms", Appendix G).
 //!
 //! The modules mirror the paper's two phases:
 //! `env -> exact -> data, tasks -> contract -> learn (reward-free), infer (reward-based) -> score

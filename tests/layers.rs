@@ -9,8 +9,12 @@
 //!   shared helpers live in a lower layer;
 //! * the contract (`src/contract.rs`) and the shared numerics (`src/numerics/`) import neither
 //!   the families, nor the phases, nor the registry, the scores or the lab (they may use the
-//!   profile's serde helpers: `src/profile.rs` itself imports only the error type);
-//! * nothing below the lab (every source outside `src/lab/` and `src/main.rs`) imports the lab.
+//!   profile's serde helpers and `FromParams`: `src/profile.rs` imports only the error, the
+//!   params checks and `io`);
+//! * nothing below the lab (every source outside `src/lab/` and `src/main.rs`) imports the lab;
+//! * no import circle: the graph of modules (one node per file, `crate::` and `super::` paths
+//!   in code, doc comments left out since a doc link is not an import) has no cycle. The lab's
+//!   submodules count as one node, `lab` (their own layout is the lab's).
 
 use std::path::{Path, PathBuf};
 
@@ -216,8 +220,8 @@ fn the_scans_see_real_imports() {
 }
 
 /// Profiles sit at the contract's level: `src/profile.rs` (the TOML sections, `FromParams`,
-/// the `Option` serde helper) imports nothing of the crate but its error type, so the
-/// families' params types, the numerics and the contract may use it.
+/// the `Option` serde helper) imports nothing of the crate but the error type, the params
+/// checks and `io`, so the families' params types, the numerics and the contract may use it.
 #[test]
 fn profiles_import_only_the_error_type() {
     let mut upper = UPPER_LAYERS.to_vec();
@@ -228,4 +232,195 @@ fn profiles_import_only_the_error_type() {
         "profile imports upward:\n{}",
         bad.join("\n")
     );
+}
+
+/// The module path of a source file (`src/a/b.rs` is `a::b`, `src/a/mod.rs` is `a`), with the
+/// lab's submodules folded into `lab`; `None` for the crate root and `main.rs`.
+fn module_of(path: &str) -> Option<String> {
+    let rel = path.strip_prefix("src/")?.strip_suffix(".rs")?;
+    let rel = rel.strip_suffix("/mod").unwrap_or(rel);
+    if rel == "lib" || rel == "main" {
+        return None;
+    }
+    let m = rel.replace('/', "::");
+    Some(if m.starts_with("lab::") { "lab".into() } else { m })
+}
+
+/// The path segments that follow `at` in `code` (`a::b::{c, d::e}` gives `a::b::c` and
+/// `a::b::d::e`).
+fn paths_after(code: &str, at: &str) -> Vec<String> {
+    fn read(code: &str, i: usize, prefix: &str, out: &mut Vec<String>) {
+        let b = code.as_bytes();
+        let mut j = i;
+        while j < b.len() && (b[j].is_ascii_alphanumeric() || b[j] == b'_' || b[j] == b':') {
+            j += 1;
+        }
+        let head = format!("{prefix}{}", &code[i..j]);
+        if j < b.len() && b[j] == b'{' && head.ends_with("::") {
+            // Split the braces at depth 0 and read each item under `head`.
+            let (mut depth, mut start) = (0, j + 1);
+            for k in j..b.len() {
+                match b[k] {
+                    b'{' => depth += 1,
+                    b'}' | b',' if depth == 1 => {
+                        let raw = &code[start..k];
+                        let item = raw.trim_start();
+                        if !item.is_empty() && !item.starts_with("self") {
+                            read(code, start + raw.len() - item.len(), &head, out);
+                        }
+                        start = k + 1;
+                        if b[k] == b'}' {
+                            break;
+                        }
+                    }
+                    b'}' => depth -= 1,
+                    _ => {}
+                }
+            }
+        } else {
+            out.push(head.trim_end_matches(':').to_string());
+        }
+    }
+    let mut out = Vec::new();
+    for (i, _) in code.match_indices(at) {
+        let before = code[..i].chars().next_back();
+        if before.is_some_and(|c| c.is_ascii_alphanumeric() || c == '_' || c == ':') {
+            continue;
+        }
+        read(code, i + at.len(), "", &mut out);
+    }
+    out
+}
+
+/// The module graph: for each module, the modules it imports (`crate::` and `super::` paths
+/// in code, resolved to the longest module prefix; parents and children left out).
+fn import_graph(files: &[(String, String)]) -> std::collections::BTreeMap<String, Vec<String>> {
+    use std::collections::{BTreeMap, BTreeSet};
+    let mods: BTreeSet<String> = files.iter().filter_map(|(p, _)| module_of(p)).collect();
+    let resolve = |path: &str| -> Option<String> {
+        let parts: Vec<&str> = path.split("::").collect();
+        (1..=parts.len()).rev().find_map(|k| {
+            let m = parts[..k].join("::");
+            let m = if m.starts_with("lab::") { "lab".to_string() } else { m };
+            mods.contains(&m).then_some(m)
+        })
+    };
+    let related = |a: &str, b: &str| {
+        a == b || a.starts_with(&format!("{b}::")) || b.starts_with(&format!("{a}::"))
+    };
+    let mut graph: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for (path, text) in files {
+        let Some(m) = module_of(path) else { continue };
+        let code: String = text
+            .lines()
+            .map(|l| l.split("//").next().unwrap_or(""))
+            .collect::<Vec<_>>()
+            .join("\n");
+        // `super` of `a::b` (file `a/b.rs`) is `a`; of `a` (file `a/mod.rs` or `a.rs`), the root.
+        let file_mod = path
+            .strip_prefix("src/")
+            .and_then(|r| r.strip_suffix(".rs"))
+            .map(|r| r.strip_suffix("/mod").unwrap_or(r).replace('/', "::"))
+            .unwrap_or_default();
+        let parent = file_mod.rsplit_once("::").map(|(p, _)| p.to_string());
+        let mut targets: Vec<String> = paths_after(&code, "crate::");
+        for p in paths_after(&code, "super::") {
+            // `super::super::x` climbs once more per `super`.
+            let (mut base, mut rest) = (parent.clone(), p.as_str());
+            while let Some(r) = rest.strip_prefix("super::") {
+                base = base.and_then(|b| b.rsplit_once("::").map(|(q, _)| q.to_string()));
+                rest = r;
+            }
+            targets.push(match base {
+                Some(b) => format!("{b}::{rest}"),
+                None => rest.to_string(),
+            });
+        }
+        let entry = graph.entry(m.clone()).or_default();
+        for t in targets {
+            if let Some(r) = resolve(&t)
+                && !related(&m, &r)
+            {
+                entry.insert(r);
+            }
+        }
+    }
+    graph
+        .into_iter()
+        .map(|(k, v)| (k, v.into_iter().collect()))
+        .collect()
+}
+
+/// A cycle of `graph`, as the modules along it, if there is one.
+fn find_cycle(graph: &std::collections::BTreeMap<String, Vec<String>>) -> Option<Vec<String>> {
+    fn visit(
+        v: &str,
+        graph: &std::collections::BTreeMap<String, Vec<String>>,
+        state: &mut std::collections::BTreeMap<String, u8>,
+        stack: &mut Vec<String>,
+    ) -> Option<Vec<String>> {
+        state.insert(v.to_string(), 1);
+        stack.push(v.to_string());
+        for w in graph.get(v).into_iter().flatten() {
+            match state.get(w.as_str()).copied().unwrap_or(0) {
+                0 => {
+                    if let Some(c) = visit(w, graph, state, stack) {
+                        return Some(c);
+                    }
+                }
+                1 => {
+                    let at = stack.iter().position(|s| s == w).unwrap();
+                    let mut cycle = stack[at..].to_vec();
+                    cycle.push(w.clone());
+                    return Some(cycle);
+                }
+                _ => {}
+            }
+        }
+        stack.pop();
+        state.insert(v.to_string(), 2);
+        None
+    }
+    let mut state = std::collections::BTreeMap::new();
+    for v in graph.keys() {
+        if state.get(v.as_str()).copied().unwrap_or(0) == 0
+            && let Some(c) = visit(v, graph, &mut state, &mut Vec::new())
+        {
+            return Some(c);
+        }
+    }
+    None
+}
+
+#[test]
+fn no_import_circle() {
+    let graph = import_graph(&sources("src"));
+    assert!(graph.len() > 30, "modules not found: {}", graph.len());
+    assert!(graph["io"].contains(&"error".to_string()), "the scan misses `io -> error`");
+    if let Some(c) = find_cycle(&graph) {
+        panic!("import circle: {}", c.join(" -> "));
+    }
+}
+
+/// The circle scan sees `crate::` paths, braces, `super::` siblings and a real circle.
+#[test]
+fn the_circle_scan_sees_circles() {
+    let files = vec![
+        (
+            "src/a.rs".to_string(),
+            "use crate::b::{self, x};\n// crate::c in a comment\n".to_string(),
+        ),
+        ("src/b.rs".to_string(), "use crate::d::{e::f, G};\n".to_string()),
+        ("src/d/mod.rs".to_string(), "pub mod e;\n".to_string()),
+        ("src/d/e.rs".to_string(), "use super::super::a;\nfn g() { crate::a::h() }".to_string()),
+        ("src/c.rs".to_string(), "use crate::a;".to_string()),
+    ];
+    let graph = import_graph(&files);
+    assert_eq!(graph["a"], vec!["b".to_string()]);
+    assert!(graph["b"].contains(&"d::e".to_string()), "{:?}", graph["b"]);
+    let cycle = find_cycle(&graph).expect("a -> b -> d::e -> a");
+    assert_eq!(cycle.first(), cycle.last());
+    assert!(cycle.len() == 4, "{cycle:?}");
+    let acyclic: Vec<(String, String)> = files.into_iter().filter(|(p, _)| p != "src/d/e.rs").collect();
+    assert!(find_cycle(&import_graph(&acyclic)).is_none());
 }

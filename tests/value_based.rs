@@ -267,7 +267,7 @@ fn params_are_validated() {
         let mut p = Profile::quick();
         p.set(set).unwrap();
         let e = check_profile(&p).unwrap_err();
-        assert!(matches!(e, urlab::Error::Input(_)), "{set}: {e}");
+        assert!(matches!(e, urlab::Error::Param { .. }), "{set}: {e}");
         assert!(e.to_string().contains(key), "{set}: {e}");
     }
     for prof in [Profile::default_profile(), Profile::paper()] {

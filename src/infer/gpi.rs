@@ -1,5 +1,5 @@
 //! `gpi`: generalised policy improvement over a representation's policy set (Barreto et al.
-//! 2017; the GPI of the second seed, Alegre et al.). Needs `Caps::POLICY_SET`.
+//! 2017; as used by GPI-LS, Alegre et al. 2022). Needs `Caps::POLICY_SET`.
 //!
 //! For a task `r` and the set `{pi_i}` with predicted measures `M_hat_i` (FB: the inferred
 //! latent plus a fixed seeded sample of `sampled_latents` prior latents; PSM: the inferred

@@ -12,7 +12,7 @@
 //! policy is greedy in `Q`. Trainable parameters = the head's weights and biases (the paper's
 //! 26,112 for CR is "a small MLP head"; its exact shape is not given).
 //!
-//! Successor-measure convention: no measure is predicted; `Q = M r` (the README's (Conventions) `M`).
+//! Successor-measure convention: no measure is predicted; `Q = M r` (`M` as in the [measure convention](crate::exact#measure-convention)).
 //!
 //! Deviations from the paper: feature standardisation (the paper is silent on it); the
 //! double-DQN deviations listed in `dqn_core`.

@@ -21,7 +21,7 @@
 //! with `(a*_i, k*)` the greedy action of the target network and the head attaining the min
 //! there (Polyak targets, `tau`). Its fixed point is `psi^{pi_z}(s, a) = (1 - gamma) sum_t
 //! gamma^t E[c(s_t, s_{t+1}) | s_0 = s, a_0 = a]`; [`SfPrepared::successor_features`] divides by
-//! `1 - gamma`, giving the README's (Conventions) units (`s_{t+1}` counted from `t = 0`: with one-hot `phi` and
+//! `1 - gamma`, giving the units of the [measure convention](crate::exact#measure-convention) (`s_{t+1}` counted from `t = 0`: with one-hot `phi` and
 //! cumulant `phi(s')`, `psi = M^{pi_z} phi`, exact FB with `B` fixed to `phi`). The gradient
 //! is gradchecked in `tests/sm_families.rs`.
 //!
@@ -475,7 +475,7 @@ impl SfPrepared {
         let z = pinv_solve(&self.design, &b, 1e-10)?;
         Ok((0..self.design.ncols()).map(|t| z[(t, 0)]).collect())
     }
-    /// `psi^{pi_z}(s, a)` in the README's (Conventions) units (`sum_t gamma^t E[c_{t+1}]`, the network's
+    /// `psi^{pi_z}(s, a)` in the units of the [measure convention](crate::exact#measure-convention) (`sum_t gamma^t E[c_{t+1}]`, the network's
     /// `(1 - gamma)`-normalised output divided by `1 - gamma`), `(S*A) x d`, head mean.
     pub fn successor_features(&self, z: &[f64]) -> Mat<f64> {
         let m = self.psi.mean_heads(z);

@@ -29,13 +29,13 @@
 //! transition `(s_t, s_{t+1})`, `t` uniform in `t0..t0+k`, of the segment. Averaged over `t` the
 //! positive term telescopes to `||phi(s_{t0+k}) - phi(s_{t0})|| / k`, so the objective is
 //! "spread `k`-step displacements apart while the contrastive term keeps single steps short",
-//! METRA's and CSF's shape. (Pairing `z` with the first transition of the segment only, which
-//! we tried first, rewards a hash-like `phi`: `(a - c)^T (b - c) > 0` for random `a, b, c`.)
+//! METRA's and CSF's shape. (Pairing `z` with the first transition of the segment only would
+//! reward a hash-like `phi`: `(a - c)^T (b - c) > 0` for random `a, b, c`.)
 //!
 //! # Successor-measure convention
 //!
 //! This family learns state features only; it predicts no successor measure itself. The
-//! generic `sf`/`rl` phases built on `phi` use the README's (Conventions) convention (rows sum to
+//! generic `sf`/`rl` phases built on `phi` use the [measure convention](crate::exact#measure-convention) (rows sum to
 //! `1/(1-gamma)`, counting `s_{t+1}`).
 //!
 //! # Features and the SF cumulant

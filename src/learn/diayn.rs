@@ -33,7 +33,7 @@
 //! # Native inference (0 trainable parameters)
 //!
 //! For a task `r`, each skill is evaluated with its own empirical successor measure
-//! `M_z = P_hat (I - gamma P_hat_{pi_z})^{-1}` (the README's Conventions convention: `(S*A) x S`, counts
+//! `M_z = P_hat (I - gamma P_hat_{pi_z})^{-1}` (the [measure convention](crate::exact#measure-convention): `(S*A) x S`, counts
 //! `s_{t+1}`, rows sum to `1/(1-gamma)`; `P_hat` from the dataset's transition table), its
 //! estimated return `J_z = mean_{s in data} sum_a pi_z(a|s) (M_z r)(s, a)`, and the best skill's
 //! policy is returned with `M_z` as its predicted measure. The policy acted with is the skill's
@@ -173,7 +173,7 @@ pub(crate) fn empirical_p(data: &Dataset) -> Mat<f64> {
     p
 }
 
-/// Empirical successor measure `P_hat (I - gamma P_hat_pi)^{-1}` (the README's Conventions convention).
+/// Empirical successor measure `P_hat (I - gamma P_hat_pi)^{-1}` (the [measure convention](crate::exact#measure-convention)).
 pub(crate) fn empirical_measure(data: &Dataset, pi: &Policy, gamma: f64) -> Mat<f64> {
     let s_n = data.n_states;
     let p = empirical_p(data);

@@ -6,7 +6,7 @@
 //!
 //! Loss (see [`crate::numerics::dqn_core`]): `mean_t l(Q(s_t, a_t) - c r(s'_t) - gamma
 //! Q_target(s'_t, argmax_b Q(s'_t, b)))`, full batch over all dataset transitions, Polyak target.
-//! `Q = M r` in the README's (Conventions) successor-measure convention (rows sum to `1/(1-gamma)`).
+//! `Q = M r` in the [measure convention](crate::exact#measure-convention) (rows sum to `1/(1-gamma)`).
 //!
 //! Trainable parameters = every weight *and bias* of the Q-network
 //! (`DdqnParams::num_params`). The paper's 588,800 counts the weights of 121-512-512-512-5

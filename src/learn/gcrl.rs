@@ -15,7 +15,7 @@
 //! Goals are split into fixed blocks of `goals_per_block` (a seeded shuffle); each Adam step
 //! uses all transitions of one random block (`|D| * goals_per_block` relabelled samples).
 //! Episodes do not end at the goal (as in the paper's goal tasks), so `Q(., ., g)` is the
-//! optimal Q-function of the goal task `r = 1[s' = g]`: `Q = M r` with the README's (Conventions) `M`.
+//! optimal Q-function of the goal task `r = 1[s' = g]`: `Q = M r` with `M` as in the [measure convention](crate::exact#measure-convention).
 //!
 //! # Reward-based phase (native)
 //!

@@ -30,7 +30,7 @@
 //! # Successor-measure convention
 //!
 //! This family learns state features only; it predicts no successor measure itself. The
-//! generic `sf`/`rl` phases built on `phi` use the README's (Conventions) convention (rows sum to
+//! generic `sf`/`rl` phases built on `phi` use the [measure convention](crate::exact#measure-convention) (rows sum to
 //! `1/(1-gamma)`, counting `s_{t+1}`).
 //!
 //! # Features

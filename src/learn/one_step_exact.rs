@@ -1,6 +1,6 @@
 //! 1-step (exact): one policy-improvement step over the behaviour policy, computed exactly.
 //! The dataset's behaviour is uniform, so the policy is greedy on the exact
-//! `Q^unif = M^unif r`, `M^unif = P (I - gamma P_unif)^{-1}` (the README's (Conventions) measure), with the
+//! `Q^unif = M^unif r`, `M^unif = P (I - gamma P_unif)^{-1}` (the measure of the [measure convention](crate::exact#measure-convention)), with the
 //! lowest-index tie-break. 0 trainable parameters; it predicts `M^unif`, not the measure of the
 //! greedy policy, so no SM error is reported.
 //!

@@ -27,7 +27,7 @@
 //! the one-head form of `fb`'s sweep loss ([`crate::numerics::measure_loss::sweep_loss`]) with the
 //! greedy target replaced by the behaviour's. Its fixed point (`fb`'s derivation with `pi` the
 //! behaviour) is `F^T B rho = (1 - gamma) M^beta`, so the predicted behaviour measure is
-//! `M_hat(s, a, s+) = rho(s+) F(s, a)^T B(s+) / (1 - gamma)` (the README's (Conventions) convention, rows
+//! `M_hat(s, a, s+) = rho(s+) F(s, a)^T B(s+) / (1 - gamma)` (the [measure convention](crate::exact#measure-convention), rows
 //! summing to about `1/(1 - gamma)`), checked against the exact `M^unif` in
 //! `tests/one_step_fb.rs`. Adam, Polyak targets (`tau`); the gradients are those of `fb`'s
 //! gradchecked sweep and orthonormality losses.
@@ -67,7 +67,7 @@
 //! uniform policy (the comparison of `tests/one_step_fb.rs`), measured once with a probe.
 //!
 //! `d = 50` (the default, the paper's FB dimension): behaviour-measure error 0.081,
-//! 0.799 goal / 0.948 RNI, 6.4 s of training; `d = 68` (the rank of `M^unif`, one column per
+//! 0.799 goal / 0.948 RNI; `d = 68` (the rank of `M^unif`, one column per
 //! free cell): error 0.058, 0.992 / 0.951; `d = 100`: 0.057, 0.992 / 0.951 — the exact
 //! one-step limit at unbounded rank (0.992 / 0.953). Greedy on the best rank-50
 //! approximation of `M^unif` (the ceiling) scores 0.971 / 0.953 on the committed suites
@@ -192,7 +192,7 @@ impl OneStepFbRep {
         })
     }
     /// The predicted measure of the behaviour policy, `rho(s+) F^T B(s+) / (1 - gamma)`
-    /// (`(S*A) x S`, the README's (Conventions) convention, at [`OneStepFbRep::gamma`]).
+    /// (`(S*A) x S`, the [measure convention](crate::exact#measure-convention), at [`OneStepFbRep::gamma`]).
     pub fn behaviour_measure(&self) -> Mat<f64> {
         let fb = &self.f * self.b.transpose();
         let c = 1.0 / (1.0 - self.gamma);

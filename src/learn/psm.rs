@@ -38,16 +38,10 @@
 //! there (default 0: the targets of step 1 are already the loss's fixed point per code).
 //! Its training cost per seed is in each run's `cost.csv`.
 //!
-//! The previous version trained from a random start with 200/2000 Adam steps and `tau = 0.01`:
-//! a target network that moves 1% per step performs only ~20 Bellman backups in 2000 steps
-//! while the horizon is `1 / (1 - gamma) = 100`, so the measures held ~`1 - 0.99^20` of their
-//! mass (relative error 0.985 against the exact `M^pi`): gross undertraining, not a
-//! convention bug. Its LP objective also missed the density factor `rho(j)` (below).
-//!
 //! # Successor-measure convention
 //!
-//! The fixed point is `M_z(s, a, s+) rho(s+) = (1 - gamma) M^{pi_z}(s, a, s+)` (the README's (Conventions)
-//! measure, counting `s_{t+1}` from `t = 0`), so the predicted measure is
+//! The fixed point is `M_z(s, a, s+) rho(s+) = (1 - gamma) M^{pi_z}(s, a, s+)` (`M` as in the
+//! [measure convention](crate::exact#measure-convention)), so the predicted measure is
 //! `M_hat = rho(s+) M_z / (1 - gamma)`; its rows sum to `1 / (1 - gamma)` (tested).
 //!
 //! # Inference (native and `ff`'s start point)

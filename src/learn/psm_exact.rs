@@ -30,7 +30,7 @@
 //! free `(s, a)` and `|w_k| <= 1/(1-gamma)` (implied by the flow, it only keeps every round of
 //! row generation bounded), with `rbar(s, a) = r(s')` the arrival reward. The optimum is
 //! `V*(s0)`; the 68 programs are independent (the objective "return from the free start
-//! states" is their sum). The successor measure in the README's (Conventions) convention is
+//! states" is their sum). The successor measure in the [measure convention](crate::exact#measure-convention) is
 //! `M(s, a, s+) = sum_{s'} P(s'|s, a) sum_{a+} D(s'; s+, a+)` (it counts `s_{t+1}` from
 //! `t = 0`), then `Q = M r` and the policy is greedy. Under a slip preset the flow rows carry
 //! `P(s|s'', a'')` and `rbar(s, a) = sum_s' P(s'|s, a) r(s')`; stay stays deterministic, so the
@@ -39,7 +39,7 @@
 //!
 //! # Deviations
 //!
-//! * The paper's affine set is over state-action visitation; the README's (Conventions) state measure
+//! * The paper's affine set is over state-action visitation; the state measure of the [measure convention](crate::exact#measure-convention)
 //!   `M(s, a, s+)` of all policies is not an affine set (it needs the policy to combine rows),
 //!   so the exact program is written over `D` and `M` is read off it.
 //! * Exact, not learned: `Phi`, `b` come from the true `P`.
@@ -101,7 +101,7 @@ pub struct ExactPsm {
 pub struct ExactPsmSolution {
     /// Sum over free starts of the optimal value (`sum_s0 V(s0)`).
     pub value: f64,
-    /// `(S*A) x S`, the README's Conventions convention.
+    /// `(S*A) x S`, the [measure convention](crate::exact#measure-convention).
     pub measure: Mat<f64>,
     /// Solver rounds summed over starts.
     pub rounds: usize,

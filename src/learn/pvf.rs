@@ -31,7 +31,7 @@
 //!
 //! LSTD with the vector-valued cumulant `e_{s'}` gives the predicted successor measure of the
 //! final policy, `M_hat = F A^+ B` with `B = sum f(s,a) e_{s'}^T`: it counts `s_{t+1}` from
-//! `t = 0` (the README's (Conventions) convention, rows sum to about `1/(1-gamma)`), and `Q = M_hat r` equals
+//! `t = 0` (the [measure convention](crate::exact#measure-convention), rows sum to about `1/(1-gamma)`), and `Q = M_hat r` equals
 //! the LSTDQ estimate. It fills `Inferred::predicted_measure`.
 //!
 //! # Ceiling (a bound on the LSPI iterates)

@@ -29,7 +29,7 @@
 //!   ReLU) for input `one-hot(s)`, for all 121 cells (wall rows are whatever the untrained
 //!   inputs give; no dataset state is a wall). Used by WM+SF and WM+RL.
 //!
-//! Successor-measure convention: no measure is predicted; `Q = M r` with the README's (Conventions) `M`.
+//! Successor-measure convention: no measure is predicted; `Q = M r` with `M` as in the [measure convention](crate::exact#measure-convention).
 //!
 //! # Unseen pairs
 //!

@@ -1,4 +1,4 @@
-//! Tabular GPI-LS and GPI-PD (Alegre et al. 2022, 2023; the second seed's Algorithms 1 and 2)
+//! Tabular GPI-LS and GPI-PD (Alegre et al. 2022, 2023; their Algorithms 1 and 2)
 //! and two baselines, all learning from environment interaction with a sample counter.
 //!
 //! # The shared learner

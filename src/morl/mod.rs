@@ -1,5 +1,5 @@
 //! Multi-objective RL on the tabular MDP: vector rewards, exact convex coverage sets, metrics
-//! and tabular GPI-LS / GPI-PD (Alegre et al. 2022/2023, the second seed paper). Layer: uses
+//! and tabular GPI-LS / GPI-PD (Alegre et al. 2022/2023). Layer: uses
 //! only `env` and `exact` (nothing below imports it).
 //!
 //! # Problem

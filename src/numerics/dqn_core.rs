@@ -37,7 +37,7 @@
 //! # Successor-measure convention
 //!
 //! Rewards are state rewards on arrival, `r_t = r(s'_t)`, so the fixed point is
-//! `Q*(s, a) = sum_s' P(s'|s,a)(r(s') + gamma V*(s'))`, i.e. `Q = M r` with the README's (Conventions) `M`
+//! `Q*(s, a) = sum_s' P(s'|s,a)(r(s') + gamma V*(s'))`, i.e. `Q = M r` with `M` as in the [measure convention](crate::exact#measure-convention)
 //! (counts `s_{t+1}`, rows sum to `1/(1-gamma)`). No measure is predicted.
 //!
 //! # Deviations from van Hasselt et al. (2016)

@@ -22,38 +22,13 @@ use rand::rngs::StdRng;
 
 /// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 192`,
 /// `layers = 2`, `batch = 512` (>= the dataset's 340 transitions: full batch when not
-/// sweeping), `steps = 3000`, `lr = 1e-3` (the reference's 1e-4 with its ~1M steps; we take
-/// far fewer steps), `lr_final = None`, `tau = 0.1` (the reference's 0.01),
-/// `ortho_coef = 0.01`, `mix_ratio = 0.05`, `train_gamma = 0.95`, `sweep_latents = 5`.
+/// sweeping), `steps = 3000`, `lr = 1e-3` (the reference's 1e-4 with its ~1M steps),
+/// `lr_final = None`, `tau = 0.1` (the reference's 0.01), `ortho_coef = 0.01`,
+/// `mix_ratio = 0.05`, `train_gamma = 0.95`, `sweep_latents = 5`.
 ///
-/// Choices measured on held-out seeds (7 and 8, never a table seed; every committed task;
-/// `examples/tune_sm.rs`), goal / RNI accuracy, default profile otherwise:
-/// * the old defaults (`train_gamma` = 0.99, transition batches, ortho 1): seed 7
-///   0.706 / 0.526;
-/// * `train_gamma = 0.95` + `sweep_latents = 5`: seed 7 0.811 / 0.782;
-/// * then `ortho_coef` 0.1: 0.815 / 0.809; 0.01: 0.814 / 0.829 (seed 8: 0.833 / 0.769 against
-///   0.803 / 0.765 at 1). Under the `(1 - gamma)` weighting of the cross term, weight 1 is
-///   about 1e4 times stronger relative to the FB term than in the unweighted reference;
-/// * a cosine decay to 1e-5 at the same 3000 steps lost: 0.738 / 0.735;
-/// * `hidden` (held-out seeds 5-8, every committed task, mean goal / RNI): 128 (the previous
-///   default) 0.829 / 0.803, 192 0.865 / 0.812, 256 0.882 / 0.793; the width buys the
-///   precision of `F^T z` that the goal tasks' far states need. 192's training cost against 128
-///   is measured by `urlab bench` and `cost.csv`, not stated here. At 192, `train_gamma`
-///   0.945 (the smallest discount whose optimal policies keep >= 0.999 of the RNI accuracy at
-///   0.99) gave 0.859 / 0.818, within noise of 0.95; 0.93 trades goal for RNI (256: 0.858 /
-///   0.831) but its optimal policies fall below that criterion (0.99897). The trade-off along
-///   `train_gamma` at 128: 0.9 0.660 / 0.862, 0.95 0.829 / 0.803, 0.97 0.846 / 0.699;
-/// * measured and not taken (held-out seeds 5-8, 128 wide): `tau` 0.05 0.814 / 0.802; `lr`
-///   5e-4 0.785 / 0.763 (seeds 5-7); 2000 steps 0.789 / 0.764; 10 sweep latents at 1500 steps
-///   0.779 / 0.770 (seeds 5-6); acting with a moving average of the weights (rate 0.01 / 0.03)
-///   0.832 / 0.805 and 0.834 / 0.805; training latents drawn as the native latents of
-///   Gaussian rewards instead of the sphere 0.820 / 0.791 (with `mix_ratio` 0.2: 0.829 /
-///   0.772); greedy on the mean of the two heads instead of their min: the same actions;
-/// * `mix_ratio` (earlier measurement, seed 0): 0.5 -> 0.709 / 0.371, 0.2 -> 0.737 / 0.502,
-///   0.05 -> 0.736 / 0.648, 0 -> 0.742 / 0.602: RNI latents are far from any `B(s)` and need
-///   the sphere samples.
-///
-/// `results/ablations.md` measures each choice on and off on the table seeds.
+/// The choices that differ from the reference were measured on held-out training seeds with
+/// `examples/tune_sm.rs` (`results/tuning.md`); `results/ablations.md` (`urlab ablate`)
+/// measures each on and off on the table seeds.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FbParams {
