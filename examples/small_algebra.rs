@@ -161,14 +161,21 @@ fn solve_faer(a: &[f64], b: &[f64], k: usize) -> Vec<f64> {
     (0..k).map(|i| x[(i, 0)]).collect()
 }
 
-fn solve_static<const K: usize>(a: &[f64], b: &[f64]) -> Vec<f64> {
-    let sys = SMatrix::<f64, K, K>::from_row_slice(a);
-    let rhs = SVector::<f64, K>::from_column_slice(b);
-    match sys.full_piv_lu().solve(&rhs) {
-        Some(x) => x.iter().copied().collect(),
-        None => vec![f64::NAN; K],
-    }
+/// nalgebra's full-pivoting LU of a `K x K` system (`K = 3, 4`).
+macro_rules! solve_static {
+    ($name:ident, $k:literal) => {
+        fn $name(a: &[f64], b: &[f64]) -> Vec<f64> {
+            let sys = SMatrix::<f64, $k, $k>::from_row_slice(a);
+            let rhs = SVector::<f64, $k>::from_column_slice(b);
+            match sys.full_piv_lu().solve(&rhs) {
+                Some(x) => x.iter().copied().collect(),
+                None => vec![f64::NAN; $k],
+            }
+        }
+    };
 }
+solve_static!(solve_static3, 3);
+solve_static!(solve_static4, 4);
 
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
@@ -198,7 +205,11 @@ fn main() {
         }
     });
     report(
-        &format!("RNI network 2-32-32-1, {} tasks x {} cells", nets.len(), xs.len()),
+        &format!(
+            "RNI network 2-32-32-1, {} tasks x {} cells",
+            nets.len(),
+            xs.len()
+        ),
         a,
         b,
         identical,
@@ -225,8 +236,8 @@ fn main() {
         let sys = systems(&ccs, m);
         let k = m + 1;
         let static_solve = |a: &[f64], b: &[f64]| match k {
-            3 => solve_static::<3>(a, b),
-            4 => solve_static::<4>(a, b),
+            3 => solve_static3(a, b),
+            4 => solve_static4(a, b),
             _ => unreachable!("m is 2 or 3"),
         };
         // The crate keeps a solution only when it is finite and solves the system (a singular
@@ -238,9 +249,51 @@ fn main() {
             (x.iter().all(|v| v.is_finite()) && residual <= 1e-9 * (1.0 + x[m].abs()))
                 .then(|| bits(&x))
         };
-        let identical = sys.iter().all(|(a, b)| {
-            kept(a, b, solve_faer(a, b, k)) == kept(a, b, static_solve(a, b))
-        });
+        let pairs: Vec<(Option<Vec<u64>>, Option<Vec<u64>>)> = sys
+            .iter()
+            .map(|(a, b)| {
+                (
+                    kept(a, b, solve_faer(a, b, k)),
+                    kept(a, b, static_solve(a, b)),
+                )
+            })
+            .collect();
+        let identical = pairs.iter().all(|(x, y)| x == y);
+        let kept_by = |side: usize| {
+            pairs
+                .iter()
+                .filter(|p| {
+                    if side == 0 {
+                        p.0.is_some()
+                    } else {
+                        p.1.is_some()
+                    }
+                })
+                .count()
+        };
+        let value = |v: &Vec<u64>| -> Vec<f64> { v.iter().map(|b| f64::from_bits(*b)).collect() };
+        let both: Vec<(Vec<f64>, Vec<f64>)> = pairs
+            .iter()
+            .filter_map(|(x, y)| Some((value(x.as_ref()?), value(y.as_ref()?))))
+            .collect();
+        // Equal as numbers (+0 = -0), and the largest difference relative to 1 + |x|.
+        let differ = both.iter().filter(|(x, y)| x != y).count();
+        let max_ulps = both
+            .iter()
+            .flat_map(|(x, y)| {
+                x.iter()
+                    .zip(y)
+                    .map(|(a, b)| (a - b).abs() / (1.0 + a.abs()))
+            })
+            .fold(0.0, f64::max);
+        println!(
+            "  {}: kept {} / {} (crate / nalgebra), {} differ as numbers, largest relative difference {:.1e}",
+            p.name,
+            kept_by(0),
+            kept_by(1),
+            differ,
+            max_ulps
+        );
         let a = median_secs(reps, || {
             for (a, b) in &sys {
                 std::hint::black_box(solve_faer(a, b, k));
@@ -252,7 +305,13 @@ fn main() {
             }
         });
         report(
-            &format!("corner systems {}x{} of {} ({} systems)", k, k, p.name, sys.len()),
+            &format!(
+                "corner systems {}x{} of {} ({} systems)",
+                k,
+                k,
+                p.name,
+                sys.len()
+            ),
             a,
             b,
             identical,

@@ -22,6 +22,7 @@
 use crate::env::GridWorld;
 use crate::error::{Error, Result};
 use crate::io::{CsvReader, CsvWriter};
+use nalgebra::{SMatrix, SVector, Vector2};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use std::path::Path;
@@ -146,28 +147,27 @@ pub fn goal_suite(env: &GridWorld) -> Suite {
     }
 }
 
-/// A frozen random MLP over normalised coordinates (see the module doc).
+/// A frozen random MLP over normalised coordinates (see the module doc), in nalgebra's static
+/// types: the products accumulate in the order of the loops they replace (input by input),
+/// so the values are bit-identical to them (`examples/small_algebra.rs` checks and times both).
 fn random_network_values(env: &GridWorld, rng: &mut StdRng) -> Vec<f64> {
     const H: usize = 32;
     let mut uniform =
         |n: usize, w: f64| -> Vec<f64> { (0..n).map(|_| rng.random_range(-w..w)).collect() };
-    let w1 = uniform(2 * H, 2.5);
-    let b1 = uniform(H, 1.0);
-    let w2 = uniform(H * H, (3.0 / H as f64).sqrt());
-    let b2 = uniform(H, 0.1);
-    let w3 = uniform(H, (3.0 / H as f64).sqrt());
+    // Drawn in this order: w1 (column 0 then 1), b1, w2 (column by column), b2, w3.
+    let w1 = SMatrix::<f64, H, 2>::from_column_slice(&uniform(2 * H, 2.5));
+    let b1 = SVector::<f64, H>::from_column_slice(&uniform(H, 1.0));
+    let w2 = SMatrix::<f64, H, H>::from_column_slice(&uniform(H * H, (3.0 / H as f64).sqrt()));
+    let b2 = SVector::<f64, H>::from_column_slice(&uniform(H, 0.1));
+    let w3 = SMatrix::<f64, 1, H>::from_row_slice(&uniform(H, (3.0 / H as f64).sqrt()));
     let norm = |x: usize, n: usize| 2.0 * x as f64 / (n - 1) as f64 - 1.0;
     (0..env.n_states())
         .map(|s| {
             let (r, c) = env.coords(s);
-            let x = [norm(r, env.rows()), norm(c, env.cols())];
-            let h1: Vec<f64> = (0..H)
-                .map(|j| (w1[j] * x[0] + w1[H + j] * x[1] + b1[j]).tanh())
-                .collect();
-            let h2: Vec<f64> = (0..H)
-                .map(|k| ((0..H).map(|j| h1[j] * w2[j * H + k]).sum::<f64>() + b2[k]).tanh())
-                .collect();
-            (0..H).map(|k| h2[k] * w3[k]).sum()
+            let x = Vector2::new(norm(r, env.rows()), norm(c, env.cols()));
+            let h1 = (w1 * x + b1).map(f64::tanh);
+            let h2 = (w2 * h1 + b2).map(f64::tanh);
+            (w3 * h2)[0]
         })
         .collect()
 }

@@ -69,8 +69,17 @@ const OUTSIDE: [&str; 10] = [
 
 /// The repository's top-level directories: a path under one of them must exist.
 const REPO_DIRS: [&str; 11] = [
-    "src/", "tests/", "results/", "tasks/", "profiles/", "examples/", "benches/", "python/",
-    "scripts/", "sweeps/", "assets/",
+    "src/",
+    "tests/",
+    "results/",
+    "tasks/",
+    "profiles/",
+    "examples/",
+    "benches/",
+    "python/",
+    "scripts/",
+    "sweeps/",
+    "assets/",
 ];
 
 /// A wall-clock figure: a number followed by a time unit, flagged when the number has a
@@ -81,7 +90,9 @@ fn timings(line: &str) -> Vec<String> {
     let mut out = Vec::new();
     let mut i = 0;
     while i < b.len() {
-        if b[i].is_ascii_digit() && (i == 0 || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_')) {
+        if b[i].is_ascii_digit()
+            && (i == 0 || !(b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_'))
+        {
             let start = i;
             while i < b.len() && (b[i].is_ascii_digit() || b[i] == b'.') {
                 i += 1;
@@ -95,7 +106,8 @@ fn timings(line: &str) -> Vec<String> {
                 .find(|&k| !b[k].is_ascii_alphabetic())
                 .unwrap_or(b.len());
             let unit = &line[j..word_end];
-            let ends_word = word_end == b.len() || !(b[word_end].is_ascii_digit() || b[word_end] == b'_');
+            let ends_word =
+                word_end == b.len() || !(b[word_end].is_ascii_digit() || b[word_end] == b'_');
             if UNITS.contains(&unit) && ends_word && (number.contains('.') || unit != "s") {
                 out.push(line[start..word_end].to_string());
             }

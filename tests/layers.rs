@@ -243,7 +243,11 @@ fn module_of(path: &str) -> Option<String> {
         return None;
     }
     let m = rel.replace('/', "::");
-    Some(if m.starts_with("lab::") { "lab".into() } else { m })
+    Some(if m.starts_with("lab::") {
+        "lab".into()
+    } else {
+        m
+    })
 }
 
 /// The path segments that follow `at` in `code` (`a::b::{c, d::e}` gives `a::b::c` and
@@ -301,7 +305,11 @@ fn import_graph(files: &[(String, String)]) -> std::collections::BTreeMap<String
         let parts: Vec<&str> = path.split("::").collect();
         (1..=parts.len()).rev().find_map(|k| {
             let m = parts[..k].join("::");
-            let m = if m.starts_with("lab::") { "lab".to_string() } else { m };
+            let m = if m.starts_with("lab::") {
+                "lab".to_string()
+            } else {
+                m
+            };
             mods.contains(&m).then_some(m)
         })
     };
@@ -396,7 +404,10 @@ fn find_cycle(graph: &std::collections::BTreeMap<String, Vec<String>>) -> Option
 fn no_import_circle() {
     let graph = import_graph(&sources("src"));
     assert!(graph.len() > 30, "modules not found: {}", graph.len());
-    assert!(graph["io"].contains(&"error".to_string()), "the scan misses `io -> error`");
+    assert!(
+        graph["io"].contains(&"error".to_string()),
+        "the scan misses `io -> error`"
+    );
     if let Some(c) = find_cycle(&graph) {
         panic!("import circle: {}", c.join(" -> "));
     }
@@ -410,9 +421,15 @@ fn the_circle_scan_sees_circles() {
             "src/a.rs".to_string(),
             "use crate::b::{self, x};\n// crate::c in a comment\n".to_string(),
         ),
-        ("src/b.rs".to_string(), "use crate::d::{e::f, G};\n".to_string()),
+        (
+            "src/b.rs".to_string(),
+            "use crate::d::{e::f, G};\n".to_string(),
+        ),
         ("src/d/mod.rs".to_string(), "pub mod e;\n".to_string()),
-        ("src/d/e.rs".to_string(), "use super::super::a;\nfn g() { crate::a::h() }".to_string()),
+        (
+            "src/d/e.rs".to_string(),
+            "use super::super::a;\nfn g() { crate::a::h() }".to_string(),
+        ),
         ("src/c.rs".to_string(), "use crate::a;".to_string()),
     ];
     let graph = import_graph(&files);
@@ -421,6 +438,9 @@ fn the_circle_scan_sees_circles() {
     let cycle = find_cycle(&graph).expect("a -> b -> d::e -> a");
     assert_eq!(cycle.first(), cycle.last());
     assert!(cycle.len() == 4, "{cycle:?}");
-    let acyclic: Vec<(String, String)> = files.into_iter().filter(|(p, _)| p != "src/d/e.rs").collect();
+    let acyclic: Vec<(String, String)> = files
+        .into_iter()
+        .filter(|(p, _)| p != "src/d/e.rs")
+        .collect();
     assert!(find_cycle(&import_graph(&acyclic)).is_none());
 }
