@@ -34,7 +34,7 @@ fn comment_lines() -> Vec<(String, usize, String)> {
 }
 
 /// Words of session history: how the code came to be, not what it is.
-const HISTORY: [&str; 16] = [
+const HISTORY: [&str; 17] = [
     "previous version",
     "the previous default",
     "the old default",
@@ -51,6 +51,7 @@ const HISTORY: [&str; 16] = [
     "the first version",
     "earlier version",
     "before this change",
+    "previous committed",
 ];
 
 /// Paths that point outside the repository (the machine, the lead's notes, the seed papers).

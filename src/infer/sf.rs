@@ -38,11 +38,8 @@
 //! policy); policy `pi_z`. 0 trainable parameters. No predicted measure (successor features
 //! predict `psi`, not `M`).
 //!
-//! Measured choice for HILP (it allows either; measured with the then-test `diag_hilp_cumulant` (now `examples/tune_sm.rs`), 12 goal
-//! and 12 RNI tasks, seed 5): `Next` is better or equal, quick profile goal 0.30 vs 0.14, RNI
-//! 0.44 vs 0.29; default profile goal 0.23 vs 0.23, RNI 0.42 vs 0.33. HILP therefore keeps the
-//! default `Next`. For CSF the same measurement also favours `Next` (quick: goal 0.42 vs 0.21,
-//! RNI 0.59 vs 0.42), but CSF declares `Difference`, its paper's cumulant.
+//! HILP allows either cumulant and keeps the default `Next` (measured better or equal with
+//! `examples/tune_sm.rs`); CSF declares `Difference`, its paper's cumulant.
 //!
 //! With `Cumulant::Difference` a state reward `r(s')` is fitted by `(phi(s') - phi(s))^T z`, a
 //! potential-shaped reward; the fit is exact only for rewards of that form (the self-loop rows
@@ -97,34 +94,15 @@ use rand::RngExt;
 
 /// `sf` hyper-parameters. Defaults: `hidden = 128`, `layers = 2`, `batch = 512` (>= the
 /// dataset's 340 transitions: full batch when not sweeping), `steps = 2000`, `lr = 1e-3`,
-/// `lr_final = None`, `tau = 0.1`, `mix_ratio = 0.1` (PVF+SF default profile, seed 0: 0.5 ->
-/// goal 0.666 / RNI 0.636, 0.1 -> 0.664 / 0.669), `train_gamma = 0.95`, `sweep_latents = 5`,
-/// `cumulant = None` (the representation's), `whiten = true`.
+/// `lr_final = None`, `tau = 0.1`, `mix_ratio = 0.1`, `train_gamma = 0.95`,
+/// `sweep_latents = 5`, `cumulant = None` (the representation's), `whiten = true`.
 ///
-/// Measured on PVF+SF (deterministic features), held-out seed 7, every committed task,
-/// goal / RNI accuracy (`examples/tune_sm.rs`): old defaults (0.99, transition batches)
-/// 0.672 / 0.566; `train_gamma` 0.95 alone 0.752 / 0.787; sweeps alone 0.460 / 0.655; both
-/// 0.776 / 0.829 (the default); both at `train_gamma` 0.9 0.689 / 0.859; both + `tau` 0.2
-/// 0.784 / 0.807; both + cosine decay to 1e-5 0.765 / 0.806; both + 3000 steps + cosine
-/// 0.823 / 0.837 (1.5x the cost; not taken). `results/ablations.md` measures the two choices on
-/// the table seeds.
-///
-/// `whiten` (held-out seeds 7 and 8, every committed task, goal / RNI, off -> on):
-/// GCRL+SF (HILP) 0.301 / 0.388 -> 0.809 / 0.790 (seed 8: 0.330 / 0.398 -> 0.825 / 0.804);
-/// CR+SF (ACRO) 0.598 / 0.891 -> 0.793 / 0.831 (seed 8: 0.659 / 0.864 -> 0.799 / 0.843);
-/// MISL+SF (CSF) 0.403 / 0.478 -> 0.549 / 0.634; WM+SF 0.507 / 0.774 -> 0.781 / 0.796;
-/// PVF+SF 0.776 / 0.829 -> 0.787 / 0.802; PSM+SF 0.799 / 0.831 -> 0.792 / 0.795. The learned
-/// features of HILP, ACRO, CSF and WM are badly conditioned (a few directions dominate
-/// `E[phi phi^T]`), so the sphere prior over `z` and the TD targets weight them unevenly;
-/// PVF's and PSM's are close to white already, and whitening only rotates them.
-///
-/// `hidden` 192 (measured with FB's width change, held-out seeds, every committed task, goal /
-/// RNI, 128 -> 192): PVF+SF (seeds 5-8) 0.791 / 0.816 -> 0.812 / 0.839; on seeds 5-6 CR+SF
-/// 0.799 / 0.795 -> 0.801 / 0.825, GCRL+SF 0.822 / 0.820 -> 0.834 / 0.833, PSM+SF 0.792 /
-/// 0.809 -> 0.831 / 0.840, WM+SF 0.752 / 0.797 -> 0.724 / 0.799, MISL+SF 0.505 / 0.595 ->
-/// 0.504 / 0.574. Not taken: mixed across feature families, about 1.25x the phase's cost, and
-/// the phase runs inside every X+SF row of the default run. `train_gamma` 0.945 on PVF+SF
-/// (seeds 5-8): 0.786 / 0.816, no change.
+/// `train_gamma`, the sweeps and `whiten` were chosen on held-out training seeds with
+/// `examples/tune_sm.rs` (`results/tuning.md`); `results/ablations.md` (`urlab ablate`)
+/// measures each on and off on the table seeds. Whitening matters for learned features that
+/// are badly conditioned (a few directions dominate `E[phi phi^T]`, so the sphere prior over
+/// `z` and the TD targets weight them unevenly: HILP, ACRO, CSF, WM); PVF's and PSM's are close
+/// to white already, and whitening only rotates them.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SfParams {
@@ -263,9 +241,8 @@ pub fn cumulant_rows(phi: &Mat<f64>, data: &Dataset, cumulant: Cumulant) -> Mat<
 /// `phi W`, `W = V_k L_k^{-1/2}` from the second moment over `states`,
 /// `E[phi phi^T] = V L V^T`, `k` the directions with `L > 1e-10 max L` (so `phi W` has `k`
 /// columns), then rescaled so that the mean squared row norm over `states` is 1 (the
-/// convention of the unwhitened features). The symmetric form `V L^{-1/2} V^T` was measured
-/// too (held-out seed 7: PVF+SF 0.772 / 0.820, PSM+SF 0.816 / 0.803, GCRL+SF 0.811 / 0.747,
-/// CR+SF 0.772 / 0.793): no better on average (0.792 against 0.800 over those rows).
+/// convention of the unwhitened features). The symmetric form `V L^{-1/2} V^T` is an
+/// alternative of the same span (not better on average on held-out seeds).
 fn whiten(phi: &Mat<f64>, states: &[usize]) -> Result<Mat<f64>> {
     let (n, d) = (states.len() as f64, phi.ncols());
     let rows = Mat::from_fn(states.len(), d, |i, t| phi[(states[i], t)]);

@@ -83,15 +83,15 @@
 //! centre therefore decides the row:
 //! * `CodeMean` (plain affine PCA): `b` is the mean of random deterministic policies' measures.
 //!   Such policies get trapped (stay actions, 2-cycles), so from far cells no code, and not their
-//!   mean, puts mass on a goal: `Q_b` is about 0 there and goal accuracy is 0.41 (default
-//!   profile, 4 seeds, the previous committed tables; 0.01 at 9 or more steps from the goal).
+//!   mean, puts mass on a goal: `Q_b` is about 0 there and goal accuracy collapses
+//!   (`results/ablations.md`, `psm_centre`).
 //! * `CodeBlind` (default): the fixed point of the reference's bootstrapped loss with a
 //!   code-independent model (`d = 0`) is the measure of the code-averaged policy
 //!   `pibar(a|s) = Pr_z[pi_z(s) = a]` (about uniform for uniformly random codes), because `M^pi`
 //!   is not linear in `pi` (`E_z M^{pi_z} != M^{E_z pi_z}`). We centre there
 //!   ([`code_blind_table`]) and take `phi`, `w` as the top-`d` weighted principal directions of
-//!   the codes' deviations from it (no re-centring). Held-out seed 7, every task: goal 0.989 /
-//!   RNI 0.894; `results/ablations.md` has both centres on the table seeds. The reference network
+//!   the codes' deviations from it (no re-centring); `results/ablations.md` has both centres
+//!   on the table seeds. The reference network
 //!   reaching this code-blind solution is a conjecture (no reference run could be inspected),
 //!   and the exact projected TD iteration through the rank-`d` model diverged in an independent
 //!   re-creation, so we compute the fixed point directly.
