@@ -224,3 +224,33 @@ fn families_hold_no_section_names_and_no_copied_checks() {
         .sum();
     assert_eq!(hits, 1);
 }
+
+/// A fault that only the data reveals (PSM's fixed-point tables too large for the map) is found
+/// while training; the registry still names the family's section.
+#[test]
+fn a_fault_found_while_training_names_the_section() {
+    let env = GridWorld::from_spec("four-room:39").unwrap();
+    let data = urlab::data::Dataset::full_coverage(&env);
+    let ctx = urlab::contract::Context {
+        env: &env,
+        data: &data,
+        gamma: 0.99,
+        seed: 0,
+    };
+    let mut p = Profile::quick();
+    p.set("psm.codes=128").unwrap();
+    let learner = registry::learner("psm").unwrap().build(&p).unwrap();
+    let e = learner
+        .train(&ctx)
+        .err()
+        .expect("128 codes on a 39x39 four-room");
+    assert!(
+        matches!(&e, Error::Param { section, field, .. } if section == "psm" && field == "codes"),
+        "{e}"
+    );
+    assert!(
+        e.to_string()
+            .starts_with("invalid parameter psm.codes: 128 codes"),
+        "{e}"
+    );
+}
