@@ -12,7 +12,7 @@
 //! policy is greedy in `Q`. Trainable parameters = the head's weights and biases (the paper's
 //! 26,112 for CR is "a small MLP head"; its exact shape is not given).
 //!
-//! Successor-measure convention: no measure is predicted; `Q = M r` (the README's (Conventions) `M`).
+//! Successor-measure convention: no measure is predicted; `Q = M r` (`M` as in the [measure convention](crate::exact#measure-convention)).
 //!
 //! Deviations from the paper: feature standardisation (the paper is silent on it); the
 //! double-DQN deviations listed in `dqn_core`.
@@ -22,6 +22,7 @@ use crate::contract::Inferred;
 use crate::contract::{Context, Representation};
 use crate::error::{Error, Result};
 use crate::numerics::dqn_core::{self, DdqnParams};
+use crate::params::{ParamError, ParamGuard};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;
@@ -47,9 +48,9 @@ impl Default for RlParams {
     }
 }
 
-impl RlParams {
-    pub fn validate(&self) -> Result<()> {
-        self.q.validate("rl.q")
+impl ParamGuard for RlParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        self.q.validate().map_err(|e| e.within("q"))
     }
 }
 
@@ -60,9 +61,8 @@ pub struct RlHead {
 
 impl crate::profile::FromParams for RlHead {
     type Params = RlParams;
-    fn new(params: RlParams) -> Result<Self> {
-        params.validate()?;
-        Ok(RlHead { params })
+    fn from_checked(params: RlParams) -> Self {
+        RlHead { params }
     }
 }
 

@@ -6,7 +6,7 @@
 //!
 //! Loss (see [`crate::numerics::dqn_core`]): `mean_t l(Q(s_t, a_t) - c r(s'_t) - gamma
 //! Q_target(s'_t, argmax_b Q(s'_t, b)))`, full batch over all dataset transitions, Polyak target.
-//! `Q = M r` in the README's (Conventions) successor-measure convention (rows sum to `1/(1-gamma)`).
+//! `Q = M r` in the [measure convention](crate::exact#measure-convention) (rows sum to `1/(1-gamma)`).
 //!
 //! Trainable parameters = every weight *and bias* of the Q-network
 //! (`DdqnParams::num_params`). The paper's 588,800 counts the weights of 121-512-512-512-5
@@ -22,6 +22,7 @@ use crate::contract::capabilities;
 use crate::contract::{Context, Learner, NativeInference, Representation};
 use crate::error::Result;
 use crate::numerics::dqn_core::{self, DdqnParams};
+use crate::params::{ParamError, ParamGuard};
 use crate::policy;
 use crate::rng;
 use crate::tasks::Task;
@@ -48,9 +49,9 @@ impl Default for DqnParams {
     }
 }
 
-impl DqnParams {
-    pub fn validate(&self) -> Result<()> {
-        self.q.validate("dqn.q")
+impl ParamGuard for DqnParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        self.q.validate().map_err(|e| e.within("q"))
     }
 }
 
@@ -61,9 +62,8 @@ pub struct DqnLearner {
 
 impl crate::profile::FromParams for DqnLearner {
     type Params = DqnParams;
-    fn new(params: DqnParams) -> Result<Self> {
-        params.validate()?;
-        Ok(DqnLearner { params })
+    fn from_checked(params: DqnParams) -> Self {
+        DqnLearner { params }
     }
 }
 

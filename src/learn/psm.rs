@@ -38,16 +38,10 @@
 //! there (default 0: the targets of step 1 are already the loss's fixed point per code).
 //! Its training cost per seed is in each run's `cost.csv`.
 //!
-//! The previous version trained from a random start with 200/2000 Adam steps and `tau = 0.01`:
-//! a target network that moves 1% per step performs only ~20 Bellman backups in 2000 steps
-//! while the horizon is `1 / (1 - gamma) = 100`, so the measures held ~`1 - 0.99^20` of their
-//! mass (relative error 0.985 against the exact `M^pi`): gross undertraining, not a
-//! convention bug. Its LP objective also missed the density factor `rho(j)` (below).
-//!
 //! # Successor-measure convention
 //!
-//! The fixed point is `M_z(s, a, s+) rho(s+) = (1 - gamma) M^{pi_z}(s, a, s+)` (the README's (Conventions)
-//! measure, counting `s_{t+1}` from `t = 0`), so the predicted measure is
+//! The fixed point is `M_z(s, a, s+) rho(s+) = (1 - gamma) M^{pi_z}(s, a, s+)` (`M` as in the
+//! [measure convention](crate::exact#measure-convention)), so the predicted measure is
 //! `M_hat = rho(s+) M_z / (1 - gamma)`; its rows sum to `1 / (1 - gamma)` (tested).
 //!
 //! # Inference (native and `ff`'s start point)
@@ -89,15 +83,15 @@
 //! centre therefore decides the row:
 //! * `CodeMean` (plain affine PCA): `b` is the mean of random deterministic policies' measures.
 //!   Such policies get trapped (stay actions, 2-cycles), so from far cells no code, and not their
-//!   mean, puts mass on a goal: `Q_b` is about 0 there and goal accuracy is 0.41 (default
-//!   profile, 4 seeds, the previous committed tables; 0.01 at 9 or more steps from the goal).
+//!   mean, puts mass on a goal: `Q_b` is about 0 there and goal accuracy collapses
+//!   (`results/ablations.md`, `psm_centre`).
 //! * `CodeBlind` (default): the fixed point of the reference's bootstrapped loss with a
 //!   code-independent model (`d = 0`) is the measure of the code-averaged policy
 //!   `pibar(a|s) = Pr_z[pi_z(s) = a]` (about uniform for uniformly random codes), because `M^pi`
 //!   is not linear in `pi` (`E_z M^{pi_z} != M^{E_z pi_z}`). We centre there
 //!   ([`code_blind_table`]) and take `phi`, `w` as the top-`d` weighted principal directions of
-//!   the codes' deviations from it (no re-centring). Held-out seed 7, every task: goal 0.989 /
-//!   RNI 0.894; `results/ablations.md` has both centres on the table seeds. The reference network
+//!   the codes' deviations from it (no re-centring); `results/ablations.md` has both centres
+//!   on the table seeds. The reference network
 //!   reaching this code-blind solution is a conjecture (no reference run could be inspected),
 //!   and the exact projected TD iteration through the rank-`d` model diverged in an independent
 //!   re-creation, so we compute the fixed point directly.
@@ -182,6 +176,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Adam;
 use crate::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
+use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
 use crate::tasks::Task;
@@ -239,37 +234,12 @@ pub const MAX_CODES: usize = 4096;
 /// Largest memory the codes' fixed-point tables may take (bytes).
 const MAX_TABLE_BYTES: f64 = 4e9;
 
-impl PsmParams {
-    pub fn validate(&self) -> Result<()> {
-        for (v, f) in [(self.d, "d"), (self.codes, "codes")] {
-            if v == 0 {
-                return Err(Error::param("psm", f, "must be at least 1"));
-            }
-        }
-        if self.codes < 2 {
-            return Err(Error::param("psm", "codes", "need at least 2 codes"));
-        }
-        if self.d > MAX_CODES {
-            return Err(Error::param(
-                "psm",
-                "d",
-                format!("{} is above the limit of {MAX_CODES}", self.d),
-            ));
-        }
-        if self.codes > MAX_CODES {
-            return Err(Error::param(
-                "psm",
-                "codes",
-                format!("{} is above the limit of {MAX_CODES} codes", self.codes),
-            ));
-        }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return Err(Error::param("psm", "lr", "must be positive"));
-        }
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return Err(Error::param("psm", "tau", "must lie in (0, 1]"));
-        }
-        Ok(())
+impl ParamGuard for PsmParams {
+    fn validate(&self) -> std::result::Result<(), ParamError> {
+        check::size("d", self.d, 1, MAX_CODES)?;
+        check::size("codes", self.codes, 2, MAX_CODES)?;
+        check::positive("lr", self.lr)?;
+        check::step("tau", self.tau)
     }
 }
 
@@ -281,9 +251,8 @@ pub struct PsmLearner {
 
 impl crate::profile::FromParams for PsmLearner {
     type Params = PsmParams;
-    fn new(params: PsmParams) -> Result<Self> {
-        params.validate()?;
-        Ok(PsmLearner { params })
+    fn from_checked(params: PsmParams) -> Self {
+        PsmLearner { params }
     }
 }
 
@@ -862,8 +831,7 @@ impl PsmLearner {
         let n_par = n_rows * nf;
         let table_bytes = (p.codes as f64) * (n_par as f64) * 8.0;
         if table_bytes > MAX_TABLE_BYTES {
-            return Err(Error::param(
-                "psm",
+            return Err(ParamError::invalid(
                 "codes",
                 format!(
                     "{} codes on a map of {nf} free states need {:.1} GB of fixed-point tables, above \
@@ -872,7 +840,7 @@ impl PsmLearner {
                     table_bytes / 1e9,
                     MAX_TABLE_BYTES / 1e9
                 ),
-            ));
+            ).into());
         }
         let tables: Vec<Vec<f64>> = next_row
             .iter()
