@@ -16,6 +16,10 @@ mod cli;
 mod contract;
 #[path = "datasets.rs"]
 mod datasets;
+#[path = "docs.rs"]
+mod docs;
+#[path = "errors.rs"]
+mod errors;
 #[path = "exact_core.rs"]
 mod exact_core;
 #[path = "exact_maps.rs"]
