@@ -67,7 +67,7 @@ fn main() {
         let (mut row, mut proj, mut lspi, mut best, mut proj_wins) = (0.0, 0.0, 0.0, 0.0, 0);
         for t in &s.tasks {
             let truth = TaskTruth::new(&env, t, 0.99).unwrap();
-            let inf = urlab::contract::NativeInference::infer(&rep, t, &ctx).unwrap();
+            let inf = urlab::contract::Prepared::infer(&rep, t, &ctx).unwrap();
             row += accuracy(&env, &inf.policy, &truth);
             let c = rep.ceiling_candidates(t, &ctx).unwrap();
             proj += c.projected.0;

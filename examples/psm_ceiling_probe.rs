@@ -6,7 +6,7 @@
 //! PSM fitted at `seed` (default 5), every `every`-th goal task (default 9) and the first
 //! `68 / every` RNI tasks of the committed generator.
 use std::time::Instant;
-use urlab::contract::{LatentPolicies, NativeInference};
+use urlab::contract::{LatentPolicies, Prepared};
 use urlab::data::Dataset;
 use urlab::env::GridWorld;
 use urlab::profile::{FromParams, Profile};

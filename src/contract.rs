@@ -1,16 +1,19 @@
 //! The contract between the layers: what a reward-free learner (`learn`) hands a reward-based
 //! phase (`infer`), and what both read. It holds the phase [`Context`], the [`Learner`] trait,
-//! the [`Representation`] with its small capability traits ([`NativeInference`],
-//! [`StateFeatures`] with its [`Cumulant`], [`LatentPolicies`], [`PolicySet`] with its
-//! [`SetMember`]s, [`DynamicsModel`]), the [`Inferred`] result of inference on one task, and the
-//! static capability flags [`Caps`], declared once per representation with [`capabilities!`].
+//! the [`Representation`] with its small capability traits ([`StateFeatures`] with its
+//! [`Cumulant`], [`LatentPolicies`], [`PolicySet`] with its [`SetMember`]s), the reward-based
+//! contract [`Prepared`] (a phase bound to one representation; a family's own phase is one, its
+//! `native` capability), the [`Inferred`] result of inference on one task, and the static
+//! capability flags [`Caps`], declared once per representation with [`capabilities!`]. A phase
+//! reaches a capability through the `require_*` methods of `dyn Representation`, the one place
+//! that turns a missing capability into an error.
 //!
 //! Layer: above `env`, `exact`, `data`, `tasks` and the shared numerics; below `learn` and
 //! `infer`, which both import it and never each other's modules.
 
 use crate::data::Dataset;
 use crate::env::GridWorld;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::policy::Policy;
 use crate::tasks::Task;
 use faer::Mat;
@@ -96,8 +99,8 @@ pub trait Learner: Send + Sync {
 
 /// Capabilities a representation may declare. Accessors return `None` unless overridden.
 pub trait Representation: Send + Sync {
-    /// The family's own reward-based phase.
-    fn native(&self) -> Option<&dyn NativeInference> {
+    /// The family's own reward-based phase, already bound to this representation.
+    fn native(&self) -> Option<&dyn Prepared> {
         None
     }
     /// State features `phi` (S x d).
@@ -106,10 +109,6 @@ pub trait Representation: Send + Sync {
     }
     /// A latent-indexed policy family with a predicted successor measure.
     fn latent(&self) -> Option<&dyn LatentPolicies> {
-        None
-    }
-    /// A learned dynamics model.
-    fn dynamics(&self) -> Option<&dyn DynamicsModel> {
         None
     }
     /// A finite or sampled policy set with predicted successor measures (for GPI).
@@ -122,10 +121,62 @@ pub trait Representation: Send + Sync {
     }
 }
 
-/// The family's own inference: a task in, a policy and its cost out.
-pub trait NativeInference: Send + Sync {
+/// A capability a reward-based phase may need (the flags of [`Caps`], by name).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Capability {
+    Native,
+    Features,
+    Latent,
+    PolicySet,
+}
+
+impl Capability {
+    /// What a representation without it lacks, for the error of [`Representation::require`].
+    fn missing(self) -> &'static str {
+        match self {
+            Capability::Native => "native inference",
+            Capability::Features => "state features",
+            Capability::Latent => "latent policies",
+            Capability::PolicySet => "policy set",
+        }
+    }
+}
+
+impl dyn Representation + '_ {
+    /// The family's own phase ([`Representation::native`]), or the missing-capability error.
+    pub fn require_native(&self) -> Result<&dyn Prepared> {
+        present(self.native(), Capability::Native)
+    }
+    /// [`Representation::features`], or the missing-capability error.
+    pub fn require_features(&self) -> Result<&dyn StateFeatures> {
+        present(self.features(), Capability::Features)
+    }
+    /// [`Representation::latent`], or the missing-capability error.
+    pub fn require_latent(&self) -> Result<&dyn LatentPolicies> {
+        present(self.latent(), Capability::Latent)
+    }
+    /// [`Representation::policy_set`], or the missing-capability error.
+    pub fn require_policy_set(&self) -> Result<&dyn PolicySet> {
+        present(self.policy_set(), Capability::PolicySet)
+    }
+}
+
+/// The one place a missing capability becomes an error (a phase asked of a representation
+/// that does not expose what it needs; the registry's capability check makes it unreachable
+/// from the lab's rows).
+fn present<T: ?Sized>(cap: Option<&T>, which: Capability) -> Result<&T> {
+    cap.ok_or_else(|| Error::Unsupported(format!("representation has no {}", which.missing())))
+}
+
+/// A reward-based phase bound to one representation: maps a task to a policy and its cost.
+/// A generic phase returns one from its preparation; a family's own phase is one directly
+/// ([`Representation::native`]).
+pub trait Prepared: Send + Sync {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred>;
-    /// The exact ceiling of the family's own inference (see the inference phases' `Prepared::ceiling`).
+    /// The exact ceiling's policy for `task` ([`crate::ceiling`]): what this row acts with when
+    /// its assumption is kept and its learning is exact, on the true dynamics (`ctx.env`);
+    /// `inferred` is this phase's own result on the task. `None`: no ceiling below the
+    /// optimum (value-based heads, whose tabular limit is 1).
     fn ceiling(
         &self,
         _task: &Task,
@@ -134,10 +185,23 @@ pub trait NativeInference: Send + Sync {
     ) -> Option<Result<Policy>> {
         None
     }
-    /// Snapshots of the representation during training (see
-    /// `Prepared::checkpoints` of the inference phases), each with its own native inference.
-    fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
+    /// Snapshots of this phase (or of the representation behind it) during training, as
+    /// `(step, phase)`, for learning curves; empty when nothing was trained by steps.
+    fn checkpoints(&self) -> Vec<(usize, Box<dyn Prepared + '_>)> {
         Vec::new()
+    }
+}
+
+/// A borrowed phase is a phase (a representation's own phase handed out by reference).
+impl<T: Prepared + ?Sized> Prepared for &T {
+    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
+        (**self).infer(task, ctx)
+    }
+    fn ceiling(&self, task: &Task, ctx: &Context, inferred: &Inferred) -> Option<Result<Policy>> {
+        (**self).ceiling(task, ctx, inferred)
+    }
+    fn checkpoints(&self) -> Vec<(usize, Box<dyn Prepared + '_>)> {
+        (**self).checkpoints()
     }
 }
 
@@ -246,12 +310,6 @@ impl<T: LatentPolicies> PolicySet for T {
     }
 }
 
-/// A learned dynamics model `p_hat(s' | s, a)`.
-pub trait DynamicsModel: Send + Sync {
-    /// The predicted distribution over all states.
-    fn next_distribution(&self, s: usize, a: usize) -> Vec<f64>;
-}
-
 /// Capability flags, known statically so that valid (learner, inference) pairs are known
 /// before anything trains. Each representation declares its flags once, with
 /// [`capabilities!`], as an associated `CAPS` constant that its registry line reads.
@@ -260,7 +318,6 @@ pub struct Caps {
     pub native: bool,
     pub features: bool,
     pub latent: bool,
-    pub dynamics: bool,
     pub policy_set: bool,
 }
 
@@ -269,7 +326,6 @@ impl Caps {
         native: false,
         features: false,
         latent: false,
-        dynamics: false,
         policy_set: false,
     };
     pub const NATIVE: Caps = Caps {
@@ -284,10 +340,6 @@ impl Caps {
         latent: true,
         ..Caps::NONE
     };
-    pub const DYNAMICS: Caps = Caps {
-        dynamics: true,
-        ..Caps::NONE
-    };
     pub const POLICY_SET: Caps = Caps {
         policy_set: true,
         ..Caps::NONE
@@ -298,7 +350,6 @@ impl Caps {
             native: self.native || other.native,
             features: self.features || other.features,
             latent: self.latent || other.latent,
-            dynamics: self.dynamics || other.dynamics,
             policy_set: self.policy_set || other.policy_set,
         }
     }
@@ -307,7 +358,6 @@ impl Caps {
         (!needed.native || self.native)
             && (!needed.features || self.features)
             && (!needed.latent || self.latent)
-            && (!needed.dynamics || self.dynamics)
             && (!needed.policy_set || self.policy_set)
     }
     /// The capabilities a trained representation actually exposes.
@@ -316,7 +366,6 @@ impl Caps {
             native: rep.native().is_some(),
             features: rep.features().is_some(),
             latent: rep.latent().is_some(),
-            dynamics: rep.dynamics().is_some(),
             policy_set: rep.policy_set().is_some(),
         }
     }
@@ -331,9 +380,6 @@ impl Caps {
         if self.latent {
             v.push("latent");
         }
-        if self.dynamics {
-            v.push("dynamics");
-        }
         if self.policy_set {
             v.push("policy-set");
         }
@@ -342,7 +388,7 @@ impl Caps {
 }
 
 /// Declares a representation's capabilities once. For a type `T` and a list drawn from
-/// `native`, `features`, `latent`, `dynamics`, `policy_set`,
+/// `native`, `features`, `latent`, `policy_set`,
 ///
 /// ```ignore
 /// capabilities! {
@@ -374,10 +420,9 @@ macro_rules! capabilities {
     (@flag native) => { $crate::contract::Caps::NATIVE };
     (@flag features) => { $crate::contract::Caps::FEATURES };
     (@flag latent) => { $crate::contract::Caps::LATENT };
-    (@flag dynamics) => { $crate::contract::Caps::DYNAMICS };
     (@flag policy_set) => { $crate::contract::Caps::POLICY_SET };
     (@accessor native) => {
-        fn native(&self) -> Option<&dyn $crate::contract::NativeInference> {
+        fn native(&self) -> Option<&dyn $crate::contract::Prepared> {
             Some(self)
         }
     };
@@ -388,11 +433,6 @@ macro_rules! capabilities {
     };
     (@accessor latent) => {
         fn latent(&self) -> Option<&dyn $crate::contract::LatentPolicies> {
-            Some(self)
-        }
-    };
-    (@accessor dynamics) => {
-        fn dynamics(&self) -> Option<&dyn $crate::contract::DynamicsModel> {
             Some(self)
         }
     };

@@ -9,7 +9,7 @@ mod common;
 use common::Fixture;
 use faer::Mat;
 use urlab::ceiling::{self, MeasureSpan};
-use urlab::contract::{Context, Inferred, Learner, NativeInference};
+use urlab::contract::{Context, Inferred, Learner, Prepared};
 use urlab::env::{GridWorld, N_ACTIONS};
 use urlab::exact;
 use urlab::infer::Inference;
@@ -43,7 +43,7 @@ fn max_diff(a: &Policy, b: &Policy) -> f64 {
 
 /// The ceiling of a native row for `task`, once with the row's own inferred policy and once
 /// with it replaced by the uniform policy: both must be the same policy.
-fn native_ceiling(n: &dyn NativeInference, task: &Task, c: &Context) -> (Inferred, Policy) {
+fn native_ceiling(n: &dyn Prepared, task: &Task, c: &Context) -> (Inferred, Policy) {
     let inferred = n.infer(task, c).unwrap();
     let own = n.ceiling(task, c, &inferred).expect("a ceiling").unwrap();
     let uniform = Inferred::new(policy::uniform(c.env), 0);

@@ -673,7 +673,7 @@ fn psm_curve_checkpoints_are_the_fits_of_smaller_codebooks() {
     let full = fit_psm(&c, quick);
     let sizes = psm::curve_codebook_sizes(quick, full.d);
     assert!(!sizes.is_empty() && sizes.iter().all(|&k| k >= full.d && k < quick));
-    let points = urlab::contract::NativeInference::checkpoints(full);
+    let points = urlab::contract::Prepared::checkpoints(full);
     let steps: Vec<usize> = points.iter().map(|p| p.0).collect();
     let mut expected = sizes.clone();
     expected.push(quick);
@@ -775,7 +775,7 @@ fn psm_trains_on_a_short_random_walk_and_without_the_left_action() {
             assert!(data.seen(s, a), "unseen pair ({s}, {a}) is a program row");
         }
         for t in &goals.tasks {
-            let inferred = urlab::contract::NativeInference::infer(&rep, t, &c).unwrap();
+            let inferred = urlab::contract::Prepared::infer(&rep, t, &c).unwrap();
             policy::validate(&env, &inferred.policy, "psm").unwrap();
             for &(s, a) in &rep.unseen {
                 assert_eq!(inferred.policy[(s, a)], 0.0, "takes unseen ({s}, {a})");
@@ -801,7 +801,7 @@ fn psm_on_a_stochastic_random_walk_beats_the_uniform_policy() {
     let uniform = policy::uniform(&env);
     let (mut acc, mut acc_u) = (0.0, 0.0);
     for t in &goals.tasks {
-        let inferred = urlab::contract::NativeInference::infer(&rep, t, &c).unwrap();
+        let inferred = urlab::contract::Prepared::infer(&rep, t, &c).unwrap();
         let truth = urlab::score::TaskTruth::new(&env, t, common::GAMMA).unwrap();
         let m = exact::successor_measure(&env, &inferred.policy, common::GAMMA).unwrap();
         let e = exact::measure_error(&env, inferred.predicted_measure.as_ref().unwrap(), &m);

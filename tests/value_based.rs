@@ -137,7 +137,10 @@ fn double_dqn_solves_goal_tasks() {
 fn world_model_fits_every_dataset_transition() {
     let fx = fixture();
     let rep = fx.train("wm", 0);
-    let model = rep.dynamics().unwrap();
+    let params: urlab::learn::wm::WmParams = fx.profile.section("wm").unwrap();
+    let model = <urlab::learn::wm::WmLearner as urlab::profile::FromParams>::new(params)
+        .and_then(|l| l.fit(&fx.ctx(0)))
+        .unwrap();
     let mut worst = 1.0f64;
     for t in &fx.data.transitions {
         let p = model.next_distribution(t.s, t.a);

@@ -105,9 +105,7 @@ impl Inference for Ff {
         rep: &'r dyn Representation,
         _ctx: &Context,
     ) -> Result<Box<dyn Prepared + 'r>> {
-        let latent = rep
-            .latent()
-            .ok_or_else(|| Error::Unsupported("representation has no latent policies".into()))?;
+        let latent = rep.require_latent()?;
         Ok(Box::new(Bound {
             latent,
             params: self.params.clone(),

@@ -90,9 +90,7 @@ impl Inference for Gpi {
         rep: &'r dyn Representation,
         ctx: &Context,
     ) -> Result<Box<dyn Prepared + 'r>> {
-        let set = rep
-            .policy_set()
-            .ok_or_else(|| Error::Unsupported("representation has no policy set".into()))?;
+        let set = rep.require_policy_set()?;
         Ok(Box::new(Bound {
             set,
             seed: derive_seed(ctx.seed, "gpi"),

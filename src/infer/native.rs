@@ -1,13 +1,11 @@
-//! `native`: each family's own reward-based phase ([`crate::contract::NativeInference`]), e.g.
-//! FB's `z = E[r B]`, PSM's LP, LSPI for PVF, double DQN for RL, value iteration for the
-//! oracle. Needs the `native` capability.
+//! `native`: each family's own reward-based phase, e.g. FB's `z = E[r B]`, PSM's LP, LSPI for
+//! PVF, double DQN for RL, value iteration for the oracle. A representation with the `native`
+//! capability is its own [`crate::contract::Prepared`] phase, so preparing it only looks the
+//! capability up.
 
 use super::{Inference, Prepared};
-use crate::contract::Inferred;
-use crate::contract::{Context, NativeInference, Representation};
-use crate::error::{Error, Result};
-use crate::policy::Policy;
-use crate::tasks::Task;
+use crate::contract::{Context, Representation};
+use crate::error::Result;
 
 pub struct Native;
 
@@ -18,33 +16,12 @@ impl crate::profile::FromParams for Native {
     }
 }
 
-struct Bound<'r>(&'r dyn NativeInference);
-
 impl Inference for Native {
     fn prepare<'r>(
         &self,
         rep: &'r dyn Representation,
         _ctx: &Context,
     ) -> Result<Box<dyn Prepared + 'r>> {
-        let native = rep
-            .native()
-            .ok_or_else(|| Error::Unsupported("representation has no native inference".into()))?;
-        Ok(Box::new(Bound(native)))
-    }
-}
-
-impl Prepared for Bound<'_> {
-    fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
-        self.0.infer(task, ctx)
-    }
-    fn ceiling(&self, task: &Task, ctx: &Context, inferred: &Inferred) -> Option<Result<Policy>> {
-        self.0.ceiling(task, ctx, inferred)
-    }
-    fn checkpoints(&self) -> Vec<(usize, Box<dyn Prepared + '_>)> {
-        self.0
-            .checkpoints()
-            .into_iter()
-            .map(|(step, n)| (step, Box::new(Bound(n)) as Box<dyn Prepared>))
-            .collect()
+        Ok(Box::new(rep.require_native()?))
     }
 }

@@ -99,9 +99,7 @@ impl Inference for RlHead {
         rep: &'r dyn Representation,
         ctx: &Context,
     ) -> Result<Box<dyn Prepared + 'r>> {
-        let f = rep
-            .features()
-            .ok_or_else(|| Error::Unsupported("representation has no state features".into()))?;
+        let f = rep.require_features()?;
         let phi = f.phi();
         if phi.nrows() != ctx.data.n_states || phi.ncols() == 0 {
             return Err(Error::Failed(format!(

@@ -502,9 +502,7 @@ impl Inference for Sf {
         rep: &'r dyn Representation,
         ctx: &Context,
     ) -> Result<Box<dyn Prepared + 'r>> {
-        let f = rep
-            .features()
-            .ok_or_else(|| Error::Unsupported("representation has no state features".into()))?;
+        let f = rep.require_features()?;
         let cumulant = self.params.cumulant.unwrap_or_else(|| f.cumulant());
         Ok(Box::new(train_sf(f.phi(), cumulant, ctx, &self.params)?))
     }

@@ -65,7 +65,7 @@
 
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::{Context, Learner, Prepared, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
@@ -445,7 +445,7 @@ impl StateFeatures for DiaynModel {
     }
 }
 
-impl NativeInference for DiaynModel {
+impl Prepared for DiaynModel {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
         let j = self.skill_returns(&task.reward);
         let z = policy::argmax(j.iter().copied());

@@ -19,7 +19,7 @@
 
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{Context, Learner, NativeInference, Representation};
+use crate::contract::{Context, Learner, Prepared, Representation};
 use crate::error::Result;
 use crate::numerics::dqn_core::{self, DdqnParams};
 use crate::policy;
@@ -91,7 +91,7 @@ pub fn dataset_triples(ctx: &Context) -> Vec<(usize, usize, usize)> {
         .collect()
 }
 
-impl NativeInference for DqnRecipe {
+impl Prepared for DqnRecipe {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let n = ctx.data.n_states;
         let eye = Mat::<f64>::identity(n, n);

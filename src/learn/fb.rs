@@ -105,7 +105,7 @@
 use crate::contract::Inferred;
 use crate::contract::capabilities;
 use crate::contract::{
-    Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
+    Context, LatentPolicies, Learner, Prepared, Representation, StateFeatures,
 };
 use crate::error::Result;
 use crate::numerics::forward::{curve_steps, to_sphere};
@@ -217,16 +217,16 @@ impl FbRep {
     }
 }
 
-impl NativeInference for FbRep {
+impl Prepared for FbRep {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let z = self.infer_z(task, ctx)?;
         let (pi, m) = self.policy_and_measure(&z, task);
         Ok(Inferred::new(pi, 0).with_measure_at(m, self.measure_gamma()))
     }
-    fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
+    fn checkpoints(&self) -> Vec<(usize, Box<dyn Prepared + '_>)> {
         self.checkpoints
             .iter()
-            .map(|(s, r)| (*s, r as &dyn NativeInference))
+            .map(|(s, r)| (*s, Box::new(r) as Box<dyn Prepared + '_>))
             .collect()
     }
     /// X+SF's ceiling with `phi = B` (cumulant `B(s')`): the optimal policy of `B z` at the

@@ -72,7 +72,7 @@
 
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::{Context, Learner, Prepared, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Mlp;
@@ -291,7 +291,7 @@ impl StateFeatures for GoalQ {
     }
 }
 
-impl NativeInference for GoalQ {
+impl Prepared for GoalQ {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
         let g = task
             .goal

@@ -12,7 +12,7 @@
 
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{Context, Learner, NativeInference, Representation};
+use crate::contract::{Context, Learner, Prepared, Representation};
 use crate::error::Result;
 use crate::exact;
 use crate::policy;
@@ -44,7 +44,7 @@ impl Learner for OneStepExactLearner {
 
 capabilities!(UniformMeasure: native);
 
-impl NativeInference for UniformMeasure {
+impl Prepared for UniformMeasure {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
         let q = exact::q_from_measure(&self.measure, &task.reward);
         Ok(Inferred::new(policy::greedy(&q), 0))

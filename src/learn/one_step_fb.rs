@@ -78,7 +78,7 @@
 //! vs 0.01 and width 256 vs 128: within 0.01 (seed 3 at 0.5; no effect on the limit).
 
 use crate::contract::{
-    Context, Inferred, Learner, NativeInference, Representation, StateFeatures, capabilities,
+    Context, Inferred, Learner, Prepared, Representation, StateFeatures, capabilities,
 };
 use crate::data::StateTable;
 use crate::env::N_ACTIONS;
@@ -434,15 +434,15 @@ impl StateFeatures for OneStepFbRep {
     }
 }
 
-impl NativeInference for OneStepFbRep {
+impl Prepared for OneStepFbRep {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
         let q = self.q(&self.z_of(&task.reward));
         Ok(Inferred::new(policy::greedy(&q), 0))
     }
-    fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
+    fn checkpoints(&self) -> Vec<(usize, Box<dyn Prepared + '_>)> {
         self.checkpoints
             .iter()
-            .map(|(s, r)| (*s, r as &dyn NativeInference))
+            .map(|(s, r)| (*s, Box::new(r) as Box<dyn Prepared + '_>))
             .collect()
     }
     /// Greedy (uniform over ties) on `Q = M_d r`, `M_d` the best rank-`d` approximation of the

@@ -6,7 +6,7 @@
 
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{Context, Learner, NativeInference, Representation};
+use crate::contract::{Context, Learner, Prepared, Representation};
 use crate::error::Result;
 use crate::exact;
 use crate::policy;
@@ -34,7 +34,7 @@ impl Learner for OracleLearner {
 
 capabilities!(ExactModel: native);
 
-impl NativeInference for ExactModel {
+impl Prepared for ExactModel {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let q = exact::optimal_q(ctx.env, &task.reward, ctx.gamma)?;
         let pi = policy::greedy(&q);

@@ -175,7 +175,7 @@
 use crate::contract::Inferred;
 use crate::contract::capabilities;
 use crate::contract::{
-    Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
+    Context, LatentPolicies, Learner, Prepared, Representation, StateFeatures,
 };
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
@@ -1284,7 +1284,7 @@ impl LatentPolicies for PsmRep {
     }
 }
 
-impl NativeInference for PsmRep {
+impl Prepared for PsmRep {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let z = self.infer_z(task, ctx)?;
         let (pi, m) = self.policy_and_measure(&z, task);
@@ -1301,14 +1301,14 @@ impl NativeInference for PsmRep {
     }
     /// The fits from the first `k` codes, then the whole codebook: the curve's "step" is the
     /// codebook size (PSM has no training steps; its fit is closed form).
-    fn checkpoints(&self) -> Vec<(usize, &dyn NativeInference)> {
-        let mut v: Vec<(usize, &dyn NativeInference)> = self
+    fn checkpoints(&self) -> Vec<(usize, Box<dyn Prepared + '_>)> {
+        let mut v: Vec<(usize, Box<dyn Prepared + '_>)> = self
             .checkpoints
             .iter()
-            .map(|(k, r)| (*k, r as &dyn NativeInference))
+            .map(|(k, r)| (*k, Box::new(r) as Box<dyn Prepared + '_>))
             .collect();
         if !v.is_empty() {
-            v.push((self.codes.len(), self as &dyn NativeInference));
+            v.push((self.codes.len(), Box::new(self) as Box<dyn Prepared + '_>));
         }
         v
     }

@@ -46,7 +46,7 @@
 
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{Context, Learner, NativeInference, Representation};
+use crate::contract::{Context, Learner, Prepared, Representation};
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::Result;
 use crate::numerics::lp::{self, Program, RowGen, WBound};
@@ -272,7 +272,7 @@ impl Learner for PsmExactLearner {
 
 capabilities!(ExactPsm: native);
 
-impl NativeInference for ExactPsm {
+impl Prepared for ExactPsm {
     fn infer(&self, task: &Task, _ctx: &Context) -> Result<Inferred> {
         let sol = self.solve(&task.reward)?;
         let q = crate::exact::q_from_measure(&sol.measure, &task.reward);

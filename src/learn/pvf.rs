@@ -63,7 +63,7 @@
 
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{Context, Learner, NativeInference, Representation, StateFeatures};
+use crate::contract::{Context, Learner, Prepared, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
@@ -379,7 +379,7 @@ impl StateFeatures for PvfRep {
     }
 }
 
-impl NativeInference for PvfRep {
+impl Prepared for PvfRep {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let (pi, ev, _) = lspi(ctx.data, &self.phi, &task.reward, ctx.gamma, &self.params)?;
         let mut out = Inferred::new(pi, self.phi.ncols() * N_ACTIONS);

@@ -24,7 +24,8 @@
 //!
 //! # Capabilities
 //! * `native`: the above.
-//! * `dynamics` ([`DynamicsModel`]): `p_hat(. | s, a)` for every cell.
+//! * The model itself, `p_hat(. | s, a)` for every cell ([`WorldModel::next_distribution`]),
+//!   is the family's own: no generic phase plans on a learned model.
 //! * `features` ([`StateFeatures`]): `phi(s) = h(s)`, the model's last hidden layer (after its
 //!   ReLU) for input `one-hot(s)`, for all 121 cells (wall rows are whatever the untrained
 //!   inputs give; no dataset state is a wall). Used by WM+SF and WM+RL.
@@ -48,7 +49,7 @@
 use crate::contract::Inferred;
 use crate::contract::capabilities;
 use crate::contract::{
-    Context, DynamicsModel, Learner, NativeInference, Representation, StateFeatures,
+    Context, Learner, Prepared, Representation, StateFeatures,
 };
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
@@ -225,6 +226,13 @@ impl WorldModel {
     pub fn probs(&self) -> &Mat<f64> {
         &self.probs
     }
+    /// The predicted distribution `p_hat(. | s, a)` over all states.
+    pub fn next_distribution(&self, s: usize, a: usize) -> Vec<f64> {
+        let row = s * N_ACTIONS + a;
+        (0..self.probs.ncols())
+            .map(|k| self.probs[(row, k)])
+            .collect()
+    }
 }
 
 /// A model fit in progress: the net, its optimisers and the full batch.
@@ -298,6 +306,13 @@ pub fn fit_model(params: &WmParams, ctx: &Context) -> Result<(WorldNet, f64)> {
 
 impl Learner for WmLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
+        Ok(Box::new(self.fit(ctx)?))
+    }
+}
+
+impl WmLearner {
+    /// The trained model itself ([`Learner::train`] boxes it).
+    pub fn fit(&self, ctx: &Context) -> Result<WorldModel> {
         let (net, final_loss) = fit_model(&self.params, ctx)?;
         let n = ctx.data.n_states;
         let eye = Mat::<f32>::identity(n, n);
@@ -320,32 +335,23 @@ impl Learner for WmLearner {
             .iter()
             .map(|t| probs[(t.s * N_ACTIONS + t.a, t.next)])
             .fold(1.0, f64::min);
-        Ok(Box::new(WorldModel {
+        Ok(WorldModel {
             params: self.params.clone(),
             probs,
             phi,
             min_p,
             final_loss,
-        }))
+        })
     }
 }
 
 capabilities! {
-    WorldModel: native, features, dynamics;
+    WorldModel: native, features;
     fn diagnostics(&self) -> Vec<(String, f64)> {
         vec![
             ("model_loss".into(), self.final_loss),
             ("model_min_p_data".into(), self.min_p),
         ]
-    }
-}
-
-impl DynamicsModel for WorldModel {
-    fn next_distribution(&self, s: usize, a: usize) -> Vec<f64> {
-        let row = s * N_ACTIONS + a;
-        (0..self.probs.ncols())
-            .map(|k| self.probs[(row, k)])
-            .collect()
     }
 }
 
@@ -372,7 +378,7 @@ fn sample_row(probs: &Mat<f64>, row: usize, u: f64) -> usize {
         .unwrap_or(n - 1)
 }
 
-impl NativeInference for WorldModel {
+impl Prepared for WorldModel {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let mut r = rng::rng(ctx.seed, "wm/samples");
         let mut trs = Vec::with_capacity(ctx.data.len() * self.params.samples_per_pair);
