@@ -18,8 +18,9 @@
 //!   Columns the lab measures while training or inferring (parameters, times, measure error,
 //!   curves) are empty.
 
+use super::PlannedSuite;
 use super::probes::Probes;
-use super::report::{self, Record, Status};
+use super::report::{self, Record, Status, SuiteId};
 use super::tables::{TableId, TableRow};
 use super::{Plan, RunSpec};
 use crate::contract::Inferred;
@@ -164,17 +165,8 @@ pub fn record(
     spec: &ByoSpec,
     policies: &[Policy],
 ) -> Result<(Record, Vec<TaskScore>)> {
-    let (suite, truths) = plan
-        .suites
-        .iter()
-        .find(|(s, _)| s.name == spec.suite)
-        .ok_or_else(|| {
-            Error::param(
-                "score",
-                "suite",
-                format!("{:?} is not a suite; use goal or rni", spec.suite),
-            )
-        })?;
+    let planned = planned_suite(plan, spec)?;
+    let (suite, truths) = (&planned.suite, &planned.truths);
     check_fingerprint(plan, spec)?;
     if policies.len() != suite.tasks.len() {
         return Err(Error::Input(format!(
@@ -199,7 +191,7 @@ pub fn record(
         spec.table,
         &row,
         spec.seed,
-        &suite.name,
+        planned.id,
         suite.tasks.len(),
         Status::Ok,
         &plan.provenance,
@@ -213,15 +205,29 @@ pub fn record(
     Ok((r, scores))
 }
 
+/// The plan's suite the spec names.
+fn planned_suite<'p>(plan: &'p Plan, spec: &ByoSpec) -> Result<&'p PlannedSuite> {
+    let id: SuiteId = spec.suite.parse().map_err(|_| {
+        Error::param(
+            "score",
+            "suite",
+            format!("{:?} is not a suite; use goal or rni", spec.suite),
+        )
+    })?;
+    Ok(plan.suite(id))
+}
+
 /// Ok unless the spec states a suite fingerprint that differs from the plan's suite.
 fn check_fingerprint(plan: &Plan, spec: &ByoSpec) -> Result<()> {
     let Some(fp) = &spec.fingerprint else {
         return Ok(());
     };
-    let (expected, n) = match spec.suite.as_str() {
-        "goal" => (&plan.provenance.goal_tasks, plan.suites[0].0.tasks.len()),
-        _ => (&plan.provenance.rni_tasks, plan.suites[1].0.tasks.len()),
+    let planned = planned_suite(plan, spec)?;
+    let expected = match planned.id {
+        SuiteId::Goal => &plan.provenance.goal_tasks,
+        SuiteId::Rni => &plan.provenance.rni_tasks,
     };
+    let n = planned.suite.tasks.len();
     if fp != expected {
         return Err(Error::Input(format!(
             "the policies were computed for a suite with fingerprint {fp}, but suite {} of profile {} \
@@ -277,18 +283,7 @@ pub fn run_array(
     origin: &str,
 ) -> Result<(PathBuf, Record, Vec<TaskScore>)> {
     let plan = spec.plan()?;
-    let n_tasks = plan
-        .suites
-        .iter()
-        .find(|(s, _)| s.name == spec.suite)
-        .map(|(s, _)| s.tasks.len())
-        .ok_or_else(|| {
-            Error::param(
-                "score",
-                "suite",
-                format!("{:?} is not a suite; use goal or rni", spec.suite),
-            )
-        })?;
+    let n_tasks = planned_suite(&plan, spec)?.suite.tasks.len();
     check_fingerprint(&plan, spec)?;
     let policies = policies_from_array(&plan.env, shape, data, n_tasks, &spec.suite, origin)?;
     let (record, scores) = record(&plan, spec, &policies)?;
@@ -321,7 +316,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("urlab-byo-{}", std::process::id()));
         let spec = spec(&dir);
         let plan = spec.plan().unwrap();
-        let (suite, truths) = &plan.suites[0];
+        let (suite, truths) = (&plan.suites[0].suite, &plan.suites[0].truths);
         let n = plan.env.n_states();
         let mut data = Vec::new();
         for t in truths {

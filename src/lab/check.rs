@@ -12,7 +12,7 @@
 //! * `urlab reproduce --check` ([`reproduces`]) reruns the quick profile from scratch in a
 //!   scratch directory and fails on any difference.
 
-use super::report::{self, Record};
+use super::report::{self, Record, RecordKey, SuiteId};
 use super::tables::TableId;
 use super::{Plan, RepCache, RunSpec};
 use crate::error::{Error, Result};
@@ -26,7 +26,7 @@ pub struct Difference {
     pub table: TableId,
     pub row: String,
     pub seed: usize,
-    pub suite: String,
+    pub suite: SuiteId,
     pub field: String,
     pub committed: String,
     pub this_run: String,
@@ -58,10 +58,10 @@ impl Comparison {
     }
 }
 
-type Key = (TableId, String, usize, String);
+type Key<'a> = RecordKey<'a>;
 
-fn key(r: &Record) -> Key {
-    (r.table, r.row.clone(), r.seed, r.suite.clone())
+fn key(r: &Record) -> Key<'_> {
+    r.key()
 }
 
 /// The header and each record's fields as the raw CSV writes them.
@@ -105,10 +105,10 @@ pub fn compare(expected: &[Record], actual: &[Record]) -> Result<Comparison> {
         let (e, a) = (find(expected, k), find(actual, k));
         let dup = |rs: &[Record]| rs.iter().filter(|r| key(r) == *k).count() > 1;
         let diff = |committed: &str, this_run: &str| Difference {
-            table: k.0,
-            row: k.1.clone(),
-            seed: k.2,
-            suite: k.3.clone(),
+            table: k.table,
+            row: k.row.to_string(),
+            seed: k.seed,
+            suite: k.suite,
             field: "record".into(),
             committed: committed.into(),
             this_run: this_run.into(),
@@ -161,7 +161,7 @@ pub fn compare(expected: &[Record], actual: &[Record]) -> Result<Comparison> {
                     table: r.table,
                     row: r.row.clone(),
                     seed: r.seed,
-                    suite: r.suite.clone(),
+                    suite: r.suite,
                     field: name.clone(),
                     committed: x.clone(),
                     this_run: y.clone(),
@@ -189,7 +189,7 @@ pub fn write_differences(path: &Path, differences: &[Difference]) -> Result<()> 
             d.table.to_string(),
             d.row.clone(),
             d.seed.to_string(),
-            d.suite.clone(),
+            d.suite.to_string(),
             d.field.clone(),
             d.committed.clone(),
             d.this_run.clone(),

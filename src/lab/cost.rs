@@ -182,6 +182,28 @@ pub fn read(out_dir: &Path) -> Vec<CostRow> {
         .unwrap_or_default()
 }
 
+/// The lines an interrupted run left in `out_dir` that a resumed run keeps: its `run` lines
+/// (renamed `run (interrupted)`) and its `pair` lines but those `recomputed(learner,
+/// inference, seed)` says the resumed run computes again.
+pub fn resumed(out_dir: &Path, recomputed: impl Fn(&str, &str, usize) -> bool) -> Vec<CostRow> {
+    read(out_dir)
+        .into_iter()
+        .filter(|c| {
+            c.part == "run"
+                || (c.part == "pair"
+                    && !c
+                        .seed
+                        .is_some_and(|s| recomputed(&c.learner, &c.inference, s)))
+        })
+        .map(|mut c| {
+            if c.part == "run" {
+                c.part = "run (interrupted)".into();
+            }
+            c
+        })
+        .collect()
+}
+
 pub fn write(out_dir: &Path, rows: &[CostRow]) -> Result<()> {
     write_csv(&path(out_dir), rows)
 }

@@ -40,7 +40,7 @@ pub fn rows(
 
 /// Writes `coverage.csv` into `dir` for the plan's datasets (every seed, every suite).
 pub fn write_run_coverage(plan: &super::Plan) -> Result<()> {
-    let suites: Vec<&Suite> = plan.suites.iter().map(|(s, _)| s).collect();
+    let suites: Vec<&Suite> = plan.suites.iter().map(|s| &s.suite).collect();
     let mut text = header();
     for (seed, data) in plan.datasets.iter().enumerate() {
         text.push_str(&rows(&plan.env, data, seed, &suites, plan.spec.gamma)?);

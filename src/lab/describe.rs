@@ -25,8 +25,8 @@ pub fn plan(plan: &Plan) -> Vec<String> {
         ),
         format!(
             "suites: goal {} tasks, rni {} tasks",
-            plan.suites[0].0.tasks.len(),
-            plan.suites[1].0.tasks.len()
+            plan.suite(super::record::SuiteId::Goal).suite.tasks.len(),
+            plan.suite(super::record::SuiteId::Rni).suite.tasks.len()
         ),
     ];
     for t in &plan.tables {

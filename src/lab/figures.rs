@@ -9,7 +9,7 @@
 //!   latent policy family, the predicted `M^{pi_z}(s0, a0, .)` over the grid beside the exact
 //!   `M^{pi_z}(s0, a0, .)` of the policy it acts with.
 
-use super::report::{Record, mean_se};
+use super::report::{CurvePoint, Record, SuiteId, mean_se};
 use crate::contract::LatentPolicies;
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
@@ -265,26 +265,13 @@ pub fn curves_svg(path: &Path, title: &str, x_desc: &str, panels: &[CurvePanel])
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
-/// Parses a record's curve (`step:accuracy:sm_error|...`).
-pub fn parse_curve(s: &str) -> Vec<(usize, f64, Option<f64>)> {
-    s.split('|')
-        .filter_map(|p| {
-            let mut it = p.split(':');
-            let step = it.next()?.parse().ok()?;
-            let acc = it.next()?.parse().ok()?;
-            let sm = it.next().and_then(|x| x.parse().ok());
-            Some((step, acc, sm))
-        })
-        .collect()
-}
-
 /// Mean and standard error over seeds of one row's curve on one suite (`sm`: the error
 /// column instead of accuracy); points where every seed has a value.
-fn curve_stats(records: &[&Record], suite: &str, sm: bool) -> Vec<(f64, f64, f64)> {
-    let curves: Vec<Vec<(usize, f64, Option<f64>)>> = records
+fn curve_stats(records: &[&Record], suite: SuiteId, sm: bool) -> Vec<(f64, f64, f64)> {
+    let curves: Vec<&[CurvePoint]> = records
         .iter()
         .filter(|r| r.suite == suite && !r.curve.is_empty())
-        .map(|r| parse_curve(&r.curve))
+        .map(|r| r.curve.as_slice())
         .collect();
     let Some(first) = curves.first() else {
         return Vec::new();
@@ -292,22 +279,83 @@ fn curve_stats(records: &[&Record], suite: &str, sm: bool) -> Vec<(f64, f64, f64
     first
         .iter()
         .enumerate()
-        .filter_map(|(k, &(step, ..))| {
+        .filter_map(|(k, p)| {
             let v: Option<Vec<f64>> = curves
                 .iter()
-                .map(|c| c.get(k).and_then(|p| if sm { p.2 } else { Some(p.1) }))
+                .map(|c| {
+                    c.get(k)
+                        .and_then(|p| if sm { p.sm_error } else { Some(p.accuracy) })
+                })
                 .collect();
-            let v = v?;
-            let (m, se) = mean_se(&v);
-            Some((step as f64, m, se))
+            let (m, se) = mean_se(&v?);
+            Some((p.step as f64, m, se))
         })
         .collect()
 }
 
-/// The learning-curve figures from the raw records of both tables: `curves_fb.svg` (row SF:
-/// accuracy and measure error per suite against training steps), `curves_psm.svg` (row PSM:
-/// the same against the codebook size), `curves_one_step_fb.svg` (Beyond's One-step FB,
-/// accuracy) and `curves_sf.svg` (every X+SF row, accuracy per suite).
+/// The text of a native row's curve figure: title, x axis, measure-error panel title.
+struct CurveText {
+    title: String,
+    x_desc: &'static str,
+    sm_title: &'static str,
+}
+
+/// What a family's snapshots are, in words: training steps unless the family says otherwise
+/// (PSM's snapshots are closed-form fits of the first K codes; FB predicts its measure at its
+/// own training discount).
+fn curve_text(learner: &str, label: &str) -> CurveText {
+    let title = |what: &str| format!("{what}: learning curves, mean ± s.e. over seeds");
+    match learner {
+        "fb" => CurveText {
+            title: title(&format!("{label} (FB)")),
+            x_desc: "training steps",
+            sm_title: "successor-measure error (at train_gamma)",
+        },
+        "psm" => CurveText {
+            title: format!(
+                "{label}: accuracy against the codebook size (closed-form fits of the first K codes), mean ± s.e. over seeds"
+            ),
+            x_desc: "codebook size K (random policies)",
+            sm_title: "successor-measure error",
+        },
+        _ => CurveText {
+            title: title(label),
+            x_desc: "training steps",
+            sm_title: "successor-measure error",
+        },
+    }
+}
+
+/// One native row's accuracy and (where its snapshots predict a measure) measure-error
+/// panels, per suite.
+fn native_panels(recs: &[&Record], sm_title: &str) -> Vec<CurvePanel> {
+    let mut panels = vec![CurvePanel {
+        title: "accuracy (curve subset of tasks)".into(),
+        y_desc: "accuracy".into(),
+        series: SuiteId::ALL
+            .iter()
+            .map(|&s| (s.to_string(), curve_stats(recs, s, false)))
+            .collect(),
+    }];
+    let sm: Vec<(String, Vec<(f64, f64, f64)>)> = SuiteId::ALL
+        .iter()
+        .map(|&s| (s.to_string(), curve_stats(recs, s, true)))
+        .collect();
+    if sm.iter().any(|(_, pts)| !pts.is_empty()) {
+        panels.push(CurvePanel {
+            title: sm_title.into(),
+            y_desc: "relative Frobenius error".into(),
+            series: sm,
+        });
+    }
+    panels
+}
+
+/// The learning-curve figures from the raw records of the tables: one figure per learner
+/// whose native phase has snapshots (its records carry a curve), `curves_<learner>.svg`
+/// (accuracy and, where the snapshots predict a measure, measure error per suite), in
+/// registry order; and `curves_sf.svg`, every X+SF row whose sf phase has snapshots
+/// (accuracy per suite). A row's records are those of the first table that holds it.
 pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::PathBuf>> {
     let mut written = Vec::new();
     let rows_of = |label: &str| -> Vec<&Record> {
@@ -315,61 +363,23 @@ pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::Pat
         let first = t.first().map(|r| r.table);
         t.into_iter().filter(|r| Some(r.table) == first).collect()
     };
-    // One native row's accuracy and (where its snapshots predict a measure) measure-error
-    // panels, per suite.
-    let native_panels = |recs: &[&Record], sm_title: &str| {
-        let mut panels = vec![CurvePanel {
-            title: "accuracy (curve subset of tasks)".into(),
-            y_desc: "accuracy".into(),
-            series: ["goal", "rni"]
-                .iter()
-                .map(|s| (s.to_string(), curve_stats(recs, s, false)))
-                .collect(),
-        }];
-        let sm: Vec<(String, Vec<(f64, f64, f64)>)> = ["goal", "rni"]
+    for learner in crate::registry::LEARNERS {
+        let Some(first) = records
             .iter()
-            .map(|s| (s.to_string(), curve_stats(recs, s, true)))
-            .collect();
-        if sm.iter().any(|(_, pts)| !pts.is_empty()) {
-            panels.push(CurvePanel {
-                title: sm_title.into(),
-                y_desc: "relative Frobenius error".into(),
-                series: sm,
-            });
-        }
-        panels
-    };
-    // Native rows with a curve: (row label, file, title, x axis, measure-error panel title).
-    let native_rows = [
-        (
-            "SF",
-            "curves_fb.svg",
-            "SF (FB): learning curves, mean ± s.e. over seeds",
-            "training steps",
-            "successor-measure error (at train_gamma)",
-        ),
-        (
-            "One-step FB",
-            "curves_one_step_fb.svg",
-            "One-step FB: learning curves, mean ± s.e. over seeds",
-            "training steps",
-            "successor-measure error",
-        ),
-        (
-            "PSM",
-            "curves_psm.svg",
-            "PSM: accuracy against the codebook size (closed-form fits of the first K codes), mean ± s.e. over seeds",
-            "codebook size K (random policies)",
-            "successor-measure error",
-        ),
-    ];
-    for (label, file, title, x_desc, sm_title) in native_rows {
-        let recs = rows_of(label);
-        if recs.iter().any(|r| !r.curve.is_empty()) {
-            let path = dir.join(file);
-            curves_svg(&path, title, x_desc, &native_panels(&recs, sm_title))?;
-            written.push(path);
-        }
+            .find(|r| r.learner == learner.name && r.inference == "native" && !r.curve.is_empty())
+        else {
+            continue;
+        };
+        let text = curve_text(learner.name, &first.row);
+        let path = dir.join(format!("curves_{}.svg", learner.name.replace('-', "_")));
+        let recs = rows_of(&first.row);
+        curves_svg(
+            &path,
+            &text.title,
+            text.x_desc,
+            &native_panels(&recs, text.sm_title),
+        )?;
+        written.push(path);
     }
     let mut labels: Vec<String> = records
         .iter()
@@ -379,9 +389,9 @@ pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::Pat
     labels.sort();
     labels.dedup();
     if !labels.is_empty() {
-        let panels: Vec<CurvePanel> = ["goal", "rni"]
+        let panels: Vec<CurvePanel> = SuiteId::ALL
             .iter()
-            .map(|s| CurvePanel {
+            .map(|&s| CurvePanel {
                 title: format!("{s} accuracy (curve subset of tasks)"),
                 y_desc: "accuracy".into(),
                 series: labels

@@ -8,11 +8,12 @@
 //!   measure of any policy never exceeds `Q*`; overshoot means the relaxation is exploited);
 //! * accuracy on goal tasks by BFS distance to the goal: `<= 3`, `4-8`, `>= 9` steps.
 
+use super::record::CurvePoint;
 use crate::contract::Context;
 use crate::contract::Inferred;
+use crate::contract::Prepared;
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::exact;
-use crate::infer::Prepared;
 use crate::policy::Policy;
 use crate::rng::derive_seed;
 use crate::score::TaskTruth;
@@ -153,11 +154,10 @@ impl Probes {
 /// Every `CURVE_STRIDE`-th task of a suite is in its learning-curve subset.
 pub const CURVE_STRIDE: usize = 4;
 
-/// The learning curve of a TD-trained phase: at each snapshot
-/// ([`crate::infer::Prepared::checkpoints`]) the mean accuracy on the curve subset of the
-/// suite and the mean successor-measure error of the acting policy (where the snapshot predicts
-/// a measure), written `step:accuracy:sm_error` (empty error when none), `|`-separated. Empty
-/// for phases without snapshots.
+/// The learning curve of a phase with snapshots ([`crate::contract::Prepared::checkpoints`]):
+/// at each snapshot the mean accuracy on the curve subset of the suite and the mean
+/// successor-measure error of the acting policy (where the snapshot predicts a measure).
+/// Empty for phases without snapshots, and when a snapshot fails on a task.
 pub fn curve(
     plan: &super::Plan,
     prepared: &dyn Prepared,
@@ -165,7 +165,7 @@ pub fn curve(
     tasks: &[Task],
     truths: &[TaskTruth],
     base: &Context,
-) -> String {
+) -> Vec<CurvePoint> {
     let mut out = Vec::new();
     for (step, snap) in prepared.checkpoints() {
         let (mut acc, mut sm, mut n) = (0.0, Vec::new(), 0usize);
@@ -175,7 +175,7 @@ pub fn curve(
             }
             let ctx = base.with_seed(derive_seed(base.seed, &format!("{suite}/{k}")));
             let Ok(inf) = snap.infer(task, &ctx) else {
-                return String::new();
+                return Vec::new();
             };
             acc += crate::score::accuracy(&plan.env, &inf.policy, truth);
             n += 1;
@@ -189,10 +189,9 @@ pub fn curve(
         if n == 0 {
             continue;
         }
-        let sm = mean(&sm).map(|e| format!("{e:.4}")).unwrap_or_default();
-        out.push(format!("{step}:{:.4}:{sm}", acc / n as f64));
+        out.push(CurvePoint::new(step, acc / n as f64, mean(&sm)));
     }
-    out.join("|")
+    out
 }
 
 #[cfg(test)]

@@ -3,222 +3,14 @@
 //! Every file is written atomically.
 
 use super::provenance::Provenance;
+pub use super::record::{CurvePoint, Diagnostic, Record, RecordKey, Status, SuiteId};
 use super::tables::{TableId, TableRow};
 use super::{Plan, PlannedRow, PlannedTable};
 use crate::error::{Error, Result};
 use crate::io::{CsvReader, csv_bytes, write_atomic, write_csv};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
-
-/// What became of one (row, seed, suite). Written to the `status` column as `ok`,
-/// `not implemented`, `outside task class: WHY` or `failed: WHY`.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Status {
-    Ok,
-    /// The row's learner or inference phase is not registered.
-    NotImplemented,
-    /// The family declines the suite (e.g. RNI tasks for goal-conditioned RL); Overall counts 0.
-    OutsideTaskClass(String),
-    /// Training, inference or scoring failed; the row reruns on resume.
-    Failed(String),
-}
-
-impl Status {
-    pub fn is_ok(&self) -> bool {
-        matches!(self, Status::Ok)
-    }
-    pub fn is_outside(&self) -> bool {
-        matches!(self, Status::OutsideTaskClass(_))
-    }
-    /// Whether a resumed run keeps the record (finished results), or reruns it.
-    pub fn is_final(&self) -> bool {
-        matches!(self, Status::Ok | Status::OutsideTaskClass(_))
-    }
-}
-
-impl std::fmt::Display for Status {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Status::Ok => f.write_str("ok"),
-            Status::NotImplemented => f.write_str("not implemented"),
-            Status::OutsideTaskClass(why) => write!(f, "outside task class: {why}"),
-            Status::Failed(why) => write!(f, "failed: {why}"),
-        }
-    }
-}
-
-impl std::str::FromStr for Status {
-    type Err = String;
-    fn from_str(text: &str) -> std::result::Result<Self, String> {
-        match text {
-            "ok" => Ok(Status::Ok),
-            "not implemented" => Ok(Status::NotImplemented),
-            _ => {
-                if let Some(why) = text.strip_prefix("outside task class: ") {
-                    Ok(Status::OutsideTaskClass(why.to_string()))
-                } else if let Some(why) = text.strip_prefix("failed: ") {
-                    Ok(Status::Failed(why.to_string()))
-                } else {
-                    Err(format!(
-                        "status {text:?} is not ok, not implemented, outside task class: ... or failed: ..."
-                    ))
-                }
-            }
-        }
-    }
-}
-
-impl Serialize for Status {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        s.collect_str(self)
-    }
-}
-
-impl<'de> Deserialize<'de> for Status {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        String::deserialize(d)?
-            .parse()
-            .map_err(serde::de::Error::custom)
-    }
-}
-
-/// One (row, seed, suite) result. Everything but `inference_seconds_per_task` and `train_s`
-/// is deterministic for a given seed. The last eight columns are the record's provenance.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct Record {
-    pub table: TableId,
-    pub row: String,
-    pub learner: String,
-    pub inference: String,
-    pub profile: String,
-    pub seed: usize,
-    pub suite: String,
-    pub n_tasks: usize,
-    pub status: Status,
-    pub accuracy: Option<f64>,
-    pub normalised_return: Option<f64>,
-    pub trainable_params: Option<u64>,
-    pub inference_seconds_per_task: Option<f64>,
-    /// Relative Frobenius error of the predicted successor measure of the acting policy
-    /// against the exact one, over free states, where the family predicts one.
-    pub sm_error: Option<f64>,
-    /// Mean accuracy of the row's exact ceiling ([`crate::ceiling`]); empty where the row has
-    /// none below the optimum.
-    pub ceiling: Option<f64>,
-    /// Probes ([`super::probes`]): predicted over optimal mean `Q`, the fraction of `(s, a)`
-    /// whose predicted `Q` exceeds `Q*`, and goal-task accuracy by distance to the goal.
-    pub pred_return_ratio: Option<f64>,
-    pub overshoot_frac: Option<f64>,
-    pub acc_goal_near: Option<f64>,
-    pub acc_goal_mid: Option<f64>,
-    pub acc_goal_far: Option<f64>,
-    /// Learning curve of TD-trained rows and of PSM ([`super::probes::curve`]):
-    /// `step:accuracy:sm_error` per snapshot, `|`-separated, on the suite's curve subset of
-    /// tasks (for PSM the "step" is the codebook size of a closed-form fit).
-    pub curve: String,
-    pub diagnostics: String,
-    /// Seconds of the (learner, seed) training these results were evaluated on; every record
-    /// of one (learner, seed) carries the same value (one training per learner and seed).
-    #[serde(default)]
-    pub train_s: Option<f64>,
-    #[serde(default)]
-    pub gamma: Option<f64>,
-    #[serde(default)]
-    pub map_fingerprint: String,
-    #[serde(default)]
-    pub goal_fingerprint: String,
-    #[serde(default)]
-    pub rni_fingerprint: String,
-    #[serde(default)]
-    pub profile_fingerprint: String,
-    #[serde(default)]
-    pub n_seeds: Option<usize>,
-    #[serde(default)]
-    pub urlab_version: String,
-    /// Inference seconds of each task (kept in memory for `urlab bench`, not written).
-    #[serde(skip)]
-    pub task_seconds: Vec<f64>,
-    /// Accuracy and normalised return of each task, in suite order (kept in memory for
-    /// `urlab sweep`'s per-task statistics, not written to the tables).
-    #[serde(skip)]
-    pub task_accuracy: Vec<f64>,
-    #[serde(skip)]
-    pub task_return: Vec<f64>,
-}
-
-impl Record {
-    /// A record without results (`status` says why), stamped with the run's provenance.
-    pub fn empty(
-        table: TableId,
-        row: &TableRow,
-        seed: usize,
-        suite: &str,
-        n_tasks: usize,
-        status: Status,
-        prov: &Provenance,
-    ) -> Self {
-        Record {
-            table,
-            row: row.label.to_string(),
-            learner: row.learner.to_string(),
-            inference: row.inference.to_string(),
-            profile: prov.profile.clone(),
-            seed,
-            suite: suite.to_string(),
-            n_tasks,
-            status,
-            accuracy: None,
-            normalised_return: None,
-            trainable_params: None,
-            inference_seconds_per_task: None,
-            sm_error: None,
-            ceiling: None,
-            pred_return_ratio: None,
-            overshoot_frac: None,
-            acc_goal_near: None,
-            acc_goal_mid: None,
-            acc_goal_far: None,
-            curve: String::new(),
-            diagnostics: String::new(),
-            train_s: None,
-            gamma: Some(prov.gamma),
-            map_fingerprint: prov.map.clone(),
-            goal_fingerprint: prov.goal_tasks.clone(),
-            rni_fingerprint: prov.rni_tasks.clone(),
-            profile_fingerprint: prov.profile_hash.clone(),
-            n_seeds: Some(prov.seeds),
-            urlab_version: prov.version.clone(),
-            task_seconds: Vec::new(),
-            task_accuracy: Vec::new(),
-            task_return: Vec::new(),
-        }
-    }
-    pub fn is_ok(&self) -> bool {
-        self.status.is_ok()
-    }
-    /// The provenance the record carries (empty fields when written by an older urlab).
-    pub fn provenance(&self) -> Provenance {
-        Provenance {
-            profile: self.profile.clone(),
-            gamma: self.gamma.unwrap_or(f64::NAN),
-            map: self.map_fingerprint.clone(),
-            goal_tasks: self.goal_fingerprint.clone(),
-            rni_tasks: self.rni_fingerprint.clone(),
-            profile_hash: self.profile_fingerprint.clone(),
-            seeds: self.n_seeds.unwrap_or(0),
-            version: self.urlab_version.clone(),
-        }
-    }
-    /// The same results under another table and row (a pair shared by several rows).
-    pub fn relabelled(&self, table: TableId, row: &TableRow) -> Record {
-        Record {
-            table,
-            row: row.label.to_string(),
-            ..self.clone()
-        }
-    }
-}
 
 /// Reads a raw CSV; a missing file is an empty list.
 pub fn read_raw(path: &Path) -> Result<Vec<Record>> {
@@ -266,7 +58,7 @@ pub fn raw_columns() -> Vec<String> {
         seeds: 0,
         version: String::new(),
     };
-    let r = Record::empty(TableId::Three, &row, 0, "", 0, Status::Ok, &prov);
+    let r = Record::empty(TableId::Three, &row, 0, SuiteId::Goal, 0, Status::Ok, &prov);
     let bytes = csv_bytes(&[r]).unwrap_or_default();
     let text = String::from_utf8_lossy(&bytes);
     text.lines()
@@ -314,14 +106,12 @@ fn check_raw_header(bytes: &[u8], origin: &str) -> Result<()> {
     Ok(())
 }
 
-/// Values in range and keys unique: a record names a nonempty row, learner, inference and
-/// suite; `n_seeds` is at least 1 and above `seed`; each (table, row, seed, suite) appears
+/// Values in range and keys unique: a record names a nonempty row, learner and inference; `n_seeds` is at least 1 and above `seed`; each (table, row, seed, suite) appears
 /// once; an `ok` record has an accuracy; fractions (accuracy, ceiling, overshoot, the
 /// by-distance accuracies) lie in [0, 1], the other numbers are finite, and times and the SM
 /// error are not negative. Errors name `origin`, the line (header = line 1) and the column.
 pub fn validate_records(records: &[Record], origin: &str) -> Result<()> {
-    let mut seen: std::collections::HashMap<(TableId, &str, usize, &str), usize> =
-        std::collections::HashMap::new();
+    let mut seen: std::collections::HashMap<RecordKey, usize> = std::collections::HashMap::new();
     for (i, r) in records.iter().enumerate() {
         let line = i + 2;
         let bad = |col: &str, what: String| {
@@ -331,7 +121,6 @@ pub fn validate_records(records: &[Record], origin: &str) -> Result<()> {
             ("row", &r.row),
             ("learner", &r.learner),
             ("inference", &r.inference),
-            ("suite", &r.suite),
         ] {
             if v.is_empty() {
                 return Err(bad(col, "is empty".into()));
@@ -389,8 +178,7 @@ pub fn validate_records(records: &[Record], origin: &str) -> Result<()> {
                 return Err(bad(col, format!("{x} is not a finite number")));
             }
         }
-        let key = (r.table, r.row.as_str(), r.seed, r.suite.as_str());
-        if let Some(first) = seen.insert(key, line) {
+        if let Some(first) = seen.insert(r.key(), line) {
             return Err(bad(
                 "row",
                 format!(
@@ -419,7 +207,7 @@ pub fn sort_records(records: &mut [Record], plan: &Plan, table: &PlannedTable) {
     let suite_pos = |r: &Record| {
         plan.suites
             .iter()
-            .position(|(s, _)| s.name == r.suite)
+            .position(|s| s.id == r.suite)
             .unwrap_or(usize::MAX)
     };
     records.sort_by_key(|r| (row_pos(r), r.seed, suite_pos(r)));
@@ -455,7 +243,7 @@ pub struct SummaryRow {
     pub row: String,
     pub learner: String,
     pub inference: String,
-    pub suite: String,
+    pub suite: SuiteId,
     pub status: String,
     pub n_seeds: usize,
     pub accuracy_mean: Option<f64>,
@@ -473,7 +261,7 @@ pub struct SummaryRow {
 /// One suite of one row, aggregated over seeds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SuiteAggregate {
-    pub suite: String,
+    pub suite: SuiteId,
     /// `Ok` when every record of the suite is ok, else the first other status; `None` when
     /// the suite has no record (a shard or `--rows` left it out).
     pub status: Option<Status>,
@@ -527,8 +315,8 @@ pub struct TableAggregate<'a> {
     pub table: TableId,
     /// The provenance the records carry (the run checked that they all agree with it).
     pub provenance: Provenance,
-    /// The plan's suite names, in order.
-    pub suites: Vec<String>,
+    /// The plan's suites, in order.
+    pub suites: Vec<SuiteId>,
     pub rows: Vec<RowAggregate<'a>>,
 }
 
@@ -546,7 +334,7 @@ pub fn aggregate<'a>(
         .first()
         .map(Record::provenance)
         .unwrap_or_else(|| plan.provenance.clone());
-    let suites: Vec<String> = plan.suites.iter().map(|(s, _)| s.name.clone()).collect();
+    let suites: Vec<SuiteId> = plan.suites.iter().map(|s| s.id).collect();
     let rows = planned
         .rows
         .iter()
@@ -563,7 +351,7 @@ pub fn aggregate<'a>(
     }
 }
 
-fn aggregate_row(pr: &PlannedRow, suites: &[String], records: &[Record]) -> RowOutcome {
+fn aggregate_row(pr: &PlannedRow, suites: &[SuiteId], records: &[Record]) -> RowOutcome {
     let row = &pr.row;
     let of_row: Vec<&Record> = records.iter().filter(|r| r.row == row.label).collect();
     if pr.entries.is_none() || of_row.iter().any(|r| r.status == Status::NotImplemented) {
@@ -576,11 +364,11 @@ fn aggregate_row(pr: &PlannedRow, suites: &[String], records: &[Record]) -> RowO
     let mut per_seed: BTreeMap<usize, Vec<Option<f64>>> = BTreeMap::new();
     let (mut seconds, mut sm) = (Vec::new(), Vec::new());
     let mut out = Vec::new();
-    for (si, name) in suites.iter().enumerate() {
+    for (si, &suite) in suites.iter().enumerate() {
         let recs: Vec<&Record> = of_row
             .iter()
             .copied()
-            .filter(|r| r.suite == *name)
+            .filter(|r| r.suite == suite)
             .collect();
         for r in &recs {
             let cells = per_seed
@@ -597,8 +385,11 @@ fn aggregate_row(pr: &PlannedRow, suites: &[String], records: &[Record]) -> RowO
         let ok: Vec<&Record> = recs.iter().copied().filter(|r| r.is_ok()).collect();
         seconds.extend(ok.iter().filter_map(|r| r.inference_seconds_per_task));
         sm.extend(ok.iter().filter_map(|r| r.sm_error));
-        let paper = row.paper.map(|p| if si == 0 { p.goal } else { p.rni });
-        out.push(aggregate_suite(name, &recs, &ok, paper));
+        let paper = row.paper.map(|p| match suite {
+            SuiteId::Goal => p.goal,
+            SuiteId::Rni => p.rni,
+        });
+        out.push(aggregate_suite(suite, &recs, &ok, paper));
     }
     let overall: Vec<f64> = per_seed
         .values()
@@ -619,7 +410,7 @@ fn aggregate_row(pr: &PlannedRow, suites: &[String], records: &[Record]) -> RowO
 
 /// One suite of a row: `recs` its records, `ok` those that are ok.
 fn aggregate_suite(
-    suite: &str,
+    suite: SuiteId,
     recs: &[&Record],
     ok: &[&Record],
     paper: Option<f64>,
@@ -634,7 +425,7 @@ fn aggregate_suite(
     let acc = values(|r| r.accuracy);
     let ret = values(|r| r.normalised_return);
     SuiteAggregate {
-        suite: suite.to_string(),
+        suite,
         status,
         n_seeds: acc.len(),
         accuracy: (!acc.is_empty()).then(|| mean_se(&acc)),
@@ -653,12 +444,12 @@ fn aggregate_suite(
 pub fn summary_rows(agg: &TableAggregate) -> Vec<SummaryRow> {
     let mut out = Vec::new();
     for r in &agg.rows {
-        let line = |suite: &str, status: String| SummaryRow {
+        let line = |suite: SuiteId, status: String| SummaryRow {
             table: agg.table,
             row: r.row.label.into(),
             learner: r.row.learner.into(),
             inference: r.row.inference.into(),
-            suite: suite.to_string(),
+            suite,
             status,
             n_seeds: 0,
             accuracy_mean: None,
@@ -673,7 +464,7 @@ pub fn summary_rows(agg: &TableAggregate) -> Vec<SummaryRow> {
         };
         match &r.outcome {
             RowOutcome::Absent(what) => {
-                out.extend(agg.suites.iter().map(|s| line(s, what.to_string())));
+                out.extend(agg.suites.iter().map(|&s| line(s, what.to_string())));
             }
             RowOutcome::Ran(ran) => out.extend(ran.suites.iter().map(|s| {
                 SummaryRow {
@@ -688,7 +479,7 @@ pub fn summary_rows(agg: &TableAggregate) -> Vec<SummaryRow> {
                     ceiling_mean: s.ceiling_mean,
                     paper_accuracy: s.paper_accuracy,
                     ..line(
-                        &s.suite,
+                        s.suite,
                         s.status
                             .as_ref()
                             .map_or_else(|| "missing".to_string(), Status::to_string),
@@ -879,12 +670,7 @@ pub fn deterministic_part(r: &Record) -> Record {
     r.task_return.clear();
     r.train_s = None;
     // Records written before `train_s` had its own column kept it in the diagnostics.
-    r.diagnostics = r
-        .diagnostics
-        .split(';')
-        .filter(|d| !d.starts_with("train_s="))
-        .collect::<Vec<_>>()
-        .join(";");
+    r.diagnostics.retain(|d| d.name != "train_s");
     r
 }
 

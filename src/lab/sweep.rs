@@ -230,20 +230,13 @@ pub fn run(
         // A row named by several tables (Oracle, GCRL+SF, ...) is one pair: its scores once.
         let mut seen = std::collections::HashSet::new();
         for (_, records) in &results.tables {
-            for r in records
-                .iter()
-                .filter(|r| r.is_ok() && seen.insert((r.row.clone(), r.seed, r.suite.clone())))
-            {
-                let suite = plan
-                    .suites
-                    .iter()
-                    .find(|(s, _)| s.name == r.suite)
-                    .map(|(s, _)| s);
+            for r in records.iter().filter(|r| r.is_ok() && seen.insert(r.key())) {
+                let suite = Some(&plan.suite(r.suite).suite);
                 for (k, (acc, ret)) in r.task_accuracy.iter().zip(&r.task_return).enumerate() {
                     scores.push(TaskScore {
                         row: r.row.clone(),
                         seed: r.seed,
-                        suite: r.suite.clone(),
+                        suite: r.suite.to_string(),
                         task: k,
                         task_name: suite.map(|s| s.tasks[k].name.clone()).unwrap_or_default(),
                         accuracy: *acc,

@@ -104,9 +104,7 @@
 
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{
-    Context, LatentPolicies, Learner, Prepared, Representation, StateFeatures,
-};
+use crate::contract::{Context, LatentPolicies, Learner, Prepared, Representation, StateFeatures};
 use crate::error::Result;
 use crate::numerics::forward::{curve_steps, to_sphere};
 use crate::policy::Policy;

@@ -174,9 +174,7 @@
 //!   (a second-order cone).
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{
-    Context, LatentPolicies, Learner, Prepared, Representation, StateFeatures,
-};
+use crate::contract::{Context, LatentPolicies, Learner, Prepared, Representation, StateFeatures};
 use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};

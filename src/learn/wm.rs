@@ -48,9 +48,7 @@
 
 use crate::contract::Inferred;
 use crate::contract::capabilities;
-use crate::contract::{
-    Context, Learner, Prepared, Representation, StateFeatures,
-};
+use crate::contract::{Context, Learner, Prepared, Representation, StateFeatures};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Init, Layer, Linear, Mlp, MlpBuilder, Relu, Scalar, loss};
