@@ -211,112 +211,16 @@ enum Command {
         tuning: bool,
     },
     /// Exact optimal values: per task, free state and action, Q* and whether the action is optimal.
-    Oracle {
-        /// A task-suite CSV (header `task,0,...,S-1`, then name and r(s) per row).
-        #[arg(long)]
-        tasks: PathBuf,
-        /// A map: an ASCII map file ('#' wall, ' ' or '.' free) or four-room:N (N odd,
-        /// 11..=39); default the built-in four-room.
-        #[arg(long)]
-        map: Option<PathBuf>,
-        /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p.
-        #[arg(long, value_parser = parse_slip, default_value = "none")]
-        slip: Slip,
-        #[arg(long)]
-        out: PathBuf,
-        #[arg(long, default_value_t = 0.99)]
-        gamma: f64,
-        /// csv, or npy: Q* of shape (T, S, 5) in OUT and the optimal-action mask (0/1, same
-        /// shape) in OUT with .npy replaced by .optimal.npy.
-        #[arg(long, default_value = "csv")]
-        format: String,
-    },
+    Oracle(OracleArgs),
     /// The exact successor measure M^pi as CSV (header `s,a,0,...,S-1`; rows s*5 + a).
-    Measure {
-        /// `uniform`, a policy NPY file (`.npy`, shape (S, 5)) or a policy CSV (`s,0,1,2,3,4`
-        /// header, then the state and 5 probabilities per row).
-        #[arg(long, default_value = "uniform")]
-        policy: String,
-        /// A map: an ASCII map file ('#' wall, ' ' or '.' free) or four-room:N (N odd,
-        /// 11..=39); default the built-in four-room.
-        #[arg(long)]
-        map: Option<PathBuf>,
-        /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p.
-        #[arg(long, value_parser = parse_slip, default_value = "none")]
-        slip: Slip,
-        #[arg(long, default_value_t = 0.99)]
-        gamma: f64,
-        #[arg(long)]
-        out: PathBuf,
-        /// csv, or npy: M^pi of shape (S*5, S), row s*5 + a.
-        #[arg(long, default_value = "csv")]
-        format: String,
-    },
+    Measure(MeasureArgs),
     /// Bring your own learner: score a policy array (NPY, shape (T, S, 5), one policy per task
     /// of the suite, or (S, 5) for every task) with the lab's exact scorer into a record of
     /// <out>/<table>.csv, with the provenance of the profile's rows.
-    Score {
-        /// The policy array (.npy).
-        #[arg(long)]
-        policies: PathBuf,
-        /// Row name (also the learner column; the inference column is `byo`).
-        #[arg(long)]
-        name: String,
-        /// goal or rni (the profile's subset of it).
-        #[arg(long, default_value = "goal")]
-        suite: String,
-        /// 3, 4 or beyond.
-        #[arg(long, default_value = "beyond")]
-        table: String,
-        /// The seed column of the record.
-        #[arg(long, default_value_t = 0)]
-        seed: usize,
-        /// A built-in profile (quick | default | paper) or a profile file.
-        #[arg(long, default_value = "default")]
-        profile: String,
-        #[arg(long, default_value_t = 0.99)]
-        gamma: f64,
-        /// The fingerprint of the suite the policies were computed for (e.g. Python's
-        /// `urlab.tasks.goal().fingerprint`); it must match the suite's.
-        #[arg(long)]
-        fingerprint: Option<String>,
-        /// Output directory of the table.
-        #[arg(long, default_value = "results/byo")]
-        out: PathBuf,
-        /// An ASCII map file; default the built-in four-room.
-        #[arg(long)]
-        map: Option<PathBuf>,
-        /// Use this goal suite CSV instead of the built-in one.
-        #[arg(long)]
-        goal_tasks: Option<PathBuf>,
-        /// Use this RNI suite CSV instead of the committed one.
-        #[arg(long)]
-        rni_tasks: Option<PathBuf>,
-    },
+    Score(ScoreArgs),
     /// Collect the dataset of a profile's [data] section for one seed, write it as CSV
     /// (`s,a,next,episode`) and print its coverage measures (CSV, goal and RNI suites).
-    Data {
-        /// A built-in profile (quick | default | paper) or a profile file.
-        #[arg(long, default_value = "default")]
-        profile: String,
-        /// Override one profile key, e.g. `--set data.kind=random-walk` (repeatable).
-        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-        set: Vec<String>,
-        /// The run seed whose dataset to collect.
-        #[arg(long, default_value_t = 0)]
-        seed: usize,
-        /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
-        #[arg(long)]
-        map: Option<PathBuf>,
-        #[arg(long, default_value_t = 0.99)]
-        gamma: f64,
-        /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p
-        /// (the profile key `[env] slip`; default the profile's, deterministic).
-        #[arg(long, value_parser = parse_slip)]
-        slip: Option<Slip>,
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Data(DataArgs),
     /// Write the ASCII of a map spec (four-room:N, N odd 11..=39, or a map file) to --out.
     Map {
         /// four-room, four-room:N or an ASCII map file.
@@ -329,24 +233,7 @@ enum Command {
     /// compare every record with the committed results (results/, results/<profile>/), writing
     /// any differences to <out>/differences.csv. An interrupted run resumes (its journal
     /// <out>/.journal); a finished one has nothing to do unless --fresh.
-    Reproduce {
-        #[command(flatten)]
-        run: RunArgs,
-        /// Print the plan (stderr) and the resolved profile as TOML (stdout), run nothing.
-        #[arg(long)]
-        dry_run: bool,
-        /// Rerun the quick profile into a scratch directory and compare it with the committed
-        /// results/quick/ byte for byte, measured times excepted (determinism check).
-        #[arg(long)]
-        check: bool,
-        /// Run only shard i of n (e.g. 0/4) of the (learner, seed) groups; combine with `urlab merge`.
-        #[arg(long, value_parser = parse_shard)]
-        shard: Option<(usize, usize)>,
-        /// Ignore the results in the output directory and recompute every selected row
-        /// (default: finish what an interrupted run left, keep what is done).
-        #[arg(long)]
-        fresh: bool,
-    },
+    Reproduce(ReproduceArgs),
     /// Merge the outputs of `reproduce --shard` runs (directories) into one set of results.
     Merge {
         #[command(flatten)]
@@ -381,22 +268,7 @@ enum Command {
     },
     /// Multi-objective runs (GPI-PD, GPI-LS, OLS, random weights) scored against the exact CCS:
     /// morl.csv, morl_runs.csv, morl.md and figures/{morl_eu,ccs}_<env>.svg in the output dir.
-    Morl {
-        #[command(flatten)]
-        mo: MoArgs,
-        /// Seeds (default: the profile's).
-        #[arg(long)]
-        seeds: Option<usize>,
-        /// Environment steps per run (default: the profile's).
-        #[arg(long)]
-        steps: Option<usize>,
-        /// A built-in profile (quick | default | paper) or a profile file (its [morl] section).
-        #[arg(long, default_value = "default")]
-        profile: String,
-        /// Output directory (default: results/ for the default profile, results/<profile>/ otherwise).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
+    Morl(MorlArgs),
     /// The exact convex coverage set as CSV: `point,v_<objective>...,w_<objective>...` (a weight
     /// where the vector is optimal). `--gamma 1` (episodic maps) writes the undiscounted Pareto
     /// front, with a weight on its CCS members and empty weights elsewhere.
@@ -409,28 +281,177 @@ enum Command {
     /// The settings sweep: every cell of a grid file (sweeps/settings.toml) run as its own
     /// lab run into <out>/<cell>/, then IQM [95% CI] statistics and figures against each axis
     /// (<out>/summary.csv, settings.md, figures/). Finished cells are skipped unless --fresh.
-    Sweep {
-        /// The grid file.
-        grid: PathBuf,
-        /// Run only these cells (comma-separated names); the report covers every finished cell.
-        #[arg(long, value_delimiter = ',')]
-        cells: Option<Vec<String>>,
-        /// Output directory.
-        #[arg(long, default_value = "results/settings")]
-        out: PathBuf,
-        /// Rerun the selected cells even when they have finished.
-        #[arg(long)]
-        fresh: bool,
-        /// Only write the report from the finished cells; run nothing.
-        #[arg(long)]
-        report: bool,
-        /// A notes template whose `{{cell|row|suite|metric|field}}` placeholders are filled from
-        /// the summary, rendered into <out>/NOTES.md.
-        #[arg(long)]
-        notes: Option<PathBuf>,
-        #[arg(long, default_value_t = 0.99)]
-        gamma: f64,
-    },
+    Sweep(SweepArgs),
+}
+
+#[derive(clap::Args)]
+struct OracleArgs {
+    /// A task-suite CSV (header `task,0,...,S-1`, then name and r(s) per row).
+    #[arg(long)]
+    tasks: PathBuf,
+    /// A map: an ASCII map file ('#' wall, ' ' or '.' free) or four-room:N (N odd,
+    /// 11..=39); default the built-in four-room.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p.
+    #[arg(long, value_parser = parse_slip, default_value = "none")]
+    slip: Slip,
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long, default_value_t = 0.99)]
+    gamma: f64,
+    /// csv, or npy: Q* of shape (T, S, 5) in OUT and the optimal-action mask (0/1, same
+    /// shape) in OUT with .npy replaced by .optimal.npy.
+    #[arg(long, default_value = "csv")]
+    format: String,
+}
+
+#[derive(clap::Args)]
+struct MeasureArgs {
+    /// `uniform`, a policy NPY file (`.npy`, shape (S, 5)) or a policy CSV (`s,0,1,2,3,4`
+    /// header, then the state and 5 probabilities per row).
+    #[arg(long, default_value = "uniform")]
+    policy: String,
+    /// A map: an ASCII map file ('#' wall, ' ' or '.' free) or four-room:N (N odd,
+    /// 11..=39); default the built-in four-room.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p.
+    #[arg(long, value_parser = parse_slip, default_value = "none")]
+    slip: Slip,
+    #[arg(long, default_value_t = 0.99)]
+    gamma: f64,
+    #[arg(long)]
+    out: PathBuf,
+    /// csv, or npy: M^pi of shape (S*5, S), row s*5 + a.
+    #[arg(long, default_value = "csv")]
+    format: String,
+}
+
+#[derive(clap::Args)]
+struct ScoreArgs {
+    /// The policy array (.npy).
+    #[arg(long)]
+    policies: PathBuf,
+    /// Row name (also the learner column; the inference column is `byo`).
+    #[arg(long)]
+    name: String,
+    /// goal or rni (the profile's subset of it).
+    #[arg(long, default_value = "goal")]
+    suite: String,
+    /// 3, 4 or beyond.
+    #[arg(long, default_value = "beyond")]
+    table: String,
+    /// The seed column of the record.
+    #[arg(long, default_value_t = 0)]
+    seed: usize,
+    /// A built-in profile (quick | default | paper) or a profile file.
+    #[arg(long, default_value = "default")]
+    profile: String,
+    #[arg(long, default_value_t = 0.99)]
+    gamma: f64,
+    /// The fingerprint of the suite the policies were computed for (e.g. Python's
+    /// `urlab.tasks.goal().fingerprint`); it must match the suite's.
+    #[arg(long)]
+    fingerprint: Option<String>,
+    /// Output directory of the table.
+    #[arg(long, default_value = "results/byo")]
+    out: PathBuf,
+    /// An ASCII map file; default the built-in four-room.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Use this goal suite CSV instead of the built-in one.
+    #[arg(long)]
+    goal_tasks: Option<PathBuf>,
+    /// Use this RNI suite CSV instead of the committed one.
+    #[arg(long)]
+    rni_tasks: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct DataArgs {
+    /// A built-in profile (quick | default | paper) or a profile file.
+    #[arg(long, default_value = "default")]
+    profile: String,
+    /// Override one profile key, e.g. `--set data.kind=random-walk` (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    set: Vec<String>,
+    /// The run seed whose dataset to collect.
+    #[arg(long, default_value_t = 0)]
+    seed: usize,
+    /// An ASCII map file ('#' wall, ' ' or '.' free); default the built-in four-room.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    #[arg(long, default_value_t = 0.99)]
+    gamma: f64,
+    /// Slip preset of the dynamics: none, sps1999, frozenlake, aima, or a probability p
+    /// (the profile key `[env] slip`; default the profile's, deterministic).
+    #[arg(long, value_parser = parse_slip)]
+    slip: Option<Slip>,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct ReproduceArgs {
+    #[command(flatten)]
+    run: RunArgs,
+    /// Print the plan (stderr) and the resolved profile as TOML (stdout), run nothing.
+    #[arg(long)]
+    dry_run: bool,
+    /// Rerun the quick profile into a scratch directory and compare it with the committed
+    /// results/quick/ byte for byte, measured times excepted (determinism check).
+    #[arg(long)]
+    check: bool,
+    /// Run only shard i of n (e.g. 0/4) of the (learner, seed) groups; combine with `urlab merge`.
+    #[arg(long, value_parser = parse_shard)]
+    shard: Option<(usize, usize)>,
+    /// Ignore the results in the output directory and recompute every selected row
+    /// (default: finish what an interrupted run left, keep what is done).
+    #[arg(long)]
+    fresh: bool,
+}
+
+#[derive(clap::Args)]
+struct MorlArgs {
+    #[command(flatten)]
+    mo: MoArgs,
+    /// Seeds (default: the profile's).
+    #[arg(long)]
+    seeds: Option<usize>,
+    /// Environment steps per run (default: the profile's).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// A built-in profile (quick | default | paper) or a profile file (its [morl] section).
+    #[arg(long, default_value = "default")]
+    profile: String,
+    /// Output directory (default: results/ for the default profile, results/<profile>/ otherwise).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// The grid file.
+    grid: PathBuf,
+    /// Run only these cells (comma-separated names); the report covers every finished cell.
+    #[arg(long, value_delimiter = ',')]
+    cells: Option<Vec<String>>,
+    /// Output directory.
+    #[arg(long, default_value = "results/settings")]
+    out: PathBuf,
+    /// Rerun the selected cells even when they have finished.
+    #[arg(long)]
+    fresh: bool,
+    /// Only write the report from the finished cells; run nothing.
+    #[arg(long)]
+    report: bool,
+    /// A notes template whose `{{cell|row|suite|metric|field}}` placeholders are filled from
+    /// the summary, rendered into <out>/NOTES.md.
+    #[arg(long)]
+    notes: Option<PathBuf>,
+    #[arg(long, default_value_t = 0.99)]
+    gamma: f64,
 }
 
 /// Writes text to stdout; a closed pipe (`urlab list | head -1`) ends the process quietly,
@@ -458,248 +479,266 @@ fn say(line: &str) {
 
 fn run(cli: Cli) -> Result<()> {
     if let Some(jobs) = cli.jobs {
-        if jobs == 0 || jobs > MAX_JOBS {
-            return Err(Error::param(
-                "urlab",
-                "jobs",
-                format!("{jobs} is not in 1..={MAX_JOBS}"),
-            ));
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(jobs)
-            .build_global()
-            .map_err(|e| Error::Failed(format!("thread pool: {e}")))?;
+        set_jobs(jobs)?;
     }
     match cli.command {
-        Command::Tasks { out, tuning: false } => {
-            let (goal, rni) = tasks::write_committed(&out.unwrap_or_else(|| "tasks".into()))?;
-            say(&format!("wrote {} and {}", goal.display(), rni.display()));
-        }
-        Command::Tasks { out, tuning: true } => {
-            let dir = out.unwrap_or_else(|| PathBuf::from("tasks").join("tuning"));
-            std::fs::create_dir_all(&dir)
-                .map_err(|e| Error::Input(format!("{}: {e}", dir.display())))?;
-            let paths = tasks::write_tuning(&dir)?;
-            let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
-            say(&format!("wrote {}", names.join(", ")));
-        }
-        Command::Oracle {
-            tasks: path,
-            map,
-            slip,
-            out,
-            gamma,
-            format,
-        } => {
-            let format = lab::export::Format::parse(&format)?;
-            let n = lab::export::oracle(&path, map.as_deref(), slip, gamma, &out, format)?;
-            say(&format!("wrote {} ({n} tasks)", out.display()));
-        }
-        Command::Sweep {
-            grid,
-            cells,
-            out,
-            fresh,
-            report,
-            notes,
-            gamma,
-        } => {
-            let g = lab::sweep::Grid::load(&grid)?;
-            let selected = g.select(cells.as_deref())?;
-            if !report {
-                let t0 = std::time::Instant::now();
-                lab::sweep::run(&g, &selected, &out, gamma, fresh, true, say)?;
-                say(&format!("sweep: {:.1}s", t0.elapsed().as_secs_f64()));
-            }
-            let title = format!("Settings sweep ({})", grid.display());
-            for f in lab::sweep::report(&g, &out, &title, gamma, notes.as_deref())? {
-                say(&format!("wrote {}", f.display()));
-            }
-        }
-        Command::Measure {
-            policy: which,
-            map,
-            slip,
-            gamma,
-            out,
-            format,
-        } => {
-            let format = lab::export::Format::parse(&format)?;
-            lab::export::measure(&which, map.as_deref(), slip, gamma, &out, format)?;
-            say(&format!("wrote {}", out.display()));
-        }
-        Command::Score {
-            policies,
-            name,
-            suite,
-            table,
-            seed,
-            profile,
-            gamma,
-            fingerprint,
-            out,
-            map,
-            goal_tasks,
-            rni_tasks,
-        } => {
-            let table = TableId::parse(&table).ok_or_else(|| {
-                Error::param(
-                    "score",
-                    "table",
-                    format!("{table:?} is not a table; use 3, 4 or beyond"),
-                )
-            })?;
-            let spec = lab::byo::ByoSpec {
-                name,
-                suite,
-                table,
-                profile: Profile::by_name(&profile)?,
-                gamma,
-                seed,
-                out_dir: out,
-                map,
-                goal_csv: goal_tasks,
-                rni_csv: rni_tasks,
-                fingerprint,
-            };
-            let (path, r, _) = lab::byo::run(&spec, &policies)?;
-            say(&format!(
-                "{} seed {} on {} ({} tasks): accuracy {:.4}, normalised return {:.4}; wrote {}",
-                r.row,
-                r.seed,
-                r.suite,
-                r.n_tasks,
-                r.accuracy.unwrap_or(f64::NAN),
-                r.normalised_return.unwrap_or(f64::NAN),
-                path.display()
-            ));
-        }
-        Command::Data {
-            profile,
-            set,
-            seed,
-            map,
-            gamma,
-            slip,
-            out,
-        } => {
-            let mut p = Profile::by_name(&profile)?;
-            for s in &set {
-                p.set(s)?;
-            }
-            if let Some(slip) = slip {
-                p.set(&format!("env.slip={slip}"))?;
-            }
-            let text = lab::data_cmd::run(&p, map.as_deref(), seed, gamma, &out)?;
-            print!("{text}");
-            say(&format!("wrote {}", out.display()));
-        }
-        Command::Map { map, out } => {
-            let env = lab::export::map(&map, &out)?;
-            say(&format!(
-                "wrote {} ({}x{}, {} free cells)",
-                out.display(),
-                env.rows(),
-                env.cols(),
-                env.free_states().len()
-            ));
-        }
-        Command::Reproduce {
-            run,
-            dry_run,
-            check,
-            shard,
-            fresh,
-        } => {
-            if check {
-                return check_quick(&run);
-            }
-            let t0 = std::time::Instant::now();
-            let plan_clock = lab::cost::Clock::start();
-            let mut spec = run.spec(shard, !dry_run, fresh)?;
-            if run.out.is_none() {
-                spec.out_dir = run_dir(&spec.profile);
-            }
-            let plan = Plan::build(spec)?;
-            let plan_s = plan_clock.seconds();
-            if dry_run {
-                print_plan(&plan);
-                out(&urlab::registry::profile_toml(&plan.spec.profile)?);
-                return Ok(());
-            }
-            reproduce(&plan, plan_s, t0)?;
-        }
+        Command::Tasks { out, tuning } => write_tasks(out, tuning),
+        Command::Oracle(a) => a.run(),
+        Command::Sweep(a) => a.run(),
+        Command::Measure(a) => a.run(),
+        Command::Score(a) => a.run(),
+        Command::Data(a) => a.run(),
+        Command::Map { map, out } => write_map(&map, &out),
+        Command::Reproduce(a) => a.run(),
         Command::Figures { run } => {
             let plan = Plan::build(run.spec(None, false, false)?)?;
             lab::figures::check_results(&plan)?;
-            draw_figures(&plan, &RepCache::new())?;
+            draw_figures(&plan, &RepCache::new())
         }
-        Command::Merge { run, shards } => {
-            let plan = Plan::build(run.spec(None, false, false)?)?;
-            let results = lab::merge(&plan, &shards)?;
-            for (id, records) in &results.tables {
-                say(&format!(
-                    "merged {} records into {}",
-                    records.len(),
-                    plan.raw_path(*id).display()
-                ));
-            }
-        }
-        Command::Bench { run } => {
-            let (out, rows) = lab::bench::run(run.spec(None, true, true)?)?;
-            for r in &rows {
-                say(&format!(
-                    "table {} {:10} median {:.6} s/task over {} tasks (paper wall {:?} s)",
-                    r.table, r.row, r.median_seconds_per_task, r.n_tasks, r.paper_wall_seconds
-                ));
-            }
-            say(&format!("wrote {}", out.display()));
-        }
-        Command::Ablate { run } => {
-            if run.rows.is_some() {
-                return Err(Error::param(
-                    "ablate",
-                    "rows",
-                    "ablate runs every ablation on the rows it affects; --rows is not supported",
-                ));
-            }
-            let spec = run.spec(None, true, false)?;
-            let path = lab::ablations::run(&spec)?;
-            say(&format!("wrote {}", path.display()));
-        }
-        Command::Morl {
-            mo,
-            seeds,
-            steps,
-            profile,
-            out,
-        } => {
-            let profile = Profile::by_name(&profile)?;
-            let mut params: urlab::morl::gpi_ls::MorlParams = profile.section("morl")?;
-            params.seeds = seeds.unwrap_or(params.seeds);
-            params.steps = steps.unwrap_or(params.steps);
-            let out = out.unwrap_or_else(|| default_out_dir(&profile));
-            for path in lab::morl::run(mo.problems(true)?, &params, mo.gamma, &out)? {
-                say(&format!("wrote {}", path.display()));
-            }
-        }
+        Command::Merge { run, shards } => merge(&run, &shards),
+        Command::Bench { run } => bench(&run),
+        Command::Ablate { run } => ablate(&run),
+        Command::Morl(a) => a.run(),
         Command::Ccs { mo, out } => {
             let problem = mo.problems(false)?.remove(0);
             lab::morl::write_ccs(&out, &problem, mo.gamma)?;
             say(&format!("wrote {}", out.display()));
+            Ok(())
         }
-        Command::List { markdown: true } => {
-            for line in urlab::registry::markdown_table().lines() {
-                say(line);
-            }
-        }
-        Command::List { markdown: false } => {
-            for line in lab::describe::registries() {
+        Command::List { markdown } => {
+            let lines = if markdown {
+                urlab::registry::markdown_table()
+                    .lines()
+                    .map(String::from)
+                    .collect()
+            } else {
+                lab::describe::registries()
+            };
+            for line in lines {
                 say(&line);
             }
+            Ok(())
         }
     }
+}
+
+/// `--jobs`: the size of the global thread pool.
+fn set_jobs(jobs: usize) -> Result<()> {
+    if jobs == 0 || jobs > MAX_JOBS {
+        return Err(Error::param(
+            "urlab",
+            "jobs",
+            format!("{jobs} is not in 1..={MAX_JOBS}"),
+        ));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build_global()
+        .map_err(|e| Error::Failed(format!("thread pool: {e}")))
+}
+
+/// `urlab tasks`: the committed suites, or the tuning suites.
+fn write_tasks(out: Option<PathBuf>, tuning: bool) -> Result<()> {
+    if !tuning {
+        let (goal, rni) = tasks::write_committed(&out.unwrap_or_else(|| "tasks".into()))?;
+        say(&format!("wrote {} and {}", goal.display(), rni.display()));
+        return Ok(());
+    }
+    let dir = out.unwrap_or_else(|| PathBuf::from("tasks").join("tuning"));
+    std::fs::create_dir_all(&dir).map_err(|e| Error::Input(format!("{}: {e}", dir.display())))?;
+    let paths = tasks::write_tuning(&dir)?;
+    let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
+    say(&format!("wrote {}", names.join(", ")));
     Ok(())
+}
+
+impl OracleArgs {
+    fn run(self) -> Result<()> {
+        let format = lab::export::Format::parse(&self.format)?;
+        let n = lab::export::oracle(
+            &self.tasks,
+            self.map.as_deref(),
+            self.slip,
+            self.gamma,
+            &self.out,
+            format,
+        )?;
+        say(&format!("wrote {} ({n} tasks)", self.out.display()));
+        Ok(())
+    }
+}
+
+impl SweepArgs {
+    fn run(self) -> Result<()> {
+        let g = lab::sweep::Grid::load(&self.grid)?;
+        let selected = g.select(self.cells.as_deref())?;
+        if !self.report {
+            let t0 = std::time::Instant::now();
+            lab::sweep::run(&g, &selected, &self.out, self.gamma, self.fresh, true, say)?;
+            say(&format!("sweep: {:.1}s", t0.elapsed().as_secs_f64()));
+        }
+        let title = format!("Settings sweep ({})", self.grid.display());
+        let notes = self.notes.as_deref();
+        for f in lab::sweep::report(&g, &self.out, &title, self.gamma, notes)? {
+            say(&format!("wrote {}", f.display()));
+        }
+        Ok(())
+    }
+}
+
+impl MeasureArgs {
+    fn run(self) -> Result<()> {
+        let format = lab::export::Format::parse(&self.format)?;
+        let map = self.map.as_deref();
+        lab::export::measure(&self.policy, map, self.slip, self.gamma, &self.out, format)?;
+        say(&format!("wrote {}", self.out.display()));
+        Ok(())
+    }
+}
+
+impl ScoreArgs {
+    fn run(self) -> Result<()> {
+        let table = TableId::parse(&self.table).ok_or_else(|| {
+            Error::param(
+                "score",
+                "table",
+                format!("{:?} is not a table; use 3, 4 or beyond", self.table),
+            )
+        })?;
+        let spec = lab::byo::ByoSpec {
+            name: self.name,
+            suite: self.suite,
+            table,
+            profile: Profile::by_name(&self.profile)?,
+            gamma: self.gamma,
+            seed: self.seed,
+            out_dir: self.out,
+            map: self.map,
+            goal_csv: self.goal_tasks,
+            rni_csv: self.rni_tasks,
+            fingerprint: self.fingerprint,
+        };
+        let (path, r, _) = lab::byo::run(&spec, &self.policies)?;
+        say(&format!(
+            "{} seed {} on {} ({} tasks): accuracy {:.4}, normalised return {:.4}; wrote {}",
+            r.row,
+            r.seed,
+            r.suite,
+            r.n_tasks,
+            r.accuracy.unwrap_or(f64::NAN),
+            r.normalised_return.unwrap_or(f64::NAN),
+            path.display()
+        ));
+        Ok(())
+    }
+}
+
+impl DataArgs {
+    fn run(self) -> Result<()> {
+        let mut p = Profile::by_name(&self.profile)?;
+        for s in &self.set {
+            p.set(s)?;
+        }
+        if let Some(slip) = self.slip {
+            p.set(&format!("env.slip={slip}"))?;
+        }
+        let map = self.map.as_deref();
+        let text = lab::data_cmd::run(&p, map, self.seed, self.gamma, &self.out)?;
+        print!("{text}");
+        say(&format!("wrote {}", self.out.display()));
+        Ok(())
+    }
+}
+
+/// `urlab map`: the ASCII of a map spec.
+fn write_map(map: &str, out: &std::path::Path) -> Result<()> {
+    let env = lab::export::map(map, out)?;
+    say(&format!(
+        "wrote {} ({}x{}, {} free cells)",
+        out.display(),
+        env.rows(),
+        env.cols(),
+        env.free_states().len()
+    ));
+    Ok(())
+}
+
+impl ReproduceArgs {
+    fn run(self) -> Result<()> {
+        if self.check {
+            return check_quick(&self.run);
+        }
+        let t0 = std::time::Instant::now();
+        let plan_clock = lab::cost::Clock::start();
+        let mut spec = self.run.spec(self.shard, !self.dry_run, self.fresh)?;
+        if self.run.out.is_none() {
+            spec.out_dir = run_dir(&spec.profile);
+        }
+        let plan = Plan::build(spec)?;
+        let plan_s = plan_clock.seconds();
+        if self.dry_run {
+            print_plan(&plan);
+            out(&urlab::registry::profile_toml(&plan.spec.profile)?);
+            return Ok(());
+        }
+        reproduce(&plan, plan_s, t0)
+    }
+}
+
+/// `urlab merge`: shard outputs into one set of results.
+fn merge(run: &RunArgs, shards: &[PathBuf]) -> Result<()> {
+    let plan = Plan::build(run.spec(None, false, false)?)?;
+    let results = lab::merge(&plan, shards)?;
+    for (id, records) in &results.tables {
+        say(&format!(
+            "merged {} records into {}",
+            records.len(),
+            plan.raw_path(*id).display()
+        ));
+    }
+    Ok(())
+}
+
+/// `urlab bench`: inference seconds per task of every implemented row.
+fn bench(run: &RunArgs) -> Result<()> {
+    let (out, rows) = lab::bench::run(run.spec(None, true, true)?)?;
+    for r in &rows {
+        say(&format!(
+            "table {} {:10} median {:.6} s/task over {} tasks (paper wall {:?} s)",
+            r.table, r.row, r.median_seconds_per_task, r.n_tasks, r.paper_wall_seconds
+        ));
+    }
+    say(&format!("wrote {}", out.display()));
+    Ok(())
+}
+
+/// `urlab ablate`: every ablation on the rows it affects.
+fn ablate(run: &RunArgs) -> Result<()> {
+    if run.rows.is_some() {
+        return Err(Error::param(
+            "ablate",
+            "rows",
+            "ablate runs every ablation on the rows it affects; --rows is not supported",
+        ));
+    }
+    let spec = run.spec(None, true, false)?;
+    let path = lab::ablations::run(&spec)?;
+    say(&format!("wrote {}", path.display()));
+    Ok(())
+}
+
+impl MorlArgs {
+    fn run(self) -> Result<()> {
+        let profile = Profile::by_name(&self.profile)?;
+        let mut params: urlab::morl::gpi_ls::MorlParams = profile.section("morl")?;
+        params.seeds = self.seeds.unwrap_or(params.seeds);
+        params.steps = self.steps.unwrap_or(params.steps);
+        let out = self.out.unwrap_or_else(|| default_out_dir(&profile));
+        for path in lab::morl::run(self.mo.problems(true)?, &params, self.mo.gamma, &out)? {
+            say(&format!("wrote {}", path.display()));
+        }
+        Ok(())
+    }
 }
 
 fn draw_figures(plan: &Plan, cache: &RepCache) -> Result<()> {

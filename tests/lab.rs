@@ -346,3 +346,82 @@ fn committed_csvs_carry_one_training_per_learner_and_seed() {
         }
     }
 }
+
+/// Typed records meet strings only at the CSV boundary: every committed raw CSV, read into
+/// records (typed suite, curve points, diagnostics) and written back, is the same file byte
+/// for byte, and a record read back equals the one written.
+#[test]
+fn committed_raw_csvs_round_trip_byte_for_byte_through_typed_records() {
+    let mut files = 0;
+    for path in [
+        "results/table3.csv",
+        "results/table4.csv",
+        "results/beyond.csv",
+        "results/quick/table3.csv",
+        "results/quick/table4.csv",
+        "results/byo/beyond.csv",
+    ] {
+        let path = PathBuf::from(path);
+        if !path.is_file() {
+            continue;
+        }
+        files += 1;
+        let bytes = std::fs::read(&path).unwrap();
+        let records = report::parse_raw(&bytes, &path.display().to_string()).unwrap();
+        let curves = records.iter().filter(|r| !r.curve.is_empty()).count();
+        let diagnostics = records.iter().filter(|r| !r.diagnostics.is_empty()).count();
+        let out = scratch("round-trip").join("raw.csv");
+        report::write_raw(&out, &records).unwrap();
+        let back = std::fs::read(&out).unwrap();
+        assert!(
+            back == bytes,
+            "{}: written back differs ({} records, {curves} with a curve, {diagnostics} with diagnostics)",
+            path.display(),
+            records.len()
+        );
+        let again = report::parse_raw(&back, "again").unwrap();
+        assert_eq!(again, records, "{}", path.display());
+    }
+    assert!(files >= 4, "the committed raw CSVs are missing");
+}
+
+/// A curve or diagnostics cell that is not in the column's format is an error naming the
+/// file, line and column, not a panic and not a silently dropped value.
+#[test]
+fn malformed_curve_and_diagnostics_cells_are_errors_naming_the_column() {
+    let bytes = std::fs::read("results/quick/table3.csv").unwrap();
+    let text = String::from_utf8(bytes).unwrap();
+    let records = report::parse_raw(text.as_bytes(), "committed").unwrap();
+    let with_curve = records.iter().find(|r| !r.curve.is_empty()).unwrap();
+    let with_diag = records.iter().find(|r| !r.diagnostics.is_empty()).unwrap();
+    for (mut r, what) in [
+        (with_curve.clone(), "curve"),
+        (with_diag.clone(), "diagnostics"),
+    ] {
+        let out = scratch("malformed").join("raw.csv");
+        report::write_raw(&out, std::slice::from_ref(&r)).unwrap();
+        let good = std::fs::read_to_string(&out).unwrap();
+        let cell = match what {
+            "curve" => {
+                let c = good
+                    .split(',')
+                    .find(|f| f.contains('|') || f.matches(':').count() == 2);
+                c.unwrap().to_string()
+            }
+            _ => {
+                r.curve.clear();
+                let c = good.split(',').find(|f| f.contains('=')).unwrap();
+                c.to_string()
+            }
+        };
+        let bad = good.replacen(&cell, "oops", 1);
+        let e = report::parse_raw(bad.as_bytes(), "bad.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.csv") && e.contains("line 2"), "{what}: {e}");
+        assert!(
+            e.contains(&format!("column {what}")) && e.contains("oops"),
+            "{what}: {e}"
+        );
+    }
+}

@@ -84,10 +84,9 @@ fn csv_fields(records: &[Record]) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     Ok((header, rows))
 }
 
-/// Compares `actual` with `expected` record by record outside measured times. Records are
-/// matched by (table, row, seed, suite); a key present twice on one side is compared once
-/// (its first record) and reported as a difference of field `record`.
-pub fn compare(expected: &[Record], actual: &[Record]) -> Result<Comparison> {
+/// The records of both sides matched by key, each blanked to its deterministic part; counts
+/// the keys in `out` and reports a key on one side only, or repeated, as a difference.
+fn matched(expected: &[Record], actual: &[Record], out: &mut Comparison) -> Vec<(Record, Record)> {
     let find = |rs: &[Record], k: &Key| rs.iter().position(|r| key(r) == *k);
     let mut keys: Vec<Key> = Vec::new();
     for r in expected.iter().chain(actual) {
@@ -96,13 +95,9 @@ pub fn compare(expected: &[Record], actual: &[Record]) -> Result<Comparison> {
             keys.push(k);
         }
     }
-    let mut out = Comparison {
-        records: keys.len(),
-        ..Comparison::default()
-    };
+    out.records = keys.len();
     let mut pairs: Vec<(Record, Record)> = Vec::new();
     for k in &keys {
-        let (e, a) = (find(expected, k), find(actual, k));
         let dup = |rs: &[Record]| rs.iter().filter(|r| key(r) == *k).count() > 1;
         let diff = |committed: &str, this_run: &str| Difference {
             table: k.table,
@@ -113,32 +108,15 @@ pub fn compare(expected: &[Record], actual: &[Record]) -> Result<Comparison> {
             committed: committed.into(),
             this_run: this_run.into(),
         };
-        match (e, a) {
+        match (find(expected, k), find(actual, k)) {
+            (Some(_), Some(_)) if dup(expected) || dup(actual) => out.differences.push(diff(
+                if dup(expected) { "repeated" } else { "present" },
+                if dup(actual) { "repeated" } else { "present" },
+            )),
             (Some(e), Some(a)) => {
-                if dup(expected) || dup(actual) {
-                    out.differences.push(diff(
-                        if dup(expected) { "repeated" } else { "present" },
-                        if dup(actual) { "repeated" } else { "present" },
-                    ));
-                    continue;
-                }
                 let (e, a) = (&expected[e], &actual[a]);
-                let e = if e.urlab_version.is_empty() {
-                    Record {
-                        gamma: a.gamma,
-                        map_fingerprint: a.map_fingerprint.clone(),
-                        goal_fingerprint: a.goal_fingerprint.clone(),
-                        rni_fingerprint: a.rni_fingerprint.clone(),
-                        profile_fingerprint: a.profile_fingerprint.clone(),
-                        n_seeds: a.n_seeds,
-                        urlab_version: a.urlab_version.clone(),
-                        ..e.clone()
-                    }
-                } else {
-                    e.clone()
-                };
                 pairs.push((
-                    report::deterministic_part(&e),
+                    report::deterministic_part(&with_provenance_of(e, a)),
                     report::deterministic_part(a),
                 ));
             }
@@ -147,6 +125,33 @@ pub fn compare(expected: &[Record], actual: &[Record]) -> Result<Comparison> {
             (None, None) => unreachable!("a key comes from one side"),
         }
     }
+    pairs
+}
+
+/// A committed record written before records carried their provenance (empty
+/// `urlab_version`) takes `a`'s, so that it is compared on its results only.
+fn with_provenance_of(e: &Record, a: &Record) -> Record {
+    if !e.urlab_version.is_empty() {
+        return e.clone();
+    }
+    Record {
+        gamma: a.gamma,
+        map_fingerprint: a.map_fingerprint.clone(),
+        goal_fingerprint: a.goal_fingerprint.clone(),
+        rni_fingerprint: a.rni_fingerprint.clone(),
+        profile_fingerprint: a.profile_fingerprint.clone(),
+        n_seeds: a.n_seeds,
+        urlab_version: a.urlab_version.clone(),
+        ..e.clone()
+    }
+}
+
+/// Compares `actual` with `expected` record by record outside measured times. Records are
+/// matched by (table, row, seed, suite); a key present twice on one side is compared once
+/// (its first record) and reported as a difference of field `record`.
+pub fn compare(expected: &[Record], actual: &[Record]) -> Result<Comparison> {
+    let mut out = Comparison::default();
+    let pairs = matched(expected, actual, &mut out);
     let (lhs, rhs): (Vec<Record>, Vec<Record>) = pairs.into_iter().unzip();
     let (header, e_rows) = csv_fields(&lhs)?;
     let (_, a_rows) = csv_fields(&rhs)?;

@@ -546,11 +546,30 @@ mod tests {
 /// training announced on stderr. Returns one line per figure (`wrote PATH`, `kept PATH ...`).
 pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<String>> {
     use super::tables::TableId;
-    use crate::contract::Caps;
-    let results_dir = &plan.spec.out_dir;
-    let dir = results_dir.join("figures");
-    let mut written: Vec<std::path::PathBuf> = Vec::new();
+    let dir = plan.spec.out_dir.join("figures");
+    let mut written = write_paretos(plan, &dir)?;
+    let mut all = Vec::new();
+    for table in [TableId::Three, TableId::Four, TableId::Beyond] {
+        if table == TableId::Beyond && !plan.raw_path(table).exists() {
+            continue;
+        }
+        all.extend(super::report::read_raw(&plan.raw_path(table))?);
+    }
+    written.extend(write_curves(&dir, &all)?);
     let mut kept: Vec<String> = Vec::new();
+    write_measures(plan, cache, &dir, &mut written, &mut kept)?;
+    let mut lines: Vec<String> = written
+        .iter()
+        .map(|p| format!("wrote {}", p.display()))
+        .collect();
+    lines.extend(kept);
+    Ok(lines)
+}
+
+/// `fig2_pareto.svg` and `fig5_pareto.svg` from the raw results of Tables 3 and 4.
+fn write_paretos(plan: &super::Plan, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+    use super::tables::TableId;
+    let mut written = Vec::new();
     for (table, fig) in [(TableId::Three, 2u8), (TableId::Four, 5)] {
         let records = super::report::read_raw(&plan.raw_path(table))?;
         let order: Vec<&str> = table.rows().iter().map(|r| r.label).collect();
@@ -570,14 +589,18 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<Stri
         )?;
         written.push(path);
     }
-    let mut all = Vec::new();
-    for table in [TableId::Three, TableId::Four, TableId::Beyond] {
-        if table == TableId::Beyond && !plan.raw_path(table).exists() {
-            continue;
-        }
-        all.extend(super::report::read_raw(&plan.raw_path(table))?);
-    }
-    written.extend(write_curves(&dir, &all)?);
+    Ok(written)
+}
+
+/// `measure_<learner>.svg` for every learner with a latent policy family (see [`write_all`]).
+fn write_measures(
+    plan: &super::Plan,
+    cache: &super::RepCache,
+    dir: &Path,
+    written: &mut Vec<std::path::PathBuf>,
+    kept: &mut Vec<String>,
+) -> Result<()> {
+    use crate::contract::Caps;
     let env = &plan.env;
     // The middle goal of the whole goal suite, from cell (2, 2) where it is free.
     let goal = crate::tasks::goal_suite(env);
@@ -619,12 +642,13 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<Stri
         };
         let mut rng = crate::rng::rng(0, &format!("figures/{}", entry.name));
         let zs: Vec<Vec<f64>> = (0..3).map(|_| family.sample_latent(&mut rng)).collect();
+        let title = format!(
+            "{}: M(s0=({r0},{c0}), a0=right, .) for sampled z, learned vs exact",
+            entry.name
+        );
         measure_svg(
             &path,
-            &format!(
-                "{}: M(s0=({r0},{c0}), a0=right, .) for sampled z, learned vs exact",
-                entry.name
-            ),
+            &title,
             env,
             family,
             &zs,
@@ -635,12 +659,7 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<Stri
         )?;
         written.push(path);
     }
-    let mut lines: Vec<String> = written
-        .iter()
-        .map(|p| format!("wrote {}", p.display()))
-        .collect();
-    lines.extend(kept);
-    Ok(lines)
+    Ok(())
 }
 
 /// `urlab figures` draws from results on disk: Tables 3 and 4's raw CSVs must exist in the

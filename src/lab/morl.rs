@@ -221,60 +221,14 @@ fn write_outputs(
         };
         let mut curves: Vec<(String, Vec<(f64, f64, f64)>)> = Vec::new();
         for (mi, method) in Method::ALL.iter().enumerate() {
-            let runs = &r.runs[mi];
-            for (seed, run) in runs.iter().enumerate() {
-                for p in &run.curve {
-                    raw.record([
-                        name.to_string(),
-                        method.name().to_string(),
-                        seed.to_string(),
-                        p.steps.to_string(),
-                        p.eu.to_string(),
-                        p.mul.to_string(),
-                        p.hv.to_string(),
-                        p.set_size.to_string(),
-                    ])?;
-                }
-            }
-            let n_points = runs.iter().map(|r| r.curve.len()).min().unwrap_or(0);
-            let mut curve = Vec::new();
-            for k in 0..n_points {
-                let col = |f: fn(&gpi_ls::EvalPoint) -> f64| -> Vec<f64> {
-                    runs.iter().map(|r| f(&r.curve[k])).collect()
-                };
-                let (eu, eu_se) = mean_se(&col(|p| p.eu));
-                let (mul, mul_se) = mean_se(&col(|p| p.mul));
-                let (hv, hv_se) = mean_se(&col(|p| p.hv));
-                let steps = runs[0].curve[k].steps;
-                summary.record(
-                    [name, method.name()]
-                        .map(str::to_string)
-                        .into_iter()
-                        .chain([steps, runs.len()].map(|k| k.to_string()))
-                        .chain(
-                            [eu, eu_se, mul, mul_se, hv, hv_se, eu_ccs, hv_ccs]
-                                .map(|x| x.to_string()),
-                        ),
-                )?;
-                curve.push((steps as f64, eu, eu_se));
-            }
-            let last = runs
-                .iter()
-                .filter_map(|r| r.curve.last())
-                .collect::<Vec<_>>();
-            let (final_eu, final_eu_se) = mean_se(&last.iter().map(|p| p.eu).collect::<Vec<_>>());
-            let (final_mul, final_mul_se) =
-                mean_se(&last.iter().map(|p| p.mul).collect::<Vec<_>>());
-            let to_1pct = curve
-                .iter()
-                .find(|(_, eu, _)| (eu_ccs - eu).abs() <= 0.01 * eu_ccs.abs())
-                .map(|(s, _, _)| format!("{s}"))
-                .unwrap_or_else(|| "-".into());
-            md.push_str(&format!(
-                "| {name} | {} | {eu_ccs:.3} | {} | {final_eu:.3} ± {final_eu_se:.3} | {final_mul:.3} ± {final_mul_se:.3} | {to_1pct} |\n",
-                r.ccs.len(),
-                method.name()
-            ));
+            let lines = MethodLines {
+                env: name,
+                method: *method,
+                eu_ccs,
+                hv_ccs,
+            };
+            let curve = lines.write_csv(&r.runs[mi], &mut raw, &mut summary)?;
+            md.push_str(&lines.markdown(&r.runs[mi], &curve, r.ccs.len()));
             curves.push((method.name().to_string(), curve));
         }
         let path = out_dir
@@ -310,6 +264,85 @@ fn write_outputs(
         written.push(path);
     }
     Ok(written)
+}
+
+/// One method's outputs on one environment.
+struct MethodLines<'a> {
+    env: &'a str,
+    method: Method,
+    eu_ccs: f64,
+    hv_ccs: f64,
+}
+
+impl MethodLines<'_> {
+    /// Every evaluation of every seed into `raw`, the mean over seeds of each evaluation into
+    /// `summary`; returns the mean EU curve `(steps, eu, se)`.
+    fn write_csv(
+        &self,
+        runs: &[Run],
+        raw: &mut CsvWriter,
+        summary: &mut CsvWriter,
+    ) -> Result<Vec<(f64, f64, f64)>> {
+        let (name, method) = (self.env, self.method);
+        for (seed, run) in runs.iter().enumerate() {
+            for p in &run.curve {
+                raw.record([
+                    name.to_string(),
+                    method.name().to_string(),
+                    seed.to_string(),
+                    p.steps.to_string(),
+                    p.eu.to_string(),
+                    p.mul.to_string(),
+                    p.hv.to_string(),
+                    p.set_size.to_string(),
+                ])?;
+            }
+        }
+        let n_points = runs.iter().map(|r| r.curve.len()).min().unwrap_or(0);
+        let mut curve = Vec::new();
+        for k in 0..n_points {
+            let col = |f: fn(&gpi_ls::EvalPoint) -> f64| -> Vec<f64> {
+                runs.iter().map(|r| f(&r.curve[k])).collect()
+            };
+            let (eu, eu_se) = mean_se(&col(|p| p.eu));
+            let (mul, mul_se) = mean_se(&col(|p| p.mul));
+            let (hv, hv_se) = mean_se(&col(|p| p.hv));
+            let steps = runs[0].curve[k].steps;
+            summary.record(
+                [name, method.name()]
+                    .map(str::to_string)
+                    .into_iter()
+                    .chain([steps, runs.len()].map(|k| k.to_string()))
+                    .chain(
+                        [eu, eu_se, mul, mul_se, hv, hv_se, self.eu_ccs, self.hv_ccs]
+                            .map(|x| x.to_string()),
+                    ),
+            )?;
+            curve.push((steps as f64, eu, eu_se));
+        }
+        Ok(curve)
+    }
+
+    /// The Markdown line: final EU and MUL over seeds and the steps to 1% of the CCS's EU.
+    fn markdown(&self, runs: &[Run], curve: &[(f64, f64, f64)], ccs_size: usize) -> String {
+        let eu_ccs = self.eu_ccs;
+        let last = runs
+            .iter()
+            .filter_map(|r| r.curve.last())
+            .collect::<Vec<_>>();
+        let (final_eu, final_eu_se) = mean_se(&last.iter().map(|p| p.eu).collect::<Vec<_>>());
+        let (final_mul, final_mul_se) = mean_se(&last.iter().map(|p| p.mul).collect::<Vec<_>>());
+        let to_1pct = curve
+            .iter()
+            .find(|(_, eu, _)| (eu_ccs - eu).abs() <= 0.01 * eu_ccs.abs())
+            .map(|(s, _, _)| format!("{s}"))
+            .unwrap_or_else(|| "-".into());
+        format!(
+            "| {} | {ccs_size} | {eu_ccs:.3} | {} | {final_eu:.3} ± {final_eu_se:.3} | {final_mul:.3} ± {final_mul_se:.3} | {to_1pct} |\n",
+            self.env,
+            self.method.name()
+        )
+    }
 }
 
 const COLOURS: [RGBColor; 4] = [RED, BLUE, RGBColor(0, 150, 0), RGBColor(150, 100, 0)];

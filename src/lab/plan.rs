@@ -135,12 +135,16 @@ impl Plan {
         let suites = plan_suites(&spec, &env)?;
         let tables: Vec<PlannedTable> = spec.tables.iter().map(|&id| plan_table(id)).collect();
         check_rows(&spec, &tables)?;
+        let fingerprint = |id: SuiteId| {
+            let s = suites.iter().find(|s| s.id == id).expect("every suite");
+            provenance::suite_fingerprint(&s.suite, env.n_states())
+        };
         let provenance = Provenance {
             profile: spec.profile.name.to_string(),
             gamma: spec.gamma,
             map: provenance::map_fingerprint(&env),
-            goal_tasks: provenance::suite_fingerprint(&suites[0].suite, env.n_states()),
-            rni_tasks: provenance::suite_fingerprint(&suites[1].suite, env.n_states()),
+            goal_tasks: fingerprint(SuiteId::Goal),
+            rni_tasks: fingerprint(SuiteId::Rni),
             profile_hash: provenance::profile_fingerprint(&spec.profile)?,
             seeds: spec.seeds,
             version: Provenance::VERSION.to_string(),

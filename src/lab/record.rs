@@ -146,7 +146,7 @@ mod curve_text {
     }
 
     pub fn parse(text: &str) -> Result<Vec<CurvePoint>, String> {
-        let bad = |p: &str| format!("curve point {p:?} is not step:accuracy:sm_error");
+        let bad = |p: &str| format!("column curve: point {p:?} is not step:accuracy:sm_error");
         text.split('|')
             .filter(|p| !p.is_empty())
             .map(|p| {
@@ -186,7 +186,7 @@ mod diagnostics_text {
             .map(|kv| {
                 kv.split_once('=')
                     .and_then(|(k, v)| Some(Diagnostic::new(k, v.parse().ok()?)))
-                    .ok_or_else(|| format!("diagnostic {kv:?} is not name=number"))
+                    .ok_or_else(|| format!("column diagnostics: {kv:?} is not name=number"))
             })
             .collect::<Result<_, String>>()
             .map_err(serde::de::Error::custom)

@@ -559,93 +559,128 @@ fn bands_svg(
     use super::figures::{plot_err, register_font};
     use plotters::prelude::*;
     register_font();
-    let tx = |x: f64| if log { x.log10() } else { x };
-    let svg = {
-        let mut svg = String::new();
-        {
-            let root = SVGBackend::with_string(&mut svg, (460 * panels.len().max(1) as u32, 420))
-                .into_drawing_area();
-            root.fill(&WHITE).map_err(plot_err)?;
-            let (top, body) = root.split_vertically(34);
-            top.draw(&Text::new(
-                title.to_string(),
-                (10, 8),
-                ("sans-serif", 15).into_font(),
-            ))
-            .map_err(plot_err)?;
-            let areas = body.split_evenly((1, panels.len().max(1)));
-            for ((name, bands), area) in panels.iter().zip(&areas) {
-                let xs = bands.iter().flat_map(|b| b.1.iter().map(|p| tx(p.0)));
-                let (mut x0, mut x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                    (a.min(x), b.max(x))
-                });
-                if !x0.is_finite() {
-                    (x0, x1) = (0.0, 1.0);
-                }
-                let pad = ((x1 - x0) * 0.05).max(0.05);
-                let ys = bands
-                    .iter()
-                    .flat_map(|b| b.1.iter().flat_map(|p| [p.2, p.3]));
-                let y0 = ys.clone().fold(0.0, f64::min);
-                let y1 = ys.fold(1.0, f64::max) * 1.02;
-                let x_label = if log {
-                    format!("log10 {x_desc}")
-                } else {
-                    x_desc.to_string()
-                };
-                let mut chart = ChartBuilder::on(area)
-                    .caption(name, ("sans-serif", 13))
-                    .margin(12)
-                    .x_label_area_size(35)
-                    .y_label_area_size(45)
-                    .build_cartesian_2d(x0 - pad..x1 + pad, y0..y1)
-                    .map_err(plot_err)?;
-                chart
-                    .configure_mesh()
-                    .x_desc(x_label)
-                    .y_desc(y_desc)
-                    .label_style(("sans-serif", 11))
-                    .draw()
-                    .map_err(plot_err)?;
-                for (k, (row, pts)) in bands.iter().enumerate() {
-                    let colour = Palette99::pick(k).to_rgba();
-                    let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (tx(p.0), p.3)).collect();
-                    poly.extend(pts.iter().rev().map(|p| (tx(p.0), p.2)));
-                    chart
-                        .draw_series(std::iter::once(Polygon::new(
-                            poly,
-                            colour.mix(0.15).filled(),
-                        )))
-                        .map_err(plot_err)?;
-                    chart
-                        .draw_series(LineSeries::new(
-                            pts.iter().map(|p| (tx(p.0), p.1)),
-                            colour.stroke_width(2),
-                        ))
-                        .map_err(plot_err)?
-                        .label(row.clone())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
-                    chart
-                        .draw_series(
-                            pts.iter()
-                                .map(|p| Circle::new((tx(p.0), p.1), 3, colour.filled())),
-                        )
-                        .map_err(plot_err)?;
-                }
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 10))
-                    .position(SeriesLabelPosition::LowerLeft)
-                    .draw()
-                    .map_err(plot_err)?;
-            }
-            root.present().map_err(plot_err)?;
-        }
-        svg
+    let axes = BandAxes {
+        x_desc,
+        y_desc,
+        log,
     };
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (460 * panels.len().max(1) as u32, 420))
+            .into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let (top, body) = root.split_vertically(34);
+        top.draw(&Text::new(
+            title.to_string(),
+            (10, 8),
+            ("sans-serif", 15).into_font(),
+        ))
+        .map_err(plot_err)?;
+        let areas = body.split_evenly((1, panels.len().max(1)));
+        for ((name, bands), area) in panels.iter().zip(&areas) {
+            band_panel(area, name, bands, &axes)?;
+        }
+        root.present().map_err(plot_err)?;
+    }
     crate::io::write_atomic(path, svg.as_bytes())
+}
+
+/// The axes of a band figure: their descriptions and whether x is on log10.
+struct BandAxes<'a> {
+    x_desc: &'a str,
+    y_desc: &'a str,
+    log: bool,
+}
+
+impl BandAxes<'_> {
+    fn x(&self, x: f64) -> f64 {
+        if self.log { x.log10() } else { x }
+    }
+    /// The x range of the bands (padded; `0..1` when empty) and the y range (`0..1` at least).
+    fn ranges(&self, bands: &[Band]) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+        let xs = bands.iter().flat_map(|b| b.1.iter().map(|p| self.x(p.0)));
+        let (mut x0, mut x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+        if !x0.is_finite() {
+            (x0, x1) = (0.0, 1.0);
+        }
+        let pad = ((x1 - x0) * 0.05).max(0.05);
+        let ys = bands
+            .iter()
+            .flat_map(|b| b.1.iter().flat_map(|p| [p.2, p.3]));
+        let y0 = ys.clone().fold(0.0, f64::min);
+        let y1 = ys.fold(1.0, f64::max) * 1.02;
+        (x0 - pad..x1 + pad, y0..y1)
+    }
+}
+
+/// One panel of [`bands_svg`]: every row's band, line and points, and the legend.
+fn band_panel(
+    area: &plotters::drawing::DrawingArea<
+        plotters::prelude::SVGBackend<'_>,
+        plotters::coord::Shift,
+    >,
+    name: &str,
+    bands: &[Band],
+    axes: &BandAxes,
+) -> Result<()> {
+    use super::figures::plot_err;
+    use plotters::prelude::*;
+    let (x_range, y_range) = axes.ranges(bands);
+    let x_label = if axes.log {
+        format!("log10 {}", axes.x_desc)
+    } else {
+        axes.x_desc.to_string()
+    };
+    let mut chart = ChartBuilder::on(area)
+        .caption(name, ("sans-serif", 13))
+        .margin(12)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d(x_range, y_range)
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(axes.y_desc)
+        .label_style(("sans-serif", 11))
+        .draw()
+        .map_err(plot_err)?;
+    let tx = |x: f64| axes.x(x);
+    for (k, (row, pts)) in bands.iter().enumerate() {
+        let colour = Palette99::pick(k).to_rgba();
+        let mut poly: Vec<(f64, f64)> = pts.iter().map(|p| (tx(p.0), p.3)).collect();
+        poly.extend(pts.iter().rev().map(|p| (tx(p.0), p.2)));
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                poly,
+                colour.mix(0.15).filled(),
+            )))
+            .map_err(plot_err)?;
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (tx(p.0), p.1)),
+                colour.stroke_width(2),
+            ))
+            .map_err(plot_err)?
+            .label(row.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|p| Circle::new((tx(p.0), p.1), 3, colour.filled())),
+            )
+            .map_err(plot_err)?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 10))
+        .position(SeriesLabelPosition::LowerLeft)
+        .draw()
+        .map_err(plot_err)
 }
 
 /// Renders `template` from the committed `<out>/summary.csv` and `<out>/temporal_distances.csv`
