@@ -197,6 +197,24 @@ pub struct CurvePanel {
     pub series: Vec<(String, Vec<(f64, f64, f64)>)>,
 }
 
+/// A white figure with a title line over `n` panels side by side (at least one): the
+/// panels' drawing areas.
+pub(crate) fn titled_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    n: usize,
+) -> Result<Vec<DrawingArea<DB, plotters::coord::Shift>>> {
+    root.fill(&WHITE).map_err(plot_err)?;
+    let (top, body) = root.split_vertically(34);
+    top.draw(&Text::new(
+        title.to_string(),
+        (10, 8),
+        ("sans-serif", 15).into_font(),
+    ))
+    .map_err(plot_err)?;
+    Ok(body.split_evenly((1, n.max(1))))
+}
+
 /// Learning curves: panels side by side, each series a line with standard-error bars;
 /// `x_desc` names the x axis (training steps, or PSM's codebook size).
 pub fn curves_svg(path: &Path, title: &str, x_desc: &str, panels: &[CurvePanel]) -> Result<()> {
@@ -208,15 +226,7 @@ pub fn curves_svg(path: &Path, title: &str, x_desc: &str, panels: &[CurvePanel])
     {
         let root =
             SVGBackend::new(&tmp, (460 * panels.len().max(1) as u32, 420)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
-        let (top, body) = root.split_vertically(34);
-        top.draw(&Text::new(
-            title.to_string(),
-            (10, 8),
-            ("sans-serif", 15).into_font(),
-        ))
-        .map_err(plot_err)?;
-        let areas = body.split_evenly((1, panels.len().max(1)));
+        let areas = titled_panels(&root, title, panels.len())?;
         for (panel, area) in panels.iter().zip(&areas) {
             let pts = panel.series.iter().flat_map(|s| s.1.iter());
             let xmax = pts.clone().map(|p| p.0).fold(1.0, f64::max);
@@ -301,28 +311,33 @@ struct CurveText {
 }
 
 /// What a family's snapshots are, in words: training steps unless the family says otherwise
-/// (PSM's snapshots are closed-form fits of the first K codes; FB predicts its measure at its
-/// own training discount).
+/// (PSM's snapshots are closed-form fits of the first K codes); FB and VC-FB predict their
+/// measure at their own training discount.
 fn curve_text(learner: &str, label: &str) -> CurveText {
-    let title = |what: &str| format!("{what}: learning curves, mean ± s.e. over seeds");
-    match learner {
-        "fb" => CurveText {
-            title: title(&format!("{label} (FB)")),
-            x_desc: "training steps",
-            sm_title: "successor-measure error (at train_gamma)",
-        },
-        "psm" => CurveText {
-            title: format!(
+    let sm_title = match learner {
+        "fb" | "cfb" => "successor-measure error (at train_gamma)",
+        _ => "successor-measure error",
+    };
+    let (title, x_desc) = match learner {
+        "psm" => (
+            format!(
                 "{label}: accuracy against the codebook size (closed-form fits of the first K codes), mean ± s.e. over seeds"
             ),
-            x_desc: "codebook size K (random policies)",
-            sm_title: "successor-measure error",
-        },
-        _ => CurveText {
-            title: title(label),
-            x_desc: "training steps",
-            sm_title: "successor-measure error",
-        },
+            "codebook size K (random policies)",
+        ),
+        "fb" => (
+            format!("{label} (FB): learning curves, mean ± s.e. over seeds"),
+            "training steps",
+        ),
+        _ => (
+            format!("{label}: learning curves, mean ± s.e. over seeds"),
+            "training steps",
+        ),
+    };
+    CurveText {
+        title,
+        x_desc,
+        sm_title,
     }
 }
 

@@ -568,15 +568,7 @@ fn bands_svg(
     {
         let root = SVGBackend::with_string(&mut svg, (460 * panels.len().max(1) as u32, 420))
             .into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
-        let (top, body) = root.split_vertically(34);
-        top.draw(&Text::new(
-            title.to_string(),
-            (10, 8),
-            ("sans-serif", 15).into_font(),
-        ))
-        .map_err(plot_err)?;
-        let areas = body.split_evenly((1, panels.len().max(1)));
+        let areas = super::figures::titled_panels(&root, title, panels.len())?;
         for ((name, bands), area) in panels.iter().zip(&areas) {
             band_panel(area, name, bands, &axes)?;
         }
