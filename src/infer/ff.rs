@@ -27,7 +27,7 @@ use super::{Inference, Prepared};
 use crate::contract::Inferred;
 use crate::contract::{Context, LatentPolicies, Representation};
 use crate::env::N_ACTIONS;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::exact;
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::normal as gaussian;
@@ -89,9 +89,7 @@ impl Inference for Ff {
         rep: &'r dyn Representation,
         _ctx: &Context,
     ) -> Result<Box<dyn Prepared + 'r>> {
-        let latent = rep
-            .latent()
-            .ok_or_else(|| Error::Unsupported("representation has no latent policies".into()))?;
+        let latent = rep.require_latent()?;
         Ok(Box::new(Bound {
             latent,
             params: self.params.clone(),

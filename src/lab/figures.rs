@@ -9,7 +9,7 @@
 //!   latent policy family, the predicted `M^{pi_z}(s0, a0, .)` over the grid beside the exact
 //!   `M^{pi_z}(s0, a0, .)` of the policy it acts with.
 
-use super::report::{Record, mean_se};
+use super::report::{CurvePoint, Record, SuiteId, mean_se};
 use crate::contract::LatentPolicies;
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
@@ -197,6 +197,24 @@ pub struct CurvePanel {
     pub series: Vec<(String, Vec<(f64, f64, f64)>)>,
 }
 
+/// A white figure with a title line over `n` panels side by side (at least one): the
+/// panels' drawing areas.
+pub(crate) fn titled_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    n: usize,
+) -> Result<Vec<DrawingArea<DB, plotters::coord::Shift>>> {
+    root.fill(&WHITE).map_err(plot_err)?;
+    let (top, body) = root.split_vertically(34);
+    top.draw(&Text::new(
+        title.to_string(),
+        (10, 8),
+        ("sans-serif", 15).into_font(),
+    ))
+    .map_err(plot_err)?;
+    Ok(body.split_evenly((1, n.max(1))))
+}
+
 /// Learning curves: panels side by side, each series a line with standard-error bars;
 /// `x_desc` names the x axis (training steps, or PSM's codebook size).
 pub fn curves_svg(path: &Path, title: &str, x_desc: &str, panels: &[CurvePanel]) -> Result<()> {
@@ -208,15 +226,7 @@ pub fn curves_svg(path: &Path, title: &str, x_desc: &str, panels: &[CurvePanel])
     {
         let root =
             SVGBackend::new(&tmp, (460 * panels.len().max(1) as u32, 420)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
-        let (top, body) = root.split_vertically(34);
-        top.draw(&Text::new(
-            title.to_string(),
-            (10, 8),
-            ("sans-serif", 15).into_font(),
-        ))
-        .map_err(plot_err)?;
-        let areas = body.split_evenly((1, panels.len().max(1)));
+        let areas = titled_panels(&root, title, panels.len())?;
         for (panel, area) in panels.iter().zip(&areas) {
             let pts = panel.series.iter().flat_map(|s| s.1.iter());
             let xmax = pts.clone().map(|p| p.0).fold(1.0, f64::max);
@@ -265,26 +275,13 @@ pub fn curves_svg(path: &Path, title: &str, x_desc: &str, panels: &[CurvePanel])
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
-/// Parses a record's curve (`step:accuracy:sm_error|...`).
-pub fn parse_curve(s: &str) -> Vec<(usize, f64, Option<f64>)> {
-    s.split('|')
-        .filter_map(|p| {
-            let mut it = p.split(':');
-            let step = it.next()?.parse().ok()?;
-            let acc = it.next()?.parse().ok()?;
-            let sm = it.next().and_then(|x| x.parse().ok());
-            Some((step, acc, sm))
-        })
-        .collect()
-}
-
 /// Mean and standard error over seeds of one row's curve on one suite (`sm`: the error
 /// column instead of accuracy); points where every seed has a value.
-fn curve_stats(records: &[&Record], suite: &str, sm: bool) -> Vec<(f64, f64, f64)> {
-    let curves: Vec<Vec<(usize, f64, Option<f64>)>> = records
+fn curve_stats(records: &[&Record], suite: SuiteId, sm: bool) -> Vec<(f64, f64, f64)> {
+    let curves: Vec<&[CurvePoint]> = records
         .iter()
         .filter(|r| r.suite == suite && !r.curve.is_empty())
-        .map(|r| parse_curve(&r.curve))
+        .map(|r| r.curve.as_slice())
         .collect();
     let Some(first) = curves.first() else {
         return Vec::new();
@@ -292,22 +289,88 @@ fn curve_stats(records: &[&Record], suite: &str, sm: bool) -> Vec<(f64, f64, f64
     first
         .iter()
         .enumerate()
-        .filter_map(|(k, &(step, ..))| {
+        .filter_map(|(k, p)| {
             let v: Option<Vec<f64>> = curves
                 .iter()
-                .map(|c| c.get(k).and_then(|p| if sm { p.2 } else { Some(p.1) }))
+                .map(|c| {
+                    c.get(k)
+                        .and_then(|p| if sm { p.sm_error } else { Some(p.accuracy) })
+                })
                 .collect();
-            let v = v?;
-            let (m, se) = mean_se(&v);
-            Some((step as f64, m, se))
+            let (m, se) = mean_se(&v?);
+            Some((p.step as f64, m, se))
         })
         .collect()
 }
 
-/// The learning-curve figures from the raw records of both tables: `curves_fb.svg` (row SF:
-/// accuracy and measure error per suite against training steps), `curves_psm.svg` (row PSM:
-/// the same against the codebook size), `curves_one_step_fb.svg` (Beyond's One-step FB,
-/// accuracy) and `curves_sf.svg` (every X+SF row, accuracy per suite).
+/// The text of a native row's curve figure: title, x axis, measure-error panel title.
+struct CurveText {
+    title: String,
+    x_desc: &'static str,
+    sm_title: &'static str,
+}
+
+/// What a family's snapshots are, in words: training steps unless the family says otherwise
+/// (PSM's snapshots are closed-form fits of the first K codes); FB and VC-FB predict their
+/// measure at their own training discount.
+fn curve_text(learner: &str, label: &str) -> CurveText {
+    let sm_title = match learner {
+        "fb" | "cfb" => "successor-measure error (at train_gamma)",
+        _ => "successor-measure error",
+    };
+    let (title, x_desc) = match learner {
+        "psm" => (
+            format!(
+                "{label}: accuracy against the codebook size (closed-form fits of the first K codes), mean ± s.e. over seeds"
+            ),
+            "codebook size K (random policies)",
+        ),
+        "fb" => (
+            format!("{label} (FB): learning curves, mean ± s.e. over seeds"),
+            "training steps",
+        ),
+        _ => (
+            format!("{label}: learning curves, mean ± s.e. over seeds"),
+            "training steps",
+        ),
+    };
+    CurveText {
+        title,
+        x_desc,
+        sm_title,
+    }
+}
+
+/// One native row's accuracy and (where its snapshots predict a measure) measure-error
+/// panels, per suite.
+fn native_panels(recs: &[&Record], sm_title: &str) -> Vec<CurvePanel> {
+    let mut panels = vec![CurvePanel {
+        title: "accuracy (curve subset of tasks)".into(),
+        y_desc: "accuracy".into(),
+        series: SuiteId::ALL
+            .iter()
+            .map(|&s| (s.to_string(), curve_stats(recs, s, false)))
+            .collect(),
+    }];
+    let sm: Vec<(String, Vec<(f64, f64, f64)>)> = SuiteId::ALL
+        .iter()
+        .map(|&s| (s.to_string(), curve_stats(recs, s, true)))
+        .collect();
+    if sm.iter().any(|(_, pts)| !pts.is_empty()) {
+        panels.push(CurvePanel {
+            title: sm_title.into(),
+            y_desc: "relative Frobenius error".into(),
+            series: sm,
+        });
+    }
+    panels
+}
+
+/// The learning-curve figures from the raw records of the tables: one figure per learner
+/// whose native phase has snapshots (its records carry a curve), `curves_<learner>.svg`
+/// (accuracy and, where the snapshots predict a measure, measure error per suite), in
+/// registry order; and `curves_sf.svg`, every X+SF row whose sf phase has snapshots
+/// (accuracy per suite). A row's records are those of the first table that holds it.
 pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::PathBuf>> {
     let mut written = Vec::new();
     let rows_of = |label: &str| -> Vec<&Record> {
@@ -315,61 +378,23 @@ pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::Pat
         let first = t.first().map(|r| r.table);
         t.into_iter().filter(|r| Some(r.table) == first).collect()
     };
-    // One native row's accuracy and (where its snapshots predict a measure) measure-error
-    // panels, per suite.
-    let native_panels = |recs: &[&Record], sm_title: &str| {
-        let mut panels = vec![CurvePanel {
-            title: "accuracy (curve subset of tasks)".into(),
-            y_desc: "accuracy".into(),
-            series: ["goal", "rni"]
-                .iter()
-                .map(|s| (s.to_string(), curve_stats(recs, s, false)))
-                .collect(),
-        }];
-        let sm: Vec<(String, Vec<(f64, f64, f64)>)> = ["goal", "rni"]
+    for learner in crate::registry::LEARNERS {
+        let Some(first) = records
             .iter()
-            .map(|s| (s.to_string(), curve_stats(recs, s, true)))
-            .collect();
-        if sm.iter().any(|(_, pts)| !pts.is_empty()) {
-            panels.push(CurvePanel {
-                title: sm_title.into(),
-                y_desc: "relative Frobenius error".into(),
-                series: sm,
-            });
-        }
-        panels
-    };
-    // Native rows with a curve: (row label, file, title, x axis, measure-error panel title).
-    let native_rows = [
-        (
-            "SF",
-            "curves_fb.svg",
-            "SF (FB): learning curves, mean ± s.e. over seeds",
-            "training steps",
-            "successor-measure error (at train_gamma)",
-        ),
-        (
-            "One-step FB",
-            "curves_one_step_fb.svg",
-            "One-step FB: learning curves, mean ± s.e. over seeds",
-            "training steps",
-            "successor-measure error",
-        ),
-        (
-            "PSM",
-            "curves_psm.svg",
-            "PSM: accuracy against the codebook size (closed-form fits of the first K codes), mean ± s.e. over seeds",
-            "codebook size K (random policies)",
-            "successor-measure error",
-        ),
-    ];
-    for (label, file, title, x_desc, sm_title) in native_rows {
-        let recs = rows_of(label);
-        if recs.iter().any(|r| !r.curve.is_empty()) {
-            let path = dir.join(file);
-            curves_svg(&path, title, x_desc, &native_panels(&recs, sm_title))?;
-            written.push(path);
-        }
+            .find(|r| r.learner == learner.name && r.inference == "native" && !r.curve.is_empty())
+        else {
+            continue;
+        };
+        let text = curve_text(learner.name, &first.row);
+        let path = dir.join(format!("curves_{}.svg", learner.name.replace('-', "_")));
+        let recs = rows_of(&first.row);
+        curves_svg(
+            &path,
+            &text.title,
+            text.x_desc,
+            &native_panels(&recs, text.sm_title),
+        )?;
+        written.push(path);
     }
     let mut labels: Vec<String> = records
         .iter()
@@ -379,9 +404,9 @@ pub fn write_curves(dir: &Path, records: &[Record]) -> Result<Vec<std::path::Pat
     labels.sort();
     labels.dedup();
     if !labels.is_empty() {
-        let panels: Vec<CurvePanel> = ["goal", "rni"]
+        let panels: Vec<CurvePanel> = SuiteId::ALL
             .iter()
-            .map(|s| CurvePanel {
+            .map(|&s| CurvePanel {
                 title: format!("{s} accuracy (curve subset of tasks)"),
                 y_desc: "accuracy".into(),
                 series: labels
@@ -536,11 +561,30 @@ mod tests {
 /// training announced on stderr. Returns one line per figure (`wrote PATH`, `kept PATH ...`).
 pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<String>> {
     use super::tables::TableId;
-    use crate::contract::Caps;
-    let results_dir = &plan.spec.out_dir;
-    let dir = results_dir.join("figures");
-    let mut written: Vec<std::path::PathBuf> = Vec::new();
+    let dir = plan.spec.out_dir.join("figures");
+    let mut written = write_paretos(plan, &dir)?;
+    let mut all = Vec::new();
+    for table in [TableId::Three, TableId::Four, TableId::Beyond] {
+        if table == TableId::Beyond && !plan.raw_path(table).exists() {
+            continue;
+        }
+        all.extend(super::report::read_raw(&plan.raw_path(table))?);
+    }
+    written.extend(write_curves(&dir, &all)?);
     let mut kept: Vec<String> = Vec::new();
+    write_measures(plan, cache, &dir, &mut written, &mut kept)?;
+    let mut lines: Vec<String> = written
+        .iter()
+        .map(|p| format!("wrote {}", p.display()))
+        .collect();
+    lines.extend(kept);
+    Ok(lines)
+}
+
+/// `fig2_pareto.svg` and `fig5_pareto.svg` from the raw results of Tables 3 and 4.
+fn write_paretos(plan: &super::Plan, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+    use super::tables::TableId;
+    let mut written = Vec::new();
     for (table, fig) in [(TableId::Three, 2u8), (TableId::Four, 5)] {
         let records = super::report::read_raw(&plan.raw_path(table))?;
         let order: Vec<&str> = table.rows().iter().map(|r| r.label).collect();
@@ -560,14 +604,18 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<Stri
         )?;
         written.push(path);
     }
-    let mut all = Vec::new();
-    for table in [TableId::Three, TableId::Four, TableId::Beyond] {
-        if table == TableId::Beyond && !plan.raw_path(table).exists() {
-            continue;
-        }
-        all.extend(super::report::read_raw(&plan.raw_path(table))?);
-    }
-    written.extend(write_curves(&dir, &all)?);
+    Ok(written)
+}
+
+/// `measure_<learner>.svg` for every learner with a latent policy family (see [`write_all`]).
+fn write_measures(
+    plan: &super::Plan,
+    cache: &super::RepCache,
+    dir: &Path,
+    written: &mut Vec<std::path::PathBuf>,
+    kept: &mut Vec<String>,
+) -> Result<()> {
+    use crate::contract::Caps;
     let env = &plan.env;
     // The middle goal of the whole goal suite, from cell (2, 2) where it is free.
     let goal = crate::tasks::goal_suite(env);
@@ -609,12 +657,13 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<Stri
         };
         let mut rng = crate::rng::rng(0, &format!("figures/{}", entry.name));
         let zs: Vec<Vec<f64>> = (0..3).map(|_| family.sample_latent(&mut rng)).collect();
+        let title = format!(
+            "{}: M(s0=({r0},{c0}), a0=right, .) for sampled z, learned vs exact",
+            entry.name
+        );
         measure_svg(
             &path,
-            &format!(
-                "{}: M(s0=({r0},{c0}), a0=right, .) for sampled z, learned vs exact",
-                entry.name
-            ),
+            &title,
             env,
             family,
             &zs,
@@ -625,12 +674,7 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<Stri
         )?;
         written.push(path);
     }
-    let mut lines: Vec<String> = written
-        .iter()
-        .map(|p| format!("wrote {}", p.display()))
-        .collect();
-    lines.extend(kept);
-    Ok(lines)
+    Ok(())
 }
 
 /// `urlab figures` draws from results on disk: Tables 3 and 4's raw CSVs must exist in the

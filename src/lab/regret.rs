@@ -49,8 +49,9 @@ fn cell_concentrability(plan: &Plan) -> Result<CellConcentrability> {
     let gamma = plan.spec.gamma;
     let mut out = BTreeMap::new();
     for (seed, data) in plan.datasets.iter().enumerate() {
-        for (suite, truths) in &plan.suites {
-            for (k, (task, truth)) in suite.tasks.iter().zip(truths).enumerate() {
+        for planned in &plan.suites {
+            let suite = &planned.suite;
+            for (k, (task, truth)) in suite.tasks.iter().zip(&planned.truths).enumerate() {
                 let all = coverage::concentrability(
                     &plan.env,
                     data,
