@@ -38,7 +38,7 @@
 //! policy); policy `pi_z`. 0 trainable parameters. No predicted measure (successor features
 //! predict `psi`, not `M`).
 //!
-//! Measured choice for HILP (it allows either; measured with the then-test `diag_hilp_cumulant` (now `examples/tune_sm.rs`), 12 goal
+//! Measured choice for HILP (it allows either; measured with `examples/tune_sm.rs`, 12 goal
 //! and 12 RNI tasks, seed 5): `Next` is better or equal, quick profile goal 0.30 vs 0.14, RNI
 //! 0.44 vs 0.29; default profile goal 0.23 vs 0.23, RNI 0.42 vs 0.33. HILP therefore keeps the
 //! default `Next`. For CSF the same measurement also favours `Next` (quick: goal 0.42 vs 0.21,
@@ -85,16 +85,18 @@ use crate::data::Dataset;
 use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::nn::{Adam, polyak};
+use crate::nn::Mlp;
 use crate::numerics::forward::{
-    ForwardNet, check_lr, check_train_gamma, curve_steps, scheduled_lr, sweep_rows, to_sphere,
+    ForwardNet, Heads, check_lr, check_train_gamma, curve_steps, to_sphere,
 };
 use crate::numerics::linalg::pinv_solve;
+use crate::numerics::td::{Batches, Nets, TdConfig, train};
 use crate::policy::Policy;
 use crate::rng::{rng, sphere_rejecting};
 use crate::tasks::Task;
 use faer::Mat;
 use rand::RngExt;
+use rand::rngs::StdRng;
 
 /// `sf` hyper-parameters. Defaults: `hidden = 128`, `layers = 2`, `batch = 512` (>= the
 /// dataset's 340 transitions: full batch when not sweeping), `steps = 2000`, `lr = 1e-3`,
@@ -103,7 +105,7 @@ use rand::RngExt;
 /// `cumulant = None` (the representation's), `whiten = true`.
 ///
 /// Measured on PVF+SF (deterministic features), held-out seed 7, every committed task,
-/// goal / RNI accuracy (`examples/tune_sm.rs`): old defaults (0.99, transition batches)
+/// goal / RNI accuracy (`examples/tune_sm.rs`): `train_gamma` 0.99 with transition batches
 /// 0.672 / 0.566; `train_gamma` 0.95 alone 0.752 / 0.787; sweeps alone 0.460 / 0.655; both
 /// 0.776 / 0.829 (the default); both at `train_gamma` 0.9 0.689 / 0.859; both + `tau` 0.2
 /// 0.784 / 0.807; both + cosine decay to 1e-5 0.765 / 0.806; both + 3000 steps + cosine
@@ -272,8 +274,7 @@ pub fn cumulant_rows(phi: &Mat<f64>, data: &Dataset, cumulant: Cumulant) -> Mat<
     })
 }
 
-/// Trains successor features over `phi` with the given cumulant on the dataset.
-/// `phi W`, `W = V_k L_k^{-1/2}` from the second moment over `states`,
+/// The whitened features `phi W`, `W = V_k L_k^{-1/2}` from the second moment over `states`,
 /// `E[phi phi^T] = V L V^T`, `k` the directions with `L > 1e-10 max L` (so `phi W` has `k`
 /// columns), then rescaled so that the mean squared row norm over `states` is 1 (the
 /// convention of the unwhitened features). The symmetric form `V L^{-1/2} V^T` was measured
@@ -296,6 +297,9 @@ fn whiten(phi: &Mat<f64>, states: &[usize]) -> Result<Mat<f64>> {
     Ok(phi * &w)
 }
 
+/// Trains successor features over `phi_raw` with the given cumulant on the dataset (module
+/// doc): the features prepared ([`prepare_features`]), the goal-task latents of the prior
+/// ([`goal_latents`]), then the TD loss on the shared trainer ([`crate::numerics::td`]).
 pub fn train_sf(
     phi_raw: &Mat<f64>,
     cumulant: Cumulant,
@@ -303,6 +307,44 @@ pub fn train_sf(
     p: &SfParams,
 ) -> Result<SfPrepared> {
     let data = ctx.data;
+    let phi = prepare_features(phi_raw, data, p.whiten)?;
+    let design = cumulant_rows(&phi, data, cumulant);
+    let goal_z = goal_latents(&design, data)?;
+    let mut rng = rng(ctx.seed, "sf/train");
+    let psi = ForwardNet::new(data.n_states, phi.ncols(), p.hidden, p.layers, rng.random());
+    let step = SfStep {
+        heads: psi.heads(),
+        phi,
+        design,
+        cumulant,
+        goal_z,
+        mix_ratio: p.mix_ratio,
+        gamma: p.train_gamma.unwrap_or(ctx.gamma),
+        next_states: data.transitions.iter().map(|t| t.next).collect(),
+    };
+    let mut nets = Nets::new(vec![psi.net], p.lr);
+    let batches = Batches::new(data, p.batch, p.sweep_latents);
+    let cfg = TdConfig {
+        family: "sf",
+        steps: p.steps,
+        lr: p.lr,
+        lr_final: p.lr_final,
+        tau: p.tau,
+    };
+    let mut snapshots = Vec::new();
+    train(
+        &cfg,
+        &mut nets,
+        &curve_steps(p.steps),
+        |nets| step.loss(nets, &batches, data, &mut rng),
+        |s, nets, _| snapshots.push((s, step.prepared(nets, Vec::new()))),
+    )?;
+    Ok(step.prepared(&nets, snapshots))
+}
+
+/// The features the phase trains on: `phi_raw` rescaled by one constant so that
+/// `mean_{s in data} ||phi(s)||^2 = 1`, then whitened ([`whiten`]) when asked.
+pub fn prepare_features(phi_raw: &Mat<f64>, data: &Dataset, whitened: bool) -> Result<Mat<f64>> {
     let d = phi_raw.ncols();
     let n_states = data.n_states;
     if phi_raw.nrows() != n_states || d == 0 {
@@ -320,14 +362,18 @@ pub fn train_sf(
         / data.states.len() as f64;
     let scale = if ms > 0.0 { 1.0 / ms.sqrt() } else { 1.0 };
     let phi = Mat::from_fn(n_states, d, |s, t| phi_raw[(s, t)] * scale);
-    let phi = if p.whiten {
-        whiten(&phi, &data.states)?
+    if whitened {
+        whiten(&phi, &data.states)
     } else {
-        phi
-    };
-    let d = phi.ncols();
-    let design = cumulant_rows(&phi, data, cumulant);
-    // Latents of the goal tasks r = e_g, g in the dataset (the `mix_ratio` part of the prior).
+        Ok(phi)
+    }
+}
+
+/// The latents of the goal tasks `r = e_g`, `g` a dataset state (the `mix_ratio` part of the
+/// prior): the least squares of `1[s'_i = g]` on the cumulant rows `design`, rescaled to norm
+/// `sqrt(d)`; the zero latents are left out.
+pub fn goal_latents(design: &Mat<f64>, data: &Dataset) -> Result<Vec<Vec<f64>>> {
+    let d = design.ncols();
     let goal_targets = Mat::from_fn(data.len(), data.states.len(), |i, k| {
         if data.transitions[i].next == data.states[k] {
             1.0
@@ -335,149 +381,158 @@ pub fn train_sf(
             0.0
         }
     });
-    let goal_z = pinv_solve(&design, &goal_targets, 1e-10)?;
-    let goal_z: Vec<Vec<f64>> = (0..data.states.len())
+    let goal_z = pinv_solve(design, &goal_targets, 1e-10)?;
+    Ok((0..data.states.len())
         .map(|k| to_sphere(&(0..d).map(|t| goal_z[(t, k)]).collect::<Vec<_>>()))
         .filter(|z| z.iter().any(|x| *x != 0.0))
-        .collect();
-    let mut rng = rng(ctx.seed, "sf/train");
-    let mut psi = ForwardNet::new(n_states, d, p.hidden, p.layers, rng.random());
-    let mut target = psi.net.clone();
-    let mut opt = Adam::for_mlp(&psi.net, p.lr);
-    let g = p.train_gamma.unwrap_or(ctx.gamma);
-    let table = if p.sweep_latents > 0 && data.minibatch.is_none() {
-        StateTable::try_new(data)
-    } else {
-        None
-    };
-    let latent = |rng: &mut rand::rngs::StdRng| {
-        if !goal_z.is_empty() && rng.random::<f64>() < p.mix_ratio {
-            goal_z[rng.random_range(0..goal_z.len())].clone()
+        .collect())
+}
+
+/// What an `sf` step reads besides the network: the forward layout, the prepared features
+/// and their cumulant rows, the prior's goal latents and mix ratio, the training discount and
+/// the transitions' successors (for the prepared phase).
+struct SfStep {
+    heads: Heads,
+    phi: Mat<f64>,
+    design: Mat<f64>,
+    cumulant: Cumulant,
+    goal_z: Vec<Vec<f64>>,
+    mix_ratio: f64,
+    gamma: f64,
+    next_states: Vec<usize>,
+}
+
+/// A step's rows: the network input, per TD row its input row and action, and its targets.
+type SfRows = (Mat<f32>, Vec<(usize, usize)>, Mat<f64>);
+
+impl SfStep {
+    /// The phase as the network gives it now.
+    fn prepared(&self, nets: &Nets, checkpoints: Vec<(usize, SfPrepared)>) -> SfPrepared {
+        SfPrepared {
+            psi: ForwardNet::from_parts(nets.online[0].clone(), self.heads),
+            phi: self.phi.clone(),
+            design: self.design.clone(),
+            cumulant: self.cumulant,
+            gamma: self.gamma,
+            next_states: self.next_states.clone(),
+            checkpoints,
+        }
+    }
+
+    /// A latent of the prior: a goal latent for a `mix_ratio` fraction, else the sphere.
+    fn latent(&self, rng: &mut StdRng) -> Vec<f64> {
+        let d = self.heads.d;
+        if !self.goal_z.is_empty() && rng.random::<f64>() < self.mix_ratio {
+            self.goal_z[rng.random_range(0..self.goal_z.len())].clone()
         } else {
             sphere_rejecting(rng, d, (d as f64).sqrt())
         }
-    };
-    let curve = curve_steps(p.steps);
-    let next_states: Vec<usize> = data.transitions.iter().map(|t| t.next).collect();
-    let mut snapshots = Vec::new();
-    for step in 0..p.steps {
-        opt.lr = scheduled_lr(p.lr, p.lr_final, step, p.steps);
-        // Rows (state, action, cumulant row, latent) and their TD targets y (module doc).
-        let (input, acts, y) = match &table {
-            None => {
-                let full = data.minibatch.is_none() && p.batch >= data.len();
-                let n = if full {
-                    data.len()
-                } else {
-                    data.minibatch.unwrap_or(p.batch)
-                };
-                let idx: Vec<usize> = if full {
-                    (0..n).collect()
-                } else {
-                    data.sample_indices(&mut rng, n)
-                };
-                let tr: Vec<_> = idx.iter().map(|&i| data.transitions[i]).collect();
-                let zs: Vec<Vec<f64>> = (0..n).map(|_| latent(&mut rng)).collect();
-                let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
-                let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
-                let ft = target.predict(psi.input(&s2, &zs).as_ref());
-                let mut y = Mat::<f64>::zeros(n, d);
-                for i in 0..n {
-                    let (a, k) = psi.greedy(&ft, i, &zs[i]);
-                    let c = psi.col(k, a);
-                    for t in 0..d {
-                        y[(i, t)] = (1.0 - g) * design[(idx[i], t)] + g * ft[(i, c + t)] as f64;
-                    }
-                }
-                let rows: Vec<(usize, usize)> =
-                    tr.iter().enumerate().map(|(i, t)| (i, t.a)).collect();
-                (psi.input(&s, &zs), rows, y)
+    }
+
+    /// The TD loss (module doc) on this step's rows and its gradient at the network's output.
+    fn loss(
+        &self,
+        nets: &mut Nets,
+        batches: &Batches,
+        data: &Dataset,
+        rng: &mut StdRng,
+    ) -> Result<(f64, Vec<Mat<f32>>)> {
+        let (input, acts, y) = match batches {
+            Batches::Transitions { batch } => {
+                self.transition_rows(&nets.target[0], data, *batch, rng)
             }
-            Some(tab) => {
-                // K latents, each over every free state: input row k * nf + i; the target row of
-                // (free i, action a) is k * nf + next(i, a), in the same forward pass.
-                let nf = tab.len();
-                let zs: Vec<Vec<f64>> = (0..p.sweep_latents).map(|_| latent(&mut rng)).collect();
-                let (states, zrows) = sweep_rows(&tab.free, &zs);
-                let input = psi.input(&states, &zrows);
-                let ft = target.predict(input.as_ref());
-                let greedy: Vec<(usize, usize)> = (0..zrows.len())
-                    .map(|r| psi.greedy(&ft, r, &zrows[r]))
-                    .collect();
-                let n = zs.len() * nf * N_ACTIONS;
-                let mut y = Mat::<f64>::zeros(n, d);
-                let mut rows = Vec::with_capacity(n);
-                for k in 0..zs.len() {
-                    for i in 0..nf {
-                        for a in 0..N_ACTIONS {
-                            let j = tab.next[i * N_ACTIONS + a];
-                            let tr = k * nf + j;
-                            let (at, kt) = greedy[tr];
-                            let c = psi.col(kt, at);
-                            let (s, s2) = (tab.free[i], tab.free[j]);
-                            for t in 0..d {
-                                let cum = match cumulant {
-                                    Cumulant::Next => phi[(s2, t)],
-                                    Cumulant::Difference => phi[(s2, t)] - phi[(s, t)],
-                                };
-                                y[(rows.len(), t)] = (1.0 - g) * cum + g * ft[(tr, c + t)] as f64;
-                            }
-                            rows.push((k * nf + i, a));
-                        }
-                    }
-                }
-                (input, rows, y)
+            Batches::Sweep { table, latents } => {
+                self.sweep_rows(&nets.target[0], table, *latents, rng)
             }
         };
-        let n = acts.len();
-        let out = psi.net.forward(input.as_ref());
+        let (h, n, d) = (self.heads, acts.len(), self.heads.d);
+        let out = nets.online[0].forward(input.as_ref());
         let heads: [Mat<f64>; 2] = std::array::from_fn(|k| {
             Mat::from_fn(n, d, |r, t| {
                 let (i, a) = acts[r];
-                out[(i, psi.col(k, a) + t)] as f64
+                out[(i, h.col(k, a) + t)] as f64
             })
         });
         let (loss, grad) = sf_td_loss([&heads[0], &heads[1]], &y);
-        if !loss.is_finite() {
-            return Err(Error::Failed("sf: loss is not finite".into()));
-        }
-        let mut gout = Mat::<f32>::zeros(out.nrows(), psi.net.output_dim());
+        let mut gout = Mat::<f32>::zeros(out.nrows(), nets.online[0].output_dim());
         for k in 0..2 {
             for (r, &(i, a)) in acts.iter().enumerate() {
-                let c = psi.col(k, a);
+                let c = h.col(k, a);
                 for t in 0..d {
                     gout[(i, c + t)] += grad[k][(r, t)] as f32;
                 }
             }
         }
-        psi.net.zero_grad();
-        psi.net.backward_params(gout.as_ref());
-        opt.step(&mut psi.net);
-        polyak(&mut target, &psi.net, p.tau);
-        if curve.contains(&(step + 1)) {
-            snapshots.push((
-                step + 1,
-                SfPrepared {
-                    psi: psi.clone(),
-                    phi: phi.clone(),
-                    design: design.clone(),
-                    cumulant,
-                    gamma: g,
-                    next_states: next_states.clone(),
-                    checkpoints: Vec::new(),
-                },
-            ));
-        }
+        Ok((loss, vec![gout]))
     }
-    Ok(SfPrepared {
-        psi,
-        phi,
-        design,
-        cumulant,
-        gamma: g,
-        next_states,
-        checkpoints: snapshots,
-    })
+
+    /// Rows of a batch of dataset transitions, one latent each, with targets
+    /// `y_i = (1 - gamma) c_i + gamma psibar_{k*}(s'_i, a*_i, z_i)` from the target network.
+    fn transition_rows(
+        &self,
+        target: &Mlp<f32>,
+        data: &Dataset,
+        batch: usize,
+        rng: &mut StdRng,
+    ) -> SfRows {
+        let (h, d, g) = (self.heads, self.heads.d, self.gamma);
+        let tb = Batches::transitions(data, batch, rng);
+        let n = tb.idx.len();
+        let zs: Vec<Vec<f64>> = (0..n).map(|_| self.latent(rng)).collect();
+        let ft = target.predict(h.input(&tb.next, &zs).as_ref());
+        let mut y = Mat::<f64>::zeros(n, d);
+        for i in 0..n {
+            let (a, k) = h.greedy(&ft, i, &zs[i]);
+            let c = h.col(k, a);
+            for t in 0..d {
+                y[(i, t)] = (1.0 - g) * self.design[(tb.idx[i], t)] + g * ft[(i, c + t)] as f64;
+            }
+        }
+        let rows: Vec<(usize, usize)> = tb.a.iter().enumerate().map(|(i, &a)| (i, a)).collect();
+        (h.input(&tb.s, &zs), rows, y)
+    }
+
+    /// Rows of a state-major sweep: `K` latents, each over every free state (input row
+    /// `k * nf + i`); the target row of (free `i`, action `a`) is `k * nf + next(i, a)`, in
+    /// the same forward pass of the target network.
+    fn sweep_rows(
+        &self,
+        target: &Mlp<f32>,
+        tab: &StateTable,
+        latents: usize,
+        rng: &mut StdRng,
+    ) -> SfRows {
+        let (h, d, g, nf) = (self.heads, self.heads.d, self.gamma, tab.len());
+        let zs: Vec<Vec<f64>> = (0..latents).map(|_| self.latent(rng)).collect();
+        let input = h.sweep_input(&tab.free, &zs);
+        let ft = target.predict(input.as_ref());
+        let greedy: Vec<(usize, usize)> = (0..zs.len() * nf)
+            .map(|r| h.greedy(&ft, r, &zs[r / nf]))
+            .collect();
+        let n = zs.len() * nf * N_ACTIONS;
+        let mut y = Mat::<f64>::zeros(n, d);
+        let mut rows = Vec::with_capacity(n);
+        for k in 0..zs.len() {
+            for i in 0..nf {
+                for a in 0..N_ACTIONS {
+                    let j = tab.next[i * N_ACTIONS + a];
+                    let tr = k * nf + j;
+                    let (at, kt) = greedy[tr];
+                    let c = h.col(kt, at);
+                    let (s, s2) = (tab.free[i], tab.free[j]);
+                    for t in 0..d {
+                        let cum = match self.cumulant {
+                            Cumulant::Next => self.phi[(s2, t)],
+                            Cumulant::Difference => self.phi[(s2, t)] - self.phi[(s, t)],
+                        };
+                        y[(rows.len(), t)] = (1.0 - g) * cum + g * ft[(tr, c + t)] as f64;
+                    }
+                    rows.push((k * nf + i, a));
+                }
+            }
+        }
+        (input, rows, y)
+    }
 }
 
 impl SfPrepared {

@@ -35,11 +35,21 @@
 //!   dataset action per row); no gradient clipping.
 //! * FB's training choices otherwise: the profile's `[fb]` section (so VC-FB against FB is the
 //!   penalty alone, on transition batches); `[cfb]` holds `alpha` only.
+//!
+//! # Code
+//!
+//! A TD family defined by its loss alone: FB's targets, loss and training loop
+//! ([`crate::numerics::fb_core`] on the shared trainer [`crate::numerics::td`]) with one
+//! [`FbPenalty`], the penalty term above and its gradient at `F`'s outputs.
 
 use crate::contract::{Context, Learner, Representation};
+use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::numerics::fb_core::{FbCore, FbParams};
-use crate::numerics::forward::curve_steps;
+use crate::numerics::fb_core::{FbCore, FbParams, FbPenalty};
+use crate::numerics::forward::{Heads, curve_steps};
+use crate::numerics::measure_loss::value_conservative_penalty;
+use faer::Mat;
+use std::sync::Arc;
 
 /// VC-FB's own hyper-parameter, the penalty weight `alpha`; FB's params are the profile's
 /// `[fb]` section ([`Cfb::with_fb`], `sweep_latents` ignored).
@@ -78,9 +88,53 @@ impl Cfb {
                     sweep_latents: 0,
                     ..fb
                 },
-                conservative: params.alpha,
+                penalty: Some(Arc::new(ValueConservative {
+                    alpha: params.alpha,
+                })),
             },
         })
+    }
+}
+
+/// VC-FB's term of the loss: `alpha` times the value-conservative penalty (module doc).
+#[derive(Debug)]
+struct ValueConservative {
+    alpha: f64,
+}
+
+impl FbPenalty for ValueConservative {
+    /// `alpha P` with `Q_k(s_i, a, z_i) = F_k(s_i, a, z_i)^T z_i` read from every action
+    /// column of both heads of `fo`; `alpha dP/dF` added into `gf`.
+    fn add(
+        &self,
+        heads: Heads,
+        fo: &Mat<f32>,
+        zs: &[Vec<f64>],
+        a: &[usize],
+        gf: &mut Mat<f32>,
+    ) -> f64 {
+        let (n, d) = (zs.len(), heads.d);
+        let q: Vec<Mat<f64>> = (0..2)
+            .map(|k| {
+                Mat::from_fn(n, N_ACTIONS, |i, act| {
+                    let c = heads.col(k, act);
+                    (0..d).map(|t| fo[(i, c + t)] as f64 * zs[i][t]).sum()
+                })
+            })
+            .collect();
+        let (pen, dq) = value_conservative_penalty(&q, a);
+        for (k, g) in dq.iter().enumerate() {
+            for i in 0..n {
+                for act in 0..N_ACTIONS {
+                    let c = heads.col(k, act);
+                    let w = self.alpha * g[(i, act)];
+                    for t in 0..d {
+                        gf[(i, c + t)] += (w * zs[i][t]) as f32;
+                    }
+                }
+            }
+        }
+        self.alpha * pen
     }
 }
 

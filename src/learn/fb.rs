@@ -142,7 +142,7 @@ impl FbLearner {
     ) -> Result<FbRep> {
         FbCore {
             params: self.params.clone(),
-            conservative: 0.0,
+            penalty: None,
         }
         .fit(ctx, checkpoints, on_checkpoint)
     }

@@ -67,7 +67,7 @@
 //! uniform policy (the comparison of `tests/one_step_fb.rs`), measured once with a probe.
 //!
 //! `d = 50` (the default, the paper's FB dimension): behaviour-measure error 0.081,
-//! 0.799 goal / 0.948 RNI, 6.4 s of training; `d = 68` (the rank of `M^unif`, one column per
+//! 0.799 goal / 0.948 RNI; `d = 68` (the rank of `M^unif`, one column per
 //! free cell): error 0.058, 0.992 / 0.951; `d = 100`: 0.057, 0.992 / 0.951 — the exact
 //! one-step limit at unbounded rank (0.992 / 0.953). Greedy on the best rank-50
 //! approximation of `M^unif` (the ceiling) scores 0.971 / 0.953 on the committed suites
@@ -84,20 +84,23 @@ use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::exact;
-use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
 use crate::numerics::cells::{onehot, to_f64};
-use crate::numerics::forward::{check_lr, check_train_gamma, curve_steps, ln_tanh_mlp};
-use crate::numerics::measure_loss::{
-    normalise_rows, normalise_rows_backward, ortho_loss, sweep_loss,
+use crate::numerics::fb_core::next_state_marginal;
+use crate::numerics::forward::{
+    backward_net, check_lr, check_train_gamma, curve_steps, ln_tanh_mlp,
 };
+use crate::numerics::measure_loss::{
+    b_output_grad, b_rows, normalise_rows, ortho_loss, sweep_loss,
+};
+use crate::numerics::td::{Nets, TdConfig, train};
 use crate::policy::{self, Policy};
 use crate::rng::rng;
 use crate::tasks::Task;
 use faer::Mat;
 use rand::RngExt;
 
-/// One-step FB hyper-parameters. Defaults `fb`'s, except `hidden = 128` (the width `fb` had
-/// when these were measured; `fb`'s 192 was not measured here): `d = 50`, `layers = 2`,
+/// One-step FB hyper-parameters. Defaults `fb`'s, except `hidden = 128` (`fb`'s is 192; the
+/// measurements in the module doc are at 128): `d = 50`, `layers = 2`,
 /// `steps = 3000`, `lr = 1e-3`, `tau = 0.1`, `ortho_coef = 0.01`; `train_gamma = "none"`
 /// (the lab's discount: the one-step policy is greedy on `Q^beta` at the scoring discount).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -212,101 +215,107 @@ impl Learner for OneStepFbLearner {
 }
 
 impl OneStepFbLearner {
-    /// Trains on the full-coverage table and returns the concrete representation.
+    /// Trains on the sweep's rows ([`Rows`]) and returns the concrete representation.
     pub fn fit(&self, ctx: &Context) -> Result<OneStepFbRep> {
         let p = &self.params;
         let n_states = ctx.data.n_states;
-        let gamma = p.train_gamma.unwrap_or(ctx.gamma);
         let rows = Rows::new(ctx.data);
-        let table = &rows.table;
-        let (nf, d) = (table.len(), p.d);
         let mut rng = rng(ctx.seed, "one-step-fb/train");
-        let mut fnet = ln_tanh_mlp(n_states, p.hidden, p.layers, N_ACTIONS * d, rng.random());
-        let mut b_sizes = vec![n_states];
-        b_sizes.extend(std::iter::repeat_n(p.hidden, p.layers));
-        b_sizes.push(d);
-        let mut bnet: Mlp<f32> = MlpBuilder::new(&b_sizes).build(rng.random());
-        let (mut f_target, mut b_target) = (fnet.clone(), bnet.clone());
-        let (mut opt_f, mut opt_b) = (Adam::for_mlp(&fnet, p.lr), Adam::for_mlp(&bnet, p.lr));
-        let x = onehot(&table.free, n_states);
-        let n_rows = rows.len();
-        let row_of = |out: &Mat<f32>| {
-            Mat::from_fn(n_rows, d, |r, t| {
-                let (i, a) = rows.at(r);
-                out[(i, a * d + t)] as f64
-            })
+        let fnet = ln_tanh_mlp(n_states, p.hidden, p.layers, N_ACTIONS * p.d, rng.random());
+        let bnet = backward_net(n_states, p.hidden, p.layers, p.d, rng.random());
+        let mut nets = Nets::new(vec![fnet, bnet], p.lr);
+        let step = OneStep {
+            x: onehot(&rows.table.free, n_states),
+            rows,
+            n_states,
+            d: p.d,
+            gamma: p.train_gamma.unwrap_or(ctx.gamma),
+            ortho_coef: p.ortho_coef,
+            rho: next_state_marginal(ctx.data),
         };
-        let mut last = 0.0;
-        let snapshots = curve_steps(p.steps);
+        let cfg = TdConfig {
+            family: "one-step-fb",
+            steps: p.steps,
+            lr: p.lr,
+            lr_final: None,
+            tau: p.tau,
+        };
         let mut checkpoints = Vec::new();
-        for step in 0..p.steps {
-            let ft = f_target.predict(x.as_ref());
-            // The behaviour's next-action average of the target F at each row's next cell.
-            let fbar = Mat::from_fn(n_rows, d, |r, t| {
-                let j = table.next[r];
-                match &rows.behaviour[j] {
-                    None => {
-                        (0..N_ACTIONS)
-                            .map(|a| ft[(j, a * d + t)] as f64)
-                            .sum::<f64>()
-                            / N_ACTIONS as f64
-                    }
-                    Some(w) => (0..N_ACTIONS)
-                        .map(|a| w[a] * ft[(j, a * d + t)] as f64)
-                        .sum::<f64>(),
-                }
-            });
-            let bt = normalise_rows(&to_f64(&b_target.predict(x.as_ref())));
-            let target = &fbar * bt.transpose();
-            let fo = row_of(&fnet.forward(x.as_ref()));
-            let by = to_f64(&bnet.forward(x.as_ref()));
-            let bo = normalise_rows(&by);
-            let (mut loss, dfs, mut db) = sweep_loss(
-                &[&fo],
-                &bo,
-                &target,
-                &table.rho,
-                &table.next,
-                gamma,
-                1.0 - gamma,
-            );
-            if p.ortho_coef > 0.0 {
-                let (lo, dbo) = ortho_loss(&bo, &table.rho, p.ortho_coef);
-                loss += lo;
-                db += dbo;
-            }
-            if !loss.is_finite() {
-                return Err(Error::Failed("one-step-fb: loss is not finite".into()));
-            }
-            let gf = rows.scatter(&dfs[0], nf, d);
-            let gy = normalise_rows_backward(&by, &db);
-            let gy32 = Mat::from_fn(gy.nrows(), gy.ncols(), |i, t| gy[(i, t)] as f32);
-            fnet.zero_grad();
-            fnet.backward_params(gf.as_ref());
-            opt_f.step(&mut fnet);
-            bnet.zero_grad();
-            bnet.backward_params(gy32.as_ref());
-            opt_b.step(&mut bnet);
-            polyak(&mut f_target, &fnet, p.tau);
-            polyak(&mut b_target, &bnet, p.tau);
-            last = loss;
-            if step + 1 < p.steps && snapshots.contains(&(step + 1)) {
-                checkpoints.push((
-                    step + 1,
-                    snapshot(&fnet, &bnet, table, (n_states, d), gamma, last),
-                ));
-            }
-        }
-        let mut rep = snapshot(&fnet, &bnet, table, (n_states, d), gamma, last);
-        if !checkpoints.is_empty() {
-            let last_step = (
-                p.steps,
-                snapshot(&fnet, &bnet, table, (n_states, d), gamma, last),
-            );
-            checkpoints.push(last_step);
-        }
+        let last = train(
+            &cfg,
+            &mut nets,
+            &curve_steps(p.steps),
+            |nets| step.loss(nets),
+            |s, nets, loss| checkpoints.push((s, step.snapshot(nets, loss))),
+        )?;
+        let mut rep = step.snapshot(&nets, last);
         rep.checkpoints = checkpoints;
         Ok(rep)
+    }
+}
+
+/// What a one-step FB step reads besides the networks: the rows, their one-hot cells `x`,
+/// the sizes, the training discount, the orthonormality weight and the dataset's next-state
+/// marginal over every cell.
+struct OneStep {
+    rows: Rows,
+    x: Mat<f32>,
+    n_states: usize,
+    d: usize,
+    gamma: f64,
+    ortho_coef: f64,
+    rho: Vec<f64>,
+}
+
+impl OneStep {
+    /// The loss (module doc) over every row and its gradients at F's and B's outputs.
+    fn loss(&self, nets: &mut Nets) -> Result<(f64, Vec<Mat<f32>>)> {
+        let (rows, table, d) = (&self.rows, &self.rows.table, self.d);
+        let n_rows = rows.len();
+        let fbar = rows.behaviour_next(&nets.target[0].predict(self.x.as_ref()), d);
+        let bt = b_rows(&nets.target[1], &table.free, self.n_states);
+        let target = &fbar * bt.transpose();
+        let out = nets.online[0].forward(self.x.as_ref());
+        let fo = Mat::from_fn(n_rows, d, |r, t| {
+            let (i, a) = rows.at(r);
+            out[(i, a * d + t)] as f64
+        });
+        let by = to_f64(&nets.online[1].forward(self.x.as_ref()));
+        let bo = normalise_rows(&by);
+        let (mut loss, dfs, mut db) = sweep_loss(
+            &[&fo],
+            &bo,
+            &target,
+            &table.rho,
+            &table.next,
+            self.gamma,
+            1.0 - self.gamma,
+        );
+        if self.ortho_coef > 0.0 {
+            let (lo, dbo) = ortho_loss(&bo, &table.rho, self.ortho_coef);
+            loss += lo;
+            db += dbo;
+        }
+        let gf = rows.scatter(&dfs[0], table.len(), d);
+        Ok((loss, vec![gf, b_output_grad(&by, &db)]))
+    }
+
+    /// The representation the networks give now: `F` of every (cell, action), normalised `B`.
+    fn snapshot(&self, nets: &Nets, final_loss: f64) -> OneStepFbRep {
+        let (n_states, d) = (self.n_states, self.d);
+        let all: Vec<usize> = (0..n_states).collect();
+        let fo = nets.online[0].predict(onehot(&all, n_states).as_ref());
+        let f = Mat::from_fn(n_states * N_ACTIONS, d, |r, t| {
+            fo[(r / N_ACTIONS, (r % N_ACTIONS) * d + t)] as f64
+        });
+        OneStepFbRep {
+            f,
+            b: b_rows(&nets.online[1], &all, n_states),
+            rho: self.rho.clone(),
+            gamma: self.gamma,
+            final_loss,
+            checkpoints: Vec::new(),
+        }
     }
 }
 
@@ -352,10 +361,8 @@ impl Rows {
         }
         let pairs = data.transitions.iter().map(|t| (index[t.s], t.a)).collect();
         let next = data.transitions.iter().map(|t| index[t.next]).collect();
-        let mut rho = vec![0.0; free.len()];
-        for t in &data.transitions {
-            rho[index[t.next]] += 1.0 / data.len() as f64;
-        }
+        let marginal = next_state_marginal(data);
+        let rho = free.iter().map(|&s| marginal[s]).collect();
         let behaviour = free.iter().map(|&s| behaviour_at(s)).collect();
         Rows {
             table: StateTable { free, next, rho },
@@ -365,6 +372,24 @@ impl Rows {
     }
     fn len(&self) -> usize {
         self.table.next.len()
+    }
+    /// Per row, the behaviour's next-action average of the target `F` (output `ft` over the
+    /// cells) at the row's next cell: `sum_a' beta(a' | next_r) Fbar(next_r, a')`.
+    fn behaviour_next(&self, ft: &Mat<f32>, d: usize) -> Mat<f64> {
+        Mat::from_fn(self.len(), d, |r, t| {
+            let j = self.table.next[r];
+            match &self.behaviour[j] {
+                None => {
+                    (0..N_ACTIONS)
+                        .map(|a| ft[(j, a * d + t)] as f64)
+                        .sum::<f64>()
+                        / N_ACTIONS as f64
+                }
+                Some(w) => (0..N_ACTIONS)
+                    .map(|a| w[a] * ft[(j, a * d + t)] as f64)
+                    .sum::<f64>(),
+            }
+        })
     }
     /// (cell index, action) of row `r`.
     fn at(&self, r: usize) -> (usize, usize) {
@@ -388,36 +413,6 @@ impl Rows {
             }
         }
         g
-    }
-}
-
-/// The representation the networks give now: `F` of every (cell, action), normalised `B`.
-fn snapshot(
-    fnet: &Mlp<f32>,
-    bnet: &Mlp<f32>,
-    table: &StateTable,
-    (n_states, d): (usize, usize),
-    gamma: f64,
-    final_loss: f64,
-) -> OneStepFbRep {
-    let all: Vec<usize> = (0..n_states).collect();
-    let xa = onehot(&all, n_states);
-    let fo = fnet.predict(xa.as_ref());
-    let f = Mat::from_fn(n_states * N_ACTIONS, d, |r, t| {
-        fo[(r / N_ACTIONS, (r % N_ACTIONS) * d + t)] as f64
-    });
-    let b = normalise_rows(&to_f64(&bnet.predict(xa.as_ref())));
-    let mut rho = vec![0.0; n_states];
-    for (i, &s) in table.free.iter().enumerate() {
-        rho[s] = table.rho[i];
-    }
-    OneStepFbRep {
-        f,
-        b,
-        rho,
-        gamma,
-        final_loss,
-        checkpoints: Vec::new(),
     }
 }
 

@@ -38,11 +38,9 @@
 //! there (default 0: the targets of step 1 are already the loss's fixed point per code).
 //! Its training cost per seed is in each run's `cost.csv`.
 //!
-//! The previous version trained from a random start with 200/2000 Adam steps and `tau = 0.01`:
-//! a target network that moves 1% per step performs only ~20 Bellman backups in 2000 steps
-//! while the horizon is `1 / (1 - gamma) = 100`, so the measures held ~`1 - 0.99^20` of their
-//! mass (relative error 0.985 against the exact `M^pi`): gross undertraining, not a
-//! convention bug. Its LP objective also missed the density factor `rho(j)` (below).
+//! Why not Adam from a random start: targets that move by `tau` per step perform about
+//! `tau * steps` Bellman backups (20 at `tau = 0.01` and 2000 steps) against a horizon of
+//! `1 / (1 - gamma) = 100`, so the fitted measures hold about `1 - 0.99^20` of their mass.
 //!
 //! # Successor-measure convention
 //!
@@ -74,8 +72,8 @@
 //! row); and each round goes to a dense primal-dual interior point on the `50 x 50` normal
 //! equations ([`lp::solve_dense`]), clarabel being the fallback when it does not converge (e.g.
 //! with the ball active). The full program gives the same optimum (tested). The cost of the
-//! previous and the present settings is measured side by side by `examples/psm_lp_profile.rs`
-//! and, per task, in `results/inference_cost.csv`.
+//! sub-solver settings is measured side by side by `examples/psm_lp_profile.rs` and, per
+//! task, in `results/inference_cost.csv`.
 //!
 //! State features (for `sf`/`rl`): `phi_state(s+) = U_d Sigma_d`, the top-`d` left singular
 //! vectors (scaled) of the `68 x (340 (d + 1))` matrix whose row `s+` lists `phi(., ., s+)`
@@ -90,7 +88,7 @@
 //! * `CodeMean` (plain affine PCA): `b` is the mean of random deterministic policies' measures.
 //!   Such policies get trapped (stay actions, 2-cycles), so from far cells no code, and not their
 //!   mean, puts mass on a goal: `Q_b` is about 0 there and goal accuracy is 0.41 (default
-//!   profile, 4 seeds, the previous committed tables; 0.01 at 9 or more steps from the goal).
+//!   profile, 4 seeds; 0.01 at 9 or more steps from the goal).
 //! * `CodeBlind` (default): the fixed point of the reference's bootstrapped loss with a
 //!   code-independent model (`d = 0`) is the measure of the code-averaged policy
 //!   `pibar(a|s) = Pr_z[pi_z(s) = a]` (about uniform for uniformly random codes), because `M^pi`
@@ -177,11 +175,11 @@ use crate::contract::capabilities;
 use crate::contract::{
     Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
 };
-use crate::data::Dataset;
+use crate::data::{Dataset, StateTable};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::nn::Adam;
 use crate::numerics::lp::{self, Program, RowGen, SubSolver, WBound};
+use crate::numerics::td::{Table, Tables, TdConfig, train};
 use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
 use crate::tasks::Task;
@@ -807,42 +805,52 @@ impl Learner for PsmLearner {
 }
 
 impl PsmLearner {
-    /// Trains and returns the concrete representation.
+    /// Trains and returns the concrete representation: the closed-form fit (module doc) on a
+    /// state-complete dataset, then `steps` Adam steps on the loss; [`PsmLearner::fit_counted`]
+    /// on any other.
     pub fn fit(&self, ctx: &Context) -> Result<PsmRep> {
         let p = &self.params;
-        let data = ctx.data;
-        if !data.is_state_complete() {
+        if !ctx.data.is_state_complete() {
             return self.fit_counted(ctx);
         }
-        let free = data.states.clone();
-        let nf = free.len();
-        let mut index = vec![usize::MAX; data.n_states];
-        for (i, &s) in free.iter().enumerate() {
-            index[s] = i;
-        }
-        let n_rows = nf * N_ACTIONS;
-        // Row i = free index * A + a; its next state's free index.
-        let mut next_col = vec![0; n_rows];
-        for (i, &s) in free.iter().enumerate() {
-            for a in 0..N_ACTIONS {
-                let t = data
-                    .sole_next(s, a)
-                    .filter(|&t| index[t] != usize::MAX)
-                    .ok_or_else(|| {
-                        Error::Failed(format!(
-                            "psm: not implemented on this dataset: its table needs every action of \
-                         every dataset state seen, with one successor among the dataset's states \
-                         ((state {s}, action {a}) is not)"
-                        ))
-                    })?;
-                next_col[i * N_ACTIONS + a] = index[t];
+        let mut codes = CodeTables::new(p, ctx)?;
+        // Learning curve over the codebook size (closed-form fits only: with Adam steps the
+        // returned basis is not a closed-form fit of any prefix).
+        let mut checkpoints = Vec::new();
+        if p.steps == 0 {
+            for k in curve_codebook_sizes(p.codes, p.d) {
+                let (phi, b, w) = codes.fit_first(k, p, ctx.gamma)?;
+                checkpoints.push((k, codes.rep(phi, b, w, k, ctx)?));
             }
         }
-        // Next-state marginal of the dataset (over free states).
-        let mut rho_free = vec![0.0; nf];
-        for t in &data.transitions {
-            rho_free[index[t.next]] += 1.0 / data.len() as f64;
-        }
+        let (phi, b, w) = codes.fit_first(p.codes, p, ctx.gamma)?;
+        codes.tables = Vec::new();
+        let (phi, b, w) = if p.steps > 0 {
+            codes.refine(p, ctx.gamma, phi, b, w)?
+        } else {
+            (phi, b, w)
+        };
+        let mut rep = codes.rep(phi, b, w, p.codes, ctx)?;
+        rep.checkpoints = checkpoints;
+        Ok(rep)
+    }
+}
+
+/// The codebook on a state-complete dataset: its state-major table ([`StateTable`]: rows
+/// `i * A + a` over the dataset's states, `next[i]` the successor's index, `rho` the
+/// next-state marginal), the codes, each code's target rows `next_row[z][i]` (the row of
+/// `(s'_i, pi_z(s'_i))`) and each code's fixed-point table ([`code_fixed_point`]).
+struct CodeTables {
+    table: StateTable,
+    codes: Vec<u64>,
+    next_row: Vec<Vec<usize>>,
+    tables: Vec<Vec<f64>>,
+}
+
+impl CodeTables {
+    fn new(p: &PsmParams, ctx: &Context) -> Result<CodeTables> {
+        let table = StateTable::new(ctx.data)?;
+        let (nf, n_rows) = (table.len(), table.next.len());
         let mut rng = rng(ctx.seed, "psm/train");
         let codes: Vec<u64> = (0..p.codes)
             .map(|_| rng.random_range(0..65536u64))
@@ -852,15 +860,13 @@ impl PsmLearner {
             .map(|&z| {
                 (0..n_rows)
                     .map(|i| {
-                        let j = next_col[i];
-                        j * N_ACTIONS + code_action(z, free[j])
+                        let j = table.next[i];
+                        j * N_ACTIONS + code_action(z, table.free[j])
                     })
                     .collect()
             })
             .collect();
-        let d = p.d;
-        let n_par = n_rows * nf;
-        let table_bytes = (p.codes as f64) * (n_par as f64) * 8.0;
+        let table_bytes = (p.codes as f64) * ((n_rows * nf) as f64) * 8.0;
         if table_bytes > MAX_TABLE_BYTES {
             return Err(Error::param(
                 "psm",
@@ -874,131 +880,114 @@ impl PsmLearner {
                 ),
             ));
         }
-        let tables: Vec<Vec<f64>> = next_row
+        let tables = next_row
             .iter()
-            .map(|nr| code_fixed_point(&next_col, nr, &rho_free, ctx.gamma))
+            .map(|nr| code_fixed_point(&table.next, nr, &table.rho, ctx.gamma))
             .collect();
-        // The closed-form fit from the first `k` codes of the codebook.
-        let fit_first = |k: usize| -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
-            let centre = match p.centre {
-                PsmCentre::CodeMean => None,
-                PsmCentre::CodeBlind => Some(code_blind_table(
-                    &next_col,
-                    &next_row[..k],
-                    &rho_free,
-                    ctx.gamma,
-                )?),
-            };
-            affine_pca(&tables[..k], &rho_free, d, centre)
+        Ok(CodeTables {
+            table,
+            codes,
+            next_row,
+            tables,
+        })
+    }
+
+    /// The closed-form fit `(phi, b, w)` from the first `k` codes of the codebook.
+    fn fit_first(
+        &self,
+        k: usize,
+        p: &PsmParams,
+        gamma: f64,
+    ) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+        let t = &self.table;
+        let centre = match p.centre {
+            PsmCentre::CodeMean => None,
+            PsmCentre::CodeBlind => Some(code_blind_table(
+                &t.next,
+                &self.next_row[..k],
+                &t.rho,
+                gamma,
+            )?),
         };
-        // Learning curve over the codebook size (closed-form fits only: with Adam steps the
-        // returned basis is not a closed-form fit of any prefix).
-        let mut checkpoints = Vec::new();
-        if p.steps == 0 {
-            for k in curve_codebook_sizes(p.codes, d) {
-                let (phi, b, w) = fit_first(k)?;
-                let (loss, ..) = psm_loss(
-                    &phi,
-                    &b,
-                    &w,
-                    &w,
-                    &phi,
-                    &b,
-                    &next_col,
-                    &next_row[..k],
-                    &rho_free,
-                    ctx.gamma,
-                );
-                let rep = PsmRep::assemble(
-                    free.clone(),
-                    data.n_states,
-                    phi,
-                    b,
-                    w,
-                    rho_free.clone(),
-                    ctx.gamma,
-                    codes[..k].to_vec(),
-                    loss,
-                )?;
-                checkpoints.push((k, rep));
-            }
+        affine_pca(&self.tables[..k], &t.rho, p.d, centre)
+    }
+
+    /// `steps` full-batch Adam steps on [`psm_loss`] from `(phi, b, w)`, with Polyak target
+    /// tables (`tau`), on the shared trainer ([`crate::numerics::td::Tables`]).
+    fn refine(
+        &self,
+        p: &PsmParams,
+        gamma: f64,
+        phi: Mat<f64>,
+        b: Vec<f64>,
+        w: Mat<f64>,
+    ) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+        let t = &self.table;
+        let mut model = Tables::new(vec![Table::Mat(phi), Table::Vec(b), Table::Mat(w)], p.lr);
+        let cfg = TdConfig {
+            family: "psm",
+            steps: p.steps,
+            lr: p.lr,
+            lr_final: None,
+            tau: p.tau,
+        };
+        let loss = |m: &mut Tables| {
+            let (on, tg) = (&m.online, &m.target);
+            let (loss, dphi, db, dw) = psm_loss(
+                on[0].mat(),
+                on[1].vec(),
+                on[2].mat(),
+                tg[2].mat(),
+                tg[0].mat(),
+                tg[1].vec(),
+                &t.next,
+                &self.next_row,
+                &t.rho,
+                gamma,
+            );
+            Ok((loss, vec![Table::Mat(dphi), Table::Vec(db), Table::Mat(dw)]))
+        };
+        train(&cfg, &mut model, &[], loss, |_, _, _| {})?;
+        match <[Table; 3]>::try_from(model.online) {
+            Ok([Table::Mat(phi), Table::Vec(b), Table::Mat(w)]) => Ok((phi, b, w)),
+            _ => unreachable!("the tables keep their layout"),
         }
-        let (mut phi, mut b, mut w) = fit_first(p.codes)?;
-        drop(tables);
-        if p.steps > 0 {
-            let mut phi_t = phi.clone();
-            let mut b_t = b.clone();
-            let mut w_t = w.clone();
-            let total = n_par * d + n_par + p.codes * d;
-            let mut opt = Adam::<f64>::new(total, p.lr);
-            let mut params = vec![0.0; total];
-            let mut grads = vec![0.0; total];
-            for _ in 0..p.steps {
-                let (loss, dphi, db, dw) = psm_loss(
-                    &phi, &b, &w, &w_t, &phi_t, &b_t, &next_col, &next_row, &rho_free, ctx.gamma,
-                );
-                if !loss.is_finite() {
-                    return Err(Error::Failed("psm: loss is not finite".into()));
-                }
-                let mut o = 0;
-                for c in 0..d {
-                    for r in 0..n_par {
-                        params[o] = phi[(r, c)];
-                        grads[o] = dphi[(r, c)];
-                        o += 1;
-                    }
-                }
-                for r in 0..n_par {
-                    params[o] = b[r];
-                    grads[o] = db[r];
-                    o += 1;
-                }
-                for c in 0..d {
-                    for r in 0..p.codes {
-                        params[o] = w[(r, c)];
-                        grads[o] = dw[(r, c)];
-                        o += 1;
-                    }
-                }
-                opt.step_slices(&mut params, &grads);
-                let mut o = 0;
-                for c in 0..d {
-                    for r in 0..n_par {
-                        phi[(r, c)] = params[o];
-                        phi_t[(r, c)] += p.tau * (params[o] - phi_t[(r, c)]);
-                        o += 1;
-                    }
-                }
-                for r in 0..n_par {
-                    b[r] = params[o];
-                    b_t[r] += p.tau * (params[o] - b_t[r]);
-                    o += 1;
-                }
-                for c in 0..d {
-                    for r in 0..p.codes {
-                        w[(r, c)] = params[o];
-                        w_t[(r, c)] += p.tau * (params[o] - w_t[(r, c)]);
-                        o += 1;
-                    }
-                }
-            }
-        }
-        let (final_loss, ..) = psm_loss(
-            &phi, &b, &w, &w, &phi, &b, &next_col, &next_row, &rho_free, ctx.gamma,
+    }
+
+    /// The representation of the fit `(phi, b, w)` of the first `k` codes, its loss (targets
+    /// the tables themselves) as the reported loss.
+    fn rep(
+        &self,
+        phi: Mat<f64>,
+        b: Vec<f64>,
+        w: Mat<f64>,
+        k: usize,
+        ctx: &Context,
+    ) -> Result<PsmRep> {
+        let t = &self.table;
+        let (loss, ..) = psm_loss(
+            &phi,
+            &b,
+            &w,
+            &w,
+            &phi,
+            &b,
+            &t.next,
+            &self.next_row[..k],
+            &t.rho,
+            ctx.gamma,
         );
-        let mut rep = PsmRep::assemble(
-            free,
-            data.n_states,
+        PsmRep::assemble(
+            t.free.clone(),
+            ctx.data.n_states,
             phi,
             b,
             w,
-            rho_free,
+            t.rho.clone(),
             ctx.gamma,
-            codes,
-            final_loss,
-        )?;
-        rep.checkpoints = checkpoints;
-        Ok(rep)
+            self.codes[..k].to_vec(),
+            loss,
+        )
     }
 }
 

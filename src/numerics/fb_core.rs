@@ -1,23 +1,26 @@
 //! The forward-backward training core shared by the FB families (`learn::fb`, and
-//! `learn::cfb` with its value-conservative penalty): FB's params, its all-pairs loss, the
-//! trained representation and the training loop (transition batches or state-major sweeps).
-//! The objective, conventions and deviations are specified in `learn::fb`'s module doc; the
-//! penalty in `learn::cfb`'s.
+//! `learn::cfb` with its value-conservative penalty, an [`FbPenalty`]): FB's params, its
+//! all-pairs loss, the trained representation, and FB's targets and loss for each batch
+//! source (transition batches or state-major sweeps), trained by the shared TD loop
+//! ([`crate::numerics::td`]). The objective, conventions and deviations are specified in
+//! `learn::fb`'s module doc; the penalty in `learn::cfb`'s.
 
 use crate::contract::Context;
 use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::nn::{Adam, Mlp, MlpBuilder, polyak};
+use crate::nn::Mlp;
 use crate::numerics::cells::{onehot, to_f64};
-use crate::numerics::forward::{ForwardNet, check_lr, check_train_gamma, scheduled_lr, sweep_rows};
+use crate::numerics::forward::{ForwardNet, Heads, backward_net, check_lr, check_train_gamma};
 use crate::numerics::measure_loss::{
-    normalise_rows, normalise_rows_backward, ortho_loss, sweep_loss, value_conservative_penalty,
+    b_output_grad, b_rows, normalise_rows, ortho_loss, sweep_loss,
 };
+use crate::numerics::td::{Batches, Nets, TdConfig, train};
 use crate::rng::{rng, sphere_rejecting};
 use faer::Mat;
 use rand::RngExt;
 use rand::rngs::StdRng;
+use std::sync::Arc;
 
 /// FB hyper-parameters. Defaults (the reference's where it has one): `d = 50`, `hidden = 192`,
 /// `layers = 2`, `batch = 512` (>= the dataset's 340 transitions: full batch when not
@@ -27,15 +30,14 @@ use rand::rngs::StdRng;
 ///
 /// Choices measured on held-out seeds (7 and 8, never a table seed; every committed task;
 /// `examples/tune_sm.rs`), goal / RNI accuracy, default profile otherwise:
-/// * the old defaults (`train_gamma` = 0.99, transition batches, ortho 1): seed 7
-///   0.706 / 0.526;
+/// * `train_gamma` = 0.99, transition batches, ortho 1: seed 7 0.706 / 0.526;
 /// * `train_gamma = 0.95` + `sweep_latents = 5`: seed 7 0.811 / 0.782;
 /// * then `ortho_coef` 0.1: 0.815 / 0.809; 0.01: 0.814 / 0.829 (seed 8: 0.833 / 0.769 against
 ///   0.803 / 0.765 at 1). Under the `(1 - gamma)` weighting of the cross term, weight 1 is
 ///   about 1e4 times stronger relative to the FB term than in the unweighted reference;
 /// * a cosine decay to 1e-5 at the same 3000 steps lost: 0.738 / 0.735;
-/// * `hidden` (held-out seeds 5-8, every committed task, mean goal / RNI): 128 (the previous
-///   default) 0.829 / 0.803, 192 0.865 / 0.812, 256 0.882 / 0.793; the width buys the
+/// * `hidden` (held-out seeds 5-8, every committed task, mean goal / RNI): 128
+///   0.829 / 0.803, 192 0.865 / 0.812, 256 0.882 / 0.793; the width buys the
 ///   precision of `F^T z` that the goal tasks' far states need. 192's training cost against 128
 ///   is measured by `urlab bench` and `cost.csv`, not stated here. At 192, `train_gamma`
 ///   0.945 (the smallest discount whose optimal policies keep >= 0.999 of the RNI accuracy at
@@ -243,23 +245,28 @@ pub fn next_state_marginal(data: &crate::data::Dataset) -> Vec<f64> {
     rho
 }
 
-/// Networks, targets and optimisers of one FB training run.
-pub struct FbState {
-    fwd: ForwardNet,
-    bnet: Mlp<f32>,
-    f_target: Mlp<f32>,
-    b_target: Mlp<f32>,
-    opt_f: Adam<f32>,
-    opt_b: Adam<f32>,
-    rng: StdRng,
+/// A term added to FB's loss on transition batches (VC-FB's value-conservative penalty,
+/// `learn::cfb`): with it FB always trains on transition batches (the term reads each row's
+/// dataset action).
+pub trait FbPenalty: std::fmt::Debug + Send + Sync {
+    /// The weighted term at the online outputs `fo` (every action column of both heads, one
+    /// latent `zs[i]` and dataset action `a[i]` per row); adds its gradient into `gf` (the
+    /// gradient at `fo`) and returns its value.
+    fn add(
+        &self,
+        heads: Heads,
+        fo: &Mat<f32>,
+        zs: &[Vec<f64>],
+        a: &[usize],
+        gf: &mut Mat<f32>,
+    ) -> f64;
 }
 
-/// FB's trainer: its params and the weight `conservative` of the value-conservative penalty
-/// (0: plain FB).
+/// FB's trainer: its params and an optional term added to its loss (`None`: plain FB).
 #[derive(Clone, Debug)]
 pub struct FbCore {
     pub params: FbParams,
-    pub conservative: f64,
+    pub penalty: Option<Arc<dyn FbPenalty>>,
 }
 
 impl FbCore {
@@ -273,78 +280,84 @@ impl FbCore {
     ) -> Result<FbRep> {
         let p = &self.params;
         let n_states = ctx.data.n_states;
-        let gamma = p.train_gamma.unwrap_or(ctx.gamma);
         let mut rng = rng(ctx.seed, "fb/train");
         let fwd = ForwardNet::new(n_states, p.d, p.hidden, p.layers, rng.random());
-        let mut b_sizes = vec![n_states];
-        b_sizes.extend(std::iter::repeat_n(p.hidden, p.layers));
-        b_sizes.push(p.d);
-        let bnet: Mlp<f32> = MlpBuilder::new(&b_sizes).build(rng.random());
-        let mut st = FbState {
-            f_target: fwd.net.clone(),
-            b_target: bnet.clone(),
-            opt_f: Adam::for_mlp(&fwd.net, p.lr),
-            opt_b: Adam::for_mlp(&bnet, p.lr),
-            fwd,
-            bnet,
-            rng,
+        let bnet = backward_net(n_states, p.hidden, p.layers, p.d, rng.random());
+        let step = FbStep {
+            core: self,
+            ctx,
+            heads: fwd.heads(),
+            gamma: p.train_gamma.unwrap_or(ctx.gamma),
+            rho: next_state_marginal(ctx.data),
         };
-        let table =
-            if p.sweep_latents > 0 && ctx.data.minibatch.is_none() && self.conservative == 0.0 {
-                StateTable::try_new(ctx.data)
-            } else {
-                None
-            };
-        let rho = next_state_marginal(ctx.data);
-        let mut last = 0.0;
-        for step in 0..p.steps {
-            let lr = scheduled_lr(p.lr, p.lr_final, step, p.steps);
-            st.opt_f.lr = lr;
-            st.opt_b.lr = lr;
-            last = match &table {
-                Some(t) => self.step_sweep(&mut st, ctx, t, gamma)?,
-                None => self.step_transitions(&mut st, ctx, gamma)?,
-            };
-            polyak(&mut st.f_target, &st.fwd.net, p.tau);
-            polyak(&mut st.b_target, &st.bnet, p.tau);
-            if checkpoints.contains(&(step + 1)) {
-                on_checkpoint(step + 1, &self.snapshot(&st, &rho, gamma, last));
-            }
-        }
-        Ok(self.snapshot(&st, &rho, gamma, last))
+        let mut nets = Nets::new(vec![fwd.net, bnet], p.lr);
+        let batches = match self.penalty {
+            Some(_) => Batches::Transitions { batch: p.batch },
+            None => Batches::new(ctx.data, p.batch, p.sweep_latents),
+        };
+        let cfg = TdConfig {
+            family: "fb",
+            steps: p.steps,
+            lr: p.lr,
+            lr_final: p.lr_final,
+            tau: p.tau,
+        };
+        let last = train(
+            &cfg,
+            &mut nets,
+            checkpoints,
+            |nets| match &batches {
+                Batches::Sweep { table, latents } => step.sweep(nets, &mut rng, table, *latents),
+                Batches::Transitions { batch } => step.transitions(nets, &mut rng, *batch),
+            },
+            |s, nets, loss| on_checkpoint(s, &step.snapshot(nets, loss)),
+        )?;
+        Ok(step.snapshot(&nets, last))
     }
+}
 
-    fn snapshot(&self, st: &FbState, rho: &[f64], gamma: f64, loss: f64) -> FbRep {
-        let n_states = st.fwd.n_states;
+/// What an FB step reads besides the networks: the trainer, the context, the forward layout,
+/// the training discount and the dataset's next-state marginal.
+struct FbStep<'a> {
+    core: &'a FbCore,
+    ctx: &'a Context<'a>,
+    heads: Heads,
+    gamma: f64,
+    rho: Vec<f64>,
+}
+
+impl FbStep<'_> {
+    /// The representation the networks give now.
+    fn snapshot(&self, nets: &Nets, loss: f64) -> FbRep {
+        let n_states = self.heads.n_states;
         let all: Vec<usize> = (0..n_states).collect();
-        let b = normalise_rows(&to_f64(&st.bnet.predict(onehot(&all, n_states).as_ref())));
         FbRep {
-            forward: st.fwd.clone(),
-            b,
-            rho: rho.to_vec(),
-            d: self.params.d,
-            gamma,
+            forward: ForwardNet::from_parts(nets.online[0].clone(), self.heads),
+            b: b_rows(&nets.online[1], &all, n_states),
+            rho: self.rho.clone(),
+            d: self.core.params.d,
+            gamma: self.gamma,
             final_loss: loss,
             checkpoints: Vec::new(),
         }
     }
 
-    /// Latents for `n` rows: the sphere, or `B(s)` of random dataset states for a `mix_ratio`
-    /// fraction.
-    fn latents(&self, st: &mut FbState, ctx: &Context, n: usize) -> Vec<Vec<f64>> {
-        let (d, n_states) = (self.params.d, ctx.data.n_states);
+    /// Latents for `n` rows: the sphere, or `B(s)` (online `bnet`) of random dataset states
+    /// for a `mix_ratio` fraction.
+    fn latents(&self, bnet: &Mlp<f32>, rng: &mut StdRng, n: usize) -> Vec<Vec<f64>> {
+        let (d, n_states) = (self.core.params.d, self.ctx.data.n_states);
         let mix: Vec<usize> = (0..n)
-            .filter(|_| st.rng.random::<f64>() < self.params.mix_ratio)
+            .filter(|_| rng.random::<f64>() < self.core.params.mix_ratio)
             .collect();
         let mut zs: Vec<Vec<f64>> = (0..n)
-            .map(|_| sphere_rejecting(&mut st.rng, d, (d as f64).sqrt()))
+            .map(|_| sphere_rejecting(rng, d, (d as f64).sqrt()))
             .collect();
         if !mix.is_empty() {
             let ms: Vec<usize> = mix
                 .iter()
-                .map(|_| ctx.data.sample_state(&mut st.rng))
+                .map(|_| self.ctx.data.sample_state(rng))
                 .collect();
-            let bm = normalise_rows(&to_f64(&st.bnet.predict(onehot(&ms, n_states).as_ref())));
+            let bm = b_rows(bnet, &ms, n_states);
             for (r, &i) in mix.iter().enumerate() {
                 zs[i] = (0..d).map(|t| bm[(r, t)]).collect();
             }
@@ -352,132 +365,93 @@ impl FbCore {
         zs
     }
 
-    /// One step on a batch of dataset transitions, one latent per row.
-    fn step_transitions(&self, st: &mut FbState, ctx: &Context, gamma: f64) -> Result<f64> {
-        let p = &self.params;
-        let (d, n_states) = (p.d, ctx.data.n_states);
-        let full = ctx.data.minibatch.is_none() && p.batch >= ctx.data.len();
-        let n = if full {
-            ctx.data.len()
-        } else {
-            ctx.data.minibatch.unwrap_or(p.batch)
-        };
-        let idx: Vec<usize> = if full {
-            (0..n).collect()
-        } else {
-            ctx.data.sample_indices(&mut st.rng, n)
-        };
-        let tr: Vec<_> = idx.iter().map(|&i| ctx.data.transitions[i]).collect();
-        let s: Vec<usize> = tr.iter().map(|t| t.s).collect();
-        let a: Vec<usize> = tr.iter().map(|t| t.a).collect();
-        let s2: Vec<usize> = tr.iter().map(|t| t.next).collect();
-        let zs = self.latents(st, ctx, n);
-        let fwd = &st.fwd;
+    /// One step on a batch of dataset transitions, one latent per row: the loss
+    /// ([`fb_loss_weighted`], plus the penalty when set) and the gradients at F's and B's
+    /// outputs.
+    fn transitions(
+        &self,
+        nets: &mut Nets,
+        rng: &mut StdRng,
+        batch: usize,
+    ) -> Result<(f64, Vec<Mat<f32>>)> {
+        let p = &self.core.params;
+        let (d, n_states, h) = (p.d, self.ctx.data.n_states, self.heads);
+        let tb = Batches::transitions(self.ctx.data, batch, rng);
+        let n = tb.idx.len();
+        let zs = self.latents(&nets.online[1], rng, n);
         // Targets: T = Fbar_{k*}(s'_i, a*_i, z_i)^T Bbar(s'_j).
-        let ft = st.f_target.predict(fwd.input(&s2, &zs).as_ref());
-        let bt = normalise_rows(&to_f64(
-            &st.b_target.predict(onehot(&s2, n_states).as_ref()),
-        ));
-        let greedy: Vec<(usize, usize)> = (0..n).map(|i| fwd.greedy(&ft, i, &zs[i])).collect();
+        let ft = nets.target[0].predict(h.input(&tb.next, &zs).as_ref());
+        let bt = b_rows(&nets.target[1], &tb.next, n_states);
+        let greedy: Vec<(usize, usize)> = (0..n).map(|i| h.greedy(&ft, i, &zs[i])).collect();
         let fstar = Mat::from_fn(n, d, |i, t| {
             let (a, k) = greedy[i];
-            ft[(i, fwd.col(k, a) + t)] as f64
+            ft[(i, h.col(k, a) + t)] as f64
         });
         let target = &fstar * bt.transpose();
-        let fo = st.fwd.net.forward(st.fwd.input(&s, &zs).as_ref());
+        let fo = nets.online[0].forward(h.input(&tb.s, &zs).as_ref());
         let f_rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
-            Mat::from_fn(n, d, |i, t| fo[(i, st.fwd.col(k, a[i]) + t)] as f64)
+            Mat::from_fn(n, d, |i, t| fo[(i, h.col(k, tb.a[i]) + t)] as f64)
         });
-        let by = to_f64(&st.bnet.forward(onehot(&s2, n_states).as_ref()));
+        let by = to_f64(&nets.online[1].forward(onehot(&tb.next, n_states).as_ref()));
         let bo = normalise_rows(&by);
         let (mut loss, dfs, db) = fb_loss_weighted(
             [&f_rows[0], &f_rows[1]],
             &bo,
             &target,
-            gamma,
-            1.0 - gamma,
+            self.gamma,
+            1.0 - self.gamma,
             p.ortho_coef,
-            full,
+            tb.full,
         );
-        if !loss.is_finite() {
-            return Err(Error::Failed("fb: loss is not finite".into()));
-        }
-        let mut gf = Mat::<f32>::zeros(n, st.fwd.net.output_dim());
+        let mut gf = Mat::<f32>::zeros(n, nets.online[0].output_dim());
         for k in 0..2 {
             for i in 0..n {
-                let c = st.fwd.col(k, a[i]);
+                let c = h.col(k, tb.a[i]);
                 for t in 0..d {
                     gf[(i, c + t)] = dfs[k][(i, t)] as f32;
                 }
             }
         }
-        if self.conservative > 0.0 {
-            loss += self.conservative * self.penalty(st, &fo, &zs, &a, &mut gf);
+        if let Some(pen) = &self.core.penalty {
+            loss += pen.add(h, &fo, &zs, &tb.a, &mut gf);
         }
-        self.apply(st, &gf, &by, &db);
-        Ok(loss)
+        Ok((loss, vec![gf, b_output_grad(&by, &db)]))
     }
 
     /// One state-major step: `K` latents, each over every free state and every action
     /// ([`sweep_loss`], averaged over the latents), plus the `rho`-weighted
     /// orthonormality loss of `B` over the free states ([`ortho_loss`]).
-    fn step_sweep(
+    fn sweep(
         &self,
-        st: &mut FbState,
-        ctx: &Context,
+        nets: &mut Nets,
+        rng: &mut StdRng,
         table: &StateTable,
-        gamma: f64,
-    ) -> Result<f64> {
-        let p = &self.params;
-        let (d, n_states, nf, k_lat) = (p.d, ctx.data.n_states, table.len(), p.sweep_latents);
-        let zs = self.latents(st, ctx, k_lat);
-        let (states, zrows) = sweep_rows(&table.free, &zs);
-        let input = st.fwd.input(&states, &zrows);
-        let ft = st.f_target.predict(input.as_ref());
-        let fo = st.fwd.net.forward(input.as_ref());
-        let bt = normalise_rows(&to_f64(
-            &st.b_target.predict(onehot(&table.free, n_states).as_ref()),
-        ));
-        let by = to_f64(&st.bnet.forward(onehot(&table.free, n_states).as_ref()));
+        k_lat: usize,
+    ) -> Result<(f64, Vec<Mat<f32>>)> {
+        let p = &self.core.params;
+        let (d, n_states, nf, h) = (p.d, self.ctx.data.n_states, table.len(), self.heads);
+        let zs = self.latents(&nets.online[1], rng, k_lat);
+        let input = h.sweep_input(&table.free, &zs);
+        let ft = nets.target[0].predict(input.as_ref());
+        let fo = nets.online[0].forward(input.as_ref());
+        let bt = b_rows(&nets.target[1], &table.free, n_states);
+        let by = to_f64(&nets.online[1].forward(onehot(&table.free, n_states).as_ref()));
         let bo = normalise_rows(&by);
         let rows = nf * N_ACTIONS;
-        let mut gf = Mat::<f32>::zeros(k_lat * nf, st.fwd.net.output_dim());
+        let mut gf = Mat::<f32>::zeros(k_lat * nf, nets.online[0].output_dim());
         let mut db = Mat::<f64>::zeros(nf, d);
         let mut loss = 0.0;
         let inv_k = 1.0 / k_lat as f64;
         for (k, z) in zs.iter().enumerate() {
-            let fwd = &st.fwd;
-            let greedy: Vec<(usize, usize)> =
-                (0..nf).map(|j| fwd.greedy(&ft, k * nf + j, z)).collect();
-            let fstar = Mat::from_fn(rows, d, |r, t| {
-                let j = table.next[r];
-                let (a, h) = greedy[j];
-                ft[(k * nf + j, fwd.col(h, a) + t)] as f64
-            });
-            let target = &fstar * bt.transpose();
-            let f_rows: [Mat<f64>; 2] = std::array::from_fn(|h| {
-                Mat::from_fn(rows, d, |r, t| {
-                    let (i, a) = (r / N_ACTIONS, r % N_ACTIONS);
-                    fo[(k * nf + i, fwd.col(h, a) + t)] as f64
-                })
-            });
-            let (l, dfs, dbk) = sweep_loss(
-                &[&f_rows[0], &f_rows[1]],
-                &bo,
-                &target,
-                &table.rho,
-                &table.next,
-                gamma,
-                1.0 - gamma,
-            );
+            let (l, dfs, dbk) = self.sweep_latent(table, (&ft, &fo), (&bt, &bo), k, z);
             loss += inv_k * l;
             db += inv_k * dbk;
-            for h in 0..2 {
+            for hd in 0..2 {
                 for r in 0..rows {
                     let (i, a) = (r / N_ACTIONS, r % N_ACTIONS);
-                    let c = fwd.col(h, a);
+                    let c = h.col(hd, a);
                     for t in 0..d {
-                        gf[(k * nf + i, c + t)] = (inv_k * dfs[h][(r, t)]) as f32;
+                        gf[(k * nf + i, c + t)] = (inv_k * dfs[hd][(r, t)]) as f32;
                     }
                 }
             }
@@ -487,58 +461,42 @@ impl FbCore {
             loss += lo;
             db += dbo;
         }
-        if !loss.is_finite() {
-            return Err(Error::Failed("fb: loss is not finite".into()));
-        }
-        self.apply(st, &gf, &by, &db);
-        Ok(loss)
+        Ok((loss, vec![gf, b_output_grad(&by, &db)]))
     }
 
-    /// The value-conservative penalty ([`value_conservative_penalty`]) of the online outputs
-    /// `fo` (every action column of both heads, one latent per row), its gradient times
-    /// `self.conservative` added into `gf`; returns the penalty.
-    fn penalty(
+    /// The sweep loss of latent `k` (`z`): its greedy target from the target outputs `ft` and
+    /// target `bt`, the online heads' rows of `fo` against the normalised online `bo`.
+    fn sweep_latent(
         &self,
-        st: &FbState,
-        fo: &Mat<f32>,
-        zs: &[Vec<f64>],
-        a: &[usize],
-        gf: &mut Mat<f32>,
-    ) -> f64 {
-        let (n, d) = (zs.len(), self.params.d);
-        let q: Vec<Mat<f64>> = (0..2)
-            .map(|k| {
-                Mat::from_fn(n, N_ACTIONS, |i, act| {
-                    let c = st.fwd.col(k, act);
-                    (0..d).map(|t| fo[(i, c + t)] as f64 * zs[i][t]).sum()
-                })
+        table: &StateTable,
+        (ft, fo): (&Mat<f32>, &Mat<f32>),
+        (bt, bo): (&Mat<f64>, &Mat<f64>),
+        k: usize,
+        z: &[f64],
+    ) -> (f64, Vec<Mat<f64>>, Mat<f64>) {
+        let (d, nf, h) = (self.core.params.d, table.len(), self.heads);
+        let rows = nf * N_ACTIONS;
+        let greedy: Vec<(usize, usize)> = (0..nf).map(|j| h.greedy(ft, k * nf + j, z)).collect();
+        let fstar = Mat::from_fn(rows, d, |r, t| {
+            let j = table.next[r];
+            let (a, hd) = greedy[j];
+            ft[(k * nf + j, h.col(hd, a) + t)] as f64
+        });
+        let target = &fstar * bt.transpose();
+        let f_rows: [Mat<f64>; 2] = std::array::from_fn(|hd| {
+            Mat::from_fn(rows, d, |r, t| {
+                let (i, a) = (r / N_ACTIONS, r % N_ACTIONS);
+                fo[(k * nf + i, h.col(hd, a) + t)] as f64
             })
-            .collect();
-        let (pen, dq) = value_conservative_penalty(&q, a);
-        for (k, g) in dq.iter().enumerate() {
-            for i in 0..n {
-                for act in 0..N_ACTIONS {
-                    let c = st.fwd.col(k, act);
-                    let w = self.conservative * g[(i, act)];
-                    for t in 0..d {
-                        gf[(i, c + t)] += (w * zs[i][t]) as f32;
-                    }
-                }
-            }
-        }
-        pen
-    }
-
-    /// Backward through both networks (`gf`: gradient at F's output rows; `db`: at the
-    /// normalised `B` rows, whose pre-normalisation outputs are `by`) and one Adam step each.
-    fn apply(&self, st: &mut FbState, gf: &Mat<f32>, by: &Mat<f64>, db: &Mat<f64>) {
-        let gy = normalise_rows_backward(by, db);
-        let gy32 = Mat::from_fn(gy.nrows(), gy.ncols(), |i, t| gy[(i, t)] as f32);
-        st.fwd.net.zero_grad();
-        st.fwd.net.backward_params(gf.as_ref());
-        st.opt_f.step(&mut st.fwd.net);
-        st.bnet.zero_grad();
-        st.bnet.backward_params(gy32.as_ref());
-        st.opt_b.step(&mut st.bnet);
+        });
+        sweep_loss(
+            &[&f_rows[0], &f_rows[1]],
+            bo,
+            &target,
+            &table.rho,
+            &table.next,
+            self.gamma,
+            1.0 - self.gamma,
+        )
     }
 }

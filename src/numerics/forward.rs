@@ -1,6 +1,7 @@
 //! The latent-conditioned TD machinery shared by FB (`learn::fb`) and the successor-feature
 //! phase (`infer::sf`), written once below both: the two-headed forward network
-//! [`ForwardNet`] `F(s, z)` (or `psi(s, z)`) with its "ntanh" input block [`ln_tanh_mlp`],
+//! [`ForwardNet`] `F(s, z)` (or `psi(s, z)`, its layout [`Heads`]) with its "ntanh" input
+//! block [`ln_tanh_mlp`], FB's backward network [`backward_net`],
 //! the rescaling of latents to the sphere of radius `sqrt(d)` ([`to_sphere`]), the input rows
 //! of a state-major sweep ([`sweep_rows`]), the cosine learning-rate schedule
 //! ([`scheduled_lr`]), the learning-curve snapshot steps ([`curve_steps`]) and the checks of
@@ -22,14 +23,16 @@ pub struct ForwardNet {
     pub d: usize,
 }
 
-impl ForwardNet {
-    pub fn new(n_states: usize, d: usize, hidden: usize, layers: usize, seed: u64) -> Self {
-        ForwardNet {
-            net: ln_tanh_mlp(n_states + d, hidden, layers, 2 * N_ACTIONS * d, seed),
-            n_states,
-            d,
-        }
-    }
+/// The input and output layout of a [`ForwardNet`] without its parameters (what a TD step
+/// needs while the trainer holds the network): `n_states` one-hot cells, latents of
+/// dimension `d`, output columns `(k * A + a) * d + t` for head `k`, action `a`.
+#[derive(Clone, Copy, Debug)]
+pub struct Heads {
+    pub n_states: usize,
+    pub d: usize,
+}
+
+impl Heads {
     /// Input rows `[onehot(s_i), z_i / sqrt(d)]` (latents on the sphere of radius `sqrt(d)`
     /// enter with unit norm, the scale of the one-hot part).
     pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
@@ -46,11 +49,6 @@ impl ForwardNet {
     /// Column offset of head `k`, action `a` in the output.
     pub fn col(&self, k: usize, a: usize) -> usize {
         (k * N_ACTIONS + a) * self.d
-    }
-    /// `F_k(s, a, z)` from an output row.
-    pub fn vec_of(&self, out: &Mat<f32>, i: usize, k: usize, a: usize) -> Vec<f64> {
-        let c = self.col(k, a);
-        (0..self.d).map(|t| out[(i, c + t)] as f64).collect()
     }
     /// `argmax_a min_k F_k(s, a, z)^T z` for output row `i` and its `z`; returns the action and
     /// the head attaining the min there.
@@ -71,6 +69,49 @@ impl ForwardNet {
             }
         }
         (best.0, best.1)
+    }
+    /// The rows `k * |cells| + i` of a state-major sweep (latent `k` times every cell of
+    /// `cells`, [`sweep_rows`]) as network input.
+    pub fn sweep_input(&self, cells: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
+        let (states, zrows) = sweep_rows(cells, zs);
+        self.input(&states, &zrows)
+    }
+}
+
+impl ForwardNet {
+    pub fn new(n_states: usize, d: usize, hidden: usize, layers: usize, seed: u64) -> Self {
+        ForwardNet {
+            net: ln_tanh_mlp(n_states + d, hidden, layers, 2 * N_ACTIONS * d, seed),
+            n_states,
+            d,
+        }
+    }
+    /// The network `net` with the layout `heads`.
+    pub fn from_parts(net: Mlp<f32>, heads: Heads) -> Self {
+        ForwardNet {
+            net,
+            n_states: heads.n_states,
+            d: heads.d,
+        }
+    }
+    /// The layout ([`Heads`]).
+    pub fn heads(&self) -> Heads {
+        Heads {
+            n_states: self.n_states,
+            d: self.d,
+        }
+    }
+    /// [`Heads::input`].
+    pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
+        self.heads().input(states, zs)
+    }
+    /// [`Heads::col`].
+    pub fn col(&self, k: usize, a: usize) -> usize {
+        self.heads().col(k, a)
+    }
+    /// [`Heads::greedy`].
+    pub fn greedy(&self, out: &Mat<f32>, i: usize, z: &[f64]) -> (usize, usize) {
+        self.heads().greedy(out, i, z)
     }
     /// The network's output for latent `z` at every state (one row per state).
     fn outputs(&self, z: &[f64]) -> Mat<f32> {
@@ -136,6 +177,22 @@ pub fn ln_tanh_mlp(input: usize, hidden: usize, layers: usize, out: usize, seed:
     let n = net.num_params();
     net.params_mut()[n - (hidden * out + out)..].fill(0.0);
     net
+}
+
+/// FB's backward network `B(s)` (FB and one-step FB): an MLP over `onehot(s)` with `layers`
+/// ReLU layers of width `hidden` and `d` outputs (normalised by the caller,
+/// [`crate::numerics::measure_loss::normalise_rows`]).
+pub fn backward_net(
+    n_states: usize,
+    hidden: usize,
+    layers: usize,
+    d: usize,
+    seed: u64,
+) -> Mlp<f32> {
+    let mut sizes = vec![n_states];
+    sizes.extend(std::iter::repeat_n(hidden, layers));
+    sizes.push(d);
+    crate::nn::MlpBuilder::new(&sizes).build(seed)
 }
 
 /// Rescales `z` to norm `sqrt(d)` (zero stays zero).

@@ -1,8 +1,11 @@
 //! The successor-measure TD losses shared by the forward-backward families (`learn::fb`,
 //! `learn::one_step_fb`): the state-major sweep loss over a full-coverage table, the
 //! `rho`-weighted orthonormality loss of `B`, and the `sqrt(d)` row normalisation of `B` with
-//! its backward. Gradients are hand-written and gradchecked in `tests/fb_sf.rs`.
+//! its backward (and their use on FB's backward network: [`b_rows`], [`b_output_grad`]).
+//! Gradients are hand-written and gradchecked in `tests/fb_sf.rs`.
 
+use crate::nn::Mlp;
+use crate::numerics::cells::{onehot, to_f64};
 use faer::Mat;
 
 /// `sqrt(d) y / ||y||` per row, and its backward `dL/dy` from `dL/db`.
@@ -38,6 +41,19 @@ pub fn normalise_rows_backward(y: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
         }
     }
     out
+}
+
+/// The normalised `B` rows of `cells`: [`normalise_rows`] of the network's output at their
+/// one-hot inputs (`n_states` cells).
+pub fn b_rows(net: &Mlp<f32>, cells: &[usize], n_states: usize) -> Mat<f64> {
+    normalise_rows(&to_f64(&net.predict(onehot(cells, n_states).as_ref())))
+}
+
+/// The gradient at the backward network's raw outputs `by` from the gradient `db` at their
+/// normalised rows ([`normalise_rows_backward`]), as the network's `f32`.
+pub fn b_output_grad(by: &Mat<f64>, db: &Mat<f64>) -> Mat<f32> {
+    let gy = normalise_rows_backward(by, db);
+    Mat::from_fn(gy.nrows(), gy.ncols(), |i, t| gy[(i, t)] as f32)
 }
 
 /// The measure TD loss of one policy over every `(s, a)` row of a full-coverage table
