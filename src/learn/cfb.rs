@@ -46,7 +46,7 @@ use crate::contract::{Context, Learner, Representation};
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::numerics::fb_core::{FbCore, FbParams, FbPenalty};
-use crate::numerics::forward::{Heads, curve_steps};
+use crate::numerics::forward::Heads;
 use crate::numerics::measure_loss::value_conservative_penalty;
 use faer::Mat;
 use std::sync::Arc;
@@ -148,13 +148,6 @@ impl crate::profile::FromParams for Cfb {
 
 impl Learner for Cfb {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
-        let mut snapshots = Vec::new();
-        let mut rep = self
-            .core
-            .fit(ctx, &curve_steps(self.core.params.steps), &mut |s, r| {
-                snapshots.push((s, r.clone()))
-            })?;
-        rep.checkpoints = snapshots;
-        Ok(Box::new(rep))
+        Ok(Box::new(self.core.fit_with_curve(ctx)?))
     }
 }

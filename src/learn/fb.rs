@@ -108,22 +108,27 @@ use crate::contract::{
     Context, LatentPolicies, Learner, NativeInference, Representation, StateFeatures,
 };
 use crate::error::Result;
-use crate::numerics::forward::{curve_steps, to_sphere};
+use crate::numerics::forward::to_sphere;
 use crate::policy::Policy;
 use crate::tasks::Task;
 use faer::Mat;
 
-/// The FB learner.
+/// The FB learner: FB's trainer without a penalty.
 #[derive(Clone, Debug)]
 pub struct FbLearner {
-    params: FbParams,
+    core: FbCore,
 }
 
 impl crate::profile::FromParams for FbLearner {
     type Params = FbParams;
     fn new(params: FbParams) -> Result<Self> {
         params.validate()?;
-        Ok(FbLearner { params })
+        Ok(FbLearner {
+            core: FbCore {
+                params,
+                penalty: None,
+            },
+        })
     }
 }
 
@@ -132,30 +137,20 @@ pub use crate::numerics::fb_core::{
 };
 
 impl FbLearner {
-    /// Trains FB and returns the concrete representation; `on_checkpoint(step, rep)` sees a
-    /// snapshot after each step listed in `checkpoints` (learning curves).
+    /// [`FbCore::fit`]: training with snapshots at the steps `checkpoints`.
     pub fn fit(
         &self,
         ctx: &Context,
         checkpoints: &[usize],
         on_checkpoint: &mut dyn FnMut(usize, &FbRep),
     ) -> Result<FbRep> {
-        FbCore {
-            params: self.params.clone(),
-            penalty: None,
-        }
-        .fit(ctx, checkpoints, on_checkpoint)
+        self.core.fit(ctx, checkpoints, on_checkpoint)
     }
 }
 
 impl Learner for FbLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
-        let mut snapshots = Vec::new();
-        let mut rep = self.fit(ctx, &curve_steps(self.params.steps), &mut |step, rep| {
-            snapshots.push((step, rep.clone()))
-        })?;
-        rep.checkpoints = snapshots;
-        Ok(Box::new(rep))
+        Ok(Box::new(self.core.fit_with_curve(ctx)?))
     }
 }
 

@@ -529,17 +529,7 @@ pub fn code_blind_table(
             p[(s, next_col[s * N_ACTIONS + a])] += 1.0 / k;
         }
     }
-    let sys = Mat::from_fn(nf, nf, |i, j| {
-        (if i == j { 1.0 } else { 0.0 }) - gamma * p[(i, j)]
-    });
-    let inv = sys
-        .partial_piv_lu()
-        .solve(Mat::<f64>::identity(nf, nf).as_ref());
-    if !(0..nf).all(|i| (0..nf).all(|j| inv[(i, j)].is_finite())) {
-        return Err(Error::Failed(
-            "psm: the code-averaged policy's measure is singular".into(),
-        ));
-    }
+    let inv = resolvent(&p, gamma, "the code-averaged policy's measure")?;
     let mut y = vec![0.0; next_col.len() * nf];
     for (i, &c) in next_col.iter().enumerate() {
         for j in 0..nf {
@@ -547,6 +537,22 @@ pub fn code_blind_table(
         }
     }
     Ok(y)
+}
+
+/// `(I - gamma P)^{-1}` of a state-to-state table `P`; fails ("psm: <what> is singular") when
+/// an entry is not finite.
+fn resolvent(p: &Mat<f64>, gamma: f64, what: &str) -> Result<Mat<f64>> {
+    let nf = p.nrows();
+    let sys = Mat::from_fn(nf, nf, |i, j| {
+        (if i == j { 1.0 } else { 0.0 }) - gamma * p[(i, j)]
+    });
+    let inv = sys
+        .partial_piv_lu()
+        .solve(Mat::<f64>::identity(nf, nf).as_ref());
+    if !(0..nf).all(|i| (0..nf).all(|j| inv[(i, j)].is_finite())) {
+        return Err(Error::Failed(format!("psm: {what} is singular")));
+    }
+    Ok(inv)
 }
 
 /// `pi_z(s)` restricted to the seen actions `seen` of `s` (ascending): the
@@ -647,17 +653,7 @@ impl CountedModel {
     /// [(I - gamma P)^{-1}](s', j)` (0 on unseen pairs and on columns with `rho(j) = 0`).
     fn table(&self, p: &Mat<f64>, gamma: f64) -> Result<Vec<f64>> {
         let nf = self.free.len();
-        let sys = Mat::from_fn(nf, nf, |i, j| {
-            (if i == j { 1.0 } else { 0.0 }) - gamma * p[(i, j)]
-        });
-        let inv = sys
-            .partial_piv_lu()
-            .solve(Mat::<f64>::identity(nf, nf).as_ref());
-        if !(0..nf).all(|i| (0..nf).all(|j| inv[(i, j)].is_finite())) {
-            return Err(Error::Failed(
-                "psm: a policy's measure on the dataset's model is singular".into(),
-            ));
-        }
+        let inv = resolvent(p, gamma, "a policy's measure on the dataset's model")?;
         let mut y = vec![0.0; nf * N_ACTIONS * nf];
         for (r, succ) in self.p.iter().enumerate() {
             for &(t, q) in succ {
@@ -1002,6 +998,84 @@ pub fn curve_codebook_sizes(codes: usize, d: usize) -> Vec<usize> {
     v
 }
 
+/// The inference program's rows after the exact presolve: in the ball `||w|| <= R` the row
+/// `phi_r w + b_r + eps_r >= 0` holds for every `w` when `R ||phi_r|| <= b_r + eps_r`
+/// (Cauchy-Schwarz; in particular for `phi_r = 0`, entries no code reaches), and only the
+/// others are kept. Without codes (an assembled basis) the ball is unbounded and every
+/// non-zero row is kept.
+fn presolve_rows(
+    phi: &Mat<f64>,
+    b: &[f64],
+    row_slack: &[f64],
+    radius: f64,
+    n_codes: usize,
+) -> Vec<usize> {
+    let d = phi.ncols();
+    (0..phi.nrows())
+        .filter(|&r| {
+            let norm = (0..d).map(|c| phi[(r, c)].powi(2)).sum::<f64>().sqrt();
+            norm > 0.0 && (n_codes == 0 || radius * norm > b[r] + row_slack[r])
+        })
+        .collect()
+}
+
+/// Classes of duplicate program rows: an entry `M(s, a, s+)` of a fitted table depends on
+/// `(s, a)` only through the next state `s'`, so every `(s', s+)` appears once per `(s, a)`
+/// leading to `s'` (5 times on the four-room: stay, and each side's neighbour moving in or
+/// `s'` bumping into a wall). Keyed on values rounded to `1e-9` (a key only steers row
+/// selection).
+fn duplicate_classes(
+    lp_rows: &[usize],
+    lp_g: &Mat<f64>,
+    b: &[f64],
+    row_slack: &[f64],
+) -> Vec<usize> {
+    let d = lp_g.ncols();
+    let mut ids = std::collections::HashMap::new();
+    lp_rows
+        .iter()
+        .enumerate()
+        .map(|(i, &r)| {
+            let mut key: Vec<i64> = (0..d)
+                .map(|c| (lp_g[(i, c)] * 1e9).round() as i64)
+                .collect();
+            key.push(((b[r] + row_slack[r]) * 1e9).round() as i64);
+            let next = ids.len();
+            *ids.entry(key).or_insert(next)
+        })
+        .collect()
+}
+
+/// State features: the top-`d` left singular vectors (scaled) of the per-`s+` table whose row
+/// `s+` lists `phi(., ., s+)` and `b(., ., s+)`; zero rows off `free`.
+fn state_features_of(
+    free: &[usize],
+    n_states: usize,
+    phi: &Mat<f64>,
+    b: &[f64],
+) -> Result<Mat<f64>> {
+    let (nf, d) = (free.len(), phi.ncols());
+    let n_rows = phi.nrows() / nf;
+    let width = n_rows * (d + 1);
+    let x = Mat::from_fn(nf, width, |j, col| {
+        let (row, c) = (col / (d + 1), col % (d + 1));
+        let idx = row * nf + j;
+        if c < d { phi[(idx, c)] } else { b[idx] }
+    });
+    let svd = x
+        .thin_svd()
+        .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
+    let sv = svd.S().column_vector();
+    let kf = d.min(nf);
+    let mut state_features = Mat::zeros(n_states, d);
+    for (j, &s) in free.iter().enumerate() {
+        for c in 0..kf {
+            state_features[(s, c)] = svd.U()[(j, c)] * sv[c];
+        }
+    }
+    Ok(state_features)
+}
+
 impl PsmRep {
     /// The representation of a fitted affine family `M_w = phi w + b` (tables over free
     /// `(s, a)` rows and free `s+` columns, in the loss's units) with code weights `w` (`K x d`,
@@ -1019,8 +1093,7 @@ impl PsmRep {
         codes: Vec<u64>,
         final_loss: f64,
     ) -> Result<PsmRep> {
-        let (nf, d, n_par, n_codes) = (free.len(), phi.ncols(), phi.nrows(), w.nrows());
-        let n_rows = n_par / nf;
+        let (d, n_par, n_codes) = (phi.ncols(), phi.nrows(), w.nrows());
         let mfin = &phi * w.transpose();
         // The codes' own largest violation of M >= 0 (rank-d reconstruction error; a
         // diagnostic) and the per-entry slack that keeps w = 0 feasible.
@@ -1035,54 +1108,10 @@ impl PsmRep {
         let radius = (0..n_codes)
             .map(|z| (0..d).map(|c| w[(z, c)] * w[(z, c)]).sum::<f64>().sqrt())
             .fold(0.0, f64::max);
-        // Exact presolve: in the ball ||w|| <= R the row phi_r w + b_r + eps_r >= 0 holds for
-        // every w when R ||phi_r|| <= b_r + eps_r (Cauchy-Schwarz; in particular for phi_r = 0,
-        // entries no code reaches); the inference program keeps only the others. Without
-        // codes (an assembled basis) the ball is unbounded and every non-zero row is kept.
-        let lp_rows: Vec<usize> = (0..n_par)
-            .filter(|&r| {
-                let norm = (0..d).map(|c| phi[(r, c)].powi(2)).sum::<f64>().sqrt();
-                norm > 0.0 && (n_codes == 0 || radius * norm > b[r] + row_slack[r])
-            })
-            .collect();
+        let lp_rows = presolve_rows(&phi, &b, &row_slack, radius, n_codes);
         let lp_g = Mat::from_fn(lp_rows.len(), d, |i, c| phi[(lp_rows[i], c)]);
-        // Duplicate rows: an entry M(s, a, s+) of a fitted table depends on (s, a) only
-        // through the next state s', so every (s', s+) appears once per (s, a) leading to s'
-        // (5 times on the four-room: stay, and each side's neighbour moving in or s' bumping
-        // into a wall). Keyed on values rounded to 1e-9 (a key only steers row selection).
-        let lp_class: Vec<usize> = {
-            let mut ids = std::collections::HashMap::new();
-            lp_rows
-                .iter()
-                .enumerate()
-                .map(|(i, &r)| {
-                    let mut key: Vec<i64> = (0..d)
-                        .map(|c| (lp_g[(i, c)] * 1e9).round() as i64)
-                        .collect();
-                    key.push(((b[r] + row_slack[r]) * 1e9).round() as i64);
-                    let next = ids.len();
-                    *ids.entry(key).or_insert(next)
-                })
-                .collect()
-        };
-        // State features: top-d left singular vectors of the per-s+ table.
-        let width = n_rows * (d + 1);
-        let x = Mat::from_fn(nf, width, |j, col| {
-            let (row, c) = (col / (d + 1), col % (d + 1));
-            let idx = row * nf + j;
-            if c < d { phi[(idx, c)] } else { b[idx] }
-        });
-        let svd = x
-            .thin_svd()
-            .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
-        let sv = svd.S().column_vector();
-        let kf = d.min(nf);
-        let mut state_features = Mat::zeros(n_states, d);
-        for (j, &s) in free.iter().enumerate() {
-            for c in 0..kf {
-                state_features[(s, c)] = svd.U()[(j, c)] * sv[c];
-            }
-        }
+        let lp_class = duplicate_classes(&lp_rows, &lp_g, &b, &row_slack);
+        let state_features = state_features_of(&free, n_states, &phi, &b)?;
         Ok(PsmRep {
             free,
             phi,

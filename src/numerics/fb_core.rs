@@ -11,7 +11,9 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Mlp;
 use crate::numerics::cells::{onehot, to_f64};
-use crate::numerics::forward::{ForwardNet, Heads, backward_net, check_lr, check_train_gamma};
+use crate::numerics::forward::{
+    ForwardNet, Heads, backward_net, check_lr, check_train_gamma, curve_steps,
+};
 use crate::numerics::measure_loss::{
     b_output_grad, b_rows, normalise_rows, ortho_loss, sweep_loss,
 };
@@ -313,6 +315,17 @@ impl FbCore {
             |s, nets, loss| on_checkpoint(s, &step.snapshot(nets, loss)),
         )?;
         Ok(step.snapshot(&nets, last))
+    }
+
+    /// [`FbCore::fit`] with the learning-curve snapshots ([`curve_steps`]) kept in the
+    /// representation's `checkpoints`.
+    pub fn fit_with_curve(&self, ctx: &Context) -> Result<FbRep> {
+        let mut snapshots = Vec::new();
+        let mut rep = self.fit(ctx, &curve_steps(self.params.steps), &mut |s, r| {
+            snapshots.push((s, r.clone()))
+        })?;
+        rep.checkpoints = snapshots;
+        Ok(rep)
     }
 }
 

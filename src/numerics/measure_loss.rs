@@ -8,16 +8,21 @@ use crate::nn::Mlp;
 use crate::numerics::cells::{onehot, to_f64};
 use faer::Mat;
 
+/// `max(||y_i||, 1e-12)`, the norm [`normalise_rows`] divides row `i` by.
+fn row_norm(y: &Mat<f64>, i: usize) -> f64 {
+    (0..y.ncols())
+        .map(|t| y[(i, t)] * y[(i, t)])
+        .sum::<f64>()
+        .sqrt()
+        .max(1e-12)
+}
+
 /// `sqrt(d) y / ||y||` per row, and its backward `dL/dy` from `dL/db`.
 pub fn normalise_rows(y: &Mat<f64>) -> Mat<f64> {
     let d = y.ncols();
     let mut b = y.clone();
     for i in 0..y.nrows() {
-        let n = (0..d)
-            .map(|t| y[(i, t)] * y[(i, t)])
-            .sum::<f64>()
-            .sqrt()
-            .max(1e-12);
+        let n = row_norm(y, i);
         for t in 0..d {
             b[(i, t)] = (d as f64).sqrt() * y[(i, t)] / n;
         }
@@ -30,11 +35,7 @@ pub fn normalise_rows_backward(y: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
     let d = y.ncols();
     let mut out = g.clone();
     for i in 0..y.nrows() {
-        let n = (0..d)
-            .map(|t| y[(i, t)] * y[(i, t)])
-            .sum::<f64>()
-            .sqrt()
-            .max(1e-12);
+        let n = row_norm(y, i);
         let dot: f64 = (0..d).map(|t| y[(i, t)] / n * g[(i, t)]).sum();
         for t in 0..d {
             out[(i, t)] = (d as f64).sqrt() / n * (g[(i, t)] - y[(i, t)] / n * dot);
