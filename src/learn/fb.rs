@@ -18,14 +18,18 @@
 //! the head attaining the min there),
 //!
 //! `L_fb = 0.5 sum_k mean_{(i,j)} (M_k[i,j] - gamma T[i,j])^2 - (1 - gamma) sum_k mean_i M_k[i,i]`,
-//! `L_ortho = mean_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef`, default 0.01; with
-//! `||B_i||^2 = d` fixed, its diagonal part is a constant).
+//! `L_ortho = w sum_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef`, default
+//! 0.01; with `||B_i||^2 = d` fixed, its diagonal part is a constant),
+//! `L = L_fb + ortho_coef L_ortho`.
 //!
 //! `mean_{(i,j)}` is over `i != j` for a sampled batch (as the reference) and over all pairs
 //! when the batch is the whole dataset (`batch >= |D|`: full batch, every transition once; the
-//! `j != i` pairs would then see `s+ = s'_i` 4 times instead of 5 and overshoot `M` by 5/4).
+//! `j != i` pairs would then see `s+ = s'_i` 4 times instead of 5 and overshoot `M` by 5/4);
+//! `w` is the same pair weight, `1 / (n (n - 1))` for a sampled batch (`L_ortho`'s first term
+//! a mean over `i != j`) and `1 / n^2` in full batch.
 //! `z_i`: uniform on the sphere of radius `sqrt(d)`, except a fraction `mix_ratio` of the
-//! batch uses `B(s)` of random dataset states (renormalised). Adam, Polyak targets (`tau`).
+//! batch uses `B(s)` of random dataset states (renormalised). Adam, Polyak targets (`tau`),
+//! on the shared TD trainer ([`crate::numerics::td`]).
 //! Hand-written gradients of `L_fb + L_ortho` and of the normalisation are gradchecked in
 //! `tests/fb_sf.rs` (and `tests/sm_families.rs` for the unweighted reference form
 //! [`fb_loss`]).
@@ -135,18 +139,6 @@ impl crate::profile::FromParams for FbLearner {
 pub use crate::numerics::fb_core::{
     FbCore, FbParams, FbRep, fb_loss, fb_loss_weighted, next_state_marginal,
 };
-
-impl FbLearner {
-    /// [`FbCore::fit`]: training with snapshots at the steps `checkpoints`.
-    pub fn fit(
-        &self,
-        ctx: &Context,
-        checkpoints: &[usize],
-        on_checkpoint: &mut dyn FnMut(usize, &FbRep),
-    ) -> Result<FbRep> {
-        self.core.fit(ctx, checkpoints, on_checkpoint)
-    }
-}
 
 impl Learner for FbLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {

@@ -31,12 +31,13 @@
 //!    directions, `w(z)` whitened code coordinates
 //!    (`mean_z w w^T = I`, so `mean_z ||w(z)||^2 = d`).
 //!
-//! With `K <= d` (`K <= d + 1` when centred at the mean) this is exact: every code's measure is reproduced (tested: error
-//! < 1e-6) and the gradient of the loss at the tables vanishes (tested). With `K > d + 1` it is
-//! the best rank-`d` fit (quick `K = 128`: mean codebook error 0.47; default `K = 512`: 0.62).
-//! `steps > 0` adds full-batch Adam steps on [`psm_loss`] with Polyak targets (`tau`) from
-//! there (default 0: the targets of step 1 are already the loss's fixed point per code).
-//! Its training cost per seed is in each run's `cost.csv`.
+//! With `K <= d` (`K <= d + 1` when centred at the mean) this is exact: every code's measure
+//! is reproduced (tested: error < 1e-6) and the gradient of the loss at the tables vanishes
+//! (tested). With `K > d + 1` it is the best rank-`d` fit (quick `K = 128`: mean codebook
+//! error 0.47; default `K = 512`: 0.62). `steps > 0` adds full-batch Adam steps on
+//! [`psm_loss`] with Polyak target tables (`tau`; the shared TD trainer over tables,
+//! [`crate::numerics::td::Tables`]) from there (default 0: the targets of step 1 are already
+//! the loss's fixed point per code). Its training cost per seed is in each run's `cost.csv`.
 //!
 //! Why not Adam from a random start: targets that move by `tau` per step perform about
 //! `tau * steps` Bellman backups (20 at `tau = 0.01` and 2000 steps) against a horizon of
