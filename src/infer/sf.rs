@@ -86,11 +86,9 @@ use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Mlp;
-use crate::numerics::forward::{
-    ForwardNet, Heads, check_lr, check_train_gamma, curve_steps, to_sphere,
-};
+use crate::numerics::forward::{ForwardNet, Heads, check_lr, check_train_gamma, to_sphere};
 use crate::numerics::linalg::pinv_solve;
-use crate::numerics::td::{Batches, Nets, TdConfig, train};
+use crate::numerics::td::{Batches, Nets, TdConfig, curve_steps, train};
 use crate::policy::Policy;
 use crate::rng::{rng, sphere_rejecting};
 use crate::tasks::Task;
@@ -226,7 +224,7 @@ pub struct SfPrepared {
     /// The discount the successor features were trained at.
     pub gamma: f64,
     next_states: Vec<usize>,
-    /// Snapshots during training ([`crate::numerics::forward::curve_steps`]), for learning curves.
+    /// Snapshots during training ([`crate::numerics::td::curve_steps`]), for learning curves.
     pub checkpoints: Vec<(usize, SfPrepared)>,
 }
 

@@ -86,13 +86,11 @@ use crate::error::{Error, Result};
 use crate::exact;
 use crate::numerics::cells::{onehot, to_f64};
 use crate::numerics::fb_core::next_state_marginal;
-use crate::numerics::forward::{
-    backward_net, check_lr, check_train_gamma, curve_steps, ln_tanh_mlp,
-};
+use crate::numerics::forward::{backward_net, check_lr, check_train_gamma, ln_tanh_mlp};
 use crate::numerics::measure_loss::{
     b_output_grad, b_rows, normalise_rows, ortho_loss, sweep_loss,
 };
-use crate::numerics::td::{Nets, TdConfig, train};
+use crate::numerics::td::{Nets, TdConfig, curve_steps, train};
 use crate::policy::{self, Policy};
 use crate::rng::rng;
 use crate::tasks::Task;

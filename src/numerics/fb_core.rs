@@ -11,13 +11,11 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Mlp;
 use crate::numerics::cells::{onehot, to_f64};
-use crate::numerics::forward::{
-    ForwardNet, Heads, backward_net, check_lr, check_train_gamma, curve_steps,
-};
+use crate::numerics::forward::{ForwardNet, Heads, backward_net, check_lr, check_train_gamma};
 use crate::numerics::measure_loss::{
     b_output_grad, b_rows, normalise_rows, ortho_loss, sweep_loss,
 };
-use crate::numerics::td::{Batches, Nets, TdConfig, train};
+use crate::numerics::td::{Batches, Nets, TdConfig, curve_steps, train};
 use crate::rng::{rng, sphere_rejecting};
 use faer::Mat;
 use rand::RngExt;

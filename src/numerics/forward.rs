@@ -1,12 +1,12 @@
 //! The latent-conditioned TD machinery shared by FB (`learn::fb`) and the successor-feature
 //! phase (`infer::sf`), written once below both: the two-headed forward network
 //! [`ForwardNet`] `F(s, z)` (or `psi(s, z)`, its layout [`Heads`]) with its "ntanh" input
-//! block [`ln_tanh_mlp`], FB's backward network [`backward_net`],
-//! the rescaling of latents to the sphere of radius `sqrt(d)` ([`to_sphere`]), the input rows
-//! of a state-major sweep ([`sweep_rows`]), the cosine learning-rate schedule
-//! ([`scheduled_lr`]), the learning-curve snapshot steps ([`curve_steps`]) and the checks of
-//! the parameters they share ([`check_lr`], [`check_train_gamma`]). Latent sampling lives in
-//! [`crate::rng`]. Nothing here imports a family or a phase.
+//! block [`ln_tanh_mlp`], FB's backward network [`backward_net`], the rescaling of latents to
+//! the sphere of radius `sqrt(d)` ([`to_sphere`]), the input rows of a state-major sweep
+//! ([`sweep_rows`]) and the checks of the parameters they share ([`check_lr`],
+//! [`check_train_gamma`]). Latent sampling lives in [`crate::rng`]; the training loop, its
+//! learning-rate schedule and snapshot steps in [`crate::numerics::td`]. Nothing here imports
+//! a family or a phase.
 
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
@@ -215,16 +215,6 @@ pub fn sweep_rows(free: &[usize], zs: &[Vec<f64>]) -> (Vec<usize>, Vec<Vec<f64>>
     (states, zrows)
 }
 
-/// The steps at which TD learners keep a snapshot for learning curves: ten, evenly spaced.
-pub fn curve_steps(steps: usize) -> Vec<usize> {
-    let mut v: Vec<usize> = (1..=10)
-        .map(|k| k * steps / 10)
-        .filter(|&s| s > 0)
-        .collect();
-    v.dedup();
-    v
-}
-
 /// Validates a learning rate and its optional cosine-decay end point.
 pub fn check_lr(family: &str, lr: f64, lr_final: Option<f64>) -> Result<()> {
     if !(lr > 0.0 && lr.is_finite()) {
@@ -247,16 +237,5 @@ pub fn check_train_gamma(family: &str, g: Option<f64>) -> Result<()> {
             format!("{g} must lie in (0, 1)"),
         )),
         _ => Ok(()),
-    }
-}
-
-/// The learning rate at `step` of `steps`: constant, or a cosine decay from `lr` to `lr_final`.
-pub fn scheduled_lr(lr: f64, lr_final: Option<f64>, step: usize, steps: usize) -> f64 {
-    match lr_final {
-        None => lr,
-        Some(f) => {
-            let x = step as f64 / steps.max(1) as f64;
-            f + 0.5 * (lr - f) * (1.0 + (std::f64::consts::PI * x).cos())
-        }
     }
 }

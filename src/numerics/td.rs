@@ -20,7 +20,8 @@
 //! 3. `L_t` must be finite, else training fails with `"<family>: loss is not finite"`;
 //! 4. for each network in order: `theta <- Adam(theta, dL_t/dtheta)` (backward from `g_t`);
 //! 5. for each network in order: `thetabar <- (1 - tau) thetabar + tau theta`;
-//! 6. when `t + 1` is listed in `checkpoints`: `on_checkpoint(t + 1, model, L_t)`.
+//! 6. when `t + 1` is listed in `checkpoints`: `on_checkpoint(t + 1, model, L_t)` (the
+//!    families' learning curves snapshot at [`curve_steps`], ten evenly spaced steps).
 //!
 //! It returns `L_{steps - 1}` (0 when `steps = 0`).
 //!
@@ -62,7 +63,6 @@
 use crate::data::{Dataset, StateTable};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, polyak};
-use crate::numerics::forward::scheduled_lr;
 use faer::Mat;
 use rand::rngs::StdRng;
 
@@ -283,6 +283,27 @@ impl TdModel for Tables {
             t.update(&self.params[r.clone()], |x, p| *x += tau * (p - *x));
         }
     }
+}
+
+/// The learning rate at `step` of `steps`: constant, or a cosine decay from `lr` to `lr_final`.
+pub fn scheduled_lr(lr: f64, lr_final: Option<f64>, step: usize, steps: usize) -> f64 {
+    match lr_final {
+        None => lr,
+        Some(f) => {
+            let x = step as f64 / steps.max(1) as f64;
+            f + 0.5 * (lr - f) * (1.0 + (std::f64::consts::PI * x).cos())
+        }
+    }
+}
+
+/// The steps at which TD learners keep a snapshot for learning curves: ten, evenly spaced.
+pub fn curve_steps(steps: usize) -> Vec<usize> {
+    let mut v: Vec<usize> = (1..=10)
+        .map(|k| k * steps / 10)
+        .filter(|&s| s > 0)
+        .collect();
+    v.dedup();
+    v
 }
 
 /// Where a step's rows come from.
