@@ -15,11 +15,22 @@
 //! with `(a*_i, k*_i) = argmax_a min_k Fbar_k(s'_i, a, z_i)^T z_i` (target networks),
 //!
 //! `L_fb = 0.5 sum_k mean_{(i,j)} (M_k[i,j] - gamma T[i,j])^2 - (1 - gamma) sum_k mean_i M_k[i,i]`,
-//! `L_ortho = mean_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef`).
+//! `L_ortho = w sum_{i != j} (B_i^T B_j)^2 - 2 mean_i B_i^T B_i` (weight `ortho_coef`, default
+//! 0.01; with `||B_i||^2 = d` fixed, its diagonal part is a constant),
+//! `L = L_fb + ortho_coef L_ortho`.
 //!
-//! `mean_{(i,j)}` is over `i != j` for a sampled batch and over all pairs when the batch is the
-//! whole dataset (`batch >= |D|`). `z_i` is uniform on the sphere of radius `sqrt(d)`, except a
-//! fraction `mix_ratio` that uses `B(s)` of random dataset states. Adam, Polyak targets (`tau`).
+//! `mean_{(i,j)}` is over `i != j` for a sampled batch (as the reference) and over all pairs
+//! when the batch is the whole dataset (`batch >= |D|`: full batch, every transition once; the
+//! `j != i` pairs would then see `s+ = s'_i` 4 times instead of 5 and overshoot `M` by 5/4);
+//! `w` is the same pair weight, `1 / (n (n - 1))` for a sampled batch (`L_ortho`'s first term
+//! a mean over `i != j`) and `1 / n^2` in full batch.
+//! `z_i`: uniform on the sphere of radius `sqrt(d)`, except a fraction `mix_ratio` of the
+//! batch uses `B(s)` of random dataset states (renormalised). Adam, Polyak targets (`tau`),
+//! on the shared TD trainer ([`crate::numerics::td`]).
+//! Hand-written gradients of `L_fb + L_ortho` and of the normalisation are gradchecked in
+//! `tests/fb_sf.rs` (and `tests/sm_families.rs` for the unweighted reference form
+//! [`fb_loss`]).
+//!
 //! With state-major sweeps (`sweep_latents = K`) each step draws `K` latents and supervises
 //! every free state and action with [`sweep_loss`] (the population form of the all-pairs
 //! estimator) and [`ortho_loss`]; this needs a state-complete dataset and the full-batch
@@ -64,21 +75,26 @@ use crate::contract::Inferred;
 use crate::contract::capabilities;
 use crate::contract::{Context, LatentPolicies, Learner, Prepared, Representation, StateFeatures};
 use crate::error::Result;
-use crate::numerics::forward::{curve_steps, to_sphere};
+use crate::numerics::forward::to_sphere;
 use crate::policy::Policy;
 use crate::tasks::Task;
 use faer::Mat;
 
-/// The FB learner.
+/// The FB learner: FB's trainer without a penalty.
 #[derive(Clone, Debug)]
 pub struct FbLearner {
-    params: FbParams,
+    core: FbCore,
 }
 
 impl crate::profile::FromParams for FbLearner {
     type Params = FbParams;
     fn from_checked(params: FbParams) -> Self {
-        FbLearner { params }
+        FbLearner {
+            core: FbCore {
+                params,
+                penalty: None,
+            },
+        }
     }
 }
 
@@ -86,31 +102,9 @@ pub use crate::numerics::fb_core::{
     FbCore, FbParams, FbRep, fb_loss, fb_loss_weighted, next_state_marginal,
 };
 
-impl FbLearner {
-    /// Trains FB and returns the concrete representation; `on_checkpoint(step, rep)` sees a
-    /// snapshot after each step listed in `checkpoints` (learning curves).
-    pub fn fit(
-        &self,
-        ctx: &Context,
-        checkpoints: &[usize],
-        on_checkpoint: &mut dyn FnMut(usize, &FbRep),
-    ) -> Result<FbRep> {
-        FbCore {
-            params: self.params.clone(),
-            conservative: 0.0,
-        }
-        .fit(ctx, checkpoints, on_checkpoint)
-    }
-}
-
 impl Learner for FbLearner {
     fn train(&self, ctx: &Context) -> Result<Box<dyn Representation>> {
-        let mut snapshots = Vec::new();
-        let mut rep = self.fit(ctx, &curve_steps(self.params.steps), &mut |step, rep| {
-            snapshots.push((step, rep.clone()))
-        })?;
-        rep.checkpoints = snapshots;
-        Ok(Box::new(rep))
+        Ok(Box::new(self.core.fit_with_curve(ctx)?))
     }
 }
 

@@ -1,20 +1,28 @@
 //! The successor-measure TD losses shared by the forward-backward families (`learn::fb`,
 //! `learn::one_step_fb`): the state-major sweep loss over a full-coverage table, the
 //! `rho`-weighted orthonormality loss of `B`, and the `sqrt(d)` row normalisation of `B` with
-//! its backward. Gradients are hand-written and gradchecked in `tests/fb_sf.rs`.
+//! its backward (and their use on FB's backward network: [`b_rows`], [`b_output_grad`]).
+//! Gradients are hand-written and gradchecked in `tests/fb_sf.rs`.
 
+use crate::nn::Mlp;
+use crate::numerics::cells::{onehot, to_f64};
 use faer::Mat;
+
+/// `max(||y_i||, 1e-12)`, the norm [`normalise_rows`] divides row `i` by.
+fn row_norm(y: &Mat<f64>, i: usize) -> f64 {
+    (0..y.ncols())
+        .map(|t| y[(i, t)] * y[(i, t)])
+        .sum::<f64>()
+        .sqrt()
+        .max(1e-12)
+}
 
 /// `sqrt(d) y / ||y||` per row, and its backward `dL/dy` from `dL/db`.
 pub fn normalise_rows(y: &Mat<f64>) -> Mat<f64> {
     let d = y.ncols();
     let mut b = y.clone();
     for i in 0..y.nrows() {
-        let n = (0..d)
-            .map(|t| y[(i, t)] * y[(i, t)])
-            .sum::<f64>()
-            .sqrt()
-            .max(1e-12);
+        let n = row_norm(y, i);
         for t in 0..d {
             b[(i, t)] = (d as f64).sqrt() * y[(i, t)] / n;
         }
@@ -27,17 +35,26 @@ pub fn normalise_rows_backward(y: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
     let d = y.ncols();
     let mut out = g.clone();
     for i in 0..y.nrows() {
-        let n = (0..d)
-            .map(|t| y[(i, t)] * y[(i, t)])
-            .sum::<f64>()
-            .sqrt()
-            .max(1e-12);
+        let n = row_norm(y, i);
         let dot: f64 = (0..d).map(|t| y[(i, t)] / n * g[(i, t)]).sum();
         for t in 0..d {
             out[(i, t)] = (d as f64).sqrt() / n * (g[(i, t)] - y[(i, t)] / n * dot);
         }
     }
     out
+}
+
+/// The normalised `B` rows of `cells`: [`normalise_rows`] of the network's output at their
+/// one-hot inputs (`n_states` cells).
+pub fn b_rows(net: &Mlp<f32>, cells: &[usize], n_states: usize) -> Mat<f64> {
+    normalise_rows(&to_f64(&net.predict(onehot(cells, n_states).as_ref())))
+}
+
+/// The gradient at the backward network's raw outputs `by` from the gradient `db` at their
+/// normalised rows ([`normalise_rows_backward`]), as the network's `f32`.
+pub fn b_output_grad(by: &Mat<f64>, db: &Mat<f64>) -> Mat<f32> {
+    let gy = normalise_rows_backward(by, db);
+    Mat::from_fn(gy.nrows(), gy.ncols(), |i, t| gy[(i, t)] as f32)
 }
 
 /// The measure TD loss of one policy over every `(s, a)` row of a full-coverage table
