@@ -129,7 +129,8 @@ fn world_model_fits_every_dataset_transition() {
     let rep = fx.train("wm", 0);
     let params: urlab::learn::wm::WmParams = fx.profile.section("wm").unwrap();
     let model = <urlab::learn::wm::WmLearner as urlab::profile::FromParams>::new(params)
-        .and_then(|l| l.fit(&fx.ctx(0)))
+        .unwrap()
+        .fit(&fx.ctx(0))
         .unwrap();
     let mut worst = 1.0f64;
     for t in &fx.data.transitions {
