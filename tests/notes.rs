@@ -199,3 +199,73 @@ fn hand_written_numbers_follow_the_committed_tables() {
         "results/NOTES.md does not say (from the CSVs): {wrong:?}"
     );
 }
+
+/// Every decimal number (`d.dd` or `d.ddd`) a hand-written NOTES paragraph (`- ROW: ...`) or
+/// the results narrative (`results/README.md`) quotes occurs, at its quoted precision, in a committed result file (the tables and
+/// summaries, `results/quick/`, `results/ablations/`, `tuning.md`, `ablations.md`, ...): a
+/// paragraph cannot keep a number that no committed result holds (e.g. one from before a rerun).
+#[test]
+fn hand_written_paragraph_numbers_occur_in_committed_results() {
+    fn numbers(text: &str) -> Vec<String> {
+        let mut out = Vec::new();
+        for tok in text.split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == 'e')) {
+            let tok = tok.trim_matches(|c: char| c == '.' || c == '-');
+            if tok.contains('.') {
+                if let Ok(v) = tok.parse::<f64>() {
+                    out.push(format!("{v:.2}"));
+                    out.push(format!("{v:.3}"));
+                }
+            }
+        }
+        out
+    }
+    let mut known = std::collections::HashSet::new();
+    let mut dirs = vec![std::path::PathBuf::from("results")];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                dirs.push(p);
+            } else if p
+                .file_name()
+                .is_some_and(|n| n != "NOTES.md" && n != "README.md")
+                && p.extension().is_some_and(|x| x == "csv" || x == "md")
+            {
+                known.extend(numbers(&std::fs::read_to_string(&p).unwrap()));
+            }
+        }
+    }
+    let notes = std::fs::read_to_string("results/NOTES.md").unwrap();
+    let narrative = std::fs::read_to_string("results/README.md").unwrap();
+    let mut missing = Vec::new();
+    let lines = notes
+        .lines()
+        .filter(|l| l.starts_with("- "))
+        .chain(narrative.lines());
+    for line in lines {
+        for w in line.split(|c: char| {
+            c.is_whitespace()
+                || c == '('
+                || c == ')'
+                || c == ','
+                || c == ';'
+                || c == ':'
+                || c == '/'
+        }) {
+            let w = w.trim_end_matches('.');
+            let digits: Vec<&str> = w.split('.').collect();
+            let quoted = digits.len() == 2
+                && digits[0].len() == 1
+                && digits[0].chars().all(|c| c.is_ascii_digit())
+                && (2..=3).contains(&digits[1].len())
+                && digits[1].chars().all(|c| c.is_ascii_digit());
+            if quoted && !known.contains(w) {
+                missing.push(format!("{w} in {:?}", &line[..line.len().min(40)]));
+            }
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "results/NOTES.md or results/README.md quotes numbers no committed result file holds: {missing:?}"
+    );
+}

@@ -60,8 +60,17 @@ impl Default for FfParams {
 
 impl ParamGuard for FfParams {
     fn validate(&self) -> std::result::Result<(), ParamError> {
-        check::count("population", self.population)?;
-        check::size("elite", self.elite, 1, self.population)?;
+        check::count("elite", self.elite)?;
+        // The elite is drawn from the population: a population below it is the fault.
+        if self.population < self.elite {
+            return Err(ParamError::invalid(
+                "population",
+                format!(
+                    "is {1}, below the elite size {0} (the elite is drawn from it)",
+                    self.elite, self.population
+                ),
+            ));
+        }
         check::positive("sigma", self.sigma)?;
         check::non_negative("min_sigma", self.min_sigma)
     }
