@@ -206,7 +206,7 @@ fn reproduce_quick_writes_the_selected_rows_and_marks_the_rest() {
         .unwrap();
     assert!(st.success());
     let fresh = urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap();
-    urlab::lab::report::compare_deterministic(&before, &fresh, "fresh").unwrap();
+    urlab::lab::check::compare_deterministic(&before, &fresh, "fresh").unwrap();
     assert_ne!(
         before.iter().map(|r| r.train_s).collect::<Vec<_>>(),
         fresh.iter().map(|r| r.train_s).collect::<Vec<_>>(),
@@ -332,7 +332,7 @@ fn jobs_sets_the_thread_count_without_changing_results() {
     };
     let (one, two) = (run("1"), run("2"));
     assert!(one.iter().any(|r| r.row == "PVF+SF" && r.is_ok()));
-    urlab::lab::report::compare_deterministic(&one, &two, "--jobs 1 vs 2").unwrap();
+    urlab::lab::check::compare_deterministic(&one, &two, "--jobs 1 vs 2").unwrap();
 }
 
 /// Profiles as data: a bad `--set` or profile file exits 2 before anything runs, naming the

@@ -137,7 +137,7 @@ fn two_shards_merged_equal_one_unsharded_run_and_a_learner_trains_in_one_shard()
     assert_eq!(trained_in.len(), 4 * 2);
     let merged_plan = Plan::build(spec(scratch("merged"), None)).unwrap();
     let merged = lab::merge(&merged_plan, &dirs).unwrap().all();
-    report::compare_deterministic(whole, &merged, "merged shards").unwrap();
+    urlab::lab::check::compare_deterministic(whole, &merged, "merged shards").unwrap();
 }
 
 #[test]
@@ -149,12 +149,12 @@ fn a_rerun_from_scratch_is_identical_outside_measured_times() {
         run(s).0
     };
     let (a, b) = (one("det-a"), one("det-b"));
-    report::compare_deterministic(&a, &b, "rerun").unwrap();
+    urlab::lab::check::compare_deterministic(&a, &b, "rerun").unwrap();
     // And the comparison can fail: a changed accuracy is caught.
     let mut c = b.clone();
     let r = c.iter_mut().find(|r| r.accuracy.is_some()).unwrap();
     r.accuracy = r.accuracy.map(|x| x - 0.5);
-    assert!(report::compare_deterministic(&a, &c, "tampered").is_err());
+    assert!(urlab::lab::check::compare_deterministic(&a, &c, "tampered").is_err());
 }
 
 #[test]

@@ -339,3 +339,17 @@ fn sweep_scratch_dirs() {
         }
     }
 }
+
+/// Compares two runs outside measured times ([`compare`]); the error names
+/// `origin`, the count of equal records and the first differences.
+pub fn compare_deterministic(expected: &[Record], actual: &[Record], origin: &str) -> Result<()> {
+    let c = compare(expected, actual)?;
+    if c.differences.is_empty() {
+        return Ok(());
+    }
+    Err(Error::Failed(format!(
+        "{origin}: {}; the first differences:\n{}",
+        c.line(),
+        describe(&c.differences, 5).join("\n")
+    )))
+}

@@ -673,17 +673,3 @@ pub fn deterministic_part(r: &Record) -> Record {
     r.diagnostics.retain(|d| d.name != "train_s");
     r
 }
-
-/// Compares two runs outside measured times ([`super::check::compare`]); the error names
-/// `origin`, the count of equal records and the first differences.
-pub fn compare_deterministic(expected: &[Record], actual: &[Record], origin: &str) -> Result<()> {
-    let c = super::check::compare(expected, actual)?;
-    if c.differences.is_empty() {
-        return Ok(());
-    }
-    Err(Error::Failed(format!(
-        "{origin}: {}; the first differences:\n{}",
-        c.line(),
-        super::check::describe(&c.differences, 5).join("\n")
-    )))
-}
