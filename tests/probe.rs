@@ -427,6 +427,22 @@ fn finding8_ccs_at_gamma_1_refuses_unreachable_terminals_and_unbounded_returns()
     assert!(!out.exists(), "a refused front was written");
 }
 
+/// Runs `command --map map --tasks tasks --out <tmp out>` successfully and returns the output file.
+fn on_map(command: &str, map: &Path, tasks: &Path, out: &str) -> String {
+    let out = tmp(out);
+    let o = run(&[
+        command,
+        "--map",
+        s(map),
+        "--tasks",
+        s(tasks),
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{command}: {}", stderr(&o));
+    std::fs::read_to_string(&out).unwrap()
+}
+
 /// Finding 9: a reward on a terminal cell means the same everywhere, received once on arrival:
 /// on `#S.T#` with reward 1 on `T`, `oracle`'s Q*(S, right) and `ccs`'s V(S) are both gamma
 /// (two steps to `T`, the reward on the second), not gamma / (1 - gamma).
@@ -450,18 +466,7 @@ fn finding9_a_terminal_reward_is_received_once_by_oracle_and_ccs_alike() {
     suite.push('\n');
     let tasks = tmp("terminal_task.csv");
     std::fs::write(&tasks, suite).unwrap();
-    let oracle = tmp("terminal_oracle.csv");
-    let out = run(&[
-        "oracle",
-        "--map",
-        s(&map),
-        "--tasks",
-        s(&tasks),
-        "--out",
-        s(&oracle),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let text = std::fs::read_to_string(&oracle).unwrap();
+    let text = on_map("oracle", &map, &tasks, "terminal_oracle.csv");
     // S is cell 6 (row 1, col 1); right is action 4.
     let q: f64 = text
         .lines()
@@ -471,18 +476,7 @@ fn finding9_a_terminal_reward_is_received_once_by_oracle_and_ccs_alike() {
         .parse()
         .unwrap();
     assert!((q - 0.99).abs() < 1e-9, "oracle Q*(S, right) = {q}");
-    let front = tmp("terminal_ccs.csv");
-    let out = run(&[
-        "ccs",
-        "--map",
-        s(&map),
-        "--tasks",
-        s(&mo_tasks),
-        "--out",
-        s(&front),
-    ]);
-    assert!(out.status.success(), "{}", stderr(&out));
-    let text = std::fs::read_to_string(&front).unwrap();
+    let text = on_map("ccs", &map, &mo_tasks, "terminal_ccs.csv");
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
     let col = header.iter().position(|h| *h == "v_a").unwrap();
     let v = text
