@@ -579,7 +579,9 @@ impl SweepArgs {
         }
         let title = format!("Settings sweep ({})", self.grid.display());
         let notes = self.notes.as_deref();
-        for f in lab::sweep::report(&g, &self.out, &title, self.gamma, notes)? {
+        let mut written = lab::sweep::report(&g, &self.out, &title, self.gamma, notes)?;
+        written.extend(lab::regret::write(&g, &self.out, self.gamma)?);
+        for f in written {
             say(&format!("wrote {}", f.display()));
         }
         Ok(())

@@ -13,8 +13,8 @@
 //!   params checks and `io`);
 //! * nothing below the lab (every source outside `src/lab/` and `src/main.rs`) imports the lab;
 //! * no import circle: the graph of modules (one node per file, `crate::` and `super::` paths
-//!   in code, doc comments left out since a doc link is not an import) has no cycle. The lab's
-//!   submodules count as one node, `lab` (their own layout is the lab's).
+//!   in code, doc comments left out since a doc link is not an import) has no cycle. Every file is
+//!   a node, the lab's submodules included.
 
 use std::path::{Path, PathBuf};
 
@@ -234,20 +234,15 @@ fn profiles_import_only_the_error_type() {
     );
 }
 
-/// The module path of a source file (`src/a/b.rs` is `a::b`, `src/a/mod.rs` is `a`), with the
-/// lab's submodules folded into `lab`; `None` for the crate root and `main.rs`.
+/// The module path of a source file (`src/a/b.rs` is `a::b`, `src/a/mod.rs` is `a`); `None`
+/// for the crate root and `main.rs`.
 fn module_of(path: &str) -> Option<String> {
     let rel = path.strip_prefix("src/")?.strip_suffix(".rs")?;
     let rel = rel.strip_suffix("/mod").unwrap_or(rel);
     if rel == "lib" || rel == "main" {
         return None;
     }
-    let m = rel.replace('/', "::");
-    Some(if m.starts_with("lab::") {
-        "lab".into()
-    } else {
-        m
-    })
+    Some(rel.replace('/', "::"))
 }
 
 /// The path segments that follow `at` in `code` (`a::b::{c, d::e}` gives `a::b::c` and
@@ -305,11 +300,6 @@ fn import_graph(files: &[(String, String)]) -> std::collections::BTreeMap<String
         let parts: Vec<&str> = path.split("::").collect();
         (1..=parts.len()).rev().find_map(|k| {
             let m = parts[..k].join("::");
-            let m = if m.starts_with("lab::") {
-                "lab".to_string()
-            } else {
-                m
-            };
             mods.contains(&m).then_some(m)
         })
     };
@@ -443,4 +433,80 @@ fn the_circle_scan_sees_circles() {
         .filter(|(p, _)| p != "src/d/e.rs")
         .collect();
     assert!(find_cycle(&import_graph(&acyclic)).is_none());
+}
+
+/// The longest function body the lab, `main.rs` and the families may hold.
+const MAX_FN_LINES: usize = 80;
+
+/// `(name, first line, lines)` of every function in `text` outside its `#[cfg(test)]` module:
+/// a line opening `fn name(` (after `pub`, `pub(crate)`, `const`) up to the `}` at the same
+/// indentation.
+fn function_lengths(text: &str) -> Vec<(String, usize, usize)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let end = lines
+        .iter()
+        .position(|l| l.trim() == "#[cfg(test)]")
+        .unwrap_or(lines.len());
+    let mut out = Vec::new();
+    for i in 0..end {
+        let line = lines[i];
+        let body = line.trim_start();
+        let indent = line.len() - body.len();
+        let rest = ["pub(crate) ", "pub(super) ", "pub ", "const "]
+            .iter()
+            .fold(body, |b, p| b.strip_prefix(p).unwrap_or(b));
+        let Some(sig) = rest.strip_prefix("fn ") else {
+            continue;
+        };
+        let name: String = sig
+            .chars()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect();
+        if name.is_empty() || line.trim_end().ends_with(';') {
+            continue;
+        }
+        let close = (i..end).find(|&j| {
+            let l = lines[j];
+            l.len() > indent && l[..indent].trim().is_empty() && l[indent..].starts_with('}')
+        });
+        if let Some(j) = close {
+            out.push((name, i + 1, j - i + 1));
+        }
+    }
+    out
+}
+
+#[test]
+fn no_long_function_in_the_lab_main_or_the_families() {
+    let mut files = sources("src/lab");
+    files.extend(sources("src/learn"));
+    files.extend(sources("src/main.rs"));
+    let mut seen = 0;
+    let mut long = Vec::new();
+    for (path, text) in &files {
+        for (name, line, n) in function_lengths(text) {
+            seen += 1;
+            if n > MAX_FN_LINES {
+                long.push(format!("{path}:{line}: fn {name} has {n} lines"));
+            }
+        }
+    }
+    assert!(seen > 300, "the scan found only {seen} functions");
+    assert!(
+        long.is_empty(),
+        "functions over {MAX_FN_LINES} lines:\n{}",
+        long.join("\n")
+    );
+}
+
+/// The length scan counts a body to its own closing brace and skips the test module.
+#[test]
+fn the_length_scan_measures_bodies() {
+    let text = "pub fn a(x: u8) -> u8 {\n    x\n}\n    pub(crate) fn b() {\n        if true {\n        }\n    }\nfn decl();\n#[cfg(test)]\nfn c() {\n}\n";
+    let got = function_lengths(text);
+    assert_eq!(
+        got,
+        vec![("a".to_string(), 1, 3), ("b".to_string(), 4, 4)],
+        "{got:?}"
+    );
 }

@@ -359,6 +359,21 @@ fn svg_atomic(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()>
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
+/// `(x_max, y_lo, y_hi)` of the EU figure. Early sets (looping optimistic policies) score far
+/// below; the axis starts at `EU_ccs - |EU_ccs| / 2 - 1` so that the approach to the CCS stays
+/// readable.
+fn eu_axes(curves: &[(String, Vec<(f64, f64, f64)>)], eu_ccs: f64) -> (f64, f64, f64) {
+    let pts = curves.iter().flat_map(|c| c.1.iter());
+    let x_max = pts.clone().map(|p| p.0).fold(1.0, f64::max);
+    let lo = pts
+        .clone()
+        .map(|p| p.1 - p.2)
+        .fold(eu_ccs, f64::min)
+        .max(eu_ccs - 0.5 * eu_ccs.abs() - 1.0);
+    let hi = pts.map(|p| p.1 + p.2).fold(eu_ccs, f64::max);
+    (x_max, lo, hi)
+}
+
 fn eu_svg(
     path: &Path,
     title: &str,
@@ -368,16 +383,7 @@ fn eu_svg(
     svg_atomic(path, |tmp| {
         let root = SVGBackend::new(tmp, (820, 560)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
-        let pts = curves.iter().flat_map(|c| c.1.iter());
-        let x_max = pts.clone().map(|p| p.0).fold(1.0, f64::max);
-        // Early sets (looping optimistic policies) score far below; the axis starts at
-        // EU_ccs - |EU_ccs| / 2 - 1 so that the approach to the CCS stays readable.
-        let lo = pts
-            .clone()
-            .map(|p| p.1 - p.2)
-            .fold(eu_ccs, f64::min)
-            .max(eu_ccs - 0.5 * eu_ccs.abs() - 1.0);
-        let hi = pts.map(|p| p.1 + p.2).fold(eu_ccs, f64::max);
+        let (x_max, lo, hi) = eu_axes(curves, eu_ccs);
         let pad = 0.05 * (hi - lo).max(1e-6);
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 20))

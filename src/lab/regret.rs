@@ -118,8 +118,12 @@ pub fn lines(grid: &Grid, out: &Path, gamma: f64) -> Result<Vec<RegretLine>> {
     Ok(lines)
 }
 
-/// Writes `<out>/regret_concentrability.csv` and `<out>/figures/settings_regret_concentrability.svg`.
+/// Writes `<out>/regret_concentrability.csv` and `<out>/figures/settings_regret_concentrability.svg`
+/// for a grid that varies the dataset's coverage (an axis `coverage`); nothing otherwise.
 pub fn write(grid: &Grid, out: &Path, gamma: f64) -> Result<Vec<PathBuf>> {
+    if !super::sweep::axes(grid).iter().any(|a| a == "coverage") {
+        return Ok(Vec::new());
+    }
     let lines = lines(grid, out, gamma)?;
     let csv = out.join("regret_concentrability.csv");
     crate::io::write_csv(&csv, &lines)?;
@@ -141,14 +145,6 @@ fn scatter_svg(path: &Path, lines: &[RegretLine]) -> Result<()> {
     let mut suites: Vec<&str> = lines.iter().map(|l| l.suite.as_str()).collect();
     suites.sort_unstable();
     suites.dedup();
-    let pts = |suite: &str| -> Vec<(&RegretLine, f64, f64)> {
-        lines
-            .iter()
-            .filter(|l| l.suite == suite && l.concentrability_seen_median.is_finite())
-            .filter(|l| l.concentrability_seen_median > 0.0 && l.regret_finite.is_finite())
-            .map(|l| (l, l.concentrability_seen_median.log10(), l.regret_finite))
-            .collect()
-    };
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (480 * suites.len().max(1) as u32, 440))
@@ -164,61 +160,86 @@ fn scatter_svg(path: &Path, lines: &[RegretLine]) -> Result<()> {
         .map_err(plot_err)?;
         let areas = body.split_evenly((1, suites.len().max(1)));
         for (suite, area) in suites.iter().zip(&areas) {
-            let p = pts(suite);
-            let (x0, x1) = p
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| {
-                    (a.min(q.1), b.max(q.1))
-                });
-            let (x0, x1) = if x0.is_finite() {
-                (x0 - 0.1, x1 + 0.1)
-            } else {
-                (0.0, 1.0)
-            };
-            let y1 = p.iter().map(|q| q.2).fold(0.1, f64::max) * 1.05;
-            let y0 = p.iter().map(|q| q.2).fold(0.0, f64::min);
-            let mut chart = ChartBuilder::on(area)
-                .caption(format!("{suite} tasks"), ("sans-serif", 13))
-                .margin(12)
-                .x_label_area_size(35)
-                .y_label_area_size(45)
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(plot_err)?;
-            chart
-                .configure_mesh()
-                .x_desc("log10 median C_seen (tasks with C_seen finite)")
-                .y_desc("mean regret on those tasks")
-                .label_style(("sans-serif", 11))
-                .draw()
-                .map_err(plot_err)?;
-            for (k, row) in rows.iter().enumerate() {
-                let colour = Palette99::pick(k).to_rgba();
-                let mine: Vec<(f64, f64)> = p
-                    .iter()
-                    .filter(|q| q.0.row == *row)
-                    .map(|q| (q.1, q.2))
-                    .collect();
-                if mine.is_empty() {
-                    continue;
-                }
-                chart
-                    .draw_series(mine.iter().map(|&q| Circle::new(q, 4, colour.filled())))
-                    .map_err(plot_err)?
-                    .label(row.to_string())
-                    .legend(move |(x, y)| Circle::new((x + 8, y), 4, colour.filled()));
-            }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 10))
-                .position(SeriesLabelPosition::UpperLeft)
-                .draw()
-                .map_err(plot_err)?;
+            draw_panel(area, suite, &panel_points(lines, suite), &rows)?;
         }
         root.present().map_err(plot_err)?;
     }
     crate::io::write_atomic(path, svg.as_bytes())
+}
+
+/// `(line, log10 median C_seen, regret)` of the lines of one suite with both finite.
+fn panel_points<'a>(lines: &'a [RegretLine], suite: &str) -> Vec<(&'a RegretLine, f64, f64)> {
+    lines
+        .iter()
+        .filter(|l| l.suite == suite && l.concentrability_seen_median.is_finite())
+        .filter(|l| l.concentrability_seen_median > 0.0 && l.regret_finite.is_finite())
+        .map(|l| (l, l.concentrability_seen_median.log10(), l.regret_finite))
+        .collect()
+}
+
+/// One suite's scatter: a series per row, legend in the upper left.
+fn draw_panel(
+    area: &plotters::drawing::DrawingArea<
+        plotters::prelude::SVGBackend<'_>,
+        plotters::coord::Shift,
+    >,
+    suite: &str,
+    p: &[(&RegretLine, f64, f64)],
+    rows: &[&str],
+) -> Result<()> {
+    use super::figures::plot_err;
+    use plotters::prelude::*;
+    let (x0, x1) = p
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| {
+            (a.min(q.1), b.max(q.1))
+        });
+    let (x0, x1) = if x0.is_finite() {
+        (x0 - 0.1, x1 + 0.1)
+    } else {
+        (0.0, 1.0)
+    };
+    let y1 = p.iter().map(|q| q.2).fold(0.1, f64::max) * 1.05;
+    let y0 = p.iter().map(|q| q.2).fold(0.0, f64::min);
+    let mut chart = ChartBuilder::on(area)
+        .caption(format!("{suite} tasks"), ("sans-serif", 13))
+        .margin(12)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("log10 median C_seen (tasks with C_seen finite)")
+        .y_desc("mean regret on those tasks")
+        .label_style(("sans-serif", 11))
+        .draw()
+        .map_err(plot_err)?;
+    for (k, row) in rows.iter().enumerate() {
+        let colour = Palette99::pick(k).to_rgba();
+        let mine: Vec<(f64, f64)> = p
+            .iter()
+            .filter(|q| q.0.row == *row)
+            .map(|q| (q.1, q.2))
+            .collect();
+        if mine.is_empty() {
+            continue;
+        }
+        chart
+            .draw_series(mine.iter().map(|&q| Circle::new(q, 4, colour.filled())))
+            .map_err(plot_err)?
+            .label(row.to_string())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 4, colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 10))
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(plot_err)?;
+    Ok(())
 }
 
 #[cfg(test)]

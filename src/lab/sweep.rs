@@ -574,10 +574,6 @@ pub fn report(
             written.push(path);
         }
     }
-    // Regret against concentrability, for a grid that varies the dataset's coverage.
-    if axes(grid).iter().any(|a| a == "coverage") {
-        written.extend(super::regret::write(grid, out, gamma)?);
-    }
     Ok(written)
 }
 
@@ -792,6 +788,21 @@ pub fn render_notes(
     Ok(out)
 }
 
+/// The paper's number for `row` on `suite` (goal, rni or overall), as Tables 3 and 4 quote it.
+fn paper_cell(row: &str, suite: &str) -> Option<f64> {
+    let cell = [TableId::Three, TableId::Four]
+        .iter()
+        .flat_map(|t| t.rows())
+        .find(|r| r.label == row)
+        .and_then(|r| r.paper)?;
+    match suite {
+        "goal" => Some(cell.goal),
+        "rni" => Some(cell.rni),
+        "overall" => Some(cell.overall),
+        _ => None,
+    }
+}
+
 fn lookup(
     key: &str,
     lines: &[SummaryLine],
@@ -805,20 +816,7 @@ fn lookup(
         ))
     };
     match parts.as_slice() {
-        ["paper", row, suite] => {
-            let cell = [TableId::Three, TableId::Four]
-                .iter()
-                .flat_map(|t| t.rows())
-                .find(|r| r.label == *row)
-                .and_then(|r| r.paper)
-                .ok_or_else(missing)?;
-            match *suite {
-                "goal" => Ok(cell.goal),
-                "rni" => Ok(cell.rni),
-                "overall" => Ok(cell.overall),
-                _ => Err(missing()),
-            }
-        }
+        ["paper", row, suite] => paper_cell(row, suite).ok_or_else(missing),
         ["temporal", dynamics, distance, field] => {
             let t = temporal
                 .iter()

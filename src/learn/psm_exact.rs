@@ -171,15 +171,7 @@ impl ExactPsm {
     pub fn solve(&self, r: &[f64]) -> Result<ExactPsmSolution> {
         let nf = self.free.len();
         let n_rows = nf * N_ACTIONS;
-        let rbar: Vec<f64> = (0..n_rows)
-            .map(|row| {
-                let (i, a) = (row / N_ACTIONS, row % N_ACTIONS);
-                match self.succ[self.free[i] * N_ACTIONS + a].as_slice() {
-                    [(t, _)] => r[*t],
-                    succ => succ.iter().map(|&(t, p)| p * r[t]).sum(),
-                }
-            })
-            .collect();
+        let rbar = self.expected_reward(r);
         let c: Vec<f64> = (0..self.phi.ncols())
             .map(|k| (0..n_rows).map(|row| self.phi[(row, k)] * rbar[row]).sum())
             .collect();
@@ -236,7 +228,29 @@ impl ExactPsm {
                 n_mat[(i0, row / N_ACTIONS)] += d.max(0.0);
             }
         }
-        let n_s = r.len();
+        Ok(ExactPsmSolution {
+            value,
+            measure: self.measure_from_starts(&n_mat, r.len()),
+            rounds,
+        })
+    }
+
+    /// `rbar(s, a) = sum_s' P(s' | s, a) r(s')` over the free-state rows of the program.
+    fn expected_reward(&self, r: &[f64]) -> Vec<f64> {
+        (0..self.free.len() * N_ACTIONS)
+            .map(|row| {
+                let (i, a) = (row / N_ACTIONS, row % N_ACTIONS);
+                match self.succ[self.free[i] * N_ACTIONS + a].as_slice() {
+                    [(t, _)] => r[*t],
+                    succ => succ.iter().map(|&(t, p)| p * r[t]).sum(),
+                }
+            })
+            .collect()
+    }
+
+    /// `M(s, a, t) = sum_s' P(s' | s, a) N(s', t)` from the per-start state measures `N`
+    /// (free-state indices), as an `(n_s * A) x n_s` matrix over all cells.
+    fn measure_from_starts(&self, n_mat: &Mat<f64>, n_s: usize) -> Mat<f64> {
         let mut index = vec![usize::MAX; n_s];
         for (i, &s) in self.free.iter().enumerate() {
             index[s] = i;
@@ -257,11 +271,7 @@ impl ExactPsm {
                 }
             }
         }
-        Ok(ExactPsmSolution {
-            value,
-            measure,
-            rounds,
-        })
+        measure
     }
 }
 

@@ -232,56 +232,19 @@ fn lstdq_impl(
     let k = phi.ncols();
     let n_s = phi.nrows();
     let dim = k * N_ACTIONS;
-    let mut a_mat = Mat::<f64>::zeros(dim, dim);
-    let mut b = Mat::<f64>::zeros(dim, if with_measure { 1 + n_s } else { 1 });
-    let mut g = vec![0.0; dim];
-    for t in &data.transitions {
-        if residual {
-            g.iter_mut().for_each(|x| *x = 0.0);
-            for c in 0..k {
-                g[t.a * k + c] += phi[(t.s, c)];
-                for a2 in 0..N_ACTIONS {
-                    g[a2 * k + c] -= gamma * pi[(t.next, a2)] * phi[(t.next, c)];
-                }
-            }
-            for i in 0..dim {
-                if g[i] == 0.0 {
-                    continue;
-                }
-                for j in 0..dim {
-                    a_mat[(i, j)] += g[i] * g[j];
-                }
-                b[(i, 0)] += g[i] * r[t.next];
-                if with_measure {
-                    b[(i, 1 + t.next)] += g[i];
-                }
-            }
-            continue;
-        }
-        let row0 = t.a * k;
-        for c in 0..k {
-            let fc = phi[(t.s, c)];
-            if fc == 0.0 {
-                continue;
-            }
-            for c2 in 0..k {
-                a_mat[(row0 + c, row0 + c2)] += fc * phi[(t.s, c2)];
-            }
-            for a2 in 0..N_ACTIONS {
-                let p = pi[(t.next, a2)];
-                if p == 0.0 {
-                    continue;
-                }
-                for c2 in 0..k {
-                    a_mat[(row0 + c, a2 * k + c2)] -= gamma * fc * p * phi[(t.next, c2)];
-                }
-            }
-            b[(row0 + c, 0)] += fc * r[t.next];
-            if with_measure {
-                b[(row0 + c, 1 + t.next)] += fc;
-            }
-        }
-    }
+    let sys = System {
+        data,
+        phi,
+        pi,
+        r,
+        gamma,
+        with_measure,
+    };
+    let (a_mat, b) = if residual {
+        sys.residual()
+    } else {
+        sys.fixed_point()
+    };
     let sol = if ridge > 0.0 {
         let reg = Mat::from_fn(dim, dim, |i, j| {
             a_mat[(i, j)] + if i == j { ridge } else { 0.0 }
@@ -305,6 +268,92 @@ fn lstdq_impl(
         })
     });
     Ok(Lstdq { w, q, measure })
+}
+
+/// The inputs of one LSTDQ linear system `A w = b` (`b` has one column for `r` and, with the
+/// measure, one per state for the indicator cumulants).
+struct System<'a> {
+    data: &'a Dataset,
+    phi: &'a Mat<f64>,
+    pi: &'a Policy,
+    r: &'a [f64],
+    gamma: f64,
+    with_measure: bool,
+}
+
+impl System<'_> {
+    fn zeros(&self) -> (Mat<f64>, Mat<f64>) {
+        let n_s = self.phi.nrows();
+        let dim = self.phi.ncols() * N_ACTIONS;
+        let cols = if self.with_measure { 1 + n_s } else { 1 };
+        (Mat::zeros(dim, dim), Mat::zeros(dim, cols))
+    }
+
+    /// Bellman-residual normal equations: `g = phi(s, a) - gamma sum_a' pi(a'|s') phi(s', a')`,
+    /// `A = sum g g^T`, `b = sum g r(s')`.
+    fn residual(&self) -> (Mat<f64>, Mat<f64>) {
+        let (phi, pi, gamma) = (self.phi, self.pi, self.gamma);
+        let k = phi.ncols();
+        let dim = k * N_ACTIONS;
+        let (mut a_mat, mut b) = self.zeros();
+        let mut g = vec![0.0; dim];
+        for t in &self.data.transitions {
+            g.iter_mut().for_each(|x| *x = 0.0);
+            for c in 0..k {
+                g[t.a * k + c] += phi[(t.s, c)];
+                for a2 in 0..N_ACTIONS {
+                    g[a2 * k + c] -= gamma * pi[(t.next, a2)] * phi[(t.next, c)];
+                }
+            }
+            for i in 0..dim {
+                if g[i] == 0.0 {
+                    continue;
+                }
+                for j in 0..dim {
+                    a_mat[(i, j)] += g[i] * g[j];
+                }
+                b[(i, 0)] += g[i] * self.r[t.next];
+                if self.with_measure {
+                    b[(i, 1 + t.next)] += g[i];
+                }
+            }
+        }
+        (a_mat, b)
+    }
+
+    /// LSTD fixed-point equations: `A = sum phi(s, a) (phi(s, a) - gamma phi_pi(s'))^T`,
+    /// `b = sum phi(s, a) r(s')`.
+    fn fixed_point(&self) -> (Mat<f64>, Mat<f64>) {
+        let (phi, pi, gamma) = (self.phi, self.pi, self.gamma);
+        let k = phi.ncols();
+        let (mut a_mat, mut b) = self.zeros();
+        for t in &self.data.transitions {
+            let row0 = t.a * k;
+            for c in 0..k {
+                let fc = phi[(t.s, c)];
+                if fc == 0.0 {
+                    continue;
+                }
+                for c2 in 0..k {
+                    a_mat[(row0 + c, row0 + c2)] += fc * phi[(t.s, c2)];
+                }
+                for a2 in 0..N_ACTIONS {
+                    let p = pi[(t.next, a2)];
+                    if p == 0.0 {
+                        continue;
+                    }
+                    for c2 in 0..k {
+                        a_mat[(row0 + c, a2 * k + c2)] -= gamma * fc * p * phi[(t.next, c2)];
+                    }
+                }
+                b[(row0 + c, 0)] += fc * self.r[t.next];
+                if self.with_measure {
+                    b[(row0 + c, 1 + t.next)] += fc;
+                }
+            }
+        }
+        (a_mat, b)
+    }
 }
 
 /// LSPI from the uniform policy: evaluate, improve greedily, until the greedy policy stops
