@@ -30,14 +30,32 @@ for seed in 7 8; do
   run fb "$seed" fb.train_gamma=none fb.sweep_latents=0 fb.ortho_coef=1 fb.mix_ratio=0.5
   run pvf+sf "$seed"
   run pvf+sf "$seed" sf.train_gamma=none sf.sweep_latents=0 sf.whiten=false
+  # One choice at a time (each against the tuned defaults above).
+  run fb "$seed" fb.train_gamma=none
+  run fb "$seed" fb.sweep_latents=0
+  run fb "$seed" fb.ortho_coef=1
+  run fb "$seed" fb.mix_ratio=0.5
+  run fb "$seed" fb.hidden=192
+  run pvf+sf "$seed" sf.train_gamma=none
+  run pvf+sf "$seed" sf.sweep_latents=0
+  run pvf+sf "$seed" sf.whiten=false
+  run hilp+sf "$seed"
+  run hilp+sf "$seed" sf.cumulant=difference
+  run acro+sf "$seed"
+  run acro+sf "$seed" sf.whiten=false
 done
 cat >> "$out" <<'FOOT'
 
-Scope of this re-check: each family's tuned defaults against its defaults before tuning, all
-choices of a family switched together — PSM's centre (code-blind vs code-mean), PVF's
+Scope of this re-check: each family's tuned defaults against its defaults before tuning, first
+with all choices of a family switched together — PSM's centre (code-blind vs code-mean), PVF's
 `max_iters` (1 vs full LSPI up to 20 iterations), FB's TD choices (`train_gamma` 0.95,
 state-major sweeps, `ortho_coef` 0.01, `mix_ratio` 0.05 vs none, transition batches, 1, 0.5) and
-the sf phase's (`train_gamma`, sweeps, whitening) on PVF features. Not re-checked here: choices
-one at a time, FB's width (192 vs 128), HILP's cumulant, the sf phase on the other families'
-features, and anything at the default profile's budgets. No default was changed on this basis.
+the sf phase's (`train_gamma`, sweeps, whitening) on PVF features — then one choice at a time:
+each of FB's four, FB's width (the default profile's 192 against the quick profile's 128, at
+the quick budget), each of the sf phase's three on PVF features, HILP's cumulant (`phi(s')`
+against `phi(s') - phi(s)`) and whitening on ACRO's features. Not re-checked here: anything at
+the default profile's budgets (the quick profile trains FB for 300 steps, not 3,000). The
+section below compares each single switch with the tuned row of the same seed; a default is
+kept where the untuned value does not win on both suites.
 FOOT
+python3 scripts/tuning_verdicts.py "$out" >> "$out"

@@ -310,22 +310,22 @@ fn jobs_sets_the_thread_count_without_changing_results() {
                 "--seeds",
                 "2",
             ])
-            // Short trainings (the sf phase, and FB, VC-FB and PSM, which train only to draw
-            // the measure figures): the parallel split (groups, seeds, tasks) does not depend
-            // on the training length.
-            .args([
-                "--set",
-                "sf.steps=50",
-                "--set",
-                "fb.steps=20",
-                "--set",
-                "psm.codes=32",
-            ])
+            // A short sf phase: the parallel split (groups, seeds, tasks) does not depend on
+            // the training length.
+            .args(["--set", "sf.steps=50"])
             .args(["--rows", "Oracle,PVF+SF", "--out"])
             .arg(&dir)
-            .status()
+            .output()
             .unwrap();
-        assert!(st.success());
+        assert!(st.status.success());
+        // No learner outside the run's rows trains only to draw its measure figure.
+        let said = format!(
+            "{}{}",
+            String::from_utf8_lossy(&st.stdout),
+            String::from_utf8_lossy(&st.stderr)
+        );
+        assert!(!said.contains("to draw"), "{said}");
+        assert!(said.contains("measure_fb.svg (fb has no row in this run"), "{said}");
         let mut all = urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap();
         all.extend(urlab::lab::report::read_raw(&dir.join("table4.csv")).unwrap());
         all

@@ -555,10 +555,11 @@ mod tests {
 
 /// Writes every figure into `<out>/figures/`: `fig2_pareto.svg` and `fig5_pareto.svg` from the
 /// raw results of Tables 3 and 4 found in the plan's output directory, and
-/// `measure_<learner>.svg` for every registered learner with a latent policy family, trained on
-/// seed 0 of the plan: drawn from `cache` when the run trained it; otherwise an existing
-/// figure is kept (nothing is trained only to redraw it), and a missing one is drawn after a
-/// training announced on stderr. Returns one line per figure (`wrote PATH`, `kept PATH ...`).
+/// `measure_<learner>.svg` for every registered learner with a latent policy family and a row
+/// in the plan, trained on seed 0 of the plan: drawn from `cache` when the run trained it;
+/// otherwise an existing figure is kept (nothing is trained only to redraw it), and a missing
+/// one is drawn after a training announced on stderr. A learner with no row in the plan is
+/// skipped (its figure is not this run's). Returns one line per figure (`wrote PATH`, `kept PATH ...`).
 pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<String>> {
     use super::tables::TableId;
     let dir = plan.spec.out_dir.join("figures");
@@ -631,8 +632,19 @@ fn write_measures(
         .filter(|e| e.caps.covers(Caps::LATENT))
     {
         let path = dir.join(format!("measure_{}.svg", entry.name));
+        let in_run = plan.rows().any(|(_, r)| {
+            plan.selected(r.row.label) && r.entries.is_some_and(|(l, _)| l.name == entry.name)
+        });
         let trained = match cache.cached(plan, entry, 0) {
             Some(t) => t,
+            None if !in_run => {
+                kept.push(format!(
+                    "skipped {} ({} has no row in this run; a run with its rows draws it)",
+                    path.display(),
+                    entry.name
+                ));
+                continue;
+            }
             None if path.is_file() => {
                 kept.push(format!(
                     "kept {} (this run did not train {} seed 0; delete the file to redraw it)",
