@@ -325,7 +325,10 @@ fn jobs_sets_the_thread_count_without_changing_results() {
             String::from_utf8_lossy(&st.stderr)
         );
         assert!(!said.contains("to draw"), "{said}");
-        assert!(said.contains("measure_fb.svg (fb has no row in this run"), "{said}");
+        assert!(
+            said.contains("measure_fb.svg (fb has no row in this run"),
+            "{said}"
+        );
         let mut all = urlab::lab::report::read_raw(&dir.join("table3.csv")).unwrap();
         all.extend(urlab::lab::report::read_raw(&dir.join("table4.csv")).unwrap());
         all

@@ -208,6 +208,7 @@ fn psm_members_are_codebook_policies_with_their_fitted_measures() {
     let ctx = fx.ctx(1);
     let rep = psm::PsmLearner::new(psm::PsmParams {
         codes: 32,
+        d: 32,
         ..psm::PsmParams::default()
     })
     .unwrap()

@@ -346,6 +346,50 @@ fn finding6_sizes_are_bounded_at_validation_naming_the_key() {
     );
 }
 
+/// Finding 4: PSM's `d` is checked against the codebook (at validation) and against the rank
+/// the codes' measures span on the map (at training): the record names `psm.d` and the rank,
+/// instead of a silent near-zero score.
+#[test]
+fn finding4_psm_d_above_the_codebook_or_the_maps_rank_is_refused() {
+    expect_error(
+        &["reproduce", "--set", "psm.d=600", "--dry-run"],
+        2,
+        "[psm] d",
+    );
+    let dir = tmp("finding4");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let map = dir.join("four_cells.map");
+    std::fs::write(&map, "####\n#..#\n#..#\n####\n").unwrap();
+    let out = dir.join("out");
+    let o = run(&[
+        "reproduce",
+        "--map",
+        s(&map),
+        "--profile",
+        "quick",
+        "--seeds",
+        "1",
+        "--table",
+        "3",
+        "--rows",
+        "PSM",
+        "--out",
+        s(&out),
+    ]);
+    let said = format!("{}{}", stdout(&o), stderr(&o));
+    assert!(!said.contains("panicked"), "{said}");
+    let raw = std::fs::read_to_string(out.join("table3.csv")).unwrap();
+    let psm: Vec<&str> = raw.lines().filter(|l| l.starts_with("3,PSM,")).collect();
+    assert_eq!(psm.len(), 2, "{raw}");
+    for line in psm {
+        assert!(
+            line.contains("failed: training psm: invalid parameter psm.d: d = 50 exceeds the rank"),
+            "{line}"
+        );
+    }
+}
+
 #[test]
 fn finding7_a_full_stdout_is_an_error_not_a_panic_or_a_silent_success() {
     let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else {

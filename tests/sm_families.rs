@@ -333,6 +333,7 @@ fn fit_psm(c: &Context, codes: usize) -> &'static psm::PsmRep {
     cell.get_or_init(|| {
         psm::PsmLearner::new(psm::PsmParams {
             codes,
+            d: codes.min(psm::PsmParams::default().d),
             ..psm::PsmParams::default()
         })
         .unwrap()

@@ -239,8 +239,20 @@ const MAX_TABLE_BYTES: f64 = 4e9;
 
 impl ParamGuard for PsmParams {
     fn validate(&self) -> std::result::Result<(), ParamError> {
-        check::size("d", self.d, 1, MAX_CODES)?;
         check::size("codes", self.codes, 2, MAX_CODES)?;
+        if self.d > self.codes {
+            // K codes span at most K directions: a larger d adds only zero columns to the
+            // inference program.
+            return Err(ParamError::invalid(
+                "d",
+                format!(
+                    "d = {} is above the number of codes ({}), which span at most that many \
+                     directions; use d <= codes",
+                    self.d, self.codes
+                ),
+            ));
+        }
+        check::size("d", self.d, 1, MAX_CODES)?;
         check::positive("lr", self.lr)?;
         check::step("tau", self.tau)
     }
@@ -418,7 +430,9 @@ pub fn code_fixed_point(
 /// `X(idx, z) = sqrt(rho_j) Y_z(idx)`, `mu` its mean over codes and `X - mu 1^T = U S V^T`,
 /// `b = mu / sqrt(rho)`, `phi = diag(1/sqrt(rho)) U_d S_d / sqrt(K)`, `w(z) = sqrt(K) V_d(z, .)`
 /// (whitened codes: `mean_z w w^T = I`, so `mean_z ||w(z)||^2 = d`). This minimises the squared
-/// term of the loss at a fixed target (columns beyond the rank `K - 1` are zero).
+/// term of the loss at a fixed target. Columns beyond the table's numerical rank (singular
+/// values at most [`RANK_TOL`] times the largest) are zero; a `d` above a rank that the map
+/// (not the codebook's size) limits is an error naming `psm.d` ([`affine_pca_weighted`]).
 pub fn affine_pca(
     y: &[Vec<f64>],
     rho_free: &[f64],
@@ -426,6 +440,17 @@ pub fn affine_pca(
     centre: Option<Vec<f64>>,
 ) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
     affine_pca_weighted(y, rho_free, d, centre, None)
+}
+
+/// Relative size below which a singular value of the centred code table is rounding, not a
+/// direction (the table's entries are exact to about `1e-15` relative).
+pub const RANK_TOL: f64 = 1e-9;
+
+/// The number of singular values (sorted, largest first) above `RANK_TOL` times the largest.
+fn numerical_rank(sv: impl Iterator<Item = f64>) -> usize {
+    let mut sv = sv.peekable();
+    let Some(&top) = sv.peek() else { return 0 };
+    sv.take_while(|&s| s > RANK_TOL * top).count()
 }
 
 /// [`affine_pca`] with entry `(row, j)` weighted by `row_w[row] rho(j)` instead of `rho(j)`
@@ -456,7 +481,22 @@ pub fn affine_pca_weighted(
         .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
     let sv = svd.S().column_vector();
     // The thin SVD has min(rows, K) singular values: a tiny map can have fewer than d.
-    let r = d.min(k).min(sv.nrows());
+    // Directions beyond the table's numerical rank are rounding: they are left out (zero
+    // columns), like those beyond the codebook's size. Where the map, not the codebook,
+    // limits the rank (the codes could span `K - 1` or `K` directions), a `d` above it is an error.
+    let rank = numerical_rank(sv.iter().copied());
+    let r = d.min(k).min(sv.nrows()).min(rank);
+    if d > rank && rank + 1 < k.min(sv.nrows()) {
+        return Err(ParamError::invalid(
+            "d",
+            format!(
+                "d = {d} exceeds the rank {rank} that the {k} codes' centred measures span on \
+                 this map (singular values below {RANK_TOL:e} of the largest are rounding): at \
+                 most {rank} directions can be fitted; use d <= {rank}"
+            ),
+        )
+        .into());
+    }
     let kf = k as f64;
     let phi = Mat::from_fn(n_par, d, |idx, c| {
         if c < r && sq(idx) > 0.0 {
