@@ -37,9 +37,6 @@ use crate::exact;
 use crate::numerics::linalg::pinv_solve;
 use crate::policy::Policy;
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
-};
 use faer::Mat;
 
 /// Whether a ceiling is an upper bound on what the row's inference can select, or the
@@ -256,27 +253,15 @@ pub fn span_occupancy_policy(
             b[span0 + i0 * nf + k] = span.centre[(i0, k)];
         }
     }
-    let p_mat = CscMatrix::<f64>::zeros((n_var, n_var));
-    let cones = [ZeroConeT(nonneg0), NonnegativeConeT(n_d)];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-7)
-        .tol_gap_rel(1e-7)
-        .tol_feas(1e-8)
-        .build()
-        .map_err(|e| Error::Failed(format!("clarabel settings: {e:?}")))?;
-    let mut solver = DefaultSolver::new(&p_mat, &q, &a_mat, &b, &cones, settings)
-        .map_err(|e| Error::Failed(format!("clarabel setup: {e:?}")))?;
-    solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        other => {
-            return Err(Error::Failed(format!(
-                "span occupancy LP: solver status {other:?} (no valid measure in the span?)"
-            )));
-        }
-    }
-    let x = &solver.solution.x;
+    let x = &crate::exact::solve_lp(
+        &q,
+        &a_mat,
+        &b,
+        nonneg0,
+        n_d,
+        crate::exact::LpTol::Loose,
+        "span occupancy LP (no valid measure in the span?)",
+    )?;
     let mut measure = Mat::zeros(nf, nf);
     for i0 in 0..nf {
         for row in 0..per_start {

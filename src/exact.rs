@@ -748,27 +748,7 @@ pub fn occupancy_lp(env: &GridWorld, r: &[f64], gamma: f64) -> Result<OccupancyL
     let a_mat = CscMatrix::new(nf + n_var, n_var, colptr, rowval, nzval);
     let mut b = vec![(1.0 - gamma) / nf as f64; nf];
     b.extend(std::iter::repeat_n(0.0, n_var));
-    let p_mat = CscMatrix::<f64>::zeros((n_var, n_var));
-    let cones = [ZeroConeT(nf), NonnegativeConeT(n_var)];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
-        .build()
-        .map_err(|e| Error::Failed(format!("clarabel settings: {e:?}")))?;
-    let mut solver = DefaultSolver::new(&p_mat, &q, &a_mat, &b, &cones, settings)
-        .map_err(|e| Error::Failed(format!("clarabel setup: {e:?}")))?;
-    solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        other => {
-            return Err(Error::Failed(format!(
-                "occupancy LP: solver status {other:?}"
-            )));
-        }
-    }
-    let x = &solver.solution.x;
+    let x = &solve_lp(&q, &a_mat, &b, nf, n_var, LpTol::Tight, "occupancy LP")?;
     let mut occupancy = Mat::zeros(env.n_states(), N_ACTIONS);
     let mut value = 0.0;
     for (i, &s) in free.iter().enumerate() {
@@ -779,6 +759,49 @@ pub fn occupancy_lp(env: &GridWorld, r: &[f64], gamma: f64) -> Result<OccupancyL
         }
     }
     Ok(OccupancyLp { value, occupancy })
+}
+
+/// The solver tolerances of [`solve_lp`]: `Tight` (gap and feasibility `1e-10`) for the exact
+/// occupancy LP, `Loose` (gap `1e-7`, feasibility `1e-8`) for the larger ceiling programs.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum LpTol {
+    Tight,
+    Loose,
+}
+
+/// `min q^T x` subject to `A x + s = b`, `s` in `{0}^n_eq x R_+^n_nonneg` (the first `n_eq`
+/// rows equalities, the rest `A_i x <= b_i`), by clarabel; `what` names the program in errors
+/// (a status other than solved or almost solved is an error).
+pub(crate) fn solve_lp(
+    q: &[f64],
+    a_mat: &CscMatrix<f64>,
+    b: &[f64],
+    n_eq: usize,
+    n_nonneg: usize,
+    tol: LpTol,
+    what: &str,
+) -> Result<Vec<f64>> {
+    let n_var = q.len();
+    let p_mat = CscMatrix::<f64>::zeros((n_var, n_var));
+    let cones = [ZeroConeT(n_eq), NonnegativeConeT(n_nonneg)];
+    let (gap, feas) = match tol {
+        LpTol::Tight => (1e-10, 1e-10),
+        LpTol::Loose => (1e-7, 1e-8),
+    };
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(gap)
+        .tol_gap_rel(gap)
+        .tol_feas(feas)
+        .build()
+        .map_err(|e| Error::Failed(format!("clarabel settings: {e:?}")))?;
+    let mut solver = DefaultSolver::new(&p_mat, q, a_mat, b, &cones, settings)
+        .map_err(|e| Error::Failed(format!("clarabel setup: {e:?}")))?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(solver.solution.x.clone()),
+        other => Err(Error::Failed(format!("{what}: solver status {other:?}"))),
+    }
 }
 
 /// Relative Frobenius error `||M_hat - M||_F / ||M||_F` over rows `(s, a)` with `s` free and

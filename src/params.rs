@@ -159,6 +159,21 @@ pub fn count(field: &str, v: usize) -> Result<(), ParamError> {
     at_least(field, v, 1)
 }
 
+/// A minibatch gradient phase: `steps >= 1`, `batch >= 1` and `lr > 0` (in that order).
+pub fn minibatch(steps: usize, batch: usize, lr: f64) -> Result<(), ParamError> {
+    count("steps", steps)?;
+    count("batch", batch)?;
+    positive("lr", lr)
+}
+
+/// Trajectory sampling for a multi-step objective: offsets up to `k_max >= 1` inside `walks >= 1`
+/// random walks of `walk_len >= k_max` steps (in that order).
+pub fn walks(k_max: usize, walks: usize, walk_len: usize) -> Result<(), ParamError> {
+    count("k_max", k_max)?;
+    count("walks", walks)?;
+    at_least("walk_len", walk_len, k_max)
+}
+
 /// A bounded size: `min <= v <= max`.
 pub fn size(field: &str, v: usize, min: usize, max: usize) -> Result<(), ParamError> {
     at_least(field, v, min)?;

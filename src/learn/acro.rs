@@ -89,12 +89,8 @@ impl ParamGuard for AcroParams {
         check::count("dim", self.dim)?;
         check::widths("hidden", &self.hidden)?;
         check::count("head_hidden", self.head_hidden)?;
-        check::count("k_max", self.k_max)?;
-        check::count("walks", self.walks)?;
-        check::at_least("walk_len", self.walk_len, self.k_max)?;
-        check::count("steps", self.steps)?;
-        check::count("batch", self.batch)?;
-        check::positive("lr", self.lr)
+        check::walks(self.k_max, self.walks, self.walk_len)?;
+        check::minibatch(self.steps, self.batch, self.lr)
     }
 }
 

@@ -107,12 +107,8 @@ impl ParamGuard for CsfParams {
         check::widths("hidden", &self.hidden)?;
         check::positive("lambda", self.lambda)?;
         check::count("negatives", self.negatives)?;
-        check::count("k_max", self.k_max)?;
-        check::count("walks", self.walks)?;
-        check::at_least("walk_len", self.walk_len, self.k_max)?;
-        check::count("steps", self.steps)?;
-        check::count("batch", self.batch)?;
-        check::positive("lr", self.lr)
+        check::walks(self.k_max, self.walks, self.walk_len)?;
+        check::minibatch(self.steps, self.batch, self.lr)
     }
 }
 

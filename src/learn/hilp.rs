@@ -101,9 +101,7 @@ impl ParamGuard for HilpParams {
         check::count("dim", self.dim)?;
         check::widths("hidden", &self.hidden)?;
         check::in_range("expectile", self.expectile, check::Range::OPEN_UNIT)?;
-        check::count("steps", self.steps)?;
-        check::count("batch", self.batch)?;
-        check::positive("lr", self.lr)?;
+        check::minibatch(self.steps, self.batch, self.lr)?;
         check::step("polyak", self.polyak)?;
         check::unit_interval("p_next_goal", self.p_next_goal)
     }
