@@ -56,6 +56,7 @@ the quick budget), each of the sf phase's three on PVF features, HILP's cumulant
 against `phi(s') - phi(s)`) and whitening on ACRO's features. Not re-checked here: anything at
 the default profile's budgets (the quick profile trains FB for 300 steps, not 3,000). The
 section below compares each single switch with the tuned row of the same seed; a default is
-kept where the untuned value does not win on both suites.
+kept unless the switch wins on both suites on every held-out seed. `fb.hidden=192` is the
+default profile's own width tried at the quick budget (where the quick profile keeps 128).
 FOOT
 python3 scripts/tuning_verdicts.py "$out" >> "$out"

@@ -2,7 +2,7 @@
 """Appends the verdict section of results/tuning.md: for each switch tried in its table, the
 change of goal and RNI accuracy against the tuned configuration of the same row and seed,
 averaged over seeds, and whether the tuned default survives (it does unless the switch wins on
-both suites). Usage: scripts/tuning_verdicts.py results/tuning.md (prints Markdown)."""
+both suites on every held-out seed). Usage: scripts/tuning_verdicts.py results/tuning.md (prints Markdown)."""
 import sys
 from collections import defaultdict
 
@@ -38,7 +38,12 @@ def main():
     for (r, o), ds in delta.items():
         dg = sum(d[0] for d in ds) / len(ds)
         dn = sum(d[1] for d in ds) / len(ds)
-        verdict = "revisit: the switch wins on both suites" if dg > 0 and dn > 0 else "kept"
+        if all(d[0] > 0 and d[1] > 0 for d in ds):
+            verdict = "revisit: the switch wins on both suites on every seed"
+        elif dg > 0 and dn > 0:
+            verdict = "kept: the switch wins on average, not on every seed"
+        else:
+            verdict = "kept"
         print(f"| `{r}` | {o} | {len(ds)} | {dg:+.3f} | {dn:+.3f} | {verdict} |")
 
 
