@@ -18,9 +18,13 @@ const FAR: f64 = 0.05;
 type Summary = BTreeMap<(String, String), (String, Option<f64>, Option<f64>)>;
 
 fn summary(table: u8) -> Summary {
-    let path = format!("results/table{table}_summary.csv");
+    summary_at(&format!("results/table{table}_summary.csv"))
+}
+
+fn summary_at(path: &str) -> Summary {
     let mut reader = csv::Reader::from_path(&path)
         .unwrap_or_else(|e| panic!("{path}: {e} (run `urlab reproduce`)"));
+    let path = path.to_string();
     let headers = reader.headers().unwrap();
     let col = |name: &str| {
         headers
@@ -267,5 +271,77 @@ fn hand_written_paragraph_numbers_occur_in_committed_results() {
     assert!(
         missing.is_empty(),
         "results/NOTES.md or results/README.md quotes numbers no committed result file holds: {missing:?}"
+    );
+}
+
+/// The paper-profile paragraphs of NOTES (`- Paper-profile ...`) quote `results/paper/`: every
+/// `ROW a / b` (goal / RNI) or `ROW a on goal tasks` they contain equals that row's committed
+/// accuracy to three decimals.
+#[test]
+fn paper_profile_paragraphs_quote_results_paper() {
+    let notes = std::fs::read_to_string("results/NOTES.md").unwrap();
+    let mut acc: BTreeMap<(String, String), f64> = BTreeMap::new();
+    for t in [3, 4] {
+        for ((row, suite), (_, a, _)) in summary_at(&format!("results/paper/table{t}_summary.csv"))
+        {
+            if let Some(a) = a {
+                acc.insert((row, suite), a);
+            }
+        }
+    }
+    let mut labels: Vec<&str> = acc.keys().map(|(r, _)| r.as_str()).collect();
+    labels.sort_by_key(|l| std::cmp::Reverse(l.len()));
+    labels.dedup();
+    let paragraphs: Vec<&str> = notes
+        .lines()
+        .filter(|l| l.starts_with("- Paper-profile"))
+        .collect();
+    assert_eq!(
+        paragraphs.len(),
+        2,
+        "the two paper-profile paragraphs of results/NOTES.md"
+    );
+    let (mut checked, mut wrong) = (0, Vec::new());
+    for p in paragraphs {
+        let mut taken = vec![false; p.len()];
+        for label in &labels {
+            for (i, _) in p.match_indices(&format!("{label} ")) {
+                let before = p[..i].chars().next_back();
+                if taken[i] || before.is_some_and(|c| c.is_alphanumeric() || c == '+') {
+                    continue;
+                }
+                let rest = &p[i + label.len() + 1..];
+                let nums: Vec<&str> = rest.split_whitespace().take(3).collect();
+                let Some(goal) = nums
+                    .first()
+                    .and_then(|n| n.trim_end_matches(',').parse::<f64>().ok())
+                else {
+                    continue;
+                };
+                taken[i..i + label.len()].iter_mut().for_each(|t| *t = true);
+                let mut quoted = vec![("goal", goal)];
+                if nums.get(1) == Some(&"/")
+                    && let Some(rni) = nums
+                        .get(2)
+                        .and_then(|n| n.trim_end_matches(',').parse::<f64>().ok())
+                {
+                    quoted.push(("rni", rni));
+                }
+                for (suite, v) in quoted {
+                    checked += 1;
+                    match acc.get(&(label.to_string(), suite.to_string())) {
+                        Some(a) if format!("{a:.3}") == format!("{v:.3}") => {}
+                        other => wrong.push(format!(
+                            "{label} {suite}: NOTES {v:.3}, results/paper {other:?}"
+                        )),
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked >= 16, "only {checked} quoted numbers found");
+    assert!(
+        wrong.is_empty(),
+        "paper-profile NOTES differ from results/paper: {wrong:?}"
     );
 }
