@@ -2,9 +2,11 @@
 //! occupancy inside the learned span) against the row and greedy on the centre, on a sample of
 //! tasks; the program's time per task. Not run by the lab (seconds a task).
 //!
-//! `cargo run --release --example psm_ceiling_probe -- [seed] [every]`: the quick profile's
-//! PSM fitted at `seed` (default 5), every `every`-th goal task (default 9) and the first
-//! `68 / every` RNI tasks of the committed generator.
+//! `cargo run --release --example psm_ceiling_probe -- [seed] [every] [profile]`: the
+//! profile's PSM (`quick`, the default, or `default`) fitted at `seed` (default 5), every
+//! `every`-th goal task (default 9) and the first `68 / every` RNI tasks of the committed
+//! generator. Prints one line per suite and, at the end, the CSV of `results/psm_span_limit.csv`
+//! (`seed,profile,suite,tasks,row,span_limit,centre,seconds_per_task`).
 use std::time::Instant;
 use urlab::contract::{LatentPolicies, Prepared};
 use urlab::data::Dataset;
@@ -24,9 +26,14 @@ fn main() {
         gamma: 0.99,
         seed,
     };
-    let p = Profile::quick()
-        .section::<urlab::learn::psm::PsmParams>("psm")
-        .unwrap();
+    let profile = args.get(3).map(String::as_str).unwrap_or("quick");
+    let p = match profile {
+        "quick" => Profile::quick(),
+        "default" => Profile::default_profile(),
+        other => panic!("profile {other}: quick or default"),
+    }
+    .section::<urlab::learn::psm::PsmParams>("psm")
+    .unwrap();
     let rep = urlab::learn::psm::PsmLearner::new(p)
         .unwrap()
         .fit(&ctx)
@@ -38,6 +45,7 @@ fn main() {
         .step_by(every)
         .collect();
     let rni = tasks::rni_suite(&env, goal.len(), tasks::RNI_SEED).tasks;
+    let mut csv = vec!["seed,profile,suite,tasks,row,span_limit,centre,seconds_per_task".to_string()];
     for (name, suite) in [("goal", goal), ("rni", rni)] {
         let (mut row, mut lim, mut centre, mut secs) = (0.0, 0.0, 0.0, 0.0);
         for t in &suite {
@@ -60,5 +68,14 @@ fn main() {
             centre / n,
             secs / n
         );
+        csv.push(format!(
+            "{seed},{profile},{name},{},{:.4},{:.4},{:.4},{:.2}",
+            suite.len(),
+            row / n,
+            lim / n,
+            centre / n,
+            secs / n
+        ));
     }
+    println!("{}", csv.join("\n"));
 }
