@@ -45,7 +45,8 @@ fn main() {
         .step_by(every)
         .collect();
     let rni = tasks::rni_suite(&env, goal.len(), tasks::RNI_SEED).tasks;
-    let mut csv = vec!["seed,profile,suite,tasks,row,span_limit,centre,seconds_per_task".to_string()];
+    let mut csv =
+        vec!["seed,profile,suite,tasks,row,span_limit,centre,seconds_per_task".to_string()];
     for (name, suite) in [("goal", goal), ("rni", rni)] {
         let (mut row, mut lim, mut centre, mut secs) = (0.0, 0.0, 0.0, 0.0);
         for t in &suite {
