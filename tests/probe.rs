@@ -370,8 +370,6 @@ fn finding4_psm_d_above_the_codebook_or_the_maps_rank_is_refused() {
         "quick",
         "--seeds",
         "1",
-        "--table",
-        "3",
         "--rows",
         "PSM",
         "--out",
@@ -379,6 +377,12 @@ fn finding4_psm_d_above_the_codebook_or_the_maps_rank_is_refused() {
     ]);
     let said = format!("{}{}", stdout(&o), stderr(&o));
     assert!(!said.contains("panicked"), "{said}");
+    // The figure step does not train the failed learner again.
+    assert!(!said.contains("to draw"), "{said}");
+    assert!(
+        said.contains("training psm seed 0 failed in this run"),
+        "{said}"
+    );
     let raw = std::fs::read_to_string(out.join("table3.csv")).unwrap();
     let psm: Vec<&str> = raw.lines().filter(|l| l.starts_with("3,PSM,")).collect();
     assert_eq!(psm.len(), 2, "{raw}");

@@ -9,7 +9,7 @@
 //!   latent policy family, the predicted `M^{pi_z}(s0, a0, .)` over the grid beside the exact
 //!   `M^{pi_z}(s0, a0, .)` of the policy it acts with.
 
-use super::report::{CurvePoint, Record, SuiteId, mean_se};
+use super::report::{CurvePoint, Record, Status, SuiteId, mean_se};
 use crate::contract::LatentPolicies;
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
@@ -573,7 +573,7 @@ pub fn write_all(plan: &super::Plan, cache: &super::RepCache) -> Result<Vec<Stri
     }
     written.extend(write_curves(&dir, &all)?);
     let mut kept: Vec<String> = Vec::new();
-    write_measures(plan, cache, &dir, &mut written, &mut kept)?;
+    write_measures(plan, cache, &all, &dir, &mut written, &mut kept)?;
     let mut lines: Vec<String> = written
         .iter()
         .map(|p| format!("wrote {}", p.display()))
@@ -612,6 +612,7 @@ fn write_paretos(plan: &super::Plan, dir: &Path) -> Result<Vec<std::path::PathBu
 fn write_measures(
     plan: &super::Plan,
     cache: &super::RepCache,
+    records: &[Record],
     dir: &Path,
     written: &mut Vec<std::path::PathBuf>,
     kept: &mut Vec<String>,
@@ -640,6 +641,17 @@ fn write_measures(
             None if !in_run => {
                 kept.push(format!(
                     "skipped {} ({} has no row in this run; a run with its rows draws it)",
+                    path.display(),
+                    entry.name
+                ));
+                continue;
+            }
+            None if records.iter().any(|r| {
+                r.learner == entry.name && r.seed == 0 && matches!(r.status, Status::Failed(_))
+            }) =>
+            {
+                kept.push(format!(
+                    "skipped {} (training {} seed 0 failed in this run; its records say why)",
                     path.display(),
                     entry.name
                 ));
