@@ -63,18 +63,30 @@ pub fn validate(env: &GridWorld, pi: &Policy, origin: &str) -> Result<()> {
             let p = pi[(s, a)];
             if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
                 return Err(Error::Input(format!(
-                    "{origin}: state {s}, action {a}: probability {p} is not in [0, 1]"
+                    "{origin}: state {s}, action {a}: probability {} is not in [0, 1]",
+                    short(p)
                 )));
             }
             sum += p;
         }
         if (sum - 1.0).abs() > 1e-6 {
             return Err(Error::Input(format!(
-                "{origin}: state {s}: probabilities sum to {sum}, not 1"
+                "{origin}: state {s}: probabilities sum to {}, not 1",
+                short(sum)
             )));
         }
     }
     Ok(())
+}
+
+/// A number for an error message: exponent notation outside `[1e-4, 1e6)` (so `1e308` is not
+/// printed with 309 digits).
+fn short(x: f64) -> String {
+    if x.is_finite() && x != 0.0 && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
 }
 
 /// Reads a policy CSV: an optional header line (`s,0,1,2,3,4`), then one row per state with
@@ -166,7 +178,21 @@ pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Policy> {
                     fields[a + 1]
                 ))
             })?;
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err(Error::Input(format!(
+                    "{origin}, line {line_no}, field {}: probability {} (state {s}, action {a}) is not in [0, 1]",
+                    a + 2,
+                    short(v)
+                )));
+            }
             pi[(s, a)] = v;
+        }
+        let sum: f64 = (0..N_ACTIONS).map(|a| pi[(s, a)]).sum();
+        if (sum - 1.0).abs() > 1e-6 {
+            return Err(Error::Input(format!(
+                "{origin}, line {line_no}: the probabilities of state {s} sum to {}, not 1",
+                short(sum)
+            )));
         }
         next_state += 1;
     }
@@ -196,5 +222,21 @@ mod tests {
         let bad = text.replacen("\n2,0.2,", "\n2,x,", 1);
         let e = parse_csv(&env, &bad, "p.csv").unwrap_err().to_string();
         assert!(e.contains("p.csv, line 5, field 2"), "{e}");
+        // Out-of-range and non-normalised rows name their line; a huge value stays short.
+        let huge = text.replacen("\n2,0.2,", "\n2,1e308,", 1);
+        let e = parse_csv(&env, &huge, "p.csv").unwrap_err().to_string();
+        assert!(
+            e.contains("p.csv, line 5, field 2: probability 1e308"),
+            "{e}"
+        );
+        assert!(e.len() < 200, "{e}");
+        let unnormalised = text.replacen("\n3,0.2,", "\n3,0.3,", 1);
+        let e = parse_csv(&env, &unnormalised, "p.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("p.csv, line 6: the probabilities of state 3 sum to"),
+            "{e}"
+        );
     }
 }
