@@ -21,6 +21,8 @@ a family's defaults before tuning. Accuracy is the mean over the suite's tasks.
 |---|---|---|---|---|---|
 HEAD
 run() { ./target/release/examples/tune_sm "$@" profile=quick log="$out" >/dev/null; }
+# The default profile's budget (FB: 3,000 steps, 192 wide), for the closest quick-budget calls.
+run_default() { ./target/release/examples/tune_sm "$@" log="$out" >/dev/null; }
 for seed in 7 8; do
   run psm "$seed"
   run psm "$seed" psm.centre=code-mean
@@ -44,6 +46,10 @@ for seed in 7 8; do
   run acro+sf "$seed"
   run acro+sf "$seed" sf.whiten=false
 done
+for seed in 7 8; do
+  run_default fb "$seed"
+  run_default fb "$seed" fb.hidden=128
+done
 cat >> "$out" <<'FOOT'
 
 Scope of this re-check: each family's tuned defaults against its defaults before tuning, first
@@ -53,8 +59,9 @@ state-major sweeps, `ortho_coef` 0.01, `mix_ratio` 0.05 vs none, transition batc
 the sf phase's (`train_gamma`, sweeps, whitening) on PVF features — then one choice at a time:
 each of FB's four, FB's width (the default profile's 192 against the quick profile's 128, at
 the quick budget), each of the sf phase's three on PVF features, HILP's cumulant (`phi(s')`
-against `phi(s') - phi(s)`) and whitening on ACRO's features. Not re-checked here: anything at
-the default profile's budgets (the quick profile trains FB for 300 steps, not 3,000). The
+against `phi(s') - phi(s)`) and whitening on ACRO's features; and, at the default profile's
+budget (rows without `profile=quick`), FB's width (192 against the 128 it had before tuning).
+Everything else runs the quick budget (the quick profile trains FB for 300 steps, not 3,000). The
 section below compares each single switch with the tuned row of the same seed; a default is
 kept unless the switch wins on both suites on every held-out seed. `fb.hidden=192` is the
 default profile's own width tried at the quick budget (where the quick profile keeps 128).
