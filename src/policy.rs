@@ -58,25 +58,42 @@ pub fn validate(env: &GridWorld, pi: &Policy, origin: &str) -> Result<()> {
         )));
     }
     for s in 0..pi.nrows() {
-        let mut sum = 0.0;
-        for a in 0..N_ACTIONS {
-            let p = pi[(s, a)];
-            if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
+        match row_fault((0..N_ACTIONS).map(|a| pi[(s, a)])) {
+            Some(RowFault::OutOfRange { action, p }) => {
                 return Err(Error::Input(format!(
-                    "{origin}: state {s}, action {a}: probability {} is not in [0, 1]",
+                    "{origin}: state {s}, action {action}: probability {} is not in [0, 1]",
                     short(p)
                 )));
             }
-            sum += p;
-        }
-        if (sum - 1.0).abs() > 1e-6 {
-            return Err(Error::Input(format!(
-                "{origin}: state {s}: probabilities sum to {}, not 1",
-                short(sum)
-            )));
+            Some(RowFault::Sum(sum)) => {
+                return Err(Error::Input(format!(
+                    "{origin}: state {s}: probabilities sum to {}, not 1",
+                    short(sum)
+                )));
+            }
+            None => {}
         }
     }
     Ok(())
+}
+
+/// What is wrong with one state's action probabilities, if anything.
+enum RowFault {
+    /// The first entry outside `[0, 1]` (or not finite).
+    OutOfRange { action: usize, p: f64 },
+    /// Entries in range that do not sum to 1 within `1e-6`.
+    Sum(f64),
+}
+
+fn row_fault(row: impl Iterator<Item = f64>) -> Option<RowFault> {
+    let mut sum = 0.0;
+    for (action, p) in row.enumerate() {
+        if !(p.is_finite() && (0.0..=1.0).contains(&p)) {
+            return Some(RowFault::OutOfRange { action, p });
+        }
+        sum += p;
+    }
+    ((sum - 1.0).abs() > 1e-6).then_some(RowFault::Sum(sum))
 }
 
 /// A number for an error message: exponent notation outside `[1e-4, 1e6)` (so `1e308` is not
@@ -178,21 +195,23 @@ pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Policy> {
                     fields[a + 1]
                 ))
             })?;
-            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-                return Err(Error::Input(format!(
-                    "{origin}, line {line_no}, field {}: probability {} (state {s}, action {a}) is not in [0, 1]",
-                    a + 2,
-                    short(v)
-                )));
-            }
             pi[(s, a)] = v;
         }
-        let sum: f64 = (0..N_ACTIONS).map(|a| pi[(s, a)]).sum();
-        if (sum - 1.0).abs() > 1e-6 {
-            return Err(Error::Input(format!(
-                "{origin}, line {line_no}: the probabilities of state {s} sum to {}, not 1",
-                short(sum)
-            )));
+        match row_fault((0..N_ACTIONS).map(|a| pi[(s, a)])) {
+            Some(RowFault::OutOfRange { action, p }) => {
+                return Err(Error::Input(format!(
+                    "{origin}, line {line_no}, field {}: probability {} (state {s}, action {action}) is not in [0, 1]",
+                    action + 2,
+                    short(p)
+                )));
+            }
+            Some(RowFault::Sum(sum)) => {
+                return Err(Error::Input(format!(
+                    "{origin}, line {line_no}: the probabilities of state {s} sum to {}, not 1",
+                    short(sum)
+                )));
+            }
+            None => {}
         }
         next_state += 1;
     }
@@ -202,7 +221,7 @@ pub fn parse_csv(env: &GridWorld, text: &str, origin: &str) -> Result<Policy> {
             env.n_states()
         )));
     }
-    validate(env, &pi, origin)?;
+    // Every row was checked at its line and the shape is the map's: nothing left to validate.
     Ok(pi)
 }
 

@@ -8,7 +8,6 @@ use faer::Mat;
 use urlab::contract::Learner;
 use urlab::data::{DataKind, DataParams};
 use urlab::env::N_ACTIONS;
-use urlab::exact;
 use urlab::learn::cfb::{Cfb, CfbParams};
 use urlab::learn::fb::FbParams;
 use urlab::nn::gradcheck::check_gradient;
@@ -99,15 +98,7 @@ fn cfb_predicts_the_exact_measure_of_its_own_policy_on_full_data() {
         .unwrap()
         .train(&c)
         .unwrap();
-    let l = rep.latent().unwrap();
-    let suite = tasks::goal_suite(env);
-    for k in [0, nf / 3, 2 * nf / 3] {
-        let t = &suite.tasks[k];
-        let z = l.infer_z(t, &c).unwrap();
-        let pi = l.policy(&z, t);
-        let m = l.predicted_measure(&z);
-        let me = exact::successor_measure(env, &pi, gamma).unwrap();
-        let err = exact::measure_error(env, &m, &me);
+    for (k, err, _) in common::own_policy_measure_errors(rep.latent().unwrap(), &c, gamma) {
         println!("task {k}: measure error {err:.3}");
         assert!(err <= 0.5, "task {k}: relative error {err}");
     }

@@ -272,15 +272,7 @@ fn fb_predicts_exact_measure_of_its_own_policy(sweep_latents: usize) {
         ..fb::FbParams::default()
     };
     let rep = fb::FbLearner::new(p).unwrap().train(&c).unwrap();
-    let l = rep.latent().unwrap();
-    let suite = tasks::goal_suite(env);
-    for k in [0, nf / 3, 2 * nf / 3] {
-        let t = &suite.tasks[k];
-        let z = l.infer_z(t, &c).unwrap();
-        let pi = l.policy(&z, t);
-        let m = l.predicted_measure(&z);
-        let me = exact::successor_measure(env, &pi, gamma).unwrap();
-        let err = exact::measure_error(env, &m, &me);
+    for (k, err, m) in common::own_policy_measure_errors(rep.latent().unwrap(), &c, gamma) {
         let mut rows = 0.0;
         for &s in env.free_states() {
             for a in 0..N_ACTIONS {

@@ -227,3 +227,27 @@ pub fn light_profile() -> Profile {
     }
     p
 }
+
+/// The predicted measure of a latent family's own greedy policy against the exact one, on the
+/// goal tasks at cells `0`, `nf / 3` and `2 nf / 3` of `ctx`'s map: `(task index, relative
+/// error, predicted measure)` per task.
+pub fn own_policy_measure_errors(
+    family: &dyn urlab::contract::LatentPolicies,
+    ctx: &Context,
+    gamma: f64,
+) -> Vec<(usize, f64, Mat<f64>)> {
+    let env = ctx.env;
+    let nf = env.free_states().len();
+    let suite = urlab::tasks::goal_suite(env);
+    [0, nf / 3, 2 * nf / 3]
+        .into_iter()
+        .map(|k| {
+            let t = &suite.tasks[k];
+            let z = family.infer_z(t, ctx).unwrap();
+            let pi = family.policy(&z, t);
+            let m = family.predicted_measure(&z);
+            let me = urlab::exact::successor_measure(env, &pi, gamma).unwrap();
+            (k, urlab::exact::measure_error(env, &m, &me), m)
+        })
+        .collect()
+}
