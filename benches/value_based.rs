@@ -13,7 +13,6 @@ use urlab::env::GridWorld;
 use urlab::learn::gcrl::goal_block;
 use urlab::learn::wm::ModelTrainer;
 use urlab::numerics::dqn_core::{Block, Trainer, return_bounds};
-use urlab::profile::FromParams;
 use urlab::profile::Profile;
 use urlab::registry;
 use urlab::tasks;

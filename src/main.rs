@@ -849,7 +849,28 @@ fn check_quick(run: &RunArgs) -> Result<()> {
     lab::check::reproduces(quick.spec(None, true, true)?, &committed, say)
 }
 
+/// glibc returns large freed blocks to the kernel (blocks above the mmap threshold are unmapped,
+/// the heap top is trimmed), so a training loop that allocates its batch matrices every step
+/// pays a page fault and a page clear per page, every step (measured in `results/README.md`,
+/// "Cost of the main job"). Raising both thresholds keeps freed memory for reuse; results are
+/// unchanged (allocation does not touch values).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn keep_freed_memory() {
+    // glibc's largest mmap threshold (32 MiB on 64-bit); keep up to 1 GiB free at the heap top.
+    const MMAP: libc::c_int = 32 << 20;
+    const TRIM: libc::c_int = 1 << 30;
+    // SAFETY: mallopt only sets allocator tunables; called before any other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, TRIM);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn keep_freed_memory() {}
+
 fn main() -> ExitCode {
+    keep_freed_memory();
     faer::set_global_parallelism(faer::Par::Seq);
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,

@@ -345,3 +345,48 @@ fn paper_profile_paragraphs_quote_results_paper() {
         "paper-profile NOTES differ from results/paper: {wrong:?}"
     );
 }
+
+/// `(old, new)` CPU-seconds of `job` in `results/cost_side_by_side.csv` (the last line of each).
+fn side_by_side(job: &str) -> (f64, f64) {
+    let path = "results/cost_side_by_side.csv";
+    let mut reader = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let (mut old, mut new) = (None, None);
+    for rec in reader.records() {
+        let rec = rec.unwrap();
+        if &rec[0] != job {
+            continue;
+        }
+        let cpu: f64 = rec[4].parse().unwrap();
+        match &rec[1] {
+            "old" => old = Some(cpu),
+            "new" => new = Some(cpu),
+            other => panic!("{path}: binary {other}"),
+        }
+    }
+    (
+        old.unwrap_or_else(|| panic!("{path}: no old {job}")),
+        new.unwrap_or_else(|| panic!("{path}: no new {job}")),
+    )
+}
+
+#[test]
+fn readme_costs_follow_the_cost_files() {
+    let readme = std::fs::read_to_string("README.md").unwrap();
+    for job in ["main", "quick"] {
+        let (old, new) = side_by_side(job);
+        let line = format!(
+            "{job}: {new:.0} against {old:.0} CPU-seconds, {:.2}x less",
+            old / new
+        );
+        assert!(readme.contains(&line), "README.md lacks \"{line}\"");
+    }
+    let mut reader = csv::Reader::from_path("results/cost_main_job.csv").unwrap();
+    let cpu: f64 = reader
+        .records()
+        .map(|r| r.unwrap())
+        .find(|r| &r[0] == "run")
+        .map(|r| r[15].parse().unwrap())
+        .expect("results/cost_main_job.csv: no run line");
+    let line = format!("The main job costs {cpu:.0} CPU-seconds");
+    assert!(readme.contains(&line), "README.md lacks \"{line}\"");
+}

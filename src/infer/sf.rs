@@ -83,7 +83,7 @@ use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Mlp;
-use crate::numerics::forward::{ForwardNet, Heads, to_sphere};
+use crate::numerics::forward::{ForwardInput, ForwardNet, Heads, to_sphere};
 use crate::numerics::linalg::pinv_solve;
 use crate::numerics::td::{Batches, Nets, TdConfig, curve_steps, train};
 use crate::params::{self as check, ParamError, ParamGuard};
@@ -367,7 +367,7 @@ struct SfStep {
 }
 
 /// A step's rows: the network input, per TD row its input row and action, and its targets.
-type SfRows = (Mat<f32>, Vec<(usize, usize)>, Mat<f64>);
+type SfRows = (ForwardInput, Vec<(usize, usize)>, Mat<f64>);
 
 impl SfStep {
     /// The phase as the network gives it now.
@@ -410,7 +410,7 @@ impl SfStep {
             }
         };
         let (h, n, d) = (self.heads, acts.len(), self.heads.d);
-        let out = nets.online[0].forward(input.as_ref());
+        let out = input.forward(&mut nets.online[0]);
         let heads: [Mat<f64>; 2] = std::array::from_fn(|k| {
             Mat::from_fn(n, d, |r, t| {
                 let (i, a) = acts[r];
@@ -443,7 +443,7 @@ impl SfStep {
         let tb = Batches::transitions(data, batch, rng);
         let n = tb.idx.len();
         let zs: Vec<Vec<f64>> = (0..n).map(|_| self.latent(rng)).collect();
-        let ft = target.predict(h.input(&tb.next, &zs).as_ref());
+        let ft = h.input(&tb.next, &zs).predict(target);
         let mut y = Mat::<f64>::zeros(n, d);
         for i in 0..n {
             let (a, k) = h.greedy(&ft, i, &zs[i]);
@@ -469,7 +469,7 @@ impl SfStep {
         let (h, d, g, nf) = (self.heads, self.heads.d, self.gamma, tab.len());
         let zs: Vec<Vec<f64>> = (0..latents).map(|_| self.latent(rng)).collect();
         let input = h.sweep_input(&tab.free, &zs);
-        let ft = target.predict(input.as_ref());
+        let ft = input.predict(target);
         let greedy: Vec<(usize, usize)> = (0..zs.len() * nf)
             .map(|r| h.greedy(&ft, r, &zs[r / nf]))
             .collect();

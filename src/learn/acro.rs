@@ -45,7 +45,7 @@ use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, loss};
-use crate::numerics::cells::{all_cells, to_f64};
+use crate::numerics::cells::to_f64;
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy;
 use crate::rng::{derive_seed, rng};
@@ -175,7 +175,7 @@ impl Learner for Acro {
                 "acro: the dataset gives no trajectory of one step or more".into(),
             ));
         }
-        let x = all_cells(s_n);
+        let cells: Vec<usize> = (0..s_n).collect();
         let (mut s, mut t, mut a) = (vec![0; p.batch], vec![0; p.batch], vec![0; p.batch]);
         for _ in 0..p.steps {
             for i in 0..p.batch {
@@ -188,7 +188,7 @@ impl Learner for Acro {
             }
             enc.zero_grad();
             head.zero_grad();
-            let phi = enc.forward(x.as_ref());
+            let phi = enc.forward_one_hot(&cells).to_owned();
             let (l, gphi) = inverse_loss(&mut head, phi.as_ref(), &s, &t, &a);
             if !l.is_finite() {
                 return Err(Error::Failed("acro: inverse loss diverged".into()));
@@ -198,7 +198,7 @@ impl Learner for Acro {
             opt_h.step(&mut head);
         }
         let mut model = AcroModel {
-            phi: to_f64(&enc.predict(x.as_ref())),
+            phi: to_f64(&enc.predict_one_hot(&cells)),
             head,
             acc_k1: (0.0, 0.0),
         };

@@ -70,7 +70,7 @@ use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, loss};
-use crate::numerics::cells::{all_cells, to_f64};
+use crate::numerics::cells::to_f64;
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;
@@ -301,13 +301,13 @@ impl Learner for Diayn {
         let mut disc: Mlp<f32> =
             MlpBuilder::new(&[s_n, p.hidden, k]).build(derive_seed(ctx.seed, "diayn/disc"));
         let mut opt = Adam::for_mlp(&disc, p.lr);
-        let x = all_cells(s_n);
+        let cells: Vec<usize> = (0..s_n).collect();
         let mut qs: Vec<Mat<f64>> = (0..k).map(|_| Mat::zeros(s_n, N_ACTIONS)).collect();
         let mut log_q = Mat::<f64>::zeros(s_n, k);
         let mut pis: Vec<Policy> = Vec::new();
         let mut occ: Vec<Vec<f64>> = Vec::new();
         for _round in 0..p.rounds {
-            log_q = loss::log_softmax_rows(to_f64(&disc.predict(x.as_ref())).as_ref());
+            log_q = loss::log_softmax_rows(to_f64(&disc.predict_one_hot(&cells)).as_ref());
             pis.clear();
             occ.clear();
             for (z, q) in qs.iter_mut().enumerate() {
@@ -320,7 +320,7 @@ impl Learner for Diayn {
             let w = Mat::<f32>::from_fn(s_n, k, |s, z| (occ[z][s] / k as f64) as f32);
             for _ in 0..p.disc_steps {
                 disc.zero_grad();
-                let logits = disc.forward(x.as_ref());
+                let logits = disc.forward_one_hot(&cells).to_owned();
                 let (l, g) = disc_loss(logits.as_ref(), w.as_ref());
                 if !l.is_finite() {
                     return Err(Error::Failed("diayn: discriminator loss diverged".into()));
@@ -332,7 +332,7 @@ impl Learner for Diayn {
         // Final policies against the final discriminator.
         log_q = {
             let _ = log_q;
-            loss::log_softmax_rows(to_f64(&disc.predict(x.as_ref())).as_ref())
+            loss::log_softmax_rows(to_f64(&disc.predict_one_hot(&cells)).as_ref())
         };
         pis.clear();
         occ.clear();

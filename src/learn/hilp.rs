@@ -59,7 +59,7 @@ use crate::contract::capabilities;
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, polyak};
-use crate::numerics::cells::{all_cells, to_f64};
+use crate::numerics::cells::to_f64;
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::{derive_seed, rng};
 use faer::{Mat, MatRef};
@@ -177,7 +177,7 @@ impl Learner for Hilp {
         let mut targets = nets.clone();
         let mut opts: Vec<Adam<f32>> = nets.iter().map(|n| Adam::for_mlp(n, p.lr)).collect();
         let mut r = rng(ctx.seed, "hilp/batches");
-        let x = all_cells(s_n);
+        let cells: Vec<usize> = (0..s_n).collect();
         let gamma = ctx.gamma as f32;
         let tau = p.expectile as f32;
         for _ in 0..p.steps {
@@ -194,7 +194,7 @@ impl Learner for Hilp {
                     }
                 })
                 .collect();
-            let tphi: Vec<Mat<f32>> = targets.iter().map(|t| t.predict(x.as_ref())).collect();
+            let tphi: Vec<Mat<f32>> = targets.iter().map(|t| t.predict_one_hot(&cells)).collect();
             let mut qk = vec![vec![0f32; p.batch]; 2];
             let mut w = vec![0f32; p.batch];
             for i in 0..p.batch {
@@ -217,7 +217,7 @@ impl Learner for Hilp {
             }
             for k in 0..2 {
                 nets[k].zero_grad();
-                let phi = nets[k].forward(x.as_ref());
+                let phi = nets[k].forward_one_hot(&cells).to_owned();
                 let (l, gphi) = value_loss(phi.as_ref(), &s, &g, &qk[k], &w);
                 if !l.is_finite() {
                     return Err(Error::Failed("hilp: value loss diverged".into()));
@@ -228,7 +228,7 @@ impl Learner for Hilp {
             }
         }
         Ok(Box::new(HilpModel {
-            phi: to_f64(&nets[0].predict(x.as_ref())),
+            phi: to_f64(&nets[0].predict_one_hot(&cells)),
         }))
     }
 }

@@ -266,7 +266,7 @@ impl OneStep {
         let (rows, table, d) = (&self.rows, &self.rows.table, self.d);
         let n_rows = rows.len();
         let fbar = rows.behaviour_next(&nets.target[0].predict(self.x.as_ref()), d);
-        let bt = b_rows(&nets.target[1], &table.free, self.n_states);
+        let bt = b_rows(&nets.target[1], &table.free);
         let target = &fbar * bt.transpose();
         let out = nets.online[0].forward(self.x.as_ref());
         let fo = Mat::from_fn(n_rows, d, |r, t| {
@@ -303,7 +303,7 @@ impl OneStep {
         });
         OneStepFbRep {
             f,
-            b: b_rows(&nets.online[1], &all, n_states),
+            b: b_rows(&nets.online[1], &all),
             rho: self.rho.clone(),
             gamma: self.gamma,
             final_loss,

@@ -115,40 +115,89 @@ impl Linear {
         }
     }
 
-    /// [`Linear::forward`] for the one-hot input whose row `i` is `e_{hot[i]}`: row `i` of `Y`
-    /// is row `hot[i]` of `W` plus `b`, bit for bit what the product gives (`0 w` terms add
-    /// exact zeros).
-    pub fn forward_one_hot<T: Scalar>(&self, p: &[T], hot: &[usize], mut y: MatMut<'_, T>) {
+    /// [`Linear::forward`] for the input whose row `i` is `[e_{hot[i]}, tail_i]`: a one-hot
+    /// block of `fan_in - tail.ncols()` columns, then the dense `tail`. Row `i` of `Y` is row
+    /// `hot[i]` of `W` plus `tail_i W_tail` plus `b`. Without a tail (`tail.ncols() == 0`) this
+    /// is bit for bit what the product gives (`0 w` terms add exact zeros); with one, the sum
+    /// is the same up to rounding (the one-hot term is added before the tail's product).
+    pub fn forward_hot<T: Scalar>(
+        &self,
+        p: &[T],
+        hot: &[usize],
+        tail: MatRef<'_, T>,
+        mut y: MatMut<'_, T>,
+    ) {
         let w = self.weight(p);
+        let n_hot = self.fan_in - tail.ncols();
+        assert!(
+            hot.iter().all(|&k| k < n_hot),
+            "Linear: one-hot index outside its block"
+        );
+        let fast = contiguous(&[y.rb()]);
         for j in 0..self.fan_out {
-            let mut yc = y.rb_mut().col_mut(j);
-            for (i, &k) in hot.iter().enumerate() {
-                yc[i] = w[(k, j)];
+            let wc = &p[j * self.fan_in..j * self.fan_in + n_hot];
+            if fast {
+                let yc = col_mut(y.rb_mut(), j);
+                yc.iter_mut().zip(hot).for_each(|(v, &k)| *v = wc[k]);
+            } else {
+                let mut yc = y.rb_mut().col_mut(j);
+                for (i, &k) in hot.iter().enumerate() {
+                    yc[i] = wc[k];
+                }
             }
+        }
+        if tail.ncols() > 0 {
+            matmul(
+                y.rb_mut(),
+                Accum::Add,
+                tail,
+                w.subrows(n_hot, tail.ncols()),
+                c(1.0),
+                Par::Seq,
+            );
         }
         if self.bias {
             let b = &p[self.num_weights()..];
             for (j, &bj) in b.iter().enumerate() {
-                zip!(y.rb_mut().col_mut(j)).for_each(|unzip!(v)| *v += bj);
+                if fast {
+                    col_mut(y.rb_mut(), j).iter_mut().for_each(|v| *v += bj);
+                } else {
+                    zip!(y.rb_mut().col_mut(j)).for_each(|unzip!(v)| *v += bj);
+                }
             }
         }
     }
 
-    /// The parameter gradients of [`Linear::backward`] for a one-hot input with *distinct*
-    /// `hot` indices: `dW[hot[i], :] += dY[i, :]` (the product's single nonzero term).
-    pub fn backward_params_one_hot<T: Scalar>(
+    /// The parameter gradients of [`Linear::backward`] for the input of
+    /// [`Linear::forward_hot`]: `dW[hot[i], :] += dY[i, :]` (the product's single nonzero
+    /// term; bit for bit the product's when the `hot` indices are distinct), `dW_tail +=
+    /// tailᵀ dY`.
+    pub fn backward_params_hot<T: Scalar>(
         &self,
         g: &mut [T],
         hot: &[usize],
+        tail: MatRef<'_, T>,
         dy: MatRef<'_, T>,
     ) {
         let nw = self.num_weights();
+        let n_hot = self.fan_in - tail.ncols();
         let (gw, gb) = g.split_at_mut(nw);
         for j in 0..self.fan_out {
             let (gcol, dcol) = (&mut gw[j * self.fan_in..(j + 1) * self.fan_in], dy.col(j));
             for (i, &k) in hot.iter().enumerate() {
                 gcol[k] += dcol[i];
             }
+        }
+        if tail.ncols() > 0 {
+            let gw = MatMut::from_column_major_slice_mut(gw, self.fan_in, self.fan_out);
+            matmul(
+                gw.subrows_mut(n_hot, tail.ncols()),
+                Accum::Add,
+                tail.transpose(),
+                dy,
+                c(1.0),
+                Par::Seq,
+            );
         }
         if self.bias {
             column_sums_into(dy, gb);
@@ -251,8 +300,15 @@ impl Relu {
 pub struct Tanh;
 
 impl Tanh {
-    pub fn forward<T: Scalar>(&self, x: MatRef<'_, T>, y: MatMut<'_, T>) {
-        zip!(y, x).for_each(|unzip!(y, x)| *y = x.tanh());
+    pub fn forward<T: Scalar>(&self, x: MatRef<'_, T>, mut y: MatMut<'_, T>) {
+        if contiguous(&[x, y.rb()]) {
+            for j in 0..x.ncols() {
+                let (xc, yc) = (col(x, j), col_mut(y.rb_mut(), j));
+                yc.iter_mut().zip(xc).for_each(|(y, x)| *y = x.tanh());
+            }
+        } else {
+            zip!(y, x).for_each(|unzip!(y, x)| *y = x.tanh());
+        }
     }
 
     pub fn backward<T: Scalar>(&self, y: MatRef<'_, T>, dy: MatRef<'_, T>, dx: MatMut<'_, T>) {

@@ -123,8 +123,10 @@ pub struct Mlp<T: Scalar> {
     cached_rows: Option<usize>,
     /// Batch size the buffers are allocated for.
     batch_rows: usize,
-    /// The one-hot indices of the cached forward pass's input, if it was one-hot.
+    /// The one-hot indices of the cached forward pass's input, if it was one-hot (its last
+    /// `tail_cols` input columns dense, kept in `acts[0]`).
     hot: Option<Vec<usize>>,
+    tail_cols: usize,
 }
 
 /// The `hot.len() x width` matrix whose row `i` is `e_{hot[i]}`.
@@ -175,6 +177,7 @@ impl<T: Scalar> Mlp<T> {
             cached_rows: None,
             batch_rows: 0,
             hot: None,
+            tail_cols: 0,
         }
     }
 
@@ -257,6 +260,7 @@ impl<T: Scalar> Mlp<T> {
             cached_rows: None,
             batch_rows: 0,
             hot: None,
+            tail_cols: 0,
         }
     }
 
@@ -291,19 +295,37 @@ impl<T: Scalar> Mlp<T> {
     }
 
     /// [`forward_view`](Mlp::forward_view) for the one-hot input whose row `i` is
-    /// `e_{hot[i]}` (`hot` distinct, each `< input_dim`): the first Linear gathers rows of
-    /// its weights instead of multiplying, and the backward pass scatters into them; results
-    /// are bit for bit those of the dense input.
+    /// `e_{hot[i]}` (each `< input_dim`): the first Linear gathers rows of its weights
+    /// instead of multiplying, and the backward pass scatters into them; with distinct `hot`
+    /// results are bit for bit those of the dense input.
     pub fn forward_one_hot(&mut self, hot: &[usize]) -> MatRef<'_, T> {
-        let Some(Layer::Linear(first)) = self.layers.first().copied() else {
-            return self.forward_view(one_hot(hot, self.input_dim()).as_ref());
-        };
+        self.forward_hot(hot, MatRef::from_column_major_slice(&[], hot.len(), 0))
+    }
+
+    /// [`forward_view`](Mlp::forward_view) for the input whose row `i` is `[e_{hot[i]},
+    /// tail_i]`: a one-hot block of `input_dim - tail.ncols()` columns, then the dense `tail`
+    /// ([`Linear::forward_hot`]: the one-hot block is gathered, only the tail is multiplied;
+    /// equal to the dense input's pass up to rounding).
+    pub fn forward_hot(&mut self, hot: &[usize], tail: MatRef<'_, T>) -> MatRef<'_, T> {
         let n = hot.len();
+        assert_eq!(tail.nrows(), n, "Mlp::forward_hot: tail rows");
+        let Some(Layer::Linear(first)) = self.layers.first().copied() else {
+            return self.forward_view(self.dense_input(hot, tail).as_ref());
+        };
         self.ensure_buffers(n);
-        first.forward_one_hot(
+        let n_hot = self.dims[0] - tail.ncols();
+        // The tail stays in the input buffer for the backward pass.
+        self.acts[0]
+            .as_mut()
+            .subrows_mut(0, n)
+            .subcols_mut(n_hot, tail.ncols())
+            .copy_from(tail);
+        let (lo, hi) = self.acts.split_at_mut(1);
+        first.forward_hot(
             &self.params[self.offsets[0]..self.offsets[1]],
             hot,
-            self.acts[1].as_mut().subrows_mut(0, n),
+            lo[0].as_ref().subrows(0, n).subcols(n_hot, tail.ncols()),
+            hi[0].as_mut().subrows_mut(0, n),
         );
         for (i, layer) in self.layers.iter().enumerate().skip(1) {
             let (lo, hi) = self.acts.split_at_mut(i + 1);
@@ -316,19 +338,30 @@ impl<T: Scalar> Mlp<T> {
         }
         self.cached_rows = Some(n);
         self.hot = Some(hot.to_vec());
+        self.tail_cols = tail.ncols();
         self.acts[self.layers.len()].as_ref().subrows(0, n)
     }
 
     /// [`predict`](Mlp::predict) for a one-hot input (see [`Mlp::forward_one_hot`]).
     pub fn predict_one_hot(&self, hot: &[usize]) -> Mat<T> {
-        let Some(Layer::Linear(first)) = self.layers.first().copied() else {
-            return self.predict(one_hot(hot, self.input_dim()).as_ref());
-        };
+        self.predict_hot(hot, MatRef::from_column_major_slice(&[], hot.len(), 0))
+    }
+
+    /// [`predict`](Mlp::predict) for a one-hot block and a dense tail (see
+    /// [`Mlp::forward_hot`]).
+    pub fn predict_hot(&self, hot: &[usize], tail: MatRef<'_, T>) -> Mat<T> {
         let n = hot.len();
+        assert_eq!(tail.nrows(), n, "Mlp::predict_hot: tail rows");
+        let Some(Layer::Linear(first)) = self.layers.first().copied() else {
+            return self.predict(self.dense_input(hot, tail).as_ref());
+        };
         let mut cur = padded_zeros(n, self.dims[1]);
-        first.forward_one_hot(
+        let mut padded_tail = padded_zeros(n, tail.ncols());
+        padded_tail.as_mut().subrows_mut(0, n).copy_from(tail);
+        first.forward_hot(
             &self.params[self.offsets[0]..self.offsets[1]],
             hot,
+            padded_tail.as_ref().subrows(0, n),
             cur.as_mut().subrows_mut(0, n),
         );
         for (i, layer) in self.layers.iter().enumerate().skip(1) {
@@ -342,6 +375,18 @@ impl<T: Scalar> Mlp<T> {
             cur = next;
         }
         cur.as_ref().subrows(0, n).to_owned()
+    }
+
+    /// The dense input `[onehot(hot), tail]` (`input_dim` columns).
+    fn dense_input(&self, hot: &[usize], tail: MatRef<'_, T>) -> Mat<T> {
+        let n_hot = self.dims[0] - tail.ncols();
+        Mat::from_fn(hot.len(), self.dims[0], |i, j| {
+            if j < n_hot {
+                c(if hot[i] == j { 1.0 } else { 0.0 })
+            } else {
+                tail[(i, j - n_hot)]
+            }
+        })
     }
 
     /// Training forward pass (caches activations); returns an owned output.
@@ -389,9 +434,14 @@ impl<T: Scalar> Mlp<T> {
             if let (0, Some(hot), Layer::Linear(first), None) =
                 (i, &self.hot, self.layers[0], dx.as_ref())
             {
-                first.backward_params_one_hot(
+                let tail_cols = self.tail_cols;
+                first.backward_params_hot(
                     &mut self.grads[r],
                     hot,
+                    self.acts[0]
+                        .as_ref()
+                        .subrows(0, n)
+                        .subcols(self.dims[0] - tail_cols, tail_cols),
                     hi[0].as_ref().subrows(0, n),
                 );
                 continue;
@@ -399,11 +449,14 @@ impl<T: Scalar> Mlp<T> {
             if i == 0
                 && let Some(hot) = &self.hot
             {
-                // The input gradient is wanted: materialise the one-hot input once.
+                // The input gradient is wanted: materialise the one-hot block once.
+                let n_hot = self.dims[0] - self.tail_cols;
+                let block = one_hot::<T>(hot, n_hot);
                 self.acts[0]
                     .as_mut()
                     .subrows_mut(0, n)
-                    .copy_from(one_hot::<T>(hot, self.dims[0]).as_ref());
+                    .subcols_mut(0, n_hot)
+                    .copy_from(block.as_ref());
             }
             self.layers[i].backward(
                 &self.params[r.clone()],

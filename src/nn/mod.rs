@@ -22,9 +22,13 @@
 //!
 //! * [`Linear`]: `Y = X W + 1 bᵀ`, `W` is `d_in x d_out` (column-major in the
 //!   slab, followed by `b` if present).
-//!   `dL/dW = Xᵀ G`, `dL/db = Σ_rows G`, `dL/dX = G Wᵀ`.
+//!   `dL/dW = Xᵀ G`, `dL/db = Σ_rows G`, `dL/dX = G Wᵀ`. For inputs whose rows are
+//!   `[e_{h_i}, t_i]` (a one-hot block, then a dense tail, possibly empty),
+//!   [`Mlp::forward_hot`] gathers row `h_i` of `W` and multiplies only the tail:
+//!   `Y_i = W[h_i, :] + t_i W_tail + b`, `dW[h_i, :] += G_i`, `dW_tail += Tᵀ G`.
 //! * [`Relu`]: `Y = max(X, 0)`, `dL/dX = G ⊙ [X > 0]`.
-//! * [`Tanh`]: `Y = tanh(X)`, `dL/dX = G ⊙ (1 - Y²)`.
+//! * [`Tanh`]: `Y = tanh(X)`, `dL/dX = G ⊙ (1 - Y²)` (in `f32` the rational approximation
+//!   [`tanh_f32`]).
 //! * [`LayerNorm`]: per row, `μ = mean(x)`, `σ² = mean((x-μ)²)`,
 //!   `r = 1/sqrt(σ² + ε)`, `x̂ = (x-μ) r`, `y = γ ⊙ x̂ + β`.
 //!   `dL/dγ = Σ_rows G ⊙ X̂`, `dL/dβ = Σ_rows G`, and with `ĝ = g ⊙ γ`,
@@ -98,7 +102,7 @@ pub trait Scalar: RealField + Copy + Debug + Send + Sync + Neg<Output = Self> + 
 }
 
 macro_rules! impl_scalar {
-    ($t:ty) => {
+    ($t:ty, $tanh:path) => {
         impl Scalar for $t {
             #[inline(always)]
             fn from_f64(v: f64) -> Self {
@@ -122,7 +126,7 @@ macro_rules! impl_scalar {
             }
             #[inline(always)]
             fn tanh(self) -> Self {
-                <$t>::tanh(self)
+                $tanh(self)
             }
             #[inline(always)]
             fn abs(self) -> Self {
@@ -139,8 +143,43 @@ macro_rules! impl_scalar {
         }
     };
 }
-impl_scalar!(f32);
-impl_scalar!(f64);
+impl_scalar!(f32, tanh_f32);
+impl_scalar!(f64, f64::tanh);
+
+/// `tanh` in `f32` as a branch-free rational function (odd degree-13 numerator over even
+/// degree-6 denominator, the minimax fit Eigen uses), on `x` clamped to `[-7.905, 7.905]`
+/// where `tanh` rounds to `+-1`; `x` itself below `4e-4` in magnitude. It vectorises, unlike
+/// libm's `tanhf` (which spends its time in `expm1f`; measured in `results/README.md`, "Cost
+/// of the main job"); its error is below 4 units in the last place
+/// (`nn::tests::nn_tanh_f32_is_accurate`).
+/// The `f64` networks (gradient checks) keep the exact `tanh`.
+#[inline(always)]
+pub fn tanh_f32(x: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    const A: [f32; 7] = [
+        4.893_524_6e-3,
+        6.372_619_3e-4,
+        1.485_722_4e-5,
+        5.122_297e-8,
+        -8.604_671_5e-11,
+        2.000_187_9e-13,
+        -2.760_768_5e-16,
+    ];
+    const B: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347e-4, 1.198_258_4e-6];
+    let t = x.clamp(-CLAMP, CLAMP);
+    let t2 = t * t;
+    let p = A[6] * t2 + A[5];
+    let p = p * t2 + A[4];
+    let p = p * t2 + A[3];
+    let p = p * t2 + A[2];
+    let p = p * t2 + A[1];
+    let p = p * t2 + A[0];
+    let q = B[3] * t2 + B[2];
+    let q = q * t2 + B[1];
+    let q = q * t2 + B[0];
+    let y = t * p / q;
+    if x.abs() < 4e-4 { x } else { y }
+}
 
 /// Shorthand for `T::from_f64(v)`.
 #[inline(always)]

@@ -427,3 +427,85 @@ fn nn_one_hot_input_is_bit_identical_to_the_dense_product() {
         bits(sparse.backward(dy.as_ref()).as_ref())
     );
 }
+
+#[test]
+fn nn_tanh_f32_is_accurate() {
+    // Every f32 in [-10, 10] on a fine grid, and the clamp and small-|x| branches.
+    let mut worst: f64 = 0.0;
+    let mut i = -1_000_000i32;
+    while i <= 1_000_000 {
+        let x = i as f32 * 1e-5;
+        let exact = (x as f64).tanh();
+        let got = tanh_f32(x) as f64;
+        // Error in units of f32's spacing at the exact value (ulps).
+        let ulp = (f32::EPSILON as f64) * exact.abs().max(f32::MIN_POSITIVE as f64);
+        worst = worst.max((got - exact).abs() / ulp);
+        assert!(got.abs() <= 1.0, "tanh_f32({x}) = {got} outside [-1, 1]");
+        assert_eq!(tanh_f32(-x), -tanh_f32(x), "tanh_f32 is odd at {x}");
+        i += 7;
+    }
+    assert!(worst < 4.0, "tanh_f32: {worst} ulps");
+    assert_eq!(tanh_f32(50.0), 1.0);
+    assert_eq!(tanh_f32(-1e30), -1.0);
+    assert_eq!(tanh_f32(1e-7), 1e-7);
+    assert!(tanh_f32(f32::NAN).is_nan());
+}
+
+#[test]
+fn nn_one_hot_block_with_dense_tail_matches_the_dense_input() {
+    // Rows [e_hot, tail] with repeated indices (a state-major sweep repeats every state once
+    // per latent), in f64 so only rounding can separate the two paths; through the ntanh
+    // block (Linear -> LayerNorm -> Tanh) the FB forward network uses.
+    let mut rng = StdRng::seed_from_u64(11);
+    let hot = vec![3, 0, 9, 3, 5, 9, 9, 1];
+    let tail = rand_mat(&mut rng, hot.len(), 4, 1.0);
+    let x = Mat::<f64>::from_fn(hot.len(), 14, |i, j| {
+        if j < 10 {
+            if hot[i] == j { 1.0 } else { 0.0 }
+        } else {
+            tail[(i, j - 10)]
+        }
+    });
+    let layers = vec![
+        Layer::Linear(Linear::new(14, 12, true, Init::GlorotUniform)),
+        Layer::LayerNorm(LayerNorm::new(12)),
+        Layer::Tanh(Tanh),
+        Layer::Linear(Linear::new(12, 6, true, Init::HeUniform)),
+    ];
+    let mut dense: Mlp<f64> = Mlp::from_layers(14, layers, 5);
+    let mut sparse = dense.clone();
+    let dy = rand_mat(&mut rng, hot.len(), 6, 1.0);
+    let close = |a: MatRef<'_, f64>, b: MatRef<'_, f64>| {
+        assert_eq!((a.nrows(), a.ncols()), (b.nrows(), b.ncols()));
+        for i in 0..a.nrows() {
+            for j in 0..a.ncols() {
+                assert!((a[(i, j)] - b[(i, j)]).abs() < 1e-12, "({i}, {j})");
+            }
+        }
+    };
+    close(
+        dense.predict(x.as_ref()).as_ref(),
+        sparse.predict_hot(&hot, tail.as_ref()).as_ref(),
+    );
+    dense.zero_grad();
+    sparse.zero_grad();
+    let a = dense.forward_view(x.as_ref()).to_owned();
+    close(a.as_ref(), sparse.forward_hot(&hot, tail.as_ref()));
+    dense.backward_params(dy.as_ref());
+    sparse.backward_params(dy.as_ref());
+    let (gd, gs) = (dense.grads().to_vec(), sparse.grads().to_vec());
+    assert!(gd.iter().any(|&g| g.abs() > 1e-3));
+    for (k, (d, s)) in gd.iter().zip(&gs).enumerate() {
+        assert!(
+            (d - s).abs() < 1e-12,
+            "gradient {k}: dense {d}, one-hot block {s}"
+        );
+    }
+    // The input gradient materialises the one-hot block beside the kept tail.
+    sparse.forward_hot(&hot, tail.as_ref());
+    dense.forward_view(x.as_ref());
+    close(
+        dense.backward(dy.as_ref()).as_ref(),
+        sparse.backward(dy.as_ref()).as_ref(),
+    );
+}

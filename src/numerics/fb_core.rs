@@ -10,7 +10,7 @@ use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::Result;
 use crate::nn::Mlp;
-use crate::numerics::cells::{onehot, to_f64};
+use crate::numerics::cells::to_f64;
 use crate::numerics::forward::{ForwardNet, Heads, backward_net};
 use crate::numerics::measure_loss::{
     b_output_grad, b_rows, normalise_rows, ortho_loss, sweep_loss,
@@ -297,7 +297,7 @@ impl FbStep<'_> {
         let all: Vec<usize> = (0..n_states).collect();
         FbRep {
             forward: ForwardNet::from_parts(nets.online[0].clone(), self.heads),
-            b: b_rows(&nets.online[1], &all, n_states),
+            b: b_rows(&nets.online[1], &all),
             rho: self.rho.clone(),
             d: self.core.params.d,
             gamma: self.gamma,
@@ -309,7 +309,7 @@ impl FbStep<'_> {
     /// Latents for `n` rows: the sphere, or `B(s)` (online `bnet`) of random dataset states
     /// for a `mix_ratio` fraction.
     fn latents(&self, bnet: &Mlp<f32>, rng: &mut StdRng, n: usize) -> Vec<Vec<f64>> {
-        let (d, n_states) = (self.core.params.d, self.ctx.data.n_states);
+        let d = self.core.params.d;
         let mix: Vec<usize> = (0..n)
             .filter(|_| rng.random::<f64>() < self.core.params.mix_ratio)
             .collect();
@@ -321,7 +321,7 @@ impl FbStep<'_> {
                 .iter()
                 .map(|_| self.ctx.data.sample_state(rng))
                 .collect();
-            let bm = b_rows(bnet, &ms, n_states);
+            let bm = b_rows(bnet, &ms);
             for (r, &i) in mix.iter().enumerate() {
                 zs[i] = (0..d).map(|t| bm[(r, t)]).collect();
             }
@@ -339,24 +339,24 @@ impl FbStep<'_> {
         batch: usize,
     ) -> Result<(f64, Vec<Mat<f32>>)> {
         let p = &self.core.params;
-        let (d, n_states, h) = (p.d, self.ctx.data.n_states, self.heads);
+        let (d, h) = (p.d, self.heads);
         let tb = Batches::transitions(self.ctx.data, batch, rng);
         let n = tb.idx.len();
         let zs = self.latents(&nets.online[1], rng, n);
         // Targets: T = Fbar_{k*}(s'_i, a*_i, z_i)^T Bbar(s'_j).
-        let ft = nets.target[0].predict(h.input(&tb.next, &zs).as_ref());
-        let bt = b_rows(&nets.target[1], &tb.next, n_states);
+        let ft = h.input(&tb.next, &zs).predict(&nets.target[0]);
+        let bt = b_rows(&nets.target[1], &tb.next);
         let greedy: Vec<(usize, usize)> = (0..n).map(|i| h.greedy(&ft, i, &zs[i])).collect();
         let fstar = Mat::from_fn(n, d, |i, t| {
             let (a, k) = greedy[i];
             ft[(i, h.col(k, a) + t)] as f64
         });
         let target = &fstar * bt.transpose();
-        let fo = nets.online[0].forward(h.input(&tb.s, &zs).as_ref());
+        let fo = h.input(&tb.s, &zs).forward(&mut nets.online[0]);
         let f_rows: [Mat<f64>; 2] = std::array::from_fn(|k| {
             Mat::from_fn(n, d, |i, t| fo[(i, h.col(k, tb.a[i]) + t)] as f64)
         });
-        let by = to_f64(&nets.online[1].forward(onehot(&tb.next, n_states).as_ref()));
+        let by = to_f64(&nets.online[1].forward_one_hot(&tb.next).to_owned());
         let bo = normalise_rows(&by);
         let (mut loss, dfs, db) = fb_loss_weighted(
             [&f_rows[0], &f_rows[1]],
@@ -393,13 +393,13 @@ impl FbStep<'_> {
         k_lat: usize,
     ) -> Result<(f64, Vec<Mat<f32>>)> {
         let p = &self.core.params;
-        let (d, n_states, nf, h) = (p.d, self.ctx.data.n_states, table.len(), self.heads);
+        let (d, nf, h) = (p.d, table.len(), self.heads);
         let zs = self.latents(&nets.online[1], rng, k_lat);
         let input = h.sweep_input(&table.free, &zs);
-        let ft = nets.target[0].predict(input.as_ref());
-        let fo = nets.online[0].forward(input.as_ref());
-        let bt = b_rows(&nets.target[1], &table.free, n_states);
-        let by = to_f64(&nets.online[1].forward(onehot(&table.free, n_states).as_ref()));
+        let ft = input.predict(&nets.target[0]);
+        let fo = input.forward(&mut nets.online[0]);
+        let bt = b_rows(&nets.target[1], &table.free);
+        let by = to_f64(&nets.online[1].forward_one_hot(&table.free).to_owned());
         let bo = normalise_rows(&by);
         let rows = nf * N_ACTIONS;
         let mut gf = Mat::<f32>::zeros(k_lat * nf, nets.online[0].output_dim());

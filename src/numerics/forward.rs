@@ -33,17 +33,14 @@ pub struct Heads {
 
 impl Heads {
     /// Input rows `[onehot(s_i), z_i / sqrt(d)]` (latents on the sphere of radius `sqrt(d)`
-    /// enter with unit norm, the scale of the one-hot part).
-    pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
-        let mut x = Mat::zeros(states.len(), self.n_states + self.d);
+    /// enter with unit norm, the scale of the one-hot part), kept as the one-hot indices and
+    /// the dense latent block ([`ForwardInput`]).
+    pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> ForwardInput {
         let c = 1.0 / (self.d as f64).sqrt();
-        for (i, (&s, z)) in states.iter().zip(zs).enumerate() {
-            x[(i, s)] = 1.0;
-            for k in 0..self.d {
-                x[(i, self.n_states + k)] = (c * z[k]) as f32;
-            }
+        ForwardInput {
+            hot: states.to_vec(),
+            tail: Mat::from_fn(states.len(), self.d, |i, k| (c * zs[i][k]) as f32),
         }
-        x
     }
     /// Column offset of head `k`, action `a` in the output.
     pub fn col(&self, k: usize, a: usize) -> usize {
@@ -71,9 +68,28 @@ impl Heads {
     }
     /// The rows `k * |cells| + i` of a state-major sweep (latent `k` times every cell of
     /// `cells`, [`sweep_rows`]) as network input.
-    pub fn sweep_input(&self, cells: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
+    pub fn sweep_input(&self, cells: &[usize], zs: &[Vec<f64>]) -> ForwardInput {
         let (states, zrows) = sweep_rows(cells, zs);
         self.input(&states, &zrows)
+    }
+}
+
+/// A [`ForwardNet`]'s input rows `[onehot(hot_i), tail_i]`: the first layer gathers the
+/// one-hot block's weights and multiplies only the `d` latent columns
+/// ([`Mlp::forward_hot`]).
+pub struct ForwardInput {
+    pub hot: Vec<usize>,
+    pub tail: Mat<f32>,
+}
+
+impl ForwardInput {
+    /// The network's output on these rows (no caches).
+    pub fn predict(&self, net: &Mlp<f32>) -> Mat<f32> {
+        net.predict_hot(&self.hot, self.tail.as_ref())
+    }
+    /// The training forward pass on these rows (activations kept for the backward pass).
+    pub fn forward(&self, net: &mut Mlp<f32>) -> Mat<f32> {
+        net.forward_hot(&self.hot, self.tail.as_ref()).to_owned()
     }
 }
 
@@ -101,7 +117,7 @@ impl ForwardNet {
         }
     }
     /// [`Heads::input`].
-    pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> Mat<f32> {
+    pub fn input(&self, states: &[usize], zs: &[Vec<f64>]) -> ForwardInput {
         self.heads().input(states, zs)
     }
     /// [`Heads::col`].
@@ -116,7 +132,7 @@ impl ForwardNet {
     fn outputs(&self, z: &[f64]) -> Mat<f32> {
         let states: Vec<usize> = (0..self.n_states).collect();
         let zs = vec![z.to_vec(); self.n_states];
-        self.net.predict(self.input(&states, &zs).as_ref())
+        self.input(&states, &zs).predict(&self.net)
     }
     fn policy_of(&self, out: &Mat<f32>, z: &[f64]) -> Policy {
         let acts: Vec<usize> = (0..self.n_states)

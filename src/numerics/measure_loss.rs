@@ -5,7 +5,7 @@
 //! Gradients are hand-written and gradchecked in `tests/fb_sf.rs`.
 
 use crate::nn::Mlp;
-use crate::numerics::cells::{onehot, to_f64};
+use crate::numerics::cells::to_f64;
 use faer::Mat;
 
 /// `max(||y_i||, 1e-12)`, the norm [`normalise_rows`] divides row `i` by.
@@ -45,9 +45,9 @@ pub fn normalise_rows_backward(y: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
 }
 
 /// The normalised `B` rows of `cells`: [`normalise_rows`] of the network's output at their
-/// one-hot inputs (`n_states` cells).
-pub fn b_rows(net: &Mlp<f32>, cells: &[usize], n_states: usize) -> Mat<f64> {
-    normalise_rows(&to_f64(&net.predict(onehot(cells, n_states).as_ref())))
+/// one-hot inputs.
+pub fn b_rows(net: &Mlp<f32>, cells: &[usize]) -> Mat<f64> {
+    normalise_rows(&to_f64(&net.predict_one_hot(cells)))
 }
 
 /// The gradient at the backward network's raw outputs `by` from the gradient `db` at their
