@@ -16,7 +16,7 @@ wt="/tmp/urlab-old-$old"
 (cd "$wt" && cargo build --release --target-dir "$wt/target" >/dev/null)
 cargo build --release >/dev/null
 yard=$(OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 "${PYTHON:-python3}" benches/numpy_exact.py 2>/dev/null | grep "successor_measure/gamma=0.9:" | grep -o "[0-9.]* ms" || true)
-[ -f "$out" ] || echo "job,binary,commit,wall_s,cpu_s,cores,numpy_yardstick" > "$out"
+[ -f "$out" ] || echo "job,binary,commit,wall_s,cpu_s,cores,numpy_yardstick,runs" > "$out"
 for which in old new; do
   if [ "$which" = old ]; then bin="$wt/target/release/urlab"; commit=$(git rev-parse --short "$old"); dir="$wt";
   else bin="$PWD/target/release/urlab"; commit=$(git rev-parse --short HEAD); dir="$PWD"; fi
@@ -24,7 +24,7 @@ for which in old new; do
   (cd "$dir" && /usr/bin/time -o "$scratch.time" -f "%e %U %S" "$bin" reproduce --fresh --out "$scratch" "$@" >/dev/null 2>&1)
   read -r wall user sys <"$scratch.time"
   cpu=$(python3 -c "print(round($user + $sys, 1))")
-  echo "$job,$which,$commit,$wall,$cpu,$(nproc),${yard:-}" >> "$out"
+  echo "$job,$which,$commit,$wall,$cpu,$(nproc),${yard:-},1" >> "$out"
   echo "$job $which ($commit): wall $wall s, CPU $cpu s"
   rm -rf "$scratch" "$scratch.time"
 done

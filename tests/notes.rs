@@ -371,7 +371,9 @@ fn side_by_side(job: &str) -> (f64, f64) {
 
 #[test]
 fn readme_costs_follow_the_cost_files() {
+    // Words joined by single spaces, so line breaks do not matter.
     let readme = std::fs::read_to_string("README.md").unwrap();
+    let readme = readme.split_whitespace().collect::<Vec<_>>().join(" ");
     for job in ["main", "quick"] {
         let (old, new) = side_by_side(job);
         let line = format!(

@@ -1,6 +1,7 @@
 //! Network inputs and outputs over the grid's cells, shared by the neural families: one-hot
-//! input rows ([`onehot`], [`all_cells`]) and the `f32 -> f64` copy of a network's output
-//! ([`to_f64`]).
+//! input rows ([`onehot`]; a network over every cell takes the indices `0..S` through
+//! [`crate::nn::Mlp::forward_one_hot`], which gathers weight rows) and the `f32 -> f64` copy
+//! of a network's output ([`to_f64`]).
 
 use faer::Mat;
 
@@ -11,11 +12,6 @@ pub fn onehot(states: &[usize], n_states: usize) -> Mat<f32> {
         x[(i, s)] = 1.0;
     }
     x
-}
-
-/// One-hot inputs for every cell (`S x S` identity, f32).
-pub fn all_cells(n: usize) -> Mat<f32> {
-    Mat::identity(n, n)
 }
 
 /// `f32 -> f64` copy of a matrix.
