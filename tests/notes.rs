@@ -346,11 +346,12 @@ fn paper_profile_paragraphs_quote_results_paper() {
     );
 }
 
-/// `(old, new)` CPU-seconds of `job` in `results/cost_side_by_side.csv` (the last line of each).
+/// `(old, new)` CPU-seconds of `job` in `results/cost_side_by_side.csv`: the mean of its lines
+/// for each binary (repeated side-by-side runs are one line each).
 fn side_by_side(job: &str) -> (f64, f64) {
     let path = "results/cost_side_by_side.csv";
     let mut reader = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let (mut old, mut new) = (None, None);
+    let (mut old, mut new) = (Vec::new(), Vec::new());
     for rec in reader.records() {
         let rec = rec.unwrap();
         if &rec[0] != job {
@@ -358,15 +359,16 @@ fn side_by_side(job: &str) -> (f64, f64) {
         }
         let cpu: f64 = rec[4].parse().unwrap();
         match &rec[1] {
-            "old" => old = Some(cpu),
-            "new" => new = Some(cpu),
+            "old" => old.push(cpu),
+            "new" => new.push(cpu),
             other => panic!("{path}: binary {other}"),
         }
     }
-    (
-        old.unwrap_or_else(|| panic!("{path}: no old {job}")),
-        new.unwrap_or_else(|| panic!("{path}: no new {job}")),
-    )
+    let mean = |v: &[f64], which: &str| {
+        assert!(!v.is_empty(), "{path}: no {which} {job}");
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    (mean(&old, "old"), mean(&new, "new"))
 }
 
 #[test]
