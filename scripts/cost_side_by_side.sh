@@ -7,6 +7,8 @@
 # The old commit is built in a worktree under /tmp (its own target directory); each run writes
 # into a scratch directory with --fresh. CPU-seconds are user + system time of the process
 # (GNU time); the yardstick is numpy's dense M^pi (benches/numpy_exact.py) when numpy is there.
+# The committed lines of results/cost_side_by_side.csv were measured by hand with these commands
+# (the quick lines are medians of three alternating runs, the main lines one pair each).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 old="$1"; job="$2"; shift 3
