@@ -45,7 +45,7 @@ use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, loss};
-use crate::numerics::cells::to_f64;
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy;
 use crate::rng::{derive_seed, rng};
@@ -175,7 +175,7 @@ impl Learner for Acro {
                 "acro: the dataset gives no trajectory of one step or more".into(),
             ));
         }
-        let cells: Vec<usize> = (0..s_n).collect();
+        let cells = all_cells(s_n);
         let (mut s, mut t, mut a) = (vec![0; p.batch], vec![0; p.batch], vec![0; p.batch]);
         for _ in 0..p.steps {
             for i in 0..p.batch {

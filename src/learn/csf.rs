@@ -61,7 +61,7 @@ use crate::contract::capabilities;
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar};
-use crate::numerics::cells::to_f64;
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::{derive_seed, rng, sphere_rejecting};
 use faer::{Mat, MatRef};
@@ -203,7 +203,7 @@ impl Learner for Csf {
                 "csf: the dataset gives no trajectory of one step or more".into(),
             ));
         }
-        let cells: Vec<usize> = (0..s_n).collect();
+        let cells = all_cells(s_n);
         let (mut s, mut t) = (vec![0; p.batch], vec![0; p.batch]);
         let (mut start, mut far) = (vec![0; p.batch], vec![0; p.batch]);
         for _ in 0..p.steps {

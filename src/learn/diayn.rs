@@ -70,7 +70,7 @@ use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, loss};
-use crate::numerics::cells::to_f64;
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::rng::derive_seed;
@@ -301,7 +301,7 @@ impl Learner for Diayn {
         let mut disc: Mlp<f32> =
             MlpBuilder::new(&[s_n, p.hidden, k]).build(derive_seed(ctx.seed, "diayn/disc"));
         let mut opt = Adam::for_mlp(&disc, p.lr);
-        let cells: Vec<usize> = (0..s_n).collect();
+        let cells = all_cells(s_n);
         let mut qs: Vec<Mat<f64>> = (0..k).map(|_| Mat::zeros(s_n, N_ACTIONS)).collect();
         let mut log_q = Mat::<f64>::zeros(s_n, k);
         let mut pis: Vec<Policy> = Vec::new();

@@ -59,7 +59,7 @@ use crate::contract::capabilities;
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, polyak};
-use crate::numerics::cells::to_f64;
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::{derive_seed, rng};
 use faer::{Mat, MatRef};
@@ -177,7 +177,7 @@ impl Learner for Hilp {
         let mut targets = nets.clone();
         let mut opts: Vec<Adam<f32>> = nets.iter().map(|n| Adam::for_mlp(n, p.lr)).collect();
         let mut r = rng(ctx.seed, "hilp/batches");
-        let cells: Vec<usize> = (0..s_n).collect();
+        let cells = all_cells(s_n);
         let gamma = ctx.gamma as f32;
         let tau = p.expectile as f32;
         for _ in 0..p.steps {

@@ -102,6 +102,11 @@ impl Linear {
             c(1.0),
             Par::Seq,
         );
+        self.add_bias(p, y);
+    }
+
+    /// `Y += 1 bᵀ` when the layer has a bias (column by column, on slices when contiguous).
+    fn add_bias<T: Scalar>(&self, p: &[T], mut y: MatMut<'_, T>) {
         if self.bias {
             let b = &p[self.num_weights()..];
             let fast = contiguous(&[y.rb()]);
@@ -156,16 +161,7 @@ impl Linear {
                 Par::Seq,
             );
         }
-        if self.bias {
-            let b = &p[self.num_weights()..];
-            for (j, &bj) in b.iter().enumerate() {
-                if fast {
-                    col_mut(y.rb_mut(), j).iter_mut().for_each(|v| *v += bj);
-                } else {
-                    zip!(y.rb_mut().col_mut(j)).for_each(|unzip!(v)| *v += bj);
-                }
-            }
-        }
+        self.add_bias(p, y);
     }
 
     /// The parameter gradients of [`Linear::backward`] for the input of

@@ -1,5 +1,5 @@
 //! Network inputs and outputs over the grid's cells, shared by the neural families: one-hot
-//! input rows ([`onehot`]; a network over every cell takes the indices `0..S` through
+//! input rows ([`onehot`]; a network over every cell takes the indices [`all_cells`] through
 //! [`crate::nn::Mlp::forward_one_hot`], which gathers weight rows) and the `f32 -> f64` copy
 //! of a network's output ([`to_f64`]).
 
@@ -12,6 +12,12 @@ pub fn onehot(states: &[usize], n_states: usize) -> Mat<f32> {
         x[(i, s)] = 1.0;
     }
     x
+}
+
+/// Every cell's index, `0..n` (the one-hot input of every cell, for
+/// [`crate::nn::Mlp::forward_one_hot`]).
+pub fn all_cells(n: usize) -> Vec<usize> {
+    (0..n).collect()
 }
 
 /// `f32 -> f64` copy of a matrix.

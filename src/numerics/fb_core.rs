@@ -10,7 +10,7 @@ use crate::data::StateTable;
 use crate::env::N_ACTIONS;
 use crate::error::Result;
 use crate::nn::Mlp;
-use crate::numerics::cells::to_f64;
+use crate::numerics::cells::{all_cells, to_f64};
 use crate::numerics::forward::{ForwardNet, Heads, backward_net};
 use crate::numerics::measure_loss::{
     b_output_grad, b_rows, normalise_rows, ortho_loss, sweep_loss,
@@ -294,7 +294,7 @@ impl FbStep<'_> {
     /// The representation the networks give now.
     fn snapshot(&self, nets: &Nets, loss: f64) -> FbRep {
         let n_states = self.heads.n_states;
-        let all: Vec<usize> = (0..n_states).collect();
+        let all = all_cells(n_states);
         FbRep {
             forward: ForwardNet::from_parts(nets.online[0].clone(), self.heads),
             b: b_rows(&nets.online[1], &all),
