@@ -105,7 +105,15 @@ fn main() {
         let t1 = Instant::now();
         for t in &suite.tasks {
             let truth = TaskTruth::new(&env, t, gamma).unwrap();
-            let inf = prep.infer(t, &ctx).unwrap();
+            let inf = match prep.infer(t, &ctx) {
+                Ok(inf) => inf,
+                // A suite the phase declines (GCRL on RNI tasks) scores NaN, shown as "—".
+                Err(urlab::error::Error::OutsideTaskClass(_)) => {
+                    acc = f64::NAN;
+                    break;
+                }
+                Err(e) => panic!("{e}"),
+            };
             acc += score::score(&env, &inf.policy, t, &truth, gamma)
                 .unwrap()
                 .accuracy;
@@ -126,10 +134,10 @@ fn main() {
         .filter(|kv| !kv.starts_with("suites=") && !kv.starts_with("log="))
         .collect();
     println!(
-        "{row} seed {seed} {}: goal {:.3} rni {:.3} (train+prepare {train_s:.1} s, total {:.1} s)",
+        "{row} seed {seed} {}: goal {} rni {} (train+prepare {train_s:.1} s, total {:.1} s)",
         overrides.join(" "),
-        out[0],
-        out[1],
+        shown(out[0]),
+        shown(out[1]),
         t0.elapsed().as_secs_f64()
     );
     // `log=FILE`: append the run as a table line (results/tuning.md is built from these).
@@ -146,16 +154,25 @@ fn main() {
             .unwrap_or_else(|e| panic!("{log}: {e}"));
         writeln!(
             f,
-            "| `{row}` | {seed} | {} | {:.3} | {:.3} | `{cmd}` |",
+            "| `{row}` | {seed} | {} | {} | {} | `{cmd}` |",
             if overrides.is_empty() {
                 "(defaults)".to_string()
             } else {
                 overrides.join(" ")
             },
-            out[0],
-            out[1]
+            shown(out[0]),
+            shown(out[1])
         )
         .unwrap();
+    }
+}
+
+/// An accuracy with three decimals, or "—" for a suite outside the row's task class.
+fn shown(acc: f64) -> String {
+    if acc.is_nan() {
+        "—".to_string()
+    } else {
+        format!("{acc:.3}")
     }
 }
 

@@ -103,19 +103,74 @@ impl<T: Scalar> Adam<T> {
         let (one_b1, one_b2): (T, T) = (c(1.0 - self.beta1), c(1.0 - self.beta2));
         let eps: T = c(self.eps);
         let scale: T = c(scale);
-        for (((p, &g), m), v) in params
-            .iter_mut()
-            .zip(grads)
-            .zip(self.m.iter_mut())
-            .zip(self.v.iter_mut())
-        {
-            let g = g * scale;
-            *m = b1 * *m + one_b1 * g;
-            *v = b2 * *v + one_b2 * g * g;
-            *p -= step * *m / ((*v * inv_bc2).sqrt() + eps);
+        let k = AdamConsts {
+            scale,
+            b1,
+            b2,
+            one_b1,
+            one_b2,
+            step,
+            inv_bc2,
+            eps,
+        };
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU supports AVX (checked just above).
+            unsafe { adam_update_avx(params, grads, &mut self.m, &mut self.v, &k) };
+            return norm;
         }
+        adam_update(params, grads, &mut self.m, &mut self.v, &k);
         norm
     }
+}
+
+/// The per-step constants of the Adam update.
+struct AdamConsts<T> {
+    scale: T,
+    b1: T,
+    b2: T,
+    one_b1: T,
+    one_b2: T,
+    step: T,
+    inv_bc2: T,
+    eps: T,
+}
+
+/// `m, v, theta` updates of one Adam step (each element independently, the same operations in
+/// the same order whatever the vector width, so every instruction set gives the same bits).
+#[inline(always)]
+fn adam_update<T: Scalar>(
+    params: &mut [T],
+    grads: &[T],
+    m: &mut [T],
+    v: &mut [T],
+    k: &AdamConsts<T>,
+) {
+    for (((p, &g), m), v) in params
+        .iter_mut()
+        .zip(grads)
+        .zip(m.iter_mut())
+        .zip(v.iter_mut())
+    {
+        let g = g * k.scale;
+        *m = k.b1 * *m + k.one_b1 * g;
+        *v = k.b2 * *v + k.one_b2 * g * g;
+        *p -= k.step * *m / ((*v * k.inv_bc2).sqrt() + k.eps);
+    }
+}
+
+/// [`adam_update`] compiled for AVX: eight `f32` lanes for the square root and division that
+/// bound it (no fused multiply-add, so the results are bit for bit those of the SSE2 build).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn adam_update_avx<T: Scalar>(
+    params: &mut [T],
+    grads: &[T],
+    m: &mut [T],
+    v: &mut [T],
+    k: &AdamConsts<T>,
+) {
+    adam_update(params, grads, m, v, k)
 }
 
 /// `sum_i g_i^2` in f64, accumulated in 8 interleaved lanes (fast; not bit-equal to a

@@ -361,9 +361,10 @@ impl Trainer {
     /// One Adam step on the transitions `trs` between rows of `block` (a minibatch of its
     /// transitions), then the Polyak target update; returns the loss.
     pub fn step_on(&mut self, block: &Block, trs: &[Tr]) -> Result<f64> {
+        // The target's training pass reuses its buffers (the same arithmetic as `predict`).
         let qt = match &block.hot {
-            Some(hot) => self.target.predict_one_hot(hot),
-            None => self.target.predict(block.x.as_ref()),
+            Some(hot) => self.target.forward_one_hot(hot),
+            None => self.target.forward_view(block.x.as_ref()),
         };
         self.q.zero_grad();
         let out = match &block.hot {
@@ -372,7 +373,7 @@ impl Trainer {
         };
         let (loss, grad) = td_loss(
             out,
-            qt.as_ref(),
+            qt,
             trs,
             self.gamma,
             self.params.reward_scale,
