@@ -58,11 +58,7 @@ fn main() {
     }
     let params = urlab::learn::pvf::PvfParams::default();
     let (phi, eigenvalues) = urlab::learn::pvf::laplacian_features(&data, params.k).unwrap();
-    let rep = urlab::learn::pvf::PvfRep {
-        phi,
-        eigenvalues,
-        params,
-    };
+    let rep = urlab::learn::pvf::PvfRep::new(phi, eigenvalues, params);
     for s in &suites {
         let (mut row, mut proj, mut lspi, mut best, mut proj_wins) = (0.0, 0.0, 0.0, 0.0, 0);
         for t in &s.tasks {

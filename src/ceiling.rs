@@ -34,7 +34,7 @@ use crate::data::Dataset;
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::Result;
 use crate::exact;
-use crate::numerics::linalg::pinv_solve;
+use crate::numerics::linalg::{Pinv, pinv_solve};
 use crate::policy::Policy;
 use clarabel::algebra::CscMatrix;
 use faer::Mat;
@@ -283,9 +283,54 @@ pub fn span_occupancy_policy(
     })
 }
 
+/// The projection onto the span of the state-action features `f(s, a) = e_a (x) phi(s)`
+/// (least squares over free `(s, a)`, minimum norm), factored once for every task.
+pub struct QProjection {
+    free: Vec<usize>,
+    design: Mat<f64>,
+    pinv: Pinv,
+}
+
+impl QProjection {
+    pub fn new(env: &GridWorld, phi: &Mat<f64>) -> Result<QProjection> {
+        let free = env.free_states();
+        let k = phi.ncols();
+        let n = free.len() * N_ACTIONS;
+        let design = Mat::from_fn(n, k * N_ACTIONS, |row, col| {
+            let (s, a) = (free[row / N_ACTIONS], row % N_ACTIONS);
+            if col / k == a { phi[(s, col % k)] } else { 0.0 }
+        });
+        let pinv = Pinv::new(&design, 1e-10)?;
+        Ok(QProjection {
+            free: free.to_vec(),
+            design,
+            pinv,
+        })
+    }
+
+    /// Whether this projection was factored over `env`'s free cells.
+    pub fn covers(&self, env: &GridWorld) -> bool {
+        self.free.as_slice() == env.free_states()
+    }
+
+    /// `q_star` (`S x A`) projected onto the span, and the policy uniform over its optimal
+    /// actions.
+    pub fn policy(&self, q_star: &Mat<f64>) -> Policy {
+        let free = &self.free;
+        let target = Mat::from_fn(self.design.nrows(), 1, |row, _| {
+            q_star[(free[row / N_ACTIONS], row % N_ACTIONS)]
+        });
+        let w = self.pinv.solve(&target);
+        let mut q = Mat::zeros(q_star.nrows(), N_ACTIONS);
+        for (row, val) in (&self.design * &w).col(0).iter().enumerate() {
+            q[(free[row / N_ACTIONS], row % N_ACTIONS)] = *val;
+        }
+        q_set_policy(&q)
+    }
+}
+
 /// `Q*` of `r` at `gamma` projected onto the span of the state-action features
-/// `f(s, a) = e_a (x) phi(s)` (least squares over free `(s, a)`, minimum norm), and the policy
-/// uniform over its optimal actions.
+/// ([`QProjection`]), and the policy uniform over its optimal actions.
 pub fn projected_q_policy(
     env: &GridWorld,
     phi: &Mat<f64>,
@@ -293,22 +338,7 @@ pub fn projected_q_policy(
     gamma: f64,
 ) -> Result<Policy> {
     let q_star = exact::optimal_q(env, r, gamma)?;
-    let free = env.free_states();
-    let k = phi.ncols();
-    let n = free.len() * N_ACTIONS;
-    let design = Mat::from_fn(n, k * N_ACTIONS, |row, col| {
-        let (s, a) = (free[row / N_ACTIONS], row % N_ACTIONS);
-        if col / k == a { phi[(s, col % k)] } else { 0.0 }
-    });
-    let target = Mat::from_fn(n, 1, |row, _| {
-        q_star[(free[row / N_ACTIONS], row % N_ACTIONS)]
-    });
-    let w = pinv_solve(&design, &target, 1e-10)?;
-    let mut q = Mat::zeros(env.n_states(), N_ACTIONS);
-    for (row, val) in (&design * &w).col(0).iter().enumerate() {
-        q[(free[row / N_ACTIONS], row % N_ACTIONS)] = *val;
-    }
-    Ok(q_set_policy(&q))
+    Ok(QProjection::new(env, phi)?.policy(&q_star))
 }
 
 /// The best rank-`d` approximation of a measure `M` (`(S*A) x S`, free rows and columns) in the

@@ -61,17 +61,19 @@
 //!   policy; `max_iters > 1` runs full LSPI, stopping at a fixed point or the first repeated
 //!   policy.
 
+use crate::ceiling::QProjection;
 use crate::contract::Inferred;
 use crate::contract::capabilities;
 use crate::contract::{Context, Learner, Prepared, Representation, StateFeatures};
 use crate::data::Dataset;
-use crate::env::N_ACTIONS;
+use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
 use crate::numerics::linalg::pinv_solve;
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::tasks::Task;
 use faer::Mat;
+use std::sync::OnceLock;
 
 /// PVF hyper-parameters. Defaults: `k = 40`, `ridge = 0` (pseudoinverse), `rcond = 1e-10`,
 /// `max_iters = 1` (see the module doc's deviations: full LSPI oscillates on these features).
@@ -128,6 +130,8 @@ pub struct PvfRep {
     /// The `k` smallest eigenvalues of the normalised Laplacian.
     pub eigenvalues: Vec<f64>,
     pub params: PvfParams,
+    /// The ceiling's projection onto the features' span, factored at the first ceiling.
+    q_projection: OnceLock<QProjection>,
 }
 
 /// The `k` smoothest eigenvectors of the dataset's normalised graph Laplacian (module doc),
@@ -327,24 +331,54 @@ impl System<'_> {
         let (phi, pi, gamma) = (self.phi, self.pi, self.gamma);
         let k = phi.ncols();
         let (mut a_mat, mut b) = self.zeros();
+        // Column by column (contiguous in faer's column-major storage); every entry receives the
+        // same terms in the same order as the row-by-row sum of the formula (transition by
+        // transition, the `phi(s, a)` term before the `gamma phi_pi(s')` one; zero `phi` or `pi`
+        // entries add nothing), so the sums are bit for bit the plain loop's.
+        let (mut fs, mut fn_) = (vec![0.0; k], vec![0.0; k]);
         for t in &self.data.transitions {
             let row0 = t.a * k;
             for c in 0..k {
-                let fc = phi[(t.s, c)];
-                if fc == 0.0 {
+                fs[c] = phi[(t.s, c)];
+                fn_[c] = phi[(t.next, c)];
+            }
+            // Without zero entries the loops need no test (and vectorise).
+            let dense = fs.iter().all(|&f| f != 0.0);
+            for c2 in 0..k {
+                let (col, x) = (column(&mut a_mat, row0 + c2, row0, k), fs[c2]);
+                if dense {
+                    col.iter_mut().zip(&fs).for_each(|(a, &fc)| *a += fc * x);
+                } else {
+                    for (a, &fc) in col.iter_mut().zip(&fs) {
+                        if fc != 0.0 {
+                            *a += fc * x;
+                        }
+                    }
+                }
+            }
+            for a2 in 0..N_ACTIONS {
+                let p = pi[(t.next, a2)];
+                if p == 0.0 {
                     continue;
                 }
                 for c2 in 0..k {
-                    a_mat[(row0 + c, row0 + c2)] += fc * phi[(t.s, c2)];
+                    let (col, x) = (column(&mut a_mat, a2 * k + c2, row0, k), fn_[c2]);
+                    if dense {
+                        col.iter_mut()
+                            .zip(&fs)
+                            .for_each(|(a, &fc)| *a -= gamma * fc * p * x);
+                    } else {
+                        for (a, &fc) in col.iter_mut().zip(&fs) {
+                            if fc != 0.0 {
+                                *a -= gamma * fc * p * x;
+                            }
+                        }
+                    }
                 }
-                for a2 in 0..N_ACTIONS {
-                    let p = pi[(t.next, a2)];
-                    if p == 0.0 {
-                        continue;
-                    }
-                    for c2 in 0..k {
-                        a_mat[(row0 + c, a2 * k + c2)] -= gamma * fc * p * phi[(t.next, c2)];
-                    }
+            }
+            for (c, &fc) in fs.iter().enumerate() {
+                if fc == 0.0 {
+                    continue;
                 }
                 b[(row0 + c, 0)] += fc * self.r[t.next];
                 if self.with_measure {
@@ -354,6 +388,15 @@ impl System<'_> {
         }
         (a_mat, b)
     }
+}
+
+/// Rows `row0..row0 + len` of column `j` of `m` as a slice.
+fn column(m: &mut Mat<f64>, j: usize, row0: usize, len: usize) -> &mut [f64] {
+    &mut m
+        .col_mut(j)
+        .try_as_col_major_mut()
+        .expect("an owned matrix's columns are contiguous")
+        .as_slice_mut()[row0..row0 + len]
 }
 
 /// LSPI from the uniform policy: evaluate, improve greedily, until the greedy policy stops
@@ -395,11 +438,7 @@ impl Learner for PvfLearner {
         // A dataset with fewer states than `k` gives one feature per dataset state.
         let k = self.params.k.min(ctx.data.states.len());
         let (phi, eigenvalues) = laplacian_features(ctx.data, k)?;
-        Ok(Box::new(PvfRep {
-            phi,
-            eigenvalues,
-            params: self.params.clone(),
-        }))
+        Ok(Box::new(PvfRep::new(phi, eigenvalues, self.params.clone())))
     }
 }
 
@@ -459,19 +498,39 @@ impl PvfCeiling {
 }
 
 impl PvfRep {
+    pub fn new(phi: Mat<f64>, eigenvalues: Vec<f64>, params: PvfParams) -> PvfRep {
+        PvfRep {
+            phi,
+            eigenvalues,
+            params,
+            q_projection: OnceLock::new(),
+        }
+    }
+
+    /// `q_star` projected onto the span of `e_a (x) phi(s)` over `env`'s free cells
+    /// ([`QProjection`]), and the policy uniform over its optimal actions; the projection is
+    /// factored once, for the first map it sees (another map factors its own each time).
+    fn projected_policy(&self, env: &GridWorld, q_star: &Mat<f64>) -> Result<Policy> {
+        if let Some(p) = self.q_projection.get()
+            && p.covers(env)
+        {
+            return Ok(p.policy(q_star));
+        }
+        let p = QProjection::new(env, &self.phi)?;
+        let pi = p.policy(q_star);
+        let _ = self.q_projection.set(p);
+        Ok(pi)
+    }
+
     /// The ceiling's two candidates (module doc, Ceiling): LSPI runs on the true dynamics
     /// (the full-coverage table of `ctx.env`, exact expectations) for
     /// `max(max_iters, CEILING_LSPI_ITERS)` improvements, stopping at a repeated policy; every
     /// iterate is scored, so the result bounds every iterate the row can select.
     pub fn ceiling_candidates(&self, task: &Task, ctx: &Context) -> Result<PvfCeiling> {
-        let optimal = crate::exact::optimal_actions(&crate::exact::optimal_q(
-            ctx.env,
-            &task.reward,
-            ctx.gamma,
-        )?);
+        let q_star = crate::exact::optimal_q(ctx.env, &task.reward, ctx.gamma)?;
+        let optimal = crate::exact::optimal_actions(&q_star);
         let acc = |pi: &Policy| crate::ceiling::accuracy_on(ctx.env, pi, &optimal);
-        let projected =
-            crate::ceiling::projected_q_policy(ctx.env, &self.phi, &task.reward, ctx.gamma)?;
+        let projected = self.projected_policy(ctx.env, &q_star)?;
         let truth = Dataset::full_coverage(ctx.env);
         let n_s = self.phi.nrows();
         let mut pi = Mat::from_fn(n_s, N_ACTIONS, |_, _| 1.0 / N_ACTIONS as f64);

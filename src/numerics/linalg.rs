@@ -6,19 +6,43 @@ use faer::Mat;
 
 /// `x = A^+ b` by a thin SVD, dropping singular values below `rcond * sigma_max`.
 pub fn pinv_solve(a: &Mat<f64>, b: &Mat<f64>, rcond: f64) -> Result<Mat<f64>> {
-    let svd = a
-        .thin_svd()
-        .map_err(|e| Error::Failed(format!("svd: {e:?}")))?;
-    let (u, v) = (svd.U(), svd.V());
-    let s = svd.S().column_vector();
-    let smax = (0..s.nrows()).map(|i| s[i]).fold(0.0, f64::max);
-    let utb = u.transpose() * b;
-    let scaled = Mat::from_fn(utb.nrows(), utb.ncols(), |i, j| {
-        if s[i] > rcond * smax && s[i] > 0.0 {
-            utb[(i, j)] / s[i]
-        } else {
-            0.0
-        }
-    });
-    Ok(v * scaled)
+    Ok(Pinv::new(a, rcond)?.solve(b))
+}
+
+/// The pseudo-inverse of `A` as its thin SVD, for solving one system against many right-hand
+/// sides ([`Pinv::solve`] gives bit for bit what [`pinv_solve`] gives for each).
+pub struct Pinv {
+    u: Mat<f64>,
+    v: Mat<f64>,
+    /// `sigma_i` where it is kept (`sigma_i > rcond * sigma_max`, dividing), `None` where it
+    /// is dropped.
+    kept: Vec<Option<f64>>,
+}
+
+impl Pinv {
+    pub fn new(a: &Mat<f64>, rcond: f64) -> Result<Pinv> {
+        let svd = a
+            .thin_svd()
+            .map_err(|e| Error::Failed(format!("svd: {e:?}")))?;
+        let s = svd.S().column_vector();
+        let smax = (0..s.nrows()).map(|i| s[i]).fold(0.0, f64::max);
+        let kept = (0..s.nrows())
+            .map(|i| (s[i] > rcond * smax && s[i] > 0.0).then_some(s[i]))
+            .collect();
+        Ok(Pinv {
+            u: svd.U().to_owned(),
+            v: svd.V().to_owned(),
+            kept,
+        })
+    }
+
+    /// `x = A^+ b`.
+    pub fn solve(&self, b: &Mat<f64>) -> Mat<f64> {
+        let utb = self.u.transpose() * b;
+        let scaled = Mat::from_fn(utb.nrows(), utb.ncols(), |i, j| match self.kept[i] {
+            Some(s) => utb[(i, j)] / s,
+            None => 0.0,
+        });
+        &self.v * scaled
+    }
 }
