@@ -366,8 +366,14 @@ struct SfStep {
     next_states: Vec<usize>,
 }
 
-/// A step's rows: the network input, per TD row its input row and action, and its targets.
-type SfRows = (ForwardInput, Vec<(usize, usize)>, Mat<f64>);
+/// A step's TD rows and their regression targets.
+enum SfRows {
+    /// Per TD row its input row and action, and the targets (`rows x d`).
+    Listed(Vec<(usize, usize)>, Mat<f64>),
+    /// A state-major sweep: every input row with every action; `y[a]` holds the targets of
+    /// action `a` (`input rows x d`, row `r` the TD row of input row `r` and action `a`).
+    Sweep([Mat<f64>; N_ACTIONS]),
+}
 
 impl SfStep {
     /// The phase as the network gives it now.
@@ -401,32 +407,61 @@ impl SfStep {
         data: &Dataset,
         rng: &mut StdRng,
     ) -> Result<(f64, Vec<Mat<f32>>)> {
-        let (input, acts, y) = match batches {
+        let (input, rows) = match batches {
             Batches::Transitions { batch } => {
                 self.transition_rows(&nets.target[0], data, *batch, rng)
             }
             Batches::Sweep { table, latents } => {
-                self.sweep_rows(&nets.target[0], table, *latents, rng)
+                self.sweep_rows(&mut nets.target[0], table, *latents, rng)
             }
         };
-        let (h, n, d) = (self.heads, acts.len(), self.heads.d);
-        let out = input.forward(&mut nets.online[0]);
-        let heads: [Mat<f64>; 2] = std::array::from_fn(|k| {
-            Mat::from_fn(n, d, |r, t| {
-                let (i, a) = acts[r];
-                out[(i, h.col(k, a) + t)] as f64
-            })
-        });
-        let (loss, grad) = sf_td_loss([&heads[0], &heads[1]], &y);
-        let mut gout = Mat::<f32>::zeros(out.nrows(), nets.online[0].output_dim());
-        for k in 0..2 {
-            for (r, &(i, a)) in acts.iter().enumerate() {
-                let c = h.col(k, a);
-                for t in 0..d {
-                    gout[(i, c + t)] += grad[k][(r, t)] as f32;
+        let (h, d) = (self.heads, self.heads.d);
+        let width = nets.online[0].output_dim();
+        let out = nets.online[0].forward_hot(&input.hot, input.tail.as_ref());
+        let mut gout = Mat::<f32>::zeros(out.nrows(), width);
+        let loss = match &rows {
+            SfRows::Listed(acts, y) => {
+                let n = acts.len();
+                let heads: [Mat<f64>; 2] = std::array::from_fn(|k| {
+                    Mat::from_fn(n, d, |r, t| {
+                        let (i, a) = acts[r];
+                        out[(i, h.col(k, a) + t)] as f64
+                    })
+                });
+                let (loss, grad) = sf_td_loss([&heads[0], &heads[1]], y);
+                for k in 0..2 {
+                    for (r, &(i, a)) in acts.iter().enumerate() {
+                        let c = h.col(k, a);
+                        for t in 0..d {
+                            gout[(i, c + t)] += grad[k][(r, t)] as f32;
+                        }
+                    }
                 }
+                loss
             }
-        }
+            // [`sf_td_loss`] column by column: each gradient entry is the same `r / n` (the
+            // sweep's TD rows are distinct output entries); the loss is summed in another order
+            // (only its finiteness is read).
+            SfRows::Sweep(y) => {
+                let n = (out.nrows() * N_ACTIONS) as f64;
+                let mut loss = 0.0;
+                for k in 0..2 {
+                    for (a, ya) in y.iter().enumerate() {
+                        for t in 0..d {
+                            let c = h.col(k, a) + t;
+                            let (o, yc) = (col(out, c), col(ya.as_ref(), t));
+                            let g = col_mut(gout.as_mut(), c);
+                            for ((g, &o), &y) in g.iter_mut().zip(o).zip(yc) {
+                                let r = o as f64 - y;
+                                loss += 0.5 * r * r / n;
+                                *g += (r / n) as f32;
+                            }
+                        }
+                    }
+                }
+                loss
+            }
+        };
         Ok((loss, vec![gout]))
     }
 
@@ -438,7 +473,7 @@ impl SfStep {
         data: &Dataset,
         batch: usize,
         rng: &mut StdRng,
-    ) -> SfRows {
+    ) -> (ForwardInput, SfRows) {
         let (h, d, g) = (self.heads, self.heads.d, self.gamma);
         let tb = Batches::transitions(data, batch, rng);
         let n = tb.idx.len();
@@ -446,14 +481,14 @@ impl SfStep {
         let ft = h.input(&tb.next, &zs).predict(target);
         let mut y = Mat::<f64>::zeros(n, d);
         for i in 0..n {
-            let (a, k) = h.greedy(&ft, i, &zs[i]);
+            let (a, k) = h.greedy(ft.as_ref(), i, &zs[i]);
             let c = h.col(k, a);
             for t in 0..d {
                 y[(i, t)] = (1.0 - g) * self.design[(tb.idx[i], t)] + g * ft[(i, c + t)] as f64;
             }
         }
         let rows: Vec<(usize, usize)> = tb.a.iter().enumerate().map(|(i, &a)| (i, a)).collect();
-        (h.input(&tb.s, &zs), rows, y)
+        (h.input(&tb.s, &zs), SfRows::Listed(rows, y))
     }
 
     /// Rows of a state-major sweep: `K` latents, each over every free state (input row
@@ -461,42 +496,63 @@ impl SfStep {
     /// the same forward pass of the target network.
     fn sweep_rows(
         &self,
-        target: &Mlp<f32>,
+        target: &mut Mlp<f32>,
         tab: &StateTable,
         latents: usize,
         rng: &mut StdRng,
-    ) -> SfRows {
+    ) -> (ForwardInput, SfRows) {
         let (h, d, g, nf) = (self.heads, self.heads.d, self.gamma, tab.len());
         let zs: Vec<Vec<f64>> = (0..latents).map(|_| self.latent(rng)).collect();
         let input = h.sweep_input(&tab.free, &zs);
-        let ft = input.predict(target);
-        let greedy: Vec<(usize, usize)> = (0..zs.len() * nf)
-            .map(|r| h.greedy(&ft, r, &zs[r / nf]))
-            .collect();
-        let n = zs.len() * nf * N_ACTIONS;
-        let mut y = Mat::<f64>::zeros(n, d);
-        let mut rows = Vec::with_capacity(n);
-        for k in 0..zs.len() {
-            for i in 0..nf {
-                for a in 0..N_ACTIONS {
-                    let j = tab.next[i * N_ACTIONS + a];
-                    let tr = k * nf + j;
-                    let (at, kt) = greedy[tr];
-                    let c = h.col(kt, at);
-                    let (s, s2) = (tab.free[i], tab.free[j]);
-                    for t in 0..d {
+        // The target's pass reuses its buffers (as `predict` computes it).
+        let ft = target.forward_hot(&input.hot, input.tail.as_ref());
+        // The target row's greedy head block `psibar_{k*}(s', a*, z)`, once per target row.
+        let rows = zs.len() * nf;
+        let mut chosen = Mat::<f32>::zeros(rows, d);
+        for r in 0..rows {
+            let (at, kt) = h.greedy(ft, r, &zs[r / nf]);
+            let c = h.col(kt, at);
+            for t in 0..d {
+                chosen[(r, t)] = ft[(r, c + t)];
+            }
+        }
+        let y = std::array::from_fn(|a| {
+            let mut ya = Mat::<f64>::zeros(rows, d);
+            for t in 0..d {
+                let yc = col_mut(ya.as_mut(), t);
+                let ch = col(chosen.as_ref(), t);
+                for k in 0..zs.len() {
+                    for i in 0..nf {
+                        let j = tab.next[i * N_ACTIONS + a];
+                        let (s, s2) = (tab.free[i], tab.free[j]);
                         let cum = match self.cumulant {
                             Cumulant::Next => self.phi[(s2, t)],
                             Cumulant::Difference => self.phi[(s2, t)] - self.phi[(s, t)],
                         };
-                        y[(rows.len(), t)] = (1.0 - g) * cum + g * ft[(tr, c + t)] as f64;
+                        yc[k * nf + i] = (1.0 - g) * cum + g * ch[k * nf + j] as f64;
                     }
-                    rows.push((k * nf + i, a));
                 }
             }
-        }
-        (input, rows, y)
+            ya
+        });
+        (input, SfRows::Sweep(y))
     }
+}
+
+/// Column `j` of a column-major matrix as a slice.
+fn col<T>(m: faer::MatRef<'_, T>, j: usize) -> &[T] {
+    m.col(j)
+        .try_as_col_major()
+        .expect("the network's buffers have contiguous columns")
+        .as_slice()
+}
+
+/// Column `j` of a column-major matrix as a mutable slice.
+fn col_mut<T>(m: faer::MatMut<'_, T>, j: usize) -> &mut [T] {
+    m.col_mut(j)
+        .try_as_col_major_mut()
+        .expect("the network's buffers have contiguous columns")
+        .as_slice_mut()
 }
 
 impl SfPrepared {

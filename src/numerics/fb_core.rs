@@ -18,7 +18,7 @@ use crate::numerics::measure_loss::{
 use crate::numerics::td::{Batches, Nets, TdConfig, curve_steps, train};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::{rng, sphere_rejecting};
-use faer::Mat;
+use faer::{Mat, MatRef};
 use rand::RngExt;
 use rand::rngs::StdRng;
 use std::sync::Arc;
@@ -346,7 +346,8 @@ impl FbStep<'_> {
         // Targets: T = Fbar_{k*}(s'_i, a*_i, z_i)^T Bbar(s'_j).
         let ft = h.input(&tb.next, &zs).predict(&nets.target[0]);
         let bt = b_rows(&nets.target[1], &tb.next);
-        let greedy: Vec<(usize, usize)> = (0..n).map(|i| h.greedy(&ft, i, &zs[i])).collect();
+        let greedy: Vec<(usize, usize)> =
+            (0..n).map(|i| h.greedy(ft.as_ref(), i, &zs[i])).collect();
         let fstar = Mat::from_fn(n, d, |i, t| {
             let (a, k) = greedy[i];
             ft[(i, h.col(k, a) + t)] as f64
@@ -396,26 +397,31 @@ impl FbStep<'_> {
         let (d, nf, h) = (p.d, table.len(), self.heads);
         let zs = self.latents(&nets.online[1], rng, k_lat);
         let input = h.sweep_input(&table.free, &zs);
-        let ft = input.predict(&nets.target[0]);
-        let fo = input.forward(&mut nets.online[0]);
         let bt = b_rows(&nets.target[1], &table.free);
         let by = to_f64(&nets.online[1].forward_one_hot(&table.free).to_owned());
         let bo = normalise_rows(&by);
-        let rows = nf * N_ACTIONS;
-        let mut gf = Mat::<f32>::zeros(k_lat * nf, nets.online[0].output_dim());
+        let width = nets.online[0].output_dim();
+        // Both passes reuse their networks' buffers (the target's as `predict` computes it).
+        let ft = nets.target[0].forward_hot(&input.hot, input.tail.as_ref());
+        let fo = nets.online[0].forward_hot(&input.hot, input.tail.as_ref());
+        let mut gf = Mat::<f32>::zeros(k_lat * nf, width);
         let mut db = Mat::<f64>::zeros(nf, d);
         let mut loss = 0.0;
         let inv_k = 1.0 / k_lat as f64;
         for (k, z) in zs.iter().enumerate() {
-            let (l, dfs, dbk) = self.sweep_latent(table, (&ft, &fo), (&bt, &bo), k, z);
+            let (l, dfs, dbk) = self.sweep_latent(table, (ft, fo), (&bt, &bo), k, z);
             loss += inv_k * l;
             db += inv_k * dbk;
-            for hd in 0..2 {
-                for r in 0..rows {
-                    let (i, a) = (r / N_ACTIONS, r % N_ACTIONS);
-                    let c = h.col(hd, a);
+            // Row `r = i * A + a` of head `hd` goes to row `k * nf + i`, action block `a`
+            // (each entry written once; column by column).
+            for (hd, df) in dfs.iter().enumerate() {
+                for a in 0..N_ACTIONS {
                     for t in 0..d {
-                        gf[(k * nf + i, c + t)] = (inv_k * dfs[hd][(r, t)]) as f32;
+                        let c = h.col(hd, a) + t;
+                        let (src, mut dst) = (df.col(t), gf.col_mut(c));
+                        for i in 0..nf {
+                            dst[k * nf + i] = (inv_k * src[i * N_ACTIONS + a]) as f32;
+                        }
                     }
                 }
             }
@@ -433,7 +439,7 @@ impl FbStep<'_> {
     fn sweep_latent(
         &self,
         table: &StateTable,
-        (ft, fo): (&Mat<f32>, &Mat<f32>),
+        (ft, fo): (MatRef<'_, f32>, MatRef<'_, f32>),
         (bt, bo): (&Mat<f64>, &Mat<f64>),
         k: usize,
         z: &[f64],

@@ -11,7 +11,7 @@
 use crate::env::N_ACTIONS;
 use crate::nn::Mlp;
 use crate::policy::{self, Policy};
-use faer::Mat;
+use faer::{Mat, MatRef};
 
 /// A two-headed forward network `F(s, z)`: FB's forward map and the `sf` phase's successor
 /// features `psi(s, z)`.
@@ -48,7 +48,7 @@ impl Heads {
     }
     /// `argmax_a min_k F_k(s, a, z)^T z` for output row `i` and its `z`; returns the action and
     /// the head attaining the min there.
-    pub fn greedy(&self, out: &Mat<f32>, i: usize, z: &[f64]) -> (usize, usize) {
+    pub fn greedy(&self, out: MatRef<'_, f32>, i: usize, z: &[f64]) -> (usize, usize) {
         let mut best = (0, 0, f64::NEG_INFINITY);
         for a in 0..N_ACTIONS {
             let (mut mk, mut mv) = (0, f64::INFINITY);
@@ -125,7 +125,7 @@ impl ForwardNet {
         self.heads().col(k, a)
     }
     /// [`Heads::greedy`].
-    pub fn greedy(&self, out: &Mat<f32>, i: usize, z: &[f64]) -> (usize, usize) {
+    pub fn greedy(&self, out: MatRef<'_, f32>, i: usize, z: &[f64]) -> (usize, usize) {
         self.heads().greedy(out, i, z)
     }
     /// The network's output for latent `z` at every state (one row per state).
@@ -136,7 +136,7 @@ impl ForwardNet {
     }
     fn policy_of(&self, out: &Mat<f32>, z: &[f64]) -> Policy {
         let acts: Vec<usize> = (0..self.n_states)
-            .map(|s| self.greedy(out, s, z).0)
+            .map(|s| self.greedy(out.as_ref(), s, z).0)
             .collect();
         policy::from_actions(&acts)
     }

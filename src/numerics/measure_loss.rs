@@ -84,13 +84,18 @@ pub fn sweep_loss(
     let mut dfs = vec![Mat::<f64>::zeros(n, b.ncols()); f.len()];
     for k in 0..f.len() {
         let mk = f[k] * b.transpose();
+        // Column by column (contiguous); the loss is summed in that order.
         let mut g = Mat::<f64>::zeros(n, m);
-        for i in 0..n {
-            for j in 0..m {
-                let r = mk[(i, j)] - gamma * t[(i, j)];
+        for j in 0..m {
+            let (mc, tc) = (mk.col(j), t.col(j));
+            let mut gc = g.col_mut(j);
+            for i in 0..n {
+                let r = mc[i] - gamma * tc[i];
                 loss += 0.5 * inv_n * rho[j] * r * r;
-                g[(i, j)] = inv_n * rho[j] * r;
+                gc[i] = inv_n * rho[j] * r;
             }
+        }
+        for i in 0..n {
             loss -= diag_coef * inv_n * mk[(i, next[i])];
             g[(i, next[i])] -= diag_coef * inv_n;
         }
