@@ -3,7 +3,7 @@
 # job's cost (results/cost_main_job.csv), each measured on the tuning protocol (tasks/tuning/,
 # held-out seeds 7 and 8, the default profile's budget otherwise) beside the committed
 # defaults, each line with its command. A cut is adopted only if it loses at most 0.01 accuracy
-# on both suites on every seed (scripts/tuning_verdicts.py --cuts). Usage: scripts/budget_runs.sh
+# on both suites on every seed of every row it changes (scripts/tuning_verdicts.py --cuts). Usage: scripts/budget_runs.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=results/budget_frontier.md
@@ -16,8 +16,10 @@ cheaper budgets for the rows that dominate the default main job's CPU time
 (`results/cost_main_job.csv`), on the tuning suites of `tasks/tuning/` (goal tasks on the
 three-rooms map, RNI tasks from a seed range disjoint from the tables'), held-out training
 seeds 7 and 8, the default profile's budget for everything not overridden. "(defaults)" is the
-committed configuration of the run's code. A cut is adopted only if it loses at most 0.01 on
-both suites on every seed; the verdicts below are generated from the table.
+configuration before the cuts: the lines were made by the code of commit 054fa0f (check it out
+to rerun the script; the adopted cuts are the defaults after it). A cut is adopted only if it
+loses at most 0.01 on both suites on every seed of every row tried with it; the verdicts below
+are generated from the table. "—": the suite is outside the row's task class.
 
 | Row | Seed | Overrides | Goal (three-rooms) | RNI (tuning seeds) | Command |
 |---|---|---|---|---|---|
@@ -34,5 +36,18 @@ for seed in 7 8; do
   run psm+rl "$seed" 'rl.q.hidden=[64]'
   run fb "$seed"
   run fb "$seed" fb.sweep_latents=3
+done
+# Second wave: milder cuts of the rows the first wave left at their budget, and the cheaper
+# value heads of WM and GCRL.
+for seed in 7 8; do
+  run fb "$seed" fb.sweep_latents=4
+  run pvf+sf "$seed"
+  run pvf+sf "$seed" sf.sweep_latents=4
+  run acro+sf "$seed"
+  run acro+sf "$seed" sf.sweep_latents=4
+  run wm "$seed"
+  run wm "$seed" wm.q.steps=700 wm.q.lr=0.002
+  run gcrl "$seed"
+  run gcrl "$seed" gcrl.q.steps=3000
 done
 python3 scripts/tuning_verdicts.py --cuts "$out" >> "$out"

@@ -440,8 +440,8 @@ impl SfStep {
                 loss
             }
             // [`sf_td_loss`] column by column: each gradient entry is the same `r / n` (the
-            // sweep's TD rows are distinct output entries); the loss is summed in another order
-            // (only its finiteness is read).
+            // sweep's TD rows are distinct output entries); the loss is summed in another order,
+            // in four interleaved lanes per column (only its finiteness is read).
             SfRows::Sweep(y) => {
                 let n = (out.nrows() * N_ACTIONS) as f64;
                 let mut loss = 0.0;
@@ -451,11 +451,13 @@ impl SfStep {
                             let c = h.col(k, a) + t;
                             let (o, yc) = (col(out, c), col(ya.as_ref(), t));
                             let g = col_mut(gout.as_mut(), c);
-                            for ((g, &o), &y) in g.iter_mut().zip(o).zip(yc) {
+                            let mut lanes = [0.0f64; 4];
+                            for (i, ((g, &o), &y)) in g.iter_mut().zip(o).zip(yc).enumerate() {
                                 let r = o as f64 - y;
-                                loss += 0.5 * r * r / n;
+                                lanes[i % 4] += r * r;
                                 *g += (r / n) as f32;
                             }
+                            loss += 0.5 * lanes.iter().sum::<f64>() / n;
                         }
                     }
                 }

@@ -35,14 +35,16 @@ pub struct DqnParams {
     pub q: DdqnParams,
 }
 
-/// The default profile's network: hidden `[64, 64]`, 1000 steps, the other double-DQN
-/// defaults.
+/// The default profile's network: hidden `[64, 64]`, 700 steps at lr `2e-3`, the other
+/// double-DQN defaults (the budget cut of `results/budget_frontier.md`, from 1000 steps at
+/// `1e-3`).
 impl Default for DqnParams {
     fn default() -> Self {
         DqnParams {
             q: DdqnParams {
                 hidden: vec![64, 64],
-                steps: 1000,
+                steps: 700,
+                lr: 2e-3,
                 ..DdqnParams::default()
             },
         }

@@ -65,8 +65,9 @@ use crate::rng::{derive_seed, rng};
 use faer::{Mat, MatRef};
 use rand::RngExt;
 
-/// HILP hyper-parameters. Defaults: `d = 32`, hidden `[256, 256]`, expectile 0.95, 4000
-/// steps of batch 1024, lr 1e-3, Polyak 0.005, `p_next_goal = 0.2`.
+/// HILP hyper-parameters. Defaults: `d = 32`, hidden `[256, 256]`, expectile 0.95, 2000
+/// steps of batch 1024 (the budget cut of `results/budget_frontier.md`, from 4000), lr 1e-3,
+/// Polyak 0.005, `p_next_goal = 0.2`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HilpParams {
@@ -87,7 +88,7 @@ impl Default for HilpParams {
             dim: 32,
             hidden: vec![256, 256],
             expectile: 0.95,
-            steps: 4000,
+            steps: 2000,
             batch: 1024,
             lr: 1e-3,
             polyak: 0.005,

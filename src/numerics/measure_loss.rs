@@ -84,16 +84,25 @@ pub fn sweep_loss(
     let mut dfs = vec![Mat::<f64>::zeros(n, b.ncols()); f.len()];
     for k in 0..f.len() {
         let mk = f[k] * b.transpose();
-        // Column by column (contiguous); the loss is summed in that order.
+        // Column by column (contiguous); the loss sums each column's squared residuals in
+        // four interleaved lanes (its rounding differs from a row-by-row sum; the gradient
+        // entries are the same).
         let mut g = Mat::<f64>::zeros(n, m);
         for j in 0..m {
-            let (mc, tc) = (mk.col(j), t.col(j));
-            let mut gc = g.col_mut(j);
-            for i in 0..n {
-                let r = mc[i] - gamma * tc[i];
-                loss += 0.5 * inv_n * rho[j] * r * r;
-                gc[i] = inv_n * rho[j] * r;
+            let (mc, tc) = (contiguous(mk.col(j)), contiguous(t.col(j)));
+            let gc = g
+                .col_mut(j)
+                .try_as_col_major_mut()
+                .expect("an owned matrix's columns are contiguous")
+                .as_slice_mut();
+            let w = inv_n * rho[j];
+            let mut lanes = [0.0f64; 4];
+            for (i, ((g, &mv), &tv)) in gc.iter_mut().zip(mc).zip(tc).enumerate() {
+                let r = mv - gamma * tv;
+                lanes[i % 4] += r * r;
+                *g = w * r;
             }
+            loss += 0.5 * w * lanes.iter().sum::<f64>();
         }
         for i in 0..n {
             loss -= diag_coef * inv_n * mk[(i, next[i])];
@@ -103,6 +112,13 @@ pub fn sweep_loss(
         db += g.transpose() * f[k];
     }
     (loss, dfs, db)
+}
+
+/// A column of an owned matrix as a slice.
+fn contiguous(c: faer::ColRef<'_, f64>) -> &[f64] {
+    c.try_as_col_major()
+        .expect("an owned matrix's columns are contiguous")
+        .as_slice()
 }
 
 /// The `rho`-weighted orthonormality loss of `B` over cells with marginal `rho`:
