@@ -23,10 +23,13 @@ for which in old new; do
   if [ "$which" = old ]; then bin="$wt/target/release/urlab"; commit=$(git rev-parse --short "$old"); dir="$wt";
   else bin="$PWD/target/release/urlab"; commit=$(git rev-parse --short HEAD); dir="$PWD"; fi
   scratch=$(mktemp -d)
-  (cd "$dir" && /usr/bin/time -o "$scratch.time" -f "%e %U %S" "$bin" reproduce --fresh --out "$scratch" "$@" >/dev/null 2>&1)
+  (cd "$dir" && /usr/bin/time -o "$scratch.time" -f "%e %U %S" "$bin" reproduce --fresh --out "$scratch" "$@" >"$scratch.log" 2>&1)
+  grep -h "records equal\|not compared" "$scratch.log" || true
   read -r wall user sys <"$scratch.time"
   cpu=$(python3 -c "print(round($user + $sys, 1))")
   echo "$job,$which,$commit,$wall,$cpu,$(nproc),${yard:-},1" >> "$out"
+  # KEEP_COST=FILE keeps the new binary's cost.csv (results/cost_main_job.csv for the main job).
+  if [ "$which" = new ] && [ -n "${KEEP_COST:-}" ]; then cp "$scratch/cost.csv" "$KEEP_COST"; fi
   echo "$job $which ($commit): wall $wall s, CPU $cpu s"
-  rm -rf "$scratch" "$scratch.time"
+  rm -rf "$scratch" "$scratch.time" "$scratch.log"
 done

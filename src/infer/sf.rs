@@ -84,7 +84,7 @@ use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::Mlp;
 use crate::numerics::forward::{ForwardInput, ForwardNet, Heads, to_sphere};
-use crate::numerics::linalg::pinv_solve;
+use crate::numerics::linalg::{col_slice as col, col_slice_mut as col_mut, pinv_solve};
 use crate::numerics::td::{Batches, Nets, TdConfig, curve_steps, train};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::Policy;
@@ -539,22 +539,6 @@ impl SfStep {
         });
         (input, SfRows::Sweep(y))
     }
-}
-
-/// Column `j` of a column-major matrix as a slice.
-fn col<T>(m: faer::MatRef<'_, T>, j: usize) -> &[T] {
-    m.col(j)
-        .try_as_col_major()
-        .expect("the network's buffers have contiguous columns")
-        .as_slice()
-}
-
-/// Column `j` of a column-major matrix as a mutable slice.
-fn col_mut<T>(m: faer::MatMut<'_, T>, j: usize) -> &mut [T] {
-    m.col_mut(j)
-        .try_as_col_major_mut()
-        .expect("the network's buffers have contiguous columns")
-        .as_slice_mut()
 }
 
 impl SfPrepared {

@@ -68,7 +68,7 @@ use crate::contract::{Context, Learner, Prepared, Representation, StateFeatures}
 use crate::data::Dataset;
 use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
-use crate::numerics::linalg::pinv_solve;
+use crate::numerics::linalg::{col_slice_mut, pinv_solve};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::tasks::Task;
@@ -345,7 +345,7 @@ impl System<'_> {
             // Without zero entries the loops need no test (and vectorise).
             let dense = fs.iter().all(|&f| f != 0.0);
             for c2 in 0..k {
-                let (col, x) = (column(&mut a_mat, row0 + c2, row0, k), fs[c2]);
+                let (col, x) = (&mut col_slice_mut(a_mat.as_mut(), row0 + c2)[row0..row0 + k], fs[c2]);
                 if dense {
                     col.iter_mut().zip(&fs).for_each(|(a, &fc)| *a += fc * x);
                 } else {
@@ -362,7 +362,7 @@ impl System<'_> {
                     continue;
                 }
                 for c2 in 0..k {
-                    let (col, x) = (column(&mut a_mat, a2 * k + c2, row0, k), fn_[c2]);
+                    let (col, x) = (&mut col_slice_mut(a_mat.as_mut(), a2 * k + c2)[row0..row0 + k], fn_[c2]);
                     if dense {
                         col.iter_mut()
                             .zip(&fs)
@@ -388,15 +388,6 @@ impl System<'_> {
         }
         (a_mat, b)
     }
-}
-
-/// Rows `row0..row0 + len` of column `j` of `m` as a slice.
-fn column(m: &mut Mat<f64>, j: usize, row0: usize, len: usize) -> &mut [f64] {
-    &mut m
-        .col_mut(j)
-        .try_as_col_major_mut()
-        .expect("an owned matrix's columns are contiguous")
-        .as_slice_mut()[row0..row0 + len]
 }
 
 /// LSPI from the uniform policy: evaluate, improve greedily, until the greedy policy stops

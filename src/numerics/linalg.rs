@@ -1,8 +1,25 @@
 //! Shared dense numerics below the families and the inference phases (one implementation
-//! each): the minimum-norm least-squares solve.
+//! each): the minimum-norm least-squares solve, and columns of column-major matrices as slices.
 
 use crate::error::{Error, Result};
-use faer::Mat;
+use faer::{Mat, MatMut, MatRef};
+
+/// Column `j` of a matrix with contiguous columns (an owned `Mat` or a view of whole
+/// columns of one) as a slice; panics otherwise.
+pub fn col_slice<T>(m: MatRef<'_, T>, j: usize) -> &[T] {
+    m.col(j)
+        .try_as_col_major()
+        .expect("a column-major matrix's columns are contiguous")
+        .as_slice()
+}
+
+/// [`col_slice`], mutable.
+pub fn col_slice_mut<T>(m: MatMut<'_, T>, j: usize) -> &mut [T] {
+    m.col_mut(j)
+        .try_as_col_major_mut()
+        .expect("a column-major matrix's columns are contiguous")
+        .as_slice_mut()
+}
 
 /// `x = A^+ b` by a thin SVD, dropping singular values below `rcond * sigma_max`.
 pub fn pinv_solve(a: &Mat<f64>, b: &Mat<f64>, rcond: f64) -> Result<Mat<f64>> {

@@ -6,6 +6,7 @@
 
 use crate::nn::Mlp;
 use crate::numerics::cells::to_f64;
+use crate::numerics::linalg::{col_slice, col_slice_mut};
 use faer::Mat;
 
 /// `max(||y_i||, 1e-12)`, the norm [`normalise_rows`] divides row `i` by.
@@ -89,12 +90,8 @@ pub fn sweep_loss(
         // entries are the same).
         let mut g = Mat::<f64>::zeros(n, m);
         for j in 0..m {
-            let (mc, tc) = (contiguous(mk.col(j)), contiguous(t.col(j)));
-            let gc = g
-                .col_mut(j)
-                .try_as_col_major_mut()
-                .expect("an owned matrix's columns are contiguous")
-                .as_slice_mut();
+            let (mc, tc) = (col_slice(mk.as_ref(), j), col_slice(t.as_ref(), j));
+            let gc = col_slice_mut(g.as_mut(), j);
             let w = inv_n * rho[j];
             let mut lanes = [0.0f64; 4];
             for (i, ((g, &mv), &tv)) in gc.iter_mut().zip(mc).zip(tc).enumerate() {
@@ -112,13 +109,6 @@ pub fn sweep_loss(
         db += g.transpose() * f[k];
     }
     (loss, dfs, db)
-}
-
-/// A column of an owned matrix as a slice.
-fn contiguous(c: faer::ColRef<'_, f64>) -> &[f64] {
-    c.try_as_col_major()
-        .expect("an owned matrix's columns are contiguous")
-        .as_slice()
 }
 
 /// The `rho`-weighted orthonormality loss of `B` over cells with marginal `rho`:
