@@ -21,17 +21,43 @@ fn lstdq_one_hot_equals_exact_q_pi() {
     let (env, data) = setup();
     let n = env.n_states();
     let phi = Mat::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.0 });
-    let goal = tasks::goal_suite(&env).tasks[7].clone();
+    lstdq_equals_exact_q_pi(&env, &data, &phi);
+}
+
+/// The same with dense features spanning the same space (an invertible mix of the free cells'
+/// indicators, no zero entry on a free cell): LSTDQ's system is built without skipping terms.
+#[test]
+fn lstdq_dense_full_rank_features_equal_exact_q_pi() {
+    let (env, data) = setup();
+    let n = env.n_states();
+    let free = env.free_states().to_vec();
+    // I + 0.1 11^T on the free cells: invertible (eigenvalues 1 and 1 + 0.1 |free|).
+    let phi = Mat::from_fn(n, free.len(), |s, j| {
+        match free.iter().position(|&f| f == s) {
+            Some(i) => 0.1 + if i == j { 1.0 } else { 0.0 },
+            None => 0.0,
+        }
+    });
+    assert!(
+        free.iter()
+            .all(|&s| (0..free.len()).all(|j| phi[(s, j)] != 0.0))
+    );
+    lstdq_equals_exact_q_pi(&env, &data, &phi);
+}
+
+fn lstdq_equals_exact_q_pi(env: &GridWorld, data: &Dataset, phi: &Mat<f64>) {
+    let n = env.n_states();
+    let goal = tasks::goal_suite(env).tasks[7].clone();
     let r = &goal.reward;
     // A stochastic policy and a deterministic one.
-    let pis = [policy::uniform(&env), {
+    let pis = [policy::uniform(env), {
         let acts: Vec<usize> = (0..n).map(|s| (s * 7) % N_ACTIONS).collect();
         policy::from_actions(&acts)
     }];
     for pi in &pis {
-        let ev = pvf::lstdq(&data, &phi, pi, r, 0.99, 0.0, 1e-10, true).unwrap();
-        let q = exact::q_pi(&env, pi, 0.99, r).unwrap();
-        let m = exact::successor_measure(&env, pi, 0.99).unwrap();
+        let ev = pvf::lstdq(data, phi, pi, r, 0.99, 0.0, 1e-10, true).unwrap();
+        let q = exact::q_pi(env, pi, 0.99, r).unwrap();
+        let m = exact::successor_measure(env, pi, 0.99).unwrap();
         let mut err: f64 = 0.0;
         for &s in env.free_states() {
             for a in 0..N_ACTIONS {
@@ -40,7 +66,7 @@ fn lstdq_one_hot_equals_exact_q_pi() {
             }
         }
         assert!(err < 1e-6, "max |Q_lstdq - Q^pi| = {err}");
-        let me = exact::measure_error(&env, ev.measure.as_ref().unwrap(), &m);
+        let me = exact::measure_error(env, ev.measure.as_ref().unwrap(), &m);
         assert!(me < 1e-8, "measure error {me}");
     }
 }

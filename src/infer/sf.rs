@@ -415,55 +415,9 @@ impl SfStep {
                 self.sweep_rows(&mut nets.target[0], table, *latents, rng)
             }
         };
-        let (h, d) = (self.heads, self.heads.d);
         let width = nets.online[0].output_dim();
         let out = nets.online[0].forward_hot(&input.hot, input.tail.as_ref());
-        let mut gout = Mat::<f32>::zeros(out.nrows(), width);
-        let loss = match &rows {
-            SfRows::Listed(acts, y) => {
-                let n = acts.len();
-                let heads: [Mat<f64>; 2] = std::array::from_fn(|k| {
-                    Mat::from_fn(n, d, |r, t| {
-                        let (i, a) = acts[r];
-                        out[(i, h.col(k, a) + t)] as f64
-                    })
-                });
-                let (loss, grad) = sf_td_loss([&heads[0], &heads[1]], y);
-                for k in 0..2 {
-                    for (r, &(i, a)) in acts.iter().enumerate() {
-                        let c = h.col(k, a);
-                        for t in 0..d {
-                            gout[(i, c + t)] += grad[k][(r, t)] as f32;
-                        }
-                    }
-                }
-                loss
-            }
-            // [`sf_td_loss`] column by column: each gradient entry is the same `r / n` (the
-            // sweep's TD rows are distinct output entries); the loss is summed in another order,
-            // in four interleaved lanes per column (only its finiteness is read).
-            SfRows::Sweep(y) => {
-                let n = (out.nrows() * N_ACTIONS) as f64;
-                let mut loss = 0.0;
-                for k in 0..2 {
-                    for (a, ya) in y.iter().enumerate() {
-                        for t in 0..d {
-                            let c = h.col(k, a) + t;
-                            let (o, yc) = (col(out, c), col(ya.as_ref(), t));
-                            let g = col_mut(gout.as_mut(), c);
-                            let mut lanes = [0.0f64; 4];
-                            for (i, ((g, &o), &y)) in g.iter_mut().zip(o).zip(yc).enumerate() {
-                                let r = o as f64 - y;
-                                lanes[i % 4] += r * r;
-                                *g += (r / n) as f32;
-                            }
-                            loss += 0.5 * lanes.iter().sum::<f64>() / n;
-                        }
-                    }
-                }
-                loss
-            }
-        };
+        let (loss, gout) = output_loss(self.heads, out, width, &rows);
         Ok((loss, vec![gout]))
     }
 
@@ -541,6 +495,64 @@ impl SfStep {
     }
 }
 
+/// The TD loss (module doc) of the online outputs `out` (`input rows x width`) on `rows`, and
+/// its gradient at `out`.
+fn output_loss(
+    h: Heads,
+    out: faer::MatRef<'_, f32>,
+    width: usize,
+    rows: &SfRows,
+) -> (f64, Mat<f32>) {
+    let d = h.d;
+    let mut gout = Mat::<f32>::zeros(out.nrows(), width);
+    let loss = match rows {
+        SfRows::Listed(acts, y) => {
+            let n = acts.len();
+            let heads: [Mat<f64>; 2] = std::array::from_fn(|k| {
+                Mat::from_fn(n, d, |r, t| {
+                    let (i, a) = acts[r];
+                    out[(i, h.col(k, a) + t)] as f64
+                })
+            });
+            let (loss, grad) = sf_td_loss([&heads[0], &heads[1]], y);
+            for k in 0..2 {
+                for (r, &(i, a)) in acts.iter().enumerate() {
+                    let c = h.col(k, a);
+                    for t in 0..d {
+                        gout[(i, c + t)] += grad[k][(r, t)] as f32;
+                    }
+                }
+            }
+            loss
+        }
+        // [`sf_td_loss`] column by column: each gradient entry is the same `r / n` (the
+        // sweep's TD rows are distinct output entries); the loss is summed in another order,
+        // in four interleaved lanes per column (only its finiteness is read).
+        SfRows::Sweep(y) => {
+            let n = (out.nrows() * N_ACTIONS) as f64;
+            let mut loss = 0.0;
+            for k in 0..2 {
+                for (a, ya) in y.iter().enumerate() {
+                    for t in 0..d {
+                        let c = h.col(k, a) + t;
+                        let (o, yc) = (col(out, c), col(ya.as_ref(), t));
+                        let g = col_mut(gout.as_mut(), c);
+                        let mut lanes = [0.0f64; 4];
+                        for (i, ((g, &o), &y)) in g.iter_mut().zip(o).zip(yc).enumerate() {
+                            let r = o as f64 - y;
+                            lanes[i % 4] += r * r;
+                            *g += (r / n) as f32;
+                        }
+                        loss += 0.5 * lanes.iter().sum::<f64>() / n;
+                    }
+                }
+            }
+            loss
+        }
+    };
+    (loss, gout)
+}
+
 impl SfPrepared {
     /// Least-squares `z` of the arrival reward `r(s'_i)` on the cumulant rows over the dataset
     /// transitions (minimum norm), before rescaling.
@@ -591,5 +603,43 @@ impl Prepared for SfPrepared {
             &task.reward,
             self.gamma,
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// The sweep layout (targets per action, columns) gives the listed layout's gradient bit for
+    /// bit and its loss up to the order of summation.
+    #[test]
+    fn sweep_rows_give_the_listed_rows_gradient() {
+        let (h, n_in) = (Heads { n_states: 7, d: 3 }, 6);
+        let width = 2 * N_ACTIONS * h.d;
+        let mut rng = StdRng::seed_from_u64(3);
+        let out = Mat::<f32>::from_fn(n_in, width, |_, _| rng.random_range(-1.0..1.0));
+        let y: [Mat<f64>; N_ACTIONS] =
+            std::array::from_fn(|_| Mat::from_fn(n_in, h.d, |_, _| rng.random_range(-1.0..1.0)));
+        let acts: Vec<(usize, usize)> = (0..n_in)
+            .flat_map(|i| (0..N_ACTIONS).map(move |a| (i, a)))
+            .collect();
+        let listed = Mat::from_fn(acts.len(), h.d, |r, t| y[acts[r].1][(acts[r].0, t)]);
+        let (l_sweep, g_sweep) = output_loss(h, out.as_ref(), width, &SfRows::Sweep(y));
+        let (l_list, g_list) = output_loss(h, out.as_ref(), width, &SfRows::Listed(acts, listed));
+        assert!(
+            (l_sweep - l_list).abs() <= 1e-12 * l_list.abs(),
+            "{l_sweep} vs {l_list}"
+        );
+        assert!(l_list > 0.0);
+        for i in 0..n_in {
+            for c in 0..width {
+                assert_eq!(
+                    g_sweep[(i, c)].to_bits(),
+                    g_list[(i, c)].to_bits(),
+                    "({i}, {c})"
+                );
+            }
+        }
     }
 }

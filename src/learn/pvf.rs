@@ -345,7 +345,10 @@ impl System<'_> {
             // Without zero entries the loops need no test (and vectorise).
             let dense = fs.iter().all(|&f| f != 0.0);
             for c2 in 0..k {
-                let (col, x) = (&mut col_slice_mut(a_mat.as_mut(), row0 + c2)[row0..row0 + k], fs[c2]);
+                let (col, x) = (
+                    &mut col_slice_mut(a_mat.as_mut(), row0 + c2)[row0..row0 + k],
+                    fs[c2],
+                );
                 if dense {
                     col.iter_mut().zip(&fs).for_each(|(a, &fc)| *a += fc * x);
                 } else {
@@ -362,7 +365,10 @@ impl System<'_> {
                     continue;
                 }
                 for c2 in 0..k {
-                    let (col, x) = (&mut col_slice_mut(a_mat.as_mut(), a2 * k + c2)[row0..row0 + k], fn_[c2]);
+                    let (col, x) = (
+                        &mut col_slice_mut(a_mat.as_mut(), a2 * k + c2)[row0..row0 + k],
+                        fn_[c2],
+                    );
                     if dense {
                         col.iter_mut()
                             .zip(&fs)
