@@ -19,7 +19,14 @@ fn rate(m: usize, k: usize, n: usize) -> f64 {
         .map(|_| {
             let t = Instant::now();
             for _ in 0..reps {
-                matmul(c.as_mut(), Accum::Replace, a.as_ref(), b.as_ref(), 1.0f32, Par::Seq);
+                matmul(
+                    c.as_mut(),
+                    Accum::Replace,
+                    a.as_ref(),
+                    b.as_ref(),
+                    1.0f32,
+                    Par::Seq,
+                );
             }
             flops * reps as f64 / t.elapsed().as_secs_f64() / 1e9
         })
@@ -33,11 +40,36 @@ fn main() {
         .nth(1)
         .unwrap_or_else(|| "results/gemm_rate.csv".into());
     let shapes = [
-        ("RL double DQN, hidden layer (68 cells, 64 wide)", 68, 64, 64),
-        ("X+RL head, first layer (68 cells, d = 50, 128 wide)", 68, 50, 128),
-        ("FB sweep, hidden layer (5 latents x 68 cells, 192 wide)", 340, 192, 192),
-        ("FB sweep, output layer (2 heads x 5 actions x d = 50)", 340, 192, 500),
-        ("sf sweep, hidden layer (5 latents x 68 cells, 128 wide)", 340, 128, 128),
+        (
+            "RL double DQN, hidden layer (68 cells, 64 wide)",
+            68,
+            64,
+            64,
+        ),
+        (
+            "X+RL head, first layer (68 cells, d = 50, 128 wide)",
+            68,
+            50,
+            128,
+        ),
+        (
+            "FB sweep, hidden layer (5 latents x 68 cells, 192 wide)",
+            340,
+            192,
+            192,
+        ),
+        (
+            "FB sweep, output layer (2 heads x 5 actions x d = 50)",
+            340,
+            192,
+            500,
+        ),
+        (
+            "sf sweep, hidden layer (5 latents x 68 cells, 128 wide)",
+            340,
+            128,
+            128,
+        ),
         ("square 1024 (reference)", 1024, 1024, 1024),
     ];
     let mut csv = String::from("shape,m,k,n,gflops\n");
