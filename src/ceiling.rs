@@ -20,7 +20,7 @@
 //!   (an LP on the true dynamics). Limit. Its program has about 23,000 occupancy variables
 //!   (one flow per start) coupled through the span and takes seconds a task, so the tables
 //!   carry no PSM ceiling; `examples/psm_ceiling_probe.rs` and `tests/ceilings.rs` measure it.
-//! * PVF: [`projected_q_policy`] (greedy on the projection of `Q*` onto the span) or the best
+//! * PVF: [`QProjection`] (greedy on the projection of `Q*` onto the span) or the best
 //!   LSPI iterate, whichever scores higher (the family's ceiling code). A bound on the LSPI
 //!   iterates the row can select.
 //! * One-step FB: [`rank_limited_measure`] of the behaviour's exact measure, then one greedy
@@ -327,18 +327,6 @@ impl QProjection {
         }
         q_set_policy(&q)
     }
-}
-
-/// `Q*` of `r` at `gamma` projected onto the span of the state-action features
-/// ([`QProjection`]), and the policy uniform over its optimal actions.
-pub fn projected_q_policy(
-    env: &GridWorld,
-    phi: &Mat<f64>,
-    r: &[f64],
-    gamma: f64,
-) -> Result<Policy> {
-    let q_star = exact::optimal_q(env, r, gamma)?;
-    Ok(QProjection::new(env, phi)?.policy(&q_star))
 }
 
 /// The best rank-`d` approximation of a measure `M` (`(S*A) x S`, free rows and columns) in the

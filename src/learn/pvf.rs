@@ -37,7 +37,7 @@
 //! # Ceiling (a bound on the LSPI iterates)
 //!
 //! The better, by accuracy on the true dynamics, of greedy on the projection of `Q*` onto the
-//! span of `f(s, a)` ([`crate::ceiling::projected_q_policy`]: what a linear `Q` over these
+//! span of `f(s, a)` ([`crate::ceiling::QProjection`]: what a linear `Q` over these
 //! features can express at best) and the best of the first [`CEILING_LSPI_ITERS`] (or
 //! `max_iters`) LSPI iterates run with exact expectations ([`PvfRep::ceiling_candidates`]).
 //! Since the row acts with one of those iterates, the ceiling is at least the row's accuracy
@@ -465,7 +465,7 @@ impl Prepared for PvfRep {
         Ok(out)
     }
     /// The better (by accuracy on the true dynamics, at the lab's discount) of
-    /// [`crate::ceiling::projected_q_policy`] over the features and the best LSPI iterate
+    /// [`crate::ceiling::QProjection`] over the features and the best LSPI iterate
     /// ([`ceiling_candidates`]).
     fn ceiling(&self, task: &Task, ctx: &Context, _: &Inferred) -> Option<Result<Policy>> {
         Some(self.ceiling_candidates(task, ctx).map(|c| c.best().1))
