@@ -184,6 +184,19 @@ impl Dataset {
     pub fn seen_actions(&self, s: usize) -> Vec<usize> {
         (0..N_ACTIONS).filter(|&a| self.seen(s, a)).collect()
     }
+    /// A hash of the samples and the training regime (state count, transitions in order,
+    /// minibatch size): equal datasets hash equal within a process (`DefaultHasher`), which
+    /// keys results memoised across seeds (`learn::pvf`).
+    pub fn fingerprint(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::hash::DefaultHasher::new();
+        (self.n_states, self.minibatch).hash(&mut h);
+        for t in &self.transitions {
+            (t.s, t.a, t.next).hash(&mut h);
+        }
+        h.finish()
+    }
+
     /// Whether every action of every dataset state is seen with one successor, inside the
     /// dataset's states: the state-major table ([`StateTable`]) exists.
     pub fn is_state_complete(&self) -> bool {

@@ -448,6 +448,20 @@ impl GridWorld {
         self.slip
     }
 
+    /// A hash of everything the dynamics consist of (shape, free and terminal cells, start,
+    /// successor distributions): equal maps hash equal within a process (`DefaultHasher`),
+    /// which keys results memoised across seeds (`learn::pvf`).
+    pub fn fingerprint(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::hash::DefaultHasher::new();
+        (self.rows, self.cols, &self.free, &self.terminal, self.start).hash(&mut h);
+        (&self.next, &self.succ_off).hash(&mut h);
+        for &(t, p) in &self.succ {
+            (t, p.to_bits()).hash(&mut h);
+        }
+        h.finish()
+    }
+
     /// Whether every (state, action) has a single successor.
     pub fn is_deterministic(&self) -> bool {
         self.deterministic

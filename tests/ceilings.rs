@@ -216,6 +216,52 @@ fn pvf_ceiling_bounds_the_row_and_is_not_it() {
     assert!(ceil / k > row / k + 0.02, "row {row}, ceiling {ceil}");
 }
 
+/// PVF's per-task results are shared by every seed's representation (its features draw
+/// nothing): two seeds give the same policy and measure, and a shared result is used only under
+/// equal inputs. At another discount, on another dataset (native phase) and on another map
+/// (ceiling) each answer equals the direct computation, which differs from the first answer.
+#[test]
+fn pvf_shares_a_task_result_across_seeds_only_under_equal_inputs() {
+    let fx = Fixture::four_room();
+    let params = pvf::PvfParams::default();
+    let (phi, vals) = pvf::laplacian_features(&fx.data, params.k).unwrap();
+    let rep = |_seed: u64| pvf::PvfRep::new(phi.clone(), vals.clone(), params.clone());
+    let (a, b) = (rep(1), rep(2));
+    let task = &sample(&fx.env).0[3];
+    let (ia, ib) = (
+        a.infer(task, &fx.ctx(1)).unwrap(),
+        b.infer(task, &fx.ctx(2)).unwrap(),
+    );
+    assert!(max_diff(&ia.policy, &ib.policy) == 0.0);
+    let (ma, mb) = (ia.predicted_measure.clone(), ib.predicted_measure.clone());
+    let (ma, mb) = (ma.unwrap(), mb.unwrap());
+    assert!((&ma - &mb).norm_max() == 0.0);
+    // Another discount and another dataset: the direct LSPI answer, not the shared one.
+    let other = fx.data.without_action(2);
+    for c in [fx.ctx_at(0.9, 1), common::context(&fx.env, &other, 0.99, 1)] {
+        let got = a.infer(task, &c).unwrap();
+        let (pi, ev, _) = pvf::lspi(c.data, &phi, &task.reward, c.gamma, &params).unwrap();
+        let m = ev.measure.unwrap();
+        assert!(max_diff(&got.policy, &pi) == 0.0);
+        assert!((got.predicted_measure.as_ref().unwrap() - &m).norm_max() == 0.0);
+        let d = (&m - &ma).norm_max();
+        assert!(d > 1e-3, "gamma {}: the check cannot tell the inputs apart ({d})", c.gamma);
+    }
+    // The ceiling: shared across seeds, recomputed on another map (one wall cell opened).
+    let ca = a.ceiling(task, &fx.ctx(1), &ia).unwrap().unwrap();
+    let cb = b.ceiling(task, &fx.ctx(2), &ib).unwrap().unwrap();
+    assert!(max_diff(&ca, &cb) == 0.0);
+    let mut rows: Vec<String> = fx.env.to_map_string().lines().map(String::from).collect();
+    rows[1].replace_range(5..6, " ");
+    let opened = GridWorld::from_map_str(&rows.join("\n")).unwrap();
+    assert_eq!(opened.free_states().len(), fx.env.free_states().len() + 1);
+    let c = common::context(&opened, &fx.data, 0.99, 1);
+    let got = a.ceiling(task, &c, &ia).unwrap().unwrap();
+    let want = a.ceiling_candidates(task, &c).unwrap().best().1;
+    assert!(max_diff(&got, &want) == 0.0);
+    assert!(max_diff(&want, &ca) > 0.0, "the check cannot tell the maps apart");
+}
+
 /// One-step FB (a short fit): the ceiling does not read the row's policy; at full rank (d = 68)
 /// it is the one-step (exact) policy.
 #[test]

@@ -43,6 +43,13 @@
 //! Since the row acts with one of those iterates, the ceiling is at least the row's accuracy
 //! (tested); the projection is not a bound on linear-`Q` policies in general.
 //!
+//! # Computed once for every seed
+//!
+//! Nothing here is drawn: the seeds of a run on one dataset train equal features, so the native
+//! phase's and the ceiling's per-task results are memoised for the process, keyed by
+//! everything they read (the features' and settings' hash, the reward's bits, the discount,
+//! the dataset's or the map's fingerprint), and every seed after the first reads them.
+//!
 //! # Deviations from the paper
 //!
 //! * The paper says only "PVF with a linear Q over the features"; the Laplacian type, self-loop
@@ -73,7 +80,9 @@ use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::tasks::Task;
 use faer::Mat;
-use std::sync::OnceLock;
+use std::collections::HashMap;
+use std::hash::{Hash, Hasher};
+use std::sync::{Arc, LazyLock, Mutex, OnceLock};
 
 /// PVF hyper-parameters. Defaults: `k = 40`, `ridge = 0` (pseudoinverse), `rcond = 1e-10`,
 /// `max_iters = 1` (see the module doc's deviations: full LSPI oscillates on these features).
@@ -132,7 +141,65 @@ pub struct PvfRep {
     pub params: PvfParams,
     /// The ceiling's projection onto the features' span, factored at the first ceiling.
     q_projection: OnceLock<QProjection>,
+    /// A hash of `phi`'s entries and `params` (keys [`SHARED`]).
+    key: u64,
 }
+
+/// What a per-task result of PVF reads: the features and settings ([`PvfRep`]'s `key`), the
+/// task's reward (exact bits), the discount and the world (the dataset for the native phase,
+/// the map for the ceiling).
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+struct TaskKey {
+    rep: u64,
+    reward: Vec<u64>,
+    gamma: u64,
+    world: u64,
+}
+
+/// One memoised result; its lock is held while it is computed, so a second seed asking for
+/// it waits instead of computing it again.
+type Slot<V> = Arc<Mutex<Option<V>>>;
+
+/// Per-task results shared by every [`PvfRep`] of the process with the same features (PVF
+/// trains no network and draws nothing: the seeds of a run on one dataset compute equal
+/// features, so each task's LSPI policy and ceiling are computed once, not once per seed).
+/// Bounded: the table is emptied when it reaches [`SHARED_CAP`] entries.
+struct Shared<V> {
+    slots: Mutex<HashMap<TaskKey, Slot<V>>>,
+}
+
+/// Entries of a [`Shared`] table before it is emptied (a run's suites hold ~120 tasks).
+const SHARED_CAP: usize = 1024;
+
+impl<V: Clone> Shared<V> {
+    fn new() -> Self {
+        Shared {
+            slots: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The result under `key`, computed by `f` the first time (an error is not kept).
+    fn get_or(&self, key: TaskKey, f: impl FnOnce() -> Result<V>) -> Result<V> {
+        let slot = {
+            let mut slots = self.slots.lock().expect("pvf memo lock");
+            if slots.len() >= SHARED_CAP && !slots.contains_key(&key) {
+                slots.clear();
+            }
+            slots.entry(key).or_default().clone()
+        };
+        let mut value = slot.lock().expect("pvf memo slot");
+        if let Some(v) = value.as_ref() {
+            return Ok(v.clone());
+        }
+        let v = f()?;
+        *value = Some(v.clone());
+        Ok(v)
+    }
+}
+
+/// The native phase's policy and predicted measure, and the ceiling's policy, per task.
+static SHARED: LazyLock<(Shared<(Policy, Option<Mat<f64>>)>, Shared<Policy>)> =
+    LazyLock::new(|| (Shared::new(), Shared::new()));
 
 /// The `k` smoothest eigenvectors of the dataset's normalised graph Laplacian (module doc),
 /// as an `S x k` matrix, and their eigenvalues.
@@ -456,10 +523,15 @@ impl StateFeatures for PvfRep {
 }
 
 impl Prepared for PvfRep {
+    /// LSPI on the dataset (module doc), computed once per task for every seed ([`SHARED`]).
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
-        let (pi, ev, _) = lspi(ctx.data, &self.phi, &task.reward, ctx.gamma, &self.params)?;
+        let key = self.task_key(task, ctx.gamma, ctx.data.fingerprint());
+        let (pi, measure) = SHARED.0.get_or(key, || {
+            let (pi, ev, _) = lspi(ctx.data, &self.phi, &task.reward, ctx.gamma, &self.params)?;
+            Ok((pi, ev.measure))
+        })?;
         let mut out = Inferred::new(pi, self.phi.ncols() * N_ACTIONS);
-        if let Some(m) = ev.measure {
+        if let Some(m) = measure {
             out = out.with_measure(m);
         }
         Ok(out)
@@ -467,8 +539,12 @@ impl Prepared for PvfRep {
     /// The better (by accuracy on the true dynamics, at the lab's discount) of
     /// [`crate::ceiling::QProjection`] over the features and the best LSPI iterate
     /// ([`ceiling_candidates`]).
+    /// Computed once per task for every seed ([`SHARED`]).
     fn ceiling(&self, task: &Task, ctx: &Context, _: &Inferred) -> Option<Result<Policy>> {
-        Some(self.ceiling_candidates(task, ctx).map(|c| c.best().1))
+        let key = self.task_key(task, ctx.gamma, ctx.env.fingerprint());
+        Some(SHARED.1.get_or(key, || {
+            self.ceiling_candidates(task, ctx).map(|c| c.best().1)
+        }))
     }
 }
 
@@ -496,11 +572,30 @@ impl PvfCeiling {
 
 impl PvfRep {
     pub fn new(phi: Mat<f64>, eigenvalues: Vec<f64>, params: PvfParams) -> PvfRep {
+        let mut h = std::hash::DefaultHasher::new();
+        (phi.nrows(), phi.ncols(), params.max_iters).hash(&mut h);
+        (params.ridge.to_bits(), params.rcond.to_bits()).hash(&mut h);
+        for j in 0..phi.ncols() {
+            for &x in phi.col(j).iter() {
+                x.to_bits().hash(&mut h);
+            }
+        }
         PvfRep {
             phi,
             eigenvalues,
             params,
             q_projection: OnceLock::new(),
+            key: h.finish(),
+        }
+    }
+
+    /// The key of `task`'s result at discount `gamma` in world `world` ([`SHARED`]).
+    fn task_key(&self, task: &Task, gamma: f64, world: u64) -> TaskKey {
+        TaskKey {
+            rep: self.key,
+            reward: task.reward.iter().map(|r| r.to_bits()).collect(),
+            gamma: gamma.to_bits(),
+            world,
         }
     }
 
