@@ -4,7 +4,7 @@ change of goal and RNI accuracy against the tuned configuration of the same row 
 averaged over seeds, and whether the tuned default survives (it does unless the switch wins on
 both suites on every held-out seed). With --cuts (results/budget_frontier.md) the switches are
 cheaper budgets: a cut is adopted when it loses at most 0.01 on both suites on every seed of
-every row tried with it.
+every row tried with it, each against the latest defaults run above it of its row and seed.
 Usage: scripts/tuning_verdicts.py [--cuts] results/tuning.md (prints Markdown)."""
 import sys
 from collections import defaultdict
@@ -34,10 +34,16 @@ def main():
     runs = list(rows(sys.argv[1]))
     if not runs:
         sys.exit(f"{sys.argv[1]}: no tuning runs in its table")
+    # A switch is compared with the defaults run of its row and seed; with --cuts, with the
+    # latest one above it (a later wave reruns the defaults under the code it was made with).
     base = {(r, s): (g, n) for r, s, o, g, n in runs if o == "(tuned defaults)"}
+    if cuts:
+        base = {}
     delta = defaultdict(list)
     for r, s, o, g, n in runs:
         if o == "(tuned defaults)":
+            if cuts:
+                base[(r, s)] = (g, n)
             continue
         if (r, s) not in base:
             sys.exit(f"{sys.argv[1]}: {r} seed {s} has no tuned-defaults run at its budget")

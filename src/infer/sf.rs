@@ -276,7 +276,7 @@ pub fn train_sf(
     let goal_z = goal_latents(&design, data)?;
     let mut rng = rng(ctx.seed, "sf/train");
     let psi = ForwardNet::new(data.n_states, phi.ncols(), p.hidden, p.layers, rng.random());
-    let step = SfStep {
+    let mut step = SfStep {
         heads: psi.heads(),
         phi,
         design,
@@ -285,9 +285,13 @@ pub fn train_sf(
         mix_ratio: p.mix_ratio,
         gamma: p.train_gamma.unwrap_or(ctx.gamma),
         next_states: data.transitions.iter().map(|t| t.next).collect(),
+        sweep_cumulants: Vec::new(),
     };
     let mut nets = Nets::new(vec![psi.net], p.lr);
     let batches = Batches::new(data, p.batch, p.sweep_latents);
+    if let Batches::Sweep { table, .. } = &batches {
+        step.sweep_cumulants = step.sweep_cumulants(table);
+    }
     let cfg = TdConfig {
         family: "sf",
         steps: p.steps,
@@ -364,6 +368,9 @@ struct SfStep {
     mix_ratio: f64,
     gamma: f64,
     next_states: Vec<usize>,
+    /// Under a state-major sweep, per action `a` the targets' cumulant part
+    /// `(1 - gamma) c(s_i, a, s'_i)` (`free states x d`, the same at every step); else empty.
+    sweep_cumulants: Vec<Mat<f64>>,
 }
 
 /// A step's TD rows and their regression targets.
@@ -387,6 +394,24 @@ impl SfStep {
             next_states: self.next_states.clone(),
             checkpoints,
         }
+    }
+
+    /// The targets' cumulant part of every (free state, action) of `tab`, per action.
+    fn sweep_cumulants(&self, tab: &StateTable) -> Vec<Mat<f64>> {
+        let (d, g, nf) = (self.heads.d, self.gamma, tab.len());
+        (0..N_ACTIONS)
+            .map(|a| {
+                Mat::from_fn(nf, d, |i, t| {
+                    let j = tab.next[i * N_ACTIONS + a];
+                    let (s, s2) = (tab.free[i], tab.free[j]);
+                    let cum = match self.cumulant {
+                        Cumulant::Next => self.phi[(s2, t)],
+                        Cumulant::Difference => self.phi[(s2, t)] - self.phi[(s, t)],
+                    };
+                    (1.0 - g) * cum
+                })
+            })
+            .collect()
     }
 
     /// A latent of the prior: a goal latent for a `mix_ratio` fraction, else the sphere.
@@ -474,18 +499,14 @@ impl SfStep {
         }
         let y = std::array::from_fn(|a| {
             let mut ya = Mat::<f64>::zeros(rows, d);
+            let next = &tab.next[..];
             for t in 0..d {
                 let yc = col_mut(ya.as_mut(), t);
-                let ch = col(chosen.as_ref(), t);
+                let (ch, cum) = (col(chosen.as_ref(), t), col(self.sweep_cumulants[a].as_ref(), t));
                 for k in 0..zs.len() {
-                    for i in 0..nf {
-                        let j = tab.next[i * N_ACTIONS + a];
-                        let (s, s2) = (tab.free[i], tab.free[j]);
-                        let cum = match self.cumulant {
-                            Cumulant::Next => self.phi[(s2, t)],
-                            Cumulant::Difference => self.phi[(s2, t)] - self.phi[(s, t)],
-                        };
-                        yc[k * nf + i] = (1.0 - g) * cum + g * ch[k * nf + j] as f64;
+                    let (yk, chk) = (&mut yc[k * nf..(k + 1) * nf], &ch[k * nf..(k + 1) * nf]);
+                    for (i, (y, &c)) in yk.iter_mut().zip(cum).enumerate() {
+                        *y = c + g * chk[next[i * N_ACTIONS + a]] as f64;
                     }
                 }
             }

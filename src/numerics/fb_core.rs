@@ -11,6 +11,7 @@ use crate::env::N_ACTIONS;
 use crate::error::Result;
 use crate::nn::Mlp;
 use crate::numerics::cells::{all_cells, to_f64};
+use crate::numerics::linalg::{col_slice, col_slice_mut};
 use crate::numerics::forward::{ForwardNet, Heads, backward_net};
 use crate::numerics::measure_loss::{
     b_output_grad, b_rows, normalise_rows, ortho_loss, sweep_loss,
@@ -447,17 +448,33 @@ impl FbStep<'_> {
         let (d, nf, h) = (self.core.params.d, table.len(), self.heads);
         let rows = nf * N_ACTIONS;
         let greedy: Vec<(usize, usize)> = (0..nf).map(|j| h.greedy(ft, k * nf + j, z)).collect();
-        let fstar = Mat::from_fn(rows, d, |r, t| {
-            let j = table.next[r];
+        // Each free state's greedy target row once (`nf x d`), then row `r` takes that of its
+        // successor `next[r]`; the online rows column by column (copies: the values are those
+        // of an entry-by-entry gather).
+        let star = Mat::from_fn(nf, d, |j, t| {
             let (a, hd) = greedy[j];
             ft[(k * nf + j, h.col(hd, a) + t)] as f64
         });
+        let mut fstar = Mat::<f64>::zeros(rows, d);
+        for t in 0..d {
+            let src = col_slice(star.as_ref(), t);
+            for (x, &j) in col_slice_mut(fstar.as_mut(), t).iter_mut().zip(&table.next) {
+                *x = src[j];
+            }
+        }
         let target = &fstar * bt.transpose();
         let f_rows: [Mat<f64>; 2] = std::array::from_fn(|hd| {
-            Mat::from_fn(rows, d, |r, t| {
-                let (i, a) = (r / N_ACTIONS, r % N_ACTIONS);
-                fo[(k * nf + i, h.col(hd, a) + t)] as f64
-            })
+            let mut f = Mat::<f64>::zeros(rows, d);
+            for t in 0..d {
+                for a in 0..N_ACTIONS {
+                    let src = &col_slice(fo, h.col(hd, a) + t)[k * nf..(k + 1) * nf];
+                    let dst = col_slice_mut(f.as_mut(), t);
+                    for (i, &v) in src.iter().enumerate() {
+                        dst[i * N_ACTIONS + a] = v as f64;
+                    }
+                }
+            }
+            f
         });
         sweep_loss(
             &[&f_rows[0], &f_rows[1]],
