@@ -16,8 +16,11 @@ cheaper budgets for the rows that dominate the default main job's CPU time
 (`results/cost_main_job.csv`), on the tuning suites of `tasks/tuning/` (goal tasks on the
 three-rooms map, RNI tasks from a seed range disjoint from the tables'), held-out training
 seeds 7 and 8, the default profile's budget for everything not overridden. "(defaults)" is the
-configuration before the cuts: the lines were made by the code of commit 054fa0f (check it out
-to rerun the script; the adopted cuts are the defaults after it). A cut is adopted only if it
+configuration before the cuts: the first two waves' lines were made by the code of commit
+054fa0f, the third and fourth waves' (from the `fb+rl` lines on) by that of 513a603, whose
+defaults include the first waves' adopted cuts (check the commit out to rerun a wave; the
+adopted cuts are the defaults after it). Each cut is compared with the latest defaults run above
+it of its row and seed. A cut is adopted only if it
 loses at most 0.01 on both suites on every seed of every row tried with it; the verdicts below
 are generated from the table. "—": the suite is outside the row's task class.
 
@@ -50,4 +53,70 @@ for seed in 7 8; do
   run gcrl "$seed"
   run gcrl "$seed" gcrl.q.steps=3000
 done
+# Third wave (code of 513a603): the value heads' rl.q, the sf phases' and FB's step counts, and
+# the cheaper encoders (ACRO, CSF); the rows whose defaults the earlier waves lack get theirs.
+  run fb+rl 7
+  run fb+rl 7 rl.q.steps=700 rl.q.lr=0.002
+  run fb+rl 8
+  run fb+rl 8 rl.q.steps=700 rl.q.lr=0.002
+  run pvf+sf 7 sf.steps=1500
+  run pvf+sf 8 sf.steps=1500
+  run acro+sf 7 sf.steps=1500
+  run acro+sf 8 sf.steps=1500
+  run psm+sf 7
+  run psm+sf 7 sf.steps=1500
+  run psm+sf 8
+  run psm+sf 8 sf.steps=1500
+  run csf+sf 7
+  run csf+sf 8
+  run fb 7 fb.steps=2500
+  run fb 8 fb.steps=2500
+  run acro+sf 7 acro.steps=2000
+  run acro+sf 8 acro.steps=2000
+  run acro+rl 7
+  run acro+rl 8
+  run acro+rl 7 acro.steps=2000
+  run acro+rl 8 acro.steps=2000
+  run csf+sf 7 csf.steps=2000
+  run csf+sf 8 csf.steps=2000
+# Fourth wave (code of 513a603): narrower sf and FB networks, a smaller PSM codebook, a milder
+# cut of WM's value head.
+  run wm+sf 7
+  run wm+sf 8
+  run hilp+sf 7
+  run hilp+sf 8
+  run pvf+sf 7 sf.hidden=96
+  run pvf+sf 8 sf.hidden=96
+  run acro+sf 7 sf.hidden=96
+  run acro+sf 8 sf.hidden=96
+  run psm+sf 7 sf.hidden=96
+  run psm+sf 8 sf.hidden=96
+  run wm+sf 7 sf.hidden=96
+  run wm+sf 8 sf.hidden=96
+  run csf+sf 7 sf.hidden=96
+  run csf+sf 8 sf.hidden=96
+  run hilp+sf 7 sf.hidden=96
+  run hilp+sf 8 sf.hidden=96
+  run fb 7 fb.hidden=160
+  run fb 8 fb.hidden=160
+  run fb+ff 7
+  run fb+ff 8
+  run fb+ff 7 fb.hidden=160
+  run fb+ff 8 fb.hidden=160
+  run fb+rl 7 fb.hidden=160
+  run fb+rl 8 fb.hidden=160
+  run psm 7
+  run psm 8
+  run psm 7 psm.codes=384
+  run psm 8 psm.codes=384
+  run psm+sf 7 psm.codes=384
+  run psm+sf 8 psm.codes=384
+  run psm+rl 7 psm.codes=384
+  run psm+rl 8 psm.codes=384
+  run psm+ff 7
+  run psm+ff 8
+  run psm+ff 7 psm.codes=384
+  run psm+ff 8 psm.codes=384
+  run wm 7 wm.q.steps=800
+  run wm 8 wm.q.steps=800
 python3 scripts/tuning_verdicts.py --cuts "$out" >> "$out"

@@ -53,7 +53,8 @@ use faer::{Mat, MatRef};
 use rand::RngExt;
 
 /// ACRO hyper-parameters. Defaults: `d = 32`, encoder hidden `[256, 256]`, head hidden 256,
-/// `k_max = 14`, 400 walks of 100 steps, 3000 steps of batch 512, lr 1e-3.
+/// `k_max = 14`, 400 walks of 100 steps, 2000 steps of batch 512 (the budget cut of
+/// `results/budget_frontier.md`, from 3000), lr 1e-3.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AcroParams {
@@ -77,7 +78,7 @@ impl Default for AcroParams {
             k_max: 14,
             walks: 400,
             walk_len: 100,
-            steps: 3000,
+            steps: 2000,
             batch: 512,
             lr: 1e-3,
         }

@@ -68,7 +68,8 @@ use faer::{Mat, MatRef};
 use rand::RngExt;
 
 /// CSF hyper-parameters. Defaults: `d = 16`, hidden `[256, 256]`, `lambda = 5`, 64 negatives,
-/// `k_max = 20`, 400 walks of 100 steps, 3000 steps of batch 512, lr 1e-3.
+/// `k_max = 20`, 400 walks of 100 steps, 2000 steps of batch 512 (the budget cut of
+/// `results/budget_frontier.md`, from 3000), lr 1e-3.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CsfParams {
@@ -94,7 +95,7 @@ impl Default for CsfParams {
             k_max: 20,
             walks: 400,
             walk_len: 100,
-            steps: 3000,
+            steps: 2000,
             batch: 512,
             lr: 1e-3,
         }

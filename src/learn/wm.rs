@@ -77,7 +77,8 @@ pub struct WmParams {
 }
 
 /// The default profile's model: encoder `[128, 64]`, 500 steps at lr `3e-3`, one sample per
-/// pair; the inner double DQN hidden `[64, 64]`, 1000 steps.
+/// pair; the inner double DQN hidden `[64, 64]`, 800 steps (the budget cut of
+/// `results/budget_frontier.md`, from 1000).
 impl Default for WmParams {
     fn default() -> Self {
         WmParams {
@@ -87,7 +88,7 @@ impl Default for WmParams {
             samples_per_pair: 1,
             q: DdqnParams {
                 hidden: vec![64, 64],
-                steps: 1000,
+                steps: 800,
                 ..DdqnParams::default()
             },
         }
