@@ -245,7 +245,11 @@ fn pvf_shares_a_task_result_across_seeds_only_under_equal_inputs() {
         assert!(max_diff(&got.policy, &pi) == 0.0);
         assert!((got.predicted_measure.as_ref().unwrap() - &m).norm_max() == 0.0);
         let d = (&m - &ma).norm_max();
-        assert!(d > 1e-3, "gamma {}: the check cannot tell the inputs apart ({d})", c.gamma);
+        assert!(
+            d > 1e-3,
+            "gamma {}: the check cannot tell the inputs apart ({d})",
+            c.gamma
+        );
     }
     // The ceiling: shared across seeds, recomputed on another map (one wall cell opened).
     let ca = a.ceiling(task, &fx.ctx(1), &ia).unwrap().unwrap();
@@ -259,7 +263,10 @@ fn pvf_shares_a_task_result_across_seeds_only_under_equal_inputs() {
     let got = a.ceiling(task, &c, &ia).unwrap().unwrap();
     let want = a.ceiling_candidates(task, &c).unwrap().best().1;
     assert!(max_diff(&got, &want) == 0.0);
-    assert!(max_diff(&want, &ca) > 0.0, "the check cannot tell the maps apart");
+    assert!(
+        max_diff(&want, &ca) > 0.0,
+        "the check cannot tell the maps apart"
+    );
 }
 
 /// One-step FB (a short fit): the ceiling does not read the row's policy; at full rank (d = 68)

@@ -502,7 +502,10 @@ impl SfStep {
             let next = &tab.next[..];
             for t in 0..d {
                 let yc = col_mut(ya.as_mut(), t);
-                let (ch, cum) = (col(chosen.as_ref(), t), col(self.sweep_cumulants[a].as_ref(), t));
+                let (ch, cum) = (
+                    col(chosen.as_ref(), t),
+                    col(self.sweep_cumulants[a].as_ref(), t),
+                );
                 for k in 0..zs.len() {
                     let (yk, chk) = (&mut yc[k * nf..(k + 1) * nf], &ch[k * nf..(k + 1) * nf]);
                     for (i, (y, &c)) in yk.iter_mut().zip(cum).enumerate() {

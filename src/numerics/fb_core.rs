@@ -11,8 +11,8 @@ use crate::env::N_ACTIONS;
 use crate::error::Result;
 use crate::nn::Mlp;
 use crate::numerics::cells::{all_cells, to_f64};
-use crate::numerics::linalg::{col_slice, col_slice_mut};
 use crate::numerics::forward::{ForwardNet, Heads, backward_net};
+use crate::numerics::linalg::{col_slice, col_slice_mut};
 use crate::numerics::measure_loss::{
     b_output_grad, b_rows, normalise_rows, ortho_loss, sweep_loss,
 };
