@@ -50,8 +50,13 @@ fn bench_inference(c: &mut Criterion) {
                     continue; // outside the family's task class
                 }
                 let id = format!("{}+{}/{}/{}", l.name, phase.name, task.name, profile.name);
+                // PVF keeps each task's result for the run's other seeds: forgotten before
+                // every timed call, so the call computes (the clear is a lock and an empty map).
                 group.bench_function(&id, |b| {
-                    b.iter(|| prepared.infer(black_box(task), &ctx).unwrap())
+                    b.iter(|| {
+                        urlab::learn::pvf::forget_shared_results();
+                        prepared.infer(black_box(task), &ctx).unwrap()
+                    })
                 });
             }
         }

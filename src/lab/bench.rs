@@ -42,6 +42,8 @@ pub fn measure(plan: &Plan, cache: &RepCache) -> Result<Vec<CostRow>> {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
+    // Per-task times of computations, not of lookups: PVF's results kept for other seeds go.
+    crate::learn::pvf::forget_shared_results();
     let results = super::run(plan, cache)?;
     let mut rows = Vec::new();
     for planned in &plan.tables {

@@ -201,6 +201,13 @@ impl<V: Clone> Shared<V> {
 static SHARED: LazyLock<(Shared<(Policy, Option<Mat<f64>>)>, Shared<Policy>)> =
     LazyLock::new(|| (Shared::new(), Shared::new()));
 
+/// Empties [`SHARED`]: the next call of each task computes again (benchmarks time the
+/// computation, not the lookup; results are unchanged).
+pub fn forget_shared_results() {
+    SHARED.0.slots.lock().expect("pvf memo lock").clear();
+    SHARED.1.slots.lock().expect("pvf memo lock").clear();
+}
+
 /// The `k` smoothest eigenvectors of the dataset's normalised graph Laplacian (module doc),
 /// as an `S x k` matrix, and their eigenvalues.
 pub fn laplacian_features(data: &Dataset, k: usize) -> Result<(Mat<f64>, Vec<f64>)> {
