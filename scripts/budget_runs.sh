@@ -17,8 +17,9 @@ cheaper budgets for the rows that dominate the default main job's CPU time
 three-rooms map, RNI tasks from a seed range disjoint from the tables'), held-out training
 seeds 7 and 8, the default profile's budget for everything not overridden. "(defaults)" is the
 configuration before the cuts: the first two waves' lines were made by the code of commit
-054fa0f, the third and fourth waves' (from the `fb+rl` lines on) by that of 513a603, whose
-defaults include the first waves' adopted cuts (check the commit out to rerun a wave; the
+054fa0f, the third and fourth waves' (from the first `fb+rl` lines on) by that of 513a603, the fifth
+wave's (from `fb+rl` with `rl.q.steps=850` on) by that of c79d3f3, each with the defaults of its
+commit, which include the earlier waves' adopted cuts (check the commit out to rerun a wave; the
 adopted cuts are the defaults after it). Each cut is compared with the latest defaults run above
 it of its row and seed. A cut is adopted only if it
 loses at most 0.01 on both suites on every seed of every row tried with it; the verdicts below
@@ -119,4 +120,31 @@ done
   run psm+ff 8 psm.codes=384
   run wm 7 wm.q.steps=800
   run wm 8 wm.q.steps=800
+# Fifth wave (code of c79d3f3, after the tables were regenerated): milder value-head cuts.
+  run fb+rl 7 rl.q.steps=850
+  run fb+rl 8 rl.q.steps=850
+  run gcrl+rl 7
+  run gcrl+rl 8
+  run gcrl+rl 7 rl.q.steps=850
+  run gcrl+rl 8 rl.q.steps=850
+  run acro+rl 7 rl.q.steps=850
+  run acro+rl 8 rl.q.steps=850
+  run psm+rl 7 rl.q.steps=850
+  run psm+rl 8 rl.q.steps=850
+  run wm+rl 7 rl.q.steps=850
+  run wm+rl 8 rl.q.steps=850
+  run gcrl 7 gcrl.q.steps=3500
+  run gcrl 8 gcrl.q.steps=3500
+  run gcrl+rl 7 gcrl.q.steps=3500
+  run gcrl+rl 8 gcrl.q.steps=3500
+  run wm 7 wm.q.steps=700
+  run wm 8 wm.q.steps=700
 python3 scripts/tuning_verdicts.py --cuts "$out" >> "$out"
+cat >> "$out" <<'TAIL'
+
+The fifth wave ran after the committed tables were regenerated: `gcrl.q.steps=3500` passes the
+rule there but is not in the defaults yet (the tables were made without it; it saves an eighth
+of GCRL's training, a few CPU-seconds of the main job) and waits for the next
+regeneration.
+TAIL
+
