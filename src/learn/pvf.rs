@@ -134,7 +134,8 @@ impl crate::profile::FromParams for PvfLearner {
 
 /// Laplacian eigenvector features and the LSPI settings.
 pub struct PvfRep {
-    /// `S x k`, zero rows outside the dataset.
+    /// `S x k`, zero rows outside the dataset (read-only after [`PvfRep::new`]: the shared
+    /// per-task results are keyed by its hash there).
     pub phi: Mat<f64>,
     /// The `k` smallest eigenvalues of the normalised Laplacian.
     pub eigenvalues: Vec<f64>,
