@@ -202,8 +202,9 @@ impl<V: Clone> Shared<V> {
 static SHARED: LazyLock<(Shared<(Policy, Option<Mat<f64>>)>, Shared<Policy>)> =
     LazyLock::new(|| (Shared::new(), Shared::new()));
 
-/// Empties [`SHARED`]: the next call of each task computes again (benchmarks time the
-/// computation, not the lookup; results are unchanged).
+/// Empties the shared per-task results (module doc, "Computed once for every seed"): the
+/// next call of each task computes again (benchmarks time the computation, not the lookup;
+/// results are unchanged).
 pub fn forget_shared_results() {
     SHARED.0.slots.lock().expect("pvf memo lock").clear();
     SHARED.1.slots.lock().expect("pvf memo lock").clear();
@@ -531,7 +532,7 @@ impl StateFeatures for PvfRep {
 }
 
 impl Prepared for PvfRep {
-    /// LSPI on the dataset (module doc), computed once per task for every seed ([`SHARED`]).
+    /// LSPI on the dataset (module doc), computed once per task for every seed (module doc).
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let key = self.task_key(task, ctx.gamma, ctx.data.fingerprint());
         let (pi, measure) = SHARED.0.get_or(key, || {
@@ -547,7 +548,7 @@ impl Prepared for PvfRep {
     /// The better (by accuracy on the true dynamics, at the lab's discount) of
     /// [`crate::ceiling::QProjection`] over the features and the best LSPI iterate
     /// ([`ceiling_candidates`]).
-    /// Computed once per task for every seed ([`SHARED`]).
+    /// Computed once per task for every seed (module doc).
     fn ceiling(&self, task: &Task, ctx: &Context, _: &Inferred) -> Option<Result<Policy>> {
         let key = self.task_key(task, ctx.gamma, ctx.env.fingerprint());
         Some(SHARED.1.get_or(key, || {
