@@ -294,6 +294,41 @@ impl<T: Scalar> Mlp<T> {
         self.acts[self.layers.len()].as_ref().subrows(0, n)
     }
 
+    /// The output of layer `i - 1` (`acts[i]`; `i = 0` is the input) of the last training
+    /// forward pass. Panics without one.
+    pub fn cached_activation(&self, i: usize) -> MatRef<'_, T> {
+        let n = self
+            .cached_rows
+            .expect("Mlp::cached_activation: needs a training forward pass");
+        self.acts[i].as_ref().subrows(0, n)
+    }
+
+    /// The forward pass from layer `first` on, given that layer's input `a` (the output of
+    /// layer `first - 1`, e.g. a first layer's output maintained by the caller); reuses the
+    /// training buffers but leaves no pass to differentiate (a backward pass after it panics).
+    pub fn forward_from(&mut self, first: usize, a: MatRef<'_, T>) -> MatRef<'_, T> {
+        assert_eq!(
+            a.ncols(),
+            self.dims[first],
+            "Mlp::forward_from: input width"
+        );
+        let n = a.nrows();
+        self.ensure_buffers(n);
+        self.acts[first].as_mut().subrows_mut(0, n).copy_from(a);
+        for (i, layer) in self.layers.iter().enumerate().skip(first) {
+            let (lo, hi) = self.acts.split_at_mut(i + 1);
+            let p = &self.params[self.offsets[i]..self.offsets[i + 1]];
+            layer.forward(
+                p,
+                lo[i].as_ref().subrows(0, n),
+                hi[0].as_mut().subrows_mut(0, n),
+            );
+        }
+        self.cached_rows = None;
+        self.hot = None;
+        self.acts[self.layers.len()].as_ref().subrows(0, n)
+    }
+
     /// [`forward_view`](Mlp::forward_view) for the one-hot input whose row `i` is
     /// `e_{hot[i]}` (each `< input_dim`): the first Linear gathers rows of its weights
     /// instead of multiplying, and the backward pass scatters into them; with distinct `hot`

@@ -29,6 +29,13 @@
 //! averaging `theta' <- (1 - tau) theta' + tau theta`. Episodes never end (the paper's goal
 //! tasks do not terminate), so there is no `done` mask.
 //!
+//! When every step sees the same dense `X` (the full-batch `rl` head on frozen features), the
+//! target's first layer is not recomputed: it is Linear, so its output on `X` follows the
+//! Polyak update exactly, `Z'_k = (1 - tau) Z'_{k-1} + tau Z_k` with `Z_k = X W_k + 1 b_k^T`
+//! the online first-layer output of step `k` (equal to `X W'_k + 1 b'_k^T` up to rounding; the
+//! recursion damps rounding by `1 - tau` a step). This saves one of the three `n x d_in x h`
+//! products of a step, the largest ones when `d_in` is wide.
+//!
 //! Because every `s'` of a transition is also a row of `X`, one training forward pass over `X`
 //! gives both `Q[i_t, .]` (with gradient) and `Q[j_t, .]` (for the argmax, detached), and the
 //! gradient `dL/dQ` is scattered into the `(i_t, a_t)` entries. With the dataset's 340
@@ -63,9 +70,10 @@
 
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
-use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, TdLoss, polyak};
+use crate::nn::{Adam, Layer, Mlp, MlpBuilder, Scalar, TdLoss, polyak};
 use crate::params::{self as check, ParamError, ParamGuard};
 use faer::{Mat, MatRef};
+use faer::{unzip, zip};
 use rand::RngExt;
 use rand::rngs::StdRng;
 
@@ -326,6 +334,12 @@ pub struct Trainer {
     pub target: Mlp<f32>,
     opt: Adam<f32>,
     bounds: Option<(f64, f64)>,
+    /// The target's first-layer output on the fixed dense input, kept by linearity (module
+    /// doc); `None` until the first step, or when the input is one-hot or changes.
+    target_first: Option<Mat<f32>>,
+    /// Every step sees the same dense input table ([`Source::Full`]): the target's first
+    /// layer is then updated by linearity instead of recomputed.
+    fixed_input: bool,
 }
 
 impl Trainer {
@@ -350,7 +364,30 @@ impl Trainer {
             q,
             opt,
             bounds: params.clip_targets.then_some(bounds),
+            target_first: None,
+            fixed_input: false,
         }
+    }
+
+    /// The target's output on `block`'s dense input when every step sees that same input
+    /// (`fixed_input`): its first layer is Linear, so after the Polyak update
+    /// `theta'_k = (1 - tau) theta'_{k-1} + tau theta_k` its output on the fixed `X` is
+    /// `Z'_k = (1 - tau) Z'_{k-1} + tau Z_k`, with `Z_k` the online first-layer output of this
+    /// step's forward pass (`Z'_0 = Z_0`: the target starts as a copy). The rest of the target
+    /// runs from there. Call after the online forward pass of the step.
+    fn target_on_fixed_input(&mut self) -> Mat<f32> {
+        let z = self.q.cached_activation(1);
+        let zt = match self.target_first.take() {
+            None => z.to_owned(),
+            Some(mut zt) => {
+                let (keep, tau) = ((1.0 - self.params.tau) as f32, self.params.tau as f32);
+                zip!(zt.as_mut(), z).for_each(|unzip!(t, o)| *t = keep * *t + tau * *o);
+                zt
+            }
+        };
+        let out = self.target.forward_from(1, zt.as_ref()).to_owned();
+        self.target_first = Some(zt);
+        out
     }
 
     /// One Adam step on `block` followed by the Polyak target update; returns the loss.
@@ -361,19 +398,29 @@ impl Trainer {
     /// One Adam step on the transitions `trs` between rows of `block` (a minibatch of its
     /// transitions), then the Polyak target update; returns the loss.
     pub fn step_on(&mut self, block: &Block, trs: &[Tr]) -> Result<f64> {
-        // The target's training pass reuses its buffers (the same arithmetic as `predict`).
-        let qt = match &block.hot {
-            Some(hot) => self.target.forward_one_hot(hot),
-            None => self.target.forward_view(block.x.as_ref()),
-        };
+        let by_linearity = self.fixed_input
+            && block.hot.is_none()
+            && matches!(self.q.layers().first(), Some(Layer::Linear(_)));
         self.q.zero_grad();
-        let out = match &block.hot {
-            Some(hot) => self.q.forward_one_hot(hot),
-            None => self.q.forward_view(block.x.as_ref()),
+        let qt = if by_linearity {
+            self.q.forward_view(block.x.as_ref());
+            self.target_on_fixed_input()
+        } else {
+            // The target's training pass reuses its buffers (the same arithmetic as `predict`).
+            let qt = match &block.hot {
+                Some(hot) => self.target.forward_one_hot(hot).to_owned(),
+                None => self.target.forward_view(block.x.as_ref()).to_owned(),
+            };
+            match &block.hot {
+                Some(hot) => self.q.forward_one_hot(hot),
+                None => self.q.forward_view(block.x.as_ref()),
+            };
+            qt
         };
+        let out = self.q.cached_activation(self.q.layers().len());
         let (loss, grad) = td_loss(
             out,
-            qt,
+            qt.as_ref(),
             trs,
             self.gamma,
             self.params.reward_scale,
@@ -419,6 +466,7 @@ pub fn train(
             (acc.0.min(lo), acc.1.max(hi))
         });
     let mut t = Trainer::new(params, gamma, first.x.ncols(), seed, bounds);
+    t.fixed_input = blocks.len() == 1;
     let mut last_loss = f64::NAN;
     for _ in 0..params.steps {
         let block = if blocks.len() == 1 {
@@ -466,4 +514,47 @@ pub fn fit_state_q(
         encoding[(r, c)] as f32
     });
     Ok((q_values(params, &fit.q, x.as_ref()), fit.q.num_params()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The target's output kept by linearity on a fixed dense input equals the target
+    /// network's own forward pass at every step (up to f32 rounding).
+    #[test]
+    fn target_by_linearity_equals_the_target_networks_pass() {
+        let (n, d) = (24, 40);
+        let enc = Mat::from_fn(n, d, |i, k| ((i * 7 + k * 3) % 11) as f64 / 5.0 - 1.0);
+        let trs: Vec<(usize, usize, usize)> = (0..n)
+            .flat_map(|s| (0..N_ACTIONS).map(move |a| (s, a, (s + a + 1) % n)))
+            .collect();
+        let reward: Vec<f64> = (0..n).map(|s| if s == 3 { 1.0 } else { 0.0 }).collect();
+        let block = Block::over_states(enc.as_ref(), &trs, &reward);
+        assert!(block.hot.is_none());
+        let params = DdqnParams {
+            hidden: vec![32],
+            lr: 3e-3,
+            tau: 0.1,
+            ..DdqnParams::default()
+        };
+        let bounds = return_bounds(&block.transitions, 0.9);
+        let mut t = Trainer::new(&params, 0.9, d, 5, bounds);
+        t.fixed_input = true;
+        let mut worst = 0.0f32;
+        for _ in 0..300 {
+            let direct = t.target.predict(block.x.as_ref());
+            let kept = t.target_first.clone();
+            t.q.forward_view(block.x.as_ref());
+            let got = t.target_on_fixed_input();
+            t.target_first = kept;
+            let scale = direct.norm_max().max(1e-3);
+            worst = worst.max((&got - &direct).norm_max() / scale);
+            t.step(&block).unwrap();
+        }
+        assert!(worst < 1e-4, "kept target differs from its pass by {worst}");
+        // And the kept first layer did move the target: the outputs are not the online net's.
+        let q = t.q.predict(block.x.as_ref());
+        assert!((&q - &t.target.predict(block.x.as_ref())).norm_max() > 1e-4);
+    }
 }
