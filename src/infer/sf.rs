@@ -485,18 +485,9 @@ impl SfStep {
         let (h, d, g, nf) = (self.heads, self.heads.d, self.gamma, tab.len());
         let zs: Vec<Vec<f64>> = (0..latents).map(|_| self.latent(rng)).collect();
         let input = h.sweep_input(&tab.free, &zs);
-        // The target's pass reuses its buffers (as `predict` computes it).
-        let ft = target.forward_hot(&input.hot, input.tail.as_ref());
         // The target row's greedy head block `psibar_{k*}(s', a*, z)`, once per target row.
         let rows = zs.len() * nf;
-        let mut chosen = Mat::<f32>::zeros(rows, d);
-        for r in 0..rows {
-            let (at, kt) = h.greedy(ft, r, &zs[r / nf]);
-            let c = h.col(kt, at);
-            for t in 0..d {
-                chosen[(r, t)] = ft[(r, c + t)];
-            }
-        }
+        let chosen = h.greedy_targets(target, &input, &zs, nf).chosen;
         let y = std::array::from_fn(|a| {
             let mut ya = Mat::<f64>::zeros(rows, d);
             let next = &tab.next[..];

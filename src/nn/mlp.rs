@@ -144,7 +144,7 @@ const ROW_PAD: usize = 16;
 /// uninitialised, and its matmul kernels read that padding of the left operand; stale bytes
 /// there decode as subnormal floats and slow every product 30x (measured). Allocating the
 /// padding as real zero rows keeps the layout, and so every result, bit for bit the same.
-fn padded_zeros<T: Scalar>(n: usize, d: usize) -> Mat<T> {
+pub fn padded_zeros<T: Scalar>(n: usize, d: usize) -> Mat<T> {
     Mat::zeros(n.next_multiple_of(ROW_PAD), d)
 }
 
@@ -342,9 +342,39 @@ impl<T: Scalar> Mlp<T> {
     /// ([`Linear::forward_hot`]: the one-hot block is gathered, only the tail is multiplied;
     /// equal to the dense input's pass up to rounding).
     pub fn forward_hot(&mut self, hot: &[usize], tail: MatRef<'_, T>) -> MatRef<'_, T> {
+        self.forward_hot_layers(hot, tail, self.layers.len())
+    }
+
+    /// The first `n_layers` layers of [`forward_hot`](Mlp::forward_hot): the output of layer
+    /// `n_layers - 1`, the same values as in the whole pass. A shorter prefix leaves no pass to
+    /// differentiate (a backward pass after it panics).
+    pub fn forward_hot_prefix(
+        &mut self,
+        hot: &[usize],
+        tail: MatRef<'_, T>,
+        n_layers: usize,
+    ) -> MatRef<'_, T> {
+        assert!(
+            (1..=self.layers.len()).contains(&n_layers),
+            "Mlp::forward_hot_prefix: layer count"
+        );
+        self.forward_hot_layers(hot, tail, n_layers)
+    }
+
+    fn forward_hot_layers(
+        &mut self,
+        hot: &[usize],
+        tail: MatRef<'_, T>,
+        n_layers: usize,
+    ) -> MatRef<'_, T> {
         let n = hot.len();
         assert_eq!(tail.nrows(), n, "Mlp::forward_hot: tail rows");
         let Some(Layer::Linear(first)) = self.layers.first().copied() else {
+            assert_eq!(
+                n_layers,
+                self.layers.len(),
+                "Mlp::forward_hot_prefix: needs a Linear first layer"
+            );
             return self.forward_view(self.dense_input(hot, tail).as_ref());
         };
         self.ensure_buffers(n);
@@ -362,7 +392,7 @@ impl<T: Scalar> Mlp<T> {
             lo[0].as_ref().subrows(0, n).subcols(n_hot, tail.ncols()),
             hi[0].as_mut().subrows_mut(0, n),
         );
-        for (i, layer) in self.layers.iter().enumerate().skip(1) {
+        for (i, layer) in self.layers.iter().enumerate().take(n_layers).skip(1) {
             let (lo, hi) = self.acts.split_at_mut(i + 1);
             let p = &self.params[self.offsets[i]..self.offsets[i + 1]];
             layer.forward(
@@ -371,10 +401,11 @@ impl<T: Scalar> Mlp<T> {
                 hi[0].as_mut().subrows_mut(0, n),
             );
         }
-        self.cached_rows = Some(n);
-        self.hot = Some(hot.to_vec());
+        let whole = n_layers == self.layers.len();
+        self.cached_rows = whole.then_some(n);
+        self.hot = whole.then(|| hot.to_vec());
         self.tail_cols = tail.ncols();
-        self.acts[self.layers.len()].as_ref().subrows(0, n)
+        self.acts[n_layers].as_ref().subrows(0, n)
     }
 
     /// [`predict`](Mlp::predict) for a one-hot input (see [`Mlp::forward_one_hot`]).

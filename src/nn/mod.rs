@@ -77,7 +77,7 @@ mod tests;
 
 pub use layers::{Init, Layer, LayerNorm, Linear, Relu, Tanh};
 pub use loss::TdLoss;
-pub use mlp::{Activation, Mlp, MlpBuilder};
+pub use mlp::{Activation, Mlp, MlpBuilder, padded_zeros};
 pub use optim::{Adam, hard_copy, polyak};
 
 use faer::traits::RealField;

@@ -9,8 +9,11 @@
 //! imports a family or a phase.
 
 use crate::env::N_ACTIONS;
-use crate::nn::Mlp;
+use crate::nn::{Layer, Mlp, padded_zeros};
+use crate::numerics::linalg::{col_slice as col, col_slice_mut as col_mut};
 use crate::policy::{self, Policy};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Par};
 use faer::{Mat, MatRef};
 
 /// A two-headed forward network `F(s, z)`: FB's forward map and the `sf` phase's successor
@@ -71,6 +74,122 @@ impl Heads {
     pub fn sweep_input(&self, cells: &[usize], zs: &[Vec<f64>]) -> ForwardInput {
         let (states, zrows) = sweep_rows(cells, zs);
         self.input(&states, &zrows)
+    }
+}
+
+/// The target side of a sweep step: for every input row `r`, the greedy choice
+/// `(a*, k*) = argmax_a min_k F_k(s_r, a, z)^T z` (the order and ties of [`Heads::greedy`]) and
+/// the chosen block `F_{k*}(s_r, a*, z)` (`rows x d`).
+pub struct GreedyTargets {
+    pub choice: Vec<(usize, usize)>,
+    pub chosen: Mat<f32>,
+}
+
+impl Heads {
+    /// [`GreedyTargets`] of the network `net` on `input`, row `r`'s latent `zs[r / per]`,
+    /// without its whole output layer. With `h` the last hidden layer's output and `(W, b)`
+    /// the output layer, `F_k(s, a, z)^T z = h^T (W_{ka} z) + b_{ka}^T z` (`W_{ka}` the `d`
+    /// columns of head `k`, action `a`): `2 A` score columns per latent instead of `2 A d`
+    /// outputs; the chosen blocks are `h W_{k*a*} + b_{k*a*}`, one product per block over the
+    /// rows that chose it. Equal to reading the whole output up to rounding (the scores are
+    /// summed in another order, in f64).
+    pub fn greedy_targets(
+        &self,
+        net: &mut Mlp<f32>,
+        input: &ForwardInput,
+        zs: &[Vec<f64>],
+        per: usize,
+    ) -> GreedyTargets {
+        let n_layers = net.layers().len();
+        let Some(&Layer::Linear(last)) = net.layers().last() else {
+            panic!("Heads::greedy_targets: the network must end with a Linear layer");
+        };
+        let (d, n_blk) = (self.d, 2 * N_ACTIONS);
+        assert_eq!(
+            last.fan_out,
+            n_blk * d,
+            "Heads::greedy_targets: output width"
+        );
+        let hid = net
+            .forward_hot_prefix(&input.hot, input.tail.as_ref(), n_layers - 1)
+            .to_owned();
+        let (rows, width) = (hid.nrows(), hid.ncols());
+        assert_eq!(rows, zs.len() * per, "Heads::greedy_targets: rows");
+        let p = net.layer_slices(n_layers - 1).0;
+        let w = last.weight(p);
+        let bias = last.bias.then(|| &p[last.num_weights()..]);
+        let mut choice = Vec::with_capacity(rows);
+        for (lat, z) in zs.iter().enumerate() {
+            // `W_{ka} z` for every block (`width x 2A`) and `b_{ka}^T z`.
+            let mut v = Mat::<f64>::zeros(width, n_blk);
+            let mut bz = [0.0f64; 2 * N_ACTIONS];
+            for (blk, bzb) in bz.iter_mut().enumerate() {
+                let vc = col_mut(v.as_mut(), blk);
+                for (t, &zt) in z.iter().enumerate() {
+                    let wc = col(w, blk * d + t);
+                    vc.iter_mut()
+                        .zip(wc)
+                        .for_each(|(x, &y)| *x += y as f64 * zt);
+                    if let Some(b) = bias {
+                        *bzb += b[blk * d + t] as f64 * zt;
+                    }
+                }
+            }
+            let hb = Mat::<f64>::from_fn(per, width, |i, j| hid[(lat * per + i, j)] as f64);
+            let scores = &hb * &v;
+            for i in 0..per {
+                let mut best = (0, 0, f64::NEG_INFINITY);
+                for a in 0..N_ACTIONS {
+                    let (mut mk, mut mv) = (0, f64::INFINITY);
+                    for k in 0..2 {
+                        let blk = k * N_ACTIONS + a;
+                        let val = scores[(i, blk)] + bz[blk];
+                        if val < mv {
+                            mv = val;
+                            mk = k;
+                        }
+                    }
+                    if mv > best.2 {
+                        best = (a, mk, mv);
+                    }
+                }
+                choice.push((best.0, best.1));
+            }
+        }
+        let mut chosen = Mat::<f32>::zeros(rows, d);
+        for blk in 0..n_blk {
+            let (k, a) = (blk / N_ACTIONS, blk % N_ACTIONS);
+            let idx: Vec<usize> = (0..rows).filter(|&r| choice[r] == (a, k)).collect();
+            if idx.is_empty() {
+                continue;
+            }
+            let m = idx.len();
+            let mut g = padded_zeros::<f32>(m, width);
+            for j in 0..width {
+                let (src, dst) = (col(hid.as_ref(), j), col_mut(g.as_mut(), j));
+                for (x, &r) in dst.iter_mut().zip(&idx) {
+                    *x = src[r];
+                }
+            }
+            let mut out = padded_zeros::<f32>(m, d);
+            matmul(
+                out.as_mut().subrows_mut(0, m),
+                Accum::Replace,
+                g.as_ref().subrows(0, m),
+                w.subcols(blk * d, d),
+                1.0f32,
+                Par::Seq,
+            );
+            for t in 0..d {
+                let b = bias.map_or(0.0, |b| b[blk * d + t]);
+                let oc = col(out.as_ref(), t);
+                let cc = col_mut(chosen.as_mut(), t);
+                for (&r, &o) in idx.iter().zip(oc) {
+                    cc[r] = if bias.is_some() { o + b } else { o };
+                }
+            }
+        }
+        GreedyTargets { choice, chosen }
     }
 }
 
@@ -228,4 +347,48 @@ pub fn sweep_rows(free: &[usize], zs: &[Vec<f64>]) -> (Vec<usize>, Vec<Vec<f64>>
         .flat_map(|z| std::iter::repeat_n(z.clone(), free.len()))
         .collect();
     (states, zrows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{rng, sphere_rejecting};
+
+    /// [`Heads::greedy_targets`] gives [`Heads::greedy`]'s choices and the chosen blocks of
+    /// the whole output pass, on trained-looking (non-zero output layer) networks.
+    #[test]
+    fn greedy_targets_equal_the_whole_output_pass() {
+        for (hidden, d, seed) in [(128, 50, 1), (192, 50, 2), (64, 8, 3)] {
+            let (n_states, nf, k_lat) = (30, 24, 4);
+            let mut fnet = ForwardNet::new(n_states, d, hidden, 2, seed);
+            // Give the zero-initialised output layer real weights.
+            let n = fnet.net.num_params();
+            let out_w = hidden * 2 * N_ACTIONS * d + 2 * N_ACTIONS * d;
+            for (i, p) in fnet.net.params_mut()[n - out_w..].iter_mut().enumerate() {
+                *p = (((i * 2654435761) % 1000) as f32 / 1000.0 - 0.5) * 0.2;
+            }
+            let h = fnet.heads();
+            let mut r = rng(seed, "test/greedy_targets");
+            let zs: Vec<Vec<f64>> = (0..k_lat)
+                .map(|_| sphere_rejecting(&mut r, d, (d as f64).sqrt()))
+                .collect();
+            let free: Vec<usize> = (0..nf).map(|i| (i * 7) % n_states).collect();
+            let input = h.sweep_input(&free, &zs);
+            let full = input.predict(&fnet.net);
+            let got = h.greedy_targets(&mut fnet.net, &input, &zs, nf);
+            let mut worst = 0.0f32;
+            for row in 0..k_lat * nf {
+                let (a, k) = h.greedy(full.as_ref(), row, &zs[row / nf]);
+                assert_eq!(got.choice[row], (a, k), "row {row} (hidden {hidden})");
+                for t in 0..d {
+                    let want = full[(row, h.col(k, a) + t)];
+                    worst = worst.max((got.chosen[(row, t)] - want).abs());
+                }
+            }
+            assert!(
+                worst < 1e-5,
+                "chosen blocks differ by {worst} (hidden {hidden})"
+            );
+        }
+    }
 }
