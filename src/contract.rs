@@ -12,7 +12,7 @@
 //! `infer`, which both import it and never each other's modules.
 
 use crate::data::Dataset;
-use crate::env::GridWorld;
+use crate::env::{GridWorld, N_ACTIONS};
 use crate::error::{Error, Result};
 use crate::policy::Policy;
 use crate::tasks::Task;
@@ -242,6 +242,19 @@ pub trait LatentPolicies: Send + Sync {
     /// halves the cost of `ff`'s candidate evaluations).
     fn policy_and_measure(&self, z: &[f64], task: &Task) -> (Policy, Mat<f64>) {
         (self.policy(z, task), self.predicted_measure(z))
+    }
+    /// The predicted return of `pi_z` on the task from the states `free`,
+    /// `J_hat(z) = mean_{s in free} sum_a pi_z(s, a) Q_hat_z(s, a)`, `Q_hat = M_hat_z r`: what
+    /// `ff` scores its candidates by. Default: from [`LatentPolicies::policy_and_measure`]; a
+    /// family whose measure factorises overrides it (contracting with `r` before forming the
+    /// `(S A) x S` measure, over the rows of `free` only: the same value up to rounding).
+    fn predicted_return(&self, z: &[f64], task: &Task, free: &[usize]) -> f64 {
+        let (pi, m) = self.policy_and_measure(z, task);
+        let q = crate::exact::q_from_measure(&m, &task.reward);
+        free.iter()
+            .map(|&s| (0..N_ACTIONS).map(|a| pi[(s, a)] * q[(s, a)]).sum::<f64>())
+            .sum::<f64>()
+            / free.len() as f64
     }
     /// The discount of [`LatentPolicies::predicted_measure`] when the family trained at its own
     /// `train_gamma` (`None`: the lab's).

@@ -572,7 +572,7 @@ fn ff_maximises_the_predicted_return_and_never_lowers_it() {
         m: exact::successor_measure(&env, &policy::uniform(&env), 0.99).unwrap(),
         n: env.n_states(),
     };
-    let start = ff::predicted_return(&mock, &[0.0, 1.0], &goal, free);
+    let start = mock.predicted_return(&[0.0, 1.0], &goal, free);
     let inf = ff.prepare(&mock, &c).unwrap().infer(&goal, &c).unwrap();
     let got = inferred_return(&inf, &goal, free);
     assert!(got > start * 1.2, "mock: ff {got} vs start {start}");
@@ -588,7 +588,7 @@ fn ff_maximises_the_predicted_return_and_never_lowers_it() {
         .chain(rni.tasks.iter().step_by(50))
     {
         let z0 = rep.infer_z(t, &c).unwrap();
-        let start = ff::predicted_return(rep, &z0, t, free);
+        let start = rep.predicted_return(&z0, t, free);
         let inf = prepared.infer(t, &c).unwrap();
         policy::validate(&env, &inf.policy, "psm+ff").unwrap();
         let got = inferred_return(&inf, t, free);
@@ -597,6 +597,52 @@ fn ff_maximises_the_predicted_return_and_never_lowers_it() {
             "{}: ff {got} < start {start}",
             t.name
         );
+    }
+}
+
+/// FB's predicted return (free rows only, the reward contracted with `B` first) equals the
+/// value formed from its whole predicted measure, `mean_free sum_a pi (M_hat r)`, on goal and
+/// RNI tasks and prior latents.
+#[test]
+fn fb_predicted_return_equals_the_one_from_its_whole_measure() {
+    use urlab::contract::Learner;
+    use urlab::learn::fb;
+    let (env, data) = setup();
+    let c = ctx(&env, &data);
+    let free = env.free_states();
+    let rep = fb::FbLearner::new(fb::FbParams {
+        hidden: 32,
+        steps: 40,
+        ..fb::FbParams::default()
+    })
+    .unwrap()
+    .train(&c)
+    .unwrap();
+    let rep = rep.require_latent().unwrap();
+    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
+    let goals = tasks::goal_suite(&env);
+    let mut r = urlab::rng::rng(3, "test/fb_predicted_return");
+    for t in goals
+        .tasks
+        .iter()
+        .step_by(17)
+        .chain(rni.tasks.iter().step_by(13))
+    {
+        for z in [rep.infer_z(t, &c).unwrap(), rep.sample_latent(&mut r)] {
+            let (pi, m) = rep.policy_and_measure(&z, t);
+            let q = exact::q_from_measure(&m, &t.reward);
+            let want = free
+                .iter()
+                .map(|&s| (0..N_ACTIONS).map(|a| pi[(s, a)] * q[(s, a)]).sum::<f64>())
+                .sum::<f64>()
+                / free.len() as f64;
+            let got = rep.predicted_return(&z, t, free);
+            assert!(
+                (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                "{}: {got} vs {want}",
+                t.name
+            );
+        }
     }
 }
 

@@ -2,7 +2,7 @@
 //!
 //! Start from the representation's own latent `z0 = infer_z(task)` and run a cross-entropy
 //! method on `z`: each round samples `population` perturbations `z' = mu + sigma * eps`
-//! (`eps` standard normal), scores each by its **predicted** return
+//! (`eps` standard normal), scores each by its **predicted** return ([`LatentPolicies::predicted_return`])
 //! `J_hat(z') = mean_{free s} sum_a pi_{z'}(s, a) (M_hat_{z'} r)(s, a)` (the representation's
 //! own predicted measure, never the true one), keeps the `elite` best, and moves `mu` to their
 //! mean and `sigma` to their standard deviation (floored at `min_sigma`). The best latent seen
@@ -26,9 +26,7 @@
 use super::{Inference, Prepared};
 use crate::contract::Inferred;
 use crate::contract::{Context, LatentPolicies, Representation};
-use crate::env::N_ACTIONS;
 use crate::error::Result;
-use crate::exact;
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::normal as gaussian;
 use crate::rng::rng;
@@ -106,21 +104,6 @@ impl Inference for Ff {
     }
 }
 
-/// `J_hat(z)` (module doc).
-pub fn predicted_return(
-    latent: &dyn LatentPolicies,
-    z: &[f64],
-    task: &Task,
-    free: &[usize],
-) -> f64 {
-    let (pi, m) = latent.policy_and_measure(z, task);
-    let q = exact::q_from_measure(&m, &task.reward);
-    free.iter()
-        .map(|&s| (0..N_ACTIONS).map(|a| pi[(s, a)] * q[(s, a)]).sum::<f64>())
-        .sum::<f64>()
-        / free.len() as f64
-}
-
 impl Prepared for Bound<'_> {
     fn infer(&self, task: &Task, ctx: &Context) -> Result<Inferred> {
         let p = &self.params;
@@ -142,7 +125,7 @@ impl Prepared for Bound<'_> {
             1.0
         };
         let mut rng = rng(ctx.seed, "ff");
-        let mut best = (predicted_return(self.latent, &z0, task, free), z0.clone());
+        let mut best = (self.latent.predicted_return(&z0, task, free), z0.clone());
         let mut mu = z0.clone();
         let mut sigma = vec![p.sigma * unit; dim];
         for _ in 0..p.rounds {
@@ -152,7 +135,7 @@ impl Prepared for Bound<'_> {
                         .map(|k| mu[k] + sigma[k] * gaussian(&mut rng))
                         .collect());
                     let j = if self.latent.feasible(&z) {
-                        predicted_return(self.latent, &z, task, free)
+                        self.latent.predicted_return(&z, task, free)
                     } else {
                         f64::NEG_INFINITY
                     };

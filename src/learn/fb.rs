@@ -155,6 +155,33 @@ impl LatentPolicies for FbRep {
         let (pi, f) = self.forward.policy_and_mean_heads(z);
         (pi, self.measure_of(&f))
     }
+    /// Over the rows of `free` only, with `r` contracted first: `Q_hat(s, a) = F(s, a)^T w /
+    /// (1 - gamma)`, `w = sum_{s+} rho(s+) r(s+) B(s+)` ([`FbRep::measure_of`] times `r`), `F`
+    /// the mean of the heads, at the greedy action.
+    fn predicted_return(&self, z: &[f64], task: &Task, free: &[usize]) -> f64 {
+        let r = &task.reward;
+        let w: Vec<f64> = (0..self.d)
+            .map(|t| {
+                (0..self.b.nrows())
+                    .map(|j| self.b[(j, t)] * self.rho[j] * r[j])
+                    .sum()
+            })
+            .collect();
+        let zs = vec![z.to_vec(); free.len()];
+        let out = self.forward.input(free, &zs).predict(&self.forward.net);
+        let c = 1.0 / (1.0 - self.gamma);
+        let total: f64 = (0..free.len())
+            .map(|i| {
+                let a = self.forward.greedy(out.as_ref(), i, z).0;
+                let (c0, c1) = (self.forward.col(0, a), self.forward.col(1, a));
+                let q: f64 = (0..self.d)
+                    .map(|t| (0.5 * (out[(i, c0 + t)] + out[(i, c1 + t)]) as f64) * w[t])
+                    .sum();
+                c * q
+            })
+            .sum();
+        total / free.len() as f64
+    }
 }
 
 impl FbRep {
