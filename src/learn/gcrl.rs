@@ -97,14 +97,14 @@ pub struct GcrlParams {
     pub gamma: Option<f64>,
 }
 
-/// The default profile's: hidden `[128, 128]`, 4000 steps, reward scale 0.1, 8 goals per
+/// The default profile's: hidden `[128, 128]`, 3500 steps (cut from 4000 on the tuning protocol, `results/budget_frontier.md`), reward scale 0.1, 8 goals per
 /// block, goal-reaching discount 0.9.
 impl Default for GcrlParams {
     fn default() -> Self {
         GcrlParams {
             q: DdqnParams {
                 hidden: vec![128, 128],
-                steps: 4000,
+                steps: 3500,
                 reward_scale: 0.1,
                 ..DdqnParams::default()
             },

@@ -183,8 +183,8 @@ use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy::{self, Policy};
 use crate::rng::{derive_seed, rng};
 use crate::tasks::Task;
-use faer::Mat;
 use faer::linalg::solvers::Solve;
+use faer::{Mat, MatRef};
 use rand::RngExt;
 
 /// PSM hyper-parameters. Defaults: `d = 50`, `codes = 512`, `steps = 0`, `lr = 1e-4`,
@@ -463,30 +463,37 @@ pub fn affine_pca_weighted(
     centre: Option<Vec<f64>>,
     row_w: Option<&[f64]>,
 ) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
-    let k = y.len();
-    let n_par = y[0].len();
-    let nf = rho_free.len();
-    let sq = |idx: usize| match row_w {
-        None => rho_free[idx % nf].sqrt(),
-        Some(w) => (w[idx / nf] * rho_free[idx % nf]).sqrt(),
-    };
-    let mu: Vec<f64> = centre.unwrap_or_else(|| {
-        (0..n_par)
-            .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
-            .collect()
-    });
-    let x = Mat::from_fn(n_par, k, |idx, z| sq(idx) * (y[z][idx] - mu[idx]));
-    let svd = x
-        .thin_svd()
-        .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
-    let sv = svd.S().column_vector();
+    let table = CentredTable::new(y, rho_free, centre, row_w);
+    let svd = table.svd()?;
+    fit_from_svd(
+        svd.u.as_ref(),
+        &svd.s,
+        svd.v.as_ref(),
+        table.mu,
+        &table.sq,
+        d,
+    )
+}
+
+/// The fit of [`affine_pca_weighted`] from the SVD of its centred table (centre `mu`, entry
+/// weights `sq`): `u` the leading left singular vectors (at least `min(d, rank)` columns), `s`
+/// all the singular values, `v` the right singular vectors (one row per code).
+fn fit_from_svd(
+    u: MatRef<'_, f64>,
+    s: &[f64],
+    v: MatRef<'_, f64>,
+    mu: Vec<f64>,
+    sq: &[f64],
+    d: usize,
+) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+    let (n_par, k) = (u.nrows(), v.nrows());
     // The thin SVD has min(rows, K) singular values: a tiny map can have fewer than d.
     // Directions beyond the table's numerical rank are rounding: they are left out (zero
     // columns), like those beyond the codebook's size. Where the map, not the codebook,
     // limits the rank (the codes could span `K - 1` or `K` directions), a `d` above it is an error.
-    let rank = numerical_rank(sv.iter().copied());
-    let r = d.min(k).min(sv.nrows()).min(rank);
-    if d > rank && rank + 1 < k.min(sv.nrows()) {
+    let rank = numerical_rank(s.iter().copied());
+    let r = d.min(k).min(s.len()).min(rank);
+    if d > rank && rank + 1 < k.min(s.len()) {
         return Err(ParamError::invalid(
             "d",
             format!(
@@ -499,20 +506,123 @@ pub fn affine_pca_weighted(
     }
     let kf = k as f64;
     let phi = Mat::from_fn(n_par, d, |idx, c| {
-        if c < r && sq(idx) > 0.0 {
-            svd.U()[(idx, c)] * sv[c] / (kf.sqrt() * sq(idx))
+        if c < r && sq[idx] > 0.0 {
+            u[(idx, c)] * s[c] / (kf.sqrt() * sq[idx])
         } else {
             0.0
         }
     });
-    let w = Mat::from_fn(k, d, |z, c| {
-        if c < r {
-            kf.sqrt() * svd.V()[(z, c)]
-        } else {
-            0.0
-        }
-    });
+    let w = Mat::from_fn(k, d, |z, c| if c < r { kf.sqrt() * v[(z, c)] } else { 0.0 });
     Ok((phi, mu, w))
+}
+
+/// `X(idx, z) = sq(idx) (Y_z(idx) - mu(idx))`, `sq(idx) = sqrt(row_w(row) rho(j))`: the
+/// weighted, centred code table of [`affine_pca_weighted`].
+struct CentredTable {
+    x: Mat<f64>,
+    mu: Vec<f64>,
+    sq: Vec<f64>,
+}
+
+/// The whole codebook's fit `(phi, b, w)` with its centred table (centre and weights) and
+/// that table's SVD, from which the prefixes are fitted.
+struct WholeFit {
+    fit: (Mat<f64>, Vec<f64>, Mat<f64>),
+    table: CentredTable,
+    svd: ThinSvd,
+}
+
+/// A thin SVD `X = U diag(s) V^T`.
+struct ThinSvd {
+    u: Mat<f64>,
+    s: Vec<f64>,
+    v: Mat<f64>,
+}
+
+impl CentredTable {
+    fn new(
+        y: &[Vec<f64>],
+        rho_free: &[f64],
+        centre: Option<Vec<f64>>,
+        row_w: Option<&[f64]>,
+    ) -> CentredTable {
+        let k = y.len();
+        let n_par = y[0].len();
+        let nf = rho_free.len();
+        let sq: Vec<f64> = (0..n_par)
+            .map(|idx| match row_w {
+                None => rho_free[idx % nf].sqrt(),
+                Some(w) => (w[idx / nf] * rho_free[idx % nf]).sqrt(),
+            })
+            .collect();
+        let mu: Vec<f64> = centre.unwrap_or_else(|| {
+            (0..n_par)
+                .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
+                .collect()
+        });
+        let x = Mat::from_fn(n_par, k, |idx, z| sq[idx] * (y[z][idx] - mu[idx]));
+        CentredTable { x, mu, sq }
+    }
+
+    fn svd(&self) -> Result<ThinSvd> {
+        let svd = self
+            .x
+            .thin_svd()
+            .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
+        Ok(ThinSvd {
+            u: svd.U().to_owned(),
+            s: svd.S().column_vector().iter().copied().collect(),
+            v: svd.V().to_owned(),
+        })
+    }
+
+    /// The fit of the first `k` codes centred at `mu_k` (weights as this table's), from this
+    /// table's SVD `X = U S V^T` (all codes, centred at `mu`) instead of a new SVD of the
+    /// `n_par x k` table: `X_k = X[:, ..k] + u 1^T` with `u = sq (mu - mu_k)`; writing
+    /// `u = U U^T u + nu q` (`q` a unit vector orthogonal to `U`),
+    /// `X_k = [U q] C`, `C = [S V_k^T + (U^T u) 1^T; nu 1^T]` (`(K + 1) x k`), and the SVD
+    /// `C = P S' Q^T` gives `X_k = ([U q] P) S' Q^T`, the SVD of `X_k` up to rounding.
+    fn prefix_fit(
+        &self,
+        svd: &ThinSvd,
+        k: usize,
+        mu_k: Vec<f64>,
+        d: usize,
+    ) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
+        let n_par = self.sq.len();
+        let r = svd.s.len();
+        let du: Vec<f64> = (0..n_par)
+            .map(|i| self.sq[i] * (self.mu[i] - mu_k[i]))
+            .collect();
+        let du_col = faer::Col::from_fn(n_par, |i| du[i]);
+        let proj = svd.u.transpose() * &du_col;
+        let resid = &du_col - &svd.u * &proj;
+        let nu = resid.norm_l2();
+        let extra = nu > 0.0;
+        let c = Mat::from_fn(r + usize::from(extra), k, |i, z| {
+            if i < r {
+                svd.s[i] * svd.v[(z, i)] + proj[i]
+            } else {
+                nu
+            }
+        });
+        let small = c
+            .thin_svd()
+            .map_err(|e| Error::Failed(format!("psm: svd: {e:?}")))?;
+        let s: Vec<f64> = small.S().column_vector().iter().copied().collect();
+        let cols = d.min(s.len());
+        let p = small.U();
+        let mut u = &svd.u * p.subrows(0, r).subcols(0, cols);
+        if extra {
+            for c2 in 0..cols {
+                let w = p[(r, c2)] / nu;
+                for i in 0..n_par {
+                    u[(i, c2)] += w * resid[i];
+                }
+            }
+        }
+        fit_from_svd(u.as_ref(), &s, small.V(), mu_k, &self.sq, d)
+    }
 }
 
 /// The code-blind fixed point of the loss (`d = 0`: a model that ignores the code), in the
@@ -826,14 +936,16 @@ impl PsmLearner {
         let mut codes = CodeTables::new(p, ctx)?;
         // Learning curve over the codebook size (closed-form fits only: with Adam steps the
         // returned basis is not a closed-form fit of any prefix).
+        // The prefixes' fits come from the whole codebook's SVD ([`CodeTables::fit_prefix`]).
+        let whole = codes.fit_all(p, ctx.gamma)?;
         let mut checkpoints = Vec::new();
         if p.steps == 0 {
             for k in curve_codebook_sizes(p.codes, p.d) {
-                let (phi, b, w) = codes.fit_first(k, p, ctx.gamma)?;
+                let (phi, b, w) = codes.fit_prefix(k, p, ctx.gamma, &whole)?;
                 checkpoints.push((k, codes.rep(phi, b, w, k, ctx)?));
             }
         }
-        let (phi, b, w) = codes.fit_first(p.codes, p, ctx.gamma)?;
+        let (phi, b, w) = whole.fit;
         codes.tables = Vec::new();
         let (phi, b, w) = if p.steps > 0 {
             codes.refine(p, ctx.gamma, phi, b, w)?
@@ -901,24 +1013,43 @@ impl CodeTables {
         })
     }
 
-    /// The closed-form fit `(phi, b, w)` from the first `k` codes of the codebook.
-    fn fit_first(
+    /// The centre of the first `k` codes' tables ([`PsmParams::centre`]).
+    fn centre_of_first(&self, k: usize, p: &PsmParams, gamma: f64) -> Result<Vec<f64>> {
+        let t = &self.table;
+        Ok(match p.centre {
+            PsmCentre::CodeMean => {
+                let y = &self.tables[..k];
+                (0..y[0].len())
+                    .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
+                    .collect()
+            }
+            PsmCentre::CodeBlind => code_blind_table(&t.next, &self.next_row[..k], &t.rho, gamma)?,
+        })
+    }
+
+    /// The closed-form fit `(phi, b, w)` from the whole codebook ([`affine_pca`]), with the
+    /// centred table and its SVD kept for the prefixes' fits.
+    fn fit_all(&self, p: &PsmParams, gamma: f64) -> Result<WholeFit> {
+        let centre = self.centre_of_first(self.tables.len(), p, gamma)?;
+        let mut table = CentredTable::new(&self.tables, &self.table.rho, Some(centre), None);
+        let svd = table.svd()?;
+        table.x = Mat::new(); // the prefixes' fits need only its centre, weights and SVD
+        let (u, v) = (svd.u.as_ref(), svd.v.as_ref());
+        let fit = fit_from_svd(u, &svd.s, v, table.mu.clone(), &table.sq, p.d)?;
+        Ok(WholeFit { fit, table, svd })
+    }
+
+    /// The closed-form fit from the first `k` codes ([`affine_pca`] of their tables, centred
+    /// at their own centre), from the whole codebook's SVD ([`CentredTable::prefix_fit`]).
+    fn fit_prefix(
         &self,
         k: usize,
         p: &PsmParams,
         gamma: f64,
+        whole: &WholeFit,
     ) -> Result<(Mat<f64>, Vec<f64>, Mat<f64>)> {
-        let t = &self.table;
-        let centre = match p.centre {
-            PsmCentre::CodeMean => None,
-            PsmCentre::CodeBlind => Some(code_blind_table(
-                &t.next,
-                &self.next_row[..k],
-                &t.rho,
-                gamma,
-            )?),
-        };
-        affine_pca(&self.tables[..k], &t.rho, p.d, centre)
+        let centre = self.centre_of_first(k, p, gamma)?;
+        whole.table.prefix_fit(&whole.svd, k, centre, p.d)
     }
 
     /// `steps` full-batch Adam steps on [`psm_loss`] from `(phi, b, w)`, with Polyak target
@@ -1342,5 +1473,56 @@ impl Prepared for PsmRep {
             v.push((self.codes.len(), Box::new(self) as Box<dyn Prepared + '_>));
         }
         v
+    }
+}
+
+#[cfg(test)]
+mod prefix_tests {
+    use super::*;
+
+    /// A prefix's fit from the whole codebook's SVD equals the direct fit of the prefix's
+    /// tables (the same fitted tables `phi w^T` and offsets: singular vectors are defined up
+    /// to sign), for a centre of the prefix's own and for the prefix's mean.
+    #[test]
+    fn prefix_fit_equals_the_direct_fit_of_the_prefix() {
+        let (nf, n_par, codes, d) = (10, 120, 40, 6);
+        let rho: Vec<f64> = (0..nf).map(|j| (1 + j % 3) as f64 / 20.0).collect();
+        // Tables of rank about 8 plus a little noise, so the prefixes' SVDs are distinct.
+        let y: Vec<Vec<f64>> = (0..codes)
+            .map(|z| {
+                (0..n_par)
+                    .map(|i| {
+                        let base: f64 = (0..8)
+                            .map(|c| {
+                                ((i * (c + 1) + z * (c + 3)) as f64 * 0.37).sin() / (c + 1) as f64
+                            })
+                            .sum();
+                        base + 1e-3 * ((i * 31 + z * 17) % 13) as f64
+                    })
+                    .collect()
+            })
+            .collect();
+        let mean = |k: usize| -> Vec<f64> {
+            (0..n_par)
+                .map(|i| y[..k].iter().map(|c| c[i]).sum::<f64>() / k as f64)
+                .collect()
+        };
+        let mut whole = CentredTable::new(&y, &rho, Some(mean(codes)), None);
+        let svd = whole.svd().unwrap();
+        whole.x = Mat::new();
+        for k in [12, 25] {
+            for centre in [
+                mean(k),
+                (0..n_par).map(|i| (i as f64 * 0.1).cos()).collect(),
+            ] {
+                let (phi, b, w) = whole.prefix_fit(&svd, k, centre.clone(), d).unwrap();
+                let (phi0, b0, w0) =
+                    affine_pca_weighted(&y[..k], &rho, d, Some(centre), None).unwrap();
+                assert_eq!(b, b0);
+                let (fit, fit0) = (&phi * w.transpose(), &phi0 * w0.transpose());
+                let err = (&fit - &fit0).norm_max() / fit0.norm_max();
+                assert!(err < 1e-10, "k = {k}: fitted tables differ by {err}");
+            }
+        }
     }
 }

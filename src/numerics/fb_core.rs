@@ -402,16 +402,15 @@ impl FbStep<'_> {
         let by = to_f64(&nets.online[1].forward_one_hot(&table.free).to_owned());
         let bo = normalise_rows(&by);
         let width = nets.online[0].output_dim();
-        // The target's greedy blocks without its whole output layer; the online pass reuses
-        // its network's buffers.
-        let ft = h.greedy_targets(&mut nets.target[0], &input, &zs, nf);
+        // Both passes reuse their networks' buffers (the target's as `predict` computes it).
+        let ft = nets.target[0].forward_hot(&input.hot, input.tail.as_ref());
         let fo = nets.online[0].forward_hot(&input.hot, input.tail.as_ref());
         let mut gf = Mat::<f32>::zeros(k_lat * nf, width);
         let mut db = Mat::<f64>::zeros(nf, d);
         let mut loss = 0.0;
         let inv_k = 1.0 / k_lat as f64;
-        for k in 0..zs.len() {
-            let (l, dfs, dbk) = self.sweep_latent(table, (&ft.chosen, fo), (&bt, &bo), k);
+        for (k, z) in zs.iter().enumerate() {
+            let (l, dfs, dbk) = self.sweep_latent(table, (ft, fo), (&bt, &bo), k, z);
             loss += inv_k * l;
             db += inv_k * dbk;
             // Row `r = i * A + a` of head `hd` goes to row `k * nf + i`, action block `a`
@@ -436,22 +435,26 @@ impl FbStep<'_> {
         Ok((loss, vec![gf, b_output_grad(&by, &db)]))
     }
 
-    /// The sweep loss of latent `k`: its greedy target from the target's chosen blocks
-    /// `chosen` ([`crate::numerics::forward::GreedyTargets`]) and target `bt`, the online heads' rows of `fo` against
-    /// the normalised online `bo`.
+    /// The sweep loss of latent `k` (`z`): its greedy target from the target outputs `ft` and
+    /// target `bt`, the online heads' rows of `fo` against the normalised online `bo`.
     fn sweep_latent(
         &self,
         table: &StateTable,
-        (chosen, fo): (&Mat<f32>, MatRef<'_, f32>),
+        (ft, fo): (MatRef<'_, f32>, MatRef<'_, f32>),
         (bt, bo): (&Mat<f64>, &Mat<f64>),
         k: usize,
+        z: &[f64],
     ) -> (f64, Vec<Mat<f64>>, Mat<f64>) {
         let (d, nf, h) = (self.core.params.d, table.len(), self.heads);
         let rows = nf * N_ACTIONS;
+        let greedy: Vec<(usize, usize)> = (0..nf).map(|j| h.greedy(ft, k * nf + j, z)).collect();
         // Each free state's greedy target row once (`nf x d`), then row `r` takes that of its
         // successor `next[r]`; the online rows column by column (copies: the values are those
         // of an entry-by-entry gather).
-        let star = Mat::from_fn(nf, d, |j, t| chosen[(k * nf + j, t)] as f64);
+        let star = Mat::from_fn(nf, d, |j, t| {
+            let (a, hd) = greedy[j];
+            ft[(k * nf + j, h.col(hd, a) + t)] as f64
+        });
         let mut fstar = Mat::<f64>::zeros(rows, d);
         for t in 0..d {
             let src = col_slice(star.as_ref(), t);
