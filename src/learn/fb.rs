@@ -156,7 +156,7 @@ impl LatentPolicies for FbRep {
         (pi, self.measure_of(&f))
     }
     /// Over the rows of `free` only, with `r` contracted first: `Q_hat(s, a) = F(s, a)^T w /
-    /// (1 - gamma)`, `w = sum_{s+} rho(s+) r(s+) B(s+)` ([`FbRep::measure_of`] times `r`), `F`
+    /// (1 - gamma)`, `w = sum_{s+} rho(s+) r(s+) B(s+)` (`FbRep::measure_of` times `r`), `F`
     /// the mean of the heads, at the greedy action.
     fn predicted_return(&self, z: &[f64], task: &Task, free: &[usize]) -> f64 {
         let r = &task.reward;

@@ -159,7 +159,10 @@
 //! is over the resource it does consume, the codebook: closed-form fits from the first
 //! `K j / 8` codes (`j = 1..8`, at least `d` codes; [`curve_codebook_sizes`]), each scored on
 //! the curve subset of tasks like the TD rows' snapshots. The seven extra fits run inside
-//! `train` and count in the row's `train_s`.
+//! `train` and count in the row's `train_s`; on a state-complete dataset they come from the
+//! whole codebook's SVD (`CentredTable::prefix_fit`: a prefix centred at its own centre is a
+//! rank-one update of the whole table's first columns, so its SVD is that of a small
+//! `(K + 1) x k` core), equal to a direct fit of the prefix up to rounding.
 //!
 //! # Deviations
 //!

@@ -139,7 +139,7 @@ fn one_hot<T: Scalar>(hot: &[usize], width: usize) -> Mat<T> {
 /// Rows are padded to a multiple of this many elements (64 bytes of `f32`).
 const ROW_PAD: usize = 16;
 
-/// An `n x d` zero matrix with `n` rounded up to a multiple of [`ROW_PAD`]; callers use its
+/// An `n x d` zero matrix with `n` rounded up to a multiple of `ROW_PAD`; callers use its
 /// first `n` rows. faer pads each column of a `Mat` to a SIMD multiple but leaves the padding
 /// uninitialised, and its matmul kernels read that padding of the left operand; stale bytes
 /// there decode as subnormal floats and slow every product 30x (measured). Allocating the

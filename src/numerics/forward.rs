@@ -77,7 +77,9 @@ impl Heads {
     }
 }
 
-/// The target side of a sweep step: for every input row `r`, the greedy choice
+/// The target side of the `sf` phase's sweep step (FB's sweep reads its target's whole
+/// output: there the scores' other rounding moved near-ties, measured in
+/// `results/budget_frontier.md`): for every input row `r`, the greedy choice
 /// `(a*, k*) = argmax_a min_k F_k(s_r, a, z)^T z` (the order and ties of [`Heads::greedy`]) and
 /// the chosen block `F_{k*}(s_r, a*, z)` (`rows x d`).
 pub struct GreedyTargets {
