@@ -707,9 +707,10 @@ fn psm_lp_over_the_optimal_goal_span_solves_every_goal_task() {
     }
 }
 
-/// PSM's learning curve is over the codebook size: each checkpoint is exactly the fit a
-/// smaller codebook gives (the first `k` codes are the codes of a `k`-code run on the same
-/// seed), and the last point is the full fit itself.
+/// PSM's learning curve is over the codebook size: each checkpoint is the fit a smaller
+/// codebook gives (the first `k` codes are the codes of a `k`-code run on the same seed), up to
+/// rounding and the signs of the singular vectors (it comes from the whole codebook's SVD), and
+/// the last point is the full fit itself.
 #[test]
 fn psm_curve_checkpoints_are_the_fits_of_smaller_codebooks() {
     let env = GridWorld::four_room();
@@ -735,13 +736,18 @@ fn psm_curve_checkpoints_are_the_fits_of_smaller_codebooks() {
     let (_, snap) = full.checkpoints.iter().find(|p| p.0 == k).unwrap();
     assert_eq!(snap.codes, small.codes);
     assert_eq!(snap.b, small.b);
-    let diff = (0..small.phi.nrows())
-        .flat_map(|r| (0..small.d).map(move |c| (r, c)))
-        .map(|(r, c)| (snap.phi[(r, c)] - small.phi[(r, c)]).abs())
-        .fold(0.0, f64::max);
-    assert_eq!(
-        diff, 0.0,
-        "checkpoint phi differs from the {k}-code fit by {diff}"
+    let (rows, scale) = (small.phi.nrows(), small.phi.norm_max());
+    let mut diff = 0.0f64;
+    for c in 0..small.d {
+        let dot: f64 = (0..rows).map(|r| snap.phi[(r, c)] * small.phi[(r, c)]).sum();
+        let sign = if dot < 0.0 { -1.0 } else { 1.0 };
+        for r in 0..rows {
+            diff = diff.max((snap.phi[(r, c)] - sign * small.phi[(r, c)]).abs());
+        }
+    }
+    assert!(
+        diff <= 1e-9 * scale,
+        "checkpoint phi differs from the {k}-code fit by {diff} (largest entry {scale})"
     );
 }
 
