@@ -8,6 +8,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=results/budget_frontier.md
 cargo build --release --example tune_sm >/dev/null
+# Waves 6 and 7 (the `code:` lines) measure code changes at the commits their commands name
+# ("... at <commit>"): this script cannot rerun them at the current code, so it keeps them.
+kept=$(grep -F '` at ' "$out" || true)
 cat > "$out" <<'HEAD'
 # Budget cuts on held-out suites
 
@@ -20,7 +23,9 @@ configuration before the cuts: the first two waves' lines were made by the code 
 054fa0f, the third and fourth waves' (from the first `fb+rl` lines on) by that of 513a603, the fifth
 wave's (from `fb+rl` with `rl.q.steps=850` on) by that of c79d3f3, each with the defaults of its
 commit, which include the earlier waves' adopted cuts (check the commit out to rerun a wave; the
-adopted cuts are the defaults after it). Each cut is compared with the latest defaults run above
+adopted cuts are the defaults after it). The sixth and seventh waves (the `code:` lines, each
+command naming its commit) measure code changes, listed at the end, that change what rows
+compute only by rounding. Each cut is compared with the latest defaults run above
 it of its row and seed. A cut is adopted only if it
 loses at most 0.01 on both suites on every seed of every row tried with it; the verdicts below
 are generated from the table. "—": the suite is outside the row's task class.
@@ -139,12 +144,35 @@ done
   run gcrl+rl 8 gcrl.q.steps=3500
   run wm 7 wm.q.steps=700
   run wm 8 wm.q.steps=700
+if [ -n "$kept" ]; then printf '%s\n' "$kept" >> "$out"; fi
 python3 scripts/tuning_verdicts.py --cuts "$out" >> "$out"
 cat >> "$out" <<'TAIL'
 
-The fifth wave ran after the committed tables were regenerated: `gcrl.q.steps=3500` passes the
-rule there but is not in the defaults yet (the tables were made without it; it saves an eighth
-of GCRL's training, a few CPU-seconds of the main job) and waits for the next
-regeneration.
+The fifth wave ran after the committed tables were regenerated: `gcrl.q.steps=3500` passed the
+rule there and is in the defaults since the next regeneration (commit 2a8fbae).
+
+The sixth and seventh waves measure code changes that compute the same quantities in another
+order (equal in exact arithmetic, not bit for bit), each named `code:<change>` in the Overrides
+column and compared with the latest defaults above it like a cut (a chaotic training turns a
+rounding difference into a different run, so the rule applies to them as to a cut):
+
+* `code:rl-target-linearity`: the `rl` head's target network keeps its first layer's output on
+  the fixed input by linearity instead of recomputing it (`numerics::dqn_core`); adopted.
+* `code:fb-greedy-blocks`: FB's sweep reads its target's greedy blocks without the whole output
+  layer (`numerics::forward::Heads::greedy_targets`); not adopted (`fb+ff` loses 0.017 on the
+  goal suite of seed 7): FB's sweep reads its target's whole output.
+* `code:sf-greedy-blocks`: the same read in the `sf` phase's sweep; adopted.
+* `code:ff-free-rows`: `ff` scores FB's candidates over the free rows with the reward contracted
+  with `B` first (`LatentPolicies::predicted_return`); adopted (its lines equal the defaults').
+
+Wave 6 was made by the code of c6f05bc (FB with `code:fb-greedy-blocks`; its `fb+rl` and `fb+ff`
+lines ran with the wave's other changes too, `code:rl-target-linearity` and `code:ff-free-rows`,
+which wave 7 measures alone), wave 7 by that of 2a8fbae (FB back on the whole output). Wave 8 (the `sf` rows' other seeds) was made by the code of 2a8fbae too.
+The `acro+sf` and `csf+sf` lines run the budgets adopted in wave 4 (`acro.steps=2000`,
+`csf.steps=2000`, the defaults since) and are compared, as their labels say, with the defaults
+before them; against the wave-4 lines of those budgets the code change moves `acro+sf` by
++0.000 / +0.001 (seed 7) and 0 / 0 (seed 8), `csf+sf` by +0.002 / 0 (seed 7) and -0.005 / 0
+(seed 8). The other `sf` rows' lines equal the defaults above them but `psm+sf` seed 8's RNI
+(+0.001).
 TAIL
 
