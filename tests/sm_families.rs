@@ -739,7 +739,9 @@ fn psm_curve_checkpoints_are_the_fits_of_smaller_codebooks() {
     let (rows, scale) = (small.phi.nrows(), small.phi.norm_max());
     let mut diff = 0.0f64;
     for c in 0..small.d {
-        let dot: f64 = (0..rows).map(|r| snap.phi[(r, c)] * small.phi[(r, c)]).sum();
+        let dot: f64 = (0..rows)
+            .map(|r| snap.phi[(r, c)] * small.phi[(r, c)])
+            .sum();
         let sign = if dot < 0.0 { -1.0 } else { 1.0 };
         for r in 0..rows {
             diff = diff.max((snap.phi[(r, c)] - sign * small.phi[(r, c)]).abs());
