@@ -55,8 +55,9 @@
 //!   0.99; the policies optimal at 0.95 are optimal at 0.99 on 100% / 99.97% of the goal / RNI
 //!   (task, state) pairs, `tests/fb_sf.rs`) with state-major sweeps (`sweep_latents = K`): `K`
 //!   latents per step, each over every free state and all five action heads, the target from
-//!   the same forward pass at the table's successor; legal because the dataset covers every
-//!   transition. See [`SfParams`] for the measurements behind both.
+//!   the same forward pass at the table's successor (whose target side reads only the greedy
+//!   blocks, [`crate::numerics::forward::Heads::greedy_targets`]); legal because the dataset
+//!   covers every transition. See [`SfParams`] for the measurements behind both.
 //! * The values of `psi` converge more slowly than its greedy policy (`O(1/(1-gamma))` target
 //!   iterations over every `(s, a, z)`); `tests/fb_sf.rs` checks `psi = M phi` at `gamma = 0.5`.
 //!
