@@ -111,14 +111,18 @@ impl Learner for FbLearner {
 impl FbRep {
     /// `z = sum_s' rho(s') r(s') B(s')`, rescaled to norm `sqrt(d)`.
     pub fn z_of(&self, r: &[f64]) -> Vec<f64> {
-        let z: Vec<f64> = (0..self.d)
+        to_sphere(&self.reward_weights(r))
+    }
+
+    /// `w = sum_s' rho(s') r(s') B(s')` (`d`), before any rescaling: `M_hat r = F w / (1 - gamma)`.
+    fn reward_weights(&self, r: &[f64]) -> Vec<f64> {
+        (0..self.d)
             .map(|t| {
                 (0..r.len())
                     .map(|s| self.rho[s] * r[s] * self.b[(s, t)])
                     .sum()
             })
-            .collect();
-        to_sphere(&z)
+            .collect()
     }
 }
 
@@ -156,17 +160,10 @@ impl LatentPolicies for FbRep {
         (pi, self.measure_of(&f))
     }
     /// Over the rows of `free` only, with `r` contracted first: `Q_hat(s, a) = F(s, a)^T w /
-    /// (1 - gamma)`, `w = sum_{s+} rho(s+) r(s+) B(s+)` (`FbRep::measure_of` times `r`), `F`
+    /// (1 - gamma)`, `w` = `FbRep::reward_weights` (`FbRep::measure_of` times `r`), `F`
     /// the mean of the heads, at the greedy action.
     fn predicted_return(&self, z: &[f64], task: &Task, free: &[usize]) -> f64 {
-        let r = &task.reward;
-        let w: Vec<f64> = (0..self.d)
-            .map(|t| {
-                (0..self.b.nrows())
-                    .map(|j| self.b[(j, t)] * self.rho[j] * r[j])
-                    .sum()
-            })
-            .collect();
+        let w = self.reward_weights(&task.reward);
         let zs = vec![z.to_vec(); free.len()];
         let out = self.forward.input(free, &zs).predict(&self.forward.net);
         let c = 1.0 / (1.0 - self.gamma);

@@ -519,6 +519,13 @@ fn fit_from_svd(
     Ok((phi, mu, w))
 }
 
+/// The mean of the code tables `y`, entry by entry.
+fn code_mean(y: &[Vec<f64>]) -> Vec<f64> {
+    (0..y[0].len())
+        .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / y.len() as f64)
+        .collect()
+}
+
 /// `X(idx, z) = sq(idx) (Y_z(idx) - mu(idx))`, `sq(idx) = sqrt(row_w(row) rho(j))`: the
 /// weighted, centred code table of [`affine_pca_weighted`].
 struct CentredTable {
@@ -558,11 +565,7 @@ impl CentredTable {
                 Some(w) => (w[idx / nf] * rho_free[idx % nf]).sqrt(),
             })
             .collect();
-        let mu: Vec<f64> = centre.unwrap_or_else(|| {
-            (0..n_par)
-                .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
-                .collect()
-        });
+        let mu: Vec<f64> = centre.unwrap_or_else(|| code_mean(y));
         let x = Mat::from_fn(n_par, k, |idx, z| sq[idx] * (y[z][idx] - mu[idx]));
         CentredTable { x, mu, sq }
     }
@@ -1020,12 +1023,7 @@ impl CodeTables {
     fn centre_of_first(&self, k: usize, p: &PsmParams, gamma: f64) -> Result<Vec<f64>> {
         let t = &self.table;
         Ok(match p.centre {
-            PsmCentre::CodeMean => {
-                let y = &self.tables[..k];
-                (0..y[0].len())
-                    .map(|idx| y.iter().map(|c| c[idx]).sum::<f64>() / k as f64)
-                    .collect()
-            }
+            PsmCentre::CodeMean => code_mean(&self.tables[..k]),
             PsmCentre::CodeBlind => code_blind_table(&t.next, &self.next_row[..k], &t.rho, gamma)?,
         })
     }

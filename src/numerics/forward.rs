@@ -52,22 +52,10 @@ impl Heads {
     /// `argmax_a min_k F_k(s, a, z)^T z` for output row `i` and its `z`; returns the action and
     /// the head attaining the min there.
     pub fn greedy(&self, out: MatRef<'_, f32>, i: usize, z: &[f64]) -> (usize, usize) {
-        let mut best = (0, 0, f64::NEG_INFINITY);
-        for a in 0..N_ACTIONS {
-            let (mut mk, mut mv) = (0, f64::INFINITY);
-            for k in 0..2 {
-                let c = self.col(k, a);
-                let v: f64 = (0..self.d).map(|t| out[(i, c + t)] as f64 * z[t]).sum();
-                if v < mv {
-                    mv = v;
-                    mk = k;
-                }
-            }
-            if mv > best.2 {
-                best = (a, mk, mv);
-            }
-        }
-        (best.0, best.1)
+        greedy_by(|k, a| {
+            let c = self.col(k, a);
+            (0..self.d).map(|t| out[(i, c + t)] as f64 * z[t]).sum()
+        })
     }
     /// The rows `k * |cells| + i` of a state-major sweep (latent `k` times every cell of
     /// `cells`, [`sweep_rows`]) as network input.
@@ -75,6 +63,26 @@ impl Heads {
         let (states, zrows) = sweep_rows(cells, zs);
         self.input(&states, &zrows)
     }
+}
+
+/// `argmax_a min_k score(k, a)` over the two heads: the action and the head attaining the min
+/// there (ties: the first head, the first action).
+fn greedy_by(score: impl Fn(usize, usize) -> f64) -> (usize, usize) {
+    let mut best = (0, 0, f64::NEG_INFINITY);
+    for a in 0..N_ACTIONS {
+        let (mut mk, mut mv) = (0, f64::INFINITY);
+        for k in 0..2 {
+            let v = score(k, a);
+            if v < mv {
+                mv = v;
+                mk = k;
+            }
+        }
+        if mv > best.2 {
+            best = (a, mk, mv);
+        }
+    }
+    (best.0, best.1)
 }
 
 /// The target side of the `sf` phase's sweep step (FB's sweep reads its target's whole
@@ -140,22 +148,10 @@ impl Heads {
             let hb = Mat::<f64>::from_fn(per, width, |i, j| hid[(lat * per + i, j)] as f64);
             let scores = &hb * &v;
             for i in 0..per {
-                let mut best = (0, 0, f64::NEG_INFINITY);
-                for a in 0..N_ACTIONS {
-                    let (mut mk, mut mv) = (0, f64::INFINITY);
-                    for k in 0..2 {
-                        let blk = k * N_ACTIONS + a;
-                        let val = scores[(i, blk)] + bz[blk];
-                        if val < mv {
-                            mv = val;
-                            mk = k;
-                        }
-                    }
-                    if mv > best.2 {
-                        best = (a, mk, mv);
-                    }
-                }
-                choice.push((best.0, best.1));
+                choice.push(greedy_by(|k, a| {
+                    let blk = k * N_ACTIONS + a;
+                    scores[(i, blk)] + bz[blk]
+                }));
             }
         }
         let mut chosen = Mat::<f32>::zeros(rows, d);
