@@ -195,10 +195,11 @@ pub fn goal_block(ctx: &Context, goals: &[usize], gamma: f64) -> Block {
             });
         }
     }
+    let x = goal_inputs(n, &pairs);
     Block {
-        x: goal_inputs(n, &pairs),
+        hot: dqn_core::hot_columns(&x),
+        x,
         transitions,
-        hot: None,
     }
 }
 

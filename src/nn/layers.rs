@@ -120,20 +120,30 @@ impl Linear {
         }
     }
 
-    /// [`Linear::forward`] for the input whose row `i` is `[e_{hot[i]}, tail_i]`: a one-hot
-    /// block of `fan_in - tail.ncols()` columns, then the dense `tail`. Row `i` of `Y` is row
-    /// `hot[i]` of `W` plus `tail_i W_tail` plus `b`. Without a tail (`tail.ncols() == 0`) this
-    /// is bit for bit what the product gives (`0 w` terms add exact zeros); with one, the sum
-    /// is the same up to rounding (the one-hot term is added before the tail's product).
+    /// [`Linear::forward`] for the input whose row `i` is `[h_i, tail_i]`: a block of
+    /// `fan_in - tail.ncols()` columns holding `per_row` ones at the columns
+    /// `hot[i * per_row..(i + 1) * per_row]` (ascending) and zeros elsewhere, then the dense
+    /// `tail`. Row `i` of `Y` is the sum of those rows of `W` (left to right) plus `tail_i W_tail`
+    /// plus `b`. Without a tail (`tail.ncols() == 0`) and with `per_row <= 2` this is bit for
+    /// bit what the product gives (the `0 w` terms add exact zeros, and a sum of two terms is
+    /// rounded once in any order); with a tail the sum is the same up to rounding (the hot
+    /// rows are added before the tail's product).
     pub fn forward_hot<T: Scalar>(
         &self,
         p: &[T],
         hot: &[usize],
+        per_row: usize,
         tail: MatRef<'_, T>,
         mut y: MatMut<'_, T>,
     ) {
         let w = self.weight(p);
         let n_hot = self.fan_in - tail.ncols();
+        assert!(per_row >= 1, "Linear: no hot column per row");
+        assert_eq!(
+            hot.len(),
+            per_row * y.nrows(),
+            "Linear: hot columns per row"
+        );
         assert!(
             hot.iter().all(|&k| k < n_hot),
             "Linear: one-hot index outside its block"
@@ -141,13 +151,21 @@ impl Linear {
         let fast = contiguous(&[y.rb()]);
         for j in 0..self.fan_out {
             let wc = &p[j * self.fan_in..j * self.fan_in + n_hot];
+            let row = |i: usize| -> T {
+                let cols = &hot[i * per_row..(i + 1) * per_row];
+                cols[1..].iter().fold(wc[cols[0]], |acc, &k| acc + wc[k])
+            };
             if fast {
                 let yc = col_mut(y.rb_mut(), j);
-                yc.iter_mut().zip(hot).for_each(|(v, &k)| *v = wc[k]);
+                if per_row == 1 {
+                    yc.iter_mut().zip(hot).for_each(|(v, &k)| *v = wc[k]);
+                } else {
+                    yc.iter_mut().enumerate().for_each(|(i, v)| *v = row(i));
+                }
             } else {
                 let mut yc = y.rb_mut().col_mut(j);
-                for (i, &k) in hot.iter().enumerate() {
-                    yc[i] = wc[k];
+                for i in 0..yc.nrows() {
+                    yc[i] = row(i);
                 }
             }
         }
@@ -165,13 +183,14 @@ impl Linear {
     }
 
     /// The parameter gradients of [`Linear::backward`] for the input of
-    /// [`Linear::forward_hot`]: `dW[hot[i], :] += dY[i, :]` (the product's single nonzero
-    /// term; bit for bit the product's when the `hot` indices are distinct), `dW_tail +=
-    /// tailᵀ dY`.
+    /// [`Linear::forward_hot`]: `dW[k, :] += dY[i, :]` for each hot column `k` of row `i`, rows
+    /// in ascending order (the product's nonzero terms; bit for bit the product's when every
+    /// column is hot in at most one row, as for distinct one-hot rows), `dW_tail += tailᵀ dY`.
     pub fn backward_params_hot<T: Scalar>(
         &self,
         g: &mut [T],
         hot: &[usize],
+        per_row: usize,
         tail: MatRef<'_, T>,
         dy: MatRef<'_, T>,
     ) {
@@ -180,8 +199,10 @@ impl Linear {
         let (gw, gb) = g.split_at_mut(nw);
         for j in 0..self.fan_out {
             let (gcol, dcol) = (&mut gw[j * self.fan_in..(j + 1) * self.fan_in], dy.col(j));
-            for (i, &k) in hot.iter().enumerate() {
-                gcol[k] += dcol[i];
+            for (cols, i) in hot.chunks_exact(per_row).zip(0..dy.nrows()) {
+                for &k in cols {
+                    gcol[k] += dcol[i];
+                }
             }
         }
         if tail.ncols() > 0 {

@@ -123,17 +123,23 @@ pub struct Mlp<T: Scalar> {
     cached_rows: Option<usize>,
     /// Batch size the buffers are allocated for.
     batch_rows: usize,
-    /// The one-hot indices of the cached forward pass's input, if it was one-hot (its last
-    /// `tail_cols` input columns dense, kept in `acts[0]`).
+    /// The hot columns of the cached forward pass's input, if it had a hot block
+    /// (`hot_per_row` per row; its last `tail_cols` input columns dense, kept in `acts[0]`).
     hot: Option<Vec<usize>>,
+    hot_per_row: usize,
     tail_cols: usize,
 }
 
-/// The `hot.len() x width` matrix whose row `i` is `e_{hot[i]}`.
-fn one_hot<T: Scalar>(hot: &[usize], width: usize) -> Mat<T> {
-    Mat::from_fn(hot.len(), width, |i, j| {
-        c(if hot[i] == j { 1.0 } else { 0.0 })
-    })
+/// The `hot.len() / per_row x width` matrix whose row `i` has ones at the columns
+/// `hot[i * per_row..(i + 1) * per_row]`.
+fn one_hot<T: Scalar>(hot: &[usize], per_row: usize, width: usize) -> Mat<T> {
+    let mut m = Mat::zeros(hot.len() / per_row, width);
+    for (i, cols) in hot.chunks_exact(per_row).enumerate() {
+        for &j in cols {
+            m[(i, j)] = c(1.0);
+        }
+    }
+    m
 }
 
 /// Rows are padded to a multiple of this many elements (64 bytes of `f32`).
@@ -177,6 +183,7 @@ impl<T: Scalar> Mlp<T> {
             cached_rows: None,
             batch_rows: 0,
             hot: None,
+            hot_per_row: 1,
             tail_cols: 0,
         }
     }
@@ -260,6 +267,7 @@ impl<T: Scalar> Mlp<T> {
             cached_rows: None,
             batch_rows: 0,
             hot: None,
+            hot_per_row: 1,
             tail_cols: 0,
         }
     }
@@ -337,12 +345,23 @@ impl<T: Scalar> Mlp<T> {
         self.forward_hot(hot, MatRef::from_column_major_slice(&[], hot.len(), 0))
     }
 
+    /// [`forward_view`](Mlp::forward_view) for the input whose row `i` has `per_row` ones, at
+    /// the columns `hot[i * per_row..(i + 1) * per_row]` (ascending, each `< input_dim`), and
+    /// zeros elsewhere (e.g. `one-hot(s) ++ one-hot(g)`): the first Linear sums rows of its
+    /// weights instead of multiplying ([`Linear::forward_hot`]; bit for bit the dense pass for
+    /// `per_row <= 2`), and the backward pass scatters into them (the same sums in row order).
+    pub fn forward_multi_hot(&mut self, hot: &[usize], per_row: usize) -> MatRef<'_, T> {
+        let n = hot.len() / per_row.max(1);
+        let tail = MatRef::from_column_major_slice(&[], n, 0);
+        self.forward_hot_layers(hot, per_row, tail, self.layers.len())
+    }
+
     /// [`forward_view`](Mlp::forward_view) for the input whose row `i` is `[e_{hot[i]},
     /// tail_i]`: a one-hot block of `input_dim - tail.ncols()` columns, then the dense `tail`
     /// ([`Linear::forward_hot`]: the one-hot block is gathered, only the tail is multiplied;
     /// equal to the dense input's pass up to rounding).
     pub fn forward_hot(&mut self, hot: &[usize], tail: MatRef<'_, T>) -> MatRef<'_, T> {
-        self.forward_hot_layers(hot, tail, self.layers.len())
+        self.forward_hot_layers(hot, 1, tail, self.layers.len())
     }
 
     /// The first `n_layers` layers of [`forward_hot`](Mlp::forward_hot): the output of layer
@@ -358,16 +377,18 @@ impl<T: Scalar> Mlp<T> {
             (1..=self.layers.len()).contains(&n_layers),
             "Mlp::forward_hot_prefix: layer count"
         );
-        self.forward_hot_layers(hot, tail, n_layers)
+        self.forward_hot_layers(hot, 1, tail, n_layers)
     }
 
     fn forward_hot_layers(
         &mut self,
         hot: &[usize],
+        per_row: usize,
         tail: MatRef<'_, T>,
         n_layers: usize,
     ) -> MatRef<'_, T> {
-        let n = hot.len();
+        assert!(per_row >= 1, "Mlp::forward_hot: no hot column per row");
+        let n = hot.len() / per_row;
         assert_eq!(tail.nrows(), n, "Mlp::forward_hot: tail rows");
         let Some(Layer::Linear(first)) = self.layers.first().copied() else {
             assert_eq!(
@@ -375,7 +396,7 @@ impl<T: Scalar> Mlp<T> {
                 self.layers.len(),
                 "Mlp::forward_hot_prefix: needs a Linear first layer"
             );
-            return self.forward_view(self.dense_input(hot, tail).as_ref());
+            return self.forward_view(self.dense_input(hot, per_row, tail).as_ref());
         };
         self.ensure_buffers(n);
         let n_hot = self.dims[0] - tail.ncols();
@@ -389,6 +410,7 @@ impl<T: Scalar> Mlp<T> {
         first.forward_hot(
             &self.params[self.offsets[0]..self.offsets[1]],
             hot,
+            per_row,
             lo[0].as_ref().subrows(0, n).subcols(n_hot, tail.ncols()),
             hi[0].as_mut().subrows_mut(0, n),
         );
@@ -404,6 +426,7 @@ impl<T: Scalar> Mlp<T> {
         let whole = n_layers == self.layers.len();
         self.cached_rows = whole.then_some(n);
         self.hot = whole.then(|| hot.to_vec());
+        self.hot_per_row = per_row;
         self.tail_cols = tail.ncols();
         self.acts[n_layers].as_ref().subrows(0, n)
     }
@@ -419,7 +442,7 @@ impl<T: Scalar> Mlp<T> {
         let n = hot.len();
         assert_eq!(tail.nrows(), n, "Mlp::predict_hot: tail rows");
         let Some(Layer::Linear(first)) = self.layers.first().copied() else {
-            return self.predict(self.dense_input(hot, tail).as_ref());
+            return self.predict(self.dense_input(hot, 1, tail).as_ref());
         };
         let mut cur = padded_zeros(n, self.dims[1]);
         let mut padded_tail = padded_zeros(n, tail.ncols());
@@ -427,6 +450,7 @@ impl<T: Scalar> Mlp<T> {
         first.forward_hot(
             &self.params[self.offsets[0]..self.offsets[1]],
             hot,
+            1,
             padded_tail.as_ref().subrows(0, n),
             cur.as_mut().subrows_mut(0, n),
         );
@@ -443,16 +467,15 @@ impl<T: Scalar> Mlp<T> {
         cur.as_ref().subrows(0, n).to_owned()
     }
 
-    /// The dense input `[onehot(hot), tail]` (`input_dim` columns).
-    fn dense_input(&self, hot: &[usize], tail: MatRef<'_, T>) -> Mat<T> {
+    /// The dense input `[hot block, tail]` (`input_dim` columns; [`one_hot`]).
+    fn dense_input(&self, hot: &[usize], per_row: usize, tail: MatRef<'_, T>) -> Mat<T> {
         let n_hot = self.dims[0] - tail.ncols();
-        Mat::from_fn(hot.len(), self.dims[0], |i, j| {
-            if j < n_hot {
-                c(if hot[i] == j { 1.0 } else { 0.0 })
-            } else {
-                tail[(i, j - n_hot)]
-            }
-        })
+        let mut x = Mat::zeros(hot.len() / per_row, self.dims[0]);
+        x.as_mut()
+            .subcols_mut(0, n_hot)
+            .copy_from(one_hot::<T>(hot, per_row, n_hot));
+        x.as_mut().subcols_mut(n_hot, tail.ncols()).copy_from(tail);
+        x
     }
 
     /// Training forward pass (caches activations); returns an owned output.
@@ -504,6 +527,7 @@ impl<T: Scalar> Mlp<T> {
                 first.backward_params_hot(
                     &mut self.grads[r],
                     hot,
+                    self.hot_per_row,
                     self.acts[0]
                         .as_ref()
                         .subrows(0, n)
@@ -517,7 +541,7 @@ impl<T: Scalar> Mlp<T> {
             {
                 // The input gradient is wanted: materialise the one-hot block once.
                 let n_hot = self.dims[0] - self.tail_cols;
-                let block = one_hot::<T>(hot, n_hot);
+                let block = one_hot::<T>(hot, self.hot_per_row, n_hot);
                 self.acts[0]
                     .as_mut()
                     .subrows_mut(0, n)

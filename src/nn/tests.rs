@@ -509,3 +509,50 @@ fn nn_one_hot_block_with_dense_tail_matches_the_dense_input() {
         sparse.backward(dy.as_ref()).as_ref(),
     );
 }
+
+/// Two ones per row (`one-hot(s) ++ one-hot(g)`, GCRL's input) through `forward_multi_hot`: the
+/// forward pass is bit for bit the dense one, the weight gradients equal the product's up to
+/// rounding (a weight row sums several rows' terms), and a wrong column breaks both.
+#[test]
+fn nn_multi_hot_rows_match_the_dense_input() {
+    let mut rng = StdRng::seed_from_u64(41);
+    let (n_s, rows) = (9, 27);
+    let hot: Vec<usize> = (0..rows)
+        .flat_map(|r| [r % n_s, n_s + (r / n_s + r) % n_s])
+        .collect();
+    let x = Mat::from_fn(rows, 2 * n_s, |i, j| {
+        if hot[2 * i] == j || hot[2 * i + 1] == j {
+            1.0f32
+        } else {
+            0.0
+        }
+    });
+    let mut dense: Mlp<f32> = MlpBuilder::new(&[2 * n_s, 16, 16, 5]).build(3);
+    let mut sparse = dense.clone();
+    let dy = Mat::from_fn(rows, 5, |_, _| rng.random_range(-1.0f32..1.0));
+    dense.zero_grad();
+    sparse.zero_grad();
+    let a = dense.forward_view(x.as_ref()).to_owned();
+    let b = sparse.forward_multi_hot(&hot, 2).to_owned();
+    assert!(
+        a.as_ref() == b.as_ref(),
+        "forward differs from the dense pass"
+    );
+    dense.backward_params(dy.as_ref());
+    sparse.backward_params(dy.as_ref());
+    let worst = dense
+        .grads()
+        .iter()
+        .zip(sparse.grads())
+        .map(|(d, s)| (d - s).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "weight gradients differ by {worst}");
+    assert!(dense.grads().iter().any(|g| g.abs() > 1e-2));
+    // A goal column shifted by one: the outputs and gradients move.
+    let mut wrong = hot.clone();
+    wrong[1] = n_s + (wrong[1] + 1 - n_s) % n_s;
+    let mut broken = dense.clone();
+    broken.zero_grad();
+    let c = broken.forward_multi_hot(&wrong, 2).to_owned();
+    assert!(c.as_ref() != a.as_ref());
+}

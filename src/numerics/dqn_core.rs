@@ -187,9 +187,17 @@ pub struct Tr {
 pub struct Block {
     pub x: Mat<f32>,
     pub transitions: Vec<Tr>,
-    /// When every row of `x` is a distinct one-hot vector: the column of each row's 1 (the
-    /// network then gathers weight rows instead of multiplying; same results, bit for bit).
-    pub hot: Option<Vec<usize>>,
+    /// When every row of `x` holds the same number (1 or 2) of ones and zeros elsewhere: their
+    /// columns ([`hot_columns`]; the network then sums weight rows instead of multiplying).
+    pub hot: Option<Hot>,
+}
+
+/// The ones of a block's input table: row `i` is 1 at the columns `cols[i * per_row..(i + 1)
+/// * per_row]` (ascending) and 0 elsewhere ([`crate::nn::Mlp::forward_multi_hot`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Hot {
+    pub cols: Vec<usize>,
+    pub per_row: usize,
 }
 
 impl Block {
@@ -224,33 +232,48 @@ impl Block {
             encoding[(states[r], c)] as f32
         });
         Block {
-            hot: one_hot_columns(&x),
+            hot: hot_columns(&x),
             x,
             transitions: trs,
         }
     }
 }
 
-/// The column of each row's single 1 when every row of `x` is one-hot and no two rows are
-/// equal; `None` otherwise.
-pub fn one_hot_columns(x: &Mat<f32>) -> Option<Vec<usize>> {
-    let mut hot = vec![usize::MAX; x.nrows()];
-    for j in 0..x.ncols() {
-        for i in 0..x.nrows() {
+/// The columns of the ones of `x` ([`Hot`]) when every row holds the same number `k` of ones,
+/// `k` 1 or 2, and zeros elsewhere (one-hot rows must moreover be distinct); `None` otherwise.
+/// The forward pass is then bit for bit the dense one; so is the backward pass for distinct
+/// one-hot rows, where every weight row receives one term. With two ones per row a weight row
+/// sums the terms of several rows in row order (the product may group them differently:
+/// equal up to rounding).
+pub fn hot_columns(x: &Mat<f32>) -> Option<Hot> {
+    let (n, m) = (x.nrows(), x.ncols());
+    let mut per_row: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for j in 0..m {
+        for (i, cols) in per_row.iter_mut().enumerate() {
             match x[(i, j)] {
                 0.0 => {}
-                1.0 if hot[i] == usize::MAX => hot[i] = j,
+                1.0 => cols.push(j),
                 _ => return None,
             }
         }
     }
-    let mut seen = vec![false; x.ncols()];
-    for &k in &hot {
-        if k == usize::MAX || std::mem::replace(&mut seen[k], true) {
+    let k = per_row.first().map_or(0, Vec::len);
+    if !(1..=2).contains(&k) || per_row.iter().any(|c| c.len() != k) {
+        return None;
+    }
+    if k == 1 {
+        let mut seen = vec![false; m];
+        if per_row
+            .iter()
+            .any(|c| std::mem::replace(&mut seen[c[0]], true))
+        {
             return None;
         }
     }
-    Some(hot)
+    Some(Hot {
+        cols: per_row.concat(),
+        per_row: k,
+    })
 }
 
 /// Where batches come from.
@@ -408,11 +431,11 @@ impl Trainer {
         } else {
             // The target's training pass reuses its buffers (the same arithmetic as `predict`).
             let qt = match &block.hot {
-                Some(hot) => self.target.forward_one_hot(hot).to_owned(),
+                Some(h) => self.target.forward_multi_hot(&h.cols, h.per_row).to_owned(),
                 None => self.target.forward_view(block.x.as_ref()).to_owned(),
             };
             match &block.hot {
-                Some(hot) => self.q.forward_one_hot(hot),
+                Some(h) => self.q.forward_multi_hot(&h.cols, h.per_row),
                 None => self.q.forward_view(block.x.as_ref()),
             };
             qt
