@@ -28,7 +28,8 @@
 //!
 //! # Implementation note
 //!
-//! States are one-hot: each step runs the encoder once on all `S` cells, gathers the rows the
+//! States are one-hot: each step runs the encoder once on the dataset's cells
+//! ([`crate::numerics::cells::CellRows`]), gathers the rows the
 //! batch needs, and scatters the head's input gradient back (identical to a per-sample pass).
 //!
 //! # Deviations from the paper
@@ -45,7 +46,7 @@ use crate::data::Dataset;
 use crate::env::N_ACTIONS;
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, loss};
-use crate::numerics::cells::{all_cells, to_f64};
+use crate::numerics::cells::{CellRows, all_cells, to_f64};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::policy;
 use crate::rng::{derive_seed, rng};
@@ -176,7 +177,9 @@ impl Learner for Acro {
                 "acro: the dataset gives no trajectory of one step or more".into(),
             ));
         }
-        let cells = all_cells(s_n);
+        // The loss reads only the dataset's cells (walks stay among them): the encoder runs on
+        // those rows (`CellRows`: the same values and gradients as a pass over every cell).
+        let rows = CellRows::of_dataset(data);
         let (mut s, mut t, mut a) = (vec![0; p.batch], vec![0; p.batch], vec![0; p.batch]);
         for _ in 0..p.steps {
             for i in 0..p.batch {
@@ -189,17 +192,17 @@ impl Learner for Acro {
             }
             enc.zero_grad();
             head.zero_grad();
-            let phi = enc.forward_one_hot(&cells).to_owned();
+            let phi = rows.scatter(enc.forward_one_hot(&rows.cells));
             let (l, gphi) = inverse_loss(&mut head, phi.as_ref(), &s, &t, &a);
             if !l.is_finite() {
                 return Err(Error::Failed("acro: inverse loss diverged".into()));
             }
-            enc.backward_params(gphi.as_ref());
+            enc.backward_params(rows.gather(gphi.as_ref()).as_ref());
             opt_e.step(&mut enc);
             opt_h.step(&mut head);
         }
         let mut model = AcroModel {
-            phi: to_f64(&enc.predict_one_hot(&cells)),
+            phi: to_f64(&enc.predict_one_hot(&all_cells(s_n))),
             head,
             acc_k1: (0.0, 0.0),
         };

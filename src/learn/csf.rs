@@ -48,7 +48,8 @@
 //!
 //! # Implementation note
 //!
-//! States are one-hot: each step runs the network once on all `S` cells and gathers rows.
+//! States are one-hot: each step runs the network once on the dataset's cells
+//! ([`crate::numerics::cells::CellRows`]) and gathers rows.
 //!
 //! # Deviations from the paper
 //!
@@ -61,7 +62,7 @@ use crate::contract::capabilities;
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar};
-use crate::numerics::cells::{all_cells, to_f64};
+use crate::numerics::cells::{CellRows, all_cells, to_f64};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::{derive_seed, rng, sphere_rejecting};
 use faer::{Mat, MatRef};
@@ -204,7 +205,9 @@ impl Learner for Csf {
                 "csf: the dataset gives no trajectory of one step or more".into(),
             ));
         }
-        let cells = all_cells(s_n);
+        // The loss reads only the dataset's cells (walks stay among them): the encoder runs on
+        // those rows (`CellRows`: the same values and gradients as a pass over every cell).
+        let rows = CellRows::of_dataset(data);
         let (mut s, mut t) = (vec![0; p.batch], vec![0; p.batch]);
         let (mut start, mut far) = (vec![0; p.batch], vec![0; p.batch]);
         for _ in 0..p.steps {
@@ -219,7 +222,7 @@ impl Learner for Csf {
                 far[i] = w.states[t0 + k];
             }
             net.zero_grad();
-            let phi = net.forward_one_hot(&cells).to_owned();
+            let phi = rows.scatter(net.forward_one_hot(&rows.cells));
             let mut z = Mat::<f32>::zeros(p.batch, d);
             for i in 0..p.batch {
                 let disp: Vec<f64> = (0..d)
@@ -246,11 +249,11 @@ impl Learner for Csf {
             if !l.is_finite() {
                 return Err(Error::Failed("csf: contrastive loss diverged".into()));
             }
-            net.backward_params(g.as_ref());
+            net.backward_params(rows.gather(g.as_ref()).as_ref());
             opt.step(&mut net);
         }
         Ok(Box::new(CsfModel {
-            phi: to_f64(&net.predict_one_hot(&cells)),
+            phi: to_f64(&net.predict_one_hot(&all_cells(s_n))),
         }))
     }
 }

@@ -39,8 +39,9 @@
 //!
 //! # Implementation note
 //!
-//! States are one-hot, so each step evaluates the networks on all `S` cells once and gathers
-//! rows for the batch; the scattered gradient is identical to a per-sample forward pass.
+//! States are one-hot, so each step evaluates the networks once on the dataset's cells (the
+//! only ones the loss reads, [`crate::numerics::cells::CellRows`]) and gathers rows for the
+//! batch; the scattered gradient is identical to a per-sample forward pass.
 //!
 //! # Unseen pairs
 //!
@@ -59,7 +60,7 @@ use crate::contract::capabilities;
 use crate::contract::{Context, Learner, Representation, StateFeatures};
 use crate::error::{Error, Result};
 use crate::nn::{Adam, Mlp, MlpBuilder, Scalar, polyak};
-use crate::numerics::cells::{all_cells, to_f64};
+use crate::numerics::cells::{CellRows, all_cells, to_f64};
 use crate::params::{self as check, ParamError, ParamGuard};
 use crate::rng::{derive_seed, rng};
 use faer::{Mat, MatRef};
@@ -178,7 +179,10 @@ impl Learner for Hilp {
         let mut targets = nets.clone();
         let mut opts: Vec<Adam<f32>> = nets.iter().map(|n| Adam::for_mlp(n, p.lr)).collect();
         let mut r = rng(ctx.seed, "hilp/batches");
-        let cells = all_cells(s_n);
+        // The loss reads only the dataset's cells: the networks run on those rows
+        // (`CellRows`: the same values and gradients as a pass over every cell).
+        let rows = CellRows::of_dataset(data);
+        let cells = &rows.cells;
         let gamma = ctx.gamma as f32;
         let tau = p.expectile as f32;
         for _ in 0..p.steps {
@@ -195,7 +199,10 @@ impl Learner for Hilp {
                     }
                 })
                 .collect();
-            let tphi: Vec<Mat<f32>> = targets.iter().map(|t| t.predict_one_hot(&cells)).collect();
+            let tphi: Vec<Mat<f32>> = targets
+                .iter()
+                .map(|t| rows.scatter(t.predict_one_hot(cells).as_ref()))
+                .collect();
             let mut qk = vec![vec![0f32; p.batch]; 2];
             let mut w = vec![0f32; p.batch];
             for i in 0..p.batch {
@@ -218,8 +225,9 @@ impl Learner for Hilp {
             }
             for k in 0..2 {
                 nets[k].zero_grad();
-                let phi = nets[k].forward_one_hot(&cells).to_owned();
+                let phi = rows.scatter(nets[k].forward_one_hot(cells));
                 let (l, gphi) = value_loss(phi.as_ref(), &s, &g, &qk[k], &w);
+                let gphi = rows.gather(gphi.as_ref());
                 if !l.is_finite() {
                     return Err(Error::Failed("hilp: value loss diverged".into()));
                 }
@@ -229,7 +237,7 @@ impl Learner for Hilp {
             }
         }
         Ok(Box::new(HilpModel {
-            phi: to_f64(&nets[0].predict_one_hot(&cells)),
+            phi: to_f64(&nets[0].predict_one_hot(&all_cells(s_n))),
         }))
     }
 }
