@@ -122,7 +122,7 @@ impl Linear {
 
     /// [`Linear::forward`] for the input whose row `i` is `[h_i, tail_i]`: a block of
     /// `fan_in - tail.ncols()` columns holding `per_row` ones at the columns
-    /// `hot[i * per_row..(i + 1) * per_row]` (ascending) and zeros elsewhere, then the dense
+    /// `hot[i * per_row..(i + 1) * per_row]` and zeros elsewhere, then the dense
     /// `tail`. Row `i` of `Y` is the sum of those rows of `W` (left to right) plus `tail_i W_tail`
     /// plus `b`. Without a tail (`tail.ncols() == 0`) and with `per_row <= 2` this is bit for
     /// bit what the product gives (the `0 w` terms add exact zeros, and a sum of two terms is
@@ -149,6 +149,7 @@ impl Linear {
             "Linear: one-hot index outside its block"
         );
         let fast = contiguous(&[y.rb()]);
+        let identity = is_identity(hot, per_row);
         for j in 0..self.fan_out {
             let wc = &p[j * self.fan_in..j * self.fan_in + n_hot];
             let row = |i: usize| -> T {
@@ -157,7 +158,9 @@ impl Linear {
             };
             if fast {
                 let yc = col_mut(y.rb_mut(), j);
-                if per_row == 1 {
+                if identity {
+                    yc.copy_from_slice(&wc[..yc.len()]);
+                } else if per_row == 1 {
                     yc.iter_mut().zip(hot).for_each(|(v, &k)| *v = wc[k]);
                 } else {
                     yc.iter_mut().enumerate().for_each(|(i, v)| *v = row(i));
@@ -197,8 +200,17 @@ impl Linear {
         let nw = self.num_weights();
         let n_hot = self.fan_in - tail.ncols();
         let (gw, gb) = g.split_at_mut(nw);
+        let identity = is_identity(hot, per_row) && contiguous(&[dy]);
         for j in 0..self.fan_out {
             let (gcol, dcol) = (&mut gw[j * self.fan_in..(j + 1) * self.fan_in], dy.col(j));
+            if identity {
+                let dcol = col(dy, j);
+                gcol[..dcol.len()]
+                    .iter_mut()
+                    .zip(dcol)
+                    .for_each(|(g, &d)| *g += d);
+                continue;
+            }
             for (cols, i) in hot.chunks_exact(per_row).zip(0..dy.nrows()) {
                 for &k in cols {
                     gcol[k] += dcol[i];
@@ -247,6 +259,12 @@ impl Linear {
             );
         }
     }
+}
+
+/// Whether row `i` of a hot block is `e_i` for every row (a column of `Y` is then a slice of
+/// a weight column).
+fn is_identity(hot: &[usize], per_row: usize) -> bool {
+    per_row == 1 && hot.iter().enumerate().all(|(i, &k)| i == k)
 }
 
 /// `g[j] += sum_i dy[i, j]`, each column summed top to bottom from zero (the order of a plain

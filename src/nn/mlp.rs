@@ -237,6 +237,55 @@ impl<T: Scalar> Mlp<T> {
         (&self.params[r.clone()], &self.grads[r])
     }
 
+    /// The network whose first Linear layer keeps only the weight rows `rows` (its input width
+    /// `rows.len()`, column `i` standing for the input column `rows[i]`), every other parameter
+    /// copied: on an input that is zero outside those columns it computes what `self` does.
+    /// Panics if the first layer is not Linear or a row is out of range.
+    pub fn with_input_rows(&self, rows: &[usize]) -> Mlp<T> {
+        let Some(Layer::Linear(first)) = self.layers.first().copied() else {
+            panic!("Mlp::with_input_rows: needs a Linear first layer");
+        };
+        assert!(
+            rows.iter().all(|&r| r < first.fan_in),
+            "Mlp::with_input_rows: row"
+        );
+        let mut layers = self.layers.clone();
+        layers[0] = Layer::Linear(Linear {
+            fan_in: rows.len(),
+            ..first
+        });
+        let mut net = Mlp::from_layers(rows.len(), layers, 0);
+        let (old, new) = (&self.params, &mut net.params);
+        let (k, nw) = (rows.len(), first.num_weights());
+        for j in 0..first.fan_out {
+            for (i, &r) in rows.iter().enumerate() {
+                new[j * k + i] = old[j * first.fan_in + r];
+            }
+        }
+        new[k * first.fan_out..].copy_from_slice(&old[nw..]);
+        net
+    }
+
+    /// The inverse of [`with_input_rows`](Mlp::with_input_rows): `compact`'s parameters written
+    /// back, its first layer's weight rows into the rows `rows` (the other rows kept).
+    pub fn set_from_input_rows(&mut self, rows: &[usize], compact: &Mlp<T>) {
+        let Some(Layer::Linear(first)) = self.layers.first().copied() else {
+            panic!("Mlp::set_from_input_rows: needs a Linear first layer");
+        };
+        let (k, nw) = (rows.len(), first.num_weights());
+        assert_eq!(
+            compact.params.len(),
+            self.params.len() - nw + k * first.fan_out,
+            "Mlp::set_from_input_rows: shapes"
+        );
+        for j in 0..first.fan_out {
+            for (i, &r) in rows.iter().enumerate() {
+                self.params[j * first.fan_in + r] = compact.params[j * k + i];
+            }
+        }
+        self.params[nw..].copy_from_slice(&compact.params[k * first.fan_out..]);
+    }
+
     pub fn params_flat(&self) -> Vec<T> {
         self.params.clone()
     }
@@ -346,7 +395,7 @@ impl<T: Scalar> Mlp<T> {
     }
 
     /// [`forward_view`](Mlp::forward_view) for the input whose row `i` has `per_row` ones, at
-    /// the columns `hot[i * per_row..(i + 1) * per_row]` (ascending, each `< input_dim`), and
+    /// the columns `hot[i * per_row..(i + 1) * per_row]` (each `< input_dim`), and
     /// zeros elsewhere (e.g. `one-hot(s) ++ one-hot(g)`): the first Linear sums rows of its
     /// weights instead of multiplying ([`Linear::forward_hot`]; bit for bit the dense pass for
     /// `per_row <= 2`), and the backward pass scatters into them (the same sums in row order).

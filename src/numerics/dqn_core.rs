@@ -192,8 +192,27 @@ pub struct Block {
     pub hot: Option<Hot>,
 }
 
+impl Block {
+    /// The block over the input columns `cols` only (column `i` standing for `cols[i]`): its
+    /// table's columns and its hot columns renumbered. Every hot column must be in `cols`.
+    fn on_columns(&self, cols: &[usize]) -> Block {
+        let mut index = vec![usize::MAX; self.x.ncols()];
+        for (i, &c) in cols.iter().enumerate() {
+            index[c] = i;
+        }
+        Block {
+            x: Mat::from_fn(self.x.nrows(), cols.len(), |r, i| self.x[(r, cols[i])]),
+            transitions: self.transitions.clone(),
+            hot: self.hot.as_ref().map(|h| Hot {
+                cols: h.cols.iter().map(|&c| index[c]).collect(),
+                per_row: h.per_row,
+            }),
+        }
+    }
+}
+
 /// The ones of a block's input table: row `i` is 1 at the columns `cols[i * per_row..(i + 1)
-/// * per_row]` (ascending) and 0 elsewhere ([`crate::nn::Mlp::forward_multi_hot`]).
+/// * per_row]` and 0 elsewhere ([`crate::nn::Mlp::forward_multi_hot`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Hot {
     pub cols: Vec<usize>,
@@ -375,7 +394,11 @@ impl Trainer {
         seed: u64,
         bounds: (f64, f64),
     ) -> Self {
-        let q = params.network(d_in, seed);
+        Self::from_network(params, gamma, params.network(d_in, seed), bounds)
+    }
+
+    /// A fit starting from the network `q` (its target a copy of it).
+    pub fn from_network(params: &DdqnParams, gamma: f64, q: Mlp<f32>, bounds: (f64, f64)) -> Self {
         let mut opt = Adam::for_mlp(&q, params.lr);
         if let Some(c) = params.clip_norm {
             opt = opt.with_clip_norm(c);
@@ -488,7 +511,22 @@ pub fn train(
             let (lo, hi) = return_bounds(&b.transitions, gamma);
             (acc.0.min(lo), acc.1.max(hi))
         });
-    let mut t = Trainer::new(params, gamma, first.x.ncols(), seed, bounds);
+    let full = params.network(first.x.ncols(), seed);
+    // Input columns that no block ever sets get a zero first-layer gradient at every step, so
+    // Adam never moves their weights and no pass reads them: the fit runs on the network
+    // without them (`Mlp::with_input_rows`; the same arithmetic for every weight it keeps) and
+    // writes the trained weights back.
+    let used = used_hot_columns(blocks).filter(|u| u.len() < first.x.ncols());
+    let compact: Vec<Block>;
+    let (blocks, net) = match &used {
+        Some(cols) => {
+            compact = blocks.iter().map(|b| b.on_columns(cols)).collect();
+            (compact.as_slice(), full.with_input_rows(cols))
+        }
+        None => (blocks, full.clone()),
+    };
+    let first = &blocks[0];
+    let mut t = Trainer::from_network(params, gamma, net, bounds);
     t.fixed_input = blocks.len() == 1;
     let mut last_loss = f64::NAN;
     for _ in 0..params.steps {
@@ -508,7 +546,30 @@ pub fn train(
             }
         };
     }
-    Ok(Fit { q: t.q, last_loss })
+    let q = match &used {
+        Some(cols) => {
+            let mut q = full;
+            q.set_from_input_rows(cols, &t.q);
+            q
+        }
+        None => t.q,
+    };
+    Ok(Fit { q, last_loss })
+}
+
+/// The input columns some block sets, in order of first appearance, when every block is hot.
+fn used_hot_columns(blocks: &[Block]) -> Option<Vec<usize>> {
+    let width = blocks.first()?.x.ncols();
+    let mut seen = vec![false; width];
+    let mut used = Vec::new();
+    for b in blocks {
+        for &c in &b.hot.as_ref()?.cols {
+            if !std::mem::replace(&mut seen[c], true) {
+                used.push(c);
+            }
+        }
+    }
+    Some(used)
 }
 
 /// `Q(X)` in task units (`S x A` when `x` has one row per state).
@@ -542,6 +603,41 @@ pub fn fit_state_q(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::SeedableRng;
+
+    /// A fit on one-hot rows that leave input columns unused runs on the network without them
+    /// ([`train`]): the trained network is bit for bit the one the full network's steps give,
+    /// the unused columns' weights untouched.
+    #[test]
+    fn fit_without_unused_columns_equals_the_full_networks_fit() {
+        let (cells, used) = (30, 24);
+        let enc = Mat::<f64>::identity(cells, cells);
+        let trs: Vec<(usize, usize, usize)> = (0..used)
+            .flat_map(|s| (0..N_ACTIONS).map(move |a| (s, a, (s * 3 + a + 1) % used)))
+            .collect();
+        let reward: Vec<f64> = (0..cells).map(|s| if s == 5 { 1.0 } else { 0.0 }).collect();
+        let block = Block::over_states(enc.as_ref(), &trs, &reward);
+        assert_eq!(block.hot.as_ref().map(|h| h.cols.len()), Some(used));
+        let params = DdqnParams {
+            hidden: vec![16, 16],
+            steps: 150,
+            ..DdqnParams::default()
+        };
+        let mut rng = StdRng::seed_from_u64(0);
+        let fit = train(&params, 0.9, Source::Full(&block), None, 11, &mut rng).unwrap();
+        let bounds = return_bounds(&block.transitions, 0.9);
+        let mut t = Trainer::new(&params, 0.9, cells, 11, bounds);
+        t.fixed_input = true;
+        for _ in 0..params.steps {
+            t.step(&block).unwrap();
+        }
+        assert!(
+            fit.q.params() == t.q.params(),
+            "the compact fit's parameters differ"
+        );
+        let init = params.network(cells, 11);
+        assert!(fit.q.params() != init.params(), "nothing was trained");
+    }
 
     /// The target's output kept by linearity on a fixed dense input equals the target
     /// network's own forward pass at every step (up to f32 rounding).

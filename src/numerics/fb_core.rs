@@ -448,21 +448,25 @@ impl FbStep<'_> {
         let (d, nf, h) = (self.core.params.d, table.len(), self.heads);
         let rows = nf * N_ACTIONS;
         let greedy: Vec<(usize, usize)> = (0..nf).map(|j| h.greedy(ft, k * nf + j, z)).collect();
-        // Each free state's greedy target row once (`nf x d`), then row `r` takes that of its
-        // successor `next[r]`; the online rows column by column (copies: the values are those
-        // of an entry-by-entry gather).
+        // Each free state's greedy target row once (`nf x d`) and its target measure row
+        // `F*(s_j) B_target^T` once (`nf x nf`); row `r` of the target takes that of its
+        // successor `next[r]` (a gather of the product's rows: the values of the product of the
+        // gathered `F*` rows, a fifth of its cost); the online rows column by column.
         let star = Mat::from_fn(nf, d, |j, t| {
             let (a, hd) = greedy[j];
             ft[(k * nf + j, h.col(hd, a) + t)] as f64
         });
-        let mut fstar = Mat::<f64>::zeros(rows, d);
-        for t in 0..d {
-            let src = col_slice(star.as_ref(), t);
-            for (x, &j) in col_slice_mut(fstar.as_mut(), t).iter_mut().zip(&table.next) {
+        let tstar = &star * bt.transpose();
+        let mut target = Mat::<f64>::zeros(rows, tstar.ncols());
+        for c in 0..tstar.ncols() {
+            let src = col_slice(tstar.as_ref(), c);
+            for (x, &j) in col_slice_mut(target.as_mut(), c)
+                .iter_mut()
+                .zip(&table.next)
+            {
                 *x = src[j];
             }
         }
-        let target = &fstar * bt.transpose();
         let f_rows: [Mat<f64>; 2] = std::array::from_fn(|hd| {
             let mut f = Mat::<f64>::zeros(rows, d);
             for t in 0..d {
