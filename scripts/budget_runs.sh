@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=results/budget_frontier.md
 cargo build --release --example tune_sm >/dev/null
-# Waves 6 and 7 (the `code:` lines) measure code changes at the commits their commands name
+# Waves 6 to 9 (the `code:` lines and wave 9's defaults) ran at the commits their commands name
 # ("... at <commit>"): this script cannot rerun them at the current code, so it keeps them.
 kept=$(grep -F '` at ' "$out" || true)
 cat > "$out" <<'HEAD'
@@ -23,7 +23,7 @@ configuration before the cuts: the first two waves' lines were made by the code 
 054fa0f, the third and fourth waves' (from the first `fb+rl` lines on) by that of 513a603, the fifth
 wave's (from `fb+rl` with `rl.q.steps=850` on) by that of c79d3f3, each with the defaults of its
 commit, which include the earlier waves' adopted cuts (check the commit out to rerun a wave; the
-adopted cuts are the defaults after it). The sixth and seventh waves (the `code:` lines, each
+adopted cuts are the defaults after it). The sixth to ninth waves (the `code:` lines, each
 command naming its commit) measure code changes, listed at the end, that change what rows
 compute only by rounding. Each cut is compared with the latest defaults run above
 it of its row and seed. A cut is adopted only if it
@@ -164,6 +164,9 @@ rounding difference into a different run, so the rule applies to them as to a cu
 * `code:sf-greedy-blocks`: the same read in the `sf` phase's sweep; adopted.
 * `code:ff-free-rows`: `ff` scores FB's candidates over the free rows with the reward contracted
   with `B` first (`LatentPolicies::predicted_return`); adopted (its lines equal the defaults').
+* `code:gcrl-two-hot`: GCRL's input `one-hot(s) ++ one-hot(g)` sums two weight rows instead of
+  multiplying (`nn::Mlp::forward_multi_hot`; the forward pass is bit for bit the product, the
+  first layer's weight gradient sums the rows in another grouping); adopted.
 
 Wave 6 was made by the code of c6f05bc (FB with `code:fb-greedy-blocks`; its `fb+rl` and `fb+ff`
 lines ran with the wave's other changes too, `code:rl-target-linearity` and `code:ff-free-rows`,
@@ -174,5 +177,9 @@ before them; against the wave-4 lines of those budgets the code change moves `ac
 +0.000 / +0.001 (seed 7) and 0 / 0 (seed 8), `csf+sf` by +0.002 / 0 (seed 7) and -0.005 / 0
 (seed 8). The other `sf` rows' lines equal the defaults above them but `psm+sf` seed 8's RNI
 (+0.001).
+
+Wave 9 reran the defaults of `gcrl` and `gcrl+rl` by the code of 8cd2e75 (GCRL's committed 3500
+steps, before the change; they equal the fifth wave's `gcrl.q.steps=3500` lines), then measured
+`code:gcrl-two-hot` by that of fb6ecb4 against them.
 TAIL
 
