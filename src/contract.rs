@@ -226,6 +226,9 @@ pub enum Cumulant {
     Difference,
 }
 
+/// A task's scorer of latents ([`LatentPolicies::return_scorer`]): `z -> J_hat(z)`.
+pub type ReturnScorer<'a> = Box<dyn Fn(&[f64]) -> f64 + 'a>;
+
 /// A family of policies `pi_z` indexed by a latent `z` in `R^dim`, with a predicted successor
 /// measure in the [measure convention](crate::exact#measure-convention) (`(S*A) x S`, rows summing to about `1/(1-gamma)`).
 pub trait LatentPolicies: Send + Sync {
@@ -255,6 +258,13 @@ pub trait LatentPolicies: Send + Sync {
             .map(|&s| (0..N_ACTIONS).map(|a| pi[(s, a)] * q[(s, a)]).sum::<f64>())
             .sum::<f64>()
             / free.len() as f64
+    }
+    /// [`LatentPolicies::predicted_return`] of many latents of one task (`ff` scores its whole
+    /// population with it): a scorer prepared once per task. Default: each call computes
+    /// `predicted_return`; a family whose `Q_hat_z` is affine in `z` overrides it, contracting
+    /// the reward once per task (the same value up to rounding).
+    fn return_scorer<'a>(&'a self, task: &'a Task, free: &'a [usize]) -> ReturnScorer<'a> {
+        Box::new(move |z| self.predicted_return(z, task, free))
     }
     /// The discount of [`LatentPolicies::predicted_measure`] when the family trained at its own
     /// `train_gamma` (`None`: the lab's).

@@ -876,3 +876,37 @@ fn psm_on_a_stochastic_random_walk_beats_the_uniform_policy() {
         acc_u / n
     );
 }
+
+/// PSM's per-task scorer (`LatentPolicies::return_scorer`, the reward contracted with `phi`
+/// and `b` once) gives `predicted_return` (from the whole measure) for the LP's latent and
+/// for codebook codes, on goal and RNI tasks; it depends on the task.
+#[test]
+fn psm_return_scorer_equals_the_predicted_return() {
+    use urlab::contract::LatentPolicies;
+    let (env, data) = setup();
+    let c = ctx(&env, &data);
+    let rep = fit_psm(&c, 32);
+    let free = env.free_states();
+    let rni = tasks::rni_suite(&env, tasks::RNI_TASKS, tasks::RNI_SEED);
+    let goals = tasks::goal_suite(&env);
+    let mut seen = Vec::new();
+    for t in goals
+        .tasks
+        .iter()
+        .step_by(17)
+        .chain(rni.tasks.iter().step_by(13))
+    {
+        let score = rep.return_scorer(t, free);
+        for z in [rep.infer_z(t, &c).unwrap(), rep.code_weights(3)] {
+            let want = rep.predicted_return(&z, t, free);
+            let got = score(&z);
+            assert!(
+                (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                "{}: {got} vs {want}",
+                t.name
+            );
+            seen.push(got);
+        }
+    }
+    assert!(seen.windows(2).any(|w| (w[0] - w[1]).abs() > 1e-6));
+}

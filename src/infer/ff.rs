@@ -2,7 +2,7 @@
 //!
 //! Start from the representation's own latent `z0 = infer_z(task)` and run a cross-entropy
 //! method on `z`: each round samples `population` perturbations `z' = mu + sigma * eps`
-//! (`eps` standard normal), scores each by its **predicted** return ([`LatentPolicies::predicted_return`])
+//! (`eps` standard normal), scores each by its **predicted** return ([`LatentPolicies::predicted_return`], through the task's [`LatentPolicies::return_scorer`])
 //! `J_hat(z') = mean_{free s} sum_a pi_{z'}(s, a) (M_hat_{z'} r)(s, a)` (the representation's
 //! own predicted measure, never the true one), keeps the `elite` best, and moves `mu` to their
 //! mean and `sigma` to their standard deviation (floored at `min_sigma`). The best latent seen
@@ -125,7 +125,8 @@ impl Prepared for Bound<'_> {
             1.0
         };
         let mut rng = rng(ctx.seed, "ff");
-        let mut best = (self.latent.predicted_return(&z0, task, free), z0.clone());
+        let score = self.latent.return_scorer(task, free);
+        let mut best = (score(&z0), z0.clone());
         let mut mu = z0.clone();
         let mut sigma = vec![p.sigma * unit; dim];
         for _ in 0..p.rounds {
@@ -135,7 +136,7 @@ impl Prepared for Bound<'_> {
                         .map(|k| mu[k] + sigma[k] * gaussian(&mut rng))
                         .collect());
                     let j = if self.latent.feasible(&z) {
-                        self.latent.predicted_return(&z, task, free)
+                        score(&z)
                     } else {
                         f64::NEG_INFINITY
                     };

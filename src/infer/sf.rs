@@ -442,7 +442,7 @@ impl SfStep {
             }
         };
         let width = nets.online[0].output_dim();
-        let out = nets.online[0].forward_hot(&input.hot, input.tail.as_ref());
+        let out = input.forward_view(&mut nets.online[0]);
         let (loss, gout) = output_loss(self.heads, out, width, &rows);
         Ok((loss, vec![gout]))
     }

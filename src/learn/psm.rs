@@ -1394,6 +1394,48 @@ impl LatentPolicies for PsmRep {
         let pi = self.greedy_seen(&m, &task.reward);
         (pi, m)
     }
+    /// `Q_hat_w(s, a) = sum_{s+} (b + phi w)(s, a, s+) rho(s+) r(s+) / (1 - gamma)` is affine in
+    /// `w`: the reward is contracted with `phi` and `b` once per task (`(S A) x d` and `S A` over
+    /// the free rows), so each latent costs a product with `w` over 340 rows instead of `phi w`
+    /// over all 23,120 entries and the whole measure. The policy is greedy over the seen actions
+    /// as in [`LatentPolicies::policy_and_measure`]; equal to `predicted_return` up to rounding.
+    fn return_scorer<'a>(
+        &'a self,
+        task: &'a Task,
+        free: &'a [usize],
+    ) -> crate::contract::ReturnScorer<'a> {
+        let nf = self.nf();
+        let rows = self.phi.nrows() / nf;
+        let wt: Vec<f64> = (0..nf)
+            .map(|j| self.rho[j] * task.reward[self.free[j]] / (1.0 - self.gamma))
+            .collect();
+        let phi_r = Mat::from_fn(rows, self.d, |row, c| {
+            let col = self.phi.col(c);
+            (0..nf).map(|j| col[row * nf + j] * wt[j]).sum::<f64>()
+        });
+        let b_r: Vec<f64> = (0..rows)
+            .map(|row| (0..nf).map(|j| self.b[row * nf + j] * wt[j]).sum::<f64>())
+            .collect();
+        Box::new(move |z: &[f64]| {
+            let w = faer::Col::from_fn(self.d, |c| z[c]);
+            let qw = &phi_r * &w;
+            let mut q = Mat::<f64>::zeros(self.n_states, N_ACTIONS);
+            for (i, &s) in self.free.iter().enumerate() {
+                for a in 0..N_ACTIONS {
+                    q[(s, a)] = b_r[i * N_ACTIONS + a] + qw[i * N_ACTIONS + a];
+                }
+            }
+            let mut masked = q.clone();
+            for &(s, a) in &self.unseen {
+                masked[(s, a)] = f64::NEG_INFINITY;
+            }
+            let pi = policy::greedy(&masked);
+            free.iter()
+                .map(|&s| (0..N_ACTIONS).map(|a| pi[(s, a)] * q[(s, a)]).sum::<f64>())
+                .sum::<f64>()
+                / free.len() as f64
+        })
+    }
     /// GPI's members beside the inferred latent: `n` distinct codebook codes (a seeded draw),
     /// each with its own deterministic policy `pi_z` and its fitted measure `phi w(z) + b` (the
     /// prior sphere of radius `sqrt(d)` lies far outside the feasible set, and a latent's greedy

@@ -7,7 +7,7 @@
 use super::{Scalar, c};
 use faer::linalg::matmul::matmul;
 use faer::reborrow::{Reborrow, ReborrowMut};
-use faer::{Accum, MatMut, MatRef, Par, unzip, zip};
+use faer::{Accum, Mat, MatMut, MatRef, Par, unzip, zip};
 use rand::RngExt;
 use rand::rngs::StdRng;
 
@@ -128,12 +128,17 @@ impl Linear {
     /// bit what the product gives (the `0 w` terms add exact zeros, and a sum of two terms is
     /// rounded once in any order); with a tail the sum is the same up to rounding (the hot
     /// rows are added before the tail's product).
+    ///
+    /// With `per_tail > 1` the rows come in groups of `per_tail` consecutive rows whose tails
+    /// are equal (a latent shared by every state of a sweep): the tail's product is formed once
+    /// per group and added to each row of it (each row's sum the same as the whole product's).
     pub fn forward_hot<T: Scalar>(
         &self,
         p: &[T],
         hot: &[usize],
         per_row: usize,
         tail: MatRef<'_, T>,
+        per_tail: usize,
         mut y: MatMut<'_, T>,
     ) {
         let w = self.weight(p);
@@ -172,7 +177,41 @@ impl Linear {
                 }
             }
         }
-        if tail.ncols() > 0 {
+        if tail.ncols() > 0 && per_tail > 1 {
+            let n = y.nrows();
+            assert_eq!(n % per_tail, 0, "Linear: rows per shared tail");
+            let groups = n / per_tail;
+            let mut distinct = padded_zeros::<T>(groups, tail.ncols());
+            for t in 0..tail.ncols() {
+                for g in 0..groups {
+                    distinct[(g, t)] = tail[(g * per_tail, t)];
+                }
+            }
+            let mut shared = padded_zeros::<T>(groups, self.fan_out);
+            matmul(
+                shared.as_mut().subrows_mut(0, groups),
+                Accum::Replace,
+                distinct.as_ref().subrows(0, groups),
+                w.subrows(n_hot, tail.ncols()),
+                c(1.0),
+                Par::Seq,
+            );
+            for j in 0..self.fan_out {
+                let sc = &col(shared.as_ref(), j)[..groups];
+                if fast {
+                    let yc = col_mut(y.rb_mut(), j);
+                    for (g, &v) in sc.iter().enumerate() {
+                        yc[g * per_tail..(g + 1) * per_tail]
+                            .iter_mut()
+                            .for_each(|x| *x += v);
+                    }
+                } else {
+                    for i in 0..n {
+                        y[(i, j)] += sc[i / per_tail];
+                    }
+                }
+            }
+        } else if tail.ncols() > 0 {
             matmul(
                 y.rb_mut(),
                 Accum::Add,
@@ -259,6 +298,18 @@ impl Linear {
             );
         }
     }
+}
+
+/// Rows are padded to a multiple of this many elements (64 bytes of `f32`).
+const ROW_PAD: usize = 16;
+
+/// An `n x d` zero matrix with `n` rounded up to a multiple of `ROW_PAD`; callers use its
+/// first `n` rows. faer pads each column of a `Mat` to a SIMD multiple but leaves the padding
+/// uninitialised, and its matmul kernels read that padding of the left operand; stale bytes
+/// there decode as subnormal floats and slow every product 30x (measured). Allocating the
+/// padding as real zero rows keeps the layout, and so every result, bit for bit the same.
+pub fn padded_zeros<T: Scalar>(n: usize, d: usize) -> Mat<T> {
+    Mat::zeros(n.next_multiple_of(ROW_PAD), d)
 }
 
 /// Whether row `i` of a hot block is `e_i` for every row (a column of `Y` is then a slice of

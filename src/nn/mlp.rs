@@ -1,6 +1,6 @@
 //! Multi-layer perceptron: a stack of [`Layer`]s over one parameter slab.
 
-use super::layers::{Init, Layer, LayerNorm, Linear, Relu, Tanh};
+use super::layers::{Init, Layer, LayerNorm, Linear, Relu, Tanh, padded_zeros};
 use super::{Scalar, c};
 use faer::{Mat, MatRef};
 use rand::SeedableRng;
@@ -140,18 +140,6 @@ fn one_hot<T: Scalar>(hot: &[usize], per_row: usize, width: usize) -> Mat<T> {
         }
     }
     m
-}
-
-/// Rows are padded to a multiple of this many elements (64 bytes of `f32`).
-const ROW_PAD: usize = 16;
-
-/// An `n x d` zero matrix with `n` rounded up to a multiple of `ROW_PAD`; callers use its
-/// first `n` rows. faer pads each column of a `Mat` to a SIMD multiple but leaves the padding
-/// uninitialised, and its matmul kernels read that padding of the left operand; stale bytes
-/// there decode as subnormal floats and slow every product 30x (measured). Allocating the
-/// padding as real zero rows keeps the layout, and so every result, bit for bit the same.
-pub fn padded_zeros<T: Scalar>(n: usize, d: usize) -> Mat<T> {
-    Mat::zeros(n.next_multiple_of(ROW_PAD), d)
 }
 
 impl<T: Scalar> Mlp<T> {
@@ -402,7 +390,7 @@ impl<T: Scalar> Mlp<T> {
     pub fn forward_multi_hot(&mut self, hot: &[usize], per_row: usize) -> MatRef<'_, T> {
         let n = hot.len() / per_row.max(1);
         let tail = MatRef::from_column_major_slice(&[], n, 0);
-        self.forward_hot_layers(hot, per_row, tail, self.layers.len())
+        self.forward_hot_layers(hot, per_row, tail, 1, self.layers.len())
     }
 
     /// [`forward_view`](Mlp::forward_view) for the input whose row `i` is `[e_{hot[i]},
@@ -410,23 +398,37 @@ impl<T: Scalar> Mlp<T> {
     /// ([`Linear::forward_hot`]: the one-hot block is gathered, only the tail is multiplied;
     /// equal to the dense input's pass up to rounding).
     pub fn forward_hot(&mut self, hot: &[usize], tail: MatRef<'_, T>) -> MatRef<'_, T> {
-        self.forward_hot_layers(hot, 1, tail, self.layers.len())
+        self.forward_hot_layers(hot, 1, tail, 1, self.layers.len())
+    }
+
+    /// [`forward_hot`](Mlp::forward_hot) for rows in groups of `per_tail` consecutive rows
+    /// with equal tails (a latent shared by every state of a sweep): the first layer forms the
+    /// tail's product once per group ([`Linear::forward_hot`]; the same values).
+    pub fn forward_hot_tied(
+        &mut self,
+        hot: &[usize],
+        tail: MatRef<'_, T>,
+        per_tail: usize,
+    ) -> MatRef<'_, T> {
+        self.forward_hot_layers(hot, 1, tail, per_tail, self.layers.len())
     }
 
     /// The first `n_layers` layers of [`forward_hot`](Mlp::forward_hot): the output of layer
     /// `n_layers - 1`, the same values as in the whole pass. A shorter prefix leaves no pass to
     /// differentiate (a backward pass after it panics).
+    /// `per_tail` as in [`forward_hot_tied`](Mlp::forward_hot_tied) (1: no groups).
     pub fn forward_hot_prefix(
         &mut self,
         hot: &[usize],
         tail: MatRef<'_, T>,
+        per_tail: usize,
         n_layers: usize,
     ) -> MatRef<'_, T> {
         assert!(
             (1..=self.layers.len()).contains(&n_layers),
             "Mlp::forward_hot_prefix: layer count"
         );
-        self.forward_hot_layers(hot, 1, tail, n_layers)
+        self.forward_hot_layers(hot, 1, tail, per_tail, n_layers)
     }
 
     fn forward_hot_layers(
@@ -434,6 +436,7 @@ impl<T: Scalar> Mlp<T> {
         hot: &[usize],
         per_row: usize,
         tail: MatRef<'_, T>,
+        per_tail: usize,
         n_layers: usize,
     ) -> MatRef<'_, T> {
         assert!(per_row >= 1, "Mlp::forward_hot: no hot column per row");
@@ -461,6 +464,7 @@ impl<T: Scalar> Mlp<T> {
             hot,
             per_row,
             lo[0].as_ref().subrows(0, n).subcols(n_hot, tail.ncols()),
+            per_tail,
             hi[0].as_mut().subrows_mut(0, n),
         );
         for (i, layer) in self.layers.iter().enumerate().take(n_layers).skip(1) {
@@ -501,6 +505,7 @@ impl<T: Scalar> Mlp<T> {
             hot,
             1,
             padded_tail.as_ref().subrows(0, n),
+            1,
             cur.as_mut().subrows_mut(0, n),
         );
         for (i, layer) in self.layers.iter().enumerate().skip(1) {

@@ -75,9 +75,9 @@ pub mod optim;
 #[cfg(test)]
 mod tests;
 
-pub use layers::{Init, Layer, LayerNorm, Linear, Relu, Tanh};
+pub use layers::{Init, Layer, LayerNorm, Linear, Relu, Tanh, padded_zeros};
 pub use loss::TdLoss;
-pub use mlp::{Activation, Mlp, MlpBuilder, padded_zeros};
+pub use mlp::{Activation, Mlp, MlpBuilder};
 pub use optim::{Adam, hard_copy, polyak};
 
 use faer::traits::RealField;

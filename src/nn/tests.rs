@@ -556,3 +556,28 @@ fn nn_multi_hot_rows_match_the_dense_input() {
     let c = broken.forward_multi_hot(&wrong, 2).to_owned();
     assert!(c.as_ref() != a.as_ref());
 }
+
+/// Rows in groups sharing one dense tail (a sweep's latent over every state): the first layer's
+/// tail product formed once per group gives the whole product's output bit for bit; a wrong
+/// group size reads other rows' tails.
+#[test]
+fn nn_tied_tail_rows_match_the_whole_product() {
+    let mut rng = StdRng::seed_from_u64(43);
+    let (cells, groups, d) = (7, 3, 5);
+    let hot: Vec<usize> = (0..groups).flat_map(|_| 0..cells).collect();
+    let latents: Vec<Vec<f32>> = (0..groups)
+        .map(|_| (0..d).map(|_| rng.random_range(-1.0f32..1.0)).collect())
+        .collect();
+    let tail = Mat::from_fn(groups * cells, d, |i, k| latents[i / cells][k]);
+    let mut net: Mlp<f32> = MlpBuilder::new(&[cells + d, 16, 6]).build(9);
+    let whole = net.forward_hot(&hot, tail.as_ref()).to_owned();
+    let tied = net.forward_hot_tied(&hot, tail.as_ref(), cells).to_owned();
+    assert!(
+        whole.as_ref() == tied.as_ref(),
+        "tied tail differs from the product"
+    );
+    let wrong = net
+        .forward_hot_tied(&hot, tail.as_ref(), 3 * cells)
+        .to_owned();
+    assert!(wrong.as_ref() != whole.as_ref());
+}

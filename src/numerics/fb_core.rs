@@ -403,8 +403,8 @@ impl FbStep<'_> {
         let bo = normalise_rows(&by);
         let width = nets.online[0].output_dim();
         // Both passes reuse their networks' buffers (the target's as `predict` computes it).
-        let ft = nets.target[0].forward_hot(&input.hot, input.tail.as_ref());
-        let fo = nets.online[0].forward_hot(&input.hot, input.tail.as_ref());
+        let ft = input.forward_view(&mut nets.target[0]);
+        let fo = input.forward_view(&mut nets.online[0]);
         let mut gf = Mat::<f32>::zeros(k_lat * nf, width);
         let mut db = Mat::<f64>::zeros(nf, d);
         let mut loss = 0.0;

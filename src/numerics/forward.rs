@@ -43,6 +43,7 @@ impl Heads {
         ForwardInput {
             hot: states.to_vec(),
             tail: Mat::from_fn(states.len(), self.d, |i, k| (c * zs[i][k]) as f32),
+            per_tail: 1,
         }
     }
     /// Column offset of head `k`, action `a` in the output.
@@ -61,7 +62,10 @@ impl Heads {
     /// `cells`, [`sweep_rows`]) as network input.
     pub fn sweep_input(&self, cells: &[usize], zs: &[Vec<f64>]) -> ForwardInput {
         let (states, zrows) = sweep_rows(cells, zs);
-        self.input(&states, &zrows)
+        ForwardInput {
+            per_tail: cells.len().max(1),
+            ..self.input(&states, &zrows)
+        }
     }
 }
 
@@ -121,7 +125,12 @@ impl Heads {
             "Heads::greedy_targets: output width"
         );
         let hid = net
-            .forward_hot_prefix(&input.hot, input.tail.as_ref(), n_layers - 1)
+            .forward_hot_prefix(
+                &input.hot,
+                input.tail.as_ref(),
+                input.per_tail,
+                n_layers - 1,
+            )
             .to_owned();
         let (rows, width) = (hid.nrows(), hid.ncols());
         assert_eq!(rows, zs.len() * per, "Heads::greedy_targets: rows");
@@ -197,6 +206,9 @@ impl Heads {
 pub struct ForwardInput {
     pub hot: Vec<usize>,
     pub tail: Mat<f32>,
+    /// Consecutive rows sharing one tail row (a sweep's latent over every state; 1 otherwise):
+    /// the first layer forms the latent's product once per group ([`Mlp::forward_hot_tied`]).
+    pub per_tail: usize,
 }
 
 impl ForwardInput {
@@ -206,7 +218,11 @@ impl ForwardInput {
     }
     /// The training forward pass on these rows (activations kept for the backward pass).
     pub fn forward(&self, net: &mut Mlp<f32>) -> Mat<f32> {
-        net.forward_hot(&self.hot, self.tail.as_ref()).to_owned()
+        self.forward_view(net).to_owned()
+    }
+    /// [`ForwardInput::forward`] as a view of the network's output buffer.
+    pub fn forward_view<'n>(&self, net: &'n mut Mlp<f32>) -> MatRef<'n, f32> {
+        net.forward_hot_tied(&self.hot, self.tail.as_ref(), self.per_tail)
     }
 }
 
