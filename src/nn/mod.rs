@@ -26,6 +26,10 @@
 //!   `[e_{h_i}, t_i]` (a one-hot block, then a dense tail, possibly empty),
 //!   [`Mlp::forward_hot`] gathers row `h_i` of `W` and multiplies only the tail:
 //!   `Y_i = W[h_i, :] + t_i W_tail + b`, `dW[h_i, :] += G_i`, `dW_tail += Tᵀ G`.
+//!   Rows with several ones ([`Mlp::forward_multi_hot`], GCRL's `one-hot(s) ++ one-hot(g)`)
+//!   sum their weight rows; rows in groups sharing one tail ([`Mlp::forward_hot_tied`], a
+//!   sweep's latent over every state) form `t W_tail` once per group; a network can drop the
+//!   input rows of `W` an input never sets ([`Mlp::with_input_rows`]).
 //! * [`Relu`]: `Y = max(X, 0)`, `dL/dX = G ⊙ [X > 0]`.
 //! * [`Tanh`]: `Y = tanh(X)`, `dL/dX = G ⊙ (1 - Y²)` (in `f32` the rational approximation
 //!   [`tanh_f32`]).

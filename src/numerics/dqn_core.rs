@@ -36,6 +36,12 @@
 //! recursion damps rounding by `1 - tau` a step). This saves one of the three `n x d_in x h`
 //! products of a step, the largest ones when `d_in` is wide.
 //!
+//! When the rows of `X` are one-hot (RL, WM: `one-hot(s)`) or two-hot (GCRL: `one-hot(s) ++
+//! one-hot(g)`), the first layer sums weight rows instead of multiplying ([`Hot`]), and input
+//! columns that no block ever sets (walls, cells never seen) are left out of the fit: their
+//! weights get zero gradient at every step, so Adam never moves them and no pass reads them
+//! (the fit is bit for bit that of the whole network; [`train`]).
+//!
 //! Because every `s'` of a transition is also a row of `X`, one training forward pass over `X`
 //! gives both `Q[i_t, .]` (with gradient) and `Q[j_t, .]` (for the argmax, detached), and the
 //! gradient `dL/dQ` is scattered into the `(i_t, a_t)` entries. With the dataset's 340
@@ -192,6 +198,14 @@ pub struct Block {
     pub hot: Option<Hot>,
 }
 
+/// The ones of a block's input table: row `i` is 1 at the columns `cols[i * per_row..(i + 1)
+/// * per_row]` and 0 elsewhere ([`crate::nn::Mlp::forward_multi_hot`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Hot {
+    pub cols: Vec<usize>,
+    pub per_row: usize,
+}
+
 impl Block {
     /// The block over the input columns `cols` only (column `i` standing for `cols[i]`): its
     /// table's columns and its hot columns renumbered. Every hot column must be in `cols`.
@@ -209,17 +223,7 @@ impl Block {
             }),
         }
     }
-}
 
-/// The ones of a block's input table: row `i` is 1 at the columns `cols[i * per_row..(i + 1)
-/// * per_row]` and 0 elsewhere ([`crate::nn::Mlp::forward_multi_hot`]).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Hot {
-    pub cols: Vec<usize>,
-    pub per_row: usize,
-}
-
-impl Block {
     /// A block over states: `encoding` has one row per state (`S x d`); `transitions` are
     /// `(s, a, s')` and `reward[s']` is the reward. The table holds only the states that occur.
     pub fn over_states(
