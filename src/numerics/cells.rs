@@ -45,9 +45,6 @@ impl CellRows {
             seen[t.s] = true;
             seen[t.next] = true;
         }
-        for &s in &data.states {
-            seen[s] = true;
-        }
         CellRows {
             cells: (0..data.n_states).filter(|&s| seen[s]).collect(),
             n_states: data.n_states,

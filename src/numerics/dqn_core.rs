@@ -522,12 +522,12 @@ pub fn train(
     // writes the trained weights back.
     let used = used_hot_columns(blocks).filter(|u| u.len() < first.x.ncols());
     let compact: Vec<Block>;
-    let (blocks, net) = match &used {
+    let (blocks, net, full) = match &used {
         Some(cols) => {
             compact = blocks.iter().map(|b| b.on_columns(cols)).collect();
-            (compact.as_slice(), full.with_input_rows(cols))
+            (compact.as_slice(), full.with_input_rows(cols), Some(full))
         }
-        None => (blocks, full.clone()),
+        None => (blocks, full, None),
     };
     let first = &blocks[0];
     let mut t = Trainer::from_network(params, gamma, net, bounds);
@@ -550,13 +550,12 @@ pub fn train(
             }
         };
     }
-    let q = match &used {
-        Some(cols) => {
-            let mut q = full;
+    let q = match (&used, full) {
+        (Some(cols), Some(mut q)) => {
             q.set_from_input_rows(cols, &t.q);
             q
         }
-        None => t.q,
+        _ => t.q,
     };
     Ok(Fit { q, last_loss })
 }
